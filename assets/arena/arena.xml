@@ -1,0 +1,30 @@
+<!--
+  Arena for planar formations: a 24 m x 16 m floor, one directional light without
+  shadows (they cost 3-4x per frame on CPU rendering), an overhead and an oblique camera.
+  Robots are attached to this model by the scene builder (fptfc_mj/sim/model.py).
+-->
+<mujoco model="arena">
+  <option timestep="0.001" integrator="implicitfast"/>
+
+  <visual>
+    <global offwidth="1920" offheight="1080"/>
+    <quality shadowsize="0"/>
+    <headlight ambient="0.45 0.45 0.45" diffuse="0.35 0.35 0.35" specular="0 0 0"/>
+    <map znear="0.01"/>
+  </visual>
+
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" width="256" height="256"
+             rgb1="0.93 0.93 0.91" rgb2="0.86 0.86 0.84" mark="edge" markrgb="0.75 0.75 0.73"/>
+    <material name="floor" texture="grid" texrepeat="24 16" texuniform="false"/>
+  </asset>
+
+  <worldbody>
+    <light name="sun" pos="0 0 10" dir="0 0 -1" directional="true" castshadow="false"
+           diffuse="0.5 0.5 0.5"/>
+    <geom name="floor" type="plane" size="12 8 0.1" material="floor" contype="1"
+          conaffinity="1"/>
+    <camera name="overhead" pos="0 0 7.2" xyaxes="1 0 0 0 1 0" fovy="45"/>
+    <camera name="oblique" pos="0 -7.5 5.5" xyaxes="1 0 0 0 0.6 0.8" fovy="45"/>
+  </worldbody>
+</mujoco>

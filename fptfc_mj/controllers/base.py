@@ -1,0 +1,43 @@
+"""The interface the step loop drives every follower controller through."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Reference:
+    """What is broadcast at one control time.
+
+    Attributes:
+        leader: (batch, 3, 2) leader position, velocity, acceleration s_{0,0..2}.
+        offset: (batch, N, 3, 2) formation offsets l_{m,0..2} of the followers.
+        rho, rho_dot: performance function and its derivative at this time (batch, 1, 1).
+    """
+
+    leader: np.ndarray
+    offset: np.ndarray
+    rho: np.ndarray
+    rho_dot: np.ndarray
+
+
+class FollowerController:
+    """Base class. The loop calls, each control step: :meth:`observe`, :meth:`command`,
+    :meth:`advance` (after the attack and the plant step)."""
+
+    def reset(self, batch: int) -> None:
+        raise NotImplementedError
+
+    def observe(self, w: np.ndarray) -> None:
+        """Take the followers' sensed positions ``w`` (batch, N, 2) at time t_k."""
+        raise NotImplementedError
+
+    def command(self, ref: Reference) -> np.ndarray:
+        """The control input mu (batch, N, 2) at t_k."""
+        raise NotImplementedError
+
+    def advance(self, u_observer: np.ndarray, dt: float) -> None:
+        """Integrate internal states over [t_k, t_k + dt) driven by ``u_observer``."""
+        raise NotImplementedError

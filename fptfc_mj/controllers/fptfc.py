@@ -1,0 +1,102 @@
+"""The paper's controller: NN observer (4.7)/(4.10) and the PPC sliding-mode law (4.29)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fptfc_mj.controllers.base import FollowerController, Reference
+from fptfc_mj.method import control, graph, observer, rbf
+
+
+@dataclass(frozen=True)
+class FptfcParams:
+    """Gains of observer, networks, performance transform and law (Sec. 5 values)."""
+
+    F: np.ndarray
+    F_inv: np.ndarray
+    y1: float
+    y2: float
+    centers: np.ndarray
+    width: float
+    xi: float
+    alpha1: float
+    alpha2: float
+    gamma: float
+    chi1: float
+    chi2: float
+    varrho: float
+    clip: float
+    s0_init: float = 0.0
+    s1_init: float = 0.0
+    beta_init: float = 0.0
+
+
+def params_from_scenario(sc) -> FptfcParams:
+    """FptfcParams of a :class:`fptfc_mj.scenario.Scenario`."""
+    g = graph.matrices(np.array(sc.graph.adjacency), normalize=sc.graph.normalize)
+    F_inv = g.F_inv if sc.controller.f_inverse == "global" else np.diag(1.0 / np.diag(g.F))
+    return FptfcParams(
+        F=g.F, F_inv=F_inv, y1=sc.observer.y1, y2=sc.observer.y2,
+        centers=np.array(sc.network.centers, float), width=sc.network.width, xi=sc.network.xi,
+        alpha1=sc.network.alpha[0], alpha2=sc.network.alpha[1], gamma=sc.controller.gamma,
+        chi1=sc.controller.chi[0], chi2=sc.controller.chi[1], varrho=sc.controller.varrho,
+        clip=sc.performance.clip, s0_init=sc.observer.initial_position,
+        s1_init=sc.observer.initial_velocity, beta_init=sc.network.initial_weight)
+
+
+class FptfcController(FollowerController):
+    """Batched state: estimates (batch, N, 2) and weights (batch, N, 2, J).
+
+    After :meth:`command`, the attributes ``sigma``, ``sigma_bar``, ``clipped``, ``r1_hat``,
+    ``r2_hat`` hold the values of this step for logging.
+    """
+
+    def __init__(self, p: FptfcParams, followers: int):
+        self.p = p
+        self.n = followers
+        self.gain = observer.weight_gain(p.y1, p.y2)
+
+    def reset(self, batch: int) -> None:
+        p, shape = self.p, (batch, self.n, 2)
+        self.s0_hat = np.full(shape, p.s0_init)
+        self.s1_hat = np.full(shape, p.s1_init)
+        self.beta1 = np.full(shape + (p.centers.size,), p.beta_init)
+        self.beta2 = np.full(shape + (p.centers.size,), p.beta_init)
+
+    def observe(self, w: np.ndarray) -> None:
+        p = self.p
+        self.w = w
+        self.innovation = w - self.s0_hat
+        self.feats = rbf.features(self.s0_hat, self.s1_hat, p.centers, p.width)
+        self.r1_hat = rbf.output(self.beta1, self.feats)
+        self.r2_hat = rbf.output(self.beta2, self.feats)
+
+    def command(self, ref: Reference) -> np.ndarray:
+        p = self.p
+        lead, off = ref.leader, ref.offset
+        e0 = control.consensus_error(p.F, self.s0_hat, lead[:, None, 0], off[:, :, 0])
+        e1 = control.consensus_error(p.F, self.s1_hat, lead[:, None, 1], off[:, :, 1])
+        h2 = control.formation_term(p.F, off[:, :, 2])
+        self.sigma = control.sliding_surface(e0, e1, p.gamma)
+        self.sigma_bar, eps, self.clipped = control.transform(self.sigma, ref.rho, p.clip)
+        K = control.envelope_rate(ref.rho, ref.rho_dot)
+        return control.control_law(
+            eps=eps, e1=e1, sigma=self.sigma, h2=h2, innovation=self.innovation,
+            s0_acc=lead[:, None, 2], beta1=self.beta1, beta2=self.beta2, feats=self.feats,
+            F_inv=p.F_inv, gamma=p.gamma, chi1=p.chi1, chi2=p.chi2, varrho=p.varrho, K=K,
+            y1=p.y1, y2=p.y2)
+
+    def advance(self, u_observer: np.ndarray, dt: float) -> None:
+        p = self.p
+        d0, d1 = observer.observer_rhs(self.s0_hat, self.s1_hat, self.w, u_observer,
+                                       self.r1_hat, self.r2_hat, y1=p.y1, y2=p.y2)
+        db1 = observer.weight_rhs(self.beta1, self.feats, self.innovation, xi=p.xi,
+                                  alpha=p.alpha1, gain=self.gain)
+        db2 = observer.weight_rhs(self.beta2, self.feats, self.innovation, xi=p.xi,
+                                  alpha=p.alpha2, gain=self.gain)
+        self.s0_hat = self.s0_hat + dt * d0
+        self.s1_hat = self.s1_hat + dt * d1
+        self.beta1 = self.beta1 + dt * db1
+        self.beta2 = self.beta2 + dt * db2

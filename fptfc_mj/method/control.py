@@ -1,0 +1,87 @@
+"""Consensus errors (4.17), sliding surface (4.19), transform (4.21)-(4.24) and law (4.29)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def consensus_error(F: np.ndarray, x_hat: np.ndarray, x0: np.ndarray, offset: np.ndarray):
+    """Eq. (4.17) in matrix form: e_tau = (F (x) I_v)(x_hat - 1 (x) s_{0,tau}) + h_tau.
+
+    With h_tau = -(F (x) I_v) l_tau this is F (x_hat - s_{0,tau} - l_tau).
+
+    Args:
+        F: (N, N) L + C.
+        x_hat: (batch, N, 2) estimated s_{m,tau}.
+        x0: (batch, 1, 2) or (batch, N, 2) leader s_{0,tau}.
+        offset: (batch, N, 2) l_{m,tau}.
+    """
+    return F @ (x_hat - x0 - offset)
+
+
+def formation_term(F: np.ndarray, offset_acc: np.ndarray) -> np.ndarray:
+    """h_2 of (4.18): h_{m,2} = sum_n a_mn (-l_{m,2} + l_{n,2}) + c_m (-l_{m,2}) = -(F l_2)_m."""
+    return -(F @ offset_acc)
+
+
+def sliding_surface(e0: np.ndarray, e1: np.ndarray, gamma: float) -> np.ndarray:
+    """Eq. (4.19): sigma_hat = gamma e0 + e1."""
+    return gamma * e0 + e1
+
+
+def transform(sigma: np.ndarray, rho: float | np.ndarray, clip: float):
+    """Normalisation (4.21) and error transform (4.22)-(4.23), guarded.
+
+    sigma_bar = sigma / rho is clipped to [-(1 - clip), 1 - clip] before
+    eps = ln((1 + sigma_bar) / (1 - sigma_bar)), so an envelope exit never yields inf or NaN.
+
+    Returns:
+        (sigma_bar unclipped, eps, clipped) where ``clipped`` marks the entries clipped.
+    """
+    sigma_bar = sigma / rho
+    bound = 1.0 - clip
+    clipped = np.abs(sigma_bar) > bound
+    s = np.clip(sigma_bar, -bound, bound)
+    return sigma_bar, np.log((1.0 + s) / (1.0 - s)), clipped
+
+
+def transform_gain(sigma_bar: np.ndarray, rho: float | np.ndarray) -> np.ndarray:
+    """d eps / d sigma = 2 / ((1 - sigma_bar^2) rho), the gain Omega of (4.24)."""
+    return 2.0 / ((1.0 - sigma_bar**2) * rho)
+
+
+def envelope_rate(rho: float, rho_dot: float) -> float:
+    """The gain K(t) = -rho_dot / rho >= 0 after Remark 4.5 (zero once t >= T_phi)."""
+    return -rho_dot / rho
+
+
+def control_law(*, eps, e1, sigma, h2, innovation, s0_acc, beta1, beta2, feats, F_inv,
+                gamma: float, chi1: float, chi2: float, varrho: float, K: float,
+                y1: float, y2: float):
+    """Control law (4.29), without the unknown attack term.
+
+    mu = -gamma eps |beta1|^2 |eps1|^2 / (4 chi1) - eps |beta2|^2 |eps2|^2 / (4 chi2)
+         - (F^{-1} (x) I_v)(h2 + K sigma + gamma e1 + varrho eps)
+         - (gamma y1 + y2) E0 + 1 (x) s_{0,2}
+
+    (4.29) also subtracts omega_m^a(t); Remark 4.8 says the controller does not know it, so
+    it is left out. Both networks take the same features eps(s_hat) (centres and width are
+    shared), so |eps1|^2 = |eps2|^2.
+
+    Args:
+        eps: (batch, N, 2) transformed error (4.23).
+        e1: (batch, N, 2) velocity consensus error (4.17), tau = 1.
+        sigma: (batch, N, 2) sliding variable (4.19).
+        h2: (batch, N, 2) formation term of (4.18).
+        innovation: (batch, N, 2) E_0 = w - w_hat.
+        s0_acc: (batch, 1, 2) leader acceleration s_{0,2}.
+        beta1, beta2: (batch, N, 2, J) network weights.
+        feats: (batch, N, 2, J) features.
+        F_inv: (N, N) the inverse of F used (global or diagonal reading).
+        K: -rho_dot / rho.
+    """
+    f2 = np.einsum("...j,...j->...", feats, feats)
+    damp = (gamma * np.einsum("...j,...j->...", beta1, beta1) / (4.0 * chi1)
+            + np.einsum("...j,...j->...", beta2, beta2) / (4.0 * chi2)) * f2
+    coupled = F_inv @ (h2 + K * sigma + gamma * e1 + varrho * eps)
+    return -damp * eps - coupled - (gamma * y1 + y2) * innovation + s0_acc

@@ -1,0 +1,45 @@
+"""The followers' dynamics (4.1) and the leader's (4.2), as functions of batched state.
+
+The unknown nonlinearities are linear combinations of six terms per axis,
+r(s) = a_pos s0 + a_vel s1 + a_sin_pos sin s0 + a_cos_pos cos s0 + a_sin_vel sin s1
++ a_cos_vel cos s1, which covers the paper's Sec. 5 functions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+TERMS = ("pos", "vel", "sin_pos", "cos_pos", "sin_vel", "cos_vel")
+
+
+def drift(s0: np.ndarray, s1: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
+    """r_{m,n}(s_m) of (4.1) for coefficient vector ``coeffs`` (6,) in :data:`TERMS` order.
+
+    Args:
+        s0, s1: arrays of one shape (any), position and velocity state.
+    """
+    c = coeffs
+    out = c[0] * s0 + c[1] * s1
+    if c[2]:
+        out = out + c[2] * np.sin(s0)
+    if c[3]:
+        out = out + c[3] * np.cos(s0)
+    if c[4]:
+        out = out + c[4] * np.sin(s1)
+    if c[5]:
+        out = out + c[5] * np.cos(s1)
+    return out
+
+
+def follower_rhs(s0, s1, u, c1: np.ndarray, c2: np.ndarray):
+    """Right-hand side of (4.1): (ds0/dt, ds1/dt) = (s1 + r1(s), r2(s) + u).
+
+    ``u`` is the acceleration-channel input mu + omega as the plant receives it.
+    """
+    return s1 + drift(s0, s1, c1), drift(s0, s1, c2) + u
+
+
+def euler_step(s0, s1, u, dt: float, c1: np.ndarray, c2: np.ndarray):
+    """One explicit Euler step of (4.1) with ``u`` held over the step."""
+    d0, d1 = follower_rhs(s0, s1, u, c1, c2)
+    return s0 + dt * d0, s1 + dt * d1

@@ -1,0 +1,37 @@
+"""Gaussian RBF features (Sec. 2.4) and the network output (4.8)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def features(s0: np.ndarray, s1: np.ndarray, centers: np.ndarray, width: float) -> np.ndarray:
+    """Gaussian basis eps_j(s) = exp(-|s - N_j|^2 / (2 c^2)) of Sec. 2.4.
+
+    The input of each axis' network is that axis' estimated state (s0, s1); centre j is the
+    point (N_j, N_j).
+
+    Args:
+        s0, s1: (batch, robots, 2) estimated position and velocity.
+        centers: (J,) centre values N_j.
+        width: c > 0.
+
+    Returns:
+        (batch, robots, 2, J) features.
+    """
+    d0 = s0[..., None] - centers
+    d1 = s1[..., None] - centers
+    return np.exp(-(d0 * d0 + d1 * d1) / (2.0 * width * width))
+
+
+def output(weights: np.ndarray, feats: np.ndarray) -> np.ndarray:
+    """Network output r_hat = beta_hat^T eps, Eq. (4.8).
+
+    Args:
+        weights: (batch, robots, 2, J).
+        feats: (batch, robots, 2, J).
+
+    Returns:
+        (batch, robots, 2).
+    """
+    return np.einsum("...j,...j->...", weights, feats)

@@ -1,0 +1,1 @@
+"""Outputs: trajectory log, metrics, video, manifest. They read logged arrays only."""

@@ -1,0 +1,81 @@
+"""The trajectory log: preallocated arrays at the control rate, written as trajectory.npz.
+
+Array names, shapes (K samples, R robots, 2 axes) and meanings:
+
+- ``t`` (K,): control times t_k, s.
+- ``pos``, ``vel`` (K,R,2): true position s_{m,0} and the paper's velocity state s_{m,1}.
+- ``pos_hat``, ``vel_hat`` (K,R,2): observer estimates; NaN for leaders.
+- ``u_cmd`` (K,R,2): the controller's mu (the leaders' own tracking command for leaders).
+- ``attack`` (K,R,2): the injected omega.
+- ``u_applied`` (K,R,2): the acceleration-channel input the plant received over
+  [t_k, t_{k+1}): mu + omega after any limit, without the plant's own nonlinearity.
+- ``sigma_hat``, ``sigma_bar`` (K,R,2): sliding variable (4.19) and its normalisation (4.21).
+- ``clipped`` (K,R,2): whether sigma_bar was clipped before the ln transform.
+- ``r_hat`` (K,R,2,2): network outputs r_hat_{m,1}, r_hat_{m,2} (last axis n).
+- ``beta_norm`` (K,R,2,2): |beta_hat_{m,n}| per axis (last axis n).
+- ``rho``, ``rho_dot`` (K,): performance function and its derivative.
+- ``offset`` (K,R,2): l_{m,0}(t).
+- ``leader`` (K,3,2): the reference's position, velocity, acceleration.
+- ``roles`` (R,): 0 leader, 1 follower. ``names`` (R,): robot names.
+- ``steps`` (): how many samples were filled (K when the run completed).
+"""
+
+from __future__ import annotations
+
+import io
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+ROBOT_ARRAYS = ("pos", "vel", "pos_hat", "vel_hat", "u_cmd", "attack", "u_applied",
+                "sigma_hat", "sigma_bar", "offset")
+
+
+class TrajectoryLog:
+    """Preallocated buffers for K samples of R robots."""
+
+    def __init__(self, K: int, R: int, names, roles):
+        self.K, self.R = K, R
+        self.arrays: dict[str, np.ndarray] = {
+            name: np.full((K, R, 2), np.nan) for name in ROBOT_ARRAYS}
+        self.arrays["clipped"] = np.zeros((K, R, 2), dtype=bool)
+        self.arrays["r_hat"] = np.full((K, R, 2, 2), np.nan)
+        self.arrays["beta_norm"] = np.full((K, R, 2, 2), np.nan)
+        self.arrays["t"] = np.full(K, np.nan)
+        self.arrays["rho"] = np.full(K, np.nan)
+        self.arrays["rho_dot"] = np.full(K, np.nan)
+        self.arrays["leader"] = np.full((K, 3, 2), np.nan)
+        self.names = np.array(names)
+        self.roles = np.asarray(roles, dtype=np.int8)
+        self.steps = 0
+
+    def finished(self) -> dict[str, np.ndarray]:
+        """The filled part of every array, plus ``roles``, ``names`` and ``steps``."""
+        n = self.steps
+        out = {k: v[:n] for k, v in self.arrays.items()}
+        out["roles"] = self.roles
+        out["names"] = self.names
+        out["steps"] = np.array(n)
+        return out
+
+
+def save(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Write ``arrays`` as an npz that numpy.load reads.
+
+    Unlike numpy.savez, every zip entry gets a fixed timestamp, so identical arrays give
+    identical bytes (same scenario, same seed: bit-identical outputs).
+    """
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name in sorted(arrays):
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, np.asanyarray(arrays[name]), allow_pickle=False)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            zf.writestr(info, buf.getvalue())
+
+
+def load(path: str | Path) -> dict[str, np.ndarray]:
+    """Read a trajectory.npz into a dict of arrays."""
+    with np.load(path, allow_pickle=False) as data:
+        return {k: data[k] for k in data.files}

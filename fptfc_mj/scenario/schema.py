@@ -1,0 +1,333 @@
+"""The scenario schema: frozen, typed dataclasses, parsed and validated once at the edge.
+
+Every field's type, default, unit and constraint lives here and nowhere else. The parser
+(:func:`parse_section`) walks these dataclasses, so a key that is not a field is an error
+naming its path and the keys that do exist; a wrong type or an out-of-range value is an
+error naming its path and what was expected.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import types
+import typing
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from fptfc_mj.errors import ScenarioError
+
+
+def spec(default: Any = dataclasses.MISSING, *, doc: str = "", unit: str = "", gt=None, ge=None,
+         le=None, lt=None, length: int | None = None, min_length: int | None = None):
+    """A dataclass field with its documentation and numeric constraints."""
+    meta = {"doc": doc, "unit": unit, "gt": gt, "ge": ge, "le": le, "lt": lt,
+            "length": length, "min_length": min_length}
+    if isinstance(default, (list, dict)):
+        raise TypeError("use tuples for sequence defaults")
+    return field(default=default, metadata=meta)
+
+
+AXES = ("x", "y")
+_YAML11_FLOAT = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)[eE][+-]?\d+$")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Physics:
+    """MuJoCo options of the plant."""
+
+    timestep: float = spec(0.001, doc="physics step", unit="s", gt=0.0, le=0.1)
+    integrator: Literal["implicitfast", "implicit", "Euler"] = spec(
+        "implicitfast", doc="MuJoCo integrator (RK4 cannot split the step for sensing)")
+    servo_gain: float = spec(1.0e4, doc="velocity-servo gain kv of every robot", unit="N s/m",
+                             gt=0.0)
+    control_divisor: int = spec(1, doc="physics steps per control step", ge=1)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Robots:
+    """The robots, numbered from 1 in the order of ``initial_position``."""
+
+    initial_position: tuple[tuple[float, float], ...] = spec(
+        doc="initial (x, y) of each robot", unit="m", min_length=2)
+    leaders: tuple[int, ...] = spec((1,), doc="robot numbers that are leaders (1-based)",
+                                    min_length=1)
+    mass: float = spec(1.0, doc="mass of each robot", unit="kg", gt=0.0)
+    radius: float = spec(0.1, doc="radius of each robot's body", unit="m", gt=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Leader:
+    """The leader reference s_0(t) of (4.2), broadcast to every follower."""
+
+    position: tuple[str, str] = spec(doc="s_{0,0}(t) per axis, expressions of t", unit="m",
+                                     length=2)
+    velocity: tuple[str, str] = spec(doc="s_{0,1}(t) = d/dt position", unit="m/s", length=2)
+    acceleration: tuple[str, str] = spec(doc="s_{0,2}(t) = r_{0,0}", unit="m/s^2", length=2)
+    tracking_gains: tuple[float, float] = spec(
+        (400.0, 40.0), doc="(kp, kd) of each leader robot's own tracking loop around the "
+        "reference acceleration", length=2)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Formation:
+    """The time-varying formation offsets l_m(t) (Remark 4.1: dl_0/dt = l_1)."""
+
+    offset: tuple[str, str] = spec(doc="l_{m,0}(t), expressions of t and m", unit="m", length=2)
+    velocity: tuple[str, str] = spec(doc="l_{m,1}(t)", unit="m/s", length=2)
+    acceleration: tuple[str, str] = spec(doc="l_{m,2}(t)", unit="m/s^2", length=2)
+    zero_offset: tuple[int, ...] = spec((), doc="robot numbers whose offset is 0")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Graph:
+    """The followers' communication graph (Sec. 2.1)."""
+
+    adjacency: tuple[tuple[float, ...], ...] = spec(
+        doc="follower x follower weights; row m lists whom follower m hears", min_length=1)
+    normalize: bool = spec(True, doc="row-normalise as Sec. 2.1 defines; false uses the "
+                           "weights as given with L = diag(row sums) - A")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Drift:
+    """One nonlinearity r(s) = sum of coefficient x term, per axis, of s0 and s1."""
+
+    pos: float = spec(0.0, doc="coefficient of s0")
+    vel: float = spec(0.0, doc="coefficient of s1")
+    sin_pos: float = spec(0.0, doc="coefficient of sin(s0)")
+    cos_pos: float = spec(0.0, doc="coefficient of cos(s0)")
+    sin_vel: float = spec(0.0, doc="coefficient of sin(s1)")
+    cos_vel: float = spec(0.0, doc="coefficient of cos(s1)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Nonlinearity:
+    """The followers' unknown nonlinearities r_{m,1}, r_{m,2} of (4.1)."""
+
+    r1: Drift = spec(Drift(), doc="position-channel drift r_{m,1}", unit="m/s")
+    r2: Drift = spec(Drift(), doc="acceleration-channel term r_{m,2}", unit="m/s^2")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Observer:
+    """The NN observer (4.7)."""
+
+    y1: float = spec(doc="observer gain y_{m,1}", gt=0.0)
+    y2: float = spec(doc="observer gain y_{m,2}", gt=0.0)
+    sees_attack: bool = spec(True, doc="true: the observer is driven by mu + omega (the paper's "
+                             "matched assumption); false: by mu only")
+    initial_position: float = spec(0.0, doc="initial position estimate", unit="m")
+    initial_velocity: float = spec(0.0, doc="initial velocity estimate", unit="m/s")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Network:
+    """The Gaussian RBF networks (4.8) and their weight law (4.10)."""
+
+    centers: tuple[float, ...] = spec(doc="centre values N_j; centre j is (N_j, N_j) in the "
+                                      "(s0, s1) plane of each axis", min_length=1)
+    width: float = spec(doc="Gaussian width c", gt=0.0)
+    xi: float = spec(1.0, doc="adaptation gain Xi (a multiple of the identity)", gt=0.0)
+    alpha: tuple[float, float] = spec(doc="leakage alpha_{m,1}, alpha_{m,2}", length=2, gt=0.0)
+    initial_weight: float = spec(0.0, doc="initial value of every weight")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Performance:
+    """The finite-time performance function rho(t) of the sliding variable."""
+
+    form: Literal["exponential", "power"] = spec(
+        "exponential", doc="exponential: the Sec. 5 form; power: Definition 2.1's (2.1)")
+    theta0: float = spec(doc="theta_0 (exponential) or rho_0 - rho_inf (power)", gt=0.0)
+    theta_T: float = spec(doc="steady-state bound theta_T = rho_inf", gt=0.0)
+    T_phi: float = spec(doc="prescribed convergence time", unit="s", gt=0.0)
+    base: float = spec(math.e, doc="base b of the exponential form", gt=1.0)
+    power: float = spec(2.0, doc="exponent k of the power form", ge=1.0)
+    clip: float = spec(1.0e-6, doc="|sigma_bar| is clipped to 1 - clip before the ln "
+                       "transform (4.22); every clip is counted", gt=0.0, lt=0.5)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Controller:
+    """The control law (4.29)."""
+
+    gamma: float = spec(doc="sliding-surface gain gamma_m", gt=0.0)
+    chi: tuple[float, float] = spec(doc="chi_1, chi_2 of the NN damping terms", length=2, gt=0.0)
+    varrho: float = spec(doc="gain varrho on the transformed error", gt=0.0)
+    f_inverse: Literal["global", "diagonal"] = spec(
+        "global", doc="global: F^{-1} as written (needs every follower's terms); diagonal: the "
+        "distributed reading, each follower divides by its own d_m + c_m")
+    limit: float | None = spec(None, doc="saturation of the applied acceleration-channel "
+                               "input |mu + omega| per axis; null for none", unit="m/s^2",
+                               gt=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Attack:
+    """One false-data-injection attack on the acceleration channel's ctrl."""
+
+    kind: Literal["sinusoid", "bias"] = spec(doc="sinusoid: a sin(w t + p); bias: constant a")
+    robots: tuple[int, ...] = spec(doc="attacked robot numbers (followers)", min_length=1)
+    axes: tuple[Literal["x", "y"], ...] = spec(("x", "y"), doc="attacked axes", min_length=1)
+    amplitude: float = spec(doc="amplitude a", unit="m/s^2")
+    frequency: float = spec(0.0, doc="angular frequency w", unit="rad/s")
+    phase: float = spec(0.0, doc="phase p", unit="rad")
+    start: float = spec(doc="window start", unit="s", ge=0.0)
+    stop: float = spec(doc="window end (exclusive)", unit="s", ge=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Video:
+    """The offscreen MP4."""
+
+    width: int = spec(1280, doc="frame width", unit="px", ge=16, le=1920)
+    height: int = spec(720, doc="frame height", unit="px", ge=16, le=1080)
+    fps: int = spec(30, doc="frames per second", ge=1, le=120)
+    camera: Literal["overhead", "oblique"] = spec("overhead", doc="camera name in the arena")
+    trail: float = spec(2.0, doc="length of the drawn trails", unit="s", ge=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scenario:
+    """A whole scenario file."""
+
+    name: str = spec(doc="scenario name; names the default output folder")
+    horizon: float = spec(doc="simulated time", unit="s", gt=0.0)
+    robots: Robots = spec(doc="the robots")
+    leader: Leader = spec(doc="the leader reference")
+    formation: Formation = spec(doc="the formation offsets")
+    graph: Graph = spec(doc="the followers' graph")
+    observer: Observer = spec(doc="the NN observer")
+    network: Network = spec(doc="the RBF networks")
+    performance: Performance = spec(doc="the performance function")
+    controller: Controller = spec(doc="the control law")
+    nonlinearity: Nonlinearity = spec(Nonlinearity(), doc="the plant's nonlinearities")
+    physics: Physics = spec(Physics(), doc="MuJoCo options")
+    attacks: tuple[Attack, ...] = spec((), doc="FDI attacks on the actuator ctrl")
+    video: Video = spec(Video(), doc="the MP4")
+    seed: int = spec(0, doc="seed of every random source", ge=0)
+
+
+# --------------------------------------------------------------------------- parsing
+
+
+def parse_section(cls: type, data: Any, path: str):
+    """Build dataclass ``cls`` from mapping ``data``; ScenarioError naming the key path."""
+    if not isinstance(data, dict):
+        raise ScenarioError(path or "<top>", f"expected a mapping, got {_kind(data)}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = [k for k in data if k not in fields]
+    if unknown:
+        where = f"{path}.{unknown[0]}" if path else str(unknown[0])
+        raise ScenarioError(where, f"unknown key; keys here are: {', '.join(fields)}")
+    hints = typing.get_type_hints(cls)
+    values = {}
+    for name, f in fields.items():
+        sub = f"{path}.{name}" if path else name
+        if name not in data:
+            if f.default is dataclasses.MISSING:
+                raise ScenarioError(sub, f"required key is missing ({f.metadata.get('doc', '')})")
+            continue
+        values[name] = convert(hints[name], data[name], sub, f.metadata)
+    return cls(**values)
+
+
+def convert(tp: Any, value: Any, path: str, meta: dict | None = None) -> Any:
+    """Convert ``value`` to type ``tp`` (a schema annotation), checking ``meta`` constraints."""
+    meta = meta or {}
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        return convert(inner[0], value, path, meta)
+    if dataclasses.is_dataclass(tp):
+        return parse_section(tp, value, path)
+    if origin is Literal:
+        if value not in args:
+            raise ScenarioError(path, f"expected one of {', '.join(map(repr, args))}, got {value!r}")
+        return value
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ScenarioError(path, f"expected a list, got {_kind(value)}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            items = [convert(args[0], v, f"{path}[{i}]", _item_meta(meta))
+                     for i, v in enumerate(value)]
+        else:
+            if len(value) != len(args):
+                raise ScenarioError(path, f"expected a list of {len(args)}, got {len(value)}")
+            items = [convert(a, v, f"{path}[{i}]", _item_meta(meta))
+                     for i, (a, v) in enumerate(zip(args, value))]
+        _check_length(items, path, meta)
+        return tuple(items)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ScenarioError(path, f"expected true or false, got {_kind(value)}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(path, f"expected an integer, got {_kind(value)}")
+        _check_range(value, path, meta)
+        return value
+    if tp is float:
+        if isinstance(value, str) and _YAML11_FLOAT.match(value.strip()):
+            value = float(value)  # PyYAML reads 1.0e4 (no exponent sign) as a string
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ScenarioError(path, f"expected a number, got {_kind(value)}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ScenarioError(path, f"expected a finite number, got {value}")
+        _check_range(value, path, meta)
+        return value
+    if tp is str:
+        if not isinstance(value, str) and not (
+            isinstance(value, (int, float)) and not isinstance(value, bool)
+        ):
+            raise ScenarioError(path, f"expected a string, got {_kind(value)}")
+        return str(value)
+    raise TypeError(f"schema type {tp!r} at {path} has no converter")  # a schema bug
+
+
+def _item_meta(meta: dict) -> dict:
+    return {k: meta.get(k) for k in ("gt", "ge", "le", "lt")}
+
+
+def _check_length(items: list, path: str, meta: dict) -> None:
+    if meta.get("length") is not None and len(items) != meta["length"]:
+        raise ScenarioError(path, f"expected {meta['length']} entries, got {len(items)}")
+    if meta.get("min_length") is not None and len(items) < meta["min_length"]:
+        raise ScenarioError(path, f"expected at least {meta['min_length']} entries, got "
+                            f"{len(items)}")
+
+
+def _check_range(value: float, path: str, meta: dict) -> None:
+    checks = (("gt", lambda a, b: a > b, ">"), ("ge", lambda a, b: a >= b, ">="),
+              ("lt", lambda a, b: a < b, "<"), ("le", lambda a, b: a <= b, "<="))
+    for key, ok, sym in checks:
+        bound = meta.get(key)
+        if bound is not None and not ok(value, bound):
+            raise ScenarioError(path, f"expected a value {sym} {bound}, got {value}")
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return f"boolean {value}"
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, (list, tuple)):
+        return "a list"
+    return f"{type(value).__name__} {value!r}"
+
+
+def to_dict(obj: Any) -> Any:
+    """The resolved scenario as plain data (for manifests and overrides)."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, tuple):
+        return [to_dict(v) for v in obj]
+    return obj

@@ -1,0 +1,39 @@
+"""Time signals of a scenario, evaluated once over the whole time grid.
+
+The leader reference and the formation offsets are safe expressions (:mod:`.expr`) of t
+(and m, the 1-based robot number); they are evaluated as numpy arrays over every control
+time before the loop starts, so the loop only indexes them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fptfc_mj.scenario import expr
+from fptfc_mj.scenario.schema import Scenario
+
+
+def leader_reference(sc: Scenario, t: np.ndarray) -> np.ndarray:
+    """(K, 3, 2): the leader's position, velocity and acceleration s_{0,0..2}(t) per axis."""
+    t = np.asarray(t, dtype=float)
+    out = np.empty((t.size, 3, 2))
+    for d, key in enumerate(("position", "velocity", "acceleration")):
+        for axis, source in enumerate(getattr(sc.leader, key)):
+            e = expr.parse(source, ("t",), path=f"leader.{key}[{axis}]")
+            out[:, d, axis] = np.broadcast_to(e(t=t), t.shape)
+    return out
+
+
+def formation_offsets(sc: Scenario, t: np.ndarray) -> np.ndarray:
+    """(K, R, 3, 2): l_{m,0..2}(t) per robot and axis; zero for ``formation.zero_offset``."""
+    t = np.asarray(t, dtype=float)
+    count = len(sc.robots.initial_position)
+    m = np.arange(1, count + 1, dtype=float)
+    out = np.empty((t.size, count, 3, 2))
+    for d, key in enumerate(("offset", "velocity", "acceleration")):
+        for axis, source in enumerate(getattr(sc.formation, key)):
+            e = expr.parse(source, ("t", "m"), path=f"formation.{key}[{axis}]")
+            out[:, :, d, axis] = np.broadcast_to(e(t=t[:, None], m=m[None, :]), (t.size, count))
+    for number in sc.formation.zero_offset:
+        out[:, number - 1] = 0.0
+    return out

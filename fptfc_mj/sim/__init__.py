@@ -1,0 +1,1 @@
+"""Everything that knows MuJoCo: scene composition, the plant, the step loop."""

@@ -1,0 +1,193 @@
+"""The step loop: every control step runs sense -> observe -> control -> attack -> actuate
+-> step -> log, each a named method of :class:`StepLoop`.
+
+- ``sense``: mj_step1 and the followers' ``position`` sensors (never qpos or qvel).
+- ``observe``: the follower controllers take the sensed positions (innovation, features).
+- ``control``: mu for the followers from observer states, in-neighbours' observer states
+  and the leader's broadcast; the leader robots' own tracking commands.
+- ``attack``: omega added to the acceleration channel; the actuator limit, if any.
+- ``actuate``: the input written to each robot's ``cmd`` ctrl (and the plant's biases).
+- ``step``: the physics (``control_divisor`` steps with the input held) and the controller's
+  internal integration over the same interval.
+- ``log``: one row of the trajectory.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from fptfc_mj import attacks as attack_lib
+from fptfc_mj.controllers.base import Reference
+from fptfc_mj.controllers.fptfc import FptfcController, params_from_scenario
+from fptfc_mj.controllers.leader import LeaderTracker
+from fptfc_mj.errors import DivergenceError
+from fptfc_mj.method import performance
+from fptfc_mj.method.dynamics import TERMS
+from fptfc_mj.output.log import TrajectoryLog
+from fptfc_mj.scenario import robot_numbers, signals
+from fptfc_mj.scenario.schema import Drift, Scenario
+from fptfc_mj.sim import model as scene_model
+from fptfc_mj.sim.plant import MujocoPlant
+
+
+def coefficients(d: Drift) -> np.ndarray:
+    """(6,) coefficients of a scenario ``Drift`` in method.dynamics.TERMS order."""
+    return np.array([getattr(d, name) for name in TERMS], dtype=float)
+
+
+def rho_table(sc: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """rho(t), rho_dot(t) of the scenario's performance function over ``t``."""
+    p = sc.performance
+    if p.form == "exponential":
+        return performance.exponential(t, theta0=p.theta0, theta_T=p.theta_T, T=p.T_phi,
+                                       base=p.base)
+    return performance.power(t, span=p.theta0, rho_inf=p.theta_T, T=p.T_phi, k=p.power)
+
+
+def build_scene(sc: Scenario) -> scene_model.Scene:
+    """The MuJoCo scene of a scenario."""
+    return scene_model.build(
+        np.array(sc.robots.initial_position, float), set(sc.robots.leaders),
+        timestep=sc.physics.timestep, integrator=sc.physics.integrator,
+        servo_gain=sc.physics.servo_gain, mass=sc.robots.mass, radius=sc.robots.radius)
+
+
+@dataclass
+class RunResult:
+    """What a run produced: the trajectory arrays, the scene, and loop timing."""
+
+    arrays: dict[str, np.ndarray]
+    scene: scene_model.Scene
+    loop_seconds: float
+    complete: bool
+    error: str | None = None
+
+
+class StepLoop:
+    """One scenario on the MuJoCo plant, batch 1."""
+
+    def __init__(self, sc: Scenario, scene: scene_model.Scene | None = None):
+        self.sc = sc
+        self.scene = scene if scene is not None else build_scene(sc)
+        leaders, followers = robot_numbers(sc)
+        self.li, self.fi = leaders - 1, followers - 1
+        R = len(sc.robots.initial_position)
+        self.R = R
+        is_follower = np.zeros(R, bool)
+        is_follower[self.fi] = True
+        self.plant = MujocoPlant(self.scene, coefficients(sc.nonlinearity.r1),
+                                 coefficients(sc.nonlinearity.r2), is_follower)
+        self.div = sc.physics.control_divisor
+        self.dt = sc.physics.timestep * self.div
+        self.K = int(round(sc.horizon / self.dt))
+        self.t = np.arange(self.K) * self.dt
+        self.leader_ref = signals.leader_reference(sc, self.t)            # (K, 3, 2)
+        self.offsets = signals.formation_offsets(sc, self.t)              # (K, R, 3, 2)
+        self.rho, self.rho_dot = rho_table(sc, self.t)
+        self.omega = attack_lib.total_signal(sc.attacks, self.t, R)       # (K, R, 2)
+        self.controller = FptfcController(params_from_scenario(sc), len(self.fi))
+        kp, kd = sc.leader.tracking_gains
+        v0 = self.leader_ref[0, 1] + self.offsets[0, self.li, 1]
+        self.leaders = LeaderTracker(kp, kd, len(self.li), v0)
+        self.limit = sc.controller.limit
+        self.sees_attack = sc.observer.sees_attack
+
+    # ------------------------------------------------------------------ stages
+    def sense(self) -> np.ndarray:
+        return self.plant.sense()
+
+    def observe(self, w: np.ndarray) -> None:
+        self.controller.observe(w[None, self.fi])
+
+    def control(self, k: int, w: np.ndarray) -> np.ndarray:
+        u = np.empty((self.R, 2))
+        ref = Reference(leader=self.leader_ref[k][None], offset=self.offsets[k][None, self.fi],
+                        rho=self.rho[k], rho_dot=self.rho_dot[k])
+        u[self.fi] = self.controller.command(ref)[0]
+        lead_target = self.leader_ref[k][None] + self.offsets[k, self.li]
+        u[self.li] = self.leaders.command(lead_target, w[self.li])
+        return u
+
+    def attack(self, k: int, u_cmd: np.ndarray) -> np.ndarray:
+        u = u_cmd + self.omega[k]
+        if self.limit is not None:
+            u = np.clip(u, -self.limit, self.limit)
+        return u
+
+    def actuate(self, u_applied: np.ndarray) -> None:
+        self.plant.actuate(u_applied)
+
+    def step(self, u_cmd: np.ndarray, u_applied: np.ndarray) -> list[str]:
+        warnings = self.plant.step(self.div)
+        u_obs = u_applied if self.sees_attack else u_cmd
+        self.controller.advance(u_obs[None, self.fi], self.dt)
+        self.leaders.advance(u_applied[self.li], self.dt)
+        return warnings
+
+    def log(self, k: int, log: TrajectoryLog, state, u_cmd, u_applied) -> None:
+        a, c, fi = log.arrays, self.controller, self.fi
+        a["t"][k] = self.t[k]
+        a["pos"][k], a["vel"][k] = state
+        a["pos_hat"][k, fi] = c.s0_hat[0]
+        a["vel_hat"][k, fi] = c.s1_hat[0]
+        a["u_cmd"][k] = u_cmd
+        a["attack"][k] = self.omega[k]
+        a["u_applied"][k] = u_applied
+        a["sigma_hat"][k, fi] = c.sigma[0]
+        a["sigma_bar"][k, fi] = c.sigma_bar[0]
+        a["clipped"][k, fi] = c.clipped[0]
+        a["r_hat"][k, fi, :, 0] = c.r1_hat[0]
+        a["r_hat"][k, fi, :, 1] = c.r2_hat[0]
+        a["beta_norm"][k, fi, :, 0] = np.sqrt((c.beta1[0] ** 2).sum(-1))
+        a["beta_norm"][k, fi, :, 1] = np.sqrt((c.beta2[0] ** 2).sum(-1))
+        a["rho"][k], a["rho_dot"][k] = self.rho[k], self.rho_dot[k]
+        a["offset"][k] = self.offsets[k, :, 0]
+        a["leader"][k] = self.leader_ref[k]
+        log.steps = k + 1
+
+    # ------------------------------------------------------------------ driver
+    def run(self, *, progress=None, stop_flag=None) -> RunResult:
+        """Run the horizon. ``progress`` is called with the number of steps done;
+        ``stop_flag()`` returning true ends the run early (interrupts)."""
+        plant, log = self.plant, TrajectoryLog(self.K, self.R, self.scene.names,
+                                               self.scene.roles)
+        plant.reset()
+        self.controller.reset(1)
+        self.leaders.reset()
+        plant.set_velocity_state(self.li, self.leaders.v_cmd)
+        error = None
+        start = time.perf_counter()
+        for k in range(self.K):
+            w = self.sense()
+            state = plant.state()
+            state = (state[0].copy(), state[1].copy())
+            self.observe(w)
+            u_cmd = self.control(k, w)
+            u_applied = self.attack(k, u_cmd)
+            if not math.isfinite(float(u_applied.sum())):
+                error = str(DivergenceError(self.t[k], _nonfinite(u_applied, self.scene.names)))
+                self.log(k, log, state, u_cmd, u_applied)
+                break
+            self.actuate(u_applied)
+            self.log(k, log, state, u_cmd, u_applied)
+            warnings = self.step(u_cmd, u_applied)
+            if warnings:
+                error = str(DivergenceError(self.t[k], "MuJoCo warning: " + "; ".join(warnings)))
+                break
+            if progress is not None and (k + 1) % 500 == 0:
+                progress(k + 1)
+            if stop_flag is not None and stop_flag():
+                error = f"interrupted at t = {self.t[k]:.4f} s"
+                break
+        seconds = time.perf_counter() - start
+        complete = error is None and log.steps == self.K
+        return RunResult(log.finished(), self.scene, seconds, complete, error)
+
+
+def _nonfinite(u: np.ndarray, names) -> str:
+    bad = np.where(~np.isfinite(u).all(axis=1))[0]
+    return "non-finite control for " + ", ".join(str(names[i]) for i in bad)

@@ -1,0 +1,102 @@
+"""The MuJoCo plant: the robots of the scene, sensed, actuated and stepped by name.
+
+Per axis of each robot, the velocity-servo realisation of (4.1) (``assets/omni_base``):
+``cmd`` carries the acceleration-channel input mu + omega, ``bias2`` the nonlinearity
+r_{m,2}(s) (integrated into the velocity state with the command) and ``bias1`` the drift
+r_{m,1}(s) of the position channel. The paper's velocity state s_{m,1} is the sum of the
+``cmd`` and ``bias2`` activations. Leaders follow (4.2) and carry no nonlinearity.
+
+The step is split as MuJoCo's mj_step1 / mj_step2 so that the position sensor read in
+:meth:`MujocoPlant.sense` belongs to the state the control is computed for.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from fptfc_mj.method.dynamics import drift
+from fptfc_mj.sim import warnings as mj_warnings
+from fptfc_mj.sim.model import Scene
+
+
+class MujocoPlant:
+    """The robots of ``scene`` as a plant with (R, 2) inputs and outputs.
+
+    Args:
+        scene: the compiled scene.
+        c1, c2: (6,) coefficients of r_{m,1} and r_{m,2} (method.dynamics.TERMS order).
+        followers: (R,) bool, which robots carry the nonlinearity.
+    """
+
+    def __init__(self, scene: Scene, c1: np.ndarray, c2: np.ndarray, followers: np.ndarray):
+        self.model = scene.model
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        ids = lambda kind, suffix: np.array(  # noqa: E731
+            [[getattr(m, kind)(f"{n}/{suffix}_{a}").id for a in "xy"] for n in scene.names])
+        self._cmd = ids("actuator", "cmd")
+        self._bias2 = ids("actuator", "bias2")
+        self._bias1 = ids("actuator", "bias1")
+        self._act_cmd = m.actuator_actadr[self._cmd]
+        self._act_bias2 = m.actuator_actadr[self._bias2]
+        self._qpos = np.array([[m.joint(f"{n}/{a}").qposadr[0] for a in "xy"]
+                               for n in scene.names])
+        self._joint_ids = np.array([[m.joint(f"{n}/{a}").id for a in "xy"]
+                                    for n in scene.names])
+        adr = np.array([m.sensor(f"{n}/position").adr[0] for n in scene.names])
+        self._sensor = adr[:, None] + np.arange(2)
+        self._c1, self._c2 = np.asarray(c1, float), np.asarray(c2, float)
+        self._followers = np.asarray(followers, bool)
+        self._fmask = self._followers[:, None].astype(float)
+        self.timestep = float(m.opt.timestep)
+
+    def reset(self) -> None:
+        """Initial state from the scene's keyframe ``initial``; zero velocity states."""
+        mujoco.mj_resetDataKeyframe(self.model, self.data, self.model.key("initial").id)
+        mujoco.mj_forward(self.model, self.data)
+        mj_warnings.pop()
+
+    def set_velocity_state(self, robots: np.ndarray, v: np.ndarray) -> None:
+        """Set the velocity state s1 (the ``cmd`` activation) and joint velocity of
+        ``robots`` (indices) to ``v`` (len(robots), 2), then recompute derived quantities."""
+        d = self.data
+        d.act[self._act_cmd[robots]] = v
+        d.act[self._act_bias2[robots]] = 0.0
+        d.qvel[self.model.jnt_dofadr[self._joint_ids[robots]]] = v
+        mujoco.mj_forward(self.model, d)
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def sense(self) -> np.ndarray:
+        """(R, 2) positions from the ``position`` framepos sensors at the current state."""
+        mujoco.mj_step1(self.model, self.data)
+        return self.data.sensordata[self._sensor]
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """True (s0, s1): (R, 2) joint positions and the paper's velocity state."""
+        d = self.data
+        return d.qpos[self._qpos], d.act[self._act_cmd] + d.act[self._act_bias2]
+
+    def actuate(self, u: np.ndarray) -> None:
+        """Write the acceleration-channel input (R, 2) to ``cmd`` and the plant's own
+        nonlinearities r_{m,1}, r_{m,2} (followers only) to ``bias1`` / ``bias2``."""
+        self.data.ctrl[self._cmd] = u
+        self._write_biases()
+
+    def _write_biases(self) -> None:
+        s0, s1 = self.state()
+        ctrl = self.data.ctrl
+        ctrl[self._bias1] = self._fmask * drift(s0, s1, self._c1)
+        ctrl[self._bias2] = self._fmask * drift(s0, s1, self._c2)
+
+    def step(self, substeps: int = 1) -> list[str]:
+        """Advance ``substeps`` physics steps with ``cmd`` held; returns MuJoCo warnings."""
+        mujoco.mj_step2(self.model, self.data)
+        for _ in range(substeps - 1):
+            mujoco.mj_step1(self.model, self.data)
+            self._write_biases()
+            mujoco.mj_step2(self.model, self.data)
+        return mj_warnings.pop()
