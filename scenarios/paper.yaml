@@ -121,7 +121,7 @@ attacks:
 physics:
   timestep: 0.001       # s; the controller runs every physics step
   integrator: implicitfast
-  servo_gain: 1.0e4     # N s/m; servo time constant m/kv = 0.1 ms
+  servo_gain: 1.0e5     # N s/m; servo time constant m/kv = 10 us (1e4 lags at dt <= 0.25 ms)
   control_divisor: 1
 
 video:

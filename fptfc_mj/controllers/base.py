@@ -34,9 +34,23 @@ class FollowerController:
         """Take the followers' sensed positions ``w`` (batch, N, 2) at time t_k."""
         raise NotImplementedError
 
-    def command(self, ref: Reference) -> np.ndarray:
-        """The control input mu (batch, N, 2) at t_k."""
+    def broadcast(self) -> tuple[np.ndarray, np.ndarray]:
+        """The states this controller sends its out-neighbours, each (batch, N, 2)."""
         raise NotImplementedError
+
+    def command(self, ref: Reference, received=None) -> np.ndarray:
+        """The control input mu (batch, N, 2) at t_k.
+
+        ``received`` is None when the network delivers the neighbours' broadcasts unchanged,
+        else the pair of (batch, N, 2) arrays the network delivered (see ``broadcast``).
+        """
+        raise NotImplementedError
+
+    def telemetry(self) -> dict[str, np.ndarray]:
+        """Values of this step to log, keyed by trajectory array name (see output.log):
+        any of ``sigma_hat``, ``sigma_bar``, ``clipped`` (batch, N, 2) and ``r_hat``,
+        ``beta_norm`` (batch, N, 2, 2). Arrays a controller does not have stay NaN."""
+        return {}
 
     def advance(self, u_observer: np.ndarray, dt: float) -> None:
         """Integrate internal states over [t_k, t_k + dt) driven by ``u_observer``."""

@@ -73,11 +73,16 @@ class FptfcController(FollowerController):
         self.r1_hat = rbf.output(self.beta1, self.feats)
         self.r2_hat = rbf.output(self.beta2, self.feats)
 
-    def command(self, ref: Reference) -> np.ndarray:
+    def broadcast(self) -> tuple[np.ndarray, np.ndarray]:
+        """What this follower sends its out-neighbours: its observer state (s0_hat, s1_hat)."""
+        return self.s0_hat, self.s1_hat
+
+    def command(self, ref: Reference, received=None) -> np.ndarray:
         p = self.p
         lead, off = ref.leader, ref.offset
-        e0 = control.consensus_error(p.F, self.s0_hat, lead[:, None, 0], off[:, :, 0])
-        e1 = control.consensus_error(p.F, self.s1_hat, lead[:, None, 1], off[:, :, 1])
+        r0, r1 = (None, None) if received is None else received
+        e0 = control.consensus_error(p.F, self.s0_hat, lead[:, None, 0], off[:, :, 0], r0)
+        e1 = control.consensus_error(p.F, self.s1_hat, lead[:, None, 1], off[:, :, 1], r1)
         h2 = control.formation_term(p.F, off[:, :, 2])
         self.sigma = control.sliding_surface(e0, e1, p.gamma)
         self.sigma_bar, eps, self.clipped = control.transform(self.sigma, ref.rho, p.clip)
@@ -87,6 +92,14 @@ class FptfcController(FollowerController):
             s0_acc=lead[:, None, 2], beta1=self.beta1, beta2=self.beta2, feats=self.feats,
             F_inv=p.F_inv, gamma=p.gamma, chi1=p.chi1, chi2=p.chi2, varrho=p.varrho, K=K,
             y1=p.y1, y2=p.y2)
+
+    def telemetry(self) -> dict[str, np.ndarray]:
+        return {
+            "sigma_hat": self.sigma, "sigma_bar": self.sigma_bar, "clipped": self.clipped,
+            "r_hat": np.stack([self.r1_hat, self.r2_hat], axis=-1),
+            "beta_norm": np.stack([np.sqrt((self.beta1**2).sum(-1)),
+                                   np.sqrt((self.beta2**2).sum(-1))], axis=-1),
+        }
 
     def advance(self, u_observer: np.ndarray, dt: float) -> None:
         p = self.p

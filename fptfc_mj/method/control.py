@@ -5,18 +5,30 @@ from __future__ import annotations
 import numpy as np
 
 
-def consensus_error(F: np.ndarray, x_hat: np.ndarray, x0: np.ndarray, offset: np.ndarray):
-    """Eq. (4.17) in matrix form: e_tau = (F (x) I_v)(x_hat - 1 (x) s_{0,tau}) + h_tau.
+def consensus_error(F: np.ndarray, x_hat: np.ndarray, x0: np.ndarray, offset: np.ndarray,
+                    received: np.ndarray | None = None):
+    """Eq. (4.17): e_{m,tau} = sum_n a_mn (x_m - l_m - x_n + l_n) + c_m (x_m - s_{0,tau} - l_m).
 
-    With h_tau = -(F (x) I_v) l_tau this is F (x_hat - s_{0,tau} - l_tau).
+    Without ``received`` this is the matrix form e_tau = (F (x) I_v)(x_hat - 1 (x) s_{0,tau})
+    + h_tau with h_tau = -(F (x) I_v) l_tau, i.e. F (x_hat - s_{0,tau} - l_tau). With
+    ``received`` (the neighbours' states as the network delivered them: delayed, dropped or
+    corrupted) each follower uses its own state for x_m and the received ones for x_n:
+    e = diag(F) (x - l) - A (x_recv - l) - c s_0, where A = diag(F) - F.
 
     Args:
         F: (N, N) L + C.
         x_hat: (batch, N, 2) estimated s_{m,tau}.
         x0: (batch, 1, 2) or (batch, N, 2) leader s_{0,tau}.
         offset: (batch, N, 2) l_{m,tau}.
+        received: (batch, N, 2) or None.
     """
-    return F @ (x_hat - x0 - offset)
+    if received is None:
+        return F @ (x_hat - x0 - offset)
+    diag = np.diag(F)
+    A = np.diag(diag) - F
+    pin = F.sum(axis=1)                         # F 1 = C 1: c_m (rows of L sum to 0)
+    return (diag[:, None] * (x_hat - offset) - A @ (received - offset)
+            - pin[:, None] * x0)
 
 
 def formation_term(F: np.ndarray, offset_acc: np.ndarray) -> np.ndarray:

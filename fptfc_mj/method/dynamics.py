@@ -12,6 +12,12 @@ import numpy as np
 TERMS = ("pos", "vel", "sin_pos", "cos_pos", "sin_vel", "cos_vel")
 
 
+def coefficients(terms: object) -> np.ndarray:
+    """(6,) coefficients in :data:`TERMS` order from an object with those attributes
+    (a scenario's ``nonlinearity.r1`` / ``r2``)."""
+    return np.array([float(getattr(terms, name)) for name in TERMS])
+
+
 def drift(s0: np.ndarray, s1: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
     """r_{m,n}(s_m) of (4.1) for coefficient vector ``coeffs`` (6,) in :data:`TERMS` order.
 

@@ -40,7 +40,7 @@ class Physics:
     timestep: float = spec(0.001, doc="physics step", unit="s", gt=0.0, le=0.1)
     integrator: Literal["implicitfast", "implicit", "Euler"] = spec(
         "implicitfast", doc="MuJoCo integrator (RK4 cannot split the step for sensing)")
-    servo_gain: float = spec(1.0e4, doc="velocity-servo gain kv of every robot", unit="N s/m",
+    servo_gain: float = spec(1.0e5, doc="velocity-servo gain kv of every robot", unit="N s/m",
                              gt=0.0)
     control_divisor: int = spec(1, doc="physics steps per control step", ge=1)
 
@@ -151,8 +151,9 @@ class Performance:
 
 @dataclass(frozen=True, kw_only=True)
 class Controller:
-    """The control law (4.29)."""
+    """The follower controller; by default the paper's law (4.29)."""
 
+    kind: Literal["fptfc"] = spec("fptfc", doc="fptfc: the paper's NN observer and PPC law")
     gamma: float = spec(doc="sliding-surface gain gamma_m", gt=0.0)
     chi: tuple[float, float] = spec(doc="chi_1, chi_2 of the NN damping terms", length=2, gt=0.0)
     varrho: float = spec(doc="gain varrho on the transformed error", gt=0.0)
@@ -248,7 +249,8 @@ def convert(tp: Any, value: Any, path: str, meta: dict | None = None) -> Any:
         return parse_section(tp, value, path)
     if origin is Literal:
         if value not in args:
-            raise ScenarioError(path, f"expected one of {', '.join(map(repr, args))}, got {value!r}")
+            choices = ", ".join(map(repr, args))
+            raise ScenarioError(path, f"expected one of {choices}, got {value!r}")
         return value
     if origin is tuple:
         if not isinstance(value, (list, tuple)):

@@ -1,10 +1,14 @@
-"""The step loop: every control step runs sense -> observe -> control -> attack -> actuate
--> step -> log, each a named method of :class:`StepLoop`.
+"""The step loop: every control step runs sense -> observe -> communicate -> control ->
+attack -> actuate -> step -> log, each a named method of :class:`StepLoop`.
 
-- ``sense``: mj_step1 and the followers' ``position`` sensors (never qpos or qvel).
+- ``sense``: mj_step1 and the robots' ``position`` sensors (never qpos or qvel), then the
+  ``sensor_chain`` (noise, bias, spoofing: objects with ``apply(k, w) -> w``).
 - ``observe``: the follower controllers take the sensed positions (innovation, features).
-- ``control``: mu for the followers from observer states, in-neighbours' observer states
-  and the leader's broadcast; the leader robots' own tracking commands.
+- ``communicate``: each follower's broadcast (its observer state) passes the
+  ``channel_chain`` (delay, loss, corruption: objects with ``apply(k, s0, s1) -> (s0, s1)``);
+  an empty chain delivers it unchanged.
+- ``control``: mu for the followers from their own observer states, the received
+  in-neighbours' states and the leader's broadcast; the leader robots' own tracking.
 - ``attack``: omega added to the acceleration channel; the actuator limit, if any.
 - ``actuate``: the input written to each robot's ``cmd`` ctrl (and the plant's biases).
 - ``step``: the physics (``control_divisor`` steps with the input held) and the controller's
@@ -21,22 +25,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from fptfc_mj import attacks as attack_lib
+from fptfc_mj import controllers
 from fptfc_mj.controllers.base import Reference
-from fptfc_mj.controllers.fptfc import FptfcController, params_from_scenario
 from fptfc_mj.controllers.leader import LeaderTracker
 from fptfc_mj.errors import DivergenceError
 from fptfc_mj.method import performance
-from fptfc_mj.method.dynamics import TERMS
+from fptfc_mj.method.dynamics import coefficients
 from fptfc_mj.output.log import TrajectoryLog
 from fptfc_mj.scenario import robot_numbers, signals
-from fptfc_mj.scenario.schema import Drift, Scenario
+from fptfc_mj.scenario.schema import Scenario
 from fptfc_mj.sim import model as scene_model
 from fptfc_mj.sim.plant import MujocoPlant
-
-
-def coefficients(d: Drift) -> np.ndarray:
-    """(6,) coefficients of a scenario ``Drift`` in method.dynamics.TERMS order."""
-    return np.array([getattr(d, name) for name in TERMS], dtype=float)
 
 
 def rho_table(sc: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -70,8 +69,11 @@ class RunResult:
 class StepLoop:
     """One scenario on the MuJoCo plant, batch 1."""
 
-    def __init__(self, sc: Scenario, scene: scene_model.Scene | None = None):
+    def __init__(self, sc: Scenario, scene: scene_model.Scene | None = None, *,
+                 plant: str = "mujoco"):
         self.sc = sc
+        if plant != "mujoco":
+            raise ValueError(f"unknown plant {plant!r}; plants are: mujoco")
         self.scene = scene if scene is not None else build_scene(sc)
         leaders, followers = robot_numbers(sc)
         self.li, self.fi = leaders - 1, followers - 1
@@ -89,7 +91,9 @@ class StepLoop:
         self.offsets = signals.formation_offsets(sc, self.t)              # (K, R, 3, 2)
         self.rho, self.rho_dot = rho_table(sc, self.t)
         self.omega = attack_lib.total_signal(sc.attacks, self.t, R)       # (K, R, 2)
-        self.controller = FptfcController(params_from_scenario(sc), len(self.fi))
+        self.controller = controllers.make(sc, len(self.fi))
+        self.sensor_chain: list = []
+        self.channel_chain: list = []
         kp, kd = sc.leader.tracking_gains
         v0 = self.leader_ref[0, 1] + self.offsets[0, self.li, 1]
         self.leaders = LeaderTracker(kp, kd, len(self.li), v0)
@@ -97,17 +101,28 @@ class StepLoop:
         self.sees_attack = sc.observer.sees_attack
 
     # ------------------------------------------------------------------ stages
-    def sense(self) -> np.ndarray:
-        return self.plant.sense()
+    def sense(self, k: int) -> np.ndarray:
+        w = self.plant.sense()
+        for stage in self.sensor_chain:
+            w = stage.apply(k, w)
+        return w
 
     def observe(self, w: np.ndarray) -> None:
         self.controller.observe(w[None, self.fi])
 
-    def control(self, k: int, w: np.ndarray) -> np.ndarray:
+    def communicate(self, k: int):
+        if not self.channel_chain:
+            return None
+        s0, s1 = self.controller.broadcast()
+        for stage in self.channel_chain:
+            s0, s1 = stage.apply(k, s0, s1)
+        return s0, s1
+
+    def control(self, k: int, w: np.ndarray, received) -> np.ndarray:
         u = np.empty((self.R, 2))
         ref = Reference(leader=self.leader_ref[k][None], offset=self.offsets[k][None, self.fi],
                         rho=self.rho[k], rho_dot=self.rho_dot[k])
-        u[self.fi] = self.controller.command(ref)[0]
+        u[self.fi] = self.controller.command(ref, received)[0]
         lead_target = self.leader_ref[k][None] + self.offsets[k, self.li]
         u[self.li] = self.leaders.command(lead_target, w[self.li])
         return u
@@ -137,13 +152,8 @@ class StepLoop:
         a["u_cmd"][k] = u_cmd
         a["attack"][k] = self.omega[k]
         a["u_applied"][k] = u_applied
-        a["sigma_hat"][k, fi] = c.sigma[0]
-        a["sigma_bar"][k, fi] = c.sigma_bar[0]
-        a["clipped"][k, fi] = c.clipped[0]
-        a["r_hat"][k, fi, :, 0] = c.r1_hat[0]
-        a["r_hat"][k, fi, :, 1] = c.r2_hat[0]
-        a["beta_norm"][k, fi, :, 0] = np.sqrt((c.beta1[0] ** 2).sum(-1))
-        a["beta_norm"][k, fi, :, 1] = np.sqrt((c.beta2[0] ** 2).sum(-1))
+        for key, value in c.telemetry().items():
+            a[key][k, fi] = value[0]
         a["rho"][k], a["rho_dot"][k] = self.rho[k], self.rho_dot[k]
         a["offset"][k] = self.offsets[k, :, 0]
         a["leader"][k] = self.leader_ref[k]
@@ -162,11 +172,12 @@ class StepLoop:
         error = None
         start = time.perf_counter()
         for k in range(self.K):
-            w = self.sense()
+            w = self.sense(k)
             state = plant.state()
             state = (state[0].copy(), state[1].copy())
             self.observe(w)
-            u_cmd = self.control(k, w)
+            received = self.communicate(k)
+            u_cmd = self.control(k, w, received)
             u_applied = self.attack(k, u_cmd)
             if not math.isfinite(float(u_applied.sum())):
                 error = str(DivergenceError(self.t[k], _nonfinite(u_applied, self.scene.names)))

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import fptfc_mj  # noqa: F401  (sets MUJOCO_GL before mujoco or dm_control load)
 import mujoco
 import numpy as np
 from dm_control import mjcf
 
+import fptfc_mj  # noqa: F401  (sets MUJOCO_GL before mujoco or dm_control load)
 from fptfc_mj import paths
 
 ROLE_RGBA = {

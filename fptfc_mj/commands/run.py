@@ -1,0 +1,43 @@
+"""fptfc-mj run: simulate a scenario, write MP4, metrics, trajectory, model and manifest."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from fptfc_mj.commands import common
+
+HELP = "simulate a scenario; writes MP4, metrics, trajectory"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("--out", type=Path, help="output folder (default renders/<name>/)")
+    p.add_argument("--horizon", type=float, help="simulated time, s (overrides horizon)")
+    p.add_argument("--no-video", action="store_true", help="skip the MP4")
+    common.add_set_argument(p)
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def main(args) -> int:
+    from fptfc_mj import runner
+
+    sc, overrides = common.load_scenario(args)
+    out = args.out if args.out is not None else Path("renders") / sc.name
+    stop = common.StopFlag()
+    stop.install()
+    outcome = runner.run(sc, out, video=not args.no_video, progress=not args.quiet,
+                         stop_flag=stop, source=str(args.scenario), overrides=overrides)
+    o = outcome.metrics["overall"]
+    if outcome.complete:
+        print(f"wrote {outcome.folder}/ — max position error after T_phi: true "
+              f"{common.fmt(o['max_pos_error_after_T_phi'])} m, estimated "
+              f"{common.fmt(o['max_pos_error_hat_after_T_phi'])} m; envelope violations "
+              f"(estimated) {o['envelope_violations_estimated']}")
+        return common.EXIT_OK
+    print(f"fptfc-mj: run incomplete: {outcome.error}; partial outputs in {outcome.folder}/ "
+          f"(complete: false)", file=sys.stderr)
+    if stop.signum is not None:
+        return 128 + stop.signum
+    return common.EXIT_FAILED

@@ -1,0 +1,181 @@
+"""Metrics of a run, computed from the logged trajectory and the scenario alone.
+
+True and estimated errors are reported side by side: the paper's guarantees are about the
+estimated sliding variable sigma_hat (built from observer states), while a robot's user cares
+about the true formation error.
+
+Errors (per follower m, Euclidean norm over the two axes):
+- position formation error b_{m,0} = s_{m,0} - s_{0,0} - l_{m,0} (Remark 4.2), estimated
+  b_hat_{m,0} with s_hat in place of s;
+- velocity formation error b_{m,1} = s_{m,1} - s_{0,1} - l_{m,1};
+- true sliding variable sigma = gamma e_0 + e_1 with e_tau = F (s_tau - s_{0,tau} - l_tau),
+  the same (4.17)/(4.19) as the controller's sigma_hat but on the true state;
+- observer error s - s_hat; NN approximation error zeta_{m,n} = r_{m,n}(s) - r_hat_{m,n}.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fptfc_mj.method import control, graph
+from fptfc_mj.method.dynamics import coefficients, drift
+from fptfc_mj.scenario import signals
+from fptfc_mj.scenario.schema import Scenario
+
+
+def convergence_time(t: np.ndarray, inside: np.ndarray) -> float | None:
+    """First time after which ``inside`` (K,) stays true to the end; None if it never does
+    (or is false at the last sample)."""
+    if inside.size == 0 or not inside[-1]:
+        return None
+    outside = np.where(~inside)[0]
+    return float(t[0]) if outside.size == 0 else float(t[outside[-1] + 1])
+
+
+def _rms(x: np.ndarray, axis=0):
+    return np.sqrt(np.mean(x**2, axis=axis)) if x.shape[axis] else np.full(x.shape[1:], np.nan)
+
+
+def _max(x: np.ndarray, axis=0):
+    return np.max(x, axis=axis) if x.shape[axis] else np.full(x.shape[1:], np.nan)
+
+
+def errors(arrays: dict, sc: Scenario) -> dict[str, np.ndarray]:
+    """Error signals over the followers: each (K, N) norms or (K, N, 2) per axis."""
+    a = arrays
+    fi = np.where(a["roles"] == 1)[0]
+    t = a["t"]
+    offs = signals.formation_offsets(sc, t)[:, fi]                 # (K, N, 3, 2)
+    lead = a["leader"]                                             # (K, 3, 2)
+    pos, vel = a["pos"][:, fi], a["vel"][:, fi]
+    pos_hat, vel_hat = a["pos_hat"][:, fi], a["vel_hat"][:, fi]
+    b0 = pos - lead[:, None, 0] - offs[:, :, 0]
+    b1 = vel - lead[:, None, 1] - offs[:, :, 1]
+    b0_hat = pos_hat - lead[:, None, 0] - offs[:, :, 0]
+    b1_hat = vel_hat - lead[:, None, 1] - offs[:, :, 1]
+    g = graph.matrices(np.array(sc.graph.adjacency), normalize=sc.graph.normalize)
+    e0 = control.consensus_error(g.F, pos, lead[:, None, 0], offs[:, :, 0])
+    e1 = control.consensus_error(g.F, vel, lead[:, None, 1], offs[:, :, 1])
+    sigma = control.sliding_surface(e0, e1, sc.controller.gamma)
+    c1, c2 = coefficients(sc.nonlinearity.r1), coefficients(sc.nonlinearity.r2)
+    zeta1 = drift(pos, vel, c1) - a["r_hat"][:, fi][..., 0]
+    zeta2 = drift(pos, vel, c2) - a["r_hat"][:, fi][..., 1]
+    return {
+        "pos_err": np.linalg.norm(b0, axis=-1), "vel_err": np.linalg.norm(b1, axis=-1),
+        "pos_err_hat": np.linalg.norm(b0_hat, axis=-1),
+        "vel_err_hat": np.linalg.norm(b1_hat, axis=-1),
+        "sigma": sigma, "sigma_hat": a["sigma_hat"][:, fi],
+        "obs_pos_err": np.linalg.norm(pos - pos_hat, axis=-1),
+        "obs_vel_err": np.linalg.norm(vel - vel_hat, axis=-1),
+        "zeta": np.stack([zeta1, zeta2], axis=-1),                  # (K, N, 2, 2)
+        "u_norm": np.linalg.norm(a["u_cmd"][:, fi], axis=-1),
+        "clipped": a["clipped"][:, fi].any(axis=-1),
+    }
+
+
+def attack_window(sc: Scenario) -> tuple[float, float] | None:
+    """The span [first start, last stop) of the scenario's attacks, or None."""
+    if not sc.attacks:
+        return None
+    return min(a.start for a in sc.attacks), max(a.stop for a in sc.attacks)
+
+
+def compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None = None,
+            complete: bool = True, error: str | None = None) -> dict:
+    """metrics.json content: per follower and overall."""
+    a = arrays
+    t = a["t"]
+    e = errors(a, sc)
+    fi = np.where(a["roles"] == 1)[0]
+    names = [str(n) for n in a["names"][fi]]
+    rho = a["rho"]
+    theta_T = sc.performance.theta_T
+    T_phi = sc.performance.T_phi
+    after = t >= T_phi
+    sig_hat_in = (np.abs(e["sigma_hat"]) <= theta_T).all(axis=-1)          # (K, N)
+    sig_in = (np.abs(e["sigma"]) <= theta_T).all(axis=-1)
+    true_exit = (np.abs(e["sigma"]) >= rho[:, None, None]).any(axis=-1)
+    window = attack_window(sc)
+    phases = {"after_T_phi": after}
+    if window is not None:
+        on, off = window
+        phases = {"before_attack": after & (t < on), "during_attack": (t >= on) & (t < off),
+                  "after_attack": t >= off}
+
+    def per(values, reducer, mask):
+        return reducer(values[mask]) if mask.any() else np.nan
+
+    followers = {}
+    for j, name in enumerate(names):
+        m = {
+            "convergence_time_estimated": convergence_time(t, sig_hat_in[:, j]),
+            "convergence_time_true": convergence_time(t, sig_in[:, j]),
+            "envelope_violations_estimated": int(e["clipped"][:, j].sum()),
+            "envelope_exits_true": int(true_exit[:, j].sum()),
+            "max_pos_error_after_T_phi": _f(per(e["pos_err"][:, j], np.max, after)),
+            "rms_pos_error_after_T_phi": _f(per(e["pos_err"][:, j], _rms, after)),
+            "max_vel_error_after_T_phi": _f(per(e["vel_err"][:, j], np.max, after)),
+            "rms_vel_error_after_T_phi": _f(per(e["vel_err"][:, j], _rms, after)),
+            "max_pos_error_hat_after_T_phi": _f(per(e["pos_err_hat"][:, j], np.max, after)),
+            "rms_pos_error_hat_after_T_phi": _f(per(e["pos_err_hat"][:, j], _rms, after)),
+            "max_vel_error_hat_after_T_phi": _f(per(e["vel_err_hat"][:, j], np.max, after)),
+            "rms_vel_error_hat_after_T_phi": _f(per(e["vel_err_hat"][:, j], _rms, after)),
+            "max_observer_pos_error": _f(_max(e["obs_pos_err"][:, j])),
+            "max_observer_vel_error": _f(_max(e["obs_vel_err"][:, j])),
+            "max_nn_error_zeta1": _f(_max(np.abs(e["zeta"][:, j, :, 0]).max(axis=-1))),
+            "max_nn_error_zeta2": _f(_max(np.abs(e["zeta"][:, j, :, 1]).max(axis=-1))),
+            "peak_control": _f(_max(e["u_norm"][:, j])),
+            "rms_control": _f(_rms(e["u_norm"][:, j])),
+        }
+        for phase, mask in phases.items():
+            m[f"rms_pos_error_{phase}"] = _f(per(e["pos_err"][:, j], _rms, mask))
+            m[f"rms_pos_error_hat_{phase}"] = _f(per(e["pos_err_hat"][:, j], _rms, mask))
+        followers[name] = m
+
+    def worst(key, fn=max):
+        vals = [v[key] for v in followers.values() if v[key] is not None]
+        return fn(vals) if vals else None
+
+    conv_hat = [v["convergence_time_estimated"] for v in followers.values()]
+    conv_true = [v["convergence_time_true"] for v in followers.values()]
+    overall = {
+        "convergence_time_estimated": None if None in conv_hat else max(conv_hat),
+        "convergence_time_true": None if None in conv_true else max(conv_true),
+        "converged_within_T_phi_estimated": bool(None not in conv_hat and max(conv_hat) <= T_phi),
+        "converged_within_T_phi_true": bool(None not in conv_true and max(conv_true) <= T_phi),
+        "envelope_violations_estimated": int(e["clipped"].sum()),
+        "envelope_exits_true": int(true_exit.sum()),
+        "max_pos_error_after_T_phi": worst("max_pos_error_after_T_phi"),
+        "rms_pos_error_after_T_phi": _f(per(e["pos_err"], _rms_all, after)),
+        "max_pos_error_hat_after_T_phi": worst("max_pos_error_hat_after_T_phi"),
+        "rms_pos_error_hat_after_T_phi": _f(per(e["pos_err_hat"], _rms_all, after)),
+        "max_vel_error_after_T_phi": worst("max_vel_error_after_T_phi"),
+        "max_vel_error_hat_after_T_phi": worst("max_vel_error_hat_after_T_phi"),
+        "max_observer_pos_error": worst("max_observer_pos_error"),
+        "max_observer_vel_error": worst("max_observer_vel_error"),
+        "max_nn_error_zeta1": worst("max_nn_error_zeta1"),
+        "max_nn_error_zeta2": worst("max_nn_error_zeta2"),
+        "peak_control": worst("peak_control"),
+        "rms_control": _f(per(e["u_norm"], _rms_all, np.ones_like(after))),
+    }
+    for phase, mask in phases.items():
+        overall[f"rms_pos_error_{phase}"] = _f(per(e["pos_err"], _rms_all, mask))
+        overall[f"rms_pos_error_hat_{phase}"] = _f(per(e["pos_err_hat"], _rms_all, mask))
+    simulated = float(t[-1] + (t[1] - t[0])) if t.size > 1 else 0.0
+    timing = {"loop_seconds": loop_seconds, "simulated_seconds": simulated,
+              "steps": int(t.size),
+              "us_per_step": None if not loop_seconds or not t.size
+              else 1e6 * loop_seconds / t.size,
+              "real_time_factor": None if not loop_seconds else simulated / loop_seconds}
+    return {"complete": bool(complete), "error": error, "T_phi": T_phi, "theta_T": theta_T,
+            "attack_window": list(window) if window else None, "overall": overall,
+            "followers": followers, "timing": timing}
+
+
+def _rms_all(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(x**2)))
+
+
+def _f(x) -> float | None:
+    x = float(np.asarray(x))
+    return None if not np.isfinite(x) else x
