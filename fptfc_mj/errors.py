@@ -7,6 +7,7 @@ class ScenarioError(ValueError):
     """A scenario value is wrong. ``path`` is the key path, e.g. ``graph.adjacency[2][5]``."""
 
     def __init__(self, path: str, message: str):
+        path, message = _one_line(path), _one_line(message)
         self.path = path
         self.message = message
         super().__init__(f"{path}: {message}" if path else message)
@@ -18,3 +19,8 @@ class DivergenceError(RuntimeError):
     def __init__(self, t: float, message: str):
         self.t = t
         super().__init__(f"diverged at t = {t:.4f} s: {message}")
+
+
+def _one_line(text: str) -> str:
+    """Messages are one line: control characters (from a scenario's text) are escaped."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))

@@ -57,11 +57,12 @@ def matrices(adjacency: np.ndarray, *, normalize: bool = True) -> GraphMatrices:
     return GraphMatrices(weights, laplacian, pinning, F, np.linalg.inv(F), degree)
 
 
-def rooted_spanning_tree(adjacency: np.ndarray) -> bool:
-    """Whether every follower is reachable from the pinned followers (those with c_m = 1).
+def unreached(adjacency: np.ndarray) -> np.ndarray:
+    """Indices of the followers not reachable from a pinned follower (those with c_m = 1).
 
-    An edge n -> m exists when adjacency[m, n] > 0 (follower m hears n). This is the
-    condition under which F = L + C is non-singular for non-negative weights.
+    An edge n -> m exists when adjacency[m, n] > 0 (follower m hears n). The pinned
+    followers hear the leader, so an empty result means the graph has a spanning tree
+    rooted at the leader (Sec. 2.1).
     """
     a = np.asarray(adjacency, dtype=float)
     reached = a.sum(axis=1) == 0
@@ -70,4 +71,12 @@ def rooted_spanning_tree(adjacency: np.ndarray) -> bool:
         new = (a[:, frontier] > 0).any(axis=1) & ~reached
         reached |= new
         frontier = new
-    return bool(reached.all())
+    return np.where(~reached)[0]
+
+
+def rooted_spanning_tree(adjacency: np.ndarray) -> bool:
+    """Whether every follower is reachable from the pinned followers (see :func:`unreached`).
+
+    This is the condition under which F = L + C is non-singular for non-negative weights.
+    """
+    return unreached(adjacency).size == 0

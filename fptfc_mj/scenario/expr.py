@@ -20,28 +20,35 @@ import numpy as np
 from fptfc_mj.errors import ScenarioError
 
 FUNCTIONS = {
-    "sin": np.sin,
-    "cos": np.cos,
-    "tan": np.tan,
-    "arcsin": np.arcsin,
-    "arccos": np.arccos,
-    "arctan": np.arctan,
-    "arctan2": np.arctan2,
-    "sinh": np.sinh,
-    "cosh": np.cosh,
-    "tanh": np.tanh,
-    "exp": np.exp,
-    "log": np.log,
-    "sqrt": np.sqrt,
-    "abs": np.abs,
-    "sign": np.sign,
-    "floor": np.floor,
-    "minimum": np.minimum,
-    "maximum": np.maximum,
-    "heaviside": np.heaviside,
+    # name: (numpy function, number of arguments). The count is enforced at parse time: a
+    # ufunc given one more positional argument would take it as ``out`` and write into it.
+    "sin": (np.sin, 1),
+    "cos": (np.cos, 1),
+    "tan": (np.tan, 1),
+    "arcsin": (np.arcsin, 1),
+    "arccos": (np.arccos, 1),
+    "arctan": (np.arctan, 1),
+    "arctan2": (np.arctan2, 2),
+    "sinh": (np.sinh, 1),
+    "cosh": (np.cosh, 1),
+    "tanh": (np.tanh, 1),
+    "exp": (np.exp, 1),
+    "log": (np.log, 1),
+    "sqrt": (np.sqrt, 1),
+    "abs": (np.abs, 1),
+    "sign": (np.sign, 1),
+    "floor": (np.floor, 1),
+    "minimum": (np.minimum, 2),
+    "maximum": (np.maximum, 2),
+    "heaviside": (np.heaviside, 2),
 }
 CONSTANTS = {"pi": math.pi, "e": math.e}
 MAX_LENGTH = 500
+"""Characters of one expression."""
+MAX_NODES = 200
+"""Syntax-tree nodes of one expression (the paper's longest has 15)."""
+MAX_DEPTH = 30
+"""Nesting depth of one expression's syntax tree (evaluation recurses this deep)."""
 
 _BINOPS = {
     ast.Add: np.add,
@@ -72,65 +79,107 @@ class Expression:
 
 
 def parse(source: object, variables: tuple[str, ...], *, path: str) -> Expression:
-    """Parse ``source`` as an expression of ``variables``; ScenarioError at ``path`` if not."""
+    """Parse ``source`` as an expression of ``variables``; ScenarioError at ``path`` if not.
+
+    Only the whitelisted node kinds pass (numbers, ``variables``, :data:`CONSTANTS`,
+    + - * / ** %, unary + -, and calls of :data:`FUNCTIONS` by name with their number of
+    positional arguments); the size is bounded by :data:`MAX_LENGTH`, :data:`MAX_NODES` and
+    :data:`MAX_DEPTH`. Values too large for a float (1e400) are refused here; results that
+    overflow at run time (t**1e10) come out as inf and are refused by the scenario's check
+    of every signal over its time grid.
+    """
     if isinstance(source, bool) or not isinstance(source, (str, int, float)):
-        raise ScenarioError(path, f"expected an expression string or a number, got {source!r}")
+        raise ScenarioError(path, f"expected an expression string or a number, got "
+                            f"{type(source).__name__}")
+    if isinstance(source, float) and not math.isfinite(source):
+        raise ScenarioError(path, f"expected a finite number, got {source}")
     text = str(source) if not isinstance(source, str) else source
+    shown = _shown(text)
     if len(text) > MAX_LENGTH:
         raise ScenarioError(path, f"expression longer than {MAX_LENGTH} characters")
     try:
         tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:
-        raise ScenarioError(path, f"cannot parse expression {text!r}: {exc.msg}") from None
-    for node in ast.walk(tree):
-        _check(node, variables, path, text)
+        raise ScenarioError(path, f"cannot parse expression {shown}: {exc.msg}") from None
+    except (ValueError, RecursionError, MemoryError):
+        # null bytes; nesting beyond the parser's own limits
+        raise ScenarioError(path, f"cannot parse expression {shown}") from None
+    _check_tree(tree, variables, path, shown)
     return Expression(text, variables, tree)
 
 
-def _check(node: ast.AST, variables: tuple[str, ...], path: str, text: str) -> None:
+def _shown(text: str) -> str:
+    return repr(text) if len(text) <= 80 else repr(text[:77]) + "..."
+
+
+def _check_tree(tree: ast.Expression, variables: tuple[str, ...], path: str, shown: str) -> None:
+    """Walk ``tree`` (iteratively, with depth) and refuse anything off the whitelist."""
     allowed_names = ", ".join(list(variables) + sorted(CONSTANTS))
-    if isinstance(node, (ast.Expression, ast.Load)) or type(node) in _BINOPS or type(
-        node
-    ) in _UNARY:
-        return
-    if isinstance(node, (ast.BinOp, ast.UnaryOp)):
-        op = node.op
-        if type(op) not in _BINOPS and type(op) not in _UNARY:
-            raise ScenarioError(path, f"operator {type(op).__name__} not allowed in {text!r}")
-        return
-    if isinstance(node, ast.Constant):
-        if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
-            raise ScenarioError(path, f"only numbers may appear as literals in {text!r}")
-        return
-    if isinstance(node, ast.Name):
-        if node.id in variables or node.id in CONSTANTS or node.id in FUNCTIONS:
-            return
-        raise ScenarioError(path, f"unknown name {node.id!r} in {text!r}; allowed: {allowed_names}")
-    if isinstance(node, ast.Call):
-        if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
-            raise ScenarioError(
-                path,
-                f"call not allowed in {text!r}; functions are: {', '.join(sorted(FUNCTIONS))}",
-            )
-        if node.keywords:
-            raise ScenarioError(path, f"keyword arguments not allowed in {text!r}")
-        return
-    raise ScenarioError(path, f"{type(node).__name__} not allowed in expression {text!r}")
+    count = 0
+    stack: list[tuple[ast.AST, int, bool]] = [(tree.body, 1, False)]
+    while stack:
+        node, depth, is_callee = stack.pop()
+        count += 1
+        if count > MAX_NODES:
+            raise ScenarioError(path, f"expression {shown} has more than {MAX_NODES} terms")
+        if depth > MAX_DEPTH:
+            raise ScenarioError(path, f"expression {shown} nests deeper than {MAX_DEPTH} levels")
+        if isinstance(node, ast.BinOp):
+            if type(node.op) not in _BINOPS:
+                raise ScenarioError(path, f"operator {type(node.op).__name__} not allowed in "
+                                    f"{shown}; operators are + - * / ** %")
+            stack += [(node.left, depth + 1, False), (node.right, depth + 1, False)]
+        elif isinstance(node, ast.UnaryOp):
+            if type(node.op) not in _UNARY:
+                raise ScenarioError(path, f"operator {type(node.op).__name__} not allowed in "
+                                    f"{shown}")
+            stack.append((node.operand, depth + 1, False))
+        elif isinstance(node, ast.Constant):
+            value = node.value
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ScenarioError(path, f"only numbers may appear as literals in {shown}")
+            try:
+                finite = math.isfinite(float(value))
+            except OverflowError:
+                finite = False
+            if not finite:
+                raise ScenarioError(path, f"a number in {shown} is too large for a float")
+        elif isinstance(node, ast.Name):
+            if is_callee:
+                continue
+            if node.id in variables or node.id in CONSTANTS:
+                continue
+            if node.id in FUNCTIONS:
+                raise ScenarioError(path, f"function {node.id!r} used as a value in {shown}; "
+                                    f"call it: {node.id}(...)")
+            raise ScenarioError(path, f"unknown name {node.id!r} in {shown}; allowed: "
+                                f"{allowed_names}")
+        elif isinstance(node, ast.Call):
+            if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
+                raise ScenarioError(path, f"call not allowed in {shown}; functions are: "
+                                    f"{', '.join(sorted(FUNCTIONS))}")
+            if node.keywords:
+                raise ScenarioError(path, f"keyword arguments not allowed in {shown}")
+            arity = FUNCTIONS[node.func.id][1]
+            if len(node.args) != arity:
+                raise ScenarioError(path, f"{node.func.id} takes {arity} argument"
+                                    f"{'s' if arity > 1 else ''}, got {len(node.args)} in "
+                                    f"{shown}")
+            stack.append((node.func, depth + 1, True))
+            stack += [(a, depth + 1, False) for a in node.args]
+        else:
+            raise ScenarioError(path, f"{type(node).__name__} not allowed in expression {shown}")
 
 
 def _eval(node: ast.AST, values: Mapping[str, np.ndarray | float]):
     if isinstance(node, ast.Constant):
         return float(node.value)
     if isinstance(node, ast.Name):
-        if node.id in values:
-            return values[node.id]
-        if node.id in CONSTANTS:
-            return CONSTANTS[node.id]
-        raise ValueError(f"function {node.id!r} used as a value")
+        return values[node.id] if node.id in values else CONSTANTS[node.id]
     if isinstance(node, ast.BinOp):
         return _BINOPS[type(node.op)](_eval(node.left, values), _eval(node.right, values))
     if isinstance(node, ast.UnaryOp):
         return _UNARY[type(node.op)](_eval(node.operand, values))
     if isinstance(node, ast.Call):
-        return FUNCTIONS[node.func.id](*(_eval(a, values) for a in node.args))
-    raise ValueError(f"unexpected node {type(node).__name__}")  # unreachable after _check
+        return FUNCTIONS[node.func.id][0](*(_eval(a, values) for a in node.args))
+    raise ValueError(f"unexpected node {type(node).__name__}")  # unreachable after parse

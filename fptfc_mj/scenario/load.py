@@ -1,4 +1,11 @@
-"""Read a scenario file, apply ``--set`` overrides, parse and cross-check it."""
+"""Read a scenario file, apply ``--set`` overrides, parse and cross-check it.
+
+YAML is read with PyYAML's safe loader only (no tags that build Python objects), and more
+strictly than PyYAML by itself: a duplicated key is an error (PyYAML keeps the last one
+silently), and a document that expands to more than :data:`MAX_NODES` nodes (aliases of
+aliases: the "billion laughs") or nests deeper than :data:`MAX_DEPTH` is refused before it
+is built.
+"""
 
 from __future__ import annotations
 
@@ -11,28 +18,123 @@ import numpy as np
 import yaml
 
 from fptfc_mj.errors import ScenarioError
-from fptfc_mj.scenario import expr
-from fptfc_mj.scenario.schema import Scenario, parse_section
+from fptfc_mj.method import graph
+from fptfc_mj.scenario import signals
+from fptfc_mj.scenario.schema import Scenario, _kind, parse_section
 
 _TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
+
+MAX_FILE_BYTES = 4 * 2**20
+"""A scenario is hand-written text; 4 MiB holds a 700 x 700 adjacency."""
+MAX_NODES = 200_000
+"""YAML nodes a document may expand to, aliases counted at every use (the paper's has ~250)."""
+MAX_DEPTH = 32
+"""Nesting depth of a YAML document (the schema's deepest key is 4 levels down)."""
+BYTES_PER_ROBOT_SAMPLE = 300
+"""Memory one robot costs per logged sample: the trajectory log holds 226 bytes of arrays
+per robot and sample (output/log.py; a test checks this figure) and the loop's precomputed
+offset and attack tables 64 more."""
+MAX_ROBOT_SAMPLES = 5_000_000
+"""Logged samples x robots a run may hold: 5e6 x 300 B = 1.5 GB for the trajectory alone,
+which the metrics' error signals roughly double; the paper scenario (9 robots, 1 ms) reaches
+it at a horizon of 555 s. Raise ``physics.control_divisor`` to log less often."""
+MAX_PHYSICS_STEPS = 10**9
+"""Physics steps a run may take (about an hour of MuJoCo stepping alone on these machines)."""
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader; :func:`read_yaml` checks the composed node tree first."""
+
+
+def read_yaml(text: str, source: str) -> Any:
+    """The data of one YAML document, strictly; ScenarioError naming ``source`` if not.
+
+    Returns None for an empty document.
+    """
+    loader = _Loader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _check_nodes(node, source)
+        return loader.construct_document(node)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ScenarioError("", f"{source} is not valid YAML{where}: {problem}") from None
+    except RecursionError:
+        raise ScenarioError("", f"{source} nests too deeply") from None
+    finally:
+        loader.dispose()
+
+
+def _check_nodes(root: yaml.Node, source: str) -> None:
+    """Duplicate keys, expansion size and depth of a composed YAML node tree."""
+    count = 0
+    stack: list[tuple[yaml.Node, str, int, frozenset]] = [(root, "", 0, frozenset())]
+    while stack:
+        node, path, depth, above = stack.pop()
+        count += 1
+        if count > MAX_NODES:
+            raise ScenarioError(path, f"{source} expands to more than {MAX_NODES} YAML nodes "
+                                "(aliases of aliases?); a scenario is much smaller")
+        if depth > MAX_DEPTH:
+            raise ScenarioError(path, f"nested deeper than {MAX_DEPTH} levels")
+        if id(node) in above:
+            raise ScenarioError(path, "an alias refers to a node that contains it (recursive "
+                                "YAML)")
+        inner = above | {id(node)}
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[tuple[str, str], int] = {}
+            for key, value in node.value:
+                if key.tag == "tag:yaml.org,2002:merge":
+                    stack.append((value, path, depth + 1, inner))
+                    continue
+                name = key.value if isinstance(key, yaml.ScalarNode) else "<complex key>"
+                sub = f"{path}.{name}" if path else str(name)
+                if isinstance(key, yaml.ScalarNode):
+                    ident = (key.tag, key.value)
+                    if ident in seen:
+                        raise ScenarioError(sub, f"duplicate key (lines {seen[ident]} and "
+                                            f"{key.start_mark.line + 1}); give each key once")
+                    seen[ident] = key.start_mark.line + 1
+                stack.append((key, sub, depth + 1, inner))
+                stack.append((value, sub, depth + 1, inner))
+        elif isinstance(node, yaml.SequenceNode):
+            for i, item in enumerate(node.value):
+                stack.append((item, f"{path}[{i}]", depth + 1, inner))
 
 
 def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
     """Load and validate the scenario at ``path`` with ``key.path=value`` overrides."""
     path = Path(path)
-    if not path.is_file():
-        raise ScenarioError("", f"no scenario file {str(path)!r}")
+    shown = repr(str(path))
+    if not path.exists():
+        raise ScenarioError("", f"no scenario file {shown}")
+    if path.is_dir():
+        raise ScenarioError("", f"{shown} is a directory, not a scenario file")
     try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" (line {mark.line + 1})" if mark is not None else ""
-        raise ScenarioError("", f"{path} is not valid YAML{where}") from None
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ScenarioError("", f"{shown} is {size} bytes; a scenario file is at most "
+                                f"{MAX_FILE_BYTES} bytes")
+        text = path.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise ScenarioError("", f"cannot read {shown}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError("", f"{shown} is not UTF-8 text (byte {exc.start})") from None
+    data = read_yaml(text, str(path))
+    if data is None:
+        raise ScenarioError("", f"{shown} is empty; a scenario is a mapping of keys "
+                            "(docs/scenario.md)")
     return from_dict(data, overrides)
 
 
 def from_dict(data: Any, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
     """Validate plain data (as read from YAML) with overrides applied."""
+    if not isinstance(data, dict):
+        raise ScenarioError("", f"a scenario is a mapping of keys, got {_kind(data)}")
     data = copy.deepcopy(data)
     for item in overrides:
         data = apply_override(data, item)
@@ -48,25 +150,30 @@ def apply_override(data: Any, item: str) -> Any:
     key, _, raw = item.partition("=")
     tokens = _split_path(key.strip())
     try:
-        value = yaml.safe_load(raw)
-    except yaml.YAMLError:
-        raise ScenarioError(key, f"cannot read value {raw!r}") from None
+        value = read_yaml(raw, f"--set {key.strip()}=")
+    except ScenarioError as exc:
+        inner = f"{key.strip()}.{exc.path}" if exc.path else key.strip()
+        raise ScenarioError(inner, f"cannot read the value: {exc.message}") from None
     if not isinstance(data, dict):
-        raise ScenarioError("", "scenario is not a mapping")
+        raise ScenarioError("", f"a scenario is a mapping of keys, got {_kind(data)}")
     node = data
     for i, tok in enumerate(tokens):
         last = i == len(tokens) - 1
         where = _join(tokens[: i + 1])
         if isinstance(tok, int):
-            if not isinstance(node, list) or tok >= len(node):
-                raise ScenarioError(where, "no such list entry to override")
+            if not isinstance(node, list):
+                raise ScenarioError(where, f"not a list here (got {_kind(node)}); cannot "
+                                    "index it")
+            if tok >= len(node):
+                raise ScenarioError(where, f"no such list entry to override: the list has "
+                                    f"{len(node)} entries (0..{len(node) - 1})")
             if last:
                 node[tok] = value
             else:
                 node = node[tok]
         else:
             if not isinstance(node, dict):
-                raise ScenarioError(where, "cannot set a key inside a non-mapping")
+                raise ScenarioError(where, f"cannot set a key inside {_kind(node)}")
             if last:
                 node[tok] = value
             else:
@@ -76,14 +183,12 @@ def apply_override(data: Any, item: str) -> Any:
 
 def _split_path(key: str) -> list[str | int]:
     tokens: list[str | int] = []
-    pos = 0
     for part in key.split("."):
         for m in _TOKEN.finditer(part):
             tokens.append(m.group(1) if m.group(1) else int(m.group(2)))
-        pos += 1
     rebuilt = _join(tokens)
     if not tokens or rebuilt != key:
-        raise ScenarioError("--set", f"bad key path {key!r}; write it as a.b[2].c")
+        raise ScenarioError("--set", f"bad key path {key[:80]!r}; write it as a.b[2].c")
     return tokens
 
 
@@ -119,6 +224,18 @@ def cross_check(sc: Scenario) -> None:
                 raise ScenarioError(f"graph.adjacency[{i}][{j}]", f"weights are >= 0, got {v}")
         if row[i] != 0:
             raise ScenarioError(f"graph.adjacency[{i}][{i}]", "self-loops are not allowed")
+    lost = graph.unreached(np.array(adj, dtype=float))
+    if lost.size:
+        _, numbers = robot_numbers(sc)
+        names = ", ".join(f"{i + 1} (robot {numbers[i]})" for i in lost)
+        if lost.size == followers:
+            raise ScenarioError("graph.adjacency", "no follower has an empty row, so none "
+                                "hears the leader (Sec. 2.1 pins followers without "
+                                "in-neighbours); F = L + C is singular")
+        raise ScenarioError("graph.adjacency", f"followers {names} are not reachable from the "
+                            "leader: no spanning tree rooted at the leader (Sec. 2.1), so "
+                            "F = L + C is singular; give each a path from a follower with an "
+                            "empty row")
     follower_numbers = set(range(1, count + 1)) - set(sc.robots.leaders)
     for i, number in enumerate(sc.formation.zero_offset):
         if not 1 <= number <= count:
@@ -130,18 +247,55 @@ def cross_check(sc: Scenario) -> None:
                                     f"follower; followers are {sorted(follower_numbers)}")
         if attack.stop <= attack.start:
             raise ScenarioError(f"attacks[{a}].stop", f"must be after start ({attack.start})")
-    for key in ("position", "velocity", "acceleration"):
-        for axis, source in enumerate(getattr(sc.leader, key)):
-            expr.parse(source, ("t",), path=f"leader.{key}[{axis}]")
-    for key in ("offset", "velocity", "acceleration"):
-        for axis, source in enumerate(getattr(sc.formation, key)):
-            expr.parse(source, ("t", "m"), path=f"formation.{key}[{axis}]")
-    steps = sc.horizon / sc.physics.timestep
+    _check_horizon(sc, count)
+    _check_signals(sc)  # parses every expression (signals.py) and evaluates it
+
+
+def _check_horizon(sc: Scenario, robots: int) -> None:
+    """Whole physics and control steps, within the memory and time limits."""
+    p = sc.physics
+    steps = sc.horizon / p.timestep
+    if steps > MAX_PHYSICS_STEPS:
+        raise ScenarioError("horizon", f"{sc.horizon:g} s at a timestep of {p.timestep:g} s is "
+                            f"{steps:.3g} physics steps; the limit is {MAX_PHYSICS_STEPS:.0e}")
     if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
         raise ScenarioError("horizon", f"{sc.horizon} s is not a whole number of physics steps "
-                            f"of {sc.physics.timestep} s")
-    if round(steps) % sc.physics.control_divisor:
-        raise ScenarioError("physics.control_divisor", "must divide the number of physics steps")
+                            f"of {p.timestep} s")
+    steps = round(steps)
+    if steps % p.control_divisor:
+        raise ScenarioError("physics.control_divisor", f"{p.control_divisor} does not divide "
+                            f"the {steps} physics steps of the horizon")
+    samples = steps // p.control_divisor
+    if samples * robots > MAX_ROBOT_SAMPLES:
+        longest = MAX_ROBOT_SAMPLES // robots * p.timestep * p.control_divisor
+        raise ScenarioError("horizon", f"{sc.horizon:g} s logs {samples} samples of {robots} "
+                            f"robots, about {samples * robots * BYTES_PER_ROBOT_SAMPLE / 1e9:.3g}"
+                            f" GB; the limit is {MAX_ROBOT_SAMPLES:.0e} robot-samples (a horizon "
+                            f"of {longest:g} s here); raise physics.control_divisor or shorten "
+                            "the horizon")
+
+
+def time_grid(sc: Scenario) -> np.ndarray:
+    """(K,) control times t_k = k dt_c, dt_c = timestep x control_divisor, s."""
+    dt = sc.physics.timestep * sc.physics.control_divisor
+    return np.arange(int(round(sc.horizon / dt))) * dt
+
+
+def _check_signals(sc: Scenario) -> None:
+    """Every expression is finite at every control time (and for every robot m)."""
+    t = time_grid(sc)
+    checks = (("leader", ("position", "velocity", "acceleration"), signals.leader_reference),
+              ("formation", ("offset", "velocity", "acceleration"), signals.formation_offsets))
+    for section, keys, table in checks:
+        values = table(sc, t)                             # (K, 3, 2) or (K, R, 3, 2)
+        bad = ~np.isfinite(values)
+        if not bad.any():
+            continue
+        where = np.argwhere(bad)[0]
+        k, d, axis = where[0], where[-2], where[-1]
+        robot = f", robot m = {where[1] + 1}" if values.ndim == 4 else ""
+        raise ScenarioError(f"{section}.{keys[d]}[{axis}]", f"not finite at t = {t[k]:g} s"
+                            f"{robot} (value {values[tuple(where)]})")
 
 
 def robot_numbers(sc: Scenario) -> tuple[np.ndarray, np.ndarray]:

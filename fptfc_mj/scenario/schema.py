@@ -20,16 +20,27 @@ from fptfc_mj.errors import ScenarioError
 
 
 def spec(default: Any = dataclasses.MISSING, *, doc: str = "", unit: str = "", gt=None, ge=None,
-         le=None, lt=None, length: int | None = None, min_length: int | None = None):
-    """A dataclass field with its documentation and numeric constraints."""
+         le=None, lt=None, length: int | None = None, min_length: int | None = None,
+         pattern: str | None = None):
+    """A dataclass field with its documentation and constraints.
+
+    Args:
+        default: the value when the key is absent; no default makes the key required.
+        doc, unit: what the key means and its unit (the scenario reference is built from them).
+        gt, ge, le, lt: bounds of a number (of every entry, for a list of numbers).
+        length, min_length: number of entries of a list.
+        pattern: a regular expression a string must match whole.
+    """
     meta = {"doc": doc, "unit": unit, "gt": gt, "ge": ge, "le": le, "lt": lt,
-            "length": length, "min_length": min_length}
+            "length": length, "min_length": min_length, "pattern": pattern}
     if isinstance(default, (list, dict)):
         raise TypeError("use tuples for sequence defaults")
     return field(default=default, metadata=meta)
 
 
 AXES = ("x", "y")
+NAME_PATTERN = r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}"
+SEED_MAX = 2**63 - 1
 _YAML11_FLOAT = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)[eE][+-]?\d+$")
 
 
@@ -194,7 +205,9 @@ class Video:
 class Scenario:
     """A whole scenario file."""
 
-    name: str = spec(doc="scenario name; names the default output folder")
+    name: str = spec(doc="scenario name; names the default output folder and the MP4 (letters, "
+                     "digits, '.', '_', '-'; starts with a letter or digit; at most 64)",
+                     pattern=NAME_PATTERN)
     horizon: float = spec(doc="simulated time", unit="s", gt=0.0)
     robots: Robots = spec(doc="the robots")
     leader: Leader = spec(doc="the leader reference")
@@ -208,7 +221,8 @@ class Scenario:
     physics: Physics = spec(Physics(), doc="MuJoCo options")
     attacks: tuple[Attack, ...] = spec((), doc="FDI attacks on the actuator ctrl")
     video: Video = spec(Video(), doc="the MP4")
-    seed: int = spec(0, doc="seed of every random source", ge=0)
+    seed: int = spec(0, doc="seed of every random source (fits a signed 64-bit integer)", ge=0,
+                     le=SEED_MAX)
 
 
 # --------------------------------------------------------------------------- parsing
@@ -219,9 +233,16 @@ def parse_section(cls: type, data: Any, path: str):
     if not isinstance(data, dict):
         raise ScenarioError(path or "<top>", f"expected a mapping, got {_kind(data)}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
+    for k in data:
+        if not isinstance(k, str):
+            where = f"{path}[{k!r}]" if path else f"[{k!r}]"
+            raise ScenarioError(where, f"keys are names, got {_kind(k)}; keys here are: "
+                                f"{', '.join(fields)}")
     unknown = [k for k in data if k not in fields]
     if unknown:
-        where = f"{path}.{unknown[0]}" if path else str(unknown[0])
+        key = unknown[0] if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", unknown[0]) else repr(
+            unknown[0])[:60]
+        where = f"{path}.{key}" if path else key
         raise ScenarioError(where, f"unknown key; keys here are: {', '.join(fields)}")
     hints = typing.get_type_hints(cls)
     values = {}
@@ -250,7 +271,7 @@ def convert(tp: Any, value: Any, path: str, meta: dict | None = None) -> Any:
     if origin is Literal:
         if value not in args:
             choices = ", ".join(map(repr, args))
-            raise ScenarioError(path, f"expected one of {choices}, got {value!r}")
+            raise ScenarioError(path, f"expected one of {choices}, got {_short(value)}")
         return value
     if origin is tuple:
         if not isinstance(value, (list, tuple)):
@@ -279,7 +300,11 @@ def convert(tp: Any, value: Any, path: str, meta: dict | None = None) -> Any:
             value = float(value)  # PyYAML reads 1.0e4 (no exponent sign) as a string
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ScenarioError(path, f"expected a number, got {_kind(value)}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise ScenarioError(path, "expected a finite number, got an integer too large for "
+                                "a float") from None
         if not math.isfinite(value):
             raise ScenarioError(path, f"expected a finite number, got {value}")
         _check_range(value, path, meta)
@@ -289,7 +314,11 @@ def convert(tp: Any, value: Any, path: str, meta: dict | None = None) -> Any:
             isinstance(value, (int, float)) and not isinstance(value, bool)
         ):
             raise ScenarioError(path, f"expected a string, got {_kind(value)}")
-        return str(value)
+        value = str(value)
+        if meta.get("pattern") and not re.fullmatch(meta["pattern"], value):
+            raise ScenarioError(path, f"expected a string matching {meta['pattern']}, got "
+                                f"{_short(value)}")
+        return value
     raise TypeError(f"schema type {tp!r} at {path} has no converter")  # a schema bug
 
 
@@ -314,6 +343,12 @@ def _check_range(value: float, path: str, meta: dict) -> None:
             raise ScenarioError(path, f"expected a value {sym} {bound}, got {value}")
 
 
+def _short(value: Any, limit: int = 60) -> str:
+    """repr of ``value`` cut to ``limit`` characters (messages stay on one short line)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def _kind(value: Any) -> str:
     if value is None:
         return "null"
@@ -323,7 +358,7 @@ def _kind(value: Any) -> str:
         return "a mapping"
     if isinstance(value, (list, tuple)):
         return "a list"
-    return f"{type(value).__name__} {value!r}"
+    return f"{type(value).__name__} {_short(value)}"
 
 
 def to_dict(obj: Any) -> Any:

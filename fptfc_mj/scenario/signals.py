@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fptfc_mj.method import performance
 from fptfc_mj.scenario import expr
 from fptfc_mj.scenario.schema import Scenario
 
@@ -37,3 +38,12 @@ def formation_offsets(sc: Scenario, t: np.ndarray) -> np.ndarray:
     for number in sc.formation.zero_offset:
         out[:, number - 1] = 0.0
     return out
+
+
+def rho_table(sc: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """rho(t), rho_dot(t) of the scenario's performance function over ``t``."""
+    p = sc.performance
+    if p.form == "exponential":
+        return performance.exponential(t, theta0=p.theta0, theta_T=p.theta_T, T=p.T_phi,
+                                       base=p.base)
+    return performance.power(t, span=p.theta0, rho_inf=p.theta_T, T=p.T_phi, k=p.power)

@@ -29,22 +29,14 @@ from fptfc_mj import controllers
 from fptfc_mj.controllers.base import Reference
 from fptfc_mj.controllers.leader import LeaderTracker
 from fptfc_mj.errors import DivergenceError
-from fptfc_mj.method import performance
 from fptfc_mj.method.dynamics import coefficients
 from fptfc_mj.output.log import TrajectoryLog
 from fptfc_mj.scenario import robot_numbers, signals
+from fptfc_mj.scenario.load import time_grid
 from fptfc_mj.scenario.schema import Scenario
+from fptfc_mj.scenario.signals import rho_table
 from fptfc_mj.sim import model as scene_model
 from fptfc_mj.sim.plant import MujocoPlant
-
-
-def rho_table(sc: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """rho(t), rho_dot(t) of the scenario's performance function over ``t``."""
-    p = sc.performance
-    if p.form == "exponential":
-        return performance.exponential(t, theta0=p.theta0, theta_T=p.theta_T, T=p.T_phi,
-                                       base=p.base)
-    return performance.power(t, span=p.theta0, rho_inf=p.theta_T, T=p.T_phi, k=p.power)
 
 
 def build_scene(sc: Scenario) -> scene_model.Scene:
@@ -85,8 +77,8 @@ class StepLoop:
                                  coefficients(sc.nonlinearity.r2), is_follower)
         self.div = sc.physics.control_divisor
         self.dt = sc.physics.timestep * self.div
-        self.K = int(round(sc.horizon / self.dt))
-        self.t = np.arange(self.K) * self.dt
+        self.t = time_grid(sc)
+        self.K = self.t.size
         self.leader_ref = signals.leader_reference(sc, self.t)            # (K, 3, 2)
         self.offsets = signals.formation_offsets(sc, self.t)              # (K, R, 3, 2)
         self.rho, self.rho_dot = rho_table(sc, self.t)
@@ -159,6 +151,36 @@ class StepLoop:
         a["leader"][k] = self.leader_ref[k]
         log.steps = k + 1
 
+    def nonfinite(self, state, w: np.ndarray, u_applied: np.ndarray) -> str | None:
+        """None when every value the step depends on is finite, else what is not and whose.
+
+        Checked at each control time t_k, before anything is actuated: the true state (R, 2)
+        x 2, the sensed positions (R, 2), the followers' estimates and network weights (as
+        the controller holds them for t_k) and the applied input (R, 2).
+        """
+        c = self.controller
+        robot = {"true position": state[0], "true velocity state": state[1],
+                 "sensed position": w, "control input": u_applied}
+        follower = {name: getattr(c, attr) for name, attr in (
+            ("position estimate", "s0_hat"), ("velocity estimate", "s1_hat"),
+            ("NN weights beta_1", "beta1"), ("NN weights beta_2", "beta2"))
+            if hasattr(c, attr)}
+        with np.errstate(over="ignore", invalid="ignore"):
+            total = sum(float(np.sum(v)) for v in (*robot.values(), *follower.values()))
+        if math.isfinite(total):
+            return None
+        names = self.scene.names
+        for what, values in robot.items():
+            bad = ~np.isfinite(values).reshape(self.R, -1).all(axis=1)
+            if bad.any():
+                return f"non-finite {what} of " + ", ".join(str(names[i]) for i in np.where(bad)[0])
+        for what, values in follower.items():
+            bad = ~np.isfinite(values[0]).reshape(len(self.fi), -1).all(axis=1)
+            if bad.any():
+                return f"non-finite {what} of " + ", ".join(
+                    str(names[self.fi[i]]) for i in np.where(bad)[0])
+        return "values beyond the float range (their sum overflows)"
+
     # ------------------------------------------------------------------ driver
     def run(self, *, progress=None, stop_flag=None) -> RunResult:
         """Run the horizon. ``progress`` is called with the number of steps done;
@@ -179,15 +201,17 @@ class StepLoop:
             received = self.communicate(k)
             u_cmd = self.control(k, w, received)
             u_applied = self.attack(k, u_cmd)
-            if not math.isfinite(float(u_applied.sum())):
-                error = str(DivergenceError(self.t[k], _nonfinite(u_applied, self.scene.names)))
+            bad = self.nonfinite(state, w, u_applied)
+            if bad is not None:
+                error = str(DivergenceError(self.t[k], bad))
                 self.log(k, log, state, u_cmd, u_applied)
                 break
             self.actuate(u_applied)
             self.log(k, log, state, u_cmd, u_applied)
             warnings = self.step(u_cmd, u_applied)
             if warnings:
-                error = str(DivergenceError(self.t[k], "MuJoCo warning: " + "; ".join(warnings)))
+                error = str(DivergenceError(self.t[k], "MuJoCo warning: " + "; ".join(
+                    self.plant.describe_warning(m) for m in warnings)))
                 break
             if progress is not None and (k + 1) % 500 == 0:
                 progress(k + 1)
@@ -199,6 +223,3 @@ class StepLoop:
         return RunResult(log.finished(), self.scene, seconds, complete, error)
 
 
-def _nonfinite(u: np.ndarray, names) -> str:
-    bad = np.where(~np.isfinite(u).all(axis=1))[0]
-    return "non-finite control for " + ", ".join(str(names[i]) for i in bad)

@@ -12,6 +12,8 @@ The step is split as MuJoCo's mj_step1 / mj_step2 so that the position sensor re
 
 from __future__ import annotations
 
+import re
+
 import mujoco
 import numpy as np
 
@@ -91,6 +93,14 @@ class MujocoPlant:
         ctrl = self.data.ctrl
         ctrl[self._bias1] = self._fmask * drift(s0, s1, self._c1)
         ctrl[self._bias2] = self._fmask * drift(s0, s1, self._c2)
+
+    def describe_warning(self, message: str) -> str:
+        """``message`` with the robot and joint of the DOF it names ("... at DOF 3 ...")."""
+        found = re.search(r"DOF (\d+)", message)
+        if found is None or int(found.group(1)) >= self.model.nv:
+            return message
+        joint = self.model.joint(int(self.model.dof_jntid[int(found.group(1))])).name
+        return f"{message} (joint {joint})"
 
     def step(self, substeps: int = 1) -> list[str]:
         """Advance ``substeps`` physics steps with ``cmd`` held; returns MuJoCo warnings."""
