@@ -13,7 +13,7 @@ import sys
 import fptfc_mj  # noqa: F401  (MUJOCO_GL before anything imports mujoco)
 from fptfc_mj import commands
 from fptfc_mj.commands.common import EXIT_USAGE
-from fptfc_mj.errors import ScenarioError
+from fptfc_mj.errors import OutputError, ScenarioError
 
 
 def _commands() -> dict:
@@ -39,9 +39,12 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser(found).parse_args(argv)
     try:
         return found[args.command].main(args)
-    except ScenarioError as exc:
+    except (ScenarioError, OutputError) as exc:
         print(f"fptfc-mj: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("fptfc-mj: interrupted; nothing written", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

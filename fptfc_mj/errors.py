@@ -13,6 +13,13 @@ class ScenarioError(ValueError):
         super().__init__(f"{path}: {message}" if path else message)
 
 
+class OutputError(ValueError):
+    """An output destination cannot be used (it would overwrite something that is not a run)."""
+
+    def __init__(self, message: str):
+        super().__init__(_one_line(message))
+
+
 class DivergenceError(RuntimeError):
     """The closed loop produced a non-finite value or MuJoCo raised a warning."""
 

@@ -23,7 +23,11 @@ class RunOutcome:
 
 def run(sc: Scenario, out: Path, *, video: bool = True, progress: bool = True,
         stop_flag=None, source: str | None = None, overrides: list[str] = ()) -> RunOutcome:
-    """Simulate ``sc`` and write its outputs to ``out`` (see README, "Outputs")."""
+    """Simulate ``sc`` and write its outputs to ``out`` (see README, "Outputs").
+
+    Raises OutputError before simulating when ``out`` holds something other than a run.
+    """
+    files.check_destination(out)
     loop = StepLoop(sc)
     bar = _bar(loop.K, progress, "simulate")
     done = [0]

@@ -25,7 +25,10 @@ def load_scenario(args):
 
 
 class StopFlag:
-    """SIGINT / SIGTERM set a flag the step loop polls, so a run ends cleanly."""
+    """SIGINT / SIGTERM set a flag the step loop polls, so a run ends cleanly: the outputs so
+    far are written, marked ``complete: false``, and the command exits 128 + the signal's
+    number (130 for SIGINT, 143 for SIGTERM). A second signal while the first is being
+    handled raises KeyboardInterrupt: the run stops at once and writes nothing."""
 
     def __init__(self):
         self.signum: int | None = None
@@ -33,12 +36,19 @@ class StopFlag:
     def __call__(self) -> bool:
         return self.signum is not None
 
-    def install(self) -> None:
+    def install(self) -> StopFlag:
         for s in (signal.SIGINT, signal.SIGTERM):
             signal.signal(s, self._handle)
+        return self
 
     def _handle(self, signum, frame) -> None:
+        if self.signum is not None:
+            raise KeyboardInterrupt
         self.signum = signum
+
+    def exit_code(self) -> int | None:
+        """128 + the signal number, or None when no signal came."""
+        return None if self.signum is None else 128 + self.signum
 
 
 def fmt(x) -> str:

@@ -23,10 +23,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def main(args) -> int:
     from fptfc_mj import runner
 
+    stop = common.StopFlag().install()
     sc, overrides = common.load_scenario(args)
     out = args.out if args.out is not None else Path("renders") / sc.name
-    stop = common.StopFlag()
-    stop.install()
+    if not args.quiet:
+        print(f"fptfc-mj: simulating {sc.name!r} for {sc.horizon:g} s into {out}/ (Ctrl-C "
+              "stops it and keeps what ran)", file=sys.stderr, flush=True)
     outcome = runner.run(sc, out, video=not args.no_video, progress=not args.quiet,
                          stop_flag=stop, source=str(args.scenario), overrides=overrides)
     o = outcome.metrics["overall"]
@@ -38,6 +40,4 @@ def main(args) -> int:
         return common.EXIT_OK
     print(f"fptfc-mj: run incomplete: {outcome.error}; partial outputs in {outcome.folder}/ "
           f"(complete: false)", file=sys.stderr)
-    if stop.signum is not None:
-        return 128 + stop.signum
-    return common.EXIT_FAILED
+    return stop.exit_code() or common.EXIT_FAILED

@@ -59,3 +59,36 @@ def weight_rhs(beta, feats, innovation, *, xi: float, alpha: float, gain: float)
         gain: N^T Y^{-1} N from :func:`weight_gain`.
     """
     return xi * gain * innovation[..., None] * feats - alpha * beta
+
+
+def gain_norm_sq(y1: float, y2: float) -> float:
+    """||N_m^T Y_m^{-1}||^2 of Theorem 4.3, N_m = [1, 0]^T, Y_m = diag(y1, y2): 1 / y1^2."""
+    return float(np.sum((np.array([1.0, 0.0]) @ np.linalg.inv(np.diag([y1, y2]))) ** 2))
+
+
+def rate_K1(A: np.ndarray, S: np.ndarray, alpha: np.ndarray, xi: float, y1: float,
+            y2: float) -> tuple[float, float, np.ndarray]:
+    """K_1 of (4.15), the decay rate of the observer's Lyapunov function (4.11).
+
+    K_1 = min{ lambda_min((S - 5 I) / 2) / lambda_max(R),
+               (2 alpha_n - ||N^T Y^{-1}||^2) / (2 lambda_max(Xi^{-1})), n = 1, 2 }
+    with R from (4.5) for this S. Interpretation: the paper names singular values; the
+    proof needs (S - 5 I)/2 positive definite (Remark 4.4), which its smallest eigenvalue
+    shows (a singular value is positive for any S). Every follower has the same gains here,
+    so the minimum over m is the value of one follower.
+
+    Args:
+        A: (2, 2) A_m of (4.4).
+        S: (2, 2) the designer's S_m of (4.5), symmetric positive definite.
+        alpha: (2,) alpha_{m,1}, alpha_{m,2}.
+        xi: Xi_{m,n} as a multiple of the identity.
+        y1, y2: observer gains.
+
+    Returns:
+        (K_1, the observer term, the (2,) weight terms).
+    """
+    R = lyapunov_R(A, S)
+    observer_term = float(np.linalg.eigvalsh(0.5 * (S - 5.0 * np.eye(2))).min()
+                          / np.linalg.eigvalsh(R).max())
+    weight_terms = (2.0 * np.asarray(alpha, float) - gain_norm_sq(y1, y2)) / (2.0 / xi)
+    return min(observer_term, float(weight_terms.min())), observer_term, weight_terms

@@ -1,9 +1,16 @@
 """Atomic output folders.
 
-A run writes into a fresh staging folder beside its destination and publishes it only at
-the end: a complete run replaces the destination's contents; an incomplete one (diverged,
-interrupted) goes to ``<destination>.incomplete`` when the destination already holds a
-complete run, so a failed rerun never destroys a good one.
+A run writes every file into a fresh staging folder beside its destination (the folder is
+the temporary name) and publishes it by renames only at the end: a complete run replaces the
+destination's contents; an incomplete one (diverged, interrupted) goes to
+``<destination>.incomplete`` when the destination already holds a complete run, so a failed
+rerun never destroys a good one. A run that fails before publishing (an exception, a second
+Ctrl-C) removes its staging folder and leaves the destination as it was.
+
+Replacing a folder is two renames (the old one aside, the new one in), then the old one is
+deleted: a power cut between them leaves the old run in ``.<name>.old-<pid>`` beside it.
+:func:`check_destination` refuses, before anything runs, a destination that exists and
+holds something other than a run, so ``--out ~`` cannot replace a home folder.
 """
 
 from __future__ import annotations
@@ -14,6 +21,10 @@ import shutil
 import tempfile
 from pathlib import Path
 
+from fptfc_mj.errors import OutputError
+
+RUN_MARKERS = ("manifest.json", "metrics.json")
+
 
 def staging_dir(destination: Path) -> Path:
     """A new empty folder next to ``destination`` (same file system, so renames are atomic)."""
@@ -21,6 +32,23 @@ def staging_dir(destination: Path) -> Path:
     destination.parent.mkdir(parents=True, exist_ok=True)
     return Path(tempfile.mkdtemp(prefix=f".{destination.name}.", suffix=".partial",
                                  dir=destination.parent))
+
+
+def check_destination(destination: Path) -> None:
+    """OutputError unless ``destination`` (and its ``.incomplete`` sibling) is absent, an
+    empty folder or a folder a previous run published (it has manifest.json or
+    metrics.json)."""
+    destination = Path(destination)
+    for folder in (destination, destination.with_name(destination.name + ".incomplete")):
+        if not folder.exists() and not folder.is_symlink():
+            continue
+        if folder.is_symlink() or not folder.is_dir():
+            raise OutputError(f"output {str(folder)!r} exists and is not a folder; choose "
+                              "another --out")
+        if any(folder.iterdir()) and not any((folder / m).is_file() for m in RUN_MARKERS):
+            raise OutputError(f"output folder {str(folder)!r} is not empty and holds no run "
+                              "(no manifest.json or metrics.json); a run replaces its "
+                              "folder's contents, so choose another --out")
 
 
 def holds_complete_run(folder: Path) -> bool:

@@ -1,0 +1,188 @@
+"""The theory's preconditions of a scenario, computed without simulating.
+
+What ``fptfc-mj check`` reports: the robots and their roles, the graph (spanning tree rooted
+at the leader, eigenvalues of F, whether the adjacency's rows are normalised) and the
+conditions the paper's results rest on, each satisfied or not:
+
+- Sec. 2.1: every follower reachable from the leader (F = L + C non-singular);
+- (4.4): A_m Hurwitz;
+- Theorem 4.3: alpha_{m,n} > ||N_m^T Y_m^{-1}||^2 / 2, Xi > 0;
+- (4.15): K_1 > 0, with S_m = :data:`S_SCALE` I (S_m is the designer's free choice in (4.5));
+- (4.27)-(4.30), (4.32): chi_1, chi_2, varrho, gamma positive;
+- Theorem 4.7: |sigma_hat_{m,y}(0)| < rho(0) per follower and axis, from the initial
+  estimates, the leader reference and the offsets at t = 0.
+
+A failed condition is a warning: the scenario still runs, the theorem just does not cover it.
+The scenario's own validity (schema, shapes, ranges) is checked by loading it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fptfc_mj.method import control, graph, observer
+from fptfc_mj.scenario import robot_numbers, signals
+from fptfc_mj.scenario.schema import Scenario
+
+S_SCALE = 10.0
+"""S_m = 10 I for K_1: any S_m > 5 I makes (S_m - 5 I)/2 positive definite (Remark 4.4);
+larger S_m moves the observer term of K_1 towards its bound 1 / (2 lambda_max(R(I)))."""
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One precondition: where it comes from, whether it holds, and the numbers."""
+
+    name: str
+    source: str
+    satisfied: bool
+    detail: str
+
+
+@dataclass
+class Report:
+    """What :func:`analyse` found."""
+
+    robots: list[str]
+    graph: list[str]
+    conditions: list[Condition] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def all_satisfied(self) -> bool:
+        return all(c.satisfied for c in self.conditions)
+
+
+def initial_sigma(sc: Scenario) -> tuple[np.ndarray, float]:
+    """sigma_hat(0) (N, 2) of (4.19) from the initial estimates, and rho(0).
+
+    The estimates start at ``observer.initial_position`` / ``initial_velocity`` for every
+    follower (as the controller's reset sets them); the consensus errors (4.17) use the
+    leader reference and the followers' offsets at t = 0.
+    """
+    _, followers = robot_numbers(sc)
+    N = followers.size
+    g = graph.matrices(np.array(sc.graph.adjacency, float), normalize=sc.graph.normalize)
+    t0 = np.zeros(1)
+    lead = signals.leader_reference(sc, t0)[0]                          # (3, 2)
+    offs = signals.formation_offsets(sc, t0)[0, followers - 1]          # (N, 3, 2)
+    s0_hat = np.full((1, N, 2), sc.observer.initial_position)
+    s1_hat = np.full((1, N, 2), sc.observer.initial_velocity)
+    e0 = control.consensus_error(g.F, s0_hat, lead[None, None, 0], offs[None, :, 0])
+    e1 = control.consensus_error(g.F, s1_hat, lead[None, None, 1], offs[None, :, 1])
+    rho0 = float(signals.rho_table(sc, t0)[0][0])
+    return control.sliding_surface(e0, e1, sc.controller.gamma)[0], rho0
+
+
+def analyse(sc: Scenario) -> Report:
+    """The summary and preconditions of a (valid) scenario."""
+    leaders, followers = robot_numbers(sc)
+    pos = sc.robots.initial_position
+    robots = [f"{len(pos)} robots: leaders {_numbers(leaders)}, followers {_numbers(followers)} "
+              f"(follower m = 1..{followers.size} is robot {_numbers(followers)})"]
+    adj = np.array(sc.graph.adjacency, float)
+    g = graph.matrices(adj, normalize=sc.graph.normalize)
+    rows = adj.sum(axis=1)
+    normalised = bool(np.all(np.isclose(rows, 1.0) | (rows == 0)))
+    pinned = np.where(np.diag(g.pinning) > 0)[0] + 1
+    eig = np.linalg.eigvals(g.F)
+    eig = eig[np.lexsort((eig.imag, eig.real))]
+    lines = [
+        f"adjacency row sums {_vec(rows)}: rows "
+        + ("normalised" if normalised else "not normalised")
+        + (f"; normalize: {str(sc.graph.normalize).lower()} "
+           + ("divides each row by its sum (Sec. 2.1)" if sc.graph.normalize
+              else "uses the weights as given")),
+        f"pinned to the leader (no in-neighbour, c_m = 1): followers {_numbers(pinned)}",
+        "eigenvalues of F = L + C: " + ", ".join(_complex(z) for z in eig),
+    ]
+    report = Report(robots, lines)
+    unreached = graph.unreached(adj)
+    report.conditions.append(Condition(
+        "spanning tree rooted at the leader", "Sec. 2.1", unreached.size == 0,
+        "every follower is reachable from a pinned follower" if unreached.size == 0
+        else f"followers {_numbers(unreached + 1)} are not reachable"))
+    if sc.controller.kind != "fptfc":
+        report.notes.append(f"controller.kind {sc.controller.kind!r}: the paper's "
+                            "preconditions below are those of the fptfc law")
+    ob, net, ctl = sc.observer, sc.network, sc.controller
+    A = observer.error_matrix(ob.y1, ob.y2)
+    poles = np.linalg.eigvals(A)
+    report.conditions.append(Condition(
+        "A_m Hurwitz", "(4.4)", bool(np.all(poles.real < 0)),
+        "eigenvalues " + ", ".join(_complex(z) for z in poles)))
+    need = 0.5 * observer.gain_norm_sq(ob.y1, ob.y2)
+    alpha = np.array(net.alpha)
+    report.conditions.append(Condition(
+        "alpha_{m,n} > ||N^T Y^{-1}||^2 / 2", "Theorem 4.3", bool(np.all(alpha > need)),
+        f"alpha = {_vec(alpha)}, bound {need:.4g} (y1 = {ob.y1:g})"))
+    k1, obs_term, w_terms = observer.rate_K1(A, S_SCALE * np.eye(2), alpha, net.xi, ob.y1,
+                                             ob.y2)
+    report.conditions.append(Condition(
+        "K_1 > 0", "(4.15)", k1 > 0,
+        f"K_1 = {k1:.4g} with S_m = {S_SCALE:g} I (observer term {obs_term:.4g}, weight terms "
+        f"{_vec(w_terms)})"))
+    gains = {"chi_1": ctl.chi[0], "chi_2": ctl.chi[1], "varrho": ctl.varrho,
+             "gamma": ctl.gamma, "Xi": net.xi}
+    report.conditions.append(Condition(
+        "chi, varrho, gamma, Xi positive", "(4.27), (4.30), (4.32), Theorem 4.3",
+        all(v > 0 for v in gains.values()),
+        ", ".join(f"{k} = {v:g}" for k, v in gains.items())))
+    sigma0, rho0 = initial_sigma(sc)
+    ratio = np.abs(sigma0) / rho0
+    outside = np.argwhere(ratio >= 1.0)
+    detail = (f"max |sigma_hat(0)| / rho(0) = {ratio.max():.3g} (rho(0) = {rho0:.4g}; follower "
+              f"{np.unravel_index(ratio.argmax(), ratio.shape)[0] + 1}, axis "
+              f"{'xy'[np.unravel_index(ratio.argmax(), ratio.shape)[1]]})")
+    if outside.size:
+        detail += "; outside: " + ", ".join(f"follower {m + 1} {'xy'[a]}" for m, a in outside)
+    report.conditions.append(Condition(
+        "|sigma_hat(0)| < rho(0) per follower and axis", "Theorem 4.7", outside.size == 0,
+        detail))
+    _notes(sc, report)
+    return report
+
+
+def _notes(sc: Scenario, report: Report) -> None:
+    if sc.performance.T_phi >= sc.horizon:
+        report.notes.append(f"T_phi = {sc.performance.T_phi:g} s is not before the horizon "
+                            f"({sc.horizon:g} s): no metric after T_phi")
+    for i, a in enumerate(sc.attacks):
+        if a.start >= sc.horizon:
+            report.notes.append(f"attacks[{i}] starts at {a.start:g} s, after the horizon")
+    if sc.controller.limit is not None:
+        report.notes.append(f"actuator limit {sc.controller.limit:g} m/s^2: the theory has none")
+
+
+def format_report(sc: Scenario, report: Report, source: str) -> str:
+    """The text ``fptfc-mj check`` prints."""
+    out = [f"{source}: valid scenario {sc.name!r}, horizon {sc.horizon:g} s, physics step "
+           f"{sc.physics.timestep:g} s, control every {sc.physics.control_divisor} step(s)"]
+    out += ["robots:"] + [f"  {line}" for line in report.robots]
+    out += ["graph:"] + [f"  {line}" for line in report.graph]
+    out.append("preconditions:")
+    for c in report.conditions:
+        mark = "ok  " if c.satisfied else "FAIL"
+        out.append(f"  [{mark}] {c.name}, {c.source}: {c.detail}")
+    out += [f"note: {n}" for n in report.notes]
+    failed = [c for c in report.conditions if not c.satisfied]
+    if failed:
+        out.append(f"warning: {len(failed)} precondition(s) not satisfied; the scenario runs, "
+                   "but the paper's guarantees do not cover it")
+    return "\n".join(out)
+
+
+def _numbers(values) -> str:
+    return ", ".join(str(int(v)) for v in values) or "none"
+
+
+def _vec(values) -> str:
+    return "[" + ", ".join(f"{float(v):.4g}" for v in np.ravel(values)) + "]"
+
+
+def _complex(z: complex) -> str:
+    if abs(z.imag) < 1e-12:
+        return f"{z.real:.4g}"
+    return f"{z.real:.4g}{'+' if z.imag >= 0 else '-'}{abs(z.imag):.4g}i"

@@ -1,0 +1,26 @@
+"""fptfc-mj check: validate a scenario without simulating; print the theory's preconditions."""
+
+from __future__ import annotations
+
+import argparse
+
+from fptfc_mj.commands import common
+
+HELP = "validate a scenario and report the theory's preconditions (no simulation)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("--horizon", type=float, help="simulated time, s (overrides horizon)")
+    common.add_set_argument(p)
+
+
+def main(args) -> int:
+    """0 when the scenario is valid (a failed precondition is a warning); an invalid one
+    raises ScenarioError, which the CLI turns into one line and exit 2."""
+    from fptfc_mj import checks
+
+    sc, _ = common.load_scenario(args)
+    report = checks.analyse(sc)
+    print(checks.format_report(sc, report, str(args.scenario)))
+    return common.EXIT_OK
