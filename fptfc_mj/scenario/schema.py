@@ -21,7 +21,7 @@ from fptfc_mj.errors import ScenarioError
 
 def spec(default: Any = dataclasses.MISSING, *, doc: str = "", unit: str = "", gt=None, ge=None,
          le=None, lt=None, length: int | None = None, min_length: int | None = None,
-         pattern: str | None = None):
+         pattern: str | None = None, variables: tuple[str, ...] | None = None):
     """A dataclass field with its documentation and constraints.
 
     Args:
@@ -30,9 +30,11 @@ def spec(default: Any = dataclasses.MISSING, *, doc: str = "", unit: str = "", g
         gt, ge, le, lt: bounds of a number (of every entry, for a list of numbers).
         length, min_length: number of entries of a list.
         pattern: a regular expression a string must match whole.
+        variables: the strings are safe expressions (:mod:`.expr`) of these variables.
     """
     meta = {"doc": doc, "unit": unit, "gt": gt, "ge": ge, "le": le, "lt": lt,
-            "length": length, "min_length": min_length, "pattern": pattern}
+            "length": length, "min_length": min_length, "pattern": pattern,
+            "variables": variables}
     if isinstance(default, (list, dict)):
         raise TypeError("use tuples for sequence defaults")
     return field(default=default, metadata=meta)
@@ -73,21 +75,26 @@ class Leader:
     """The leader reference s_0(t) of (4.2), broadcast to every follower."""
 
     position: tuple[str, str] = spec(doc="s_{0,0}(t) per axis, expressions of t", unit="m",
-                                     length=2)
-    velocity: tuple[str, str] = spec(doc="s_{0,1}(t) = d/dt position", unit="m/s", length=2)
-    acceleration: tuple[str, str] = spec(doc="s_{0,2}(t) = r_{0,0}", unit="m/s^2", length=2)
+                                     length=2, variables=("t",))
+    velocity: tuple[str, str] = spec(doc="s_{0,1}(t) = d/dt position", unit="m/s", length=2,
+                                     variables=("t",))
+    acceleration: tuple[str, str] = spec(doc="s_{0,2}(t) = r_{0,0}", unit="m/s^2", length=2,
+                                         variables=("t",))
     tracking_gains: tuple[float, float] = spec(
         (400.0, 40.0), doc="(kp, kd) of each leader robot's own tracking loop around the "
-        "reference acceleration", length=2)
+        "reference acceleration (both > 0: a stable PD loop)", length=2, gt=0.0)
 
 
 @dataclass(frozen=True, kw_only=True)
 class Formation:
     """The time-varying formation offsets l_m(t) (Remark 4.1: dl_0/dt = l_1)."""
 
-    offset: tuple[str, str] = spec(doc="l_{m,0}(t), expressions of t and m", unit="m", length=2)
-    velocity: tuple[str, str] = spec(doc="l_{m,1}(t)", unit="m/s", length=2)
-    acceleration: tuple[str, str] = spec(doc="l_{m,2}(t)", unit="m/s^2", length=2)
+    offset: tuple[str, str] = spec(doc="l_{m,0}(t), expressions of t and m", unit="m", length=2,
+                                   variables=("t", "m"))
+    velocity: tuple[str, str] = spec(doc="l_{m,1}(t)", unit="m/s", length=2,
+                                     variables=("t", "m"))
+    acceleration: tuple[str, str] = spec(doc="l_{m,2}(t)", unit="m/s^2", length=2,
+                                         variables=("t", "m"))
     zero_offset: tuple[int, ...] = spec((), doc="robot numbers whose offset is 0")
 
 
