@@ -19,3 +19,14 @@ def paper():
 
 def paper_with(*overrides: str):
     return load(PAPER, list(overrides))
+
+
+@pytest.fixture
+def restore_signals():
+    """Commands run in-process install SIGINT/SIGTERM handlers; put pytest's back after."""
+    import signal
+
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    yield
+    for s, handler in saved.items():
+        signal.signal(s, handler)

@@ -47,8 +47,9 @@ MAX_LENGTH = 500
 """Characters of one expression."""
 MAX_NODES = 200
 """Syntax-tree nodes of one expression (the paper's longest has 15)."""
-MAX_DEPTH = 30
-"""Nesting depth of one expression's syntax tree (evaluation recurses this deep)."""
+MAX_DEPTH = 100
+"""Nesting depth of one expression's syntax tree: evaluation recurses this deep, well inside
+Python's recursion limit; a sum of n terms is n deep, so a 40-term series still fits."""
 
 _BINOPS = {
     ast.Add: np.add,

@@ -42,8 +42,9 @@ MAX_PHYSICS_STEPS = 10**9
 """Physics steps a run may take (about an hour of MuJoCo stepping alone on these machines)."""
 
 
-class _Loader(yaml.SafeLoader):
-    """PyYAML's safe loader; :func:`read_yaml` checks the composed node tree first."""
+class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+    """PyYAML's safe loader (libyaml's parser where PyYAML has it: the same nodes, ~10x
+    faster); :func:`read_yaml` checks the composed node tree before constructing it."""
 
 
 def read_yaml(text: str, source: str) -> Any:

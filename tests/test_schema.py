@@ -1,0 +1,252 @@
+"""Strict scenario schema: the whole schema walked, YAML-level errors, --set, limits, docs."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+
+import numpy as np
+import pytest
+import yaml
+
+from fptfc_mj import cli
+from fptfc_mj.errors import ScenarioError
+from fptfc_mj.output.log import ROBOT_ARRAYS, TrajectoryLog
+from fptfc_mj.paths import ROOT
+from fptfc_mj.scenario import from_dict, load, reference, to_dict
+from fptfc_mj.scenario.load import (
+    BYTES_PER_ROBOT_SAMPLE,
+    MAX_DEPTH,
+    MAX_NODES,
+    MAX_ROBOT_SAMPLES,
+)
+from tests.conftest import PAPER
+from tests.scenario_walk import (
+    SCHEMA_ROOT,
+    dataclasses_of,
+    get,
+    path_of,
+    walk,
+    wrong_value,
+)
+
+
+@pytest.fixture(scope="module")
+def full(paper):
+    """The paper scenario as plain data with every default written out."""
+    return to_dict(paper)
+
+
+def cli_error(tmp_path, data=None, *, text=None, argv=(), capsys):
+    """Run ``fptfc-mj check`` in-process on ``data`` (or raw YAML ``text``); (rc, stderr)."""
+    f = tmp_path / "s.yaml"
+    f.write_text(text if text is not None else yaml.safe_dump(data, sort_keys=False))
+    rc = cli.main(["check", str(f), *argv])
+    return rc, capsys.readouterr().err
+
+
+def _mutations(full):
+    leaves = list(walk(SCHEMA_ROOT, full))
+    for leaf in leaves:
+        if leaf.tokens and _present(full, leaf.tokens):
+            yield "wrong type", leaf, path_of(leaf.tokens)
+        if leaf.is_field and leaf.required:
+            yield "deleted", leaf, path_of(leaf.tokens)
+    for leaf in [None] + [lf for lf in leaves if lf.is_field and dataclasses.is_dataclass(lf.tp)]:
+        yield "unknown sibling", leaf, None
+
+
+def _present(data, tokens):
+    try:
+        get(data, tokens)
+        return True
+    except (KeyError, IndexError, TypeError):
+        return False
+
+
+def test_walk_covers_every_field_of_every_dataclass(full):
+    seen = {leaf.owner for leaf in walk(SCHEMA_ROOT, full) if leaf.owner}
+    every = {(cls, f.name) for cls in dataclasses_of(SCHEMA_ROOT) for f in dataclasses.fields(cls)}
+    assert every - seen == set()
+
+
+def test_every_key_mutated_gives_exit_2_and_one_line_naming_it(full, tmp_path, capsys):
+    checked = 0
+    for kind, leaf, expected in _mutations(full):
+        data = copy.deepcopy(full)
+        if kind == "wrong type":
+            parent, key = get(data, leaf.tokens[:-1]), leaf.tokens[-1]
+            parent[key] = wrong_value(leaf.tp)
+        elif kind == "deleted":
+            del get(data, leaf.tokens[:-1])[leaf.tokens[-1]]
+        else:
+            tokens = () if leaf is None else leaf.tokens
+            get(data, tokens)["zz_unknown"] = 1
+            expected = path_of(tokens + ("zz_unknown",))
+        rc, err = cli_error(tmp_path, data, capsys=capsys)
+        assert rc == 2, (kind, expected, err)
+        lines = err.strip().splitlines()
+        assert len(lines) == 1, (kind, expected, err)
+        assert lines[0].startswith(f"fptfc-mj: error: {expected}: "), (kind, expected, err)
+        assert "Traceback" not in err
+        checked += 1
+    assert checked >= 150  # 3 kinds over ~70 keys
+
+
+def test_deleting_an_optional_key_takes_its_default(full):
+    data = copy.deepcopy(full)
+    del data["video"]
+    del data["physics"]["integrator"]
+    sc = from_dict(data)
+    assert sc.video == SCHEMA_ROOT.__dataclass_fields__["video"].default
+    assert sc.physics.integrator == "implicitfast"
+
+
+@pytest.mark.parametrize("text,expected", [
+    ("", "is empty"),
+    ("# only a comment\n", "is empty"),
+    ("- 1\n- 2\n", "a scenario is a mapping of keys, got a list"),
+    ("just a string\n", "a scenario is a mapping of keys, got str"),
+    ("name: a\nname: b\n", "name: duplicate key (lines 1 and 2)"),
+    ("robots:\n  mass: 1\n  mass: 2\n", "robots.mass: duplicate key (lines 2 and 3)"),
+    ("1: x\n", "[1]: keys are names, got int 1"),
+    ("[1, 2]: x\n", "not valid YAML"),
+    ("a: [1, 2\n", "not valid YAML (line 2"),
+    ("a: !!python/object/apply:os.system ['true']\n", "not valid YAML"),
+    ("a: &x [*x]\n", "recursive"),
+])
+def test_yaml_level_errors(tmp_path, capsys, text, expected):
+    rc, err = cli_error(tmp_path, text=text, capsys=capsys)
+    assert rc == 2
+    assert len(err.strip().splitlines()) == 1
+    assert expected in err
+
+
+def test_billion_laughs_refused_before_it_is_built(tmp_path, capsys):
+    lines = ["a0: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]"]
+    for i in range(1, 9):
+        lines.append(f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 10) + "]")
+    rc, err = cli_error(tmp_path, text="\n".join(lines) + "\n", capsys=capsys)
+    assert rc == 2 and f"more than {MAX_NODES} YAML nodes" in err
+
+
+def test_deep_nesting_refused(tmp_path, capsys):
+    text = "a: " + "[" * (MAX_DEPTH + 5) + "]" * (MAX_DEPTH + 5) + "\n"
+    rc, err = cli_error(tmp_path, text=text, capsys=capsys)
+    assert rc == 2 and "nested deeper" in err
+
+
+def test_merge_keys_are_not_duplicates(full):
+    text = yaml.safe_dump(full, sort_keys=False).replace(
+        "physics:\n", "base: &b {timestep: 0.001}\nphysics:\n  <<: *b\n", 1)
+    from fptfc_mj.scenario.load import read_yaml
+
+    data = read_yaml(text, "merge")  # the merge key is no duplicate
+    del data["base"]
+    assert from_dict(data).physics.timestep == 0.001
+
+
+def test_path_problems(tmp_path, capsys):
+    rc = cli.main(["check", str(tmp_path)])
+    assert rc == 2 and "is a directory" in capsys.readouterr().err
+    rc = cli.main(["check", str(tmp_path / "missing.yaml")])
+    assert rc == 2 and "no scenario file" in capsys.readouterr().err
+    bad = tmp_path / "latin1.yaml"
+    bad.write_bytes(b"name: caf\xe9\n")
+    rc = cli.main(["check", str(bad)])
+    assert rc == 2 and "not UTF-8" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("item,expected", [
+    ("robots.initial_position[20][0]=1", "robots.initial_position[20]: no such list entry"),
+    ("graph.adjacency[7]=[0]", "graph.adjacency[7]: no such list entry"),
+    ("horizon[0]=1", "horizon[0]: not a list here"),
+    ("horizon.x=1", "horizon.x: cannot set a key inside float"),
+    ("horizon", "--set: expected key.path=value"),
+    ("a..b=1", "--set: bad key path"),
+    ("robots.leaders[-1]=1", "--set: bad key path"),
+    ("horizon=[1, 2", "horizon: cannot read the value"),
+    ("horizon={a: 1, a: 2}", "horizon.a: cannot read the value: duplicate key"),
+    ("horizon=.nan", "horizon: expected a finite number"),
+    ("horizon=-1", "horizon: expected a value > 0"),
+    ("physics.timestep=0", "physics.timestep: expected a value > 0"),
+    ("physics.control_divisor=7", "physics.control_divisor: 7 does not divide"),
+    ("horizon=0.0105", "horizon: 0.0105 s is not a whole number of physics steps"),
+    ("horizon=1e9", "horizon: 1e+09 s at a timestep of 0.001 s is 1e+12 physics steps"),
+    ("horizon=600", f"horizon: 600 s logs 600000 samples of 9 robots, about 1.62 GB; the "
+                    f"limit is {MAX_ROBOT_SAMPLES:.0e} robot-samples"),
+    ("horizon=" + "9" * 400, "horizon: expected a finite number, got an integer too large"),
+    ("observer.y1=0", "observer.y1: expected a value > 0"),
+    ("controller.gamma=-5", "controller.gamma: expected a value > 0"),
+    ("controller.chi=[10, -1]", "controller.chi[1]: expected a value > 0"),
+    ("network.alpha=[0, 1]", "network.alpha[0]: expected a value > 0"),
+    ("leader.tracking_gains=[-1, 40]", "leader.tracking_gains[0]: expected a value > 0"),
+    ("graph.adjacency[2][5]=-1", "graph.adjacency[2][5]: weights are >= 0"),
+    ("graph.adjacency[2][2]=1", "graph.adjacency[2][2]: self-loops"),
+    ("graph.adjacency[2]=[0, 1]", "graph.adjacency[2]: expected 7 entries, got 2"),
+    ("graph.adjacency[0][1]=1", "graph.adjacency: no follower has an empty row"),
+    ("graph.adjacency[6]=[0, 0, 0, 0, 0, 0, 0]", None),   # pinned too: still valid
+    ("robots.leaders=[1, 12]", "robots.leaders[1]: robot 12 does not exist"),
+    ("robots.leaders=[1, 1]", "robots.leaders: a robot is listed twice"),
+    ("attacks[0].robots=[1]", "attacks[0].robots[0]: robot 1 is not a follower"),
+    ("attacks[0].stop=1", "attacks[0].stop: must be after start"),
+    ("name=../../x", "name: expected a string matching"),
+    ("seed=-1", "seed: expected a value >= 0"),
+    ("video.width=1.5", "video.width: expected an integer, got float 1.5"),
+    ("physics.integrator=RK4", "physics.integrator: expected one of"),
+    ("graph.normalize=1", "graph.normalize: expected true or false, got int 1"),
+])
+def test_set_and_range_errors(capsys, item, expected):
+    rc = cli.main(["check", str(PAPER), "--set", item])
+    err = capsys.readouterr().err
+    if expected is None:
+        assert rc == 0, err
+        return
+    assert rc == 2, err
+    assert len(err.strip().splitlines()) == 1
+    assert f"fptfc-mj: error: {expected}" in err, err
+
+
+def test_spanning_tree_error_names_the_unreachable_followers():
+    adj = [[0.0] * 7 for _ in range(7)]
+    adj[1][2], adj[2][1] = 1.0, 1.0          # followers 2 and 3 hear only each other
+    for m in (3, 4, 5, 6):
+        adj[m][0] = 1.0
+    with pytest.raises(ScenarioError, match=r"followers 2 \(robot 4\), 3 \(robot 5\) are not "):
+        load(PAPER, [f"graph.adjacency={adj}"])
+
+
+def test_log_memory_per_robot_sample_is_what_the_limit_assumes():
+    def nbytes(R):
+        return sum(a.nbytes for a in TrajectoryLog(100, R, ["r"] * R, [1] * R).arrays.values())
+
+    per_robot_sample = (nbytes(5) - nbytes(4)) / 100
+    tables = (3 * 2 + 2) * 8            # the loop's offsets (K,R,3,2) and omega (K,R,2) tables
+    assert per_robot_sample == len(ROBOT_ARRAYS) * 16 + 2 + 32 + 32
+    assert per_robot_sample + tables <= BYTES_PER_ROBOT_SAMPLE < 1.1 * (per_robot_sample + tables)
+
+
+def test_round_trip_of_the_resolved_scenario(paper):
+    assert from_dict(to_dict(paper)) == paper
+
+
+def test_docs_scenario_md_is_up_to_date():
+    committed = (ROOT / "docs" / "scenario.md").read_text()
+    assert committed == reference.markdown(), "regenerate: fptfc-mj schema > docs/scenario.md"
+
+
+def test_docs_mention_every_key(full):
+    text = reference.markdown()
+    for leaf in walk(SCHEMA_ROOT, full):
+        if leaf.is_field:
+            shown = path_of(leaf.tokens).replace("attacks[0]", "attacks[i]")
+            assert f"`{shown}`" in text, shown
+
+
+def test_signals_checked_over_the_grid():
+    with pytest.raises(ScenarioError, match=r"leader.position\[0\]: not finite at t = 0 s"):
+        load(PAPER, ["leader.position[0]=1/t", "horizon=0.01"])
+    with pytest.raises(ScenarioError, match=r"formation.offset\[1\]: not finite at t = 0 s, "
+                       r"robot m = 3"):
+        load(PAPER, ["formation.offset[1]=1/(m - 3)", "horizon=0.01"])
+    assert np.isfinite(load(PAPER, ["formation.offset[1]=1/(m - 1)", "horizon=0.01"]).horizon)
