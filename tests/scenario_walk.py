@@ -48,6 +48,15 @@ def get(data, tokens):
     return data
 
 
+def present(data, tokens) -> bool:
+    """Whether ``tokens`` leads somewhere in ``data``."""
+    try:
+        get(data, tokens)
+        return True
+    except (KeyError, IndexError, TypeError):
+        return False
+
+
 def walk(cls: type, data: dict, tokens: tuple = ()):
     """Yield a Leaf for every field of ``cls`` present in ``data`` (or required), and for the
     first entry of every list, recursing into mappings and lists of mappings."""

@@ -26,6 +26,7 @@ from tests.scenario_walk import (
     dataclasses_of,
     get,
     path_of,
+    present,
     walk,
     wrong_value,
 )
@@ -48,20 +49,13 @@ def cli_error(tmp_path, data=None, *, text=None, argv=(), capsys):
 def _mutations(full):
     leaves = list(walk(SCHEMA_ROOT, full))
     for leaf in leaves:
-        if leaf.tokens and _present(full, leaf.tokens):
+        if leaf.tokens and present(full, leaf.tokens):
             yield "wrong type", leaf, path_of(leaf.tokens)
         if leaf.is_field and leaf.required:
             yield "deleted", leaf, path_of(leaf.tokens)
     for leaf in [None] + [lf for lf in leaves if lf.is_field and dataclasses.is_dataclass(lf.tp)]:
         yield "unknown sibling", leaf, None
 
-
-def _present(data, tokens):
-    try:
-        get(data, tokens)
-        return True
-    except (KeyError, IndexError, TypeError):
-        return False
 
 
 def test_walk_covers_every_field_of_every_dataclass(full):

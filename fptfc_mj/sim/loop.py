@@ -160,25 +160,25 @@ class StepLoop:
         """
         c = self.controller
         robot = {"true position": state[0], "true velocity state": state[1],
-                 "sensed position": w, "control input": u_applied}
+                 "sensed position": w}
         follower = {name: getattr(c, attr) for name, attr in (
             ("position estimate", "s0_hat"), ("velocity estimate", "s1_hat"),
             ("NN weights beta_1", "beta1"), ("NN weights beta_2", "beta2"))
             if hasattr(c, attr)}
         with np.errstate(over="ignore", invalid="ignore"):
-            total = sum(float(np.sum(v)) for v in (*robot.values(), *follower.values()))
+            total = sum(float(np.sum(v)) for v in (*robot.values(), *follower.values(),
+                                                    u_applied))
         if math.isfinite(total):
             return None
         names = self.scene.names
-        for what, values in robot.items():
-            bad = ~np.isfinite(values).reshape(self.R, -1).all(axis=1)
-            if bad.any():
-                return f"non-finite {what} of " + ", ".join(str(names[i]) for i in np.where(bad)[0])
-        for what, values in follower.items():
-            bad = ~np.isfinite(values[0]).reshape(len(self.fi), -1).all(axis=1)
-            if bad.any():
-                return f"non-finite {what} of " + ", ".join(
-                    str(names[self.fi[i]]) for i in np.where(bad)[0])
+        # causes before effects: states, then estimates, then the input computed from them
+        for what, values, rows in (*((k, v, None) for k, v in robot.items()),
+                                   *((k, v[0], self.fi) for k, v in follower.items()),
+                                   ("control input", u_applied, None)):
+            bad = np.where(~np.isfinite(values).reshape(len(values), -1).all(axis=1))[0]
+            if bad.size:
+                robots = bad if rows is None else rows[bad]
+                return f"non-finite {what} of " + ", ".join(str(names[i]) for i in robots)
         return "values beyond the float range (their sum overflows)"
 
     # ------------------------------------------------------------------ driver

@@ -1,0 +1,159 @@
+"""Preconditions of `fptfc-mj check` against independent computations; generated scenarios."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from fptfc_mj import checks, cli
+from fptfc_mj.errors import ScenarioError
+from fptfc_mj.method import observer
+from fptfc_mj.scenario import from_dict, to_dict
+from tests.conftest import PAPER, paper_with
+from tests.scenario_walk import SCHEMA_ROOT, get, present, walk
+
+
+def test_observer_poles_and_alpha_bound_by_hand(paper):
+    report = checks.analyse(paper)
+    A = observer.error_matrix(1.0, 50.0)
+    # lambda^2 + y1 lambda + y2 = 0: -1/2 +- i sqrt(199)/2
+    np.testing.assert_allclose(sorted(np.linalg.eigvals(A).imag), [-np.sqrt(199) / 2,
+                                                                    np.sqrt(199) / 2])
+    assert observer.gain_norm_sq(2.0, 50.0) == 0.25            # 1 / y1^2
+    by_name = {c.name: c for c in report.conditions}
+    assert "bound 0.5 " in by_name["alpha_{m,n} > ||N^T Y^{-1}||^2 / 2"].detail
+    assert report.all_satisfied
+
+
+def test_K1_against_a_kronecker_lyapunov_solve():
+    y1, y2, s, alpha, xi = 3.0, 20.0, 10.0, np.array([0.2, 1.0]), 2.0
+    A = observer.error_matrix(y1, y2)
+    # vec(A^T R + R A) = (I kron A^T + A^T kron I) vec(R) (column-major), a second solver
+    M = np.kron(np.eye(2), A.T) + np.kron(A.T, np.eye(2))
+    R = np.linalg.solve(M, -s * np.eye(2).ravel(order="F")).reshape(2, 2, order="F")
+    obs = 0.5 * (s - 5.0) / np.linalg.eigvalsh(R).max()
+    weights = (2 * alpha - 1 / y1**2) / (2 / xi)
+    k1, o, w = observer.rate_K1(A, s * np.eye(2), alpha, xi, y1, y2)
+    np.testing.assert_allclose([o, *w, k1], [obs, *weights, min(obs, weights.min())],
+                               rtol=1e-12)
+
+
+def test_initial_sigma_is_the_loops_first_logged_sigma_hat():
+    from fptfc_mj.sim.loop import StepLoop
+
+    sc = paper_with("horizon=0.002", "observer.initial_position=0.3",
+                    "observer.initial_velocity=-0.2")
+    sigma0, rho0 = checks.initial_sigma(sc)
+    arrays = StepLoop(sc).run().arrays
+    fi = np.where(arrays["roles"] == 1)[0]
+    np.testing.assert_allclose(sigma0, arrays["sigma_hat"][0, fi], rtol=1e-12, atol=1e-12)
+    assert rho0 == arrays["rho"][0] == 9.0
+
+
+def test_check_exit_codes_and_marks(capsys):
+    assert cli.main(["check", str(PAPER)]) == 0
+    out = capsys.readouterr().out
+    assert out.count("[ok  ]") == 6 and "FAIL" not in out and "eigenvalues of F" in out
+    assert cli.main(["check", str(PAPER), "--set", "network.alpha=[0.3, 2.8]", "--set",
+                     "observer.initial_position=5"]) == 0
+    out = capsys.readouterr().out
+    assert "[FAIL] alpha_{m,n}" in out and "[FAIL] K_1 > 0" in out
+    assert "[FAIL] |sigma_hat(0)| < rho(0)" in out and "warning: 3 precondition(s)" in out
+    assert cli.main(["check", str(PAPER), "--set", "network.alpha=[0, 2.8]"]) == 2
+
+
+# ------------------------------------------------------------ generated scenarios
+
+EXPRESSIONS_T = ["0", "sin(t)", "2*cos(0.5*t) - 1", "t/10", "exp(-t)", "sqrt(1 + t**2)"]
+EXPRESSIONS_TM = ["0", "0.5*cos(t + m)", "m/10", "sin(t)*m", "maximum(t, m) - m"]
+positive = st.floats(0.01, 100.0)
+
+
+@st.composite
+def valid_scenarios(draw):
+    R = draw(st.integers(2, 6))
+    leaders = sorted(draw(st.lists(st.integers(1, R), min_size=1, max_size=R - 1,
+                                   unique=True)))
+    N = R - len(leaders)
+    adj = [[0.0] * N for _ in range(N)]
+    for i in range(1, N):                      # a tree from follower 1 (pinned), then extras
+        adj[i][draw(st.integers(0, i - 1))] = draw(st.floats(0.1, 2.0))
+        for j in range(N):
+            if j != i and draw(st.booleans()):
+                adj[i][j] = draw(st.floats(0.0, 2.0))
+    divisor = draw(st.sampled_from([1, 2, 5]))
+    dt = draw(st.sampled_from([0.001, 0.002, 0.0005]))
+    expr_t = st.sampled_from(EXPRESSIONS_T)
+    expr_tm = st.sampled_from(EXPRESSIONS_TM)
+    return {
+        "name": draw(st.from_regex(r"[A-Za-z0-9][A-Za-z0-9._-]{0,20}", fullmatch=True)),
+        "horizon": draw(st.integers(1, 40)) * dt * divisor,
+        "robots": {"initial_position": [[draw(st.floats(-3, 3)), draw(st.floats(-3, 3))]
+                                        for _ in range(R)], "leaders": leaders},
+        "leader": {k: [draw(expr_t), draw(expr_t)] for k in ("position", "velocity",
+                                                             "acceleration")},
+        "formation": {k: [draw(expr_tm), draw(expr_tm)] for k in ("offset", "velocity",
+                                                                 "acceleration")},
+        "graph": {"adjacency": adj, "normalize": draw(st.booleans())},
+        "observer": {"y1": draw(positive), "y2": draw(positive),
+                     "initial_position": draw(st.floats(-2, 2))},
+        "network": {"centers": draw(st.lists(st.floats(-20, 20), min_size=1, max_size=5)),
+                    "width": draw(positive), "alpha": [draw(positive), draw(positive)]},
+        "performance": {"form": draw(st.sampled_from(["exponential", "power"])),
+                        "theta0": draw(positive), "theta_T": draw(positive),
+                        "T_phi": draw(positive)},
+        "controller": {"gamma": draw(positive), "chi": [draw(positive), draw(positive)],
+                       "varrho": draw(positive)},
+        "physics": {"timestep": dt, "control_divisor": divisor},
+        "seed": draw(st.integers(0, 2**63 - 1)),
+    }
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(valid_scenarios())
+def test_generated_valid_scenarios_load_and_check(data):
+    sc = from_dict(data)
+    assert from_dict(to_dict(sc)) == sc
+    report = checks.analyse(sc)
+    assert len(report.conditions) == 6
+    text = checks.format_report(sc, report, "generated")
+    assert "nan" not in text.lower()
+
+
+junk = st.one_of(st.none(), st.booleans(), st.integers(-10**30, 10**30),
+                 st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=20),
+                 st.lists(st.integers(), max_size=3), st.dictionaries(st.text(max_size=5),
+                                                                      st.integers(), max_size=2))
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(valid_scenarios(), st.data())
+def test_generated_broken_scenarios_give_scenario_errors_only(data, draw):
+    leaves = [leaf for leaf in walk(SCHEMA_ROOT, data) if present(data, leaf.tokens)]
+    leaf = draw.draw(st.sampled_from(leaves))
+    action = draw.draw(st.sampled_from(["replace", "unknown", "delete"]))
+    broken = copy.deepcopy(data)
+    parent, key = get(broken, leaf.tokens[:-1]), leaf.tokens[-1]
+    if action == "replace":
+        parent[key] = draw.draw(junk)
+        try:
+            from_dict(broken)                   # junk may happen to be valid ("1" for 1.0)
+        except ScenarioError as exc:
+            assert "\n" not in str(exc)
+        return
+    if action == "unknown" or not leaf.is_field:
+        (parent if isinstance(parent, dict) else broken)["zz_" + str(key)] = 1
+    else:
+        del parent[key]
+        if not leaf.required:
+            try:
+                from_dict(broken)
+            except ScenarioError:
+                pass
+            return
+    with pytest.raises(ScenarioError):
+        from_dict(broken)

@@ -1,0 +1,199 @@
+"""Divergence, interrupts, atomic outputs and determinism of real runs (short horizons)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from fptfc_mj import cli, runner
+from fptfc_mj.errors import OutputError
+from fptfc_mj.output import log as trajectory
+from fptfc_mj.paths import ROOT
+from fptfc_mj.sim.loop import StepLoop
+from tests.conftest import PAPER, paper_with
+
+UNSTABLE = "observer.y1=3000"      # y1 dt = 3: the Euler observer's error grows 2x per step
+
+
+def _cli(*args, cwd):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.Popen([sys.executable, "-m", "fptfc_mj.cli", *args], cwd=cwd, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _json(path):
+    return json.loads(path.read_text())
+
+
+def test_divergent_run_exits_1_names_time_and_robot_and_keeps_outputs(tmp_path):
+    out = tmp_path / "div"
+    p = _cli("run", str(PAPER), "--out", str(out), "--no-video", "--quiet", "--horizon", "0.5",
+             "--set", UNSTABLE, cwd=tmp_path)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 1, err
+    assert "Traceback" not in err
+    line = err.strip().splitlines()[-1]
+    assert "diverged at t = " in line and "joint follower_" in line and "complete: false" in line
+    m, man = _json(out / "metrics.json"), _json(out / "manifest.json")
+    assert m["complete"] is False and man["complete"] is False and "diverged" in m["error"]
+    a = trajectory.load(out / "trajectory.npz")
+    assert 0 < int(a["steps"]) < 500 and a["t"].size == int(a["steps"])
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signal_to_a_real_run_ends_it_cleanly(tmp_path, sig, code):
+    out = tmp_path / "run"
+    p = _cli("run", str(PAPER), "--out", str(out), "--no-video", cwd=tmp_path)
+    first = p.stderr.readline()                 # printed once the scenario is loaded
+    assert "simulating" in first, first
+    time.sleep(1.5)                             # into the loop (20 s take several seconds)
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == code, err
+    assert "interrupted at t = " in err and "Traceback" not in err
+    assert _json(out / "metrics.json")["complete"] is False
+    assert _json(out / "manifest.json")["complete"] is False
+    steps = int(trajectory.load(out / "trajectory.npz")["steps"])
+    assert 0 < steps < 20000
+
+
+def test_stop_flag_in_process_ends_the_loop_at_that_step():
+    calls = []
+    result = StepLoop(paper_with("horizon=0.05")).run(
+        stop_flag=lambda: calls.append(1) or len(calls) >= 7)
+    assert not result.complete and result.arrays["t"].size == 7
+    assert result.error == "interrupted at t = 0.0060 s"
+
+
+@pytest.mark.parametrize("attr,what", [("s0_hat", "position estimate"),
+                                       ("s1_hat", "velocity estimate"),
+                                       ("beta2", "NN weights beta_2")])
+def test_nonfinite_estimates_stop_the_loop(monkeypatch, attr, what):
+    loop = StepLoop(paper_with("horizon=0.02"))
+    advance = loop.controller.advance
+    count = []
+
+    def poisoned(u, dt):
+        advance(u, dt)
+        count.append(1)
+        if len(count) == 4:                     # after step 3: the estimates for t_4
+            getattr(loop.controller, attr)[0, 2] = np.nan
+
+    monkeypatch.setattr(loop.controller, "advance", poisoned)
+    result = loop.run()
+    assert result.error == f"diverged at t = 0.0040 s: non-finite {what} of follower_5"
+    assert result.arrays["t"].size == 5 and not result.complete
+
+
+def test_nonfinite_true_state_stops_the_loop(monkeypatch):
+    loop = StepLoop(paper_with("horizon=0.02"))
+    state = loop.plant.state
+    count = []
+
+    def poisoned():                             # called by the loop and by actuate: 2 per step
+        s0, s1 = state()
+        count.append(1)
+        if len(count) > 2:
+            s1 = s1.copy()
+            s1[0, 1] = np.inf
+        return s0, s1
+
+    monkeypatch.setattr(loop.plant, "state", poisoned)
+    result = loop.run()
+    assert result.error == "diverged at t = 0.0010 s: non-finite true velocity state of leader_1"
+    assert result.arrays["t"].size == 2
+
+
+# ------------------------------------------------------------ atomic outputs
+
+
+def _files(folder):
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def test_failed_rerun_never_destroys_a_good_run(tmp_path, monkeypatch):
+    out = tmp_path / "r"
+    good = runner.run(paper_with("horizon=0.03"), out, video=False, progress=False)
+    assert good.complete and good.folder == out
+    before = _files(out)
+    bad = runner.run(paper_with("horizon=0.5", UNSTABLE), out, video=False, progress=False)
+    assert not bad.complete and bad.folder == tmp_path / "r.incomplete"
+    assert _files(out) == before
+    assert _json(bad.folder / "metrics.json")["complete"] is False
+    stopped = runner.run(paper_with("horizon=0.03"), out, video=False, progress=False,
+                         stop_flag=lambda: True)
+    assert stopped.folder == tmp_path / "r.incomplete" and _files(out) == before
+
+    from fptfc_mj.output import metrics
+
+    def broken(*a, **k):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(metrics, "compute", broken)
+    with pytest.raises(RuntimeError):
+        runner.run(paper_with("horizon=0.03"), out, video=False, progress=False)
+    assert _files(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r", "r.incomplete"]   # no staging
+    monkeypatch.undo()
+    again = runner.run(paper_with("horizon=0.04"), out, video=False, progress=False)
+    assert again.complete and _files(out) != before
+    assert int(trajectory.load(out / "trajectory.npz")["steps"]) == 40
+
+
+def test_incomplete_run_replaces_an_incomplete_one(tmp_path):
+    out = tmp_path / "r"
+    first = runner.run(paper_with("horizon=0.03"), out, video=False, progress=False,
+                       stop_flag=lambda: True)
+    assert first.folder == out
+    second = runner.run(paper_with("horizon=0.5", UNSTABLE), out, video=False, progress=False)
+    assert second.folder == out and "diverged" in _json(out / "metrics.json")["error"]
+
+
+def test_output_folder_that_is_not_a_run_is_refused_before_running(tmp_path, capsys,
+                                                                    restore_signals):
+    home = tmp_path / "home"
+    home.mkdir()
+    (home / "thesis.tex").write_text("precious")
+    with pytest.raises(OutputError, match="is not empty and holds no run"):
+        runner.run(paper_with("horizon=0.01"), home, video=False, progress=False)
+    rc = cli.main(["run", str(PAPER), "--out", str(home), "--quiet", "--no-video"])
+    assert rc == 2 and "holds no run" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["home"]
+    assert (home / "thesis.tex").read_text() == "precious"
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    rc = cli.main(["run", str(PAPER), "--out", str(afile), "--quiet", "--no-video"])
+    assert rc == 2 and "is not a folder" in capsys.readouterr().err
+
+
+def test_bad_scenario_writes_nothing(tmp_path, capsys, restore_signals):
+    out = tmp_path / "o"
+    rc = cli.main(["run", str(PAPER), "--out", str(out), "--quiet", "--no-video", "--set",
+                   "physics.control_divisor=7"])
+    assert rc == 2 and not out.exists() and list(tmp_path.iterdir()) == []
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_same_scenario_twice_gives_identical_outputs(tmp_path):
+    sc = paper_with("horizon=0.2", "attacks[0].start=0.05", "attacks[0].stop=0.15")
+    a = runner.run(sc, tmp_path / "a", video=False, progress=False)
+    b = runner.run(sc, tmp_path / "b", video=False, progress=False)
+    ta, tb = trajectory.load(a.folder / "trajectory.npz"), trajectory.load(b.folder /
+                                                                           "trajectory.npz")
+    assert ta.keys() == tb.keys()
+    for k in ta:
+        np.testing.assert_array_equal(ta[k], tb[k], strict=True)
+    assert (a.folder / "trajectory.npz").read_bytes() == (b.folder / "trajectory.npz").read_bytes()
+    ma, mb = _json(a.folder / "metrics.json"), _json(b.folder / "metrics.json")
+    ma.pop("timing"), mb.pop("timing")
+    assert ma == mb
+    assert _json(a.folder / "manifest.json")["files_sha256"] == \
+        _json(b.folder / "manifest.json")["files_sha256"]
