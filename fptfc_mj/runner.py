@@ -7,6 +7,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from fptfc_mj.output import files, log, manifest, metrics
 from fptfc_mj.scenario import Scenario
 from fptfc_mj.sim.loop import StepLoop
@@ -46,29 +48,75 @@ def run(sc: Scenario, out: Path, *, video: bool = True, progress: bool = True,
         m = metrics.compute(result.arrays, sc, loop_seconds=result.loop_seconds,
                             complete=result.complete, error=result.error)
         stats = None
+        complete, error = result.complete, result.error
         if video:
-            from fptfc_mj.output.video import write_video
-
-            v = sc.video
-            frames = int(result.arrays["t"].size * loop.dt * v.fps)
-            vbar = _bar(frames, progress, "render")
-            stats = write_video(staging / f"{sc.name}.mp4", result.scene.xml, result.arrays,
-                                width=v.width, height=v.height, fps=v.fps, camera=v.camera,
-                                trail=v.trail, horizon=sc.horizon,
-                                progress=(lambda n: vbar.update(1)) if vbar else None)
-            if vbar:
-                vbar.close()
+            stats = _render(sc, loop.dt, result, staging, progress, stop_flag)
             m["video"] = stats
+            if stats.get("stopped"):
+                complete, error = False, error or stats["stopped"]
+                m["complete"], m["error"] = complete, error
         files.write_json(staging / "metrics.json", m)
         files.write_json(staging / "manifest.json", manifest.build(
-            sc, staging, source=source, overrides=list(overrides), complete=result.complete))
-        folder = files.publish(staging, out, complete=result.complete)
+            sc, staging, source=source, overrides=list(overrides), complete=complete))
+        folder = files.publish(staging, out, complete=complete)
     except BaseException:
         import shutil
 
         shutil.rmtree(staging, ignore_errors=True)
         raise
-    return RunOutcome(folder, result.complete, result.error, m, stats)
+    return RunOutcome(folder, complete, error, m, stats)
+
+
+class _RenderStopped(Exception):
+    """Raised from the render's per-frame callback when a stop was requested."""
+
+
+def _render(sc: Scenario, dt: float, result, staging: Path, progress: bool, stop_flag) -> dict:
+    """Write the MP4 of the logged trajectory; a stop request ends it at the current frame.
+
+    Only the leading rows with finite positions are rendered (a run stopped for a
+    non-finite state logs that state as its last row). When a stop ends the render, the
+    frames written so far stay in the MP4 (the writer is closed as the exception unwinds)
+    and the returned stats carry ``stopped``.
+    """
+    from fptfc_mj.output.video import write_video
+
+    arrays = finite_prefix(result.arrays)
+    v = sc.video
+    vbar = _bar(int(arrays["t"].size * dt * v.fps), progress, "render")
+    frames = [0]
+
+    def on_frame(n: int) -> None:
+        frames[0] += 1
+        if vbar:
+            vbar.update(1)
+        if stop_flag is not None and stop_flag():
+            raise _RenderStopped
+
+    path = staging / f"{sc.name}.mp4"
+    try:
+        stats = write_video(path, result.scene.xml, arrays, width=v.width, height=v.height,
+                            fps=v.fps, camera=v.camera, trail=v.trail, horizon=sc.horizon,
+                            progress=on_frame)
+    except _RenderStopped:
+        stats = {"stopped": f"interrupted while rendering, after {frames[0]} frames",
+                 "frames": frames[0], "file": path.name if path.exists() else None}
+    finally:
+        if vbar:
+            vbar.close()
+    return dict(stats or {})
+
+
+PER_ROBOT_STATIC = ("roles", "names", "steps")
+
+
+def finite_prefix(arrays: dict) -> dict:
+    """``arrays`` cut to the rows before the first non-finite true position."""
+    bad = ~np.isfinite(arrays["pos"]).all(axis=(1, 2))
+    n = int(np.argmax(bad)) if bad.any() else bad.size
+    if n == bad.size:
+        return arrays
+    return {k: (v if k in PER_ROBOT_STATIC else v[:n]) for k, v in arrays.items()}
 
 
 def _bar(total: int, enabled: bool, desc: str):

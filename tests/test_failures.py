@@ -197,3 +197,83 @@ def test_same_scenario_twice_gives_identical_outputs(tmp_path):
     assert ma == mb
     assert _json(a.folder / "manifest.json")["files_sha256"] == \
         _json(b.folder / "manifest.json")["files_sha256"]
+
+
+# ------------------------------------------------------------ the render stage
+
+
+class _FakeVideo:
+    """Stands in for output.video.write_video: one line per frame, progress per frame."""
+
+    def __init__(self):
+        self.arrays = None
+
+    def write_video(self, path, xml, arrays, *, fps, horizon, progress, **_):
+        self.arrays = arrays
+        frames = int(arrays["t"].size * (arrays["t"][1] - arrays["t"][0]) * fps)
+        with open(path, "w") as fh:
+            for i in range(frames):
+                fh.write(f"frame {i}\n")
+                progress(i + 1)
+        return {"frames": frames}
+
+
+def test_stop_during_render_keeps_the_frames_and_marks_incomplete(tmp_path, monkeypatch):
+    import types
+
+    fake = _FakeVideo()
+    monkeypatch.setitem(sys.modules, "fptfc_mj.output.video",
+                        types.SimpleNamespace(write_video=fake.write_video))
+    sc = paper_with("horizon=0.5", "video.fps=60")
+    frames_seen = []
+
+    def stop():                      # the loop polls once per step (500), then the render
+        frames_seen.append(1)
+        return len(frames_seen) > 500 + 10
+
+    outcome = runner.run(sc, tmp_path / "v", progress=False, stop_flag=stop)
+    assert not outcome.complete and outcome.error == "interrupted while rendering, after 11 frames"
+    m = _json(outcome.folder / "metrics.json")
+    assert m["complete"] is False and m["video"]["frames"] == 11
+    assert _json(outcome.folder / "manifest.json")["complete"] is False
+    assert (outcome.folder / "paper.mp4").read_text().count("frame") == 11
+    assert fake.arrays["t"].size == 500
+
+
+def test_render_gets_only_rows_with_finite_positions():
+    arrays = {"t": np.arange(4.0), "pos": np.zeros((4, 3, 2)), "roles": np.ones(3),
+              "names": np.array(["a", "b", "c"]), "steps": np.array(4)}
+    arrays["pos"][2, 1, 0] = np.nan
+    cut = runner.finite_prefix(arrays)
+    assert cut["t"].tolist() == [0.0, 1.0] and cut["pos"].shape == (2, 3, 2)
+    assert cut["roles"] is arrays["roles"] and cut["names"].size == 3
+    assert runner.finite_prefix({**arrays, "pos": np.zeros((4, 3, 2))})["t"].size == 4
+
+
+# ------------------------------------------------------------ every command
+
+
+def test_every_command_taking_a_scenario_rejects_a_broken_one(tmp_path, capsys,
+                                                              restore_signals):
+    """Walks the discovered commands, so validate / compare / sweep are covered too."""
+    broken = tmp_path / "broken.yaml"
+    broken.write_text(PAPER.read_text().replace("horizon: 20.0", "horizon: 20.0\nhorizn: 1"))
+    found = cli._commands()
+    parser = cli._parser(found)
+    sub = next(a for a in parser._actions if a.dest == "command")
+    covered = []
+    for name, p in sub.choices.items():
+        positionals = [a for a in p._actions if not a.option_strings and a.dest != "help"]
+        if not any("scenario" in a.dest for a in positionals):
+            continue
+        argv = [name] + [str(broken)] * len(positionals)
+        if any(o in a.option_strings for a in p._actions for o in ("--out",)):
+            argv += ["--out", str(tmp_path / f"out-{name}")]
+        rc = cli.main(argv)
+        err = capsys.readouterr().err
+        assert rc == 2, (name, err)
+        assert err.strip().splitlines() == [f"fptfc-mj: error: horizn: unknown key; keys here "
+                                            f"are: {err.split('keys here are: ')[1].strip()}"]
+        assert not (tmp_path / f"out-{name}").exists()
+        covered.append(name)
+    assert {"check", "run"} <= set(covered)

@@ -39,6 +39,14 @@ def check_destination(destination: Path) -> None:
     empty folder or a folder a previous run published (it has manifest.json or
     metrics.json)."""
     destination = Path(destination)
+    parent = destination.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create output folder {str(parent)!r}: "
+                          f"{exc.strerror or exc}") from None
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"cannot write into {str(parent)!r}; choose another --out")
     for folder in (destination, destination.with_name(destination.name + ".incomplete")):
         if not folder.exists() and not folder.is_symlink():
             continue
