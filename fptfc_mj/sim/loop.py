@@ -151,35 +151,40 @@ class StepLoop:
         a["leader"][k] = self.leader_ref[k]
         log.steps = k + 1
 
+    ESTIMATES = (("position estimate", "s0_hat"), ("velocity estimate", "s1_hat"),
+                 ("NN weights beta_1", "beta1"), ("NN weights beta_2", "beta2"))
+    """Follower-controller arrays (batch, N, ...) checked every step, where the controller
+    has them."""
+
     def nonfinite(self, state, w: np.ndarray, u_applied: np.ndarray) -> str | None:
         """None when every value the step depends on is finite, else what is not and whose.
 
         Checked at each control time t_k, before anything is actuated: the true state (R, 2)
         x 2, the sensed positions (R, 2), the followers' estimates and network weights (as
-        the controller holds them for t_k) and the applied input (R, 2).
+        the controller holds them for t_k) and the applied input (R, 2). The fast test is one
+        sum of squares per array (~1 us each); a square beyond the float range (|x| > 1e154)
+        counts as divergence too.
         """
         c = self.controller
-        robot = {"true position": state[0], "true velocity state": state[1],
-                 "sensed position": w}
-        follower = {name: getattr(c, attr) for name, attr in (
-            ("position estimate", "s0_hat"), ("velocity estimate", "s1_hat"),
-            ("NN weights beta_1", "beta1"), ("NN weights beta_2", "beta2"))
-            if hasattr(c, attr)}
-        with np.errstate(over="ignore", invalid="ignore"):
-            total = sum(float(np.sum(v)) for v in (*robot.values(), *follower.values(),
-                                                    u_applied))
+        estimates = [(what, getattr(c, attr)) for what, attr in self.ESTIMATES
+                     if hasattr(c, attr)]
+        total = 0.0
+        for a in (state[0], state[1], w, u_applied, *(v for _, v in estimates)):
+            total += np.vdot(a, a)
         if math.isfinite(total):
             return None
         names = self.scene.names
         # causes before effects: states, then estimates, then the input computed from them
-        for what, values, rows in (*((k, v, None) for k, v in robot.items()),
-                                   *((k, v[0], self.fi) for k, v in follower.items()),
-                                   ("control input", u_applied, None)):
+        checks = [("true position", state[0], None), ("true velocity state", state[1], None),
+                  ("sensed position", w, None)]
+        checks += [(what, v[0], self.fi) for what, v in estimates]
+        checks.append(("control input", u_applied, None))
+        for what, values, rows in checks:
             bad = np.where(~np.isfinite(values).reshape(len(values), -1).all(axis=1))[0]
             if bad.size:
                 robots = bad if rows is None else rows[bad]
                 return f"non-finite {what} of " + ", ".join(str(names[i]) for i in robots)
-        return "values beyond the float range (their sum overflows)"
+        return "a value beyond 1e154 in the state, estimates or input (its square overflows)"
 
     # ------------------------------------------------------------------ driver
     def run(self, *, progress=None, stop_flag=None) -> RunResult:
