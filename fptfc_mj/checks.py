@@ -10,7 +10,10 @@ conditions the paper's results rest on, each satisfied or not:
 - (4.15): K_1 > 0, with S_m = :data:`S_SCALE` I (S_m is the designer's free choice in (4.5));
 - (4.27)-(4.30), (4.32): chi_1, chi_2, varrho, gamma positive;
 - Theorem 4.7: |sigma_hat_{m,y}(0)| < rho(0) per follower and axis, from the initial
-  estimates, the leader reference and the offsets at t = 0.
+  estimates, the leader reference and the offsets at t = 0;
+- (4.2), Remark 4.1: the given velocities and accelerations of the leader reference and the
+  offsets are the time derivatives of the given positions and velocities (checked by central
+  differences over the control grid, tolerance :data:`DERIVATIVE_TOL`).
 
 A failed condition is a warning: the scenario still runs, the theorem just does not cover it.
 The scenario's own validity (schema, shapes, ranges) is checked by loading it.
@@ -29,6 +32,10 @@ from fptfc_mj.scenario.schema import Scenario
 S_SCALE = 10.0
 """S_m = 10 I for K_1: any S_m > 5 I makes (S_m - 5 I)/2 positive definite (Remark 4.4);
 larger S_m moves the observer term of K_1 towards its bound 1 / (2 lambda_max(R(I)))."""
+
+
+DERIVATIVE_TOL = 1e-3
+"""Largest |finite-difference derivative - given derivative| / max(1, max |given|) accepted."""
 
 
 @dataclass(frozen=True)
@@ -141,8 +148,42 @@ def analyse(sc: Scenario) -> Report:
     report.conditions.append(Condition(
         "|sigma_hat(0)| < rho(0) per follower and axis", "Theorem 4.7", outside.size == 0,
         detail))
+    report.conditions.append(derivatives_condition(sc))
     _notes(sc, report)
     return report
+
+
+def derivative_mismatch(sc: Scenario) -> dict[str, float]:
+    """Relative mismatch of each given derivative against central differences of the signal
+    it is the derivative of, over the control grid: keys like ``leader.velocity``."""
+    from fptfc_mj.scenario.load import time_grid
+
+    t = time_grid(sc)
+    out: dict[str, float] = {}
+    if t.size < 3:
+        return out
+    _, followers = robot_numbers(sc)
+    tables = {"leader": signals.leader_reference(sc, t),                      # (K, 3, 2)
+              "formation": signals.formation_offsets(sc, t)[:, followers - 1]}  # (K, N, 3, 2)
+    names = {"leader": ("position", "velocity", "acceleration"),
+             "formation": ("offset", "velocity", "acceleration")}
+    for section, table in tables.items():
+        for d in (1, 2):
+            given = table[..., d, :]
+            numeric = np.gradient(table[..., d - 1, :], t, axis=0, edge_order=2)
+            scale = max(1.0, float(np.abs(given).max()))
+            out[f"{section}.{names[section][d]}"] = float(np.abs(numeric - given).max() / scale)
+    return out
+
+
+def derivatives_condition(sc: Scenario) -> Condition:
+    mismatch = derivative_mismatch(sc)
+    bad = {k: v for k, v in mismatch.items() if v > DERIVATIVE_TOL}
+    detail = ("too few control steps to difference" if not mismatch else
+              "; ".join(f"{k} off by {v:.2g}" for k, v in bad.items()) if bad else
+              f"largest relative mismatch {max(mismatch.values()):.2g}")
+    return Condition("velocities and accelerations are the derivatives given",
+                     "(4.2), Remark 4.1", not bad, detail)
 
 
 def _notes(sc: Scenario, report: Report) -> None:

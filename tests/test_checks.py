@@ -57,13 +57,25 @@ def test_initial_sigma_is_the_loops_first_logged_sigma_hat():
 def test_check_exit_codes_and_marks(capsys):
     assert cli.main(["check", str(PAPER)]) == 0
     out = capsys.readouterr().out
-    assert out.count("[ok  ]") == 6 and "FAIL" not in out and "eigenvalues of F" in out
+    assert out.count("[ok  ]") == 7 and "FAIL" not in out and "eigenvalues of F" in out
     assert cli.main(["check", str(PAPER), "--set", "network.alpha=[0.3, 2.8]", "--set",
                      "observer.initial_position=5"]) == 0
     out = capsys.readouterr().out
     assert "[FAIL] alpha_{m,n}" in out and "[FAIL] K_1 > 0" in out
     assert "[FAIL] |sigma_hat(0)| < rho(0)" in out and "warning: 3 precondition(s)" in out
     assert cli.main(["check", str(PAPER), "--set", "network.alpha=[0, 2.8]"]) == 2
+
+
+def test_derivative_consistency_of_the_given_signals(capsys):
+    assert max(checks.derivative_mismatch(paper_with("horizon=2")).values()) < 1e-5
+    sc = paper_with("horizon=2", "formation.velocity[0]=0")           # l_1 is not dl_0/dt
+    mismatch = checks.derivative_mismatch(sc)
+    # d/dt 0.5 cos(1.2 t + p) peaks at 0.6 against a given 0; scale max(1, 0.6) = 1
+    assert mismatch["formation.velocity"] == pytest.approx(0.6, rel=1e-4)
+    assert mismatch["leader.velocity"] < 1e-5
+    assert not checks.derivatives_condition(sc).satisfied
+    cli.main(["check", str(PAPER), "--set", "leader.acceleration[0]=0"])
+    assert "[FAIL] velocities and accelerations" in capsys.readouterr().out
 
 
 # ------------------------------------------------------------ generated scenarios
@@ -119,7 +131,7 @@ def test_generated_valid_scenarios_load_and_check(data):
     sc = from_dict(data)
     assert from_dict(to_dict(sc)) == sc
     report = checks.analyse(sc)
-    assert len(report.conditions) == 6
+    assert len(report.conditions) == 7
     text = checks.format_report(sc, report, "generated")
     assert "nan" not in text.lower()
 
