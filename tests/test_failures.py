@@ -277,3 +277,20 @@ def test_every_command_taking_a_scenario_rejects_a_broken_one(tmp_path, capsys,
         assert not (tmp_path / f"out-{name}").exists()
         covered.append(name)
     assert {"check", "run"} <= set(covered)
+
+
+def test_second_signal_stops_at_once(monkeypatch, capsys):
+    from fptfc_mj.commands import common
+
+    flag = common.StopFlag()
+    flag._handle(signal.SIGTERM, None)
+    assert flag() and flag.exit_code() == 143
+    with pytest.raises(KeyboardInterrupt):
+        flag._handle(signal.SIGINT, None)
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli._commands()["check"], "main", interrupted)
+    assert cli.main(["check", str(PAPER)]) == 130
+    assert capsys.readouterr().err == "fptfc-mj: interrupted; nothing written\n"
