@@ -14,6 +14,12 @@ attack -> actuate -> step -> log, each a named method of :class:`StepLoop`.
 - ``step``: the physics (``control_divisor`` steps with the input held) and the controller's
   internal integration over the same interval.
 - ``log``: one row of the trajectory.
+
+Divergence stops the run at the step it shows up in (the row is logged, the run is marked
+incomplete, the error names the time and the robots): before ``actuate``, a non-finite true
+state, sensed position, follower estimate or network weight, or input (:meth:`StepLoop.
+nonfinite`); after ``step``, any MuJoCo warning (with the joint of the DOF it names). A
+``stop_flag`` (SIGINT / SIGTERM) is polled after every step.
 """
 
 from __future__ import annotations
