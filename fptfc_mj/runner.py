@@ -3,6 +3,7 @@ published atomically into the output folder."""
 
 from __future__ import annotations
 
+import gc
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -76,8 +77,8 @@ def _render(sc: Scenario, dt: float, result, staging: Path, progress: bool, stop
 
     Only the leading rows with finite positions are rendered (a run stopped for a
     non-finite state logs that state as its last row). When a stop ends the render, the
-    frames written so far stay in the MP4 (the writer is closed as the exception unwinds)
-    and the returned stats carry ``stopped``.
+    frames written so far stay in the MP4 if it decodes, and the returned stats carry
+    ``stopped``.
     """
     from fptfc_mj.output.video import write_video
 
@@ -94,17 +95,36 @@ def _render(sc: Scenario, dt: float, result, staging: Path, progress: bool, stop
             raise _RenderStopped
 
     path = staging / f"{sc.name}.mp4"
+    stopped = False
     try:
         stats = write_video(path, result.scene.xml, arrays, width=v.width, height=v.height,
                             fps=v.fps, camera=v.camera, trail=v.trail, horizon=sc.horizon,
                             progress=on_frame)
     except _RenderStopped:
-        stats = {"stopped": f"interrupted while rendering, after {frames[0]} frames",
-                 "frames": frames[0], "file": path.name if path.exists() else None}
+        stopped = True
     finally:
         if vbar:
             vbar.close()
-    return dict(stats or {})
+    if not stopped:
+        return dict(stats or {})
+    # The writer was abandoned mid-file: once nothing refers to it, closing it (its
+    # finaliser) makes ffmpeg write the index. A file that still does not decode is removed.
+    gc.collect()
+    playable = path.exists() and _decodes(path)
+    if path.exists() and not playable:
+        path.unlink()
+    return {"stopped": f"interrupted while rendering, after {frames[0]} frames",
+            "frames": frames[0], "file": path.name if playable else None}
+
+
+def _decodes(path: Path) -> bool:
+    """Whether ffmpeg decodes ``path`` to at least one frame."""
+    import imageio_ffmpeg
+
+    try:
+        return imageio_ffmpeg.count_frames_and_secs(str(path))[0] > 0
+    except (RuntimeError, OSError):
+        return False
 
 
 PER_ROBOT_STATIC = ("roles", "names", "steps")

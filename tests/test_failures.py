@@ -203,17 +203,20 @@ def test_same_scenario_twice_gives_identical_outputs(tmp_path):
 
 
 class _FakeVideo:
-    """Stands in for output.video.write_video: one line per frame, progress per frame."""
+    """Stands in for output.video.write_video: a real MP4 through imageio's writer used as a
+    context manager (which skips closing when an exception leaves it), progress per frame."""
 
     def __init__(self):
         self.arrays = None
 
     def write_video(self, path, xml, arrays, *, fps, horizon, progress, **_):
+        import imageio.v2 as imageio
+
         self.arrays = arrays
         frames = int(arrays["t"].size * (arrays["t"][1] - arrays["t"][0]) * fps)
-        with open(path, "w") as fh:
+        with imageio.get_writer(path, fps=fps, codec="libx264", macro_block_size=16) as w:
             for i in range(frames):
-                fh.write(f"frame {i}\n")
+                w.append_data(np.full((64, 96, 3), 4 * i, np.uint8))
                 progress(i + 1)
         return {"frames": frames}
 
@@ -225,18 +228,19 @@ def test_stop_during_render_keeps_the_frames_and_marks_incomplete(tmp_path, monk
     monkeypatch.setitem(sys.modules, "fptfc_mj.output.video",
                         types.SimpleNamespace(write_video=fake.write_video))
     sc = paper_with("horizon=0.5", "video.fps=60")
-    frames_seen = []
+    polls = []
 
     def stop():                      # the loop polls once per step (500), then the render
-        frames_seen.append(1)
-        return len(frames_seen) > 500 + 10
+        polls.append(1)
+        return len(polls) > 500 + 10
 
     outcome = runner.run(sc, tmp_path / "v", progress=False, stop_flag=stop)
     assert not outcome.complete and outcome.error == "interrupted while rendering, after 11 frames"
     m = _json(outcome.folder / "metrics.json")
     assert m["complete"] is False and m["video"]["frames"] == 11
+    assert m["video"]["file"] == "paper.mp4"
     assert _json(outcome.folder / "manifest.json")["complete"] is False
-    assert (outcome.folder / "paper.mp4").read_text().count("frame") == 11
+    assert _mp4_frames(outcome.folder / "paper.mp4") == 11
     assert fake.arrays["t"].size == 500
 
 
@@ -294,3 +298,45 @@ def test_second_signal_stops_at_once(monkeypatch, capsys):
     monkeypatch.setattr(cli._commands()["check"], "main", interrupted)
     assert cli.main(["check", str(PAPER)]) == 130
     assert capsys.readouterr().err == "fptfc-mj: interrupted; nothing written\n"
+
+
+# ------------------------------------------------------------ the MP4 of a stopped run
+
+SLOW_DIVERGENCE = "observer.y1=2010"    # |1 - y1 dt| = 1.01: diverges at t = 0.825 s
+SMALL_VIDEO = ("--set", "video.width=160", "--set", "video.height=120", "--set",
+               "video.fps=20")
+
+
+def _mp4_frames(path) -> int:
+    """Frames ffmpeg decodes from ``path`` (it decodes the whole file: a playable MP4)."""
+    import imageio_ffmpeg
+
+    return imageio_ffmpeg.count_frames_and_secs(str(path))[0]
+
+
+def test_divergent_run_leaves_a_playable_mp4_up_to_the_divergence(tmp_path):
+    pytest.importorskip("fptfc_mj.output.video")
+    out = tmp_path / "div"
+    p = _cli("run", str(PAPER), "--out", str(out), "--quiet", "--horizon", "2",
+             "--set", SLOW_DIVERGENCE, *SMALL_VIDEO, cwd=tmp_path)
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 1, err
+    simulated = float(trajectory.load(out / "trajectory.npz")["t"][-1])
+    assert 0.5 < simulated < 1.5
+    frames = _mp4_frames(out / "paper.mp4")
+    assert 1 <= frames <= int(np.ceil(simulated * 20)) + 1
+    assert _json(out / "metrics.json")["complete"] is False
+
+
+def test_interrupted_run_leaves_a_playable_mp4(tmp_path):
+    pytest.importorskip("fptfc_mj.output.video")
+    out = tmp_path / "int"
+    p = _cli("run", str(PAPER), "--out", str(out), *SMALL_VIDEO, cwd=tmp_path)
+    assert "simulating" in p.stderr.readline()
+    time.sleep(1.5)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 130, err
+    simulated = float(trajectory.load(out / "trajectory.npz")["t"][-1])
+    frames = _mp4_frames(out / "paper.mp4")
+    assert 1 <= frames <= int(np.ceil(simulated * 20)) + 1
