@@ -54,7 +54,7 @@ def run(sc: Scenario, out: Path, *, video: bool = True, progress: bool = True,
                                 progress=(lambda n: vbar.update(1)) if vbar else None)
             if vbar:
                 vbar.close()
-            m["video"] = stats
+            m["timing"]["video"] = stats
         files.write_json(staging / "metrics.json", m)
         files.write_json(staging / "manifest.json", manifest.build(
             sc, staging, source=source, overrides=list(overrides), complete=result.complete))

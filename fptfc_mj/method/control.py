@@ -92,8 +92,8 @@ def control_law(*, eps, e1, sigma, h2, innovation, s0_acc, beta1, beta2, feats, 
         F_inv: (N, N) the inverse of F used (global or diagonal reading).
         K: -rho_dot / rho.
     """
-    f2 = np.einsum("...j,...j->...", feats, feats)
-    damp = (gamma * np.einsum("...j,...j->...", beta1, beta1) / (4.0 * chi1)
-            + np.einsum("...j,...j->...", beta2, beta2) / (4.0 * chi2)) * f2
+    f2 = np.vecdot(feats, feats)
+    damp = (gamma * np.vecdot(beta1, beta1) / (4.0 * chi1)
+            + np.vecdot(beta2, beta2) / (4.0 * chi2)) * f2
     coupled = F_inv @ (h2 + K * sigma + gamma * e1 + varrho * eps)
     return -damp * eps - coupled - (gamma * y1 + y2) * innovation + s0_acc

@@ -34,4 +34,4 @@ def output(weights: np.ndarray, feats: np.ndarray) -> np.ndarray:
     Returns:
         (batch, robots, 2).
     """
-    return np.einsum("...j,...j->...", weights, feats)
+    return np.vecdot(weights, feats)
