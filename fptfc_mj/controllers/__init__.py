@@ -9,12 +9,28 @@ from __future__ import annotations
 
 from fptfc_mj.controllers.base import FollowerController
 
+KINDS = ("fptfc", "fptfc_cancel", "ftsmc", "linear", "ppc_oracle", "adrc", "ppc_hgo")
+"""Every ``controller.kind``, in the order of Table 1."""
+
 
 def make(sc, followers: int) -> FollowerController:
     """The follower controller that ``controller.kind`` of scenario ``sc`` names."""
     kind = sc.controller.kind
-    if kind == "fptfc":
+    if kind in ("fptfc", "fptfc_cancel"):
         from fptfc_mj.controllers.fptfc import FptfcController, params_from_scenario
 
-        return FptfcController(params_from_scenario(sc), followers)
-    raise ValueError(f"unknown controller kind {kind!r}")
+        terms = "cancel" if kind == "fptfc_cancel" else "damping"
+        return FptfcController(params_from_scenario(sc, nn_terms=terms), followers)
+    from fptfc_mj.controllers import baselines
+
+    if kind == "ftsmc":
+        return baselines.FtsmcController(sc, followers)
+    if kind == "linear":
+        return baselines.LinearController(sc, followers)
+    if kind == "ppc_oracle":
+        return baselines.PpcController(sc, followers, None)
+    if kind == "ppc_hgo":
+        return baselines.PpcController(sc, followers, baselines.high_gain_observer(sc))
+    if kind == "adrc":
+        return baselines.AdrcController(sc, followers)
+    raise ValueError(f"unknown controller kind {kind!r}; kinds are: {', '.join(KINDS)}")

@@ -25,7 +25,19 @@ class Reference:
 
 class FollowerController:
     """Base class. The loop calls, each control step: :meth:`observe`, :meth:`command`,
-    :meth:`advance` (after the attack and the plant step)."""
+    :meth:`advance` (after the attack and the plant step).
+
+    Every controller exposes its state estimates as attributes ``s0_hat`` and ``s1_hat``
+    ((batch, N, 2), m and m/s), which the loop logs as ``pos_hat`` / ``vel_hat``.
+
+    Attributes:
+        needs_true_state: False for every controller that sees positions only. A controller
+            that sets it (the full-state "oracle" baseline) has :meth:`observe` called as
+            ``observe(w, true_state=(s0, s1))`` with the true (batch, N, 2) state; the loop's
+            default path does not hand the true state to anyone else.
+    """
+
+    needs_true_state: bool = False
 
     def reset(self, batch: int) -> None:
         raise NotImplementedError

@@ -1,4 +1,8 @@
-"""The paper's controller: NN observer (4.7)/(4.10) and the PPC sliding-mode law (4.29)."""
+"""The paper's controller: NN observer (4.7)/(4.10) and the PPC sliding-mode law (4.29).
+
+Two forms of the network terms in the law: ``damping`` (the paper's (4.29), Young's bound
+(4.27)) and ``cancel`` (the network estimates cancelled, certainty equivalence).
+"""
 
 from __future__ import annotations
 
@@ -31,14 +35,22 @@ class FptfcParams:
     s0_init: float = 0.0
     s1_init: float = 0.0
     beta_init: float = 0.0
+    nn_terms: str = "damping"
 
 
-def params_from_scenario(sc) -> FptfcParams:
-    """FptfcParams of a :class:`fptfc_mj.scenario.Scenario`."""
+def f_matrices(sc) -> tuple[np.ndarray, np.ndarray]:
+    """(F, the F^{-1} the law uses) of a scenario: ``controller.f_inverse`` global or
+    diagonal (each follower divides by its own d_m + c_m)."""
     g = graph.matrices(np.array(sc.graph.adjacency), normalize=sc.graph.normalize)
     F_inv = g.F_inv if sc.controller.f_inverse == "global" else np.diag(1.0 / np.diag(g.F))
+    return g.F, F_inv
+
+
+def params_from_scenario(sc, *, nn_terms: str = "damping") -> FptfcParams:
+    """FptfcParams of a :class:`fptfc_mj.scenario.Scenario`."""
+    F, F_inv = f_matrices(sc)
     return FptfcParams(
-        F=g.F, F_inv=F_inv, y1=sc.observer.y1, y2=sc.observer.y2,
+        F=F, F_inv=F_inv, nn_terms=nn_terms, y1=sc.observer.y1, y2=sc.observer.y2,
         centers=np.array(sc.network.centers, float), width=sc.network.width, xi=sc.network.xi,
         alpha1=sc.network.alpha[0], alpha2=sc.network.alpha[1], gamma=sc.controller.gamma,
         chi1=sc.controller.chi[0], chi2=sc.controller.chi[1], varrho=sc.controller.varrho,
@@ -54,6 +66,8 @@ class FptfcController(FollowerController):
     """
 
     def __init__(self, p: FptfcParams, followers: int):
+        if p.nn_terms not in ("damping", "cancel"):
+            raise ValueError(f"nn_terms is 'damping' or 'cancel', got {p.nn_terms!r}")
         self.p = p
         self.n = followers
         self.gain = observer.weight_gain(p.y1, p.y2)
@@ -87,6 +101,12 @@ class FptfcController(FollowerController):
         self.sigma = control.sliding_surface(e0, e1, p.gamma)
         self.sigma_bar, eps, self.clipped = control.transform(self.sigma, ref.rho, p.clip)
         K = control.envelope_rate(ref.rho, ref.rho_dot)
+        if p.nn_terms == "cancel":
+            reaching = control.prescribed_reaching(self.sigma, eps, K=K, varrho=p.varrho)
+            return (control.equivalent_control(
+                e1=e1, h2=h2, innovation=self.innovation, s0_acc=lead[:, None, 2],
+                F_inv=p.F_inv, gamma=p.gamma, y1=p.y1, y2=p.y2, reaching=reaching)
+                + control.nn_cancellation(self.r1_hat, self.r2_hat, gamma=p.gamma))
         return control.control_law(
             eps=eps, e1=e1, sigma=self.sigma, h2=h2, innovation=self.innovation,
             s0_acc=lead[:, None, 2], beta1=self.beta1, beta2=self.beta2, feats=self.feats,

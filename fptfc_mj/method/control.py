@@ -1,4 +1,5 @@
-"""Consensus errors (4.17), sliding surface (4.19), transform (4.21)-(4.24) and law (4.29)."""
+"""Consensus errors (4.17), sliding surface (4.19), transform (4.21)-(4.24) and law (4.29)
+(with its pieces: equivalent control, reaching term, NN damping or NN cancellation)."""
 
 from __future__ import annotations
 
@@ -67,6 +68,65 @@ def envelope_rate(rho: float, rho_dot: float) -> float:
     return -rho_dot / rho
 
 
+def equivalent_control(*, e1, h2, innovation, s0_acc, F_inv, gamma: float, y1: float,
+                       y2: float, reaching):
+    """The model-based part of (4.29): the input that turns (4.18)-(4.19) into
+    d sigma_hat/dt = -reaching (with zero network outputs and no attack).
+
+    mu_eq = -(F^{-1} (x) I_v)(h2 + gamma e1 + reaching) - (gamma y1 + y2) E0 + 1 (x) s_{0,2}
+
+    (4.29) uses reaching = K sigma + varrho eps (:func:`prescribed_reaching`); the benchmark
+    sliding-mode controller uses a finite-time reaching law
+    (:func:`fptfc_mj.method.sliding_mode.reaching_law`).
+
+    Args:
+        e1: (batch, N, 2) velocity consensus error (4.17), tau = 1.
+        h2: (batch, N, 2) formation term of (4.18).
+        innovation: (batch, N, 2) E_0 = w - w_hat (0 for a controller without observer).
+        s0_acc: (batch, 1, 2) leader acceleration s_{0,2}.
+        F_inv: (N, N) the inverse of F used (global or diagonal reading).
+        reaching: (batch, N, 2) the designed -d sigma/dt.
+    """
+    return -(F_inv @ (h2 + gamma * e1 + reaching)) - (gamma * y1 + y2) * innovation + s0_acc
+
+
+def prescribed_reaching(sigma, eps, *, K: float, varrho: float):
+    """The reaching term of (4.29), K sigma + varrho eps, which makes (4.30) hold."""
+    return K * sigma + varrho * eps
+
+
+def nn_damping(eps, beta1, beta2, feats, *, gamma: float, chi1: float, chi2: float):
+    """The first two terms of (4.29), the damping form of the networks (Young's bound (4.27)):
+
+    -gamma eps |beta1|^2 |eps1|^2 / (4 chi1) - eps |beta2|^2 |eps2|^2 / (4 chi2).
+
+    Both networks take the same features eps(s_hat) (centres and width are shared), so
+    |eps1|^2 = |eps2|^2.
+
+    Args:
+        eps: (batch, N, 2) transformed error (4.23).
+        beta1, beta2: (batch, N, 2, J) network weights.
+        feats: (batch, N, 2, J) features.
+    """
+    f2 = np.einsum("...j,...j->...", feats, feats)
+    damp = (gamma * np.einsum("...j,...j->...", beta1, beta1) / (4.0 * chi1)
+            + np.einsum("...j,...j->...", beta2, beta2) / (4.0 * chi2)) * f2
+    return -damp * eps
+
+
+def nn_cancellation(r1_hat, r2_hat, *, gamma: float):
+    """The certainty-equivalence alternative to :func:`nn_damping`: -(gamma r1_hat + r2_hat).
+
+    Added to (4.29) in place of the damping terms, it cancels the network terms of (4.18),
+    F (gamma r1_hat + r2_hat), exactly when F^{-1} is the global one, so that
+    d sigma_hat/dt = -K sigma_hat - varrho eps whatever the network outputs.
+
+    Args:
+        r1_hat, r2_hat: (batch, N, 2) network outputs (4.8).
+    """
+    return -(gamma * r1_hat + r2_hat)
+
+
 def control_law(*, eps, e1, sigma, h2, innovation, s0_acc, beta1, beta2, feats, F_inv,
                 gamma: float, chi1: float, chi2: float, varrho: float, K: float,
                 y1: float, y2: float):
@@ -77,8 +137,8 @@ def control_law(*, eps, e1, sigma, h2, innovation, s0_acc, beta1, beta2, feats, 
          - (gamma y1 + y2) E0 + 1 (x) s_{0,2}
 
     (4.29) also subtracts omega_m^a(t); Remark 4.8 says the controller does not know it, so
-    it is left out. Both networks take the same features eps(s_hat) (centres and width are
-    shared), so |eps1|^2 = |eps2|^2.
+    it is left out. The pieces: :func:`nn_damping`, :func:`equivalent_control` with
+    :func:`prescribed_reaching`.
 
     Args:
         eps: (batch, N, 2) transformed error (4.23).
@@ -92,8 +152,7 @@ def control_law(*, eps, e1, sigma, h2, innovation, s0_acc, beta1, beta2, feats, 
         F_inv: (N, N) the inverse of F used (global or diagonal reading).
         K: -rho_dot / rho.
     """
-    f2 = np.einsum("...j,...j->...", feats, feats)
-    damp = (gamma * np.einsum("...j,...j->...", beta1, beta1) / (4.0 * chi1)
-            + np.einsum("...j,...j->...", beta2, beta2) / (4.0 * chi2)) * f2
-    coupled = F_inv @ (h2 + K * sigma + gamma * e1 + varrho * eps)
-    return -damp * eps - coupled - (gamma * y1 + y2) * innovation + s0_acc
+    return (nn_damping(eps, beta1, beta2, feats, gamma=gamma, chi1=chi1, chi2=chi2)
+            + equivalent_control(e1=e1, h2=h2, innovation=innovation, s0_acc=s0_acc,
+                                 F_inv=F_inv, gamma=gamma, y1=y1, y2=y2,
+                                 reaching=prescribed_reaching(sigma, eps, K=K, varrho=varrho)))

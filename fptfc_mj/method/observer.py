@@ -59,3 +59,10 @@ def weight_rhs(beta, feats, innovation, *, xi: float, alpha: float, gain: float)
         gain: N^T Y^{-1} N from :func:`weight_gain`.
     """
     return xi * gain * innovation[..., None] * feats - alpha * beta
+
+
+def high_gain(a1: float, a2: float, epsilon: float) -> tuple[float, float]:
+    """Gains (y1, y2) = (a1 / epsilon, a2 / epsilon^2) of a high-gain observer of the form
+    (4.7) without networks: the error system's poles are those of s^2 + a1 s + a2 scaled by
+    1 / epsilon (a1 = 2, a2 = 1: a double pole at -1 / epsilon)."""
+    return a1 / epsilon, a2 / epsilon**2

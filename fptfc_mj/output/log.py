@@ -13,6 +13,8 @@ Array names, shapes (K samples, R robots, 2 axes) and meanings:
 - ``clipped`` (K,R,2): whether sigma_bar was clipped before the ln transform.
 - ``r_hat`` (K,R,2,2): network outputs r_hat_{m,1}, r_hat_{m,2} (last axis n).
 - ``beta_norm`` (K,R,2,2): |beta_hat_{m,n}| per axis (last axis n).
+- ``disturbance_hat`` (K,R,2): an extended state observer's total-disturbance estimate
+  (``adrc`` controller only; NaN otherwise), m/s^2.
 - ``rho``, ``rho_dot`` (K,): performance function and its derivative.
 - ``offset`` (K,R,2): l_{m,0}(t).
 - ``leader`` (K,3,2): the reference's position, velocity, acceleration.
@@ -29,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 ROBOT_ARRAYS = ("pos", "vel", "pos_hat", "vel_hat", "u_cmd", "attack", "u_applied",
-                "sigma_hat", "sigma_bar", "offset")
+                "sigma_hat", "sigma_bar", "offset", "disturbance_hat")
 
 
 class TrajectoryLog:

@@ -153,7 +153,14 @@ class Performance:
 class Controller:
     """The follower controller; by default the paper's law (4.29)."""
 
-    kind: Literal["fptfc"] = spec("fptfc", doc="fptfc: the paper's NN observer and PPC law")
+    kind: Literal["fptfc", "fptfc_cancel", "ftsmc", "linear", "ppc_oracle", "adrc",
+                  "ppc_hgo"] = spec(
+        "fptfc", doc="fptfc: the paper's NN observer and PPC law (4.29), damping form of the "
+        "NN terms; fptfc_cancel: the same with the NN estimate cancelled; ftsmc: the benchmark "
+        "finite-time sliding mode on a Luenberger observer (no PPC, no NN); linear: Ren & "
+        "Beard consensus tracking on the Luenberger observer; ppc_oracle: the PPC law on the "
+        "true state (no observer); adrc: ESO + linear consensus with disturbance cancellation; "
+        "ppc_hgo: the PPC law on a high-gain observer (see docs/baselines.md)")
     gamma: float = spec(doc="sliding-surface gain gamma_m", gt=0.0)
     chi: tuple[float, float] = spec(doc="chi_1, chi_2 of the NN damping terms", length=2, gt=0.0)
     varrho: float = spec(doc="gain varrho on the transformed error", gt=0.0)
@@ -163,6 +170,21 @@ class Controller:
     limit: float | None = spec(None, doc="saturation of the applied acceleration-channel "
                                "input |mu + omega| per axis; null for none", unit="m/s^2",
                                gt=0.0)
+    smc_gains: tuple[float, float] = spec(
+        (1.0, 3.0), doc="ftsmc: (k1, k2) of the reaching law d sigma/dt = -k1 sig(sigma)^a - "
+        "k2 sigma", unit="(m/s)^(1-a)/s, 1/s", length=2, gt=0.0)
+    smc_power: float = spec(0.5, doc="ftsmc: power a of sig(sigma)^a", gt=0.0, lt=1.0)
+    linear_gains: tuple[float, float] = spec(
+        (15.0, 8.0), doc="linear and adrc: (k1, k2) of mu = s0'' + l'' - (k1 e0 + k2 e1) / "
+        "(d + c); the default places a lone pinned follower's poles at -3 and -5, the proposed "
+        "law's nominal rates 2 varrho / theta_T and gamma", unit="1/s^2, 1/s", length=2,
+        gt=0.0)
+    eso_bandwidth: float = spec(20.0, doc="adrc: ESO bandwidth omega_o (all observer poles at "
+                                "-omega_o)", unit="rad/s", gt=0.0)
+    hgo_epsilon: float = spec(0.02, doc="ppc_hgo: high-gain parameter epsilon, observer gains "
+                              "(a1 / epsilon, a2 / epsilon^2)", unit="s", gt=0.0)
+    hgo_coefficients: tuple[float, float] = spec(
+        (2.0, 1.0), doc="ppc_hgo: (a1, a2) of s^2 + a1 s + a2 (Hurwitz)", length=2, gt=0.0)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -3,7 +3,8 @@ attack -> actuate -> step -> log, each a named method of :class:`StepLoop`.
 
 - ``sense``: mj_step1 and the robots' ``position`` sensors (never qpos or qvel), then the
   ``sensor_chain`` (noise, bias, spoofing: objects with ``apply(k, w) -> w``).
-- ``observe``: the follower controllers take the sensed positions (innovation, features).
+- ``observe``: the follower controllers take the sensed positions (innovation, features);
+  only a controller with ``needs_true_state`` (the full-state oracle) also gets the true state.
 - ``communicate``: each follower's broadcast (its observer state) passes the
   ``channel_chain`` (delay, loss, corruption: objects with ``apply(k, s0, s1) -> (s0, s1)``);
   an empty chain delivers it unchanged.
@@ -107,8 +108,13 @@ class StepLoop:
             w = stage.apply(k, w)
         return w
 
-    def observe(self, w: np.ndarray) -> None:
-        self.controller.observe(w[None, self.fi])
+    def observe(self, w: np.ndarray, state=None) -> None:
+        c = self.controller
+        if c.needs_true_state:  # the full-state oracle baseline only
+            c.observe(w[None, self.fi], true_state=(state[0][None, self.fi],
+                                                    state[1][None, self.fi]))
+        else:
+            c.observe(w[None, self.fi])
 
     def communicate(self, k: int):
         if not self.channel_chain:
@@ -175,7 +181,7 @@ class StepLoop:
             w = self.sense(k)
             state = plant.state()
             state = (state[0].copy(), state[1].copy())
-            self.observe(w)
+            self.observe(w, state)
             received = self.communicate(k)
             u_cmd = self.control(k, w, received)
             u_applied = self.attack(k, u_cmd)
