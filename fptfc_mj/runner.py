@@ -1,8 +1,9 @@
-"""Run a scenario end to end: step loop, then trajectory, model, metrics, video, manifest,
-published atomically into the output folder."""
+"""Run a scenario end to end: step loop, then trajectory, model, metrics, video, figures,
+REPORT.md and manifest, published atomically into the output folder."""
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,9 +22,57 @@ class RunOutcome:
     video: dict | None
 
 
-def run(sc: Scenario, out: Path, *, video: bool = True, progress: bool = True,
-        stop_flag=None, source: str | None = None, overrides: list[str] = ()) -> RunOutcome:
-    """Simulate ``sc`` and write its outputs to ``out`` (see README, "Outputs")."""
+T_PHI_FACTORS = (0.5, 1.0, 1.5, 2.0)
+"""Fig. 8's prescribed times, as multiples of the scenario's T_phi."""
+
+
+def attack_free(sc: Scenario) -> Scenario:
+    """The same scenario without its attacks (the reference of metrics.attack_effect)."""
+    return dataclasses.replace(sc, attacks=())
+
+
+def attack_reference(sc: Scenario, arrays: dict) -> dict:
+    """Run ``sc`` without its attacks and return metrics.attack_effect of ``arrays`` against
+    it ({} when ``sc`` has no attack)."""
+    if not sc.attacks:
+        return {}
+    clean = StepLoop(attack_free(sc)).run()
+    return metrics.attack_effect(arrays, clean.arrays, sc)
+
+
+def t_phi_variants(sc: Scenario, arrays: dict | None = None, *,
+                   factors=T_PHI_FACTORS) -> list[tuple[float, dict, Scenario]]:
+    """Short runs of ``sc`` differing only in T_phi (Fig. 8): T_phi x ``factors``, each over
+    min(horizon, largest T_phi + 3 s). ``arrays`` (a run of ``sc`` itself) stands in for
+    the factor 1 run, cut to the same horizon."""
+    T0 = sc.performance.T_phi
+    values = [T0 * f for f in factors]
+    dt = sc.physics.timestep * sc.physics.control_divisor
+    horizon = min(sc.horizon, max(values) + 3.0)
+    horizon = max(dt, round(horizon / dt) * dt)
+    out = []
+    for T in values:
+        if arrays is not None and T == T0:
+            n = int(round(horizon / dt))
+            sub = {k: (v[:n] if getattr(v, "ndim", 0) and v.shape[0] == arrays["t"].size
+                       else v) for k, v in arrays.items()}
+            out.append((T, sub, sc))
+            continue
+        v = dataclasses.replace(sc, horizon=horizon, performance=dataclasses.replace(
+            sc.performance, T_phi=T))
+        out.append((T, StepLoop(v).run().arrays, v))
+    return out
+
+
+def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
+        report: bool = True, progress: bool = True, stop_flag=None, source: str | None = None,
+        overrides: list[str] = ()) -> RunOutcome:
+    """Simulate ``sc`` and write its outputs to ``out`` (see README, "Outputs").
+
+    With ``report``, REPORT.md judges the paper's claims; when the scenario has attacks this
+    takes one more run without them (the attack's effect is the difference). With
+    ``figures``, Figures 1-16 go to ``out/figures/`` (Fig. 8 takes short T_phi variants).
+    """
     loop = StepLoop(sc)
     bar = _bar(loop.K, progress, "simulate")
     done = [0]
@@ -41,6 +90,8 @@ def run(sc: Scenario, out: Path, *, video: bool = True, progress: bool = True,
         files.write_text(staging / "model.xml", result.scene.xml)
         m = metrics.compute(result.arrays, sc, loop_seconds=result.loop_seconds,
                             complete=result.complete, error=result.error)
+        if report and result.complete:
+            m["overall"].update(attack_reference(sc, result.arrays))
         stats = None
         if video:
             from fptfc_mj.output.video import write_video
@@ -55,7 +106,17 @@ def run(sc: Scenario, out: Path, *, video: bool = True, progress: bool = True,
             if vbar:
                 vbar.close()
             m["video"] = stats
+        if figures:
+            from fptfc_mj.output import figures as figs
+
+            variants = t_phi_variants(sc, result.arrays) if result.complete else None
+            figs.draw_all(result.arrays, sc, staging / "figures", variants=variants)
         files.write_json(staging / "metrics.json", m)
+        if report:
+            from fptfc_mj.output import report as rep
+
+            rep.write(staging / "REPORT.md", m,
+                      title=f"Claims of the paper on '{sc.name}' ({sc.controller.kind})")
         files.write_json(staging / "manifest.json", manifest.build(
             sc, staging, source=source, overrides=list(overrides), complete=result.complete))
         folder = files.publish(staging, out, complete=result.complete)

@@ -1,4 +1,5 @@
-"""fptfc-mj run: simulate a scenario, write MP4, metrics, trajectory, model and manifest."""
+"""fptfc-mj run: simulate a scenario, write MP4, metrics, trajectory, model, figures,
+REPORT.md and manifest."""
 
 from __future__ import annotations
 
@@ -16,6 +17,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, help="output folder (default renders/<name>/)")
     p.add_argument("--horizon", type=float, help="simulated time, s (overrides horizon)")
     p.add_argument("--no-video", action="store_true", help="skip the MP4")
+    p.add_argument("--no-figures", action="store_true",
+                   help="skip Figures 1-16 (and the short T_phi runs of Fig. 8)")
     common.add_set_argument(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
@@ -27,7 +30,8 @@ def main(args) -> int:
     out = args.out if args.out is not None else Path("renders") / sc.name
     stop = common.StopFlag()
     stop.install()
-    outcome = runner.run(sc, out, video=not args.no_video, progress=not args.quiet,
+    outcome = runner.run(sc, out, video=not args.no_video, figures=not args.no_figures,
+                         progress=not args.quiet,
                          stop_flag=stop, source=str(args.scenario), overrides=overrides)
     o = outcome.metrics["overall"]
     if outcome.complete:

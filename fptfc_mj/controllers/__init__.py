@@ -2,15 +2,19 @@
 
 Each follows the same interface (:class:`fptfc_mj.controllers.base.FollowerController`) and
 sees only what a follower may see: its own sensed position, its in-neighbours' observer
-states over the graph, and the leader's broadcast state. No controller imports MuJoCo.
+states over the graph, and the leader's broadcast state — except the ``ppc_oracle``
+baseline, which says so with ``needs_true_state``. No controller imports MuJoCo.
 """
 
 from __future__ import annotations
 
-from fptfc_mj.controllers.base import FollowerController
+import typing
 
-KINDS = ("fptfc", "fptfc_cancel", "ftsmc", "linear", "ppc_oracle", "adrc", "ppc_hgo")
-"""Every ``controller.kind``, in the order of Table 1."""
+from fptfc_mj.controllers.base import FollowerController
+from fptfc_mj.scenario.schema import Controller
+
+KINDS: tuple[str, ...] = typing.get_args(typing.get_type_hints(Controller)["kind"])
+"""Every ``controller.kind`` (the schema's Literal), in the order of Table 1."""
 
 
 def make(sc, followers: int) -> FollowerController:

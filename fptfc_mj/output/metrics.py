@@ -11,6 +11,11 @@ Errors (per follower m, Euclidean norm over the two axes):
 - true sliding variable sigma = gamma e_0 + e_1 with e_tau = F (s_tau - s_{0,tau} - l_tau),
   the same (4.17)/(4.19) as the controller's sigma_hat but on the true state;
 - observer error s - s_hat; NN approximation error zeta_{m,n} = r_{m,n}(s) - r_hat_{m,n}.
+
+Attack measures: ``attack_error_ratio`` (one run) is the RMS position error during the
+attack window over the RMS after T_phi and before the window; :func:`attack_effect` (two runs,
+with and without the attack) gives the L2 gain from omega to the change of the error it
+caused and the largest such change.
 """
 
 from __future__ import annotations
@@ -49,9 +54,9 @@ def errors(arrays: dict, sc: Scenario) -> dict[str, np.ndarray]:
     lead = a["leader"]                                             # (K, 3, 2)
     pos, vel = a["pos"][:, fi], a["vel"][:, fi]
     pos_hat, vel_hat = a["pos_hat"][:, fi], a["vel_hat"][:, fi]
-    b0 = pos - lead[:, None, 0] - offs[:, :, 0]
+    b = _position_error(a, sc)
+    b0, b0_hat = b["b0"], b["b0_hat"]
     b1 = vel - lead[:, None, 1] - offs[:, :, 1]
-    b0_hat = pos_hat - lead[:, None, 0] - offs[:, :, 0]
     b1_hat = vel_hat - lead[:, None, 1] - offs[:, :, 1]
     g = graph.matrices(np.array(sc.graph.adjacency), normalize=sc.graph.normalize)
     e0 = control.consensus_error(g.F, pos, lead[:, None, 0], offs[:, :, 0])
@@ -61,6 +66,7 @@ def errors(arrays: dict, sc: Scenario) -> dict[str, np.ndarray]:
     zeta1 = drift(pos, vel, c1) - a["r_hat"][:, fi][..., 0]
     zeta2 = drift(pos, vel, c2) - a["r_hat"][:, fi][..., 1]
     return {
+        "b0": b0, "b1": b1, "b0_hat": b0_hat, "b1_hat": b1_hat,              # (K, N, 2)
         "pos_err": np.linalg.norm(b0, axis=-1), "vel_err": np.linalg.norm(b1, axis=-1),
         "pos_err_hat": np.linalg.norm(b0_hat, axis=-1),
         "vel_err_hat": np.linalg.norm(b1_hat, axis=-1),
@@ -68,9 +74,58 @@ def errors(arrays: dict, sc: Scenario) -> dict[str, np.ndarray]:
         "obs_pos_err": np.linalg.norm(pos - pos_hat, axis=-1),
         "obs_vel_err": np.linalg.norm(vel - vel_hat, axis=-1),
         "zeta": np.stack([zeta1, zeta2], axis=-1),                  # (K, N, 2, 2)
+        "r": np.stack([drift(pos, vel, c1), drift(pos, vel, c2)], axis=-1),  # (K, N, 2, 2)
         "u_norm": np.linalg.norm(a["u_cmd"][:, fi], axis=-1),
         "clipped": a["clipped"][:, fi].any(axis=-1),
     }
+
+
+def formation_spacing(sc: Scenario, t: np.ndarray) -> float:
+    """The smallest distance between two robots' desired positions s_{0,0} + l_m over ``t``
+    (every robot, leaders included), m. Half of it is the error at which a robot can be
+    nearer another robot's slot than its own: the scale "small" is judged against."""
+    lead = signals.leader_reference(sc, t)[:, 0]                   # (K, 2)
+    desired = lead[:, None] + signals.formation_offsets(sc, t)[:, :, 0]   # (K, R, 2)
+    d = np.linalg.norm(desired[:, :, None] - desired[:, None], axis=-1)
+    R = desired.shape[1]
+    d[:, np.arange(R), np.arange(R)] = np.inf
+    return float(d.min())
+
+
+def attack_effect(attacked: dict, clean: dict, sc: Scenario) -> dict:
+    """What the attack did, from two runs of one scenario: with its attacks (``attacked``)
+    and without them (``clean``, same everything else).
+
+    - ``attack_gain`` (s^2): ||b_att - b_clean||_2 / ||omega||_2, b the (K, N, 2) position
+      formation error, omega the injected signal; both norms L2 over time, followers and
+      axes, so the ratio is the gain from the injected acceleration (m/s^2) to the change of
+      the formation error it caused (m), the transient after the window included.
+    - ``max_attack_deviation`` (m): max over time and followers of |b_att - b_clean|, how far
+      the attack pushed any follower from where it would have been.
+
+    Each also with suffix ``_hat`` for the estimated error (observer states). None when the
+    attacked run has no attack.
+    """
+    fi = np.where(attacked["roles"] == 1)[0]
+    n = min(attacked["t"].size, clean["t"].size)
+    omega = attacked["attack"][:n, fi]
+    den = float(np.sqrt(np.sum(omega**2)))
+    out = {}
+    b_att, b_clean = _position_error(attacked, sc), _position_error(clean, sc)
+    for sfx, key in (("", "b0"), ("_hat", "b0_hat")):
+        diff = b_att[key][:n] - b_clean[key][:n]
+        out[f"attack_gain{sfx}"] = None if den == 0.0 else _f(np.sqrt(np.sum(diff**2)) / den)
+        out[f"max_attack_deviation{sfx}"] = (
+            None if den == 0.0 else _f(np.linalg.norm(diff, axis=-1).max()))
+    return out
+
+
+def _position_error(a: dict, sc: Scenario) -> dict[str, np.ndarray]:
+    """(K, N, 2) position formation errors b0 (true) and b0_hat (estimated)."""
+    fi = np.where(a["roles"] == 1)[0]
+    offs = signals.formation_offsets(sc, a["t"])[:, fi, 0]
+    lead = a["leader"][:, None, 0]
+    return {"b0": a["pos"][:, fi] - lead - offs, "b0_hat": a["pos_hat"][:, fi] - lead - offs}
 
 
 def attack_window(sc: Scenario) -> tuple[float, float] | None:
@@ -126,6 +181,8 @@ def compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None = None,
             "max_nn_error_zeta2": _f(_max(np.abs(e["zeta"][:, j, :, 1]).max(axis=-1))),
             "peak_control": _f(_max(e["u_norm"][:, j])),
             "rms_control": _f(_rms(e["u_norm"][:, j])),
+            "rms_observer_pos_error_after_T_phi": _f(per(e["obs_pos_err"][:, j], _rms, after)),
+            "rms_observer_vel_error_after_T_phi": _f(per(e["obs_vel_err"][:, j], _rms, after)),
         }
         for phase, mask in phases.items():
             m[f"rms_pos_error_{phase}"] = _f(per(e["pos_err"][:, j], _rms, mask))
@@ -157,10 +214,24 @@ def compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None = None,
         "max_nn_error_zeta2": worst("max_nn_error_zeta2"),
         "peak_control": worst("peak_control"),
         "rms_control": _f(per(e["u_norm"], _rms_all, np.ones_like(after))),
+        "rms_observer_pos_error_after_T_phi": _f(per(e["obs_pos_err"], _rms_all, after)),
+        "rms_observer_vel_error_after_T_phi": _f(per(e["obs_vel_err"], _rms_all, after)),
+        "max_observer_pos_error_after_T_phi": _f(per(e["obs_pos_err"], np.max, after)),
+        "formation_spacing": formation_spacing(sc, t),
     }
+    for n in (0, 1):
+        overall[f"rms_nn_error_zeta{n + 1}_after_T_phi"] = _f(
+            per(e["zeta"][..., n], _rms_all, after))
+        overall[f"rms_drift_r{n + 1}_after_T_phi"] = _f(per(e["r"][..., n], _rms_all, after))
     for phase, mask in phases.items():
         overall[f"rms_pos_error_{phase}"] = _f(per(e["pos_err"], _rms_all, mask))
         overall[f"rms_pos_error_hat_{phase}"] = _f(per(e["pos_err_hat"], _rms_all, mask))
+    if window is not None:
+        for sfx in ("", "_hat"):
+            before = overall[f"rms_pos_error{sfx}_before_attack"]
+            during = overall[f"rms_pos_error{sfx}_during_attack"]
+            overall[f"attack_error_ratio{sfx}"] = (
+                None if not before or during is None else during / before)
     simulated = float(t[-1] + (t[1] - t[0])) if t.size > 1 else 0.0
     timing = {"loop_seconds": loop_seconds, "simulated_seconds": simulated,
               "steps": int(t.size),

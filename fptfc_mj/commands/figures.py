@@ -1,0 +1,48 @@
+"""fptfc-mj figures: the paper's Figures 1-16 from a saved run folder."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from fptfc_mj.commands import common
+
+HELP = "draw the paper's Figures 1-16 from a run folder (trajectory.npz + manifest.json)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run_dir", type=Path, help="a folder written by 'fptfc-mj run'")
+    p.add_argument("--out", type=Path, help="where the PNGs go (default RUN_DIR/figures/)")
+    p.add_argument("--no-variants", action="store_true",
+                   help="Fig. 8 from this run's T_phi only (no short T_phi runs)")
+
+
+def load_run(folder: Path):
+    """(arrays, scenario) of a run folder, from trajectory.npz and the manifest's scenario."""
+    from fptfc_mj.output import log
+    from fptfc_mj.scenario import from_dict
+
+    arrays = log.load(folder / "trajectory.npz")
+    manifest = json.loads((folder / "manifest.json").read_text())
+    return arrays, from_dict(manifest["scenario"])
+
+
+def main(args) -> int:
+    from fptfc_mj import runner
+    from fptfc_mj.output import figures
+
+    folder = args.run_dir
+    for name in ("trajectory.npz", "manifest.json"):
+        if not (folder / name).is_file():
+            print(f"fptfc-mj: error: {folder} has no {name} (not a run folder)", file=sys.stderr)
+            return common.EXIT_USAGE
+    arrays, sc = load_run(folder)
+    complete = int(arrays["steps"]) * sc.physics.timestep * sc.physics.control_divisor >= \
+        sc.horizon - 1e-9
+    variants = None if args.no_variants or not complete else runner.t_phi_variants(sc, arrays)
+    out = args.out if args.out is not None else folder / "figures"
+    paths = figures.draw_all(arrays, sc, out, variants=variants)
+    print(f"wrote {len(paths)} figures to {out}/")
+    return common.EXIT_OK
