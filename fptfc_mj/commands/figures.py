@@ -17,6 +17,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, help="where the PNGs go (default RUN_DIR/figures/)")
     p.add_argument("--no-variants", action="store_true",
                    help="Fig. 8 from this run's T_phi only (no short T_phi runs)")
+    p.add_argument("--only", help="comma-separated figure numbers to draw (default 1-16)")
 
 
 def load_run(folder: Path):
@@ -33,6 +34,16 @@ def main(args) -> int:
     from fptfc_mj import runner
     from fptfc_mj.output import figures
 
+    only = None
+    if args.only:
+        try:
+            only = [int(x) for x in args.only.split(",") if x.strip()]
+        except ValueError:
+            only = [0]
+        if not only or any(n not in figures.NAMES for n in only):
+            print(f"fptfc-mj: error: --only: figure numbers are 1-16, got {args.only!r}",
+                  file=sys.stderr)
+            return common.EXIT_USAGE
     folder = args.run_dir
     for name in ("trajectory.npz", "manifest.json"):
         if not (folder / name).is_file():
@@ -41,8 +52,9 @@ def main(args) -> int:
     arrays, sc = load_run(folder)
     complete = int(arrays["steps"]) * sc.physics.timestep * sc.physics.control_divisor >= \
         sc.horizon - 1e-9
-    variants = None if args.no_variants or not complete else runner.t_phi_variants(sc, arrays)
+    skip = args.no_variants or not complete or (only is not None and 8 not in only)
+    variants = None if skip else runner.t_phi_variants(sc, arrays)
     out = args.out if args.out is not None else folder / "figures"
-    paths = figures.draw_all(arrays, sc, out, variants=variants)
+    paths = figures.draw_all(arrays, sc, out, variants=variants, only=only)
     print(f"wrote {len(paths)} figures to {out}/")
     return common.EXIT_OK

@@ -508,7 +508,8 @@ def fig16(r: _Run, path: Path) -> Path:
 
 
 def draw_all(arrays: dict, sc: Scenario, folder: Path, *,
-             variants: list[tuple[float, dict, Scenario]] | None = None) -> list[Path]:
+             variants: list[tuple[float, dict, Scenario]] | None = None,
+             only: list[int] | None = None) -> list[Path]:
     """Write Figures 1-16 of one run into ``folder``; returns their paths.
 
     Args:
@@ -516,12 +517,15 @@ def draw_all(arrays: dict, sc: Scenario, folder: Path, *,
         sc: its resolved scenario.
         folder: where the PNGs go (created if missing).
         variants: (T_phi, arrays, scenario) of runs differing only in T_phi, for Fig. 8.
+        only: figure numbers to draw (default all).
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     r = _Run(arrays, sc)
     out = []
     for number, name in NAMES.items():
+        if only is not None and number not in only:
+            continue
         fn = globals()[f"fig{number:02d}"]
         path = folder / name
         out.append(fn(r, path, variants) if number == 8 else fn(r, path))
@@ -537,14 +541,15 @@ def formation_grid(runs: list[tuple[str, dict, Scenario]], path: Path) -> Path:
     fig = Figure(figsize=(3.6 * cols, 3.6 * rows + 0.6), layout="constrained")
     axs = np.atleast_1d(fig.subplots(rows, cols)).ravel()
     for ax, (label, arrays, sc) in zip(axs, runs):
-        r = _Run(arrays, sc)
-        col = _colors(len(r.names))
-        after = r.t >= r.T_phi
+        t = arrays["t"]
+        count = arrays["pos"].shape[1]
+        col = _colors(count)
+        after = t >= sc.performance.T_phi
         lead = arrays["leader"][:, 0]
-        offs = signals.formation_offsets(sc, r.t)[:, :, 0]
-        for i in range(len(r.names)):
+        offs = signals.formation_offsets(sc, t)[:, :, 0]
+        for i in range(count):
             rel = arrays["pos"][:, i] - lead
-            ax.plot(offs[after, i, 0], offs[after, i, 1], color=col[i], lw=0.8, ls="--")
+            ax.plot(offs[after, i, 0], offs[after, i, 1], color="k", lw=0.8, ls="--")
             ax.plot(rel[after, 0], rel[after, 1], color=col[i], lw=0.5, alpha=0.8)
             ax.plot(*rel[-1], marker="o", color=col[i], ms=4)
         ax.set_xlim(-1.5, 1.5)

@@ -111,7 +111,7 @@ def claims(m: dict) -> list[Claim]:
     return out
 
 
-def _cell(text: str) -> str:
+def cell(text: str) -> str:
     """Markdown table cell: norm bars escaped."""
     return text.replace("|", "\\|")
 
@@ -122,7 +122,7 @@ def render(m: dict, *, title: str) -> str:
              "Each claim of the paper judged on this run's trajectory (metrics.json). "
              "*Estimated* errors use the observer states, *true* errors the robots' states.",
              "", "| claim | verdict | numbers |", "|---|---|---|"]
-    lines += [f"| {_cell(c.claim)} | **{c.verdict}** | {_cell(c.numbers)} |" for c in claims(m)]
+    lines += [f"| {cell(c.claim)} | **{c.verdict}** | {cell(c.numbers)} |" for c in claims(m)]
     if not m.get("complete", True):
         lines += ["", f"The run is incomplete: {m.get('error')}."]
     lines += ["", "Criteria: see `fptfc_mj/output/report.py`; 'holds' needs both the true and "

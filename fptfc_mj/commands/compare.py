@@ -1,0 +1,49 @@
+"""fptfc-mj compare: run several controllers on one scenario; Table 1, formations, REPORT."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from fptfc_mj.commands import common
+
+HELP = "run several controllers on one scenario; writes table1.md/.csv, formations.png"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("--controllers", help="comma-separated controller kinds (default: all)")
+    p.add_argument("--out", type=Path, help="output folder (default renders/<name>_compare/)")
+    p.add_argument("--horizon", type=float, help="simulated time, s (overrides horizon)")
+    common.add_set_argument(p)
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+
+
+def main(args) -> int:
+    from fptfc_mj import comparison
+    from fptfc_mj.controllers import KINDS
+    from fptfc_mj.errors import ScenarioError
+
+    sc, overrides = common.load_scenario(args)
+    kinds = list(KINDS) if not args.controllers else [
+        k.strip() for k in args.controllers.split(",") if k.strip()]
+    for k in kinds:
+        if k not in KINDS:
+            raise ScenarioError("--controllers", f"unknown controller {k!r}; kinds are: "
+                                f"{', '.join(KINDS)}")
+    if not kinds:
+        raise ScenarioError("--controllers", f"no controller given; kinds are: "
+                            f"{', '.join(KINDS)}")
+    out = args.out if args.out is not None else Path("renders") / f"{sc.name}_compare"
+    stop = common.StopFlag()
+    stop.install()
+    result = comparison.compare(sc, kinds, out, progress=not args.quiet, stop_flag=stop,
+                                source=str(args.scenario), overrides=overrides)
+    if result.complete:
+        print(f"wrote {result.folder}/ — table1.md, table1.csv, formations.png, REPORT.md "
+              f"({len(kinds)} controllers)")
+        return common.EXIT_OK
+    print(f"fptfc-mj: compare incomplete: {result.error}; partial outputs in "
+          f"{result.folder}/", file=sys.stderr)
+    return 128 + stop.signum if stop.signum is not None else common.EXIT_FAILED

@@ -1,0 +1,124 @@
+"""Every metric comes from the trajectory: recomputed by plain loops, and moved by
+perturbing the arrays it is computed from."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from fptfc_mj.method import graph
+from fptfc_mj.output import metrics
+from fptfc_mj.scenario import signals
+from tests.short_run import short_run
+
+
+def _copy(arrays):
+    return {k: np.array(v, copy=True) for k, v in arrays.items()}
+
+
+def test_metrics_recomputed_by_a_plain_loop():
+    """Independent plain-Python recomputation of the headline numbers."""
+    sc, a = short_run()
+    m = metrics.compute(a, sc)["overall"]
+    fi = [i for i, r in enumerate(a["roles"]) if r == 1]
+    t = a["t"]
+    offs = signals.formation_offsets(sc, t)
+    T_phi, theta_T = sc.performance.T_phi, sc.performance.theta_T
+    worst, worst_hat, u_peak, u_sq, u_n, clipped = 0.0, 0.0, 0.0, 0.0, 0, 0
+    for k in range(t.size):
+        for i in fi:
+            dx = [a["pos"][k, i, v] - a["leader"][k, 0, v] - offs[k, i, 0, v] for v in (0, 1)]
+            dh = [a["pos_hat"][k, i, v] - a["leader"][k, 0, v] - offs[k, i, 0, v]
+                  for v in (0, 1)]
+            if t[k] >= T_phi:
+                worst = max(worst, math.hypot(*dx))
+                worst_hat = max(worst_hat, math.hypot(*dh))
+            u = math.hypot(*a["u_cmd"][k, i])
+            u_peak, u_sq, u_n = max(u_peak, u), u_sq + u * u, u_n + 1
+            clipped += bool(a["clipped"][k, i].any())
+    assert m["max_pos_error_after_T_phi"] == pytest.approx(worst, rel=1e-12)
+    assert m["max_pos_error_hat_after_T_phi"] == pytest.approx(worst_hat, rel=1e-12)
+    assert m["peak_control"] == pytest.approx(u_peak, rel=1e-12)
+    assert m["rms_control"] == pytest.approx(math.sqrt(u_sq / u_n), rel=1e-12)
+    assert m["envelope_violations_estimated"] == clipped
+    # convergence time: last sample outside |sigma_hat| <= theta_T, plus one step
+    last_out = None
+    for k in range(t.size):
+        if any(abs(a["sigma_hat"][k, i, v]) > theta_T for i in fi for v in (0, 1)):
+            last_out = k
+    expected = t[0] if last_out is None else t[last_out + 1]
+    assert m["convergence_time_estimated"] == pytest.approx(expected)
+    # the true sliding variable, by (4.17)/(4.19) written out neighbour by neighbour
+    g = graph.matrices(np.array(sc.graph.adjacency))
+    k, j = t.size - 1, 3
+    s = 0.0
+    for tau, key in ((0, "pos"), (1, "vel")):
+        x = [a[key][k, fi[n], 0] - offs[k, fi[n], tau, 0] for n in range(len(fi))]
+        e = sum(g.weights[j, n] * (x[j] - x[n]) for n in range(len(fi)))
+        e += g.pinning[j, j] * (x[j] - a["leader"][k, tau, 0])
+        s += (sc.controller.gamma if tau == 0 else 1.0) * e
+    assert metrics.errors(a, sc)["sigma"][k, j, 0] == pytest.approx(s, rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize("array, key", [
+    ("pos", "max_pos_error_after_T_phi"),
+    ("pos_hat", "max_pos_error_hat_after_T_phi"),
+    ("pos_hat", "max_observer_pos_error_after_T_phi"),
+    ("vel", "max_vel_error_after_T_phi"),
+    ("u_cmd", "peak_control"),
+    ("r_hat", "max_nn_error_zeta1"),
+])
+def test_perturbing_the_trajectory_moves_the_metric(array, key):
+    sc, a = short_run()
+    before = metrics.compute(a, sc)["overall"][key]
+    b = _copy(a)
+    k = int(np.searchsorted(b["t"], 0.5))
+    i = int(np.where(b["roles"] == 1)[0][2])
+    b[array][k, i] += 500.0
+    after = metrics.compute(b, sc)["overall"][key]
+    assert after > before + 100.0
+
+
+def test_perturbing_clipped_and_sigma_moves_counts_and_convergence():
+    sc, a = short_run()
+    m0 = metrics.compute(a, sc)["overall"]
+    b = _copy(a)
+    i = int(np.where(b["roles"] == 1)[0][0])
+    b["clipped"][10, i, 0] = not b["clipped"][10, i, 0]
+    b["sigma_hat"][-2, i, 1] = 50.0
+    m1 = metrics.compute(b, sc)["overall"]
+    assert abs(m1["envelope_violations_estimated"] - m0["envelope_violations_estimated"]) == 1
+    assert m1["convergence_time_estimated"] == pytest.approx(b["t"][-1])
+
+
+def test_attack_effect_against_a_plain_loop():
+    """attack_effect from two trajectories: the attacked one and a copy with a known shift of
+    the positions stands in for the attack-free run."""
+    sc, a = short_run()
+    clean = _copy(a)
+    fi = np.where(a["roles"] == 1)[0]
+    rng = np.random.default_rng(0)
+    shift = rng.normal(size=clean["pos"][:, fi].shape) * 0.01
+    clean["pos"][:, fi] -= shift
+    out = metrics.attack_effect(a, clean, sc)
+    num = math.sqrt(sum(float(x) ** 2 for x in shift.ravel()))
+    den = math.sqrt(sum(float(x) ** 2 for x in a["attack"][:, fi].ravel()))
+    assert out["attack_gain"] == pytest.approx(num / den, rel=1e-10)
+    assert out["max_attack_deviation"] == pytest.approx(np.linalg.norm(shift, axis=-1).max())
+    assert out["attack_gain_hat"] == 0.0                     # estimates untouched
+    no_attack = _copy(a)
+    no_attack["attack"][:] = 0.0
+    assert metrics.attack_effect(no_attack, clean, sc)["attack_gain"] is None
+
+
+def test_formation_spacing_of_the_paper_ring(paper):
+    """Eight slots 45 degrees apart on a 0.5 m ring around robot 1: the nearest two are a
+    chord 2 r sin(pi/8) apart (nearer than the 0.5 m to the centre)."""
+    t = np.linspace(0.0, 3.0, 31)
+    assert metrics.formation_spacing(paper, t) == pytest.approx(np.sin(np.pi / 8), rel=1e-9)
+    wide = dataclasses.replace(paper, formation=dataclasses.replace(
+        paper.formation, offset=("2*cos(pi/4*(m - 2))", "2*sin(pi/4*(m - 2))")))
+    assert metrics.formation_spacing(wide, t) == pytest.approx(4 * np.sin(np.pi / 8))

@@ -1,0 +1,63 @@
+"""REPORT.md verdicts follow the stated criteria."""
+
+from __future__ import annotations
+
+import copy
+
+from fptfc_mj.output import metrics, report
+from tests.short_run import short_run
+
+BASE = {
+    "T_phi": 2.0, "theta_T": 1.0, "attack_window": [5.0, 10.0], "complete": True,
+    "overall": {
+        "formation_spacing": 0.4,
+        "envelope_violations_estimated": 0, "envelope_exits_true": 0,
+        "convergence_time_estimated": 1.0, "convergence_time_true": 1.5,
+        "max_pos_error_hat_after_T_phi": 0.05, "max_pos_error_after_T_phi": 0.1,
+        "max_attack_deviation": 0.05, "max_attack_deviation_hat": 0.05,
+        "attack_gain": 0.1, "attack_gain_hat": 0.1,
+        "rms_nn_error_zeta1_after_T_phi": 0.1, "rms_drift_r1_after_T_phi": 1.0,
+        "rms_nn_error_zeta2_after_T_phi": 0.1, "rms_drift_r2_after_T_phi": 1.0,
+        "max_observer_pos_error_after_T_phi": 0.1, "rms_observer_pos_error_after_T_phi": 0.05,
+        "rms_observer_vel_error_after_T_phi": 0.1,
+    },
+}
+
+
+def _verdicts(m):
+    return [c.verdict for c in report.claims(m)]
+
+
+def test_all_claims_hold_on_good_numbers():
+    assert _verdicts(BASE) == [report.HOLDS] * 6
+
+
+def test_each_criterion_flips_its_verdict():
+    cases = [
+        (0, {"envelope_exits_true": 3}, report.EST_ONLY),
+        (0, {"envelope_violations_estimated": 1, "envelope_exits_true": 1}, report.FAILS),
+        (1, {"convergence_time_true": None}, report.EST_ONLY),
+        (1, {"convergence_time_true": 2.5, "convergence_time_estimated": 2.1}, report.FAILS),
+        (2, {"max_pos_error_after_T_phi": 0.21}, report.EST_ONLY),     # half spacing 0.2
+        (3, {"max_attack_deviation": 0.3, "max_attack_deviation_hat": 0.3}, report.FAILS),
+        (3, {"max_attack_deviation": None}, report.UNMEASURED),
+        (4, {"rms_nn_error_zeta2_after_T_phi": 0.6}, report.FAILS),
+        (4, {"rms_nn_error_zeta1_after_T_phi": None}, report.UNMEASURED),
+        (5, {"max_observer_pos_error_after_T_phi": 0.25}, report.FAILS),
+    ]
+    for index, change, verdict in cases:
+        m = copy.deepcopy(BASE)
+        m["overall"].update(change)
+        got = _verdicts(m)
+        assert got[index] == verdict, (change, got)
+        assert got[:index] + got[index + 1:] == [report.HOLDS] * 5, change
+
+
+def test_report_of_a_run_quotes_its_metrics():
+    sc, arrays = short_run()
+    m = metrics.compute(arrays, sc)
+    text = report.render(m, title="t")
+    o = m["overall"]
+    assert f"estimated {o['envelope_violations_estimated']}, true " \
+           f"{o['envelope_exits_true']}" in text
+    assert "\\|sigma\\|" in text                               # table cells escaped
