@@ -44,10 +44,12 @@ def test_each_criterion_flips_its_verdict():
         (4, {"rms_nn_error_zeta2_after_T_phi": 0.6}, report.FAILS),
         (4, {"rms_nn_error_zeta1_after_T_phi": None}, report.UNMEASURED),
         (5, {"max_observer_pos_error_after_T_phi": 0.25}, report.FAILS),
+        (5, {"controller": "ppc_oracle"}, report.UNMEASURED),
     ]
     for index, change, verdict in cases:
         m = copy.deepcopy(BASE)
         m["overall"].update(change)
+        m.update({k: v for k, v in change.items() if k == "controller"})
         got = _verdicts(m)
         assert got[index] == verdict, (change, got)
         assert got[:index] + got[index + 1:] == [report.HOLDS] * 5, change

@@ -238,7 +238,8 @@ def compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None = None,
               "us_per_step": None if not loop_seconds or not t.size
               else 1e6 * loop_seconds / t.size,
               "real_time_factor": None if not loop_seconds else simulated / loop_seconds}
-    return {"complete": bool(complete), "error": error, "T_phi": T_phi, "theta_T": theta_T,
+    return {"complete": bool(complete), "error": error, "controller": sc.controller.kind,
+            "T_phi": T_phi, "theta_T": theta_T,
             "attack_window": list(window) if window else None, "overall": overall,
             "followers": followers, "timing": timing}
 

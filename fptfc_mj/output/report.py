@@ -16,7 +16,8 @@ The criteria, stated in the report itself:
   (``max_attack_deviation``, from a run without the attack).
 - NN approximation: RMS of zeta_m,n after T_phi below half the RMS of r_m,n itself, for both
   networks (the network removes at least half of what it is meant to learn).
-- Observer convergence: max observer position error after T_phi below half the spacing.
+- Observer convergence: max observer position error after T_phi below half the spacing
+  (not measured for a controller without observer).
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ from fptfc_mj.output import files
 HOLDS, EST_ONLY, FAILS, UNMEASURED = ("holds", "holds for the estimated error only",
                                       "does not hold", "not measured")
 NN_FRACTION = 0.5
+NO_OBSERVER = ("ppc_oracle",)
+"""Controllers handed the true state: their observer error is zero by construction."""
 
 
 @dataclass(frozen=True)
@@ -102,7 +105,7 @@ def claims(m: dict) -> list[Claim]:
     e_max = o.get("max_observer_pos_error_after_T_phi")
     e_rms = o.get("rms_observer_pos_error_after_T_phi")
     v_rms = o.get("rms_observer_vel_error_after_T_phi")
-    ok = _below(e_max, half)
+    ok = None if m.get("controller") in NO_OBSERVER else _below(e_max, half)
     out.append(Claim("Observer convergence (s_hat -> s)",
                      UNMEASURED if ok is None else (HOLDS if ok else FAILS),
                      f"observer position error after T_phi: max {_g(e_max, ' m')}, RMS "
