@@ -19,6 +19,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-video", action="store_true", help="skip the MP4")
     p.add_argument("--no-figures", action="store_true",
                    help="skip Figures 1-16 (and the short T_phi runs of Fig. 8)")
+    p.add_argument("--no-report", action="store_true",
+                   help="skip REPORT.md (and the attack-free reference run it takes)")
     common.add_set_argument(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
@@ -31,6 +33,7 @@ def main(args) -> int:
     stop = common.StopFlag()
     stop.install()
     outcome = runner.run(sc, out, video=not args.no_video, figures=not args.no_figures,
+                         report=not args.no_report,
                          progress=not args.quiet,
                          stop_flag=stop, source=str(args.scenario), overrides=overrides)
     o = outcome.metrics["overall"]

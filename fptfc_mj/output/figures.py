@@ -337,8 +337,9 @@ def fig11(r: _Run, path: Path) -> Path:
     col = _colors(len(r.names))
     for v, axis in enumerate("xy"):
         ax = axs[v]
-        for i in hit:
-            ax.plot(r.t, omega[:, i, v], color=col[i], lw=1.0, label=r.names[i])
+        for n, i in enumerate(hit):                       # identical signals stay visible
+            ax.plot(r.t, omega[:, i, v], color=col[i], lw=2.4 - 0.6 * (n % 3),
+                    ls=("-", "--", ":")[n % 3], label=r.names[i])
         if not hit:
             ax.text(0.5, 0.5, "no attack in this scenario", ha="center", va="center",
                     transform=ax.transAxes)
