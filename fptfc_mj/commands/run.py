@@ -9,7 +9,7 @@ from pathlib import Path
 
 from fptfc_mj.commands import common
 
-HELP = "simulate a scenario; writes MP4, metrics, trajectory"
+HELP = "simulate a scenario; writes MP4, metrics, trajectory, figures, REPORT.md"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
