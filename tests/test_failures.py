@@ -28,14 +28,20 @@ def _cli(*args, cwd):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+def _quick(sc, out, **kw):
+    """runner.run without MP4, figures, report or progress bars (unless ``kw`` says so)."""
+    return runner.run(sc, out, **{"video": False, "figures": False, "report": False,
+                                  "progress": False, **kw})
+
+
 def _json(path):
     return json.loads(path.read_text())
 
 
 def test_divergent_run_exits_1_names_time_and_robot_and_keeps_outputs(tmp_path):
     out = tmp_path / "div"
-    p = _cli("run", str(PAPER), "--out", str(out), "--no-video", "--quiet", "--horizon", "0.5",
-             "--set", UNSTABLE, cwd=tmp_path)
+    p = _cli("run", str(PAPER), "--out", str(out), "--no-video", "--no-figures", "--no-report",
+             "--quiet", "--horizon", "0.5", "--set", UNSTABLE, cwd=tmp_path)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 1, err
     assert "Traceback" not in err
@@ -51,7 +57,8 @@ def test_divergent_run_exits_1_names_time_and_robot_and_keeps_outputs(tmp_path):
 @pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_signal_to_a_real_run_ends_it_cleanly(tmp_path, sig, code):
     out = tmp_path / "run"
-    p = _cli("run", str(PAPER), "--out", str(out), "--no-video", cwd=tmp_path)
+    p = _cli("run", str(PAPER), "--out", str(out), "--no-video", "--no-figures", "--no-report",
+             cwd=tmp_path)
     first = p.stderr.readline()                 # printed once the scenario is loaded
     assert "simulating" in first, first
     time.sleep(1.5)                             # into the loop (20 s take several seconds)
@@ -121,15 +128,14 @@ def _files(folder):
 
 def test_failed_rerun_never_destroys_a_good_run(tmp_path, monkeypatch):
     out = tmp_path / "r"
-    good = runner.run(paper_with("horizon=0.03"), out, video=False, progress=False)
+    good = _quick(paper_with("horizon=0.03"), out)
     assert good.complete and good.folder == out
     before = _files(out)
-    bad = runner.run(paper_with("horizon=0.5", UNSTABLE), out, video=False, progress=False)
+    bad = _quick(paper_with("horizon=0.5", UNSTABLE), out)
     assert not bad.complete and bad.folder == tmp_path / "r.incomplete"
     assert _files(out) == before
     assert _json(bad.folder / "metrics.json")["complete"] is False
-    stopped = runner.run(paper_with("horizon=0.03"), out, video=False, progress=False,
-                         stop_flag=lambda: True)
+    stopped = _quick(paper_with("horizon=0.03"), out, stop_flag=lambda: True)
     assert stopped.folder == tmp_path / "r.incomplete" and _files(out) == before
 
     from fptfc_mj.output import metrics
@@ -139,21 +145,20 @@ def test_failed_rerun_never_destroys_a_good_run(tmp_path, monkeypatch):
 
     monkeypatch.setattr(metrics, "compute", broken)
     with pytest.raises(RuntimeError):
-        runner.run(paper_with("horizon=0.03"), out, video=False, progress=False)
+        _quick(paper_with("horizon=0.03"), out)
     assert _files(out) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r", "r.incomplete"]   # no staging
     monkeypatch.undo()
-    again = runner.run(paper_with("horizon=0.04"), out, video=False, progress=False)
+    again = _quick(paper_with("horizon=0.04"), out)
     assert again.complete and _files(out) != before
     assert int(trajectory.load(out / "trajectory.npz")["steps"]) == 40
 
 
 def test_incomplete_run_replaces_an_incomplete_one(tmp_path):
     out = tmp_path / "r"
-    first = runner.run(paper_with("horizon=0.03"), out, video=False, progress=False,
-                       stop_flag=lambda: True)
+    first = _quick(paper_with("horizon=0.03"), out, stop_flag=lambda: True)
     assert first.folder == out
-    second = runner.run(paper_with("horizon=0.5", UNSTABLE), out, video=False, progress=False)
+    second = _quick(paper_with("horizon=0.5", UNSTABLE), out)
     assert second.folder == out and "diverged" in _json(out / "metrics.json")["error"]
 
 
@@ -163,14 +168,16 @@ def test_output_folder_that_is_not_a_run_is_refused_before_running(tmp_path, cap
     home.mkdir()
     (home / "thesis.tex").write_text("precious")
     with pytest.raises(OutputError, match="is not empty and holds no run"):
-        runner.run(paper_with("horizon=0.01"), home, video=False, progress=False)
-    rc = cli.main(["run", str(PAPER), "--out", str(home), "--quiet", "--no-video"])
+        _quick(paper_with("horizon=0.01"), home)
+    rc = cli.main(["run", str(PAPER), "--out", str(home), "--quiet", "--no-video",
+                   "--no-figures", "--no-report"])
     assert rc == 2 and "holds no run" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["home"]
     assert (home / "thesis.tex").read_text() == "precious"
     afile = tmp_path / "afile"
     afile.write_text("x")
-    rc = cli.main(["run", str(PAPER), "--out", str(afile), "--quiet", "--no-video"])
+    rc = cli.main(["run", str(PAPER), "--out", str(afile), "--quiet", "--no-video",
+                   "--no-figures"])
     assert rc == 2 and "is not a folder" in capsys.readouterr().err
 
 
@@ -184,8 +191,8 @@ def test_bad_scenario_writes_nothing(tmp_path, capsys, restore_signals):
 
 def test_same_scenario_twice_gives_identical_outputs(tmp_path):
     sc = paper_with("horizon=0.2", "attacks[0].start=0.05", "attacks[0].stop=0.15")
-    a = runner.run(sc, tmp_path / "a", video=False, progress=False)
-    b = runner.run(sc, tmp_path / "b", video=False, progress=False)
+    a = _quick(sc, tmp_path / "a")
+    b = _quick(sc, tmp_path / "b")
     ta, tb = trajectory.load(a.folder / "trajectory.npz"), trajectory.load(b.folder /
                                                                            "trajectory.npz")
     assert ta.keys() == tb.keys()
@@ -230,18 +237,33 @@ def test_stop_during_render_keeps_the_frames_and_marks_incomplete(tmp_path, monk
     sc = paper_with("horizon=0.5", "video.fps=60")
     polls = []
 
-    def stop():                      # the loop polls once per step (500), then the render
-        polls.append(1)
-        return len(polls) > 500 + 10
+    def stop():                      # the loop polls once per step (500), one check after it,
+        polls.append(1)              # then once per rendered frame
+        return len(polls) > 500 + 1 + 10
 
-    outcome = runner.run(sc, tmp_path / "v", progress=False, stop_flag=stop)
+    outcome = _quick(sc, tmp_path / "v", video=True, stop_flag=stop)
     assert not outcome.complete and outcome.error == "interrupted while rendering, after 11 frames"
     m = _json(outcome.folder / "metrics.json")
-    assert m["complete"] is False and m["video"]["frames"] == 11
-    assert m["video"]["file"] == "paper.mp4"
+    assert m["complete"] is False and m["timing"]["video"]["frames"] == 11
+    assert m["timing"]["video"]["file"] == "paper.mp4"
     assert _json(outcome.folder / "manifest.json")["complete"] is False
     assert _mp4_frames(outcome.folder / "paper.mp4") == 11
     assert fake.arrays["t"].size == 500
+
+
+def test_stop_after_the_simulation_ends_the_reference_run(tmp_path):
+    sc = paper_with("horizon=0.2")                      # has an attack: report needs a 2nd run
+    polls = []
+
+    def stop():                                          # 200 loop polls, 1 check, then 50
+        polls.append(1)
+        return len(polls) > 200 + 1 + 50
+
+    outcome = _quick(sc, tmp_path / "r", report=True, stop_flag=stop)
+    assert not outcome.complete
+    assert outcome.error == "interrupted after the simulation, in the attack-free reference run"
+    assert _json(outcome.folder / "metrics.json")["complete"] is False
+    assert int(trajectory.load(outcome.folder / "trajectory.npz")["steps"]) == 200
 
 
 def test_render_gets_only_rows_with_finite_positions():
@@ -317,7 +339,8 @@ def _mp4_frames(path) -> int:
 def test_divergent_run_leaves_a_playable_mp4_up_to_the_divergence(tmp_path):
     pytest.importorskip("fptfc_mj.output.video")
     out = tmp_path / "div"
-    p = _cli("run", str(PAPER), "--out", str(out), "--quiet", "--horizon", "2",
+    p = _cli("run", str(PAPER), "--out", str(out), "--quiet", "--no-figures", "--no-report",
+             "--horizon", "2",
              "--set", SLOW_DIVERGENCE, *SMALL_VIDEO, cwd=tmp_path)
     _, err = p.communicate(timeout=300)
     assert p.returncode == 1, err
@@ -331,7 +354,8 @@ def test_divergent_run_leaves_a_playable_mp4_up_to_the_divergence(tmp_path):
 def test_interrupted_run_leaves_a_playable_mp4(tmp_path):
     pytest.importorskip("fptfc_mj.output.video")
     out = tmp_path / "int"
-    p = _cli("run", str(PAPER), "--out", str(out), *SMALL_VIDEO, cwd=tmp_path)
+    p = _cli("run", str(PAPER), "--out", str(out), "--no-figures", "--no-report", *SMALL_VIDEO,
+             cwd=tmp_path)
     assert "simulating" in p.stderr.readline()
     time.sleep(1.5)
     p.send_signal(signal.SIGINT)

@@ -167,7 +167,7 @@ def test_path_problems(tmp_path, capsys):
     ("physics.control_divisor=7", "physics.control_divisor: 7 does not divide"),
     ("horizon=0.0105", "horizon: 0.0105 s is not a whole number of physics steps"),
     ("horizon=1e9", "horizon: 1e+09 s at a timestep of 0.001 s is 1e+12 physics steps"),
-    ("horizon=600", f"horizon: 600 s logs 600000 samples of 9 robots, about 1.62 GB; the "
+    ("horizon=600", f"horizon: 600 s logs 600000 samples of 9 robots, about 1.73 GB; the "
                     f"limit is {MAX_ROBOT_SAMPLES:.0e} robot-samples"),
     ("horizon=" + "9" * 400, "horizon: expected a finite number, got an integer too large"),
     ("observer.y1=0", "observer.y1: expected a value > 0"),
@@ -216,7 +216,7 @@ def test_log_memory_per_robot_sample_is_what_the_limit_assumes():
 
     per_robot_sample = (nbytes(5) - nbytes(4)) / 100
     tables = (3 * 2 + 2) * 8            # the loop's offsets (K,R,3,2) and omega (K,R,2) tables
-    assert per_robot_sample == len(ROBOT_ARRAYS) * 16 + 2 + 32 + 32
+    assert per_robot_sample == len(ROBOT_ARRAYS) * 16 + 2 + 32 + 32   # layout of output/log.py
     assert per_robot_sample + tables <= BYTES_PER_ROBOT_SAMPLE < 1.1 * (per_robot_sample + tables)
 
 

@@ -61,6 +61,13 @@ def weight_rhs(beta, feats, innovation, *, xi: float, alpha: float, gain: float)
     return xi * gain * innovation[..., None] * feats - alpha * beta
 
 
+def high_gain(a1: float, a2: float, epsilon: float) -> tuple[float, float]:
+    """Gains (y1, y2) = (a1 / epsilon, a2 / epsilon^2) of a high-gain observer of the form
+    (4.7) without networks: the error system's poles are those of s^2 + a1 s + a2 scaled by
+    1 / epsilon (a1 = 2, a2 = 1: a double pole at -1 / epsilon)."""
+    return a1 / epsilon, a2 / epsilon**2
+
+
 def gain_norm_sq(y1: float, y2: float) -> float:
     """||N_m^T Y_m^{-1}||^2 of Theorem 4.3, N_m = [1, 0]^T, Y_m = diag(y1, y2): 1 / y1^2."""
     return float(np.sum((np.array([1.0, 0.0]) @ np.linalg.inv(np.diag([y1, y2]))) ** 2))

@@ -30,14 +30,14 @@ MAX_NODES = 200_000
 """YAML nodes a document may expand to, aliases counted at every use (the paper's has ~250)."""
 MAX_DEPTH = 32
 """Nesting depth of a YAML document (the schema's deepest key is 4 levels down)."""
-BYTES_PER_ROBOT_SAMPLE = 300
-"""Memory one robot costs per logged sample: the trajectory log holds 226 bytes of arrays
-per robot and sample (output/log.py; a test checks this figure) and the loop's precomputed
-offset and attack tables 64 more."""
+BYTES_PER_ROBOT_SAMPLE = 320
+"""Memory one robot costs per logged sample: the trajectory log's arrays (output/log.py,
+242 bytes per robot and sample now) and the loop's precomputed offset and attack tables (64
+more), rounded up; a test keeps this within 10% of the log's actual layout."""
 MAX_ROBOT_SAMPLES = 5_000_000
-"""Logged samples x robots a run may hold: 5e6 x 300 B = 1.5 GB for the trajectory alone,
+"""Logged samples x robots a run may hold: 5e6 x 320 B = 1.6 GB for the trajectory alone,
 which the metrics' error signals roughly double; the paper scenario (9 robots, 1 ms) reaches
-it at a horizon of 555 s. Raise ``physics.control_divisor`` to log less often."""
+it at a horizon of 556 s. Raise ``physics.control_divisor`` to log less often."""
 MAX_PHYSICS_STEPS = 10**9
 """Physics steps a run may take (about an hour of MuJoCo stepping alone on these machines)."""
 

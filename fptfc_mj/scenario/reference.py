@@ -192,7 +192,9 @@ def _limits() -> str:
   are refused.
 - Logged samples (horizon / (timestep x control_divisor)) x robots: at most
   {MAX_ROBOT_SAMPLES:.0e}. Each robot-sample costs about {BYTES_PER_ROBOT_SAMPLE}
-  bytes in memory, so the limit keeps the trajectory near 1.5 GB (the metrics roughly double
-  it); the paper scenario (9 robots, 1 ms) reaches it at a horizon of about 555 s.
+  bytes in memory, so the limit keeps the trajectory near
+  {MAX_ROBOT_SAMPLES * BYTES_PER_ROBOT_SAMPLE / 1e9:.1f} GB (the metrics roughly double it);
+  the paper scenario (9 robots, 1 ms) reaches it at a horizon of about
+  {MAX_ROBOT_SAMPLES / 9 * 0.001:.0f} s.
 - Physics steps (horizon / timestep): at most {MAX_PHYSICS_STEPS:.0e}.
 """
