@@ -100,7 +100,7 @@ def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
         bar.close()
     staging = files.staging_dir(out)
     try:
-        log.save(staging / "trajectory.npz", result.arrays)
+        files.write_via(staging / "trajectory.npz", lambda tmp: log.save(tmp, result.arrays))
         files.write_text(staging / "model.xml", result.scene.xml)
         m = metrics.compute(result.arrays, sc, loop_seconds=result.loop_seconds,
                             complete=result.complete, error=result.error)

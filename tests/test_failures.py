@@ -364,3 +364,31 @@ def test_interrupted_run_leaves_a_playable_mp4(tmp_path):
     simulated = float(trajectory.load(out / "trajectory.npz")["t"][-1])
     frames = _mp4_frames(out / "paper.mp4")
     assert 1 <= frames <= int(np.ceil(simulated * 20)) + 1
+
+
+def test_compare_refuses_a_folder_that_is_not_a_run(tmp_path, capsys, restore_signals):
+    home = tmp_path / "home"
+    home.mkdir()
+    (home / "notes.txt").write_text("keep")
+    rc = cli.main(["compare", str(PAPER), "--out", str(home), "--quiet", "--horizon", "0.01",
+                   "--controllers", "linear"])
+    assert rc == 2 and "holds no run" in capsys.readouterr().err
+    assert [p.name for p in tmp_path.iterdir()] == ["home"]
+    assert [p.name for p in home.iterdir()] == ["notes.txt"]
+
+
+def test_write_via_leaves_no_partial_file(tmp_path):
+    from fptfc_mj.output import files
+
+    target = tmp_path / "a.txt"
+    target.write_text("old")
+
+    def failing(tmp):
+        tmp.write_text("half")
+        raise OSError("disk full")
+
+    with pytest.raises(OSError):
+        files.write_via(target, failing)
+    assert target.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["a.txt"]
+    files.write_via(target, lambda tmp: tmp.write_text("new"))
+    assert target.read_text() == "new" and [p.name for p in tmp_path.iterdir()] == ["a.txt"]

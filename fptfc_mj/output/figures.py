@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 
 from fptfc_mj import attacks as attack_lib
 from fptfc_mj.method import graph
-from fptfc_mj.output import metrics
+from fptfc_mj.output import files, metrics
 from fptfc_mj.scenario import signals
 from fptfc_mj.scenario.schema import Scenario
 
@@ -71,7 +71,8 @@ def _colors(n: int):
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    fig.savefig(path, dpi=DPI, metadata=_PNG_META)
+    files.write_via(path, lambda tmp: fig.savefig(tmp, dpi=DPI, metadata=_PNG_META,
+                                                   format="png"))
     return path
 
 

@@ -27,9 +27,13 @@ RUN_MARKERS = ("manifest.json", "metrics.json")
 
 
 def staging_dir(destination: Path) -> Path:
-    """A new empty folder next to ``destination`` (same file system, so renames are atomic)."""
+    """A new empty folder next to ``destination`` (same file system, so renames are atomic).
+
+    Raises OutputError (see :func:`check_destination`) when ``destination`` holds something
+    other than a run: every writer of a run folder starts here, so none can replace one.
+    """
     destination = Path(destination)
-    destination.parent.mkdir(parents=True, exist_ok=True)
+    check_destination(destination)
     return Path(tempfile.mkdtemp(prefix=f".{destination.name}.", suffix=".partial",
                                  dir=destination.parent))
 
@@ -84,9 +88,21 @@ def publish(staging: Path, destination: Path, *, complete: bool) -> Path:
 
 def write_text(path: Path, text: str) -> None:
     """Write via a temporary name and a rename."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    write_via(path, lambda tmp: tmp.write_text(text))
+
+
+def write_via(path: Path, writer) -> None:
+    """``writer(tmp)`` writes the file at a temporary name beside ``path``, which is then
+    renamed to ``path`` (a reader never sees a half-written file); the temporary file is
+    removed if ``writer`` fails."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        writer(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
 
 
 def write_json(path: Path, data) -> None:
