@@ -166,6 +166,9 @@ def _render(sc: Scenario, dt: float, result, staging: Path, progress: bool, stop
     from fptfc_mj.output.video import write_video
 
     arrays = finite_prefix(result.arrays)
+    if arrays["t"].size < 2:
+        return {"frames": 0, "skipped": f"{arrays['t'].size} finite sample(s): too few to "
+                "render"}
     v = sc.video
     vbar = _bar(int(arrays["t"].size * dt * v.fps), progress, "render")
     frames = [0]
@@ -210,7 +213,7 @@ def _decodes(path: Path) -> bool:
         return False
 
 
-PER_ROBOT_STATIC = ("roles", "names", "steps")
+PER_ROBOT_STATIC = ("roles", "names")
 
 
 def finite_prefix(arrays: dict) -> dict:
@@ -219,7 +222,9 @@ def finite_prefix(arrays: dict) -> dict:
     n = int(np.argmax(bad)) if bad.any() else bad.size
     if n == bad.size:
         return arrays
-    return {k: (v if k in PER_ROBOT_STATIC else v[:n]) for k, v in arrays.items()}
+    out = {k: (v if k in PER_ROBOT_STATIC or k == "steps" else v[:n]) for k, v in arrays.items()}
+    out["steps"] = np.array(n)
+    return out
 
 
 def _bar(total: int, enabled: bool, desc: str):

@@ -266,13 +266,27 @@ def test_stop_after_the_simulation_ends_the_reference_run(tmp_path):
     assert int(trajectory.load(outcome.folder / "trajectory.npz")["steps"]) == 200
 
 
+def test_a_run_stopped_at_its_first_step_is_written_without_video(tmp_path, monkeypatch):
+    import types
+
+    fake = _FakeVideo()
+    monkeypatch.setitem(sys.modules, "fptfc_mj.output.video",
+                        types.SimpleNamespace(write_video=fake.write_video))
+    outcome = _quick(paper_with("horizon=0.05"), tmp_path / "one", video=True,
+                     stop_flag=lambda: True)
+    assert not outcome.complete and fake.arrays is None
+    m = _json(outcome.folder / "metrics.json")
+    assert m["timing"]["video"]["skipped"].startswith("1 finite sample")
+    assert int(trajectory.load(outcome.folder / "trajectory.npz")["steps"]) == 1
+
+
 def test_render_gets_only_rows_with_finite_positions():
     arrays = {"t": np.arange(4.0), "pos": np.zeros((4, 3, 2)), "roles": np.ones(3),
               "names": np.array(["a", "b", "c"]), "steps": np.array(4)}
     arrays["pos"][2, 1, 0] = np.nan
     cut = runner.finite_prefix(arrays)
     assert cut["t"].tolist() == [0.0, 1.0] and cut["pos"].shape == (2, 3, 2)
-    assert cut["roles"] is arrays["roles"] and cut["names"].size == 3
+    assert cut["roles"] is arrays["roles"] and cut["names"].size == 3 and cut["steps"] == 2
     assert runner.finite_prefix({**arrays, "pos": np.zeros((4, 3, 2))})["t"].size == 4
 
 
@@ -392,3 +406,14 @@ def test_write_via_leaves_no_partial_file(tmp_path):
     assert target.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["a.txt"]
     files.write_via(target, lambda tmp: tmp.write_text("new"))
     assert target.read_text() == "new" and [p.name for p in tmp_path.iterdir()] == ["a.txt"]
+
+
+@pytest.mark.slow   # ~9 s of figures; the default tests cover the same run without them
+def test_divergent_run_with_figures_and_report_keeps_them(tmp_path):
+    outcome = _quick(paper_with("horizon=0.5", UNSTABLE), tmp_path / "d", figures=True,
+                     report=True)
+    assert not outcome.complete and "diverged" in outcome.error
+    names = sorted(p.name for p in outcome.folder.iterdir())
+    assert names == ["REPORT.md", "figures", "manifest.json", "metrics.json", "model.xml",
+                     "trajectory.npz"]
+    assert len(list((outcome.folder / "figures").glob("*.png"))) >= 10
