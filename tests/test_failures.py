@@ -20,6 +20,16 @@ from fptfc_mj.sim.loop import StepLoop
 from tests.conftest import PAPER, paper_with
 
 UNSTABLE = "observer.y1=3000"      # y1 dt = 3: the Euler observer's error grows 2x per step
+SLOW_DIVERGENCE = "observer.y1=2010"    # |1 - y1 dt| = 1.01: diverges at t = 0.825 s
+SMALL_VIDEO = ("--set", "video.width=160", "--set", "video.height=120", "--set",
+               "video.fps=20")
+
+
+def _mp4_frames(path) -> int:
+    """Frames ffmpeg decodes from ``path`` (it decodes the whole file: a playable MP4)."""
+    import imageio_ffmpeg
+
+    return imageio_ffmpeg.count_frames_and_secs(str(path))[0]
 
 
 def _cli(*args, cwd):
@@ -54,22 +64,33 @@ def test_divergent_run_exits_1_names_time_and_robot_and_keeps_outputs(tmp_path):
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
 
 
+def _has_video() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("fptfc_mj.output.video") is not None
+
+
 @pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_signal_to_a_real_run_ends_it_cleanly(tmp_path, sig, code):
+    """SIGINT also renders the MP4 of what ran (when output.video exists): it must decode."""
     out = tmp_path / "run"
-    p = _cli("run", str(PAPER), "--out", str(out), "--no-video", "--no-figures", "--no-report",
-             cwd=tmp_path)
+    video = sig == signal.SIGINT and _has_video()
+    p = _cli("run", str(PAPER), "--out", str(out), "--no-figures", "--no-report",
+             *(SMALL_VIDEO if video else ("--no-video",)), cwd=tmp_path)
     first = p.stderr.readline()                 # printed once the scenario is loaded
     assert "simulating" in first, first
     time.sleep(1.5)                             # into the loop (20 s take several seconds)
     p.send_signal(sig)
-    _, err = p.communicate(timeout=120)
+    _, err = p.communicate(timeout=300)
     assert p.returncode == code, err
     assert "interrupted at t = " in err and "Traceback" not in err
     assert _json(out / "metrics.json")["complete"] is False
     assert _json(out / "manifest.json")["complete"] is False
-    steps = int(trajectory.load(out / "trajectory.npz")["steps"])
-    assert 0 < steps < 20000
+    a = trajectory.load(out / "trajectory.npz")
+    assert 0 < int(a["steps"]) < 20000
+    if video:
+        frames = _mp4_frames(out / "paper.mp4")
+        assert 1 <= frames <= int(np.ceil(float(a["t"][-1]) * 20)) + 1
 
 
 def test_stop_flag_in_process_ends_the_loop_at_that_step():
@@ -338,18 +359,6 @@ def test_second_signal_stops_at_once(monkeypatch, capsys):
 
 # ------------------------------------------------------------ the MP4 of a stopped run
 
-SLOW_DIVERGENCE = "observer.y1=2010"    # |1 - y1 dt| = 1.01: diverges at t = 0.825 s
-SMALL_VIDEO = ("--set", "video.width=160", "--set", "video.height=120", "--set",
-               "video.fps=20")
-
-
-def _mp4_frames(path) -> int:
-    """Frames ffmpeg decodes from ``path`` (it decodes the whole file: a playable MP4)."""
-    import imageio_ffmpeg
-
-    return imageio_ffmpeg.count_frames_and_secs(str(path))[0]
-
-
 def test_divergent_run_leaves_a_playable_mp4_up_to_the_divergence(tmp_path):
     pytest.importorskip("fptfc_mj.output.video")
     out = tmp_path / "div"
@@ -363,21 +372,6 @@ def test_divergent_run_leaves_a_playable_mp4_up_to_the_divergence(tmp_path):
     frames = _mp4_frames(out / "paper.mp4")
     assert 1 <= frames <= int(np.ceil(simulated * 20)) + 1
     assert _json(out / "metrics.json")["complete"] is False
-
-
-def test_interrupted_run_leaves_a_playable_mp4(tmp_path):
-    pytest.importorskip("fptfc_mj.output.video")
-    out = tmp_path / "int"
-    p = _cli("run", str(PAPER), "--out", str(out), "--no-figures", "--no-report", *SMALL_VIDEO,
-             cwd=tmp_path)
-    assert "simulating" in p.stderr.readline()
-    time.sleep(1.5)
-    p.send_signal(signal.SIGINT)
-    _, err = p.communicate(timeout=300)
-    assert p.returncode == 130, err
-    simulated = float(trajectory.load(out / "trajectory.npz")["t"][-1])
-    frames = _mp4_frames(out / "paper.mp4")
-    assert 1 <= frames <= int(np.ceil(simulated * 20)) + 1
 
 
 def test_compare_refuses_a_folder_that_is_not_a_run(tmp_path, capsys, restore_signals):
