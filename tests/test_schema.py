@@ -8,6 +8,8 @@ import dataclasses
 import numpy as np
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fptfc_mj import cli
 from fptfc_mj.errors import ScenarioError
@@ -244,3 +246,24 @@ def test_signals_checked_over_the_grid():
                        r"robot m = 3"):
         load(PAPER, ["formation.offset[1]=1/(m - 3)", "horizon=0.01"])
     assert np.isfinite(load(PAPER, ["formation.offset[1]=1/(m - 1)", "horizon=0.01"]).horizon)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.text(alphabet="abcnmz:[]{},-&*!?|>'\"#%@`\n 0123456789.e", max_size=80))
+def test_arbitrary_yaml_text_gives_scenario_errors_only(text):
+    from fptfc_mj.scenario.load import read_yaml
+
+    try:
+        data = read_yaml(text, "fuzz")
+        from_dict(data)
+    except ScenarioError as exc:
+        assert "\n" not in str(exc)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.text(alphabet="abcrobts.leadr[]0129=-:{} ,'\"x", max_size=40))
+def test_arbitrary_set_items_give_scenario_errors_only(item):
+    try:
+        from_dict({"name": "x"}, [item])
+    except ScenarioError as exc:
+        assert "\n" not in str(exc)
