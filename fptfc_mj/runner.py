@@ -22,9 +22,11 @@ class RunOutcome:
 
 
 def run(sc: Scenario, out: Path, *, video: bool = True, progress: bool = True,
-        stop_flag=None, source: str | None = None, overrides: list[str] = ()) -> RunOutcome:
-    """Simulate ``sc`` and write its outputs to ``out`` (see README, "Outputs")."""
-    loop = StepLoop(sc)
+        stop_flag=None, source: str | None = None, overrides: list[str] = (),
+        plant: str = "mujoco") -> RunOutcome:
+    """Simulate ``sc`` on ``plant`` ("mujoco" or "ode") and write its outputs to ``out``
+    (see README, "Outputs")."""
+    loop = StepLoop(sc, plant=plant)
     bar = _bar(loop.K, progress, "simulate")
     done = [0]
 
@@ -57,7 +59,8 @@ def run(sc: Scenario, out: Path, *, video: bool = True, progress: bool = True,
             m["video"] = stats
         files.write_json(staging / "metrics.json", m)
         files.write_json(staging / "manifest.json", manifest.build(
-            sc, staging, source=source, overrides=list(overrides), complete=result.complete))
+            sc, staging, source=source, overrides=list(overrides), complete=result.complete,
+            plant=plant))
         folder = files.publish(staging, out, complete=result.complete)
     except BaseException:
         import shutil

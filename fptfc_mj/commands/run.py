@@ -16,6 +16,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, help="output folder (default renders/<name>/)")
     p.add_argument("--horizon", type=float, help="simulated time, s (overrides horizon)")
     p.add_argument("--no-video", action="store_true", help="skip the MP4")
+    p.add_argument("--plant", choices=("mujoco", "ode"), default="mujoco",
+                   help="mujoco: the physical robots (default); ode: the paper's (4.1) "
+                   "integrated in numpy with the same step and hold")
     common.add_set_argument(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
@@ -28,7 +31,8 @@ def main(args) -> int:
     stop = common.StopFlag()
     stop.install()
     outcome = runner.run(sc, out, video=not args.no_video, progress=not args.quiet,
-                         stop_flag=stop, source=str(args.scenario), overrides=overrides)
+                         stop_flag=stop, source=str(args.scenario), overrides=overrides,
+                         plant=args.plant)
     o = outcome.metrics["overall"]
     if outcome.complete:
         print(f"wrote {outcome.folder}/ — max position error after T_phi: true "

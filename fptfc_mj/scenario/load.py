@@ -142,6 +142,21 @@ def cross_check(sc: Scenario) -> None:
                             f"of {sc.physics.timestep} s")
     if round(steps) % sc.physics.control_divisor:
         raise ScenarioError("physics.control_divisor", "must divide the number of physics steps")
+    _check_realism(sc)
+
+
+def _check_realism(sc: Scenario) -> None:
+    """Checks of the realism section that span several keys."""
+    r = sc.realism
+    if r.delay is not None:
+        period = sc.physics.timestep * sc.physics.control_divisor
+        steps = r.delay.latency / period
+        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+            raise ScenarioError("realism.delay.latency", f"{r.delay.latency} s is not a whole "
+                                f"number of control periods of {period} s")
+    if r.mismatch is not None and r.mismatch.friction is not None and r.floor is None:
+        raise ScenarioError("realism.mismatch.friction", "needs realism.floor (there is no "
+                            "friction without a floor); set it to null or add realism.floor")
 
 
 def robot_numbers(sc: Scenario) -> tuple[np.ndarray, np.ndarray]:

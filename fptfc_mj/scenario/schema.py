@@ -190,6 +190,111 @@ class Video:
     trail: float = spec(2.0, doc="length of the drawn trails", unit="s", ge=0.0)
 
 
+# --------------------------------------------------------------------------- realism
+# Physical effects beyond the paper's ideal plant. Every effect is off (null) by default, so
+# a scenario without a ``realism`` section is the ideal plant; ``{}`` turns an effect on with
+# the defaults below, which describe a small (0.3-1 kg) omni base. See docs/realism.md.
+
+
+@dataclass(frozen=True, kw_only=True)
+class Collisions:
+    """Robot-robot contacts between the chassis cylinders (MuJoCo soft contacts)."""
+
+    timeconst: float = spec(0.004, doc="contact solref time constant (>= 2 physics steps)",
+                            unit="s", gt=0.0)
+    dampratio: float = spec(1.0, doc="contact solref damping ratio", gt=0.0)
+    friction: float = spec(0.3, doc="sliding friction coefficient between chassis", ge=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Floor:
+    """Floor contact under gravity: each robot gets a vertical slide and a yaw hinge and
+    rests on the floor plane; contact friction acts against its motion."""
+
+    sliding_friction: float = spec(
+        0.05, doc="sliding friction coefficient of chassis on floor; for an omni base it "
+        "stands for the wheels' rolling resistance (rollers roll in every direction)", ge=0.0)
+    torsional_friction: float = spec(0.002, doc="torsional friction (contact-patch radius)",
+                                     unit="m", ge=0.0)
+    gravity: float = spec(9.81, doc="gravitational acceleration", unit="m/s^2", gt=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ActuatorLimits:
+    """The robot's drive limits. ``acceleration`` is the ctrlrange of each axis' ``cmd``
+    actuator (the acceleration command mu + omega); ``force`` the range of the total force
+    the actuators of one slide joint apply (MuJoCo's joint actuatorfrcrange: the three
+    actuators of an axis are one physical motor)."""
+
+    acceleration: float | None = spec(20.0, doc="|mu + omega| per axis, null for none",
+                                      unit="m/s^2", gt=0.0)
+    force: float | None = spec(6.0, doc="|motor force| per axis, null for none", unit="N",
+                               gt=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Servo:
+    """Finite bandwidth of the robot's velocity loop: kv = robots.mass x bandwidth replaces
+    physics.servo_gain (time constant 1 / bandwidth for a robot of the assumed mass)."""
+
+    bandwidth: float = spec(50.0, doc="velocity-loop bandwidth", unit="rad/s", gt=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensorNoise:
+    """Position-sensor errors, added at each control sample: w = s0 + bias + N(0, std^2)."""
+
+    noise_std: float = spec(0.005, doc="standard deviation of white noise per axis", unit="m",
+                            ge=0.0)
+    bias: tuple[float, float] = spec((0.01, -0.01), doc="constant bias per axis", unit="m",
+                                     length=2)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Delay:
+    """Latency of the neighbours' broadcast states (a whole number of control steps)."""
+
+    latency: float = spec(0.02, doc="age of every received state", unit="s", ge=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PacketLoss:
+    """Each follower's broadcast is lost with this probability at each control step; its
+    receivers keep the last state they received."""
+
+    probability: float = spec(0.1, doc="loss probability per broadcast", ge=0.0, lt=1.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Mismatch:
+    """The plant differs from what the drive assumes: robots.mass and
+    realism.floor.sliding_friction are the assumed values (the servo gain and the drive's
+    friction compensation use them); these are the plant's."""
+
+    mass: float = spec(1.3, doc="true mass of every robot", unit="kg", gt=0.0)
+    friction: float | None = spec(0.1, doc="true floor friction coefficient (needs "
+                                  "realism.floor); null keeps the assumed one", ge=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Realism:
+    """Physical effects on top of the ideal plant; each null (off) unless given.
+
+    Control at a lower rate than physics is ``physics.control_divisor`` (control period
+    = divisor x physics.timestep, input held between control steps).
+    """
+
+    collisions: Collisions | None = spec(None, doc="robot-robot contacts")
+    floor: Floor | None = spec(None, doc="floor contact, friction and gravity")
+    actuator_limits: ActuatorLimits | None = spec(None, doc="ctrlrange and force limits")
+    servo: Servo | None = spec(None, doc="finite velocity-servo bandwidth")
+    sensor: SensorNoise | None = spec(None, doc="position-sensor noise and bias (seeded)")
+    delay: Delay | None = spec(None, doc="communication delay of neighbours' states")
+    packet_loss: PacketLoss | None = spec(None, doc="packet loss of neighbours' states "
+                                          "(seeded)")
+    mismatch: Mismatch | None = spec(None, doc="mass and friction mismatch")
+
+
 @dataclass(frozen=True, kw_only=True)
 class Scenario:
     """A whole scenario file."""
@@ -208,6 +313,7 @@ class Scenario:
     physics: Physics = spec(Physics(), doc="MuJoCo options")
     attacks: tuple[Attack, ...] = spec((), doc="FDI attacks on the actuator ctrl")
     video: Video = spec(Video(), doc="the MP4")
+    realism: Realism = spec(Realism(), doc="physical effects beyond the ideal plant")
     seed: int = spec(0, doc="seed of every random source", ge=0)
 
 

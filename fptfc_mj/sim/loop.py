@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fptfc_mj import attacks as attack_lib
-from fptfc_mj import controllers
+from fptfc_mj import controllers, realism
 from fptfc_mj.controllers.base import Reference
 from fptfc_mj.controllers.leader import LeaderTracker
 from fptfc_mj.errors import DivergenceError
@@ -35,7 +35,11 @@ from fptfc_mj.output.log import TrajectoryLog
 from fptfc_mj.scenario import robot_numbers, signals
 from fptfc_mj.scenario.schema import Scenario
 from fptfc_mj.sim import model as scene_model
+from fptfc_mj.sim.ode_plant import OdePlant
 from fptfc_mj.sim.plant import MujocoPlant
+
+#: the plants a scenario can run on: the MuJoCo robots, or the paper's ODE in numpy.
+PLANTS = ("mujoco", "ode")
 
 
 def rho_table(sc: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -48,11 +52,24 @@ def rho_table(sc: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def build_scene(sc: Scenario) -> scene_model.Scene:
-    """The MuJoCo scene of a scenario."""
+    """The MuJoCo scene of a scenario (with its realism section's MJCF-side effects)."""
     return scene_model.build(
         np.array(sc.robots.initial_position, float), set(sc.robots.leaders),
         timestep=sc.physics.timestep, integrator=sc.physics.integrator,
-        servo_gain=sc.physics.servo_gain, mass=sc.robots.mass, radius=sc.robots.radius)
+        radius=sc.robots.radius, **realism.scene_options(sc))
+
+
+def make_plant(sc: Scenario, scene: scene_model.Scene, plant: str = "mujoco"):
+    """The plant ``plant`` names (one of :data:`PLANTS`) for the scenario's robots."""
+    if plant not in PLANTS:
+        raise ValueError(f"unknown plant {plant!r}; plants are: {', '.join(PLANTS)}")
+    realism.check_plant(sc, plant)
+    c1, c2 = coefficients(sc.nonlinearity.r1), coefficients(sc.nonlinearity.r2)
+    followers = scene.roles == 1
+    if plant == "ode":
+        return OdePlant(np.array(sc.robots.initial_position, float), sc.physics.timestep,
+                        c1, c2, followers)
+    return MujocoPlant(scene, c1, c2, followers, friction_force=realism.friction_force(sc))
 
 
 @dataclass
@@ -67,22 +84,22 @@ class RunResult:
 
 
 class StepLoop:
-    """One scenario on the MuJoCo plant, batch 1."""
+    """One scenario on a plant (``plant``: "mujoco", the default, or "ode"), batch 1.
+
+    The ODE plant still builds the scene: it names the robots, and its model.xml lets a
+    video show the ODE trajectory.
+    """
 
     def __init__(self, sc: Scenario, scene: scene_model.Scene | None = None, *,
                  plant: str = "mujoco"):
         self.sc = sc
-        if plant != "mujoco":
-            raise ValueError(f"unknown plant {plant!r}; plants are: mujoco")
+        self.plant_kind = plant
         self.scene = scene if scene is not None else build_scene(sc)
         leaders, followers = robot_numbers(sc)
         self.li, self.fi = leaders - 1, followers - 1
         R = len(sc.robots.initial_position)
         self.R = R
-        is_follower = np.zeros(R, bool)
-        is_follower[self.fi] = True
-        self.plant = MujocoPlant(self.scene, coefficients(sc.nonlinearity.r1),
-                                 coefficients(sc.nonlinearity.r2), is_follower)
+        self.plant = make_plant(sc, self.scene, plant)
         self.div = sc.physics.control_divisor
         self.dt = sc.physics.timestep * self.div
         self.K = int(round(sc.horizon / self.dt))
@@ -92,12 +109,12 @@ class StepLoop:
         self.rho, self.rho_dot = rho_table(sc, self.t)
         self.omega = attack_lib.total_signal(sc.attacks, self.t, R)       # (K, R, 2)
         self.controller = controllers.make(sc, len(self.fi))
-        self.sensor_chain: list = []
-        self.channel_chain: list = []
+        self.sensor_chain: list = realism.sensor_chain(sc)
+        self.channel_chain: list = realism.channel_chain(sc)
         kp, kd = sc.leader.tracking_gains
         v0 = self.leader_ref[0, 1] + self.offsets[0, self.li, 1]
         self.leaders = LeaderTracker(kp, kd, len(self.li), v0)
-        self.limit = sc.controller.limit
+        self.limit = realism.accel_limit(sc)
         self.sees_attack = sc.observer.sees_attack
 
     # ------------------------------------------------------------------ stages

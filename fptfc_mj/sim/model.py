@@ -40,6 +40,23 @@ def robot_name(number: int, is_leader: bool) -> str:
     return f"{'leader' if is_leader else 'follower'}_{number}"
 
 
+@dataclass(frozen=True)
+class Contact:
+    """Parameters of one kind of contact: MuJoCo solref (timeconst s, dampratio) and the
+    friction coefficients (sliding, torsional m)."""
+
+    timeconst: float
+    dampratio: float
+    sliding: float
+    torsional: float = 0.0
+
+
+#: contype / conaffinity bits: the floor plane is bit 0, robot chassis-chassis bit 1.
+FLOOR_BIT, ROBOT_BIT = 1, 2
+#: half height of the chassis cylinder, m (it rests on the floor at this height).
+CHASSIS_HALF_HEIGHT = 0.04
+
+
 def build(
     initial_position: np.ndarray,
     leaders: set[int],
@@ -49,6 +66,12 @@ def build(
     servo_gain: float = 1.0e4,
     mass: float = 1.0,
     radius: float = 0.1,
+    robot_contact: Contact | None = None,
+    floor_contact: Contact | None = None,
+    gravity: float = 9.81,
+    accel_limit: float | None = None,
+    force_limit: float | None = None,
+    friction_compensation: bool = False,
 ) -> Scene:
     """Compose the arena with one ``omni_base`` per robot.
 
@@ -58,11 +81,31 @@ def build(
         leaders: 1-based numbers of the leader robots.
         timestep, integrator: MuJoCo options.
         servo_gain: kv of the velocity servo realising (4.1).
-        mass, radius: of every robot's body.
+        mass, radius: of every robot's body (kg, m).
+        robot_contact: chassis-chassis contacts (realism.collisions); None: robots pass
+            through each other (the ideal plant).
+        floor_contact: the chassis rests on the floor under ``gravity`` (m/s^2): each robot
+            gets a vertical slide ``z`` and a yaw hinge ``yaw``; None: planar, no floor.
+        accel_limit: ctrlrange +-limit of each ``cmd`` actuator, m/s^2 (mu + omega).
+        force_limit: actuatorfrcrange +-limit of each x / y slide joint, N: the total force
+            of the three actuators of an axis (one physical motor).
+        friction_compensation: add a direct force actuator ``ff_<axis>`` per axis (ctrl in
+            N) through which the drive feeds forward the Coulomb friction it assumes.
+
+    With every realism argument at its default the MJCF is the ideal plant's.
     """
     arena = mjcf.from_path(str(paths.asset("arena", "arena.xml")))
     arena.option.timestep = timestep
     arena.option.integrator = integrator
+    if floor_contact is not None:
+        arena.option.gravity = (0.0, 0.0, -gravity)
+        floor = arena.find("geom", "floor")
+        # priority: a chassis-floor contact takes the floor's parameters, not MuJoCo's
+        # mix (max of frictions) with the chassis' robot-robot ones.
+        floor.priority = 1
+        floor.friction = (floor_contact.sliding, floor_contact.torsional, 0.0)
+        floor.solref = (floor_contact.timeconst, floor_contact.dampratio)
+        floor.condim = 4
     names, roles = [], []
     for i, _ in enumerate(initial_position):
         number = i + 1
@@ -79,6 +122,9 @@ def build(
             act.gainprm = (servo_gain,)
             if act.dclass.dclass == "servo":
                 act.biasprm = (0.0, 0.0, -servo_gain)
+        _add_realism(robot, chassis, robot_contact=robot_contact, floor_contact=floor_contact,
+                     accel_limit=accel_limit, force_limit=force_limit,
+                     friction_compensation=friction_compensation)
         mount = arena.worldbody.add("site", name=f"{robot.model}_mount", pos=(0, 0, 0),
                                     size=(0.001,))
         mount.attach(robot)
@@ -97,3 +143,34 @@ def build(
     xml = arena.to_xml_string(precision=17)
     model = mujoco.MjModel.from_xml_string(xml, arena.get_assets())
     return Scene(xml=xml, model=model, names=tuple(names), roles=np.array(roles, dtype=np.int8))
+
+
+def _add_realism(robot, chassis, *, robot_contact, floor_contact, accel_limit, force_limit,
+                 friction_compensation) -> None:
+    """The MJCF side of the realism effects on one robot (see :func:`build`)."""
+    bits = (FLOOR_BIT if floor_contact is not None else 0) | (
+        ROBOT_BIT if robot_contact is not None else 0)
+    if bits:
+        chassis.contype = bits
+        chassis.conaffinity = bits
+        if robot_contact is not None:
+            chassis.solref = (robot_contact.timeconst, robot_contact.dampratio)
+            chassis.friction = (robot_contact.sliding, robot_contact.torsional, 0.0)
+    base = robot.find("body", "base")
+    if floor_contact is not None:
+        base.pos = (0.0, 0.0, CHASSIS_HALF_HEIGHT)
+        base.add("joint", name="z", type="slide", axis=(0, 0, 1))
+        base.add("joint", name="yaw", type="hinge", axis=(0, 0, 1))
+    for axis in "xy":
+        if force_limit is not None:
+            joint = robot.find("joint", axis)
+            joint.actuatorfrclimited = "true"
+            joint.actuatorfrcrange = (-force_limit, force_limit)
+        if accel_limit is not None:
+            cmd = robot.find("actuator", f"cmd_{axis}")
+            cmd.ctrllimited = "true"
+            cmd.ctrlrange = (-accel_limit, accel_limit)
+        if friction_compensation:
+            robot.actuator.add("general", name=f"ff_{axis}", joint=axis, dyntype="none",
+                               gaintype="fixed", gainprm=(1.0,), biastype="none",
+                               ctrllimited="false")

@@ -27,9 +27,17 @@ class MujocoPlant:
         scene: the compiled scene.
         c1, c2: (6,) coefficients of r_{m,1} and r_{m,2} (method.dynamics.TERMS order).
         followers: (R,) bool, which robots carry the nonlinearity.
+        friction_force: Coulomb friction force the drive assumes and feeds forward through
+            the ``ff_<axis>`` actuators (scene built with ``friction_compensation``), N:
+            f = friction_force tanh(v_set / FRICTION_VELOCITY), v_set = s1 + r1 the servo's
+            velocity setpoint.
     """
 
-    def __init__(self, scene: Scene, c1: np.ndarray, c2: np.ndarray, followers: np.ndarray):
+    #: velocity scale of the smooth sign in the friction feed-forward, m/s.
+    FRICTION_VELOCITY = 0.01
+
+    def __init__(self, scene: Scene, c1: np.ndarray, c2: np.ndarray, followers: np.ndarray,
+                 *, friction_force: float = 0.0):
         self.model = scene.model
         self.data = mujoco.MjData(self.model)
         m = self.model
@@ -50,6 +58,10 @@ class MujocoPlant:
         self._followers = np.asarray(followers, bool)
         self._fmask = self._followers[:, None].astype(float)
         self.timestep = float(m.opt.timestep)
+        self.friction_force = float(friction_force)
+        self._ff = None
+        if self.friction_force:
+            self._ff = ids("actuator", "ff")
 
     def reset(self) -> None:
         """Initial state from the scene's keyframe ``initial``; zero velocity states."""
@@ -89,8 +101,11 @@ class MujocoPlant:
     def _write_biases(self) -> None:
         s0, s1 = self.state()
         ctrl = self.data.ctrl
-        ctrl[self._bias1] = self._fmask * drift(s0, s1, self._c1)
+        r1 = self._fmask * drift(s0, s1, self._c1)
+        ctrl[self._bias1] = r1
         ctrl[self._bias2] = self._fmask * drift(s0, s1, self._c2)
+        if self._ff is not None:
+            ctrl[self._ff] = self.friction_force * np.tanh((s1 + r1) / self.FRICTION_VELOCITY)
 
     def step(self, substeps: int = 1) -> list[str]:
         """Advance ``substeps`` physics steps with ``cmd`` held; returns MuJoCo warnings."""

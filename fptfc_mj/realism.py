@@ -1,0 +1,203 @@
+"""Physical effects beyond the paper's ideal plant (the scenario's ``realism`` section).
+
+Two kinds:
+
+- effects of the robot and its surroundings, built into the MJCF (:func:`scene_options`):
+  robot-robot collisions, floor contact with friction and gravity, the drive's ctrlrange and
+  force limits, the velocity servo's finite bandwidth, and a plant whose mass and floor
+  friction differ from what the drive assumes;
+- effects on the information path, stage objects of the step loop: position-sensor noise
+  and bias (``sensor_chain``: ``apply(k, w) -> w``), communication delay and packet loss of
+  the neighbours' broadcast states (``channel_chain``: ``apply(k, s0, s1) -> (s0, s1)``).
+
+Control at a lower rate than physics is ``physics.control_divisor`` (the loop holds the
+input over the divisor's physics steps; the observer integrates over the control period).
+Every random stage draws from its own stream of the scenario's seed. See docs/realism.md.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fptfc_mj.errors import ScenarioError
+from fptfc_mj.scenario.schema import Scenario
+from fptfc_mj.sim.model import Contact
+
+#: solref time constant of the floor contact, s (2.5 physics steps at 2 ms; a hard floor).
+FLOOR_TIMECONST = 0.005
+#: the realism keys only the MuJoCo plant can realise.
+MUJOCO_ONLY = ("collisions", "floor", "servo", "mismatch")
+#: stream numbers of the random stages (each draws from SeedSequence([seed, stream])).
+STREAM_SENSOR, STREAM_LOSS = 1, 2
+
+
+# --------------------------------------------------------------------------- MJCF side
+
+
+def plant_mass(sc: Scenario) -> float:
+    """The robots' true mass, kg: ``realism.mismatch.mass`` if given, else ``robots.mass``."""
+    mm = sc.realism.mismatch
+    return mm.mass if mm is not None else sc.robots.mass
+
+
+def plant_friction(sc: Scenario) -> float | None:
+    """The floor's true sliding friction coefficient, or None without a floor."""
+    fl, mm = sc.realism.floor, sc.realism.mismatch
+    if fl is None:
+        return None
+    if mm is not None and mm.friction is not None:
+        return mm.friction
+    return fl.sliding_friction
+
+
+def servo_gain(sc: Scenario) -> float:
+    """kv of the velocity servo, N s/m: robots.mass x realism.servo.bandwidth (the drive is
+    tuned for the mass it assumes), else physics.servo_gain (the ideal's stiff servo)."""
+    if sc.realism.servo is not None:
+        return sc.robots.mass * sc.realism.servo.bandwidth
+    return sc.physics.servo_gain
+
+
+def friction_force(sc: Scenario) -> float:
+    """The Coulomb friction force the drive assumes and feeds forward, N: assumed friction
+    coefficient x assumed mass x gravity; 0 without a floor."""
+    fl = sc.realism.floor
+    if fl is None:
+        return 0.0
+    return fl.sliding_friction * sc.robots.mass * fl.gravity
+
+
+def accel_limit(sc: Scenario) -> float | None:
+    """The bound on the applied |mu + omega| per axis, m/s^2: the tighter of the
+    controller's own saturation (controller.limit) and the drive's ctrlrange
+    (realism.actuator_limits.acceleration); None for none."""
+    limits = [sc.controller.limit]
+    if sc.realism.actuator_limits is not None:
+        limits.append(sc.realism.actuator_limits.acceleration)
+    limits = [x for x in limits if x is not None]
+    return min(limits) if limits else None
+
+
+def scene_options(sc: Scenario) -> dict:
+    """Keyword arguments of :func:`fptfc_mj.sim.model.build` for the scenario; with no
+    realism effect they are the ideal plant's (build's defaults)."""
+    r = sc.realism
+    col, fl, lim = r.collisions, r.floor, r.actuator_limits
+    opts: dict = {"servo_gain": servo_gain(sc), "mass": plant_mass(sc)}
+    if col is not None:
+        opts["robot_contact"] = Contact(col.timeconst, col.dampratio, col.friction)
+    if fl is not None:
+        opts["floor_contact"] = Contact(FLOOR_TIMECONST, 1.0, plant_friction(sc),
+                                        fl.torsional_friction)
+        opts["gravity"] = fl.gravity
+        opts["friction_compensation"] = friction_force(sc) > 0.0
+    if lim is not None:
+        opts["accel_limit"] = lim.acceleration
+        opts["force_limit"] = lim.force
+    return opts
+
+
+def check_plant(sc: Scenario, plant: str) -> None:
+    """ScenarioError naming the first realism key the chosen plant cannot realise."""
+    if plant == "mujoco":
+        return
+    for key in MUJOCO_ONLY:
+        if getattr(sc.realism, key) is not None:
+            raise ScenarioError(f"realism.{key}", f"is a physical effect of the MuJoCo plant; "
+                                f"the {plant} plant cannot realise it (use --plant mujoco)")
+    lim = sc.realism.actuator_limits
+    if lim is not None and lim.force is not None:
+        raise ScenarioError("realism.actuator_limits.force", f"the {plant} plant has no "
+                            "force (use --plant mujoco, or set it to null)")
+
+
+# --------------------------------------------------------------------------- sensor chain
+
+
+class SensorError:
+    """Position-sensor error: w = s0 + bias + noise, noise ~ N(0, std^2) per robot and axis,
+    drawn once per control sample from ``rng``."""
+
+    def __init__(self, std: float, bias, rng: np.random.Generator):
+        self.std = float(std)
+        self.bias = np.asarray(bias, float)
+        self.rng = rng
+
+    def apply(self, k: int, w: np.ndarray) -> np.ndarray:
+        out = w + self.bias
+        if self.std:
+            out = out + self.std * self.rng.standard_normal(w.shape)
+        return out
+
+
+def sensor_chain(sc: Scenario) -> list:
+    """The sensor stages the scenario asks for (possibly none)."""
+    s = sc.realism.sensor
+    if s is None:
+        return []
+    return [SensorError(s.noise_std, s.bias, stream(sc, STREAM_SENSOR))]
+
+
+# --------------------------------------------------------------------------- channel chain
+
+
+class ChannelDelay:
+    """Deliver at control step k the states broadcast at step k - steps (at k < steps,
+    the first broadcast: nothing older exists)."""
+
+    def __init__(self, steps: int):
+        self.steps = int(steps)
+        self._history: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def apply(self, k: int, s0: np.ndarray, s1: np.ndarray):
+        self._history.append((np.array(s0), np.array(s1)))
+        if len(self._history) > self.steps + 1:
+            self._history.pop(0)
+        return self._history[0]
+
+
+class PacketLoss:
+    """Each follower's broadcast is lost with probability ``p`` per control step; its
+    receivers keep the last state they got. Loss is per sender (one broadcast packet heard
+    by every out-neighbour or by none): the law's ``received`` form takes one state per
+    sender. The first broadcast always arrives."""
+
+    def __init__(self, p: float, rng: np.random.Generator):
+        self.p = float(p)
+        self.rng = rng
+        self._held: tuple[np.ndarray, np.ndarray] | None = None
+        self.lost = 0
+
+    def apply(self, k: int, s0: np.ndarray, s1: np.ndarray):
+        if self._held is None:
+            self._held = (np.array(s0), np.array(s1))
+            return self._held
+        lost = self.rng.random(s0.shape[:-1]) < self.p             # (batch, N)
+        self.lost += int(lost.sum())
+        keep = lost[..., None]
+        self._held = (np.where(keep, self._held[0], s0), np.where(keep, self._held[1], s1))
+        return self._held
+
+
+def delay_steps(sc: Scenario) -> int:
+    """realism.delay.latency in control steps (cross_check made it a whole number)."""
+    d = sc.realism.delay
+    if d is None:
+        return 0
+    return int(round(d.latency / (sc.physics.timestep * sc.physics.control_divisor)))
+
+
+def channel_chain(sc: Scenario) -> list:
+    """The channel stages the scenario asks for (possibly none): delay, then loss."""
+    chain: list = []
+    if sc.realism.delay is not None:
+        chain.append(ChannelDelay(delay_steps(sc)))
+    if sc.realism.packet_loss is not None:
+        chain.append(PacketLoss(sc.realism.packet_loss.probability, stream(sc, STREAM_LOSS)))
+    return chain
+
+
+def stream(sc: Scenario, number: int) -> np.random.Generator:
+    """The random stream ``number`` of the scenario's seed."""
+    return np.random.default_rng([sc.seed, number])
+
