@@ -17,6 +17,8 @@ Every random stage draws from its own stream of the scenario's seed. See docs/re
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from fptfc_mj.errors import ScenarioError
@@ -85,16 +87,29 @@ def scene_options(sc: Scenario) -> dict:
     col, fl, lim = r.collisions, r.floor, r.actuator_limits
     opts: dict = {"servo_gain": servo_gain(sc), "mass": plant_mass(sc)}
     if col is not None:
-        opts["robot_contact"] = Contact(col.timeconst, col.dampratio, col.friction)
+        opts["robot_contact"] = Contact(robot_solref(sc), col.friction)
     if fl is not None:
-        opts["floor_contact"] = Contact(FLOOR_TIMECONST, 1.0, plant_friction(sc),
+        opts["floor_contact"] = Contact((FLOOR_TIMECONST, 1.0), plant_friction(sc),
                                         fl.torsional_friction)
         opts["gravity"] = fl.gravity
         opts["friction_compensation"] = friction_force(sc) > 0.0
     if lim is not None:
         opts["accel_limit"] = lim.acceleration
+        opts["speed_limit"] = lim.speed
         opts["force_limit"] = lim.force
     return opts
+
+
+def robot_solref(sc: Scenario) -> tuple[float, float]:
+    """MuJoCo's direct solref (-k, -b) of robot-robot contacts: MuJoCo's reference
+    acceleration is -b v - k r per unit effective mass, so a contact of stiffness K (N/m)
+    and damping ratio zeta between two robots of mass m (reduced mass m/2) is
+    k = K / (m/2), b = 2 zeta sqrt(K m/2) / (m/2)."""
+    col = sc.realism.collisions
+    m_eff = 0.5 * plant_mass(sc)
+    k = col.stiffness / m_eff
+    b = 2.0 * col.damping_ratio * math.sqrt(col.stiffness * m_eff) / m_eff
+    return (-k, -b)
 
 
 def check_plant(sc: Scenario, plant: str) -> None:
@@ -106,9 +121,11 @@ def check_plant(sc: Scenario, plant: str) -> None:
             raise ScenarioError(f"realism.{key}", f"is a physical effect of the MuJoCo plant; "
                                 f"the {plant} plant cannot realise it (use --plant mujoco)")
     lim = sc.realism.actuator_limits
-    if lim is not None and lim.force is not None:
-        raise ScenarioError("realism.actuator_limits.force", f"the {plant} plant has no "
-                            "force (use --plant mujoco, or set it to null)")
+    for key in ("speed", "force"):
+        if lim is not None and getattr(lim, key) is not None:
+            raise ScenarioError(f"realism.actuator_limits.{key}", f"is a limit of the MuJoCo "
+                                f"plant's drive; the {plant} plant cannot realise it (use "
+                                "--plant mujoco, or set it to null)")
 
 
 # --------------------------------------------------------------------------- sensor chain

@@ -198,11 +198,13 @@ class Video:
 
 @dataclass(frozen=True, kw_only=True)
 class Collisions:
-    """Robot-robot contacts between the chassis cylinders (MuJoCo soft contacts)."""
+    """Robot-robot contacts: a bumper of the chassis radius around each robot (MuJoCo
+    contact with direct stiffness and damping)."""
 
-    timeconst: float = spec(0.004, doc="contact solref time constant (>= 2 physics steps)",
-                            unit="s", gt=0.0)
-    dampratio: float = spec(1.0, doc="contact solref damping ratio", gt=0.0)
+    stiffness: float = spec(1.0e7, doc="contact stiffness of two bumpers pressed together "
+                            "(a hard plastic shell)", unit="N/m", gt=0.0)
+    damping_ratio: float = spec(1.0, doc="damping ratio of that contact (for the two "
+                                "robots' reduced mass)", gt=0.0)
     friction: float = spec(0.3, doc="sliding friction coefficient between chassis", ge=0.0)
 
 
@@ -221,13 +223,17 @@ class Floor:
 
 @dataclass(frozen=True, kw_only=True)
 class ActuatorLimits:
-    """The robot's drive limits. ``acceleration`` is the ctrlrange of each axis' ``cmd``
-    actuator (the acceleration command mu + omega); ``force`` the range of the total force
-    the actuators of one slide joint apply (MuJoCo's joint actuatorfrcrange: the three
-    actuators of an axis are one physical motor)."""
+    """The robot's drive limits (defaults: a 0.8 kg base on four 48 mm omni wheels, see
+    docs/realism.md). ``acceleration`` is the ctrlrange of each axis' ``cmd`` actuator (the
+    acceleration command mu + omega); ``speed`` its actrange (the velocity setpoint, i.e.
+    the wheels' top speed); ``force`` the range of the total force the actuators of one
+    slide joint apply (MuJoCo's joint actuatorfrcrange: the three actuators of an axis are
+    one physical motor)."""
 
-    acceleration: float | None = spec(20.0, doc="|mu + omega| per axis, null for none",
+    acceleration: float | None = spec(7.5, doc="|mu + omega| per axis, null for none",
                                       unit="m/s^2", gt=0.0)
+    speed: float | None = spec(4.5, doc="|velocity setpoint| per axis, null for none",
+                               unit="m/s", gt=0.0)
     force: float | None = spec(6.0, doc="|motor force| per axis, null for none", unit="N",
                                gt=0.0)
 

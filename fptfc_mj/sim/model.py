@@ -42,17 +42,20 @@ def robot_name(number: int, is_leader: bool) -> str:
 
 @dataclass(frozen=True)
 class Contact:
-    """Parameters of one kind of contact: MuJoCo solref (timeconst s, dampratio) and the
-    friction coefficients (sliding, torsional m)."""
+    """Parameters of one kind of contact: MuJoCo's solref pair (timeconst s, dampratio when
+    positive; -stiffness, -damping per unit effective mass when negative) and the friction
+    coefficients (sliding, torsional m)."""
 
-    timeconst: float
-    dampratio: float
+    solref: tuple[float, float]
     sliding: float
     torsional: float = 0.0
 
 
 #: contype / conaffinity bits: the floor plane is bit 0, robot chassis-chassis bit 1.
 FLOOR_BIT, ROBOT_BIT = 1, 2
+#: solimp of robot-robot contacts: a hard bumper (impedance 0.99-0.9999 over 1 mm), so
+#: that a stiff velocity servo cannot push one robot through another.
+ROBOT_SOLIMP = (0.99, 0.9999, 0.001, 0.5, 2.0)
 #: half height of the chassis cylinder, m (it rests on the floor at this height).
 CHASSIS_HALF_HEIGHT = 0.04
 
@@ -70,6 +73,7 @@ def build(
     floor_contact: Contact | None = None,
     gravity: float = 9.81,
     accel_limit: float | None = None,
+    speed_limit: float | None = None,
     force_limit: float | None = None,
     friction_compensation: bool = False,
 ) -> Scene:
@@ -87,6 +91,8 @@ def build(
         floor_contact: the chassis rests on the floor under ``gravity`` (m/s^2): each robot
             gets a vertical slide ``z`` and a yaw hinge ``yaw``; None: planar, no floor.
         accel_limit: ctrlrange +-limit of each ``cmd`` actuator, m/s^2 (mu + omega).
+        speed_limit: actrange +-limit of each ``cmd`` actuator's activation, m/s (the
+            velocity setpoint the acceleration command integrates into).
         force_limit: actuatorfrcrange +-limit of each x / y slide joint, N: the total force
             of the three actuators of an axis (one physical motor).
         friction_compensation: add a direct force actuator ``ff_<axis>`` per axis (ctrl in
@@ -104,7 +110,7 @@ def build(
         # mix (max of frictions) with the chassis' robot-robot ones.
         floor.priority = 1
         floor.friction = (floor_contact.sliding, floor_contact.torsional, 0.0)
-        floor.solref = (floor_contact.timeconst, floor_contact.dampratio)
+        floor.solref = floor_contact.solref
         floor.condim = 4
     names, roles = [], []
     for i, _ in enumerate(initial_position):
@@ -123,8 +129,8 @@ def build(
             if act.dclass.dclass == "servo":
                 act.biasprm = (0.0, 0.0, -servo_gain)
         _add_realism(robot, chassis, robot_contact=robot_contact, floor_contact=floor_contact,
-                     accel_limit=accel_limit, force_limit=force_limit,
-                     friction_compensation=friction_compensation)
+                     accel_limit=accel_limit, speed_limit=speed_limit,
+                     force_limit=force_limit, friction_compensation=friction_compensation)
         mount = arena.worldbody.add("site", name=f"{robot.model}_mount", pos=(0, 0, 0),
                                     size=(0.001,))
         mount.attach(robot)
@@ -145,18 +151,24 @@ def build(
     return Scene(xml=xml, model=model, names=tuple(names), roles=np.array(roles, dtype=np.int8))
 
 
-def _add_realism(robot, chassis, *, robot_contact, floor_contact, accel_limit, force_limit,
-                 friction_compensation) -> None:
+def _add_realism(robot, chassis, *, robot_contact, floor_contact, accel_limit, speed_limit,
+                 force_limit, friction_compensation) -> None:
     """The MJCF side of the realism effects on one robot (see :func:`build`)."""
-    bits = (FLOOR_BIT if floor_contact is not None else 0) | (
-        ROBOT_BIT if robot_contact is not None else 0)
-    if bits:
-        chassis.contype = bits
-        chassis.conaffinity = bits
-        if robot_contact is not None:
-            chassis.solref = (robot_contact.timeconst, robot_contact.dampratio)
-            chassis.friction = (robot_contact.sliding, robot_contact.torsional, 0.0)
     base = robot.find("body", "base")
+    if floor_contact is not None:
+        chassis.contype = FLOOR_BIT
+        chassis.conaffinity = FLOOR_BIT
+        chassis.condim = 4
+    if robot_contact is not None:
+        # Robot-robot contacts go through a massless sphere of the chassis radius: in the
+        # plane it touches another robot exactly when the two discs do, and its contact
+        # normal is always horizontal (two flat cylinders pushed deeper than their height
+        # get a vertical normal from the convex collider and pass through each other).
+        base.add("geom", name="bumper", type="sphere", size=(chassis.size[0],), mass=0.0,
+                 contype=ROBOT_BIT, conaffinity=ROBOT_BIT, condim=3, group=3,
+                 rgba=(0, 0, 0, 0), solref=robot_contact.solref,
+                 solimp=ROBOT_SOLIMP,
+                 friction=(robot_contact.sliding, robot_contact.torsional, 0.0))
     if floor_contact is not None:
         base.pos = (0.0, 0.0, CHASSIS_HALF_HEIGHT)
         base.add("joint", name="z", type="slide", axis=(0, 0, 1))
@@ -170,6 +182,10 @@ def _add_realism(robot, chassis, *, robot_contact, floor_contact, accel_limit, f
             cmd = robot.find("actuator", f"cmd_{axis}")
             cmd.ctrllimited = "true"
             cmd.ctrlrange = (-accel_limit, accel_limit)
+        if speed_limit is not None:
+            cmd = robot.find("actuator", f"cmd_{axis}")
+            cmd.actlimited = "true"
+            cmd.actrange = (-speed_limit, speed_limit)
         if friction_compensation:
             robot.actuator.add("general", name=f"ff_{axis}", joint=axis, dyntype="none",
                                gaintype="fixed", gainprm=(1.0,), biastype="none",

@@ -1,0 +1,68 @@
+"""fptfc-mj validate: the ideal plant beside the MuJoCo plant, and the realism ladder."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from fptfc_mj.commands import common
+
+HELP = "open-loop fidelity, closed-loop pairing and realism ladder of a scenario"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("--out", type=Path,
+                   help="output folder (default renders/<name>/validation/)")
+    p.add_argument("--horizon", type=float, help="simulated time, s (overrides horizon)")
+    p.add_argument("--ladder-horizon", type=float,
+                   help="simulated time of each ladder row, s (default: the horizon)")
+    p.add_argument("--open-loop-horizon", type=float, default=1.0,
+                   help="simulated time of the open-loop study, s (default 1)")
+    common.add_set_argument(p)
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def main(args) -> int:
+    from fptfc_mj import validation
+    from fptfc_mj.errors import ScenarioError
+    from fptfc_mj.output import files
+    from fptfc_mj.output import validation_report as report_lib
+
+    sc, _ = common.load_scenario(args)
+    for key in ("ladder_horizon", "open_loop_horizon"):
+        value = getattr(args, key)
+        if value is not None and not 0 < value <= sc.horizon:
+            raise ScenarioError(f"--{key.replace('_', '-')}", f"expected 0 < value <= horizon "
+                                f"({sc.horizon} s), got {value}")
+    out = args.out if args.out is not None else Path("renders") / sc.name / "validation"
+    start = time.perf_counter()
+
+    def say(msg: str) -> None:
+        if not args.quiet:
+            print(f"[{time.perf_counter() - start:6.1f} s] {msg}", file=sys.stderr)
+
+    report, series = validation.validate(sc, open_loop_horizon=args.open_loop_horizon,
+                                         ladder_horizon=args.ladder_horizon, progress=say)
+    report["wall_seconds"] = time.perf_counter() - start
+    lh = report["ladder"]["horizon"]
+    span = "the full horizon" if lh == sc.horizon else "shorter than the scenario's horizon"
+    notes = [f"Ladder rows ran {lh} s each ({span}); the whole validation took "
+             f"{report['wall_seconds']:.0f} s on this machine."]
+    staging = files.staging_dir(out)
+    try:
+        files.write_json(staging / "validation.json", report)
+        files.write_text(staging / "validation.md", report_lib.markdown(report, notes=notes))
+        report_lib.plots(report, series, staging)
+        folder = files.publish(staging, out, complete=True)
+    except BaseException:
+        import shutil
+
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    lad = report["ladder"]
+    print(f"wrote {folder}/ — worst single effect: {lad['worst']}; "
+          f"{len(lad['rows']) - 1} ladder rows in {report['wall_seconds']:.0f} s")
+    return common.EXIT_OK

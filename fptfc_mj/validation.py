@@ -1,0 +1,377 @@
+"""Physics-realism validation of a scenario: how far the paper's controller falls when its
+ideal plant (4.1) becomes a physical robot.
+
+Three parts, each a function returning plain data (see :func:`validate`):
+
+- :func:`open_loop`: the MuJoCo plant (and the ODE plant) against a tight ``solve_ivp`` of
+  (4.1)/(4.2) from the scenario's initial state, with zero input and with the input
+  sequence a closed-loop run recorded, at dt, dt/2, dt/4: errors and observed order;
+- :func:`closed_loop`: the ideal scenario on both plants, per-robot divergence of the
+  trajectories over time and every metric side by side with its delta;
+- :func:`ladder`: each realism effect alone on the ideal scenario, then all together.
+
+The ideal scenario is the given one with its ``realism`` section off and one control step
+per physics step. The effects' parameters are those of the scenario's ``realism`` section
+where it sets them, else the schema's defaults (a small omni base, docs/realism.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from fptfc_mj.method.dynamics import coefficients, drift
+from fptfc_mj.output import metrics
+from fptfc_mj.scenario import schema
+from fptfc_mj.scenario.load import cross_check
+from fptfc_mj.scenario.schema import Scenario
+from fptfc_mj.sim.loop import StepLoop, build_scene, make_plant
+
+#: timestep divisors of the open-loop study: dt, dt/2, dt/4.
+REFINEMENTS = (1, 2, 4)
+#: the control divisor of the ladder's control-rate row when the scenario has none.
+DEFAULT_CONTROL_DIVISOR = 10
+#: metrics shown per ladder row (keys of metrics.json "overall"), then measured extras.
+LADDER_METRICS = ("rms_pos_error_after_T_phi", "max_pos_error_after_T_phi",
+                  "rms_pos_error_hat_after_T_phi", "envelope_violations_estimated",
+                  "envelope_exits_true", "convergence_time_estimated",
+                  "max_observer_pos_error", "peak_control")
+EXTRAS = ("max_u_applied", "min_separation")
+
+
+# --------------------------------------------------------------------------- scenarios
+
+
+def replace(obj, **changes):
+    """dataclasses.replace for the frozen scenario objects."""
+    return dataclasses.replace(obj, **changes)
+
+
+def ideal(sc: Scenario) -> Scenario:
+    """The scenario with every realism effect off and control at the physics rate."""
+    return replace(sc, realism=schema.Realism(),
+                   physics=replace(sc.physics, control_divisor=1))
+
+
+#: the schema class of each realism effect (its defaults are a small omni base's).
+EFFECTS = {"collisions": schema.Collisions, "floor": schema.Floor,
+           "actuator_limits": schema.ActuatorLimits, "servo": schema.Servo,
+           "sensor": schema.SensorNoise, "delay": schema.Delay,
+           "packet_loss": schema.PacketLoss, "mismatch": schema.Mismatch}
+
+
+def _effect(sc: Scenario, key: str):
+    """The scenario's parameters of realism effect ``key``, or the schema's defaults."""
+    given = getattr(sc.realism, key)
+    return given if given is not None else EFFECTS[key]()
+
+
+@dataclass(frozen=True)
+class Rung:
+    """One row of the ladder: a label, what it switches on, and the scenario."""
+
+    label: str
+    effect: str
+    scenario: Scenario
+    alone: bool = True
+
+
+def rungs(sc: Scenario) -> list[Rung]:
+    """The ladder's rows: the ideal, each effect alone, the drive's pair, all on."""
+    base = ideal(sc)
+    r0 = base.realism
+    e = {k: _effect(sc, k) for k in EFFECTS}
+    div = sc.physics.control_divisor if sc.physics.control_divisor > 1 \
+        else DEFAULT_CONTROL_DIVISOR
+    lim, sen = e["actuator_limits"], e["sensor"]
+    period = base.physics.timestep * div
+
+    def on(**parts) -> Scenario:
+        return replace(base, realism=replace(r0, **parts))
+
+    rows = [
+        Rung("ideal", "none", base),
+        Rung("robot-robot collisions", "realism.collisions", on(collisions=e["collisions"])),
+        Rung("floor contact, friction, gravity", "realism.floor", on(floor=e["floor"])),
+        Rung(f"acceleration limit ({_g(lim.acceleration)} m/s^2, ctrlrange)",
+             "realism.actuator_limits.acceleration",
+             on(actuator_limits=replace(lim, speed=None, force=None))),
+        Rung(f"speed limit ({_g(lim.speed)} m/s, actrange)", "realism.actuator_limits.speed",
+             on(actuator_limits=replace(lim, acceleration=None, force=None))),
+        Rung(f"force limit ({_g(lim.force)} N, with the speed limit)",
+             "realism.actuator_limits.force",
+             on(actuator_limits=replace(lim, acceleration=None))),
+        Rung(f"servo bandwidth ({_g(e['servo'].bandwidth)} rad/s)", "realism.servo",
+             on(servo=e["servo"])),
+        Rung(f"sensor noise ({_g(sen.noise_std)} m)", "realism.sensor.noise_std",
+             on(sensor=replace(sen, bias=(0.0, 0.0)))),
+        Rung(f"sensor bias ({_g(sen.bias[0])}, {_g(sen.bias[1])} m)", "realism.sensor.bias",
+             on(sensor=replace(sen, noise_std=0.0))),
+        Rung(f"control at {_g(1.0 / period)} Hz (ZOH)", "physics.control_divisor",
+             replace(base, physics=replace(base.physics, control_divisor=div))),
+        Rung(f"communication delay ({_g(e['delay'].latency)} s)", "realism.delay",
+             on(delay=e["delay"])),
+        Rung(f"packet loss ({_g(e['packet_loss'].probability)})", "realism.packet_loss",
+             on(packet_loss=e["packet_loss"])),
+        Rung("drive matched (servo + floor)", "realism.servo + realism.floor",
+             on(servo=e["servo"], floor=e["floor"]), alone=False),
+        Rung(f"mass {_g(e['mismatch'].mass)} kg vs {_g(sc.robots.mass)} kg, friction "
+             f"{_g(e['mismatch'].friction)} vs {_g(e['floor'].sliding_friction)} "
+             "(on servo + floor)", "realism.mismatch",
+             on(servo=e["servo"], floor=e["floor"], mismatch=e["mismatch"]), alone=False),
+        Rung("all effects on", "all",
+             replace(base, physics=replace(base.physics, control_divisor=div),
+                     realism=schema.Realism(**e)), alone=False),
+    ]
+    for row in rows:
+        cross_check(row.scenario)
+    return rows
+
+
+# --------------------------------------------------------------------------- open loop
+
+
+def reference_solution(sc: Scenario, u: np.ndarray, dt_input: float) -> tuple:
+    """Tight DOP853 solution of (4.1) (followers) / (4.2) (leaders) from the scenario's
+    initial state (zero velocities) with input ``u`` (K, R, 2) held over each ``dt_input``.
+
+    Returns:
+        (s0, s1) at t = K dt_input, each (R, 2).
+    """
+    x0 = np.array(sc.robots.initial_position, float)
+    fol = (build_roles(sc) == 1)[:, None].astype(float)
+    c1, c2 = coefficients(sc.nonlinearity.r1), coefficients(sc.nonlinearity.r2)
+    n = x0.size
+
+    def rhs(t, y, uk):
+        s0, s1 = y[:n].reshape(x0.shape), y[n:].reshape(x0.shape)
+        d0 = s1 + fol * drift(s0, s1, c1)
+        d1 = fol * drift(s0, s1, c2) + uk
+        return np.concatenate([d0.ravel(), d1.ravel()])
+
+    y = np.concatenate([x0.ravel(), np.zeros(n)])
+    pieces = [0]
+    for k in range(1, len(u)):  # merge runs of equal input into one solve
+        if not np.array_equal(u[k], u[k - 1]):
+            pieces.append(k)
+    pieces.append(len(u))
+    for a, b in zip(pieces[:-1], pieces[1:]):
+        sol = solve_ivp(rhs, (a * dt_input, b * dt_input), y, method="DOP853", rtol=1e-12,
+                        atol=1e-12, args=(u[a],))
+        y = sol.y[:, -1]
+    return y[:n].reshape(x0.shape), y[n:].reshape(x0.shape)
+
+
+def build_roles(sc: Scenario) -> np.ndarray:
+    """(R,) 0 leader, 1 follower."""
+    roles = np.ones(len(sc.robots.initial_position), np.int8)
+    roles[np.array(sc.robots.leaders) - 1] = 0
+    return roles
+
+
+def replay(sc: Scenario, plant_kind: str, u: np.ndarray, factor: int) -> tuple:
+    """Open loop: ``u`` (K, R, 2) held over each input interval of sc's timestep, on a plant
+    stepping at timestep / ``factor``. Returns (s0, s1) at the end, each (R, 2)."""
+    fine = replace(sc, physics=replace(sc.physics, timestep=sc.physics.timestep / factor))
+    plant = make_plant(fine, build_scene(fine), plant_kind)
+    plant.reset()
+    for k in range(len(u)):
+        plant.sense()
+        plant.actuate(u[k])
+        warnings = plant.step(factor)
+        if warnings:
+            raise RuntimeError(f"open-loop replay: MuJoCo warning {warnings}")
+    s0, s1 = plant.state()
+    return s0.copy(), s1.copy()
+
+
+def open_loop(sc: Scenario, recorded_u: np.ndarray, *, horizon: float) -> dict:
+    """Errors of both plants against the tight solution, per input and timestep.
+
+    Args:
+        sc: the ideal scenario.
+        recorded_u: (K', R, 2) u_applied of a closed-loop run at sc's timestep, K' >=
+            horizon / timestep.
+
+    Returns:
+        {"horizon", "cases": {input: {"dt": [...], plant: {"pos": [...], "vel": [...],
+        "order_pos": [...], "order_vel": [...]}}}}: max-over-robots errors at the horizon.
+    """
+    dt = sc.physics.timestep
+    K = int(round(horizon / dt))
+    R = len(sc.robots.initial_position)
+    inputs = {"zero input": np.zeros((K, R, 2)), "recorded input": recorded_u[:K]}
+    cases = {}
+    for name, u in inputs.items():
+        r0, r1 = reference_solution(sc, u, dt)
+        case: dict = {"dt": [dt / f for f in REFINEMENTS]}
+        for kind in ("mujoco", "ode"):
+            pos, vel = [], []
+            for f in REFINEMENTS:
+                s0, s1 = replay(sc, kind, u, f)
+                pos.append(float(np.abs(s0 - r0).max()))
+                vel.append(float(np.abs(s1 - r1).max()))
+            case[kind] = {"pos": pos, "vel": vel, "order_pos": _orders(pos),
+                          "order_vel": _orders(vel)}
+        cases[name] = case
+    return {"horizon": K * dt, "cases": cases}
+
+
+def _orders(errors: list[float]) -> list[float | None]:
+    out = []
+    for a, b, fa, fb in zip(errors[:-1], errors[1:], REFINEMENTS[:-1], REFINEMENTS[1:]):
+        out.append(math.log(a / b) / math.log(fb / fa) if a > 0 and b > 0 else None)
+    return out
+
+
+# --------------------------------------------------------------------------- closed loop
+
+
+def run(sc: Scenario, plant: str = "mujoco") -> dict:
+    """One closed-loop run: arrays, metrics (overall and per follower), timing, extras."""
+    start = time.perf_counter()
+    result = StepLoop(sc, plant=plant).run()
+    a = result.arrays
+    m = metrics.compute(a, sc, loop_seconds=result.loop_seconds, complete=result.complete,
+                        error=result.error)
+    pos = a["pos"]
+    sep = np.linalg.norm(pos[:, :, None] - pos[:, None, :], axis=-1)
+    R = pos.shape[1]
+    sep[:, np.arange(R), np.arange(R)] = np.inf
+    extras = {"max_u_applied": _num(np.abs(a["u_applied"]).max()) if len(pos) else None,
+              "min_separation": _num(sep.min()) if len(pos) else None}
+    return {"arrays": a, "metrics": m, "extras": extras, "complete": result.complete,
+            "error": result.error, "seconds": time.perf_counter() - start}
+
+
+def closed_loop(sc: Scenario, runs: dict | None = None) -> dict:
+    """The ideal scenario on both plants: divergence per robot and metrics with deltas.
+
+    ``runs`` may hold already computed ``run`` results keyed by plant."""
+    runs = dict(runs or {})
+    for kind in ("mujoco", "ode"):
+        if kind not in runs:
+            runs[kind] = run(sc, kind)
+    a, b = runs["mujoco"]["arrays"], runs["ode"]["arrays"]
+    K = min(len(a["t"]), len(b["t"]))
+    d = np.linalg.norm(a["pos"][:K] - b["pos"][:K], axis=-1)          # (K, R)
+    dv = np.linalg.norm(a["vel"][:K] - b["vel"][:K], axis=-1)
+    names = [str(n) for n in a["names"]]
+    per_robot = {n: {"rms_pos_divergence": _num(np.sqrt(np.mean(d[:, i] ** 2))),
+                     "max_pos_divergence": _num(d[:, i].max()),
+                     "rms_vel_divergence": _num(np.sqrt(np.mean(dv[:, i] ** 2))),
+                     "max_vel_divergence": _num(dv[:, i].max())}
+                 for i, n in enumerate(names)}
+    ma, mb = runs["mujoco"]["metrics"], runs["ode"]["metrics"]
+    side = {key: {"mujoco": ma["overall"][key], "ode": mb["overall"][key],
+                  "delta": _delta(ma["overall"][key], mb["overall"][key])}
+            for key in ma["overall"]}
+    followers = {f: {key: {"mujoco": v, "ode": mb["followers"][f][key],
+                           "delta": _delta(v, mb["followers"][f][key])}
+                     for key, v in fm.items()} for f, fm in ma["followers"].items()}
+    return {"per_robot": per_robot, "overall": side, "followers": followers,
+            "complete": {k: r["complete"] for k, r in runs.items()},
+            "t": a["t"][:K], "divergence": d, "names": names,
+            "us_per_step": {k: r["metrics"]["timing"]["us_per_step"] for k, r in runs.items()}}
+
+
+# --------------------------------------------------------------------------- ladder
+
+
+def ladder(sc: Scenario, *, horizon: float | None = None, ideal_run: dict | None = None,
+           progress: Callable[[str], None] | None = None) -> dict:
+    """Each effect alone, then all on: key metrics and their change against the ideal.
+
+    Args:
+        horizon: simulated time of every row, s (None: the scenario's).
+        ideal_run: an already computed ``run`` of the ideal scenario at that horizon.
+    """
+    rows, series = [], {}
+    for rung in rungs(sc):
+        s = rung.scenario if horizon is None else replace(rung.scenario, horizon=horizon)
+        cross_check(s)
+        r = ideal_run if (rung.effect == "none" and ideal_run is not None) else run(s)
+        o = r["metrics"]["overall"]
+        values = {k: o[k] for k in LADDER_METRICS} | r["extras"]
+        rows.append({"label": rung.label, "effect": rung.effect, "alone": rung.alone,
+                     "values": values,
+                     "complete": r["complete"], "error": r["error"],
+                     "seconds": r["seconds"]})
+        err = metrics.errors(r["arrays"], s)["pos_err"]
+        series[rung.label] = (r["arrays"]["t"], err.max(axis=1) if err.size else err)
+        if progress:
+            progress(f"ladder: {rung.label}: rms position error after T_phi "
+                     f"{_g(values['rms_pos_error_after_T_phi'])} m ({r['seconds']:.1f} s)")
+    base = rows[0]["values"]
+    for row in rows:
+        row["change"] = {k: _delta(v, base[k]) for k, v in row["values"].items()}
+        row["ratio"] = {k: (v / base[k] if isinstance(v, float) and base[k] else None)
+                        for k, v in row["values"].items()}
+    drive = next(r for r in rows if r["effect"] == "realism.servo + realism.floor")
+    for row in rows:
+        if row["effect"] == "realism.mismatch":
+            row["change_vs_matched_drive"] = {k: _delta(v, drive["values"][k])
+                                              for k, v in row["values"].items()}
+    effects = [r for r in rows[1:] if r["alone"]]
+    worst = max(effects, key=lambda r: r["values"]["rms_pos_error_after_T_phi"] or math.inf
+                if r["complete"] else math.inf)
+    return {"horizon": horizon if horizon is not None else sc.horizon, "rows": rows,
+            "worst": worst["label"], "series": series}
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _num(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _delta(a, b):
+    if isinstance(a, bool) or isinstance(b, bool):
+        return None
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return a - b
+    return None
+
+
+def _g(x) -> str:
+    return "n/a" if x is None else f"{x:.3g}"
+
+
+# --------------------------------------------------------------------------- the whole report
+
+
+def validate(sc: Scenario, *, open_loop_horizon: float = 1.0,
+             ladder_horizon: float | None = None,
+             progress: Callable[[str], None] | None = None) -> tuple[dict, dict]:
+    """All three parts for scenario ``sc``.
+
+    Returns:
+        (report, series): ``report`` plain data for validation.json; ``series`` the time
+        series the plots need (closed-loop divergence, ladder error curves).
+    """
+    say = progress or (lambda _msg: None)
+    base = ideal(sc)
+    runs = {}
+    for kind in ("mujoco", "ode"):
+        runs[kind] = run(base, kind)
+        say(f"closed loop on the {kind} plant: {runs[kind]['seconds']:.1f} s")
+    pairing = closed_loop(base, runs)
+    ol = open_loop(base, runs["mujoco"]["arrays"]["u_applied"], horizon=open_loop_horizon)
+    say("open loop: done")
+    same = ladder_horizon is None or abs(ladder_horizon - base.horizon) < 1e-12
+    lad = ladder(sc, horizon=ladder_horizon, ideal_run=runs["mujoco"] if same else None,
+                 progress=say)
+    series = {"closed_loop": {k: pairing.pop(k) for k in ("t", "divergence", "names")},
+              "ladder": lad.pop("series")}
+    report = {"scenario": sc.name, "horizon": base.horizon, "timestep": base.physics.timestep,
+              "servo_gain": base.physics.servo_gain, "open_loop": ol, "closed_loop": pairing,
+              "ladder": lad}
+    return report, series
