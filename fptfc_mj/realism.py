@@ -17,8 +17,6 @@ Every random stage draws from its own stream of the scenario's seed. See docs/re
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from fptfc_mj.errors import ScenarioError
@@ -87,7 +85,7 @@ def scene_options(sc: Scenario) -> dict:
     col, fl, lim = r.collisions, r.floor, r.actuator_limits
     opts: dict = {"servo_gain": servo_gain(sc), "mass": plant_mass(sc)}
     if col is not None:
-        opts["robot_contact"] = Contact(robot_solref(sc), col.friction)
+        opts["robot_contact"] = Contact((col.timeconst, col.dampratio), col.friction)
     if fl is not None:
         opts["floor_contact"] = Contact((FLOOR_TIMECONST, 1.0), plant_friction(sc),
                                         fl.torsional_friction)
@@ -98,18 +96,6 @@ def scene_options(sc: Scenario) -> dict:
         opts["speed_limit"] = lim.speed
         opts["force_limit"] = lim.force
     return opts
-
-
-def robot_solref(sc: Scenario) -> tuple[float, float]:
-    """MuJoCo's direct solref (-k, -b) of robot-robot contacts: MuJoCo's reference
-    acceleration is -b v - k r per unit effective mass, so a contact of stiffness K (N/m)
-    and damping ratio zeta between two robots of mass m (reduced mass m/2) is
-    k = K / (m/2), b = 2 zeta sqrt(K m/2) / (m/2)."""
-    col = sc.realism.collisions
-    m_eff = 0.5 * plant_mass(sc)
-    k = col.stiffness / m_eff
-    b = 2.0 * col.damping_ratio * math.sqrt(col.stiffness * m_eff) / m_eff
-    return (-k, -b)
 
 
 def check_plant(sc: Scenario, plant: str) -> None:

@@ -37,6 +37,8 @@ from fptfc_mj.sim.loop import StepLoop, build_scene, make_plant
 REFINEMENTS = (1, 2, 4)
 #: the control divisor of the ladder's control-rate row when the scenario has none.
 DEFAULT_CONTROL_DIVISOR = 10
+#: the contact rows' radius is at most this fraction of half the closest initial gap.
+CONTACT_RADIUS_FIT = 0.9
 #: metrics shown per ladder row (keys of metrics.json "overall"), then measured extras.
 LADDER_METRICS = ("rms_pos_error_after_T_phi", "max_pos_error_after_T_phi",
                   "rms_pos_error_hat_after_T_phi", "envelope_violations_estimated",
@@ -95,9 +97,17 @@ def rungs(sc: Scenario) -> list[Rung]:
     def on(**parts) -> Scenario:
         return replace(base, realism=replace(r0, **parts))
 
+    # A bumper cannot start pressed into another robot: where the scenario's robots start
+    # closer than two radii, the contact rows use the largest radius that fits (the radius
+    # changes nothing else of the planar dynamics).
+    radius = min(sc.robots.radius, CONTACT_RADIUS_FIT * min_start_gap(sc) / 2)
+    fitted = replace(base.robots, radius=radius)
+    note = "" if radius == sc.robots.radius else f", radius {_g(radius)} m"
+
     rows = [
         Rung("ideal", "none", base),
-        Rung("robot-robot collisions", "realism.collisions", on(collisions=e["collisions"])),
+        Rung(f"robot-robot collisions{note}", "realism.collisions",
+             replace(on(collisions=e["collisions"]), robots=fitted)),
         Rung("floor contact, friction, gravity", "realism.floor", on(floor=e["floor"])),
         Rung(f"acceleration limit ({_g(lim.acceleration)} m/s^2, ctrlrange)",
              "realism.actuator_limits.acceleration",
@@ -125,13 +135,20 @@ def rungs(sc: Scenario) -> list[Rung]:
              f"{_g(e['mismatch'].friction)} vs {_g(e['floor'].sliding_friction)} "
              "(on servo + floor)", "realism.mismatch",
              on(servo=e["servo"], floor=e["floor"], mismatch=e["mismatch"]), alone=False),
-        Rung("all effects on", "all",
+        Rung(f"all effects on{note}", "all",
              replace(base, physics=replace(base.physics, control_divisor=div),
-                     realism=schema.Realism(**e)), alone=False),
+                     realism=schema.Realism(**e), robots=fitted), alone=False),
     ]
     for row in rows:
         cross_check(row.scenario)
     return rows
+
+
+def min_start_gap(sc: Scenario) -> float:
+    """The smallest distance between two robots' initial positions, m."""
+    x = np.array(sc.robots.initial_position, float)
+    gap = np.linalg.norm(x[:, None] - x[None], axis=-1)
+    return float(gap[np.triu_indices(len(x), 1)].min())
 
 
 # --------------------------------------------------------------------------- open loop

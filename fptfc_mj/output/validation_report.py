@@ -144,7 +144,8 @@ def plots(report: dict, series: dict, folder: Path) -> list[str]:
     ax.barh(range(len(rows)), vals, color=["0.5"] + ["C0"] * (len(rows) - 2) + ["C3"])
     ax.set_yticks(range(len(rows)), [r["label"] for r in rows], fontsize=7)
     ax.invert_yaxis()
-    ax.set_xscale("log")
+    if np.nanmax(np.array(vals, float), initial=0.0) > 0:
+        ax.set_xscale("log")
     ax.axvline(vals[0], color="k", lw=0.8, ls=":")
     ax.set(title="realism ladder: RMS true position error after T_phi", xlabel="m")
     fig.savefig(folder / PLOTS[2], dpi=110)

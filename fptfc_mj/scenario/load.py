@@ -154,6 +154,20 @@ def _check_realism(sc: Scenario) -> None:
         if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
             raise ScenarioError("realism.delay.latency", f"{r.delay.latency} s is not a whole "
                                 f"number of control periods of {period} s")
+    if r.collisions is not None and r.collisions.timeconst < 2 * sc.physics.timestep - 1e-15:
+        raise ScenarioError("realism.collisions.timeconst", f"expected at least 2 physics "
+                            f"steps ({2 * sc.physics.timestep} s), got {r.collisions.timeconst}"
+                            " (MuJoCo would clamp it; shorter is unstable)")
+    if r.collisions is not None:
+        x = np.array(sc.robots.initial_position, float)
+        gap = np.linalg.norm(x[:, None] - x[None], axis=-1) + np.diag(np.full(len(x), np.inf))
+        i, j = np.unravel_index(np.argmin(gap), gap.shape)
+        if gap[i, j] < 2 * sc.robots.radius:
+            raise ScenarioError("robots.radius", f"robots {i + 1} and {j + 1} start "
+                                f"{gap[i, j]:.3g} m apart, closer than two radii "
+                                f"({2 * sc.robots.radius:.3g} m): with realism.collisions "
+                                f"their bumpers would start pressed together; use a radius "
+                                f"below {gap[i, j] / 2:.3g} m")
     if r.mismatch is not None and r.mismatch.friction is not None and r.floor is None:
         raise ScenarioError("realism.mismatch.friction", "needs realism.floor (there is no "
                             "friction without a floor); set it to null or add realism.floor")

@@ -198,13 +198,15 @@ class Video:
 
 @dataclass(frozen=True, kw_only=True)
 class Collisions:
-    """Robot-robot contacts: a bumper of the chassis radius around each robot (MuJoCo
-    contact with direct stiffness and damping)."""
+    """Robot-robot contacts: a bumper of the chassis radius around each robot, a MuJoCo
+    soft contact with time constant ``timeconst`` and damping ratio ``dampratio`` (its
+    solref) and a hard impedance (solimp 0.99-0.9999 over 1 mm). Its stiffness is about
+    m_eff / timeconst^2 (m_eff = mass / 2 for two robots): the stiffest stable contact has
+    timeconst = 2 physics steps (docs/realism.md)."""
 
-    stiffness: float = spec(1.0e7, doc="contact stiffness of two bumpers pressed together "
-                            "(a hard plastic shell)", unit="N/m", gt=0.0)
-    damping_ratio: float = spec(1.0, doc="damping ratio of that contact (for the two "
-                                "robots' reduced mass)", gt=0.0)
+    timeconst: float = spec(0.002, doc="contact time constant, at least 2 physics steps",
+                            unit="s", gt=0.0)
+    dampratio: float = spec(1.0, doc="contact damping ratio", gt=0.0)
     friction: float = spec(0.3, doc="sliding friction coefficient between chassis", ge=0.0)
 
 

@@ -1,0 +1,168 @@
+# The paper's Sec. 5 example on a plausible small physical robot, every realism effect on.
+#
+# Everything but the robot, the physics and the realism section is scenarios/paper.yaml
+# (same reference, formation, graph, nonlinearities, gains, attack): only the plant changes.
+# The robot is a 0.6 kg omni base, 0.14 m across, on four 38 mm omni wheels at 45 degrees,
+# driven by geared micro motors through a wheel-velocity loop; positions from an overhead
+# camera; states exchanged over Wi-Fi at the control rate. Numbers and their reasons below;
+# docs/realism.md says how each effect is modelled and what it does to the controller.
+name: paper_realistic
+horizon: 20.0          # s; the paper's figures run to 20 s
+seed: 0
+
+robots:
+  # Interpretation: "agents 1 and 2 are the leaders"; robots 3-9 are the seven followers,
+  # rows 1-7 of the 7x7 adjacency. Robot 1 carries the reference (l_1 = 0, as the paper says)
+  # and robot 2 is a leader robot that moves along the reference plus its own ring offset.
+  leaders: [1, 2]
+  # The paper's nine initial positions s_{m,0}(0) go on the x axis; y starts at 0
+  # (interpretation: the paper gives no second coordinate). Initial velocity states are 0.
+  initial_position:
+    - [0.0, 0.0]
+    - [-2.3, 0.0]
+    - [2.1, 0.0]
+    - [-1.5, 0.0]
+    - [1.8, 0.0]
+    - [-2.45, 0.0]
+    - [0.95, 0.0]
+    - [-1.1, 0.0]
+    - [2.6, 0.0]
+  # The mass the drive is tuned for (servo gain, friction feed-forward); the plant's own
+  # mass is realism.mismatch.mass.
+  mass: 0.6            # kg: chassis, four motors, battery, camera marker
+  # m; robots 2 and 6 start 0.15 m apart, so a physical robot is under 0.15 m across
+  radius: 0.07
+
+leader:
+  # Interpretation: (4.2) gives the leader's acceleration r_{0,0}(t) = -4 sin(t); with
+  # s_{0,0}(0) = 0 (robot 1 starts at 0) and s_{0,1}(0) = 4 the reference is x = 4 sin(t),
+  # bounded as the paper assumes. The y reference is 0: the leader sweeps the x axis.
+  position: ["4*sin(t)", "0"]
+  velocity: ["4*cos(t)", "0"]
+  acceleration: ["-4*sin(t)", "0"]
+  tracking_gains: [400.0, 40.0]   # leader robots' own PD loop around the feed-forward
+
+formation:
+  # The paper: l_{m,0} = 0.5 cos(1.2 t + pi/4 (m - 2)), l_{m,1} = -0.6 sin(...).
+  # Interpretation: that is the x component; the y component is the quarter-turn partner
+  # 0.5 sin(...), so robots 2-9 fill eight slots 45 degrees apart on a 0.5 m ring that turns
+  # at 1.2 rad/s around robot 1 (l_1 = 0, as the paper states).
+  offset: ["0.5*cos(1.2*t + pi/4*(m - 2))", "0.5*sin(1.2*t + pi/4*(m - 2))"]
+  velocity: ["-0.6*sin(1.2*t + pi/4*(m - 2))", "0.6*cos(1.2*t + pi/4*(m - 2))"]
+  acceleration: ["-0.72*cos(1.2*t + pi/4*(m - 2))", "-0.72*sin(1.2*t + pi/4*(m - 2))"]
+  zero_offset: [1]
+
+graph:
+  # The paper's 7x7 matrix, followers 1-7 = robots 3-9. Row 1 has no in-neighbour, so by
+  # Sec. 2.1 follower 1 (robot 3) is pinned to the leader (c_1 = 1).
+  # Interpretation: the matrix is printed as "normalized" but its rows sum to 1.5, 1.5, 0.8,
+  # 0.6, 1.15, 0.95; normalize: true applies Sec. 2.1's definition (each row divided by its
+  # sum), which is what Remark 2.1 and the matrix form of (4.17) need.
+  adjacency:
+    - [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    - [0.8, 0.0, 0.7, 0.0, 0.0, 0.0, 0.0]
+    - [0.6, 0.0, 0.0, 0.9, 0.0, 0.0, 0.0]
+    - [0.0, 0.5, 0.0, 0.0, 0.3, 0.0, 0.0]
+    - [0.0, 0.0, 0.4, 0.0, 0.0, 0.2, 0.0]
+    - [0.0, 0.0, 0.0, 0.6, 0.0, 0.0, 0.55]
+    - [0.0, 0.0, 0.0, 0.0, 0.95, 0.0, 0.0]
+  normalize: true
+
+nonlinearity:
+  # r_{m,1} = 0.3 cos(s_{m,1}) + 0.9 cos(s_{m,0});  r_{m,2} = -s_{m,0} + 0.6 sin(s_{m,0}) - 0.3 cos(s_{m,1})
+  r1: {cos_vel: 0.3, cos_pos: 0.9}
+  r2: {pos: -1.0, sin_pos: 0.6, cos_vel: -0.3}
+
+observer:
+  y1: 1.0
+  y2: 50.0
+  # The paper's matched assumption (Sec. 4.2): the observer is driven by mu + omega.
+  sees_attack: true
+  initial_position: 0.0   # the paper: estimates start at zero
+  initial_velocity: 0.0
+
+network:
+  # N_m = [-24, -16, -8, 0, 8, 16, 24]: seven centres. Interpretation: centre j is the point
+  # (N_j, N_j) in each axis' (s0, s1) input plane; the paper's "Xi = I_{6x1}, beta = 0_{6x1}"
+  # is read as Xi = identity and zero initial weights, one weight per centre (seven).
+  centers: [-24.0, -16.0, -8.0, 0.0, 8.0, 16.0, 24.0]
+  width: 0.02             # c; with centres 8 apart every feature is ~0 off the centres
+  xi: 1.0
+  alpha: [2.8, 1.8]
+  initial_weight: 0.0
+
+performance:
+  # The Sec. 5 form: theta(t) = (theta0 - t/T_phi) b^(1 - T_phi/(T_phi - t)) + theta_T.
+  # Interpretation: T_phi = "2 sigma" is read as 2 s, and the base b as e (the paper writes
+  # b^(-K t) for exp(-K t) in the proof of Theorem 4.7). rho(0) = theta0 + theta_T = 9.
+  form: exponential
+  theta0: 8.0
+  theta_T: 1.0
+  T_phi: 2.0
+  base: 2.718281828459045
+  clip: 1.0e-6
+
+controller:
+  # gamma_m = 5, chi_1 = chi_2 = 10, varrho = diag(1.5, ...) (printed with six entries for
+  # seven followers; read as 1.5 for every follower).
+  gamma: 5.0
+  chi: [10.0, 10.0]
+  varrho: 1.5
+  # (4.29) as written: F^{-1} couples every follower's terms (not a distributed law).
+  f_inverse: global
+  limit: null           # the paper has no actuator limit
+
+attacks:
+  # omega = 0.5 sin(2 t) on [5 s, 10 s] on "selected follower agents". Interpretation: the
+  # paper does not say which; robots 4 and 7 (followers 2 and 5) on both axes.
+  - kind: sinusoid
+    robots: [4, 7]
+    axes: [x, y]
+    amplitude: 0.5
+    frequency: 2.0
+    phase: 0.0
+    start: 5.0
+    stop: 10.0
+
+physics:
+  timestep: 0.001       # s; physics at 1 kHz
+  integrator: implicitfast
+  servo_gain: 1.0e5     # N s/m; unused here: realism.servo sets kv = mass x bandwidth
+  control_divisor: 10   # control (observer, law, broadcast) at 100 Hz, input held between
+
+realism:
+  # Bumpers around the robots: the stiffest contact MuJoCo's 1 ms step keeps stable
+  # (time constant 2 steps: about 0.35 kg / (2 ms)^2 = 9e4 N/m), plastic on plastic.
+  collisions: {timeconst: 0.002, dampratio: 1.0, friction: 0.3}
+  # The chassis rests on the floor under gravity. An omni base rolls: its "sliding"
+  # friction stands for the wheels' rolling resistance (0.05 of the weight, rubber rollers
+  # on a hard floor); the torsional term (2 mm) resists spin after a collision.
+  floor: {sliding_friction: 0.05, torsional_friction: 0.002, gravity: 9.81}
+  actuator_limits:
+    # force: traction bound mu_wheel m g = 0.8 x 0.6 kg x 9.81 = 4.7 N per axis (the
+    # motors' stall force, ~0.08 N m / 19 mm per wheel x 4 x cos 45 = 12 N, is not the bound).
+    force: 4.5          # N
+    # acceleration command: the firmware clamps mu + omega to what the force allows,
+    # 4.5 N / 0.6 kg = 7.5 m/s^2.
+    acceleration: 7.5   # m/s^2
+    # speed: wheel top speed ~2700 rpm x 19 mm = 5.4 m/s, derated for the loop's headroom
+    # and the 45-degree wheel geometry; the paper's reference needs 4.6 m/s at its peak.
+    speed: 4.5          # m/s
+  # Wheel-velocity loop bandwidth 50 rad/s (8 Hz, time constant 20 ms): a PI loop on
+  # encoder speed at a 1 kHz driver rate.
+  servo: {bandwidth: 50.0}
+  # Overhead camera tracking: 5 mm white noise per sample, 1 cm calibration bias.
+  sensor: {noise_std: 0.005, bias: [0.01, -0.01]}
+  # Wi-Fi broadcast of observer states: 20 ms latency (two control periods), 5 % loss.
+  delay: {latency: 0.02}
+  packet_loss: {probability: 0.05}
+  # The plant is heavier than the drive assumes (a larger battery: +0.1 kg) and its floor
+  # rougher (carpet tile: 0.08 against the 0.05 the friction feed-forward compensates).
+  mismatch: {mass: 0.7, friction: 0.08}
+
+video:
+  width: 1280
+  height: 720
+  fps: 30
+  camera: overhead
+  trail: 2.0

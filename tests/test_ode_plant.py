@@ -1,0 +1,111 @@
+"""The ODE plant: one interface with the MuJoCo plant, exact replay of (4.1)/(4.2)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from fptfc_mj.cli import main as cli_main
+from fptfc_mj.errors import ScenarioError
+from fptfc_mj.method import observer
+from fptfc_mj.method.dynamics import coefficients, euler_step
+from fptfc_mj.sim.loop import StepLoop
+from fptfc_mj.sim.ode_plant import OdePlant
+from fptfc_mj.sim.plant import MujocoPlant
+from tests.conftest import PAPER, paper_with
+
+METHODS = ("reset", "sense", "state", "actuate", "step", "set_velocity_state", "timestep")
+
+
+def test_both_plants_have_the_same_methods():
+    sc = paper_with("horizon=0.01")
+    ode, mj = StepLoop(sc, plant="ode").plant, StepLoop(sc).plant
+    assert isinstance(ode, OdePlant) and isinstance(mj, MujocoPlant)
+    for name in METHODS:
+        assert hasattr(ode, name) and hasattr(mj, name), name
+    assert ode.timestep == mj.timestep
+    ode.reset()
+    mj.reset()
+    np.testing.assert_array_equal(ode.sense(), mj.sense())
+
+
+def _replay_error(arrays, sc, div: int) -> float:
+    """Max |logged state(k+1) - div Euler steps of u_applied(k) from logged state(k)|."""
+    roles = arrays["roles"]
+    c1, c2 = coefficients(sc.nonlinearity.r1), coefficients(sc.nonlinearity.r2)
+    zero = np.zeros(6)
+    dt = sc.physics.timestep
+    worst = 0.0
+    for role, (a, b) in ((1, (c1, c2)), (0, (zero, zero))):
+        sel = roles == role
+        s0, s1 = arrays["pos"][:-1, sel], arrays["vel"][:-1, sel]
+        u = arrays["u_applied"][:-1, sel]
+        for _ in range(div):
+            s0, s1 = euler_step(s0, s1, u, dt, a, b)
+        worst = max(worst, np.abs(s0 - arrays["pos"][1:, sel]).max(),
+                    np.abs(s1 - arrays["vel"][1:, sel]).max())
+    return worst
+
+
+@pytest.mark.parametrize("div", [1, 5])
+def test_one_step_replay_error_is_round_off(div):
+    """u_applied through method.dynamics.euler_step reproduces the ODE plant's next state;
+    with a control divisor the input is held (ZOH) over the divisor's physics steps."""
+    sc = paper_with("horizon=0.5", f"physics.control_divisor={div}")
+    arrays = StepLoop(sc, plant="ode").run().arrays
+    scale = max(1.0, np.abs(arrays["vel"]).max())
+    assert _replay_error(arrays, sc, div) <= 1e-12 * scale
+
+
+def test_observer_integrates_over_the_control_period():
+    """With control_divisor 5 the observer's first step is dt_control x (4.7)."""
+    sc = paper_with("horizon=0.1", "physics.control_divisor=5")
+    loop = StepLoop(sc, plant="ode")
+    assert loop.dt == pytest.approx(5 * sc.physics.timestep)
+    a = loop.run().arrays
+    fi = a["roles"] == 1
+    d0, d1 = observer.observer_rhs(a["pos_hat"][0, fi], a["vel_hat"][0, fi], a["pos"][0, fi],
+                                   a["u_applied"][0, fi], a["r_hat"][0, fi][..., 0],
+                                   a["r_hat"][0, fi][..., 1], y1=sc.observer.y1,
+                                   y2=sc.observer.y2)
+    np.testing.assert_allclose(a["pos_hat"][1, fi], a["pos_hat"][0, fi] + loop.dt * d0,
+                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a["vel_hat"][1, fi], a["vel_hat"][0, fi] + loop.dt * d1,
+                               rtol=0, atol=1e-12)
+
+
+def test_ode_and_mujoco_plants_agree_in_closed_loop_at_short_horizon():
+    sc = paper_with("horizon=0.3")
+    a = StepLoop(sc).run().arrays
+    b = StepLoop(sc, plant="ode").run().arrays
+    assert np.abs(a["pos"] - b["pos"]).max() < 1e-3
+
+
+def test_ode_plant_refuses_physical_effects():
+    sc = paper_with("horizon=0.1", "realism.floor={}")
+    with pytest.raises(ScenarioError, match="realism.floor"):
+        StepLoop(sc, plant="ode")
+    sc = paper_with("horizon=0.1", "realism.actuator_limits={acceleration: 3.0, speed: null}")
+    with pytest.raises(ScenarioError, match="actuator_limits.force"):
+        StepLoop(sc, plant="ode")
+    # an acceleration limit alone is the loop's: both plants honour it
+    sc = paper_with("horizon=0.1",
+                    "realism.actuator_limits={acceleration: 3.0, speed: null, force: null}")
+    a = StepLoop(sc, plant="ode").run().arrays
+    assert np.abs(a["u_applied"]).max() <= 3.0
+
+
+def test_run_command_plant_ode_writes_plant_in_manifest(tmp_path, capsys):
+    out = tmp_path / "ode"
+    rc = cli_main(["run", str(PAPER), "--horizon", "0.2", "--no-video", "--quiet",
+                   "--plant", "ode", "--out", str(out)])
+    assert rc == 0
+    assert json.loads((out / "manifest.json").read_text())["plant"] == "ode"
+    assert (out / "trajectory.npz").is_file() and (out / "metrics.json").is_file()
+    rc = cli_main(["run", str(PAPER), "--horizon", "0.1", "--no-video", "--quiet",
+                   "--plant", "ode", "--set", "realism.collisions={}", "--set",
+                   "robots.radius=0.07", "--out",
+                   str(tmp_path / "bad")])
+    assert rc == 2
+    assert "realism.collisions" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()

@@ -1,0 +1,122 @@
+"""fptfc-mj validate: open-loop order, the ladder's rows, the written report."""
+
+import json
+
+import numpy as np
+import pytest
+
+from fptfc_mj import validation
+from fptfc_mj.cli import main as cli_main
+from fptfc_mj.scenario import schema, to_dict
+from fptfc_mj.sim.loop import build_scene
+from tests.conftest import PAPER, paper_with
+
+
+def test_open_loop_order_of_convergence_is_one():
+    """Both plants against solve_ivp with a random piecewise-constant input, 0.3 s."""
+    sc = validation.ideal(paper_with("horizon=0.3"))
+    rng = np.random.default_rng(0)
+    R = len(sc.robots.initial_position)
+    u = np.repeat(rng.uniform(-5, 5, size=(30, R, 2)), 10, axis=0)   # held 10 ms each
+    ol = validation.open_loop(sc, u, horizon=0.3)
+    for name, case in ol["cases"].items():
+        for kind in ("mujoco", "ode"):
+            orders = case[kind]["order_pos"] + case[kind]["order_vel"]
+            assert all(0.8 < o < 1.2 for o in orders), (name, kind, case[kind])
+            assert case[kind]["pos"][0] < 5e-3
+
+
+def test_reference_solution_matches_a_closed_form():
+    """A leader (double integrator) under constant input: s0 = x0 + u t^2 / 2."""
+    sc = paper_with("horizon=0.2")
+    R = len(sc.robots.initial_position)
+    u = np.full((200, R, 2), 3.0)
+    s0, s1 = validation.reference_solution(sc, u, 1e-3)
+    x0 = np.array(sc.robots.initial_position)
+    assert s0[0] == pytest.approx(x0[0] + 0.5 * 3.0 * 0.2**2, abs=1e-12)
+    assert s1[0] == pytest.approx(np.full(2, 3.0 * 0.2), abs=1e-12)
+
+
+def _differences(a, b, path=""):
+    """Key paths where plain data ``a`` and ``b`` differ."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in a:
+            out += _differences(a[k], b.get(k), f"{path}.{k}" if path else k)
+        return out
+    return [] if a == b else [path]
+
+
+def test_each_ladder_row_switches_on_what_it_names():
+    rows = validation.rungs(paper_with())
+    ideal = to_dict(rows[0].scenario)
+    assert rows[0].effect == "none"
+    assert to_dict(rows[0].scenario.realism) == to_dict(schema.Realism())
+    alone = [r for r in rows[1:] if r.alone]
+    assert len(alone) >= 8
+    for r in alone:
+        diff = _differences(to_dict(r.scenario), ideal)
+        assert diff, r.label
+        key = r.effect
+        # every changed key lies under the row's effect (actuator_limits rows turn the
+        # section on, with the other limits null)
+        section = ".".join(key.split(".")[:2])
+        allowed = (section, "robots.radius") if key == "realism.collisions" else (section,)
+        assert all(d.startswith(allowed) for d in diff), (r.label, diff)
+    last = rows[-1].scenario
+    assert all(getattr(last.realism, k) is not None for k in validation.EFFECTS)
+    assert last.physics.control_divisor > 1
+
+
+def test_ladder_rows_change_their_measured_quantities():
+    """At 0.3 s: limits bound u_applied, the control-rate row samples slower, a bumper
+    keeps robots apart, noise changes the trajectory, delay changes the estimate."""
+    sc = paper_with("horizon=0.3")
+    lad = validation.ladder(sc)
+    rows = {r["effect"]: r for r in lad["rows"]}
+    ideal = rows["none"]["values"]
+    lim = schema.ActuatorLimits()
+    assert rows["realism.actuator_limits.acceleration"]["values"]["max_u_applied"] \
+        <= lim.acceleration < ideal["max_u_applied"]
+    for key in validation.LADDER_METRICS:
+        assert key in ideal
+    changed = [r["label"] for r in lad["rows"][1:]
+               if any(v not in (0, None) for v in r["change"].values())]
+    # every row but the ideal changes at least one measured value
+    assert len(changed) == len(lad["rows"]) - 1, changed
+    assert lad["worst"] in {r["label"] for r in lad["rows"]}
+
+
+def test_validate_command_writes_report(tmp_path):
+    out = tmp_path / "v"
+    rc = cli_main(["validate", str(PAPER), "--horizon", "0.1", "--open-loop-horizon", "0.02",
+                   "--quiet", "--out", str(out)])
+    assert rc == 0
+    report = json.loads((out / "validation.json").read_text())
+    md = (out / "validation.md").read_text()
+    assert len(report["ladder"]["rows"]) >= 10
+    for part in ("## Open-loop fidelity", "## Closed-loop pairing", "## Realism ladder"):
+        assert part in md
+    for png in ("open_loop.png", "closed_loop_divergence.png", "ladder.png",
+                "ladder_errors.png"):
+        assert (out / png).stat().st_size > 1000
+    m = report["closed_loop"]["overall"]["peak_control"]
+    assert m["delta"] == pytest.approx(m["mujoco"] - m["ode"])
+
+
+def test_validate_rejects_a_bad_horizon(tmp_path, capsys):
+    rc = cli_main(["validate", str(PAPER), "--ladder-horizon", "50", "--out",
+                   str(tmp_path / "v")])
+    assert rc == 2
+    assert "--ladder-horizon" in capsys.readouterr().err
+    assert not (tmp_path / "v").exists()
+
+
+def test_paper_realistic_scenario_loads_and_builds():
+    from fptfc_mj import paths
+    from fptfc_mj.scenario import load
+
+    sc = load(paths.SCENARIOS / "paper_realistic.yaml")
+    assert all(getattr(sc.realism, k) is not None for k in validation.EFFECTS)
+    assert 0.3 <= sc.robots.mass <= 1.0
+    build_scene(sc)
