@@ -68,25 +68,6 @@ def test_each_ladder_row_switches_on_what_it_names():
     assert last.physics.control_divisor > 1
 
 
-def test_ladder_rows_change_their_measured_quantities():
-    """At 0.3 s: limits bound u_applied, the control-rate row samples slower, a bumper
-    keeps robots apart, noise changes the trajectory, delay changes the estimate."""
-    sc = paper_with("horizon=0.3")
-    lad = validation.ladder(sc)
-    rows = {r["effect"]: r for r in lad["rows"]}
-    ideal = rows["none"]["values"]
-    lim = schema.ActuatorLimits()
-    assert rows["realism.actuator_limits.acceleration"]["values"]["max_u_applied"] \
-        <= lim.acceleration < ideal["max_u_applied"]
-    for key in validation.LADDER_METRICS:
-        assert key in ideal
-    changed = [r["label"] for r in lad["rows"][1:]
-               if any(v not in (0, None) for v in r["change"].values())]
-    # every row but the ideal changes at least one measured value
-    assert len(changed) == len(lad["rows"]) - 1, changed
-    assert lad["worst"] in {r["label"] for r in lad["rows"]}
-
-
 def test_validate_command_writes_report(tmp_path):
     out = tmp_path / "v"
     rc = cli_main(["validate", str(PAPER), "--horizon", "0.1", "--open-loop-horizon", "0.02",
@@ -102,6 +83,18 @@ def test_validate_command_writes_report(tmp_path):
         assert (out / png).stat().st_size > 1000
     m = report["closed_loop"]["overall"]["peak_control"]
     assert m["delta"] == pytest.approx(m["mujoco"] - m["ode"])
+    # the ladder: limits bound u_applied, and every row changes some measured value
+    lad = report["ladder"]
+    rows = {r["effect"]: r for r in lad["rows"]}
+    ideal = rows["none"]["values"]
+    assert set(validation.LADDER_METRICS) | set(validation.EXTRAS) <= set(ideal)
+    lim = schema.ActuatorLimits()
+    assert rows["realism.actuator_limits.acceleration"]["values"]["max_u_applied"] \
+        <= lim.acceleration < ideal["max_u_applied"]
+    changed = [r["label"] for r in lad["rows"][1:]
+               if any(v not in (0, None) for v in r["change"].values())]
+    assert len(changed) == len(lad["rows"]) - 1, changed
+    assert lad["worst"] in {r["label"] for r in lad["rows"]}
 
 
 def test_validate_rejects_a_bad_horizon(tmp_path, capsys):
