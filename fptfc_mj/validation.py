@@ -100,7 +100,8 @@ def rungs(sc: Scenario) -> list[Rung]:
     # A bumper cannot start pressed into another robot: where the scenario's robots start
     # closer than two radii, the contact rows use the largest radius that fits (the radius
     # changes nothing else of the planar dynamics).
-    radius = min(sc.robots.radius, CONTACT_RADIUS_FIT * min_start_gap(sc) / 2)
+    gap = min_start_gap(sc)
+    radius = sc.robots.radius if 2 * sc.robots.radius <= gap else CONTACT_RADIUS_FIT * gap / 2
     fitted = replace(base.robots, radius=radius)
     note = "" if radius == sc.robots.radius else f", radius {_g(radius)} m"
 
