@@ -97,7 +97,8 @@ def test_ode_plant_refuses_physical_effects():
 
 def test_run_command_plant_ode_writes_plant_in_manifest(tmp_path, capsys):
     out = tmp_path / "ode"
-    rc = cli_main(["run", str(PAPER), "--horizon", "0.2", "--no-video", "--quiet",
+    rc = cli_main(["run", str(PAPER), "--horizon", "0.2", "--no-video", "--no-figures",
+                   "--no-report", "--quiet",
                    "--plant", "ode", "--out", str(out)])
     assert rc == 0
     assert json.loads((out / "manifest.json").read_text())["plant"] == "ode"
