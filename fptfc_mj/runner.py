@@ -34,19 +34,21 @@ def attack_free(sc: Scenario) -> Scenario:
     return dataclasses.replace(sc, attacks=())
 
 
-def attack_reference(sc: Scenario, arrays: dict, *, stop_flag=None) -> dict | None:
-    """Run ``sc`` without its attacks and return metrics.attack_effect of ``arrays`` against
-    it ({} when ``sc`` has no attack; None when ``stop_flag`` ended the reference run)."""
+def attack_reference(sc: Scenario, arrays: dict, *, plant: str = "mujoco",
+                     stop_flag=None) -> dict | None:
+    """Run ``sc`` without its attacks (on ``plant``) and return metrics.attack_effect of
+    ``arrays`` against it ({} when ``sc`` has no attack; None when ``stop_flag`` ended the
+    reference run)."""
     if not sc.attacks:
         return {}
-    clean = StepLoop(attack_free(sc)).run(stop_flag=stop_flag)
+    clean = StepLoop(attack_free(sc), plant=plant).run(stop_flag=stop_flag)
     if not clean.complete:
         return None
     return metrics.attack_effect(arrays, clean.arrays, sc)
 
 
-def t_phi_variants(sc: Scenario, arrays: dict | None = None, *,
-                   factors=T_PHI_FACTORS) -> list[tuple[float, dict, Scenario]]:
+def t_phi_variants(sc: Scenario, arrays: dict | None = None, *, factors=T_PHI_FACTORS,
+                   plant: str = "mujoco") -> list[tuple[float, dict, Scenario]]:
     """Short runs of ``sc`` differing only in T_phi (Fig. 8): T_phi x ``factors``, each over
     min(horizon, largest T_phi + 3 s). ``arrays`` (a run of ``sc`` itself) stands in for
     the factor 1 run, cut to the same horizon."""
@@ -65,14 +67,15 @@ def t_phi_variants(sc: Scenario, arrays: dict | None = None, *,
             continue
         v = dataclasses.replace(sc, horizon=horizon, performance=dataclasses.replace(
             sc.performance, T_phi=T))
-        out.append((T, StepLoop(v).run().arrays, v))
+        out.append((T, StepLoop(v, plant=plant).run().arrays, v))
     return out
 
 
 def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
         report: bool = True, progress: bool = True, stop_flag=None, source: str | None = None,
-        overrides: list[str] = ()) -> RunOutcome:
-    """Simulate ``sc`` and write its outputs to ``out`` (see README, "Outputs").
+        overrides: list[str] = (), plant: str = "mujoco") -> RunOutcome:
+    """Simulate ``sc`` on ``plant`` ("mujoco" or "ode") and write its outputs to ``out``
+    (see README, "Outputs").
 
     With ``report``, REPORT.md judges the paper's claims; when the scenario has attacks this
     takes one more run without them (the attack's effect is the difference). With
@@ -87,7 +90,7 @@ def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
     Raises OutputError before simulating when ``out`` holds something other than a run.
     """
     files.check_destination(out)
-    loop = StepLoop(sc)
+    loop = StepLoop(sc, plant=plant)
     bar = _bar(loop.K, progress, "simulate")
     done = [0]
 
@@ -115,7 +118,7 @@ def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
             m["complete"], m["error"] = complete, error
 
         if report and result.complete:
-            effect = attack_reference(sc, result.arrays, stop_flag=late_stop)
+            effect = attack_reference(sc, result.arrays, plant=plant, stop_flag=late_stop)
             if effect is None:
                 interrupt("interrupted after the simulation, in the attack-free reference run")
             else:
@@ -132,7 +135,8 @@ def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
             late = late_stop is not None and late_stop()
             if late:
                 interrupt("interrupted after the simulation; Fig. 8's extra runs skipped")
-            variants = t_phi_variants(sc, result.arrays) if complete and not late else None
+            variants = (t_phi_variants(sc, result.arrays, plant=plant)
+                        if complete and not late else None)
             figs.draw_all(result.arrays, sc, staging / "figures", variants=variants)
         files.write_json(staging / "metrics.json", m)
         if report:
@@ -141,7 +145,8 @@ def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
             rep.write(staging / "REPORT.md", m,
                       title=f"Claims of the paper on '{sc.name}' ({sc.controller.kind})")
         files.write_json(staging / "manifest.json", manifest.build(
-            sc, staging, source=source, overrides=list(overrides), complete=complete))
+            sc, staging, source=source, overrides=list(overrides), complete=complete,
+            plant=plant))
         folder = files.publish(staging, out, complete=complete)
     except BaseException:
         import shutil

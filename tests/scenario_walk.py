@@ -71,7 +71,10 @@ def walk(cls: type, data: dict, tokens: tuple = ()):
 
 def _inner(tp, value, tokens):
     origin, args = typing.get_origin(tp), typing.get_args(tp)
-    if dataclasses.is_dataclass(tp):
+    if origin in (typing.Union, types.UnionType):
+        if value is not None:
+            yield from _inner([a for a in args if a is not type(None)][0], value, tokens)
+    elif dataclasses.is_dataclass(tp):
         yield from walk(tp, value, tokens)
     elif origin is tuple and isinstance(value, list) and value:
         item_tp = args[0]

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from fptfc_mj import cli
 from fptfc_mj.errors import ScenarioError
-from fptfc_mj.scenario import expr, to_dict
+from fptfc_mj.scenario import expr
 from tests.conftest import PAPER
 from tests.scenario_walk import SCHEMA_ROOT, get, is_stringy, path_of, walk
 
@@ -137,8 +137,8 @@ def _string_places(full):
     return [leaf.tokens for leaf in walk(SCHEMA_ROOT, full) if is_stringy(leaf.tp)]
 
 
-def test_injection_into_every_string_key_runs_nothing(paper, sentinel, tmp_path, capsys):
-    full = to_dict(paper)
+def test_injection_into_every_string_key_runs_nothing(every_key, sentinel, tmp_path, capsys):
+    full = copy.deepcopy(every_key)
     full["horizon"] = 0.01
     places = _string_places(full)
     names = {path_of(p) for p in places}
@@ -176,3 +176,11 @@ def test_run_with_an_injected_name_writes_nothing(sentinel, tmp_path, capsys, re
                    f"name=../../{sentinel.name}"])
     assert rc == 2 and not out.exists() and not sentinel.exists()
     assert "name: expected a string matching" in capsys.readouterr().err
+
+
+def test_parser_warnings_do_not_reach_the_user(capsys, recwarn):
+    with pytest.raises(ScenarioError):
+        expr.parse("1if t", ("t",), path="p")        # Python warns "invalid decimal literal"
+    assert len(recwarn) == 0
+    assert cli.main(["check", str(PAPER), "--set", "leader.position[0]=1if t"]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1

@@ -35,9 +35,8 @@ from tests.scenario_walk import (
 
 
 @pytest.fixture(scope="module")
-def full(paper):
-    """The paper scenario as plain data with every default written out."""
-    return to_dict(paper)
+def full(every_key):
+    return every_key
 
 
 def cli_error(tmp_path, data=None, *, text=None, argv=(), capsys):

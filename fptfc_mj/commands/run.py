@@ -17,6 +17,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, help="output folder (default renders/<name>/)")
     p.add_argument("--horizon", type=float, help="simulated time, s (overrides horizon)")
     p.add_argument("--no-video", action="store_true", help="skip the MP4")
+    p.add_argument("--plant", choices=("mujoco", "ode"), default="mujoco",
+                   help="mujoco: the physical robots (default); ode: the paper's (4.1) "
+                   "integrated in numpy with the same step and hold")
     p.add_argument("--no-figures", action="store_true",
                    help="skip Figures 1-16 (and the short T_phi runs of Fig. 8)")
     p.add_argument("--no-report", action="store_true",
@@ -35,9 +38,9 @@ def main(args) -> int:
         print(f"fptfc-mj: simulating {sc.name!r} for {sc.horizon:g} s into {out}/ (Ctrl-C "
               "stops it and keeps what ran)", file=sys.stderr, flush=True)
     outcome = runner.run(sc, out, video=not args.no_video, figures=not args.no_figures,
-                         report=not args.no_report,
-                         progress=not args.quiet,
-                         stop_flag=stop, source=str(args.scenario), overrides=overrides)
+                         report=not args.no_report, progress=not args.quiet,
+                         stop_flag=stop, source=str(args.scenario), overrides=overrides,
+                         plant=args.plant)
     o = outcome.metrics["overall"]
     if outcome.complete:
         print(f"wrote {outcome.folder}/ — max position error after T_phi: true "

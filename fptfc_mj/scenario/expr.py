@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ast
 import math
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -99,7 +100,9 @@ def parse(source: object, variables: tuple[str, ...], *, path: str) -> Expressio
     if len(text) > MAX_LENGTH:
         raise ScenarioError(path, f"expression longer than {MAX_LENGTH} characters")
     try:
-        tree = ast.parse(text.strip(), mode="eval")
+        with warnings.catch_warnings():       # e.g. "invalid decimal literal": stay one line
+            warnings.simplefilter("ignore")
+            tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:
         raise ScenarioError(path, f"cannot parse expression {shown}: {exc.msg}") from None
     except (ValueError, RecursionError, MemoryError):

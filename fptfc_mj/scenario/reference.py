@@ -74,6 +74,8 @@ def _sections(cls: type, prefix: str):
 
 
 def _dataclass_in(tp: Any) -> type | None:
+    if typing.get_origin(tp) in (typing.Union, types.UnionType):
+        return _dataclass_in([a for a in typing.get_args(tp) if a is not type(None)][0])
     if dataclasses.is_dataclass(tp):
         return tp
     if typing.get_origin(tp) is tuple:
