@@ -411,3 +411,12 @@ def test_divergent_run_with_figures_and_report_keeps_them(tmp_path):
     assert names == ["REPORT.md", "figures", "manifest.json", "metrics.json", "model.xml",
                      "trajectory.npz"]
     assert len(list((outcome.folder / "figures").glob("*.png"))) >= 10
+
+
+def test_divergence_on_the_ode_plant_is_caught_before_inf():
+    """The ODE plant raises no warnings: the loop's own test stops it, naming a robot."""
+    result = StepLoop(paper_with("horizon=1", UNSTABLE), plant="ode").run()
+    assert not result.complete and result.arrays["t"].size < 1000
+    assert result.error.startswith("diverged at t = ")
+    assert "of follower_" in result.error and "overflows a float" in result.error
+    assert np.isfinite(result.arrays["u_applied"]).all()

@@ -191,8 +191,8 @@ class StepLoop:
         Checked at each control time t_k, before anything is actuated: the true state (R, 2)
         x 2, the sensed positions (R, 2), the followers' estimates and network weights (as
         the controller holds them for t_k) and the applied input (R, 2). The fast test is one
-        sum of squares per array (~1 us each); a square beyond the float range (|x| > 1e154)
-        counts as divergence too.
+        sum of squares per array (~1 us each); values whose squares overflow a float (about
+        1e154) count as divergence too.
         """
         c = self.controller
         estimates = [(what, getattr(c, attr)) for what, attr in self.ESTIMATES
@@ -209,11 +209,16 @@ class StepLoop:
         checks += [(what, v[0], self.fi) for what, v in estimates]
         checks.append(("control input", u_applied, None))
         for what, values, rows in checks:
-            bad = np.where(~np.isfinite(values).reshape(len(values), -1).all(axis=1))[0]
+            bad = np.where(~np.isfinite(values).reshape(len(values), -1).any(axis=1))[0]
             if bad.size:
                 robots = bad if rows is None else rows[bad]
                 return f"non-finite {what} of " + ", ".join(str(names[i]) for i in robots)
-        return "a value beyond 1e154 in the state, estimates or input (its square overflows)"
+        # all finite, but their squares overflow: name the largest
+        what, values, rows = max(checks, key=lambda c: float(np.abs(c[1]).max()))
+        flat = np.abs(values).reshape(len(values), -1).max(axis=1)
+        i = int(flat.argmax())
+        robot = names[i if rows is None else rows[i]]
+        return f"{what} of {robot} reached {flat[i]:.3g} (its square overflows a float)"
 
     # ------------------------------------------------------------------ driver
     def run(self, *, progress=None, stop_flag=None) -> RunResult:
@@ -244,8 +249,9 @@ class StepLoop:
             self.log(k, log, state, u_cmd, u_applied)
             warnings = self.step(u_cmd, u_applied)
             if warnings:
+                describe = getattr(self.plant, "describe_warning", str)
                 error = str(DivergenceError(self.t[k], "MuJoCo warning: " + "; ".join(
-                    self.plant.describe_warning(m) for m in warnings)))
+                    describe(m) for m in warnings)))
                 break
             if progress is not None and (k + 1) % 500 == 0:
                 progress(k + 1)
