@@ -209,7 +209,7 @@ class StepLoop:
         checks += [(what, v[0], self.fi) for what, v in estimates]
         checks.append(("control input", u_applied, None))
         for what, values, rows in checks:
-            bad = np.where(~np.isfinite(values).reshape(len(values), -1).any(axis=1))[0]
+            bad = np.where(~np.isfinite(values).reshape(len(values), -1).all(axis=1))[0]
             if bad.size:
                 robots = bad if rows is None else rows[bad]
                 return f"non-finite {what} of " + ", ".join(str(names[i]) for i in robots)
