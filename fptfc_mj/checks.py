@@ -21,6 +21,7 @@ The scenario's own validity (schema, shapes, ranges) is checked by loading it.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -193,6 +194,12 @@ def _notes(sc: Scenario, report: Report) -> None:
     for i, a in enumerate(sc.attacks):
         if a.start >= sc.horizon:
             report.notes.append(f"attacks[{i}] starts at {a.start:g} s, after the horizon")
+    realism = getattr(sc, "realism", None)
+    if realism is not None:
+        on = [f.name for f in dataclasses.fields(realism) if getattr(realism, f.name) is not None]
+        if on:
+            report.notes.append("realism effects on (outside the paper's model): "
+                                + ", ".join(on))
     if sc.controller.limit is not None:
         report.notes.append(f"actuator limit {sc.controller.limit:g} m/s^2: the theory has none")
 
