@@ -1,0 +1,67 @@
+"""Video cost: render + encode frames per second beside bare mujoco.Renderer frames per
+second of the same scene, at 1280x720 and 640x480, measured in one run.
+
+Run: python benchmarks/bench_video.py [--seconds S] [--json PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import fptfc_mj  # noqa: F401
+import mujoco
+
+from fptfc_mj import paths
+from fptfc_mj.output.video import write_video
+from fptfc_mj.scenario import load
+from fptfc_mj.sim.loop import StepLoop
+
+SIZES = ((1280, 720), (640, 480))
+
+
+def bare_renderer_fps(xml: str, width: int, height: int, frames: int) -> float:
+    """Frames per second of update_scene + render of the arena camera, nothing drawn on top."""
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    mujoco.mj_kinematics(model, data)
+    with mujoco.Renderer(model, height, width) as r:
+        r.update_scene(data, "overhead")
+        r.render()
+        start = time.perf_counter()
+        for _ in range(frames):
+            r.update_scene(data, "overhead")
+            r.render()
+        return frames / (time.perf_counter() - start)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--seconds", type=float, default=4.0, help="simulated seconds rendered")
+    p.add_argument("--json")
+    a = p.parse_args()
+    sc = load(paths.SCENARIOS / "paper.yaml", [f"horizon={a.seconds}"])
+    res = StepLoop(sc).run()
+    rows = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for w, h in SIZES:
+            start = time.perf_counter()
+            stats = write_video(Path(tmp) / f"v{w}.mp4", res.scene.xml, res.arrays, width=w,
+                                height=h, fps=30, horizon=sc.horizon)
+            wall = time.perf_counter() - start
+            video_fps = stats["frames"] / wall
+            bare = bare_renderer_fps(res.scene.xml, w, h, stats["frames"])
+            rows[f"{w}x{h}"] = {"video_fps": video_fps, "bare_renderer_fps": bare,
+                                "ratio": video_fps / bare, "frames": stats["frames"]}
+            print(f"{w}x{h}: render+encode {video_fps:6.1f} fps, bare Renderer {bare:6.1f} fps, "
+                  f"ratio {video_fps / bare:4.2f} (target >= 30 fps at 1280x720)")
+    if a.json:
+        Path(a.json).write_text(json.dumps(rows, indent=2))
+
+
+if __name__ == "__main__":
+    main()
