@@ -9,10 +9,10 @@ import argparse
 import json
 import time
 
-import fptfc_mj  # noqa: F401
 import mujoco
 import numpy as np
 
+import fptfc_mj  # noqa: F401
 from fptfc_mj import paths
 from fptfc_mj.scenario import load
 from fptfc_mj.sim.loop import StepLoop

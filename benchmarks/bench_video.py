@@ -12,9 +12,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import fptfc_mj  # noqa: F401
 import mujoco
 
+import fptfc_mj  # noqa: F401
 from fptfc_mj import paths
 from fptfc_mj.output.video import write_video
 from fptfc_mj.scenario import load
