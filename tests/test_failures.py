@@ -359,19 +359,34 @@ def test_second_signal_stops_at_once(monkeypatch, capsys):
 
 # ------------------------------------------------------------ the MP4 of a stopped run
 
-def test_divergent_run_leaves_a_playable_mp4_up_to_the_divergence(tmp_path):
+def test_divergent_rerun_leaves_a_playable_mp4_and_the_good_run_intact(tmp_path):
     pytest.importorskip("fptfc_mj.output.video")
-    out = tmp_path / "div"
-    p = _cli("run", str(PAPER), "--out", str(out), "--quiet", "--no-figures", "--no-report",
-             "--horizon", "2",
-             "--set", SLOW_DIVERGENCE, *SMALL_VIDEO, cwd=tmp_path)
-    _, err = p.communicate(timeout=300)
-    assert p.returncode == 1, err
-    simulated = float(trajectory.load(out / "trajectory.npz")["t"][-1])
-    assert 0.5 < simulated < 1.5
-    frames = _mp4_frames(out / "paper.mp4")
-    assert 1 <= frames <= int(np.ceil(simulated * 20)) + 1
-    assert _json(out / "metrics.json")["complete"] is False
+    video = [f"video.{k}={v}" for k, v in (("width", 160), ("height", 120), ("fps", 20))]
+    out = tmp_path / "r"
+    good = _quick(paper_with("horizon=0.2", *video), out, video=True)
+    assert good.complete and _mp4_frames(out / "paper.mp4") == 4
+    before = _files(out)
+    bad = _quick(paper_with("horizon=1", SLOW_DIVERGENCE, *video), out, video=True)
+    assert not bad.complete and "diverged at t = 0.8250 s" in bad.error
+    assert bad.folder == tmp_path / "r.incomplete" and _files(out) == before
+    simulated = float(trajectory.load(bad.folder / "trajectory.npz")["t"][-1])
+    frames = _mp4_frames(bad.folder / "paper.mp4")
+    assert frames == int(np.floor((simulated + 0.001) * 20 + 1e-9))     # frame_samples' count
+    assert _json(bad.folder / "metrics.json")["complete"] is False
+
+
+def test_stop_during_a_real_render(tmp_path):
+    """output.video removes its partial file when the render is cut: the run says so."""
+    pytest.importorskip("fptfc_mj.output.video")
+    sc = paper_with("horizon=0.5", "video.width=160", "video.height=120", "video.fps=20")
+    polls = []
+    outcome = _quick(sc, tmp_path / "v", video=True,
+                     stop_flag=lambda: polls.append(1) or len(polls) > 500 + 1 + 3)
+    stats = _json(outcome.folder / "metrics.json")["timing"]["video"]
+    assert not outcome.complete and stats["stopped"].startswith("interrupted while rendering")
+    assert stats["frames"] == 4 and stats["file"] is None     # the partial MP4 was removed
+    assert not (outcome.folder / "paper.mp4").exists()
+    assert int(trajectory.load(outcome.folder / "trajectory.npz")["steps"]) == 500
 
 
 def test_compare_refuses_a_folder_that_is_not_a_run(tmp_path, capsys, restore_signals):
