@@ -82,10 +82,10 @@ def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
     ``figures``, Figures 1-16 go to ``out/figures/`` (Fig. 8 takes short T_phi variants).
 
     A stop request (``stop_flag()`` true: SIGINT / SIGTERM) during the simulation ends it at
-    that step; the partial run is still written, its MP4 and figures included (a second
-    signal abandons it: see commands.common.StopFlag). A request that comes after the
-    simulation finished ends the stage at hand (the attack-free reference run, the MP4),
-    skips the figures' extra runs, and marks the run incomplete.
+    that step; the partial run is still written, its MP4 and figures included. A request
+    that comes after that (a second Ctrl-C, or the first one after the simulation finished)
+    ends the stage at hand (the attack-free reference run, the MP4), skips the figures'
+    extra runs, and marks the run incomplete (see commands.common.StopFlag).
 
     Raises OutputError before simulating when ``out`` holds something other than a run.
     """
@@ -108,9 +108,10 @@ def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
         m = metrics.compute(result.arrays, sc, loop_seconds=result.loop_seconds,
                             complete=result.complete, error=result.error)
         complete, error = result.complete, result.error
-        # a stop requested before the simulation ended was that run's stop; later ones end
-        # the stage at hand
-        late_stop = None if (stop_flag is not None and stop_flag()) else stop_flag
+        late_stop = _later(stop_flag)
+        if not result.complete and progress and (video or figures):
+            print("fptfc-mj: writing the outputs of what ran; Ctrl-C again skips the MP4 and "
+                  "figures", file=sys.stderr, flush=True)
 
         def interrupt(reason: str) -> None:
             nonlocal complete, error
@@ -154,6 +155,18 @@ def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
         shutil.rmtree(staging, ignore_errors=True)
         raise
     return RunOutcome(folder, complete, error, m, stats)
+
+
+def _later(stop_flag):
+    """A stop flag for the stages after the simulation: it fires on a request that comes
+    after now. A flag that counts requests (commands.common.StopFlag) fires on the next
+    one; a plain callable fires if it was not already true (None if it was)."""
+    if stop_flag is None:
+        return None
+    seen = getattr(stop_flag, "count", None)
+    if seen is not None:
+        return lambda: stop_flag.count > seen
+    return None if stop_flag() else stop_flag
 
 
 class _RenderStopped(Exception):

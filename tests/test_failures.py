@@ -340,12 +340,17 @@ def test_every_command_taking_a_scenario_rejects_a_broken_one(tmp_path, capsys,
     assert {"check", "run"} <= set(covered)
 
 
-def test_second_signal_stops_at_once(monkeypatch, capsys):
+def test_signals_counted_first_stops_second_skips_third_abandons(monkeypatch, capsys):
     from fptfc_mj.commands import common
 
     flag = common.StopFlag()
+    later = runner._later(flag)
     flag._handle(signal.SIGTERM, None)
-    assert flag() and flag.exit_code() == 143
+    assert flag() and flag.exit_code() == 143 and later()
+    after_first = runner._later(flag)
+    assert not after_first()
+    flag._handle(signal.SIGINT, None)
+    assert after_first() and flag.exit_code() == 143
     with pytest.raises(KeyboardInterrupt):
         flag._handle(signal.SIGINT, None)
 
@@ -435,3 +440,23 @@ def test_divergence_on_the_ode_plant_is_caught_before_inf():
     assert result.error.startswith("diverged at t = ")
     assert "of follower_" in result.error and "overflows a float" in result.error
     assert np.isfinite(result.arrays["u_applied"]).all()
+
+
+def test_second_sigint_skips_the_render_and_keeps_the_rest(tmp_path):
+    pytest.importorskip("fptfc_mj.output.video")
+    out = tmp_path / "run"
+    p = _cli("run", str(PAPER), "--out", str(out), "--no-figures", "--no-report", cwd=tmp_path)
+    assert "simulating" in p.stderr.readline()
+    time.sleep(1.5)
+    p.send_signal(signal.SIGINT)
+    while "writing the outputs of what ran" not in (line := p.stderr.readline()):
+        assert line, "the run ended without announcing its outputs"
+    time.sleep(0.5)                      # inside a 1280x720 render of >= 1.5 s of frames
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 130, err
+    m = _json(out / "metrics.json")
+    assert m["complete"] is False and m["error"].startswith("interrupted at t = ")
+    assert m["timing"]["video"]["stopped"].startswith("interrupted while rendering")
+    assert not (out / "paper.mp4").exists()
+    assert int(trajectory.load(out / "trajectory.npz")["steps"]) > 0

@@ -25,16 +25,21 @@ def load_scenario(args):
 
 
 class StopFlag:
-    """SIGINT / SIGTERM set a flag the step loop polls, so a run ends cleanly: the outputs so
-    far are written, marked ``complete: false``, and the command exits 128 + the signal's
-    number (130 for SIGINT, 143 for SIGTERM). A second signal while the first is being
-    handled raises KeyboardInterrupt: the run stops at once and writes nothing."""
+    """SIGINT / SIGTERM set a flag the step loop polls, so a run ends cleanly.
+
+    The first signal ends the simulation at the step it is in; the outputs of what ran are
+    written (its MP4 and figures included), marked ``complete: false``, and the command
+    exits 128 + that signal's number (130 for SIGINT, 143 for SIGTERM). A second signal
+    ends the output stage at hand (the MP4, the figures' and report's extra runs) and keeps
+    the rest. A third raises KeyboardInterrupt: the run stops at once and writes nothing.
+    """
 
     def __init__(self):
         self.signum: int | None = None
+        self.count = 0
 
     def __call__(self) -> bool:
-        return self.signum is not None
+        return self.count > 0
 
     def install(self) -> StopFlag:
         for s in (signal.SIGINT, signal.SIGTERM):
@@ -42,12 +47,14 @@ class StopFlag:
         return self
 
     def _handle(self, signum, frame) -> None:
-        if self.signum is not None:
+        self.count += 1
+        if self.count >= 3:
             raise KeyboardInterrupt
-        self.signum = signum
+        if self.signum is None:
+            self.signum = signum
 
     def exit_code(self) -> int | None:
-        """128 + the signal number, or None when no signal came."""
+        """128 + the first signal's number, or None when no signal came."""
         return None if self.signum is None else 128 + self.signum
 
 
