@@ -78,6 +78,8 @@ class FptfcController(FollowerController):
         self.s1_hat = np.full(shape, p.s1_init)
         self.beta1 = np.full(shape + (p.centers.size,), p.beta_init)
         self.beta2 = np.full(shape + (p.centers.size,), p.beta_init)
+        self._r_hat = np.empty(shape + (2,))        # telemetry buffers, refilled each step
+        self._beta_norm = np.empty(shape + (2,))
 
     def observe(self, w: np.ndarray) -> None:
         p = self.p
@@ -114,12 +116,14 @@ class FptfcController(FollowerController):
             y1=p.y1, y2=p.y2)
 
     def telemetry(self) -> dict[str, np.ndarray]:
-        return {
-            "sigma_hat": self.sigma, "sigma_bar": self.sigma_bar, "clipped": self.clipped,
-            "r_hat": np.stack([self.r1_hat, self.r2_hat], axis=-1),
-            "beta_norm": np.stack([np.sqrt((self.beta1**2).sum(-1)),
-                                   np.sqrt((self.beta2**2).sum(-1))], axis=-1),
-        }
+        r_hat = self._r_hat
+        r_hat[..., 0], r_hat[..., 1] = self.r1_hat, self.r2_hat
+        norms = self._beta_norm
+        norms[..., 0] = np.vecdot(self.beta1, self.beta1)
+        norms[..., 1] = np.vecdot(self.beta2, self.beta2)
+        np.sqrt(norms, out=norms)
+        return {"sigma_hat": self.sigma, "sigma_bar": self.sigma_bar, "clipped": self.clipped,
+                "r_hat": r_hat, "beta_norm": norms}
 
     def advance(self, u_observer: np.ndarray, dt: float) -> None:
         p = self.p

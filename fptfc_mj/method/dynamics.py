@@ -18,23 +18,33 @@ def coefficients(terms: object) -> np.ndarray:
     return np.array([float(getattr(terms, name)) for name in TERMS])
 
 
+def terms(s0, s1) -> tuple:
+    """The six terms of :data:`TERMS` for state (s0, s1), any one shape."""
+    return s0, s1, np.sin(s0), np.cos(s0), np.sin(s1), np.cos(s1)
+
+
+def combine(values: tuple, coeffs: np.ndarray):
+    """sum_i coeffs[i] * values[i]: r(s) of (4.1) from its :func:`terms`."""
+    out = None
+    for c, v in zip(coeffs, values):
+        if c:
+            out = c * v if out is None else out + c * v
+    return np.zeros_like(values[0], dtype=float) if out is None else out
+
+
 def drift(s0: np.ndarray, s1: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
     """r_{m,n}(s_m) of (4.1) for coefficient vector ``coeffs`` (6,) in :data:`TERMS` order.
 
     Args:
         s0, s1: arrays of one shape (any), position and velocity state.
     """
-    c = coeffs
-    out = c[0] * s0 + c[1] * s1
-    if c[2]:
-        out = out + c[2] * np.sin(s0)
-    if c[3]:
-        out = out + c[3] * np.cos(s0)
-    if c[4]:
-        out = out + c[4] * np.sin(s1)
-    if c[5]:
-        out = out + c[5] * np.cos(s1)
-    return out
+    return combine(terms(s0, s1), coeffs)
+
+
+def drifts(s0, s1, c1: np.ndarray, c2: np.ndarray):
+    """(r_{m,1}(s), r_{m,2}(s)) of (4.1) together, each term evaluated once."""
+    values = terms(s0, s1)
+    return combine(values, c1), combine(values, c2)
 
 
 def follower_rhs(s0, s1, u, c1: np.ndarray, c2: np.ndarray):

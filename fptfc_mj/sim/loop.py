@@ -96,6 +96,7 @@ class StepLoop:
         self.scene = scene if scene is not None else build_scene(sc)
         leaders, followers = robot_numbers(sc)
         self.li, self.fi = leaders - 1, followers - 1
+        self.lsel, self.fsel = _selector(self.li), _selector(self.fi)   # hot-path indexing
         R = len(sc.robots.initial_position)
         self.R = R
         self.plant = make_plant(sc, self.scene, plant)
@@ -110,6 +111,8 @@ class StepLoop:
         self.controller = controllers.make(sc, len(self.fi))
         self.sensor_chain: list = realism.sensor_chain(sc)
         self.channel_chain: list = realism.channel_chain(sc)
+        self.follower_offsets = np.ascontiguousarray(self.offsets[:, self.fi])  # (K, N, 3, 2)
+        self.leader_targets = self.leader_ref[:, None] + self.offsets[:, self.li]  # (K, L, 3, 2)
         kp, kd = sc.leader.tracking_gains
         v0 = self.leader_ref[0, 1] + self.offsets[0, self.li, 1]
         self.leaders = LeaderTracker(kp, kd, len(self.li), v0)
@@ -125,11 +128,11 @@ class StepLoop:
 
     def observe(self, w: np.ndarray, state=None) -> None:
         c = self.controller
+        f = self.fsel
         if c.needs_true_state:  # the full-state oracle baseline only
-            c.observe(w[None, self.fi], true_state=(state[0][None, self.fi],
-                                                    state[1][None, self.fi]))
+            c.observe(w[None, f], true_state=(state[0][None, f], state[1][None, f]))
         else:
-            c.observe(w[None, self.fi])
+            c.observe(w[None, f])
 
     def communicate(self, k: int):
         if not self.channel_chain:
@@ -141,11 +144,10 @@ class StepLoop:
 
     def control(self, k: int, w: np.ndarray, received) -> np.ndarray:
         u = np.empty((self.R, 2))
-        ref = Reference(leader=self.leader_ref[k][None], offset=self.offsets[k][None, self.fi],
+        ref = Reference(leader=self.leader_ref[k][None], offset=self.follower_offsets[k][None],
                         rho=self.rho[k], rho_dot=self.rho_dot[k])
-        u[self.fi] = self.controller.command(ref, received)[0]
-        lead_target = self.leader_ref[k][None] + self.offsets[k, self.li]
-        u[self.li] = self.leaders.command(lead_target, w[self.li])
+        u[self.fsel] = self.controller.command(ref, received)[0]
+        u[self.lsel] = self.leaders.command(self.leader_targets[k], w[self.lsel])
         return u
 
     def attack(self, k: int, u_cmd: np.ndarray) -> np.ndarray:
@@ -160,12 +162,12 @@ class StepLoop:
     def step(self, u_cmd: np.ndarray, u_applied: np.ndarray) -> list[str]:
         warnings = self.plant.step(self.div)
         u_obs = u_applied if self.sees_attack else u_cmd
-        self.controller.advance(u_obs[None, self.fi], self.dt)
-        self.leaders.advance(u_applied[self.li], self.dt)
+        self.controller.advance(u_obs[None, self.fsel], self.dt)
+        self.leaders.advance(u_applied[self.lsel], self.dt)
         return warnings
 
     def log(self, k: int, log: TrajectoryLog, state, u_cmd, u_applied) -> None:
-        a, c, fi = log.arrays, self.controller, self.fi
+        a, c, fi = log.arrays, self.controller, self.fsel
         a["t"][k] = self.t[k]
         a["pos"][k], a["vel"][k] = state
         a["pos_hat"][k, fi] = c.s0_hat[0]
@@ -235,7 +237,6 @@ class StepLoop:
         for k in range(self.K):
             w = self.sense(k)
             state = plant.state()
-            state = (state[0].copy(), state[1].copy())
             self.observe(w, state)
             received = self.communicate(k)
             u_cmd = self.control(k, w, received)
@@ -263,3 +264,10 @@ class StepLoop:
         return RunResult(log.finished(), self.scene, seconds, complete, error)
 
 
+
+
+def _selector(index: np.ndarray):
+    """A slice for a contiguous run of indices (cheap basic indexing), else the indices."""
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + index.size)
+    return index

@@ -17,7 +17,7 @@ import re
 import mujoco
 import numpy as np
 
-from fptfc_mj.method.dynamics import drift
+from fptfc_mj.method.dynamics import drifts
 from fptfc_mj.sim import warnings as mj_warnings
 from fptfc_mj.sim.model import Scene
 
@@ -60,6 +60,7 @@ class MujocoPlant:
         self._followers = np.asarray(followers, bool)
         self._fmask = self._followers[:, None].astype(float)
         self.timestep = float(m.opt.timestep)
+        self._state: tuple[np.ndarray, np.ndarray] | None = None
         self.friction_force = float(friction_force)
         self._ff = None
         if self.friction_force:
@@ -69,6 +70,7 @@ class MujocoPlant:
         """Initial state from the scene's keyframe ``initial``; zero velocity states."""
         mujoco.mj_resetDataKeyframe(self.model, self.data, self.model.key("initial").id)
         mujoco.mj_forward(self.model, self.data)
+        self._state = None
         mj_warnings.pop()
 
     def set_velocity_state(self, robots: np.ndarray, v: np.ndarray) -> None:
@@ -79,6 +81,7 @@ class MujocoPlant:
         d.act[self._act_bias2[robots]] = 0.0
         d.qvel[self.model.jnt_dofadr[self._joint_ids[robots]]] = v
         mujoco.mj_forward(self.model, d)
+        self._state = None
 
     @property
     def time(self) -> float:
@@ -87,12 +90,16 @@ class MujocoPlant:
     def sense(self) -> np.ndarray:
         """(R, 2) positions from the ``position`` framepos sensors at the current state."""
         mujoco.mj_step1(self.model, self.data)
+        self._state = None
         return self.data.sensordata[self._sensor]
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
-        """True (s0, s1): (R, 2) joint positions and the paper's velocity state."""
-        d = self.data
-        return d.qpos[self._qpos], d.act[self._act_cmd] + d.act[self._act_bias2]
+        """True (s0, s1): (R, 2) joint positions and the paper's velocity state (fresh
+        arrays, computed once per state and reused until the state changes)."""
+        if self._state is None:
+            d = self.data
+            self._state = (d.qpos[self._qpos], d.act[self._act_cmd] + d.act[self._act_bias2])
+        return self._state
 
     def actuate(self, u: np.ndarray) -> None:
         """Write the acceleration-channel input (R, 2) to ``cmd`` and the plant's own
@@ -103,9 +110,10 @@ class MujocoPlant:
     def _write_biases(self) -> None:
         s0, s1 = self.state()
         ctrl = self.data.ctrl
-        r1 = self._fmask * drift(s0, s1, self._c1)
+        r1, r2 = drifts(s0, s1, self._c1, self._c2)
+        r1 = self._fmask * r1
         ctrl[self._bias1] = r1
-        ctrl[self._bias2] = self._fmask * drift(s0, s1, self._c2)
+        ctrl[self._bias2] = self._fmask * r2
         if self._ff is not None:
             ctrl[self._ff] = self.friction_force * np.tanh((s1 + r1) / self.FRICTION_VELOCITY)
 
@@ -120,8 +128,10 @@ class MujocoPlant:
     def step(self, substeps: int = 1) -> list[str]:
         """Advance ``substeps`` physics steps with ``cmd`` held; returns MuJoCo warnings."""
         mujoco.mj_step2(self.model, self.data)
+        self._state = None
         for _ in range(substeps - 1):
             mujoco.mj_step1(self.model, self.data)
             self._write_biases()
             mujoco.mj_step2(self.model, self.data)
+            self._state = None
         return mj_warnings.pop()
