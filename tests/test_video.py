@@ -8,12 +8,12 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
-import fptfc_mj  # noqa: F401  (EGL before mujoco)
 import imageio.v3 as iio
 import mujoco
 import numpy as np
 import pytest
 
+import fptfc_mj  # noqa: F401  (EGL before mujoco)
 from fptfc_mj.output import video
 from fptfc_mj.sim.loop import StepLoop
 from tests.conftest import paper_with

@@ -2,11 +2,13 @@
 
 The video reads logged arrays only (see :mod:`fptfc_mj.output.log`); it never steps physics.
 For every frame the robots' slide joints are set from the nearest logged sample and
-``mujoco.mj_kinematics`` places the bodies. On top of the MuJoCo scene each frame shows:
+``mujoco.mj_kinematics`` (with ``mj_camlight`` for the cameras) places the bodies. On top of
+the MuJoCo scene each frame shows:
 
 - robots coloured by role (leaders gold, followers blue, from the model's materials) and
   drawn red, with a red halo, while their injected FDI signal ``attack`` is non-zero;
-- the desired slot of every follower, ``leader[k, 0] + offset[k, m]``, as a green ring;
+- the desired slot ``leader[k, 0] + offset[k, m]`` of every follower (and of any leader
+  with a non-zero offset) as a green ring;
 - a fading trail of the last ``trail`` seconds of every robot;
 - robot numbers, a clock, the attacked robots, a legend and, for an incomplete run,
   ``INCOMPLETE RUN`` (drawn with PIL).
@@ -50,6 +52,12 @@ TRAIL_SEGMENTS = 40
 """Most line segments per robot trail."""
 RING_SEGMENTS = 20
 """Line segments per slot ring."""
+GEOM_BUDGET = 4000
+"""Trail and ring segments per frame; many robots get fewer segments each (at least 4)."""
+LABEL_MAX_ROBOTS = 30
+"""Robot numbers are drawn only for formations up to this size."""
+FDI_LIST_MAX = 8
+"""Attacked robots listed by number in the clock panel; more are counted."""
 SLOT_SCALE = 1.6
 """Slot ring radius over robot radius."""
 HALO_SCALE = 1.9
@@ -58,6 +66,8 @@ HEADLIGHT = (0.40, 0.20)
 """Headlight ambient and diffuse used for the video (the arena has 0.45, 0.35)."""
 LIGHT_SCALE = 0.8
 """Factor on the model lights' diffuse for the video."""
+QUALITY = {"numslices": 20, "numstacks": 2}
+"""Caps on the model's mesh quality for builtin geoms in the video (the arena has 28, 16)."""
 QUEUE_FRAMES = 8
 """Rendered frames that may wait for the encoder."""
 
@@ -151,6 +161,16 @@ def project(cam: mujoco.MjvGLCamera, points: np.ndarray, width: int, height: int
 
 # --------------------------------------------------------------------------- painter
 
+_EYE = np.eye(3).ravel()
+_ZERO3 = np.zeros(3)
+_LINE = int(mujoco.mjtGeom.mjGEOM_LINE)
+_CYLINDER = int(mujoco.mjtGeom.mjGEOM_CYLINDER)
+_DECOR = int(mujoco.mjtCatBit.mjCAT_DECOR)
+_UNKNOWN = int(mujoco.mjtObj.mjOBJ_UNKNOWN)
+_SLOT = np.array(SLOT_RGBA, np.float32)
+_SLOT_FILL = np.array(SLOT_FILL_RGBA, np.float32)
+_HALO = np.array(HALO_RGBA, np.float32)
+
 
 @dataclass(frozen=True)
 class _Robot:
@@ -185,8 +205,10 @@ class _Painter:
         self.t = np.asarray(arrays["t"], float)
         self.times, self.index = frame_samples(self.t, fps)
         self.dt = float(self.t[1] - self.t[0])
-        self.pos = _fill_nonfinite(np.asarray(arrays["pos"], float))            # (K, R, 2)
-        self.attacked = np.any(np.asarray(arrays["attack"], float) != 0.0, axis=-1)  # (K, R)
+        raw_pos = np.asarray(arrays["pos"], float)                                 # (K, R, 2)
+        self.pos = _fill_nonfinite(raw_pos)
+        attack = np.nan_to_num(np.asarray(arrays["attack"], float))              # (K, R, 2)
+        self.attacked = np.any(attack != 0.0, axis=-1)                             # (K, R)
         leader = np.asarray(arrays["leader"], float)[:, 0, :]                     # (K, 2)
         offset = np.asarray(arrays["offset"], float)                               # (K, R, 2)
         self.slots = leader[:, None, :] + offset                                  # (K, R, 2)
@@ -204,6 +226,12 @@ class _Painter:
         model.vis.headlight.ambient[:] = HEADLIGHT[0]
         model.vis.headlight.diffuse[:] = HEADLIGHT[1]
         model.light_diffuse[:] *= LIGHT_SCALE
+        # software GL (llvmpipe) pays per triangle: flat cylinders seen from above need no
+        # stacks (200 robots: ~3x faster). Multisampling stays: without it the thin rings
+        # and trails alias badly, and llvmpipe's 2x costs as much as its 4x.
+        q = model.vis.quality
+        q.numslices = min(int(q.numslices), QUALITY["numslices"])
+        q.numstacks = min(int(q.numstacks), QUALITY["numstacks"])
         self.model, self.data = model, mujoco.MjData(model)
         if model.nkey:
             self.data.qpos[:] = model.key_qpos[0]
@@ -214,24 +242,34 @@ class _Painter:
             for i, (n, r) in enumerate(zip(names, roles))]
         self.radius = float(max(model.geom_size[r.chassis, 0] for r in self.robots))
         self.top_z = float(max(model.geom_size[r.chassis, 1] for r in self.robots)) * 2 + 0.01
-        self.base_rgba = {r.chassis: model.geom_rgba[r.chassis].copy() for r in self.robots}
+        # per-robot indices and colours, (R,) and (R, 4): [normal, under attack]
+        R = len(self.robots)
+        self._qx = np.array([r.qx for r in self.robots])
+        self._qy = np.array([r.qy for r in self.robots])
+        self._chassis = np.array([r.chassis for r in self.robots])
+        self._marker = np.array([r.marker for r in self.robots])
+        self._has_marker = self._marker >= 0
+        base = model.geom_rgba[self._chassis].copy()
+        self._chassis_rgba = (base, np.tile(np.array(ATTACKED_RGBA, np.float32), (R, 1)))
         # the white top marker would hide the role colour on small frames: tint it
-        self.marker_rgba = {}
-        for r in self.robots:
-            if r.marker >= 0:
-                role = ROLE_RGBA["leader" if r.role == 0 else "follower"]
-                self.marker_rgba[r.marker] = (_tint(role), _tint(ATTACKED_RGBA))
-                model.geom_rgba[r.marker] = self.marker_rgba[r.marker][0]
+        role_rgba = [ROLE_RGBA["leader" if r.role == 0 else "follower"] for r in self.robots]
+        self._marker_rgba = (np.array([_tint(c) for c in role_rgba], np.float32),
+                             np.tile(np.array(_tint(ATTACKED_RGBA), np.float32), (R, 1)))
         self.cam_id = _camera_id(model, camera)
-        self._fit_overhead()
+        self._fit_overhead(raw_pos)
 
-        extra = len(self.robots) * (TRAIL_SEGMENTS + RING_SEGMENTS + 3)
+        self.ring_segments = int(np.clip(GEOM_BUDGET // (3 * R), 4, RING_SEGMENTS))
+        self.trail_segments = int(np.clip(2 * GEOM_BUDGET // (3 * R), 4, TRAIL_SEGMENTS))
+        extra = R * (self.trail_segments + self.ring_segments + 3)
         self.renderer = mujoco.Renderer(model, self.height, self.width,
                                         max_geom=model.ngeom + extra + 64)
         self.option = mujoco.MjvOption()
         self.option.sitegroup[:] = 0
         self.px_m = self._metres_per_pixel()
         self.line_px = max(1.0, 2.5 * self.height / 720)     # trail width, px
+        # trail colours, [follower, leader] x segment (alpha set per frame)
+        self._trail_rgba = [np.tile(np.array(ROLE_RGBA[role], np.float32), (TRAIL_SEGMENTS, 1))
+                            for role in ("follower", "leader")]
 
         s = max(10, int(round(self.height / 36)))
         self.font, self.small = _font(s), _font(max(9, int(round(s * 0.8))))
@@ -239,15 +277,16 @@ class _Painter:
         self._static = self._static_overlay()
 
     # ----------------------------------------------------------------- camera
-    def _fit_overhead(self) -> None:
-        """Raise a straight-down camera until every position and slot is in view."""
+    def _fit_overhead(self, pos: np.ndarray) -> None:
+        """Raise a straight-down camera until every logged position ((K, R, 2), m; non-finite
+        ones left out) and slot is in view."""
         m, c = self.model, self.cam_id
         if c < 0:
             return
         axis = m.cam_mat0[c].reshape(3, 3)[:, 2]       # camera looks along -z_cam
         if axis[2] < 0.999:
             return
-        pts = np.concatenate([self.pos.reshape(-1, 2), self.slots.reshape(-1, 2)])
+        pts = np.concatenate([pos.reshape(-1, 2), self.slots.reshape(-1, 2)])
         pts = pts[np.isfinite(pts).all(axis=1)]
         if pts.size == 0:
             return
@@ -300,12 +339,17 @@ class _Painter:
         legend = np.asarray(img, np.float32) / 255.0
         x0 = max(0, self.width - w - pad)
         patches = [(pad, x0, legend[..., :3], legend[..., 3:])]
-        lines = 1 + (2 if self.incomplete else 0) + (1 if self.attacked.any() else 0)
-        self.clock_box = (pad, pad, int(self.font.getlength("log ends at 00.00 s of 00 s")) + 2 * pad,
-                          lines * line_h + 2 * pad)
-        cy, cx, cw, ch = self.clock_box
-        cw, ch = min(cw, self.width - cx), min(ch, self.height - cy)
-        self.clock_box = (cy, cx, cw, ch)
+        texts = [(self.font, f"t = {float(np.nanmax(self.t)):.2f} s")]
+        if self.incomplete:
+            texts += [(self.font, "INCOMPLETE RUN"), (self.small, self._ends_text())]
+        ever = np.where(self.attacked.any(axis=0))[0]
+        if ever.size:
+            texts.append((self.small, self._fdi_text([self.robots[i].number for i in ever])))
+        cw = max(int(f.getlength(text)) for f, text in texts) + 2 * pad + 2
+        ch = len(texts) * line_h + 2 * pad
+        cw, ch = min(cw, self.width - pad), min(ch, self.height - pad)
+        self.clock_box = (pad, pad, cw, ch)
+        cy, cx = pad, pad
         panel = np.ones((ch, cw, 3), np.float32)
         alpha = np.full((ch, cw, 1), 215 / 255, np.float32)
         panel[[0, -1], :] = panel[:, [0, -1]] = 120 / 255
@@ -319,6 +363,16 @@ class _Painter:
         self.line_h = line_h
         return out
 
+    def _ends_text(self) -> str:
+        of = f" of {self.horizon:g} s" if self.horizon is not None else ""
+        return f"log ends at {self.t.size * self.dt:.2f} s{of}"
+
+    @staticmethod
+    def _fdi_text(numbers: list[int]) -> str:
+        shown = ", ".join(str(n) for n in numbers[:FDI_LIST_MAX])
+        more = f" (+{len(numbers) - FDI_LIST_MAX})" if len(numbers) > FDI_LIST_MAX else ""
+        return f"FDI on robot {shown}{more}"
+
     def _overlay(self, frame: np.ndarray, k: int, attacked: np.ndarray) -> np.ndarray:
         for y, x, rgb_a, keep in self._static:
             hh, ww = rgb_a.shape[:2]
@@ -331,15 +385,15 @@ class _Painter:
         d.text((x, y), f"t = {self.t[k]:.2f} s", fill=(15, 15, 15), font=self.font)
         y += self.line_h
         if self.incomplete:
-            end = self.t.size * self.dt
             d.text((x, y), "INCOMPLETE RUN", fill=(200, 20, 20), font=self.font)
             y += self.line_h
-            of = f" of {self.horizon:g} s" if self.horizon is not None else ""
-            d.text((x, y), f"log ends at {end:.2f} s{of}", fill=(90, 20, 20), font=self.small)
+            d.text((x, y), self._ends_text(), fill=(90, 20, 20), font=self.small)
             y += self.line_h
-        hit = [str(r.number) for r, a in zip(self.robots, attacked) if a]
+        hit = [r.number for r, a in zip(self.robots, attacked) if a]
         if hit:
-            d.text((x, y), "FDI on robot " + ", ".join(hit), fill=(200, 20, 20), font=self.small)
+            d.text((x, y), self._fdi_text(hit), fill=(200, 20, 20), font=self.small)
+        if len(self.robots) > LABEL_MAX_ROBOTS:
+            return np.asarray(img)
         # robot numbers next to each robot
         cam = self.renderer.scene.camera[0]
         pts = np.column_stack([self.pos[k], np.full(len(self.robots), self.top_z)])
@@ -352,18 +406,19 @@ class _Painter:
         return np.asarray(img)
 
     # ----------------------------------------------------------------- scene
-    def _add(self, kind: int, size, pos, rgba) -> mujoco.MjvGeom | None:
+    def _add(self, kind: int, size: np.ndarray, pos: np.ndarray,
+             rgba: np.ndarray) -> mujoco.MjvGeom | None:
+        """Append a decoration geom (float64 size, pos (3,); float32 rgba (4,))."""
         scn = self.renderer.scene
         if scn.ngeom >= scn.maxgeom:
             return None
         g = scn.geoms[scn.ngeom]
-        mujoco.mjv_initGeom(g, kind, np.asarray(size, float), np.asarray(pos, float),
-                            np.eye(3).ravel(), np.asarray(rgba, np.float32))
+        mujoco.mjv_initGeom(g, kind, size, pos, _EYE, rgba)
         # mjv_initGeom leaves these as found, and a fresh scene's geom buffer is
-        # uninitialised memory: left alone, frames differ between renderers (seen here as
-        # rare 1-2 level differences where translucent lines meet).
-        g.category = int(mujoco.mjtCatBit.mjCAT_DECOR)
-        g.objtype = int(mujoco.mjtObj.mjOBJ_UNKNOWN)
+        # uninitialised memory: left alone (objtype in particular), frames differed between
+        # renderers, seen here as rare 1-2 level differences where translucent lines meet.
+        g.category = _DECOR
+        g.objtype = _UNKNOWN
         g.objid = -1
         g.segid = scn.ngeom
         g.transparent = int(rgba[3] < 1.0)
@@ -371,51 +426,56 @@ class _Painter:
         scn.ngeom += 1
         return g
 
-    def _segment(self, a, b, width: float, rgba) -> None:
-        """A line from ``a`` to ``b`` (world, m), ``width`` px wide: far cheaper than a
-        capsule on a software GL (llvmpipe)."""
-        g = self._add(mujoco.mjtGeom.mjGEOM_LINE, (width, 0, 0), a, rgba)
+    def _line(self, a: np.ndarray, b: np.ndarray, width: float, rgba: np.ndarray) -> None:
+        """A line from ``a`` to ``b`` ((3,) world, m), ``width`` px wide: on a software GL
+        (llvmpipe) hundreds of these cost ~1 ms where capsules cost ~0.4 ms each."""
+        g = self._add(_LINE, _ZERO3, a, rgba)
         if g is not None:
-            mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, width,
-                                 np.asarray(a, float), np.asarray(b, float))
+            mujoco.mjv_connector(g, _LINE, width, a, b)
 
     def _decorate(self, k: int, attacked: np.ndarray) -> None:
+        """Slot rings, attack halos and trails for sample ``k``."""
         z_slot, z_trail = 0.003, 0.006
         ring = SLOT_SCALE * self.radius
-        ang = np.linspace(0, 2 * np.pi, RING_SEGMENTS + 1)
-        circle = np.column_stack([np.cos(ang), np.sin(ang)]) * ring
-        for i, r in enumerate(self.robots):
+        ang = np.linspace(0, 2 * np.pi, self.ring_segments + 1)
+        circle = np.column_stack([np.cos(ang) * ring, np.sin(ang) * ring,
+                                  np.full(ang.size, z_slot)])
+        fill_size = np.array([ring, 0.001, 0.0])
+        slot_w = 0.8 * self.line_px
+        for i in np.where(self.has_slot)[0]:
             c = self.slots[k, i]
-            if not self.has_slot[i] or not np.isfinite(c).all():
+            if not np.isfinite(c).all():
                 continue
-            self._add(mujoco.mjtGeom.mjGEOM_CYLINDER, (ring, 0.001, 0), (*c, z_slot - 0.002),
-                      SLOT_FILL_RGBA)
-            pts = c + circle
-            for j in range(RING_SEGMENTS):
-                self._segment((*pts[j], z_slot), (*pts[j + 1], z_slot), 0.8 * self.line_px,
-                              SLOT_RGBA)
-        for i, r in enumerate(self.robots):
-            if attacked[i]:
-                self._add(mujoco.mjtGeom.mjGEOM_CYLINDER, (HALO_SCALE * self.radius, 0.001, 0),
-                          (*self.pos[k, i], z_slot + 0.002), HALO_RGBA)
+            self._add(_CYLINDER, fill_size, np.array([c[0], c[1], z_slot - 0.002]), _SLOT_FILL)
+            pts = circle + np.array([c[0], c[1], 0.0])
+            for j in range(self.ring_segments):
+                self._line(pts[j], pts[j + 1], slot_w, _SLOT)
+        halo_size = np.array([HALO_SCALE * self.radius, 0.001, 0.0])
+        for i in np.where(attacked)[0]:
+            self._add(_CYLINDER, halo_size,
+                      np.array([self.pos[k, i, 0], self.pos[k, i, 1], z_slot + 0.002]), _HALO)
         if self.trail <= 0:
             return
-        t_now = self.t[k]
-        n = int(min(TRAIL_SEGMENTS, max(2, math.ceil(self.trail * self.fps))))
-        tt = t_now - np.arange(n + 1) * (self.trail / n)
+        n = int(min(self.trail_segments, max(2, math.ceil(self.trail * self.fps))))
+        tt = self.t[k] - np.arange(n + 1) * (self.trail / n)
         tt = tt[tt >= self.t[0] - 0.5 * self.dt]
         if tt.size < 2:
             return
         idx = np.unique(np.clip(np.rint((tt - self.t[0]) / self.dt).astype(np.int64), 0, k))
         idx = idx[::-1]                                # newest first
         m = idx.size
+        if m < 2:
+            return
+        alpha = 0.75 * (1.0 - np.arange(m - 1) / (m - 1)) + 0.05           # (m-1,)
+        pts = np.empty((m, len(self.robots), 3))
+        pts[..., :2] = self.pos[idx]
+        pts[..., 2] = z_trail
         for i, r in enumerate(self.robots):
-            base = ROLE_RGBA["leader" if r.role == 0 else "follower"]
-            p = self.pos[idx, i]
+            colours = self._trail_rgba[r.role == 0][:m - 1].copy()
+            colours[:, 3] = alpha
+            p = pts[:, i]
             for j in range(m - 1):
-                alpha = 0.75 * (1.0 - j / (m - 1)) + 0.05
-                self._segment((*p[j + 1], z_trail), (*p[j], z_trail), self.line_px,
-                              (*base[:3], alpha))
+                self._line(p[j + 1], p[j], self.line_px, colours[j])
 
     def render(self, frame: int) -> np.ndarray:
         """Frame ``frame`` as an (H, W, 3) uint8 image."""
@@ -426,12 +486,15 @@ class _Painter:
                          self.t.size - 1))
         attacked = self.attacked[lo:hi + 1].any(axis=0)             # within this frame
         m, d = self.model, self.data
-        for i, r in enumerate(self.robots):
-            d.qpos[r.qx], d.qpos[r.qy] = self.pos[k, i]
-            m.geom_rgba[r.chassis] = ATTACKED_RGBA if attacked[i] else self.base_rgba[r.chassis]
-            if r.marker >= 0:
-                m.geom_rgba[r.marker] = self.marker_rgba[r.marker][int(attacked[i])]
+        d.qpos[self._qx] = self.pos[k, :, 0]
+        d.qpos[self._qy] = self.pos[k, :, 1]
+        hit = attacked[:, None]
+        m.geom_rgba[self._chassis] = np.where(hit, self._chassis_rgba[1], self._chassis_rgba[0])
+        mk = self._has_marker
+        m.geom_rgba[self._marker[mk]] = np.where(hit[mk], self._marker_rgba[1][mk],
+                                                 self._marker_rgba[0][mk])
         mujoco.mj_kinematics(m, d)
+        mujoco.mj_camlight(m, d)                       # cameras and lights (no physics)
         self.renderer.update_scene(d, camera=self.cam_id, scene_option=self.option)
         self._decorate(k, attacked)
         frame_px = self.renderer.render()
@@ -442,19 +505,23 @@ class _Painter:
 
 
 def _fill_nonfinite(pos: np.ndarray) -> np.ndarray:
-    """Forward-fill non-finite positions per robot; ones with no earlier value go far away."""
-    pos = pos.copy()
-    bad = ~np.isfinite(pos).all(axis=-1)                  # (K, R)
-    if not bad.any():
+    """Forward-fill non-finite positions per robot; ones with no earlier value go far away.
+
+    Args:
+        pos: (K, R, 2) positions, m.
+
+    Returns:
+        (K, R, 2) positions, m, all finite.
+    """
+    good = np.isfinite(pos).all(axis=-1)                                  # (K, R)
+    if good.all():
         return pos
-    for r in np.where(bad.any(axis=0))[0]:
-        last = np.array([1.0e4, 1.0e4])
-        for k in range(pos.shape[0]):
-            if bad[k, r]:
-                pos[k, r] = last
-            else:
-                last = pos[k, r]
-    return pos
+    K = pos.shape[0]
+    last = np.where(good, np.arange(K)[:, None], -1)
+    last = np.maximum.accumulate(last, axis=0)                            # (K, R)
+    out = np.take_along_axis(pos, np.maximum(last, 0)[..., None], axis=0)
+    out[last < 0] = 1.0e4
+    return out
 
 
 def _tint(rgba, white: float = MARKER_WHITE) -> tuple[float, float, float, float]:
