@@ -1,23 +1,44 @@
-"""False-data-injection attacks on the actuator channel (Sec. 3.1, Eq. (3.1)).
+"""Attacks: false data injected at one named place of the step loop.
 
-An attack is a small object with one method, :meth:`ActuatorAttack.signal`, giving the
-injected omega for every robot and axis over a time grid. The step loop adds it to the
-acceleration channel's ``ctrl`` in its ``attack`` stage; the ground truth is logged as the
-``attack`` array of the trajectory.
+The paper's attack (Sec. 3.1, Eq. (3.1)) is omega_m(t) added to the acceleration channel of
+follower m. This module generalises it. Each scenario ``attacks[i]`` entry is scheduled per
+robot, per axis and per time window [start, stop), and acts at one ``target``:
+
+- ``actuator``: omega added to the ``cmd`` ctrl in the loop's ``attack`` stage
+  (:class:`ActuatorStage`); ground truth: the trajectory's ``attack`` array.
+- ``sensor``: added to the position-sensor reading w in the ``sensor_chain``
+  (:class:`SensorStage`, spoofing); ground truth: ``sensor_attack``.
+- ``broadcast``: applied to the observer state (s0_hat, s1_hat) a follower sends its
+  out-neighbours, in the ``channel_chain`` (:class:`ChannelStage`: corrupted, delayed or
+  dropped); ground truth: ``broadcast_error`` (delivered minus sent).
+
+Kinds: the waveforms sinusoid, bias (a step), ramp (a stress test: unbounded, it breaks the
+paper's bounded-attack assumption), Gaussian noise and Bernoulli on/off deception; replay
+(record a window of the true signal, play it back later in its place); and, on broadcasts
+only, delay and drop. Every random kind draws from its own seeded generator.
+
+All stages work on batched arrays: (batch, robots, 2) for actuator and sensor, (batch,
+followers, 2) for broadcasts; ``batch`` indexes the variants of a sweep that step together.
 """
 
 from __future__ import annotations
 
+from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from fptfc_mj.scenario.schema import AXES, Attack
 
+#: bits of the trajectory's ``attack_active`` labels
+ACTIVE_BITS = {"actuator": 1, "sensor": 2, "broadcast": 4}
+
 
 @dataclass(frozen=True)
 class ActuatorAttack:
-    """omega_m(t) of (3.1) on a set of robots and axes within a time window [start, stop)."""
+    """A deterministic waveform zeta(t) of (3.1) on a set of robots and axes within the
+    time window [start, stop)."""
 
     robots: tuple[int, ...]
     axes: tuple[str, ...]
@@ -62,20 +83,217 @@ class Bias(ActuatorAttack):
         return np.full_like(t, self.amplitude)
 
 
+@dataclass(frozen=True)
+class Ramp(ActuatorAttack):
+    """a (t - start): grows without bound over the window — a stress test outside the
+    paper's bounded-attack assumption."""
+
+    amplitude: float
+
+    def waveform(self, t: np.ndarray) -> np.ndarray:
+        return self.amplitude * (np.asarray(t, float) - self.start)
+
+
 def from_scenario(attack: Attack) -> ActuatorAttack:
-    """The attack object a scenario's ``attacks[i]`` entry describes."""
+    """The deterministic waveform object of a sinusoid, bias or ramp ``attacks[i]`` entry."""
     common = dict(robots=attack.robots, axes=attack.axes, start=attack.start, stop=attack.stop)
     if attack.kind == "sinusoid":
         return Sinusoid(**common, amplitude=attack.amplitude, frequency=attack.frequency,
                         phase=attack.phase)
     if attack.kind == "bias":
         return Bias(**common, amplitude=attack.amplitude)
-    raise ValueError(f"unknown attack kind {attack.kind!r}")
+    if attack.kind == "ramp":
+        return Ramp(**common, amplitude=attack.amplitude)
+    raise ValueError(f"attack kind {attack.kind!r} has no deterministic waveform")
 
 
-def total_signal(attacks: tuple[Attack, ...], t: np.ndarray, robot_count: int) -> np.ndarray:
-    """(K, R, 2) sum of every attack's omega."""
-    out = np.zeros((np.size(t), robot_count, 2))
-    for attack in attacks:
-        out += from_scenario(attack).signal(t, robot_count)
+# --------------------------------------------------------------------------- scheduling
+
+
+class Injection:
+    """One scheduled attack of one variant: what it adds to the clean signal at step k.
+
+    Args:
+        spec: the scenario's attack entry.
+        rows: indices into the signal's robot axis (robots for actuator and sensor,
+            followers for broadcasts), one per attacked robot.
+        dt: control step, s (t_k = k dt).
+        seed: seed of the random kinds (a SeedSequence entropy).
+    """
+
+    def __init__(self, spec: Attack, rows: np.ndarray, dt: float, seed):
+        self.spec = spec
+        self.rows = np.asarray(rows, int)
+        self.cols = np.array([AXES.index(a) for a in spec.axes], int)
+        self.dt = dt
+        self.rng = np.random.default_rng(seed)
+        self.wave = from_scenario(spec) if spec.kind in ("sinusoid", "bias", "ramp") else None
+        self.period = max(1, int(round(spec.period / dt))) if spec.period > 0 else 1
+        self.delay_steps = int(round(spec.delay / dt))
+        self.on = False
+        self.recorded: list[np.ndarray] = []
+        self.k_start = None
+        self.idx = (self.rows[:, None], self.cols[None, :])
+
+    def active(self, t: float) -> bool:
+        return self.spec.start <= t < self.spec.stop
+
+    def record(self, t: float, clean: np.ndarray) -> None:
+        """Replay: keep the clean signal (rows, axes) inside the recording window."""
+        s = self.spec
+        if s.kind == "replay" and s.record_start <= t < s.record_stop:
+            self.recorded.append(clean[self.idx].copy())
+
+    def delta(self, k: int, t: float, clean: np.ndarray) -> np.ndarray:
+        """(rows, axes) value to add to ``clean[rows, axes]`` at step k (inside the window).
+
+        ``clean``: (robots or followers, 2) the signal of this variant before this attack.
+        """
+        s, shape = self.spec, (self.rows.size, self.cols.size)
+        if self.k_start is None:
+            self.k_start = k
+        if self.wave is not None:
+            return np.full(shape, float(self.wave.waveform(np.array(t))))
+        if s.kind == "noise":
+            return self.rng.normal(0.0, s.amplitude, size=shape)
+        if s.kind == "bernoulli":
+            if (k - self.k_start) % self.period == 0:
+                self.on = bool(self.rng.random() < s.probability)
+            return np.full(shape, s.amplitude if self.on else 0.0)
+        if s.kind == "replay":
+            if not self.recorded:
+                return np.zeros(shape)
+            played = self.recorded[(k - self.k_start) % len(self.recorded)]
+            return played - clean[self.idx]
+        raise ValueError(f"attack kind {s.kind!r} is not an additive injection")
+
+
+def _seed(sc, index: int, attack: Attack):
+    return attack.seed if attack.seed is not None else [sc.seed, index]
+
+
+def schedule(scenarios: Sequence, target: str, dt: float) -> list[list[Injection]]:
+    """Per variant, the :class:`Injection` objects of its attacks on ``target``."""
+    out = []
+    for sc in scenarios:
+        count = len(sc.robots.initial_position)
+        followers = [n for n in range(1, count + 1) if n not in sc.robots.leaders]
+        inj = []
+        for i, attack in enumerate(sc.attacks):
+            if attack.target != target:
+                continue
+            if target == "broadcast":
+                rows = [followers.index(n) for n in attack.robots]
+            else:
+                rows = [n - 1 for n in attack.robots]
+            inj.append(Injection(attack, np.array(rows), dt, _seed(sc, i, attack)))
+        out.append(inj)
     return out
+
+
+def _flag(active: np.ndarray, b: int, rows: np.ndarray) -> None:
+    active[b, rows] = True
+
+
+class ActuatorStage:
+    """The loop's ``attack`` stage: omega (batch, R, 2) for the commands mu of step k."""
+
+    def __init__(self, scenarios: Sequence, dt: float):
+        self.per_variant = schedule(scenarios, "actuator", dt)
+        self.dt = dt
+        self.any = any(self.per_variant)
+
+    def omega(self, k: int, u_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(omega (batch, R, 2), active (batch, R) bool) at step k."""
+        t = k * self.dt
+        omega = np.zeros_like(u_cmd)
+        active = np.zeros(u_cmd.shape[:2], bool)
+        if not self.any:
+            return omega, active
+        for b, injections in enumerate(self.per_variant):
+            for inj in injections:
+                inj.record(t, u_cmd[b])
+                if inj.active(t):
+                    omega[b][inj.idx] += inj.delta(k, t, u_cmd[b])
+                    _flag(active, b, inj.rows)
+        return omega, active
+
+
+class SensorStage:
+    """A ``sensor_chain`` stage: spoofed position readings. After :meth:`apply`, ``delta``
+    (batch, R, 2) holds what was added and ``active`` (batch, R) where an attack was on."""
+
+    def __init__(self, scenarios: Sequence, dt: float):
+        self.per_variant = schedule(scenarios, "sensor", dt)
+        self.dt = dt
+
+    def apply(self, k: int, w: np.ndarray) -> np.ndarray:
+        t = k * self.dt
+        out = w.copy()
+        self.active = np.zeros(w.shape[:2], bool)
+        for b, injections in enumerate(self.per_variant):
+            for inj in injections:
+                inj.record(t, w[b])
+                if inj.active(t):
+                    out[b][inj.idx] += inj.delta(k, t, w[b])
+                    _flag(self.active, b, inj.rows)
+        self.delta = out - w
+        return out
+
+
+class ChannelStage:
+    """A ``channel_chain`` stage: what the network delivers of each follower's broadcast.
+
+    Waveform kinds corrupt the chosen state (``state``: position or velocity); ``delay``
+    delivers the state of ``delay`` s earlier (the first broadcast before that exists);
+    ``drop`` loses the broadcast with probability ``probability`` each step, and the
+    neighbours hold the last state they received. After :meth:`apply`, ``error``
+    (batch, N, 2, 2) is delivered minus sent ([..., 0] position, [..., 1] velocity state)
+    and ``active`` (batch, N) marks the attacked senders.
+    """
+
+    def __init__(self, scenarios: Sequence, dt: float):
+        self.per_variant = schedule(scenarios, "broadcast", dt)
+        self.dt = dt
+        delays = [inj.delay_steps for v in self.per_variant for inj in v
+                  if inj.spec.kind == "delay"]
+        self.history: deque | None = deque(maxlen=max(delays) + 1) if delays else None
+        self.held: np.ndarray | None = None
+
+    def apply(self, k: int, s0: np.ndarray, s1: np.ndarray):
+        t = k * self.dt
+        sent = np.stack([s0, s1], axis=-1)                       # (batch, N, 2, 2)
+        if self.history is not None:
+            self.history.append(sent.copy())
+        out = sent.copy()
+        self.active = np.zeros(s0.shape[:2], bool)
+        for b, injections in enumerate(self.per_variant):
+            for inj in injections:
+                if not inj.active(t):
+                    continue
+                _flag(self.active, b, inj.rows)
+                rows, cols = inj.rows[:, None], inj.cols[None, :]
+                kind = inj.spec.kind
+                if kind == "delay":
+                    back = min(inj.delay_steps, len(self.history) - 1)
+                    out[b, rows, cols] = self.history[-1 - back][b, rows, cols]
+                elif kind == "drop":
+                    lost = inj.rng.random() < inj.spec.probability
+                    if lost and self.held is not None:
+                        out[b, rows, cols] = self.held[b, rows, cols]
+                else:
+                    which = 0 if inj.spec.state == "position" else 1
+                    clean = out[b, :, :, which]
+                    out[b, rows, cols, which] += inj.delta(k, t, clean)
+        self.held = out
+        self.error = out - sent
+        return out[..., 0], out[..., 1]
+
+
+def stages(scenarios: Sequence, dt: float):
+    """(actuator stage, sensor stages, channel stages) for the variants ``scenarios``;
+    the chains are empty where no variant attacks that target."""
+    targets = {a.target for sc in scenarios for a in sc.attacks}
+    sensor = [SensorStage(scenarios, dt)] if "sensor" in targets else []
+    channel = [ChannelStage(scenarios, dt)] if "broadcast" in targets else []
+    return ActuatorStage(scenarios, dt), sensor, channel

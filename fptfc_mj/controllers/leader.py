@@ -13,17 +13,22 @@ class LeaderTracker:
     plant, with no nonlinearity), so the leader reads no joint velocity.
     """
 
-    def __init__(self, kp: float, kd: float, count: int, v0: np.ndarray):
+    def __init__(self, kp, kd, count: int, v0: np.ndarray):
+        """``kp``, ``kd``: gains, scalars or (batch, 1, 1); ``v0``: (batch, count, 2) or
+        (count, 2) initial velocity commands."""
         self.kp, self.kd = kp, kd
-        self.v0 = np.asarray(v0, float).reshape(count, 2)
+        v0 = np.asarray(v0, float)
+        self.v0 = v0.reshape(v0.shape[:-2] + (count, 2))
         self.v_cmd = self.v0.copy()
 
     def reset(self) -> None:
         self.v_cmd = self.v0.copy()
 
     def command(self, ref: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """ref: (L, 3, 2) the leaders' targets (position, velocity, acceleration); p: (L, 2)."""
-        return ref[:, 2] + self.kp * (ref[:, 0] - p) + self.kd * (ref[:, 1] - self.v_cmd)
+        """ref: (..., L, 3, 2) the leaders' targets (position, velocity, acceleration);
+        p: (..., L, 2) their sensed positions."""
+        return (ref[..., 2, :] + self.kp * (ref[..., 0, :] - p)
+                + self.kd * (ref[..., 1, :] - self.v_cmd))
 
     def advance(self, u: np.ndarray, dt: float) -> None:
         self.v_cmd = self.v_cmd + dt * u

@@ -23,16 +23,18 @@ def drift(s0: np.ndarray, s1: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
 
     Args:
         s0, s1: arrays of one shape (any), position and velocity state.
+        coeffs: (6,) or (6, ...) with the trailing shape broadcasting against ``s0`` (one
+            set of coefficients per variant of a batch: (6, batch, 1, 1)).
     """
     c = coeffs
     out = c[0] * s0 + c[1] * s1
-    if c[2]:
+    if np.any(c[2]):
         out = out + c[2] * np.sin(s0)
-    if c[3]:
+    if np.any(c[3]):
         out = out + c[3] * np.cos(s0)
-    if c[4]:
+    if np.any(c[4]):
         out = out + c[4] * np.sin(s1)
-    if c[5]:
+    if np.any(c[5]):
         out = out + c[5] * np.cos(s1)
     return out
 

@@ -6,7 +6,15 @@ Array names, shapes (K samples, R robots, 2 axes) and meanings:
 - ``pos``, ``vel`` (K,R,2): true position s_{m,0} and the paper's velocity state s_{m,1}.
 - ``pos_hat``, ``vel_hat`` (K,R,2): observer estimates; NaN for leaders.
 - ``u_cmd`` (K,R,2): the controller's mu (the leaders' own tracking command for leaders).
-- ``attack`` (K,R,2): the injected omega.
+- ``attack`` (K,R,2): ground truth of the actuator attacks: the injected omega
+  (``target: actuator``; a replay's omega is the replayed command minus the true one).
+- ``sensor_attack`` (K,R,2): ground truth of the sensor attacks: reported minus true
+  position, m (``target: sensor``); the controllers saw ``pos`` + ``sensor_attack``.
+- ``broadcast_error`` (K,R,2,2): ground truth of the communication attacks: delivered minus
+  sent observer state of each follower's broadcast (last axis: position, velocity state);
+  NaN for leaders (they broadcast no observer state).
+- ``attack_active`` (K,R) uint8: labels, bit 1 an actuator attack, bit 2 a sensor attack,
+  bit 4 a broadcast attack is scheduled on that robot at t_k.
 - ``u_applied`` (K,R,2): the acceleration-channel input the plant received over
   [t_k, t_{k+1}): mu + omega after any limit, without the plant's own nonlinearity.
 - ``sigma_hat``, ``sigma_bar`` (K,R,2): sliding variable (4.19) and its normalisation (4.21).
@@ -18,6 +26,9 @@ Array names, shapes (K samples, R robots, 2 axes) and meanings:
 - ``leader`` (K,3,2): the reference's position, velocity, acceleration.
 - ``roles`` (R,): 0 leader, 1 follower. ``names`` (R,): robot names.
 - ``steps`` (): how many samples were filled (K when the run completed).
+
+A log holds ``batch`` variants that stepped together (a sweep's batch); the buffers are
+(K, batch, ...) and :meth:`TrajectoryLog.finished` gives one variant's arrays as above.
 """
 
 from __future__ import annotations
@@ -33,27 +44,35 @@ ROBOT_ARRAYS = ("pos", "vel", "pos_hat", "vel_hat", "u_cmd", "attack", "u_applie
 
 
 class TrajectoryLog:
-    """Preallocated buffers for K samples of R robots."""
+    """Preallocated buffers for K samples of R robots, for ``batch`` variants.
 
-    def __init__(self, K: int, R: int, names, roles):
-        self.K, self.R = K, R
+    ``steps`` (batch,) counts the samples filled per variant.
+    """
+
+    def __init__(self, K: int, R: int, names, roles, *, batch: int = 1):
+        self.K, self.R, self.batch = K, R, batch
+        B = batch
         self.arrays: dict[str, np.ndarray] = {
-            name: np.full((K, R, 2), np.nan) for name in ROBOT_ARRAYS}
-        self.arrays["clipped"] = np.zeros((K, R, 2), dtype=bool)
-        self.arrays["r_hat"] = np.full((K, R, 2, 2), np.nan)
-        self.arrays["beta_norm"] = np.full((K, R, 2, 2), np.nan)
+            name: np.full((K, B, R, 2), np.nan) for name in ROBOT_ARRAYS}
+        self.arrays["clipped"] = np.zeros((K, B, R, 2), dtype=bool)
+        self.arrays["sensor_attack"] = np.zeros((K, B, R, 2))
+        self.arrays["broadcast_error"] = np.full((K, B, R, 2, 2), np.nan)
+        self.arrays["attack_active"] = np.zeros((K, B, R), dtype=np.uint8)
+        self.arrays["r_hat"] = np.full((K, B, R, 2, 2), np.nan)
+        self.arrays["beta_norm"] = np.full((K, B, R, 2, 2), np.nan)
         self.arrays["t"] = np.full(K, np.nan)
-        self.arrays["rho"] = np.full(K, np.nan)
-        self.arrays["rho_dot"] = np.full(K, np.nan)
-        self.arrays["leader"] = np.full((K, 3, 2), np.nan)
+        self.arrays["rho"] = np.full((K, B), np.nan)
+        self.arrays["rho_dot"] = np.full((K, B), np.nan)
+        self.arrays["leader"] = np.full((K, B, 3, 2), np.nan)
         self.names = np.array(names)
         self.roles = np.asarray(roles, dtype=np.int8)
-        self.steps = 0
+        self.steps = np.zeros(B, dtype=int)
 
-    def finished(self) -> dict[str, np.ndarray]:
-        """The filled part of every array, plus ``roles``, ``names`` and ``steps``."""
-        n = self.steps
-        out = {k: v[:n] for k, v in self.arrays.items()}
+    def finished(self, variant: int = 0) -> dict[str, np.ndarray]:
+        """The filled part of every array of one variant, plus ``roles``, ``names`` and
+        ``steps``."""
+        n = int(self.steps[variant])
+        out = {k: (v[:n] if k == "t" else v[:n, variant]) for k, v in self.arrays.items()}
         out["roles"] = self.roles
         out["names"] = self.names
         out["steps"] = np.array(n)

@@ -12,7 +12,7 @@ import yaml
 
 from fptfc_mj.errors import ScenarioError
 from fptfc_mj.scenario import expr
-from fptfc_mj.scenario.schema import Scenario, parse_section
+from fptfc_mj.scenario.schema import ATTACK_WAVEFORMS, Scenario, parse_section
 
 _TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
 
@@ -130,6 +130,7 @@ def cross_check(sc: Scenario) -> None:
                                     f"follower; followers are {sorted(follower_numbers)}")
         if attack.stop <= attack.start:
             raise ScenarioError(f"attacks[{a}].stop", f"must be after start ({attack.start})")
+        _check_attack(attack, f"attacks[{a}]")
     for key in ("position", "velocity", "acceleration"):
         for axis, source in enumerate(getattr(sc.leader, key)):
             expr.parse(source, ("t",), path=f"leader.{key}[{axis}]")
@@ -142,6 +143,28 @@ def cross_check(sc: Scenario) -> None:
                             f"of {sc.physics.timestep} s")
     if round(steps) % sc.physics.control_divisor:
         raise ScenarioError("physics.control_divisor", "must divide the number of physics steps")
+
+
+def _check_attack(attack, where: str) -> None:
+    """The keys each attack kind needs, and which targets it may act on."""
+    if attack.kind in ATTACK_WAVEFORMS and attack.amplitude is None:
+        raise ScenarioError(f"{where}.amplitude", f"required for kind {attack.kind}")
+    if attack.kind in ("delay", "drop") and attack.target != "broadcast":
+        raise ScenarioError(f"{where}.target", f"kind {attack.kind} acts on a broadcast; set "
+                            "target: broadcast")
+    if attack.kind == "delay" and attack.delay <= 0:
+        raise ScenarioError(f"{where}.delay", "kind delay needs a delay > 0 s")
+    if attack.kind == "replay":
+        if attack.target == "broadcast":
+            raise ScenarioError(f"{where}.target", "replay acts on actuator or sensor")
+        for key in ("record_start", "record_stop"):
+            if getattr(attack, key) is None:
+                raise ScenarioError(f"{where}.{key}", "required for kind replay")
+        if attack.record_stop <= attack.record_start:
+            raise ScenarioError(f"{where}.record_stop", "must be after record_start")
+        if attack.record_stop > attack.start:
+            raise ScenarioError(f"{where}.record_stop", f"the recording must end by the "
+                                f"replay's start ({attack.start})")
 
 
 def robot_numbers(sc: Scenario) -> tuple[np.ndarray, np.ndarray]:

@@ -165,16 +165,52 @@ class Controller:
                                gt=0.0)
 
 
+ATTACK_WAVEFORMS = ("sinusoid", "bias", "ramp", "noise", "bernoulli")
+ATTACK_KINDS = ATTACK_WAVEFORMS + ("replay", "delay", "drop")
+
+
 @dataclass(frozen=True, kw_only=True)
 class Attack:
-    """One false-data-injection attack on the acceleration channel's ctrl."""
+    """One attack: a kind of signal applied at one place (``target``) of the step loop to a
+    set of followers and axes within the time window [start, stop).
 
-    kind: Literal["sinusoid", "bias"] = spec(doc="sinusoid: a sin(w t + p); bias: constant a")
+    Units follow the target: m/s^2 on the actuator's acceleration channel, m on the position
+    sensor, m (or m/s for ``state: velocity``) on a broadcast observer state.
+    """
+
+    kind: Literal["sinusoid", "bias", "ramp", "noise", "bernoulli", "replay", "delay",
+                  "drop"] = spec(
+        doc="sinusoid: a sin(w t + p); bias: constant a (step); ramp: a (t - start), a stress "
+        "test that breaks the bounded-attack assumption; noise: Gaussian, standard deviation "
+        "a; bernoulli: a while a coin drawn every `period` s shows on (probability "
+        "`probability`); replay: the signal recorded over [record_start, record_stop) is "
+        "played back in place of the true one; delay (broadcast only): neighbours receive "
+        "the state of `delay` s earlier; drop (broadcast only): each step the broadcast is "
+        "lost with probability `probability` and neighbours hold the last one received")
+    target: Literal["actuator", "sensor", "broadcast"] = spec(
+        "actuator", doc="actuator: added to the acceleration channel's ctrl (omega of (3.1)); "
+        "sensor: added to the position sensor reading (spoofing); broadcast: applied to the "
+        "observer state a follower sends its out-neighbours")
     robots: tuple[int, ...] = spec(doc="attacked robot numbers (followers)", min_length=1)
     axes: tuple[Literal["x", "y"], ...] = spec(("x", "y"), doc="attacked axes", min_length=1)
-    amplitude: float = spec(doc="amplitude a", unit="m/s^2")
-    frequency: float = spec(0.0, doc="angular frequency w", unit="rad/s")
-    phase: float = spec(0.0, doc="phase p", unit="rad")
+    amplitude: float | None = spec(
+        None, doc="a of the waveform kinds (ramp: its rate, per s); required for them",
+        unit="target's unit")
+    frequency: float = spec(0.0, doc="angular frequency w (sinusoid)", unit="rad/s")
+    phase: float = spec(0.0, doc="phase p (sinusoid)", unit="rad")
+    probability: float = spec(0.5, doc="probability of on (bernoulli) or of a loss (drop)",
+                              ge=0.0, le=1.0)
+    period: float = spec(0.0, doc="hold time of each bernoulli draw; 0 draws every control "
+                         "step", unit="s", ge=0.0)
+    delay: float = spec(0.0, doc="delay of the broadcast (delay)", unit="s", ge=0.0)
+    record_start: float | None = spec(None, doc="replay: start of the recorded window",
+                                      unit="s", ge=0.0)
+    record_stop: float | None = spec(None, doc="replay: end of the recorded window (at most "
+                                     "start)", unit="s", ge=0.0)
+    state: Literal["position", "velocity"] = spec(
+        "position", doc="broadcast waveform kinds: which broadcast state is corrupted")
+    seed: int | None = spec(None, doc="seed of noise, bernoulli and drop; null derives one "
+                            "from the scenario seed and the attack's index", ge=0)
     start: float = spec(doc="window start", unit="s", ge=0.0)
     stop: float = spec(doc="window end (exclusive)", unit="s", ge=0.0)
 
@@ -206,7 +242,7 @@ class Scenario:
     controller: Controller = spec(doc="the control law")
     nonlinearity: Nonlinearity = spec(Nonlinearity(), doc="the plant's nonlinearities")
     physics: Physics = spec(Physics(), doc="MuJoCo options")
-    attacks: tuple[Attack, ...] = spec((), doc="FDI attacks on the actuator ctrl")
+    attacks: tuple[Attack, ...] = spec((), doc="attacks on actuators, sensors and broadcasts")
     video: Video = spec(Video(), doc="the MP4")
     seed: int = spec(0, doc="seed of every random source", ge=0)
 

@@ -12,12 +12,47 @@ The step is split as MuJoCo's mj_step1 / mj_step2 so that the position sensor re
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import mujoco
 import numpy as np
 
 from fptfc_mj.method.dynamics import drift
 from fptfc_mj.sim import warnings as mj_warnings
 from fptfc_mj.sim.model import Scene
+
+
+@dataclass(frozen=True)
+class Indices:
+    """Where each robot's actuators, activations, joints and sensor live in the model.
+
+    Every array is (R, 2), per robot and axis: actuator ids ``cmd``, ``bias1``, ``bias2``,
+    activation addresses ``act_cmd``, ``act_bias2``, qpos addresses ``qpos``, joint ids
+    ``joints``, dof addresses ``dofs``, and sensordata addresses ``sensor``.
+    """
+
+    cmd: np.ndarray
+    bias1: np.ndarray
+    bias2: np.ndarray
+    act_cmd: np.ndarray
+    act_bias2: np.ndarray
+    qpos: np.ndarray
+    joints: np.ndarray
+    dofs: np.ndarray
+    sensor: np.ndarray
+
+    @staticmethod
+    def of(scene: Scene) -> Indices:
+        m = scene.model
+        ids = lambda kind, suffix: np.array(  # noqa: E731
+            [[getattr(m, kind)(f"{n}/{suffix}_{a}").id for a in "xy"] for n in scene.names])
+        cmd, bias2 = ids("actuator", "cmd"), ids("actuator", "bias2")
+        joints = np.array([[m.joint(f"{n}/{a}").id for a in "xy"] for n in scene.names])
+        adr = np.array([m.sensor(f"{n}/position").adr[0] for n in scene.names])
+        return Indices(cmd=cmd, bias1=ids("actuator", "bias1"), bias2=bias2,
+                       act_cmd=m.actuator_actadr[cmd], act_bias2=m.actuator_actadr[bias2],
+                       qpos=m.jnt_qposadr[joints], joints=joints, dofs=m.jnt_dofadr[joints],
+                       sensor=adr[:, None] + np.arange(2))
 
 
 class MujocoPlant:
@@ -32,24 +67,14 @@ class MujocoPlant:
     def __init__(self, scene: Scene, c1: np.ndarray, c2: np.ndarray, followers: np.ndarray):
         self.model = scene.model
         self.data = mujoco.MjData(self.model)
-        m = self.model
-        ids = lambda kind, suffix: np.array(  # noqa: E731
-            [[getattr(m, kind)(f"{n}/{suffix}_{a}").id for a in "xy"] for n in scene.names])
-        self._cmd = ids("actuator", "cmd")
-        self._bias2 = ids("actuator", "bias2")
-        self._bias1 = ids("actuator", "bias1")
-        self._act_cmd = m.actuator_actadr[self._cmd]
-        self._act_bias2 = m.actuator_actadr[self._bias2]
-        self._qpos = np.array([[m.joint(f"{n}/{a}").qposadr[0] for a in "xy"]
-                               for n in scene.names])
-        self._joint_ids = np.array([[m.joint(f"{n}/{a}").id for a in "xy"]
-                                    for n in scene.names])
-        adr = np.array([m.sensor(f"{n}/position").adr[0] for n in scene.names])
-        self._sensor = adr[:, None] + np.arange(2)
+        self.ix = Indices.of(scene)
+        self._cmd, self._bias1, self._bias2 = self.ix.cmd, self.ix.bias1, self.ix.bias2
+        self._act_cmd, self._act_bias2 = self.ix.act_cmd, self.ix.act_bias2
+        self._qpos, self._joint_ids, self._sensor = self.ix.qpos, self.ix.joints, self.ix.sensor
         self._c1, self._c2 = np.asarray(c1, float), np.asarray(c2, float)
         self._followers = np.asarray(followers, bool)
         self._fmask = self._followers[:, None].astype(float)
-        self.timestep = float(m.opt.timestep)
+        self.timestep = float(self.model.opt.timestep)
 
     def reset(self) -> None:
         """Initial state from the scene's keyframe ``initial``; zero velocity states."""
@@ -63,7 +88,7 @@ class MujocoPlant:
         d = self.data
         d.act[self._act_cmd[robots]] = v
         d.act[self._act_bias2[robots]] = 0.0
-        d.qvel[self.model.jnt_dofadr[self._joint_ids[robots]]] = v
+        d.qvel[self.ix.dofs[robots]] = v
         mujoco.mj_forward(self.model, d)
 
     @property
