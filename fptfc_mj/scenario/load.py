@@ -46,11 +46,17 @@ def apply_override(data: Any, item: str) -> Any:
     if "=" not in item:
         raise ScenarioError("--set", f"expected key.path=value, got {item!r}")
     key, _, raw = item.partition("=")
-    tokens = _split_path(key.strip())
     try:
         value = yaml.safe_load(raw)
     except yaml.YAMLError:
         raise ScenarioError(key, f"cannot read value {raw!r}") from None
+    return set_path(data, key.strip(), value)
+
+
+def set_path(data: Any, key: str, value: Any) -> Any:
+    """Set ``key`` (a path such as ``attacks[0].amplitude``) of ``data`` to ``value``
+    (plain data); returns ``data``."""
+    tokens = _split_path(key)
     if not isinstance(data, dict):
         raise ScenarioError("", "scenario is not a mapping")
     node = data

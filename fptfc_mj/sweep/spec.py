@@ -1,0 +1,202 @@
+"""Sweep files: a base scenario and the variants to run, as a grid or a seeded sample.
+
+A sweep file (YAML)::
+
+    name: tphi                    # names the default output folder renders/sweeps/<name>
+    base: ../paper.yaml           # the base scenario, relative to this file
+    set: [horizon=6.0]            # --set overrides applied to every variant (optional)
+    grid:                         # key path -> values; the variants are the product
+      performance.T_phi: [0.5, 1.0, 2.0, 3.0, 4.0]
+    sample:                       # optional: a seeded random sample, crossed with the grid
+      count: 8
+      seed: 0
+      keys:
+        controller.gamma: {uniform: [2.0, 8.0]}
+        attacks[0].kind: {choice: [sinusoid, bias]}
+        seed: {integers: [0, 1000]}      # [low, high) integers
+    batch: 16                     # most variants stepping together on one mujoco Batch
+    plot: [overall.max_pos_error_after_T_phi]   # metrics drawn against each swept key
+
+Key paths are those of ``--set`` (``fptfc_mj.scenario.load``): ``a.b[2].c``.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from fptfc_mj.errors import ScenarioError
+from fptfc_mj.scenario.load import _split_path, apply_override, set_path
+
+DEFAULT_PLOTS = ("overall.max_pos_error_after_T_phi", "overall.rms_pos_error_after_T_phi",
+                 "overall.max_pos_error_hat_after_T_phi", "overall.envelope_violations_estimated",
+                 "overall.peak_control")
+_TOP = ("name", "base", "set", "grid", "sample", "batch", "plot")
+_DISTRIBUTIONS = ("uniform", "integers", "choice")
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One variant: its id (a hash of base, fixed overrides and params) and params."""
+
+    id: str
+    params: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A parsed sweep file.
+
+    Attributes:
+        name: the sweep's name.
+        base: the base scenario as plain data (YAML read), before overrides.
+        base_path: where it was read from.
+        fixed: overrides applied to every variant.
+        keys: the swept key paths, in file order (grid keys, then sample keys).
+        variants: every variant, in order.
+        batch: the most variants stepping together.
+        plot: metric columns to plot against each key.
+    """
+
+    name: str
+    base: dict
+    base_path: Path
+    fixed: tuple[str, ...]
+    keys: tuple[str, ...]
+    variants: tuple[Variant, ...]
+    batch: int
+    plot: tuple[str, ...]
+
+    def scenario_data(self, params: dict[str, Any]) -> dict:
+        """The plain scenario data of a variant (base, fixed overrides, then params)."""
+        data = copy.deepcopy(self.base)
+        for item in self.fixed:
+            data = apply_override(data, item)
+        for key, value in params.items():
+            data = set_path(data, key, copy.deepcopy(value))
+        return data
+
+
+def load(path: str | Path) -> Sweep:
+    """Read and validate a sweep file; ScenarioError naming the key path."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError("", f"no sweep file {str(path)!r}")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError:
+        raise ScenarioError("", f"{path} is not valid YAML") from None
+    if not isinstance(raw, dict):
+        raise ScenarioError("<top>", "a sweep file is a mapping")
+    for key in raw:
+        if key not in _TOP:
+            raise ScenarioError(str(key), f"unknown key; keys here are: {', '.join(_TOP)}")
+    name = _need(raw, "name", str)
+    base_path = (path.parent / _need(raw, "base", str)).resolve()
+    if not base_path.is_file():
+        raise ScenarioError("base", f"no scenario file {str(base_path)!r}")
+    base = yaml.safe_load(base_path.read_text())
+    fixed = raw.get("set", []) or []
+    if not isinstance(fixed, list) or not all(isinstance(x, str) for x in fixed):
+        raise ScenarioError("set", "expected a list of key.path=value strings")
+    grid = raw.get("grid", {}) or {}
+    if not isinstance(grid, dict):
+        raise ScenarioError("grid", "expected a mapping of key path to a list of values")
+    for key, values in grid.items():
+        _check_path(f"grid.{key}", key)
+        if not isinstance(values, list) or not values:
+            raise ScenarioError(f"grid.{key}", "expected a non-empty list of values")
+    samples = _sample(raw.get("sample"))
+    if not grid and not samples:
+        raise ScenarioError("grid", "a sweep needs a grid or a sample")
+    batch = raw.get("batch", 16)
+    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+        raise ScenarioError("batch", f"expected an integer >= 1, got {batch!r}")
+    plot = raw.get("plot", list(DEFAULT_PLOTS))
+    if not isinstance(plot, list) or not all(isinstance(x, str) for x in plot):
+        raise ScenarioError("plot", "expected a list of metric names")
+    grid_points = [dict(zip(grid, combo)) for combo in itertools.product(*grid.values())]
+    sample_keys = list(samples[0]) if samples else []
+    keys = tuple(list(grid) + [k for k in sample_keys if k not in grid])
+    fingerprint = _hash({"base": base, "set": fixed})
+    variants = []
+    for point in grid_points:
+        for drawn in samples or [{}]:
+            params = {**point, **drawn}
+            variants.append(Variant(_hash({"at": fingerprint, "params": params}), params))
+    ids = [v.id for v in variants]
+    if len(set(ids)) != len(ids):
+        raise ScenarioError("grid", "two variants are the same; remove repeated values")
+    return Sweep(name=name, base=base, base_path=base_path, fixed=tuple(fixed), keys=keys,
+                 variants=tuple(variants), batch=batch, plot=tuple(plot))
+
+
+def _need(raw: dict, key: str, tp: type):
+    if key not in raw:
+        raise ScenarioError(key, "required key is missing")
+    if not isinstance(raw[key], tp):
+        raise ScenarioError(key, f"expected a {tp.__name__}")
+    return raw[key]
+
+
+def _check_path(where: str, key: Any) -> None:
+    if not isinstance(key, str):
+        raise ScenarioError(where, "a key path is a string such as attacks[0].amplitude")
+    try:
+        _split_path(key)
+    except ScenarioError:
+        raise ScenarioError(where, f"bad key path {key!r}; write it as a.b[2].c") from None
+
+
+def _sample(spec: Any) -> list[dict]:
+    """The drawn parameter sets of a ``sample`` section (empty without one)."""
+    if spec is None:
+        return []
+    if not isinstance(spec, dict):
+        raise ScenarioError("sample", "expected a mapping with count, seed, keys")
+    for key in spec:
+        if key not in ("count", "seed", "keys"):
+            raise ScenarioError(f"sample.{key}", "unknown key; keys here are: count, seed, keys")
+    count, seed = spec.get("count"), spec.get("seed")
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise ScenarioError("sample.count", "expected an integer >= 1")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ScenarioError("sample.seed", "expected an integer >= 0 (every sample is seeded)")
+    keys = spec.get("keys")
+    if not isinstance(keys, dict) or not keys:
+        raise ScenarioError("sample.keys", "expected a mapping of key path to a distribution")
+    rng = np.random.default_rng(seed)
+    columns = {}
+    for key, dist in keys.items():
+        where = f"sample.keys.{key}"
+        _check_path(where, key)
+        if not isinstance(dist, dict) or len(dist) != 1 or next(iter(dist)) not in _DISTRIBUTIONS:
+            raise ScenarioError(where, f"expected one of {{{', '.join(_DISTRIBUTIONS)}: ...}}")
+        kind, args = next(iter(dist.items()))
+        if not isinstance(args, list) or not args:
+            raise ScenarioError(f"{where}.{kind}", "expected a list")
+        if kind == "choice":
+            picks = rng.integers(0, len(args), size=count)
+            columns[key] = [copy.deepcopy(args[i]) for i in picks]
+            continue
+        if len(args) != 2 or not all(isinstance(a, (int, float)) for a in args) or \
+                args[1] <= args[0]:
+            raise ScenarioError(f"{where}.{kind}", "expected [low, high] with low < high")
+        if kind == "uniform":
+            columns[key] = [float(x) for x in rng.uniform(args[0], args[1], size=count)]
+        else:
+            columns[key] = [int(x) for x in rng.integers(int(args[0]), int(args[1]), size=count)]
+    return [{k: columns[k][i] for k in columns} for i in range(count)]
+
+
+def _hash(data: Any) -> str:
+    text = json.dumps(data, sort_keys=True, default=str)
+    return hashlib.sha1(text.encode()).hexdigest()[:12]
