@@ -229,16 +229,15 @@ class SensorStage:
 
     def apply(self, k: int, w: np.ndarray) -> np.ndarray:
         t = k * self.dt
-        out = w.copy()
+        self.delta = np.zeros_like(w)
         self.active = np.zeros(w.shape[:2], bool)
         for b, injections in enumerate(self.per_variant):
             for inj in injections:
                 inj.record(t, w[b])
                 if inj.active(t):
-                    out[b][inj.idx] += inj.delta(k, t, w[b])
+                    self.delta[b][inj.idx] += inj.delta(k, t, w[b] + self.delta[b])
                     _flag(self.active, b, inj.rows)
-        self.delta = out - w
-        return out
+        return w + self.delta
 
 
 class ChannelStage:

@@ -85,11 +85,12 @@ def scene_key(sc: Scenario) -> str:
 
 
 def controller_key(sc: Scenario) -> str:
-    """What a batched follower controller's parameters depend on."""
-    parts = [sc.graph, sc.observer, sc.network, sc.controller, sc.performance.clip]
-    if getattr(sc, "swarm", None) is not None:
-        parts.append(sc.swarm)
-    return json.dumps([to_dict(p) for p in parts], sort_keys=True)
+    """What a batched follower controller's parameters depend on (the actuator limit and
+    ``observer.sees_attack`` are per variant in the loop, so they are left out)."""
+    observer = {k: v for k, v in to_dict(sc.observer).items() if k != "sees_attack"}
+    law = {k: v for k, v in to_dict(sc.controller).items() if k != "limit"}
+    return json.dumps([to_dict(sc.graph), observer, to_dict(sc.network), law,
+                       sc.performance.clip], sort_keys=True)
 
 
 @dataclass
@@ -307,7 +308,7 @@ class StepLoop:
         log = TrajectoryLog(self.K, self.R, self.scene.names, self.scene.roles, batch=self.B)
         plant.reset()
         for g in self.groups:
-            g.controller.reset(len(range(self.B)[g.idx]))
+            g.controller.reset(len(np.arange(self.B)[g.idx]))
         self.leaders.reset()
         plant.set_velocity_state(self.li, self.leaders.v_cmd)
         errors: list[str | None] = [None] * self.B

@@ -1,0 +1,132 @@
+"""Sweep files, the engine (batches, records, resume, failures), reports and executors."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from fptfc_mj import cli, paths
+from fptfc_mj.errors import ScenarioError
+from fptfc_mj.output import metrics
+from fptfc_mj.sim.loop import StepLoop
+from fptfc_mj.sweep import engine, spec
+from tests.conftest import paper_with
+
+
+def _write(tmp_path, text: str):
+    path = tmp_path / "s.yaml"
+    path.write_text(f"base: {paths.SCENARIOS / 'paper.yaml'}\n" + text)
+    return path
+
+
+TINY = """name: tiny
+set: [horizon=0.05]
+grid:
+  performance.T_phi: [1.0, 3.0]
+  attacks[0].kind: [sinusoid, ramp]
+plot: [overall.peak_control]
+"""
+
+
+def test_grid_is_the_product_and_ids_are_stable(tmp_path):
+    s = spec.load(_write(tmp_path, TINY))
+    assert [v.params for v in s.variants] == [
+        {"performance.T_phi": 1.0, "attacks[0].kind": "sinusoid"},
+        {"performance.T_phi": 1.0, "attacks[0].kind": "ramp"},
+        {"performance.T_phi": 3.0, "attacks[0].kind": "sinusoid"},
+        {"performance.T_phi": 3.0, "attacks[0].kind": "ramp"}]
+    assert [v.id for v in spec.load(_write(tmp_path, TINY)).variants] == \
+        [v.id for v in s.variants]
+    data = s.scenario_data(s.variants[1].params)
+    assert data["horizon"] == 0.05 and data["attacks"][0]["kind"] == "ramp"
+
+
+def test_sample_is_seeded(tmp_path):
+    text = """name: r
+sample:
+  count: 6
+  seed: 5
+  keys:
+    controller.gamma: {uniform: [2.0, 8.0]}
+    seed: {integers: [0, 100]}
+    attacks[0].robots: {choice: [[4], [7]]}
+"""
+    a = spec.load(_write(tmp_path, text))
+    b = spec.load(_write(tmp_path, text))
+    assert [v.params for v in a.variants] == [v.params for v in b.variants]
+    gammas = [v.params["controller.gamma"] for v in a.variants]
+    assert len(set(gammas)) == 6 and all(2.0 <= g < 8.0 for g in gammas)
+    assert all(v.params["attacks[0].robots"] in ([4], [7]) for v in a.variants)
+    c = spec.load(_write(tmp_path, text.replace("seed: 5", "seed: 6")))
+    assert [v.params for v in c.variants] != [v.params for v in a.variants]
+
+
+@pytest.mark.parametrize("text, where", [
+    ("name: x\ngrid: {a.b: []}\n", "grid.a.b"),
+    ("name: x\ngrids: {}\n", "grids"),
+    ("name: x\nsample: {count: 2, keys: {seed: {integers: [0, 9]}}}\n", "sample.seed"),
+    ("name: x\nsample: {count: 2, seed: 1, keys: {seed: {normal: [0, 9]}}}\n",
+     "sample.keys.seed"),
+    ("name: x\nbatch: 0\ngrid: {seed: [1]}\n", "batch"),
+])
+def test_bad_sweep_files_name_the_key(tmp_path, text, where):
+    with pytest.raises(ScenarioError) as err:
+        spec.load(_write(tmp_path, text))
+    assert err.value.path == where
+
+
+def test_sweep_rows_equal_single_runs_resume_and_record_failures(tmp_path):
+    text = TINY.replace("[1.0, 3.0]", "[1.0, -3.0]")        # T_phi = -3 is invalid
+    s = spec.load(_write(tmp_path, text))
+    out = tmp_path / "out"
+    first = engine.run(s, out, workers=1, progress=False)
+    status = [r["status"] for r in first.records]
+    assert status == ["ok", "ok", "failed", "failed"]
+    assert "performance.T_phi" in first.records[2]["error"]
+    # each ok row carries the metrics of an independent single run of that variant
+    sc = paper_with("horizon=0.05", "performance.T_phi=1.0", "attacks[0].kind=ramp")
+    want = engine.flatten(metrics.compute(StepLoop(sc).run().arrays, sc))
+    got = first.records[1]["metrics"]
+    for key, value in want.items():
+        if not key.startswith(engine.TIMING_PREFIX) and isinstance(value, float):
+            assert got[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+    again = engine.run(s, out, workers=1, progress=False)
+    assert (again.ran, again.skipped) == (0, 4)
+    retried = engine.run(s, out, workers=1, progress=False, retry_failed=True)
+    assert retried.ran == 2
+
+
+def test_cli_writes_csv_markdown_and_plots(tmp_path):
+    path = _write(tmp_path, TINY)
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(path), "--workers", "1", "--out", str(out), "--quiet"]) == 0
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    assert len(rows) == 4 and {r["status"] for r in rows} == {"ok"}
+    assert "overall.max_pos_error_after_T_phi" in rows[0]
+    assert "followers.follower_3.peak_control" in rows[0]
+    assert "| performance.T_phi | attacks[0].kind | status |" in (out / "results.md").read_text()
+    assert (out / "plot_performance.T_phi.png").stat().st_size > 1000
+    assert (out / "plot_attacks_0_.kind.png").exists()
+
+
+def _metric_rows(out):
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    return [{k: v for k, v in r.items() if not k.startswith(engine.TIMING_PREFIX)}
+            for r in rows]
+
+
+def test_ray_gives_the_local_numbers(tmp_path):
+    ray = pytest.importorskip("ray")
+    path = _write(tmp_path, TINY.replace("horizon=0.05", "horizon=0.02"))
+    assert cli.main(["sweep", str(path), "--workers", "1", "--out", str(tmp_path / "local"),
+                     "--quiet"]) == 0
+    assert not ray.is_initialized()
+    assert cli.main(["sweep", str(path), "--executor", "ray", "--workers", "2", "--out",
+                     str(tmp_path / "ray"), "--quiet"]) == 0
+    local, remote = _metric_rows(tmp_path / "local"), _metric_rows(tmp_path / "ray")
+    assert local == remote and len(local) == 4
+    rec = json.loads(next((tmp_path / "ray" / "variants").iterdir()).read_text())
+    assert rec["status"] == "ok" and np.isfinite(rec["metrics"]["overall.peak_control"])
