@@ -5,9 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse
 
 from fptfc_mj.controllers.base import FollowerController, Reference
 from fptfc_mj.method import control, graph, observer, rbf
+from fptfc_mj.scenario.swarm import graph_matrices
 
 
 @dataclass(frozen=True)
@@ -35,8 +37,13 @@ class FptfcParams:
 
 def params_from_scenario(sc) -> FptfcParams:
     """FptfcParams of a :class:`fptfc_mj.scenario.Scenario`."""
-    g = graph.matrices(np.array(sc.graph.adjacency), normalize=sc.graph.normalize)
-    F_inv = g.F_inv if sc.controller.f_inverse == "global" else np.diag(1.0 / np.diag(g.F))
+    g = graph_matrices(sc)
+    if sc.controller.f_inverse == "global":
+        F_inv = g.F_inv
+    elif isinstance(g.F, graph.SparseOperator):
+        F_inv = graph.SparseOperator(scipy.sparse.diags_array(1.0 / g.F.diagonal()))
+    else:
+        F_inv = np.diag(1.0 / np.diag(g.F))
     return FptfcParams(
         F=g.F, F_inv=F_inv, y1=sc.observer.y1, y2=sc.observer.y2,
         centers=np.array(sc.network.centers, float), width=sc.network.width, xi=sc.network.xi,

@@ -13,10 +13,12 @@ def consensus_error(F: np.ndarray, x_hat: np.ndarray, x0: np.ndarray, offset: np
     + h_tau with h_tau = -(F (x) I_v) l_tau, i.e. F (x_hat - s_{0,tau} - l_tau). With
     ``received`` (the neighbours' states as the network delivered them: delayed, dropped or
     corrupted) each follower uses its own state for x_m and the received ones for x_n:
-    e = diag(F) (x - l) - A (x_recv - l) - c s_0, where A = diag(F) - F.
+    e = diag(F) (x - l) - A (x_recv - l) - c s_0 with A = diag(F) - F, computed as
+    F (x_recv - l) + diag(F) (x - x_recv) - c s_0 so that a sparse F needs only F @ and
+    its diagonal.
 
     Args:
-        F: (N, N) L + C.
+        F: (N, N) L + C, a dense array or a :class:`fptfc_mj.method.graph.SparseOperator`.
         x_hat: (batch, N, 2) estimated s_{m,tau}.
         x0: (batch, 1, 2) or (batch, N, 2) leader s_{0,tau}.
         offset: (batch, N, 2) l_{m,tau}.
@@ -24,10 +26,9 @@ def consensus_error(F: np.ndarray, x_hat: np.ndarray, x0: np.ndarray, offset: np
     """
     if received is None:
         return F @ (x_hat - x0 - offset)
-    diag = np.diag(F)
-    A = np.diag(diag) - F
-    pin = F.sum(axis=1)                         # F 1 = C 1: c_m (rows of L sum to 0)
-    return (diag[:, None] * (x_hat - offset) - A @ (received - offset)
+    diag = F.diagonal()
+    pin = np.asarray(F.sum(axis=1)).ravel()     # F 1 = C 1: c_m (rows of L sum to 0)
+    return (F @ (received - offset) + diag[:, None] * (x_hat - received)
             - pin[:, None] * x0)
 
 

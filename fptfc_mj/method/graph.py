@@ -5,6 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse
+import scipy.sparse.csgraph
+import scipy.sparse.linalg
 
 
 @dataclass(frozen=True)
@@ -71,3 +74,97 @@ def rooted_spanning_tree(adjacency: np.ndarray) -> bool:
         reached |= new
         frontier = new
     return bool(reached.all())
+
+
+# --------------------------------------------------------------------------- sparse graphs
+#
+# For swarms the same matrices are kept sparse, so that every graph operation of a control
+# step costs O(edges): F acts through a CSR product and the global reading of F^{-1} in
+# (4.29) through a sparse LU solve (scipy.sparse.linalg.splu) instead of a dense inverse.
+# Both act on (..., N, 2) arrays exactly as a dense F does with ``F @ x``.
+
+
+def _on_robot_axis(fn, x: np.ndarray) -> np.ndarray:
+    """Apply the (N, M) -> (N, M) map ``fn`` along the robot axis (-2) of ``x``."""
+    x = np.asarray(x, dtype=float)
+    moved = np.moveaxis(x, -2, 0)
+    out = fn(np.ascontiguousarray(moved.reshape(moved.shape[0], -1)))
+    return np.moveaxis(np.asarray(out).reshape(moved.shape), 0, -2)
+
+
+class SparseOperator:
+    """A sparse (N, N) matrix acting as ``F @ x`` on (..., N, 2) arrays."""
+
+    def __init__(self, matrix):
+        self.matrix = scipy.sparse.csr_array(matrix)
+        self.shape = self.matrix.shape
+
+    def __matmul__(self, x: np.ndarray) -> np.ndarray:
+        return _on_robot_axis(self.matrix.__matmul__, x)
+
+    def diagonal(self) -> np.ndarray:
+        return self.matrix.diagonal()
+
+    def sum(self, axis: int) -> np.ndarray:
+        return np.asarray(self.matrix.sum(axis=axis)).ravel()
+
+    def toarray(self) -> np.ndarray:
+        return self.matrix.toarray()
+
+
+class SparseInverse:
+    """F^{-1} as a sparse LU factorisation: ``F_inv @ x`` solves F y = x."""
+
+    def __init__(self, matrix):
+        self.lu = scipy.sparse.linalg.splu(scipy.sparse.csc_matrix(matrix))
+        self.shape = matrix.shape
+
+    def __matmul__(self, x: np.ndarray) -> np.ndarray:
+        return _on_robot_axis(self.lu.solve, x)
+
+
+def sparse_matrices(count: int, edges: np.ndarray, *, normalize: bool = True) -> GraphMatrices:
+    """:func:`matrices` of the graph given as an edge list, kept sparse.
+
+    Args:
+        count: N, the number of followers.
+        edges: (E, 3) rows (m, n, w): follower m hears follower n with weight w, 0-based.
+        normalize: apply Sec. 2.1's row normalisation.
+
+    Returns:
+        GraphMatrices whose ``weights``, ``laplacian``, ``pinning`` are CSR arrays, ``F`` a
+        :class:`SparseOperator` and ``F_inv`` a :class:`SparseInverse`.
+    """
+    e = np.asarray(edges, dtype=float).reshape(-1, 3)
+    rows, cols, w = e[:, 0].astype(int), e[:, 1].astype(int), e[:, 2]
+    a = scipy.sparse.csr_array((w, (rows, cols)), shape=(count, count))
+    degree = np.asarray(a.sum(axis=1)).ravel()
+    has_in = degree != 0
+    if normalize:
+        scale = np.where(has_in, 1.0 / np.where(has_in, degree, 1.0), 1.0)
+        weights = scipy.sparse.csr_array(scipy.sparse.diags_array(scale) @ a)
+        d = has_in.astype(float)
+    else:
+        weights, d = a, degree
+    laplacian = scipy.sparse.csr_array(scipy.sparse.diags_array(d) - weights)
+    pinning = scipy.sparse.csr_array(scipy.sparse.diags_array((~has_in).astype(float)))
+    F = scipy.sparse.csr_array(laplacian + pinning)
+    return GraphMatrices(weights, laplacian, pinning, SparseOperator(F), SparseInverse(F), degree)
+
+
+def reached_from_pinned(count: int, edges: np.ndarray) -> np.ndarray:
+    """(N,) bool: which followers the pinned ones (no in-neighbour) reach; edge list form
+    of :func:`rooted_spanning_tree` (edges 0-based (m, n, w): m hears n)."""
+    e = np.asarray(edges, dtype=float).reshape(-1, 3)
+    rows, cols = e[:, 0].astype(int), e[:, 1].astype(int)
+    pinned = np.ones(count, bool)
+    pinned[rows] = False
+    # a virtual root (index count) links to every pinned follower; edge n -> m if m hears n
+    src = np.concatenate([cols, np.full(pinned.sum(), count)])
+    dst = np.concatenate([rows, np.where(pinned)[0]])
+    g = scipy.sparse.csr_array((np.ones(src.size), (src, dst)), shape=(count + 1, count + 1))
+    order = scipy.sparse.csgraph.breadth_first_order(g, count, directed=True,
+                                                     return_predecessors=False)
+    reached = np.zeros(count + 1, bool)
+    reached[order] = True
+    return reached[:count]

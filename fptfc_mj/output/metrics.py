@@ -17,10 +17,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from fptfc_mj.method import control, graph
+from fptfc_mj.method import control
 from fptfc_mj.method.dynamics import coefficients, drift
 from fptfc_mj.scenario import signals
 from fptfc_mj.scenario.schema import Scenario
+from fptfc_mj.scenario.swarm import graph_matrices
 
 
 def convergence_time(t: np.ndarray, inside: np.ndarray) -> float | None:
@@ -53,7 +54,7 @@ def errors(arrays: dict, sc: Scenario) -> dict[str, np.ndarray]:
     b1 = vel - lead[:, None, 1] - offs[:, :, 1]
     b0_hat = pos_hat - lead[:, None, 0] - offs[:, :, 0]
     b1_hat = vel_hat - lead[:, None, 1] - offs[:, :, 1]
-    g = graph.matrices(np.array(sc.graph.adjacency), normalize=sc.graph.normalize)
+    g = graph_matrices(sc)
     e0 = control.consensus_error(g.F, pos, lead[:, None, 0], offs[:, :, 0])
     e1 = control.consensus_error(g.F, vel, lead[:, None, 1], offs[:, :, 1])
     sigma = control.sliding_surface(e0, e1, sc.controller.gamma)

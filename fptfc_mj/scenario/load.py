@@ -11,7 +11,7 @@ import numpy as np
 import yaml
 
 from fptfc_mj.errors import ScenarioError
-from fptfc_mj.scenario import expr
+from fptfc_mj.scenario import expr, swarm
 from fptfc_mj.scenario.schema import ATTACK_WAVEFORMS, Scenario, parse_section
 
 _TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
@@ -36,6 +36,7 @@ def from_dict(data: Any, overrides: list[str] | tuple[str, ...] = ()) -> Scenari
     data = copy.deepcopy(data)
     for item in overrides:
         data = apply_override(data, item)
+    data = swarm.expand(data)
     scenario = parse_section(Scenario, data, "")
     cross_check(scenario)
     return scenario
@@ -112,19 +113,13 @@ def cross_check(sc: Scenario) -> None:
     followers = count - len(sc.robots.leaders)
     if followers < 1:
         raise ScenarioError("robots.leaders", "every robot is a leader; there is no follower")
-    adj = sc.graph.adjacency
-    if len(adj) != followers:
-        raise ScenarioError("graph.adjacency", f"expected {followers} rows (one per follower), "
-                            f"got {len(adj)}")
-    for i, row in enumerate(adj):
-        if len(row) != followers:
-            raise ScenarioError(f"graph.adjacency[{i}]", f"expected {followers} entries, got "
-                                f"{len(row)}")
-        for j, v in enumerate(row):
-            if v < 0:
-                raise ScenarioError(f"graph.adjacency[{i}][{j}]", f"weights are >= 0, got {v}")
-        if row[i] != 0:
-            raise ScenarioError(f"graph.adjacency[{i}][{i}]", "self-loops are not allowed")
+    if bool(sc.graph.adjacency) == bool(sc.graph.edges):
+        raise ScenarioError("graph.adjacency", "give the graph as adjacency (dense) or as "
+                            "edges (sparse), exactly one of them")
+    if sc.graph.adjacency:
+        _check_adjacency(sc.graph.adjacency, followers)
+    else:
+        _check_edges(sc.graph.edges, followers)
     follower_numbers = set(range(1, count + 1)) - set(sc.robots.leaders)
     for i, number in enumerate(sc.formation.zero_offset):
         if not 1 <= number <= count:
@@ -149,6 +144,37 @@ def cross_check(sc: Scenario) -> None:
                             f"of {sc.physics.timestep} s")
     if round(steps) % sc.physics.control_divisor:
         raise ScenarioError("physics.control_divisor", "must divide the number of physics steps")
+
+
+def _check_adjacency(adj, followers: int) -> None:
+    if len(adj) != followers:
+        raise ScenarioError("graph.adjacency", f"expected {followers} rows (one per follower), "
+                            f"got {len(adj)}")
+    for i, row in enumerate(adj):
+        if len(row) != followers:
+            raise ScenarioError(f"graph.adjacency[{i}]", f"expected {followers} entries, got "
+                                f"{len(row)}")
+        for j, v in enumerate(row):
+            if v < 0:
+                raise ScenarioError(f"graph.adjacency[{i}][{j}]", f"weights are >= 0, got {v}")
+        if row[i] != 0:
+            raise ScenarioError(f"graph.adjacency[{i}][{i}]", "self-loops are not allowed")
+
+
+def _check_edges(edges, followers: int) -> None:
+    seen = set()
+    for i, (m, n, w) in enumerate(edges):
+        for j, v in enumerate((m, n)):
+            if not 1 <= v <= followers:
+                raise ScenarioError(f"graph.edges[{i}][{j}]", f"follower {v} does not exist "
+                                    f"(followers are 1..{followers})")
+        if m == n:
+            raise ScenarioError(f"graph.edges[{i}]", "self-loops are not allowed")
+        if w <= 0:
+            raise ScenarioError(f"graph.edges[{i}][2]", f"weights are > 0, got {w}")
+        if (m, n) in seen:
+            raise ScenarioError(f"graph.edges[{i}]", f"edge ({m}, {n}) is listed twice")
+        seen.add((m, n))
 
 
 def _check_attack(attack, where: str) -> None:

@@ -85,9 +85,39 @@ class Graph:
     """The followers' communication graph (Sec. 2.1)."""
 
     adjacency: tuple[tuple[float, ...], ...] = spec(
-        doc="follower x follower weights; row m lists whom follower m hears", min_length=1)
+        (), doc="follower x follower weights; row m lists whom follower m hears (dense; "
+        "give this or edges)")
+    edges: tuple[tuple[int, int, float], ...] = spec(
+        (), doc="sparse form: (m, n, w), follower m hears follower n with weight w > 0 "
+        "(1-based follower numbers); the graph operations are then sparse")
     normalize: bool = spec(True, doc="row-normalise as Sec. 2.1 defines; false uses the "
                            "weights as given with L = diag(row sums) - A")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Swarm:
+    """A generated swarm: one leader robot (number 1, carrying the reference) and
+    ``followers`` followers; generates ``robots.initial_position``, ``robots.leaders``,
+    ``graph.edges`` and the ``formation`` expressions (see fptfc_mj/scenario/swarm.py)."""
+
+    followers: int = spec(doc="number of followers", ge=1)
+    topology: Literal["ring", "line", "tree", "knn"] = spec(
+        "ring", doc="ring: follower m hears m - 1 and m + 1, follower 1 pinned to the leader "
+        "(it hears no follower); line: m hears m - 1; tree: m hears a parent drawn uniformly "
+        "from 1..m-1 (seeded); knn: m hears its k nearest formation slots, made rooted at "
+        "follower 1 by linking nearest unreached followers")
+    k: int = spec(3, doc="neighbours of the knn topology", ge=1)
+    shape: Literal["circle", "grid", "v", "rotating_ring"] = spec(
+        "grid", doc="circle: a fixed ring around the leader; grid: rows behind the leader; v: "
+        "two arms behind the leader; rotating_ring: the paper's ring turning at `rate`")
+    spacing: float = spec(0.4, doc="distance between neighbouring slots", unit="m", gt=0.0)
+    radius: float | None = spec(None, doc="ring radius (circle, rotating_ring); null: "
+                                "spacing x followers / (2 pi)", unit="m", gt=0.0)
+    rate: float = spec(1.2, doc="angular rate of the rotating ring", unit="rad/s")
+    angle: float = spec(30.0, doc="half-angle of the v", unit="deg", gt=0.0, lt=90.0)
+    spread: float = spec(0.2, doc="initial positions: each follower starts within this "
+                         "distance of its slot (seeded)", unit="m", ge=0.0)
+    seed: int = spec(0, doc="seed of the tree and of the initial scatter", ge=0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -245,6 +275,7 @@ class Scenario:
     attacks: tuple[Attack, ...] = spec((), doc="attacks on actuators, sensors and broadcasts")
     video: Video = spec(Video(), doc="the MP4")
     seed: int = spec(0, doc="seed of every random source", ge=0)
+    swarm: Swarm | None = spec(None, doc="generate robots, graph and formation for a swarm")
 
 
 # --------------------------------------------------------------------------- parsing

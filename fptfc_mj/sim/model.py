@@ -84,16 +84,15 @@ def build(
         mount.attach(robot)
         names.append(robot.model)
         roles.append(0 if is_leader else 1)
+    # The initial positions go in a keyframe (the slide joints' reference is the origin), so
+    # that model.xml reloads to the same initial state. Each robot adds its x and y slide
+    # joints in attachment order: robot i owns qpos 2i, 2i + 1 (checked after compiling).
+    arena.keyframe.add("key", name="initial",
+                       qpos=np.asarray(initial_position, float).reshape(-1))
     xml = arena.to_xml_string(precision=17)
     model = mujoco.MjModel.from_xml_string(xml, arena.get_assets())
-    qpos0 = model.qpos0.copy()
-    for name, (x, y) in zip(names, np.asarray(initial_position, float)):
-        qpos0[model.joint(f"{name}/x").qposadr[0]] = x
-        qpos0[model.joint(f"{name}/y").qposadr[0]] = y
-    # qpos0 lives in the XML as each joint's "ref"-free initial state: write it through a
-    # keyframe so that model.xml reloads to the same initial state.
-    key = arena.keyframe.add("key", name="initial", qpos=qpos0)
-    del key
-    xml = arena.to_xml_string(precision=17)
-    model = mujoco.MjModel.from_xml_string(xml, arena.get_assets())
+    for i, name in enumerate(names):
+        adr = (model.joint(f"{name}/x").qposadr[0], model.joint(f"{name}/y").qposadr[0])
+        if adr != (2 * i, 2 * i + 1) or model.nq != 2 * len(names):
+            raise RuntimeError(f"unexpected joint layout for {name}: qpos {adr}")
     return Scene(xml=xml, model=model, names=tuple(names), roles=np.array(roles, dtype=np.int8))

@@ -1,0 +1,129 @@
+"""Generated swarms: shapes, topologies, sparse graph operations against the dense path."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from fptfc_mj import paths
+from fptfc_mj.errors import ScenarioError
+from fptfc_mj.method import control, graph
+from fptfc_mj.scenario import from_dict, load, to_dict
+from fptfc_mj.scenario.schema import Swarm
+from fptfc_mj.scenario.swarm import edges, graph_matrices, shape_expressions, slot_positions
+from fptfc_mj.sim.loop import StepLoop
+
+SWARM_100 = paths.SCENARIOS / "swarm_100.yaml"
+
+
+def _slots(**kw) -> np.ndarray:
+    sw = Swarm(**kw)
+    return slot_positions(sw, shape_expressions(sw)[0])
+
+
+def test_shapes_by_hand():
+    ring = _slots(followers=8, shape="circle", radius=0.5)
+    np.testing.assert_allclose(np.linalg.norm(ring, axis=1), 0.5)
+    np.testing.assert_allclose(ring[2], [0.0, 0.5], atol=1e-15)           # 90 degrees
+    grid = _slots(followers=10, shape="grid", spacing=0.3)                 # 4 columns
+    np.testing.assert_allclose(grid[:5], [[-0.45, -0.3], [-0.15, -0.3], [0.15, -0.3],
+                                          [0.45, -0.3], [-0.45, -0.6]], atol=1e-15)
+    v = _slots(followers=4, shape="v", spacing=1.0, angle=30.0)
+    s, c = math.sin(math.radians(30)), math.cos(math.radians(30))
+    np.testing.assert_allclose(v, [[s, -c], [-s, -c], [2 * s, -2 * c], [-2 * s, -2 * c]],
+                               atol=1e-15)
+
+
+def test_rotating_ring_velocity_is_the_derivative_of_its_offset():
+    sw = Swarm(followers=6, shape="rotating_ring", radius=2.0, rate=0.7)
+    from fptfc_mj.scenario import expr
+
+    (ox, oy), (vx, vy), (ax, ay) = shape_expressions(sw)
+    t, m, h = np.linspace(0, 3, 7)[:, None], np.arange(2, 8.0)[None], 1e-6
+    ev = lambda src, tt: expr.parse(src, ("t", "m"), path="x")(t=tt, m=m)  # noqa: E731
+    for pos, vel in ((ox, vx), (oy, vy), (vx, ax), (vy, ay)):
+        fd = (ev(pos, t + h) - ev(pos, t - h)) / (2 * h)
+        np.testing.assert_allclose(ev(vel, t), fd, atol=1e-6)
+
+
+@pytest.mark.parametrize("topology", ["ring", "line", "tree", "knn"])
+def test_topologies_are_rooted_at_follower_one(topology):
+    sw = Swarm(followers=40, topology=topology, k=2, shape="grid", seed=3)
+    pairs = edges(sw, _slots(followers=40, shape="grid"))
+    assert not np.any(pairs[:, 0] == 0)                        # follower 1 hears no one
+    assert np.all(pairs[:, 0] != pairs[:, 1])
+    e = np.column_stack([pairs, np.ones(len(pairs))])
+    assert graph.reached_from_pinned(40, e).all()
+    dense = np.zeros((40, 40))
+    dense[pairs[:, 0], pairs[:, 1]] = 1.0
+    assert graph.rooted_spanning_tree(dense)
+    if topology == "line":
+        assert len(pairs) == 39
+    if topology == "ring":
+        assert len(pairs) == 2 * 39
+
+
+def test_sparse_graph_operations_equal_the_dense_ones():
+    rng = np.random.default_rng(0)
+    sw = Swarm(followers=30, topology="knn", k=3, shape="circle", seed=1)
+    pairs = edges(sw, _slots(followers=30, shape="circle"))
+    w = rng.uniform(0.2, 1.5, len(pairs))
+    dense_a = np.zeros((30, 30))
+    dense_a[pairs[:, 0], pairs[:, 1]] = w
+    d = graph.matrices(dense_a)
+    s = graph.sparse_matrices(30, np.column_stack([pairs, w]))
+    np.testing.assert_allclose(s.F.toarray(), d.F, atol=1e-15)
+    x = rng.normal(size=(3, 30, 2))
+    np.testing.assert_allclose(s.F @ x, d.F @ x, atol=1e-13)
+    np.testing.assert_allclose(s.F_inv @ x, d.F_inv @ x, atol=1e-9)
+    recv = x + rng.normal(size=x.shape)
+    off, x0 = rng.normal(size=x.shape), rng.normal(size=(3, 1, 2))
+    np.testing.assert_allclose(control.consensus_error(s.F, x, x0, off, recv),
+                               control.consensus_error(d.F, x, x0, off, recv), atol=1e-12)
+
+
+def _tiny(**swarm):
+    raw = yaml.safe_load(SWARM_100.read_text())
+    raw["swarm"].update(followers=6, **swarm)
+    raw["horizon"] = 0.05
+    raw["attacks"] = []
+    return raw
+
+
+def test_edges_and_the_equal_dense_adjacency_give_the_same_run():
+    sc = from_dict(_tiny(topology="tree", shape="v"))
+    g = graph_matrices(sc)
+    assert isinstance(g.F, graph.SparseOperator)
+    dense = to_dict(sc)
+    a = np.zeros((6, 6))
+    for m, n, w in sc.graph.edges:
+        a[m - 1, n - 1] = w
+    dense["graph"] = {"adjacency": a.tolist(), "normalize": True}
+    dense["swarm"] = None
+    sd = from_dict(dense)
+    run_s, run_d = StepLoop(sc).run(), StepLoop(sd).run()
+    assert run_s.complete and run_d.complete
+    for name in ("pos", "pos_hat", "u_cmd", "sigma_hat"):
+        np.testing.assert_allclose(run_s.arrays[name], run_d.arrays[name], rtol=0, atol=1e-9)
+
+
+def test_swarm_generates_robots_and_refuses_given_ones():
+    sc = from_dict(_tiny())
+    assert len(sc.robots.initial_position) == 7 and sc.robots.leaders == (1,)
+    assert sc.formation.zero_offset == (1,)
+    bad = _tiny()
+    bad["robots"]["initial_position"] = [[0, 0]] * 7
+    with pytest.raises(ScenarioError) as err:
+        from_dict(bad)
+    assert err.value.path == "robots.initial_position"
+
+
+def test_shipped_swarm_scenarios_load():
+    for name, count in (("swarm_100.yaml", 101), ("swarm_1000.yaml", 1001)):
+        sc = load(paths.SCENARIOS / name)
+        assert len(sc.robots.initial_position) == count
+        assert graph.reached_from_pinned(
+            count - 1, np.array(sc.graph.edges, float) - [1, 1, 0]).all()
