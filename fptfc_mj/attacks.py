@@ -107,6 +107,16 @@ def from_scenario(attack: Attack) -> ActuatorAttack:
     raise ValueError(f"attack kind {attack.kind!r} has no deterministic waveform")
 
 
+def total_signal(attacks: tuple[Attack, ...], t: np.ndarray, robot_count: int) -> np.ndarray:
+    """(K, R, 2) sum of the actuator attacks' omega over the time grid ``t``, for the
+    deterministic kinds (sinusoid, bias, ramp); the others need :class:`ActuatorStage`."""
+    out = np.zeros((np.size(t), robot_count, 2))
+    for attack in attacks:
+        if attack.target == "actuator":
+            out += from_scenario(attack).signal(t, robot_count)
+    return out
+
+
 # --------------------------------------------------------------------------- scheduling
 
 

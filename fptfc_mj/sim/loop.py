@@ -3,7 +3,8 @@ attack -> actuate -> step -> log, each a named method of :class:`StepLoop`.
 
 - ``sense``: mj_step1 and the robots' ``position`` sensors (never qpos or qvel), then the
   ``sensor_chain`` (noise, bias, spoofing: objects with ``apply(k, w) -> w``).
-- ``observe``: the follower controllers take the sensed positions (innovation, features).
+- ``observe``: the follower controllers take the sensed positions (innovation, features);
+  only a controller with ``needs_true_state`` (the full-state oracle) also gets the true state.
 - ``communicate``: each follower's broadcast (its observer state) passes the
   ``channel_chain`` (delay, loss, corruption: objects with ``apply(k, s0, s1) -> (s0, s1)``);
   an empty chain delivers it unchanged.
@@ -214,10 +215,15 @@ class StepLoop:
             w = stage.apply(k, w)
         return w
 
-    def observe(self, w: np.ndarray) -> None:
+    def observe(self, w: np.ndarray, state=None) -> None:
         wf = w[:, self.fi]
         for g in self.groups:
-            g.controller.observe(wf[g.idx])
+            c = g.controller
+            if c.needs_true_state:  # the full-state oracle baseline only
+                c.observe(wf[g.idx], true_state=(state[0][:, self.fi][g.idx],
+                                                 state[1][:, self.fi][g.idx]))
+            else:
+                c.observe(wf[g.idx])
 
     def communicate(self, k: int):
         if not self.channel_chain:
@@ -319,7 +325,7 @@ class StepLoop:
             for k in range(self.K):
                 w = self.sense(k)
                 state = tuple(x.copy() for x in plant.state())
-                self.observe(w)
+                self.observe(w, state)
                 received = self.communicate(k)
                 u_cmd = self.control(k, w, received)
                 u_applied = self.attack(k, u_cmd)
