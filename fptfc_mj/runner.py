@@ -31,26 +31,28 @@ def attack_free(sc: Scenario) -> Scenario:
     return dataclasses.replace(sc, attacks=())
 
 
-def attack_reference(sc: Scenario, arrays: dict) -> dict:
+def attack_reference(sc: Scenario, arrays: dict, scene=None) -> dict:
     """Run ``sc`` without its attacks and return metrics.attack_effect of ``arrays`` against
-    it ({} when ``sc`` has no attack)."""
+    it ({} when ``sc`` has no attack). ``scene``: the compiled scene of ``sc`` to reuse."""
     if not sc.attacks:
         return {}
-    clean = StepLoop(attack_free(sc)).run()
+    clean = StepLoop(attack_free(sc), scene).run()
     return metrics.attack_effect(arrays, clean.arrays, sc)
 
 
-def t_phi_variants(sc: Scenario, arrays: dict | None = None, *,
-                   factors=T_PHI_FACTORS) -> list[tuple[float, dict, Scenario]]:
+def t_phi_variants(sc: Scenario, arrays: dict | None = None, *, factors=T_PHI_FACTORS,
+                   scene=None) -> list[tuple[float, dict, Scenario]]:
     """Short runs of ``sc`` differing only in T_phi (Fig. 8): T_phi x ``factors``, each over
-    min(horizon, largest T_phi + 3 s). ``arrays`` (a run of ``sc`` itself) stands in for
-    the factor 1 run, cut to the same horizon."""
+    min(horizon, largest T_phi + 3 s), stepped together as one batch. ``arrays`` (a run of
+    ``sc`` itself) stands in for the factor 1 run, cut to the same horizon. ``scene``: the
+    compiled scene of ``sc`` to reuse."""
     T0 = sc.performance.T_phi
     values = [T0 * f for f in factors]
     dt = sc.physics.timestep * sc.physics.control_divisor
     horizon = min(sc.horizon, max(values) + 3.0)
     horizon = max(dt, round(horizon / dt) * dt)
-    out = []
+    out: list = []
+    todo = []
     for T in values:
         if arrays is not None and T == T0:
             n = int(round(horizon / dt))
@@ -60,7 +62,12 @@ def t_phi_variants(sc: Scenario, arrays: dict | None = None, *,
             continue
         v = dataclasses.replace(sc, horizon=horizon, performance=dataclasses.replace(
             sc.performance, T_phi=T))
-        out.append((T, StepLoop(v).run().arrays, v))
+        todo.append(len(out))
+        out.append((T, None, v))
+    if todo:  # the variants share one scene: one batch on mujoco.batch
+        runs = StepLoop([out[i][2] for i in todo], scene).run_all()
+        for i, r in zip(todo, runs):
+            out[i] = (out[i][0], r.arrays, out[i][2])
     return out
 
 
@@ -91,7 +98,7 @@ def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
         m = metrics.compute(result.arrays, sc, loop_seconds=result.loop_seconds,
                             complete=result.complete, error=result.error)
         if report and result.complete:
-            m["overall"].update(attack_reference(sc, result.arrays))
+            m["overall"].update(attack_reference(sc, result.arrays, result.scene))
         stats = None
         if video:
             from fptfc_mj.output.video import write_video
@@ -109,7 +116,8 @@ def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
         if figures:
             from fptfc_mj.output import figures as figs
 
-            variants = t_phi_variants(sc, result.arrays) if result.complete else None
+            variants = (t_phi_variants(sc, result.arrays, scene=result.scene)
+                        if result.complete else None)
             figs.draw_all(result.arrays, sc, staging / "figures", variants=variants)
         files.write_json(staging / "metrics.json", m)
         if report:

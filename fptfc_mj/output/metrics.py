@@ -21,6 +21,7 @@ caused and the largest such change.
 from __future__ import annotations
 
 import numpy as np
+import scipy.spatial
 
 from fptfc_mj.method import control
 from fptfc_mj.method.dynamics import coefficients, drift
@@ -87,10 +88,10 @@ def formation_spacing(sc: Scenario, t: np.ndarray) -> float:
     nearer another robot's slot than its own: the scale "small" is judged against."""
     lead = signals.leader_reference(sc, t)[:, 0]                   # (K, 2)
     desired = lead[:, None] + signals.formation_offsets(sc, t)[:, :, 0]   # (K, R, 2)
-    d = np.linalg.norm(desired[:, :, None] - desired[:, None], axis=-1)
-    R = desired.shape[1]
-    d[:, np.arange(R), np.arange(R)] = np.inf
-    return float(d.min())
+    if desired.shape[1] < 2:
+        return float("inf")
+    # nearest other desired position per sample: a k-d tree, O(K R log R) for swarms
+    return float(min(scipy.spatial.cKDTree(p).query(p, k=2)[0][:, 1].min() for p in desired))
 
 
 def attack_effect(attacked: dict, clean: dict, sc: Scenario) -> dict:
