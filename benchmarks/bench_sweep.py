@@ -20,12 +20,12 @@ import argparse
 import json
 import time
 
-import fptfc_mj  # noqa: F401
 import mujoco
 import mujoco.batch
 import numpy as np
 from bench_loop import physics_only
 
+import fptfc_mj  # noqa: F401
 from fptfc_mj import paths
 from fptfc_mj.scenario import load
 from fptfc_mj.sim.loop import StepLoop, build_scene
@@ -88,9 +88,9 @@ def main() -> None:
           f"variant-steps/s")
     print(f"  {'physics-only Batch (1 thread)':<34}{t['batch_physics_sim_steps_per_s']:10.0f} "
           f"sim-steps/s")
-    print(f"  batched / single {t['batched_variant_steps_per_s'] / t['single_variant_steps_per_s']:.1f} x;"
-          f" physics-only / batched "
-          f"{t['batch_physics_sim_steps_per_s'] / t['batched_variant_steps_per_s']:.1f} x")
+    speedup = t["batched_variant_steps_per_s"] / t["single_variant_steps_per_s"]
+    physics = t["batch_physics_sim_steps_per_s"] / t["batched_variant_steps_per_s"]
+    print(f"  batched / single {speedup:.1f} x; physics-only / batched {physics:.1f} x")
     rows = [swarm(n, a.swarm_steps) for n in (8, 99, 999)]
     base = rows[0]
     print(f"per-step cost, knn grid swarm, {a.swarm_steps} steps:")
