@@ -16,6 +16,9 @@ ROLE_RGBA = {
     "follower": (0.20, 0.45, 0.85, 1.0),
 }
 ATTACKED_RGBA = (0.90, 0.15, 0.15, 1.0)
+MAX_MATERIALS = 1000
+"""MuJoCo's renderer holds at most this many materials (mjMAXMATERIAL); each robot brings
+two, so larger swarms colour their geoms by rgba instead (same colours, no materials)."""
 
 
 @dataclass(frozen=True)
@@ -71,6 +74,12 @@ def build(
         robot.model = robot_name(number, is_leader)
         role = "leader" if is_leader else "follower"
         robot.find("material", "body").rgba = ROLE_RGBA[role]
+        if 2 * len(initial_position) + 1 > MAX_MATERIALS:
+            for geom in robot.find_all("geom"):
+                material = geom.material
+                geom.material, geom.rgba = None, material.rgba
+            for material in robot.find_all("material"):
+                material.remove()
         chassis = robot.find("geom", "chassis")
         chassis.mass = mass
         chassis.size = (radius, 0.04)
