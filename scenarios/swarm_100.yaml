@@ -31,7 +31,9 @@ nonlinearity:
   r1: {cos_vel: 0.3, cos_pos: 0.9}
   r2: {pos: -1.0, sin_pos: 0.6, cos_vel: -0.3}
 
-observer: {y1: 1.0, y2: 50.0, sees_attack: true}
+# Interpretation for swarms: the estimates start at the first sensed positions (the paper
+# starts them at 0, which yanks robots metres from the origin with the innovation term).
+observer: {y1: 1.0, y2: 50.0, sees_attack: true, start_at_sensed: true}
 
 network:
   centers: [-24.0, -16.0, -8.0, 0.0, 8.0, 16.0, 24.0]

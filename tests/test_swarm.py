@@ -127,3 +127,14 @@ def test_shipped_swarm_scenarios_load():
         assert len(sc.robots.initial_position) == count
         assert graph.reached_from_pinned(
             count - 1, np.array(sc.graph.edges, float) - [1, 1, 0]).all()
+
+
+def test_estimates_can_start_at_the_first_sensed_positions():
+    raw = _tiny()
+    raw["observer"]["start_at_sensed"] = True
+    a = StepLoop(from_dict(raw)).run().arrays
+    fi = a["roles"] == 1
+    np.testing.assert_allclose(a["pos_hat"][0, fi], a["pos"][0, fi], atol=1e-12)
+    raw["observer"]["start_at_sensed"] = False
+    b = StepLoop(from_dict(raw)).run().arrays
+    assert np.all(b["pos_hat"][0, fi] == 0.0)

@@ -433,9 +433,28 @@ def fig14(r: _Run, path: Path) -> Path:
     return _save(fig, path)
 
 
+FIG15_MAX_FOLLOWERS = 40
+"""Fig. 15 draws every edge up to this many followers; a swarm gets a summary instead."""
+
+
 def fig15(r: _Run, path: Path) -> Path:
     sc = r.sc
-    A = np.array(sc.graph.adjacency, float)
+    if sc.graph.edges:
+        N = len(sc.robots.initial_position) - len(sc.robots.leaders)
+        if N > FIG15_MAX_FOLLOWERS:
+            fig = Figure(figsize=(8, 2.0), layout="constrained")
+            ax = fig.subplots()
+            ax.axis("off")
+            ax.text(0.5, 0.5, f"{N} followers, {len(sc.graph.edges)} edges (graph.edges); "
+                    f"not drawn above {FIG15_MAX_FOLLOWERS} followers", ha="center",
+                    va="center", fontsize=10)
+            ax.set_title(r.title("Fig. 15  Communication topology"), fontsize=9)
+            return _save(fig, path)
+        A = np.zeros((N, N))
+        for m, n, w in sc.graph.edges:
+            A[m - 1, n - 1] = w
+    else:
+        A = np.array(sc.graph.adjacency, float)
     g = graph.matrices(A, normalize=sc.graph.normalize)
     N = A.shape[0]
     ang = np.pi / 2 - 2 * np.pi * np.arange(N) / N

@@ -150,6 +150,9 @@ class Observer:
                              "matched assumption); false: by mu only")
     initial_position: float = spec(0.0, doc="initial position estimate", unit="m")
     initial_velocity: float = spec(0.0, doc="initial velocity estimate", unit="m/s")
+    start_at_sensed: bool = spec(False, doc="true: each position estimate starts at its "
+                                 "robot's first sensed position (initial_position unused); "
+                                 "the paper starts every estimate at 0")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -102,6 +102,7 @@ class _Group:
     idx: slice | np.ndarray
     sel: tuple
     controller: object
+    start_at_sensed: bool = False
 
 
 class _Single:
@@ -190,13 +191,16 @@ class StepLoop:
         keys = [controller_key(v) for v in self.variants]
         fi = self.fi
         if len(set(keys)) == 1:
-            c = controllers.make(self.variants[0], len(fi))
-            return [_Group(slice(None), (slice(None), fi), c)]
+            v = self.variants[0]
+            c = controllers.make(v, len(fi))
+            return [_Group(slice(None), (slice(None), fi), c, v.observer.start_at_sensed)]
         groups = []
         for key in dict.fromkeys(keys):
             idx = np.array([b for b, k in enumerate(keys) if k == key])
-            c = controllers.make(self.variants[idx[0]], len(fi))
-            groups.append(_Group(idx, (idx[:, None], fi[None, :]), c))
+            v = self.variants[idx[0]]
+            c = controllers.make(v, len(fi))
+            groups.append(_Group(idx, (idx[:, None], fi[None, :]), c,
+                                 v.observer.start_at_sensed))
         return groups
 
     @property
@@ -215,10 +219,12 @@ class StepLoop:
             w = stage.apply(k, w)
         return w
 
-    def observe(self, w: np.ndarray, state=None) -> None:
+    def observe(self, w: np.ndarray, state=None, *, first: bool = False) -> None:
         wf = w[:, self.fi]
         for g in self.groups:
             c = g.controller
+            if first and g.start_at_sensed:
+                c.s0_hat = wf[g.idx].copy()
             if c.needs_true_state:  # the full-state oracle baseline only
                 c.observe(wf[g.idx], true_state=(state[0][:, self.fi][g.idx],
                                                  state[1][:, self.fi][g.idx]))
@@ -325,7 +331,7 @@ class StepLoop:
             for k in range(self.K):
                 w = self.sense(k)
                 state = tuple(x.copy() for x in plant.state())
-                self.observe(w, state)
+                self.observe(w, state, first=k == 0)
                 received = self.communicate(k)
                 u_cmd = self.control(k, w, received)
                 u_applied = self.attack(k, u_cmd)
