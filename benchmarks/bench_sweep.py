@@ -28,6 +28,7 @@ from bench_loop import physics_only
 import fptfc_mj  # noqa: F401
 from fptfc_mj import paths
 from fptfc_mj.scenario import load
+from fptfc_mj.sim.batch import BatchLoop
 from fptfc_mj.sim.loop import StepLoop, build_scene
 
 
@@ -50,7 +51,7 @@ def throughput(batch: int, steps: int) -> dict:
                 for v in values]
     scene = build_scene(variants[0])
     start = time.perf_counter()
-    StepLoop(variants, scene).run_all()
+    BatchLoop(variants, scene).run_all()
     batched = batch * steps / (time.perf_counter() - start)
     start = time.perf_counter()
     for sc in variants[:4]:

@@ -4,9 +4,12 @@ REPORT.md and manifest, published atomically into the output folder."""
 from __future__ import annotations
 
 import dataclasses
+import gc
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from fptfc_mj.output import files, log, manifest, metrics
 from fptfc_mj.scenario import Scenario
@@ -31,28 +34,30 @@ def attack_free(sc: Scenario) -> Scenario:
     return dataclasses.replace(sc, attacks=())
 
 
-def attack_reference(sc: Scenario, arrays: dict, scene=None) -> dict:
-    """Run ``sc`` without its attacks and return metrics.attack_effect of ``arrays`` against
-    it ({} when ``sc`` has no attack). ``scene``: the compiled scene of ``sc`` to reuse."""
+def attack_reference(sc: Scenario, arrays: dict, *, plant: str = "mujoco",
+                     stop_flag=None) -> dict | None:
+    """Run ``sc`` without its attacks (on ``plant``) and return metrics.attack_effect of
+    ``arrays`` against it ({} when ``sc`` has no attack; None when ``stop_flag`` ended the
+    reference run)."""
     if not sc.attacks:
         return {}
-    clean = StepLoop(attack_free(sc), scene).run()
+    clean = StepLoop(attack_free(sc), plant=plant).run(stop_flag=stop_flag)
+    if not clean.complete:
+        return None
     return metrics.attack_effect(arrays, clean.arrays, sc)
 
 
 def t_phi_variants(sc: Scenario, arrays: dict | None = None, *, factors=T_PHI_FACTORS,
-                   scene=None) -> list[tuple[float, dict, Scenario]]:
+                   plant: str = "mujoco") -> list[tuple[float, dict, Scenario]]:
     """Short runs of ``sc`` differing only in T_phi (Fig. 8): T_phi x ``factors``, each over
-    min(horizon, largest T_phi + 3 s), stepped together as one batch. ``arrays`` (a run of
-    ``sc`` itself) stands in for the factor 1 run, cut to the same horizon. ``scene``: the
-    compiled scene of ``sc`` to reuse."""
+    min(horizon, largest T_phi + 3 s). ``arrays`` (a run of ``sc`` itself) stands in for
+    the factor 1 run, cut to the same horizon."""
     T0 = sc.performance.T_phi
     values = [T0 * f for f in factors]
     dt = sc.physics.timestep * sc.physics.control_divisor
     horizon = min(sc.horizon, max(values) + 3.0)
     horizon = max(dt, round(horizon / dt) * dt)
-    out: list = []
-    todo = []
+    out = []
     for T in values:
         if arrays is not None and T == T0:
             n = int(round(horizon / dt))
@@ -62,25 +67,30 @@ def t_phi_variants(sc: Scenario, arrays: dict | None = None, *, factors=T_PHI_FA
             continue
         v = dataclasses.replace(sc, horizon=horizon, performance=dataclasses.replace(
             sc.performance, T_phi=T))
-        todo.append(len(out))
-        out.append((T, None, v))
-    if todo:  # the variants share one scene: one batch on mujoco.batch
-        runs = StepLoop([out[i][2] for i in todo], scene).run_all()
-        for i, r in zip(todo, runs):
-            out[i] = (out[i][0], r.arrays, out[i][2])
+        out.append((T, StepLoop(v, plant=plant).run().arrays, v))
     return out
 
 
 def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
         report: bool = True, progress: bool = True, stop_flag=None, source: str | None = None,
-        overrides: list[str] = ()) -> RunOutcome:
-    """Simulate ``sc`` and write its outputs to ``out`` (see README, "Outputs").
+        overrides: list[str] = (), plant: str = "mujoco") -> RunOutcome:
+    """Simulate ``sc`` on ``plant`` ("mujoco" or "ode") and write its outputs to ``out``
+    (see README, "Outputs").
 
     With ``report``, REPORT.md judges the paper's claims; when the scenario has attacks this
     takes one more run without them (the attack's effect is the difference). With
     ``figures``, Figures 1-16 go to ``out/figures/`` (Fig. 8 takes short T_phi variants).
+
+    A stop request (``stop_flag()`` true: SIGINT / SIGTERM) during the simulation ends it at
+    that step; the partial run is still written, its MP4 and figures included. A request
+    that comes after that (a second Ctrl-C, or the first one after the simulation finished)
+    ends the stage at hand (the attack-free reference run, the MP4), skips the figures'
+    extra runs, and marks the run incomplete (see commands.common.StopFlag).
+
+    Raises OutputError before simulating when ``out`` holds something other than a run.
     """
-    loop = StepLoop(sc)
+    files.check_destination(out)
+    loop = StepLoop(sc, plant=plant)
     bar = _bar(loop.K, progress, "simulate")
     done = [0]
 
@@ -93,31 +103,41 @@ def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
         bar.close()
     staging = files.staging_dir(out)
     try:
-        log.save(staging / "trajectory.npz", result.arrays)
+        files.write_via(staging / "trajectory.npz", lambda tmp: log.save(tmp, result.arrays))
         files.write_text(staging / "model.xml", result.scene.xml)
         m = metrics.compute(result.arrays, sc, loop_seconds=result.loop_seconds,
                             complete=result.complete, error=result.error)
+        complete, error = result.complete, result.error
+        late_stop = _later(stop_flag)
+        if not result.complete and progress and (video or figures):
+            print("fptfc-mj: writing the outputs of what ran; Ctrl-C again skips the MP4 and "
+                  "figures", file=sys.stderr, flush=True)
+
+        def interrupt(reason: str) -> None:
+            nonlocal complete, error
+            complete, error = False, error or reason
+            m["complete"], m["error"] = complete, error
+
         if report and result.complete:
-            m["overall"].update(attack_reference(sc, result.arrays, result.scene))
+            effect = attack_reference(sc, result.arrays, plant=plant, stop_flag=late_stop)
+            if effect is None:
+                interrupt("interrupted after the simulation, in the attack-free reference run")
+            else:
+                m["overall"].update(effect)
         stats = None
         if video:
-            from fptfc_mj.output.video import write_video
-
-            v = sc.video
-            frames = int(result.arrays["t"].size * loop.dt * v.fps)
-            vbar = _bar(frames, progress, "render")
-            stats = write_video(staging / f"{sc.name}.mp4", result.scene.xml, result.arrays,
-                                width=v.width, height=v.height, fps=v.fps, camera=v.camera,
-                                trail=v.trail, horizon=sc.horizon,
-                                progress=(lambda n: vbar.update(1)) if vbar else None)
-            if vbar:
-                vbar.close()
+            stats = _render(sc, loop.dt, result, staging, progress, late_stop)
             m["timing"]["video"] = stats
+            if stats.get("stopped"):
+                interrupt(stats["stopped"])
         if figures:
             from fptfc_mj.output import figures as figs
 
-            variants = (t_phi_variants(sc, result.arrays, scene=result.scene)
-                        if result.complete else None)
+            late = late_stop is not None and late_stop()
+            if late:
+                interrupt("interrupted after the simulation; Fig. 8's extra runs skipped")
+            variants = (t_phi_variants(sc, result.arrays, plant=plant)
+                        if complete and not late else None)
             figs.draw_all(result.arrays, sc, staging / "figures", variants=variants)
         files.write_json(staging / "metrics.json", m)
         if report:
@@ -126,14 +146,103 @@ def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
             rep.write(staging / "REPORT.md", m,
                       title=f"Claims of the paper on '{sc.name}' ({sc.controller.kind})")
         files.write_json(staging / "manifest.json", manifest.build(
-            sc, staging, source=source, overrides=list(overrides), complete=result.complete))
-        folder = files.publish(staging, out, complete=result.complete)
+            sc, staging, source=source, overrides=list(overrides), complete=complete,
+            plant=plant))
+        folder = files.publish(staging, out, complete=complete)
     except BaseException:
         import shutil
 
         shutil.rmtree(staging, ignore_errors=True)
         raise
-    return RunOutcome(folder, result.complete, result.error, m, stats)
+    return RunOutcome(folder, complete, error, m, stats)
+
+
+def _later(stop_flag):
+    """A stop flag for the stages after the simulation: it fires on a request that comes
+    after now. A flag that counts requests (commands.common.StopFlag) fires on the next
+    one; a plain callable fires if it was not already true (None if it was)."""
+    if stop_flag is None:
+        return None
+    seen = getattr(stop_flag, "count", None)
+    if seen is not None:
+        return lambda: stop_flag.count > seen
+    return None if stop_flag() else stop_flag
+
+
+class _RenderStopped(Exception):
+    """Raised from the render's per-frame callback when a stop was requested."""
+
+
+def _render(sc: Scenario, dt: float, result, staging: Path, progress: bool, stop_flag) -> dict:
+    """Write the MP4 of the logged trajectory; a stop request ends it at the current frame.
+
+    Only the leading rows with finite positions are rendered (a run stopped for a
+    non-finite state logs that state as its last row). When a stop ends the render, the
+    frames written so far stay in the MP4 if it decodes, and the returned stats carry
+    ``stopped``.
+    """
+    from fptfc_mj.output.video import write_video
+
+    arrays = finite_prefix(result.arrays)
+    if arrays["t"].size < 2:
+        return {"frames": 0, "skipped": f"{arrays['t'].size} finite sample(s): too few to "
+                "render"}
+    v = sc.video
+    vbar = _bar(int(arrays["t"].size * dt * v.fps), progress, "render")
+    frames = [0]
+
+    def on_frame(n: int) -> None:
+        frames[0] += 1
+        if vbar:
+            vbar.update(1)
+        if stop_flag is not None and stop_flag():
+            raise _RenderStopped
+
+    path = staging / f"{sc.name}.mp4"
+    stopped = False
+    try:
+        stats = write_video(path, result.scene.xml, arrays, width=v.width, height=v.height,
+                            fps=v.fps, camera=v.camera, trail=v.trail, horizon=sc.horizon,
+                            progress=on_frame)
+    except _RenderStopped:
+        stopped = True
+    finally:
+        if vbar:
+            vbar.close()
+    if not stopped:
+        return dict(stats or {})
+    # The writer was abandoned mid-file: once nothing refers to it, closing it (its
+    # finaliser) makes ffmpeg write the index. A file that still does not decode is removed.
+    gc.collect()
+    playable = path.exists() and _decodes(path)
+    if path.exists() and not playable:
+        path.unlink()
+    return {"stopped": f"interrupted while rendering, after {frames[0]} frames",
+            "frames": frames[0], "file": path.name if playable else None}
+
+
+def _decodes(path: Path) -> bool:
+    """Whether ffmpeg decodes ``path`` to at least one frame."""
+    import imageio_ffmpeg
+
+    try:
+        return imageio_ffmpeg.count_frames_and_secs(str(path))[0] > 0
+    except (RuntimeError, OSError):
+        return False
+
+
+PER_ROBOT_STATIC = ("roles", "names")
+
+
+def finite_prefix(arrays: dict) -> dict:
+    """``arrays`` cut to the rows before the first non-finite true position."""
+    bad = ~np.isfinite(arrays["pos"]).all(axis=(1, 2))
+    n = int(np.argmax(bad)) if bad.any() else bad.size
+    if n == bad.size:
+        return arrays
+    out = {k: (v if k in PER_ROBOT_STATIC or k == "steps" else v[:n]) for k, v in arrays.items()}
+    out["steps"] = np.array(n)
+    return out
 
 
 def _bar(total: int, enabled: bool, desc: str):

@@ -9,6 +9,7 @@ from fptfc_mj import paths
 from fptfc_mj.scenario import load
 
 PAPER = paths.SCENARIOS / "paper.yaml"
+REALISTIC = paths.SCENARIOS / "paper_realistic.yaml"
 
 
 @pytest.fixture(scope="session")
@@ -19,3 +20,23 @@ def paper():
 
 def paper_with(*overrides: str):
     return load(PAPER, list(overrides))
+
+
+@pytest.fixture
+def restore_signals():
+    """Commands run in-process install SIGINT/SIGTERM handlers; put pytest's back after."""
+    import signal
+
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    yield
+    for s, handler in saved.items():
+        signal.signal(s, handler)
+
+
+@pytest.fixture(scope="session")
+def every_key():
+    """Plain data of a scenario with every section present (paper_realistic.yaml has every
+    realism effect on), all defaults written out: what the schema walks mutate."""
+    from fptfc_mj.scenario import to_dict
+
+    return to_dict(load(REALISTIC))

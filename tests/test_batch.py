@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fptfc_mj.sim.batch import BatchLoop
 from fptfc_mj.sim.loop import StepLoop
 from tests.conftest import paper_with
 
@@ -28,8 +29,8 @@ def _variants():
 
 def test_batch_matches_single_runs():
     variants = _variants()
-    batched = StepLoop(variants).run_all()
-    assert len(StepLoop(variants).groups) == 2
+    batched = BatchLoop(variants).run_all()
+    assert len(BatchLoop(variants).groups) == 2
     for sc, got in zip(variants, batched):
         want = StepLoop(sc).run()
         assert got.complete and want.complete
@@ -42,7 +43,7 @@ def test_a_diverging_variant_stops_alone():
     bad = paper_with(SHORT, "attacks=[{kind: bias, robots: [4], amplitude: 1.0e308, "
                      "start: 0.0, stop: 0.1}]")
     good = paper_with(SHORT)
-    runs = StepLoop([good, bad, good]).run_all()
+    runs = BatchLoop([good, bad, good]).run_all()
     assert runs[0].complete and runs[2].complete
     assert not runs[1].complete and "diverged" in runs[1].error
     assert int(runs[1].arrays["steps"]) < int(runs[0].arrays["steps"])

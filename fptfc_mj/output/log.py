@@ -46,35 +46,41 @@ ROBOT_ARRAYS = ("pos", "vel", "pos_hat", "vel_hat", "u_cmd", "attack", "u_applie
 
 
 class TrajectoryLog:
-    """Preallocated buffers for K samples of R robots, for ``batch`` variants.
+    """Preallocated buffers for K samples of R robots.
 
-    ``steps`` (batch,) counts the samples filled per variant.
+    With ``batch`` None (one run) the buffers have the shapes above and ``steps`` is an int;
+    with ``batch`` = B (a sweep's variants stepping together) every buffer but ``t`` has a
+    batch axis after K, (K, B, ...), and ``steps`` is (B,).
     """
 
-    def __init__(self, K: int, R: int, names, roles, *, batch: int = 1):
+    def __init__(self, K: int, R: int, names, roles, *, batch: int | None = None):
         self.K, self.R, self.batch = K, R, batch
-        B = batch
+        lead = (K,) if batch is None else (K, batch)
         self.arrays: dict[str, np.ndarray] = {
-            name: np.full((K, B, R, 2), np.nan) for name in ROBOT_ARRAYS}
-        self.arrays["clipped"] = np.zeros((K, B, R, 2), dtype=bool)
-        self.arrays["sensor_attack"] = np.zeros((K, B, R, 2))
-        self.arrays["broadcast_error"] = np.full((K, B, R, 2, 2), np.nan)
-        self.arrays["attack_active"] = np.zeros((K, B, R), dtype=np.uint8)
-        self.arrays["r_hat"] = np.full((K, B, R, 2, 2), np.nan)
-        self.arrays["beta_norm"] = np.full((K, B, R, 2, 2), np.nan)
+            name: np.full(lead + (R, 2), np.nan) for name in ROBOT_ARRAYS}
+        self.arrays["clipped"] = np.zeros(lead + (R, 2), dtype=bool)
+        self.arrays["sensor_attack"] = np.zeros(lead + (R, 2))
+        self.arrays["broadcast_error"] = np.full(lead + (R, 2, 2), np.nan)
+        self.arrays["attack_active"] = np.zeros(lead + (R,), dtype=np.uint8)
+        self.arrays["r_hat"] = np.full(lead + (R, 2, 2), np.nan)
+        self.arrays["beta_norm"] = np.full(lead + (R, 2, 2), np.nan)
         self.arrays["t"] = np.full(K, np.nan)
-        self.arrays["rho"] = np.full((K, B), np.nan)
-        self.arrays["rho_dot"] = np.full((K, B), np.nan)
-        self.arrays["leader"] = np.full((K, B, 3, 2), np.nan)
+        self.arrays["rho"] = np.full(lead, np.nan)
+        self.arrays["rho_dot"] = np.full(lead, np.nan)
+        self.arrays["leader"] = np.full(lead + (3, 2), np.nan)
         self.names = np.array(names)
         self.roles = np.asarray(roles, dtype=np.int8)
-        self.steps = np.zeros(B, dtype=int)
+        self.steps = 0 if batch is None else np.zeros(batch, dtype=int)
 
-    def finished(self, variant: int = 0) -> dict[str, np.ndarray]:
-        """The filled part of every array of one variant, plus ``roles``, ``names`` and
-        ``steps``."""
-        n = int(self.steps[variant])
-        out = {k: (v[:n] if k == "t" else v[:n, variant]) for k, v in self.arrays.items()}
+    def finished(self, variant: int | None = None) -> dict[str, np.ndarray]:
+        """The filled part of every array (of one ``variant`` of a batched log), plus
+        ``roles``, ``names`` and ``steps``."""
+        if self.batch is None:
+            n = int(self.steps)
+            out = {k: v[:n] for k, v in self.arrays.items()}
+        else:
+            n = int(self.steps[variant])
+            out = {k: (v[:n] if k == "t" else v[:n, variant]) for k, v in self.arrays.items()}
         out["roles"] = self.roles
         out["names"] = self.names
         out["steps"] = np.array(n)

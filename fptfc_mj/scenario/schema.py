@@ -20,16 +20,29 @@ from fptfc_mj.errors import ScenarioError
 
 
 def spec(default: Any = dataclasses.MISSING, *, doc: str = "", unit: str = "", gt=None, ge=None,
-         le=None, lt=None, length: int | None = None, min_length: int | None = None):
-    """A dataclass field with its documentation and numeric constraints."""
+         le=None, lt=None, length: int | None = None, min_length: int | None = None,
+         pattern: str | None = None, variables: tuple[str, ...] | None = None):
+    """A dataclass field with its documentation and constraints.
+
+    Args:
+        default: the value when the key is absent; no default makes the key required.
+        doc, unit: what the key means and its unit (the scenario reference is built from them).
+        gt, ge, le, lt: bounds of a number (of every entry, for a list of numbers).
+        length, min_length: number of entries of a list.
+        pattern: a regular expression a string must match whole.
+        variables: the strings are safe expressions (:mod:`.expr`) of these variables.
+    """
     meta = {"doc": doc, "unit": unit, "gt": gt, "ge": ge, "le": le, "lt": lt,
-            "length": length, "min_length": min_length}
+            "length": length, "min_length": min_length, "pattern": pattern,
+            "variables": variables}
     if isinstance(default, (list, dict)):
         raise TypeError("use tuples for sequence defaults")
     return field(default=default, metadata=meta)
 
 
 AXES = ("x", "y")
+NAME_PATTERN = r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}"
+SEED_MAX = 2**63 - 1
 _YAML11_FLOAT = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)[eE][+-]?\d+$")
 
 
@@ -62,21 +75,26 @@ class Leader:
     """The leader reference s_0(t) of (4.2), broadcast to every follower."""
 
     position: tuple[str, str] = spec(doc="s_{0,0}(t) per axis, expressions of t", unit="m",
-                                     length=2)
-    velocity: tuple[str, str] = spec(doc="s_{0,1}(t) = d/dt position", unit="m/s", length=2)
-    acceleration: tuple[str, str] = spec(doc="s_{0,2}(t) = r_{0,0}", unit="m/s^2", length=2)
+                                     length=2, variables=("t",))
+    velocity: tuple[str, str] = spec(doc="s_{0,1}(t) = d/dt position", unit="m/s", length=2,
+                                     variables=("t",))
+    acceleration: tuple[str, str] = spec(doc="s_{0,2}(t) = r_{0,0}", unit="m/s^2", length=2,
+                                         variables=("t",))
     tracking_gains: tuple[float, float] = spec(
         (400.0, 40.0), doc="(kp, kd) of each leader robot's own tracking loop around the "
-        "reference acceleration", length=2)
+        "reference acceleration (both > 0: a stable PD loop)", length=2, gt=0.0)
 
 
 @dataclass(frozen=True, kw_only=True)
 class Formation:
     """The time-varying formation offsets l_m(t) (Remark 4.1: dl_0/dt = l_1)."""
 
-    offset: tuple[str, str] = spec(doc="l_{m,0}(t), expressions of t and m", unit="m", length=2)
-    velocity: tuple[str, str] = spec(doc="l_{m,1}(t)", unit="m/s", length=2)
-    acceleration: tuple[str, str] = spec(doc="l_{m,2}(t)", unit="m/s^2", length=2)
+    offset: tuple[str, str] = spec(doc="l_{m,0}(t), expressions of t and m", unit="m", length=2,
+                                   variables=("t", "m"))
+    velocity: tuple[str, str] = spec(doc="l_{m,1}(t)", unit="m/s", length=2,
+                                     variables=("t", "m"))
+    acceleration: tuple[str, str] = spec(doc="l_{m,2}(t)", unit="m/s^2", length=2,
+                                         variables=("t", "m"))
     zero_offset: tuple[int, ...] = spec((), doc="robot numbers whose offset is 0")
 
 
@@ -281,11 +299,126 @@ class Video:
     trail: float = spec(2.0, doc="length of the drawn trails", unit="s", ge=0.0)
 
 
+# --------------------------------------------------------------------------- realism
+# Physical effects beyond the paper's ideal plant. Every effect is off (null) by default, so
+# a scenario without a ``realism`` section is the ideal plant; ``{}`` turns an effect on with
+# the defaults below, which describe a small (0.3-1 kg) omni base. See docs/realism.md.
+
+
+@dataclass(frozen=True, kw_only=True)
+class Collisions:
+    """Robot-robot contacts: a bumper of the chassis radius around each robot, a MuJoCo
+    soft contact with time constant ``timeconst`` and damping ratio ``dampratio`` (its
+    solref) and a hard impedance (solimp 0.99-0.9999 over 1 mm). Its stiffness is about
+    m_eff / timeconst^2 (m_eff = mass / 2 for two robots): the stiffest stable contact has
+    timeconst = 2 physics steps (docs/realism.md)."""
+
+    timeconst: float = spec(0.002, doc="contact time constant, at least 2 physics steps",
+                            unit="s", gt=0.0)
+    dampratio: float = spec(1.0, doc="contact damping ratio", gt=0.0)
+    friction: float = spec(0.3, doc="sliding friction coefficient between chassis", ge=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Floor:
+    """Floor contact under gravity: each robot gets a vertical slide and a yaw hinge and
+    rests on the floor plane; contact friction acts against its motion."""
+
+    sliding_friction: float = spec(
+        0.05, doc="sliding friction coefficient of chassis on floor; for an omni base it "
+        "stands for the wheels' rolling resistance (rollers roll in every direction)", ge=0.0)
+    torsional_friction: float = spec(0.002, doc="torsional friction (contact-patch radius)",
+                                     unit="m", ge=0.0)
+    gravity: float = spec(9.81, doc="gravitational acceleration", unit="m/s^2", gt=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ActuatorLimits:
+    """The robot's drive limits (defaults: a 0.8 kg base on four 48 mm omni wheels, see
+    docs/realism.md). ``acceleration`` is the ctrlrange of each axis' ``cmd`` actuator (the
+    acceleration command mu + omega); ``speed`` its actrange (the velocity setpoint, i.e.
+    the wheels' top speed); ``force`` the range of the total force the actuators of one
+    slide joint apply (MuJoCo's joint actuatorfrcrange: the three actuators of an axis are
+    one physical motor)."""
+
+    acceleration: float | None = spec(7.5, doc="|mu + omega| per axis, null for none",
+                                      unit="m/s^2", gt=0.0)
+    speed: float | None = spec(4.5, doc="|velocity setpoint| per axis, null for none",
+                               unit="m/s", gt=0.0)
+    force: float | None = spec(6.0, doc="|motor force| per axis, null for none", unit="N",
+                               gt=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Servo:
+    """Finite bandwidth of the robot's velocity loop: kv = robots.mass x bandwidth replaces
+    physics.servo_gain (time constant 1 / bandwidth for a robot of the assumed mass)."""
+
+    bandwidth: float = spec(50.0, doc="velocity-loop bandwidth", unit="rad/s", gt=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensorNoise:
+    """Position-sensor errors, added at each control sample: w = s0 + bias + N(0, std^2)."""
+
+    noise_std: float = spec(0.005, doc="standard deviation of white noise per axis", unit="m",
+                            ge=0.0)
+    bias: tuple[float, float] = spec((0.01, -0.01), doc="constant bias per axis", unit="m",
+                                     length=2)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Delay:
+    """Latency of the neighbours' broadcast states (a whole number of control steps)."""
+
+    latency: float = spec(0.02, doc="age of every received state", unit="s", ge=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PacketLoss:
+    """Each follower's broadcast is lost with this probability at each control step; its
+    receivers keep the last state they received."""
+
+    probability: float = spec(0.1, doc="loss probability per broadcast", ge=0.0, lt=1.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Mismatch:
+    """The plant differs from what the drive assumes: robots.mass and
+    realism.floor.sliding_friction are the assumed values (the servo gain and the drive's
+    friction compensation use them); these are the plant's."""
+
+    mass: float = spec(1.3, doc="true mass of every robot", unit="kg", gt=0.0)
+    friction: float | None = spec(0.1, doc="true floor friction coefficient (needs "
+                                  "realism.floor); null keeps the assumed one", ge=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Realism:
+    """Physical effects on top of the ideal plant; each null (off) unless given.
+
+    Control at a lower rate than physics is ``physics.control_divisor`` (control period
+    = divisor x physics.timestep, input held between control steps).
+    """
+
+    collisions: Collisions | None = spec(None, doc="robot-robot contacts")
+    floor: Floor | None = spec(None, doc="floor contact, friction and gravity")
+    actuator_limits: ActuatorLimits | None = spec(None, doc="ctrlrange and force limits")
+    servo: Servo | None = spec(None, doc="finite velocity-servo bandwidth")
+    sensor: SensorNoise | None = spec(None, doc="position-sensor noise and bias (seeded)")
+    delay: Delay | None = spec(None, doc="communication delay of neighbours' states")
+    packet_loss: PacketLoss | None = spec(None, doc="packet loss of neighbours' states "
+                                          "(seeded)")
+    mismatch: Mismatch | None = spec(None, doc="mass and friction mismatch")
+
+
 @dataclass(frozen=True, kw_only=True)
 class Scenario:
     """A whole scenario file."""
 
-    name: str = spec(doc="scenario name; names the default output folder")
+    name: str = spec(doc="scenario name; names the default output folder and the MP4 (letters, "
+                     "digits, '.', '_', '-'; starts with a letter or digit; at most 64)",
+                     pattern=NAME_PATTERN)
     horizon: float = spec(doc="simulated time", unit="s", gt=0.0)
     robots: Robots = spec(doc="the robots")
     leader: Leader = spec(doc="the leader reference")
@@ -299,7 +432,9 @@ class Scenario:
     physics: Physics = spec(Physics(), doc="MuJoCo options")
     attacks: tuple[Attack, ...] = spec((), doc="attacks on actuators, sensors and broadcasts")
     video: Video = spec(Video(), doc="the MP4")
-    seed: int = spec(0, doc="seed of every random source", ge=0)
+    realism: Realism = spec(Realism(), doc="physical effects beyond the ideal plant")
+    seed: int = spec(0, doc="seed of every random source (fits a signed 64-bit integer)", ge=0,
+                     le=SEED_MAX)
     swarm: Swarm | None = spec(None, doc="generate robots, graph and formation for a swarm")
 
 
@@ -311,9 +446,16 @@ def parse_section(cls: type, data: Any, path: str):
     if not isinstance(data, dict):
         raise ScenarioError(path or "<top>", f"expected a mapping, got {_kind(data)}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
+    for k in data:
+        if not isinstance(k, str):
+            where = f"{path}[{k!r}]" if path else f"[{k!r}]"
+            raise ScenarioError(where, f"keys are names, got {_kind(k)}; keys here are: "
+                                f"{', '.join(fields)}")
     unknown = [k for k in data if k not in fields]
     if unknown:
-        where = f"{path}.{unknown[0]}" if path else str(unknown[0])
+        key = unknown[0] if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", unknown[0]) else repr(
+            unknown[0])[:60]
+        where = f"{path}.{key}" if path else key
         raise ScenarioError(where, f"unknown key; keys here are: {', '.join(fields)}")
     hints = typing.get_type_hints(cls)
     values = {}
@@ -342,7 +484,7 @@ def convert(tp: Any, value: Any, path: str, meta: dict | None = None) -> Any:
     if origin is Literal:
         if value not in args:
             choices = ", ".join(map(repr, args))
-            raise ScenarioError(path, f"expected one of {choices}, got {value!r}")
+            raise ScenarioError(path, f"expected one of {choices}, got {_short(value)}")
         return value
     if origin is tuple:
         if not isinstance(value, (list, tuple)):
@@ -371,7 +513,11 @@ def convert(tp: Any, value: Any, path: str, meta: dict | None = None) -> Any:
             value = float(value)  # PyYAML reads 1.0e4 (no exponent sign) as a string
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ScenarioError(path, f"expected a number, got {_kind(value)}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise ScenarioError(path, "expected a finite number, got an integer too large for "
+                                "a float") from None
         if not math.isfinite(value):
             raise ScenarioError(path, f"expected a finite number, got {value}")
         _check_range(value, path, meta)
@@ -381,7 +527,11 @@ def convert(tp: Any, value: Any, path: str, meta: dict | None = None) -> Any:
             isinstance(value, (int, float)) and not isinstance(value, bool)
         ):
             raise ScenarioError(path, f"expected a string, got {_kind(value)}")
-        return str(value)
+        value = str(value)
+        if meta.get("pattern") and not re.fullmatch(meta["pattern"], value):
+            raise ScenarioError(path, f"expected a string matching {meta['pattern']}, got "
+                                f"{_short(value)}")
+        return value
     raise TypeError(f"schema type {tp!r} at {path} has no converter")  # a schema bug
 
 
@@ -406,6 +556,12 @@ def _check_range(value: float, path: str, meta: dict) -> None:
             raise ScenarioError(path, f"expected a value {sym} {bound}, got {value}")
 
 
+def _short(value: Any, limit: int = 60) -> str:
+    """repr of ``value`` cut to ``limit`` characters (messages stay on one short line)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def _kind(value: Any) -> str:
     if value is None:
         return "null"
@@ -415,7 +571,7 @@ def _kind(value: Any) -> str:
         return "a mapping"
     if isinstance(value, (list, tuple)):
         return "a list"
-    return f"{type(value).__name__} {value!r}"
+    return f"{type(value).__name__} {_short(value)}"
 
 
 def to_dict(obj: Any) -> Any:

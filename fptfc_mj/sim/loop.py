@@ -16,55 +16,59 @@ attack -> actuate -> step -> log, each a named method of :class:`StepLoop`.
   internal integration over the same interval.
 - ``log``: one row of the trajectory.
 
-The loop is batched: :class:`StepLoop` given a list of scenarios that share one compiled
-scene (same robots and physics options, see :func:`scene_key`) steps them together on a
-``mujoco.batch.Batch`` (:class:`fptfc_mj.sim.batch.BatchPlant`), every array carrying a
-leading batch axis (batch, robots, 2). Variants whose controller parameters agree share one
-batched controller. Given one scenario, it runs the single MuJoCo plant with batch 1.
-Attacks are stage objects (:mod:`fptfc_mj.attacks`): the ``attack`` stage asks the actuator
-stage for omega each step; sensor and broadcast attacks join the two chains.
+Divergence stops the run at the step it shows up in (the row is logged, the run is marked
+incomplete, the error names the time and the robots): before ``actuate``, a non-finite true
+state, sensed position, follower estimate or network weight, or input (:meth:`StepLoop.
+nonfinite`); after ``step``, any MuJoCo warning (with the joint of the DOF it names). A
+``stop_flag`` (SIGINT / SIGTERM) is polled after every step.
 """
 
 from __future__ import annotations
 
-import contextlib
-import json
 import math
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from fptfc_mj import attacks as attack_lib
-from fptfc_mj import controllers
+from fptfc_mj import controllers, realism
 from fptfc_mj.controllers.base import Reference
 from fptfc_mj.controllers.leader import LeaderTracker
 from fptfc_mj.errors import DivergenceError
-from fptfc_mj.method import performance
 from fptfc_mj.method.dynamics import coefficients
 from fptfc_mj.output.log import TrajectoryLog
-from fptfc_mj.scenario import robot_numbers, signals, to_dict
+from fptfc_mj.scenario import robot_numbers, signals
+from fptfc_mj.scenario.load import time_grid
 from fptfc_mj.scenario.schema import Scenario
+from fptfc_mj.scenario.signals import rho_table
 from fptfc_mj.sim import model as scene_model
+from fptfc_mj.sim.ode_plant import OdePlant
 from fptfc_mj.sim.plant import MujocoPlant
 
-
-def rho_table(sc: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """rho(t), rho_dot(t) of the scenario's performance function over ``t``."""
-    p = sc.performance
-    if p.form == "exponential":
-        return performance.exponential(t, theta0=p.theta0, theta_T=p.theta_T, T=p.T_phi,
-                                       base=p.base)
-    return performance.power(t, span=p.theta0, rho_inf=p.theta_T, T=p.T_phi, k=p.power)
+#: the plants a scenario can run on: the MuJoCo robots, or the paper's ODE in numpy.
+PLANTS = ("mujoco", "ode")
 
 
 def build_scene(sc: Scenario) -> scene_model.Scene:
-    """The MuJoCo scene of a scenario."""
+    """The MuJoCo scene of a scenario (with its realism section's MJCF-side effects)."""
     return scene_model.build(
         np.array(sc.robots.initial_position, float), set(sc.robots.leaders),
         timestep=sc.physics.timestep, integrator=sc.physics.integrator,
-        servo_gain=sc.physics.servo_gain, mass=sc.robots.mass, radius=sc.robots.radius)
+        radius=sc.robots.radius, **realism.scene_options(sc))
+
+
+def make_plant(sc: Scenario, scene: scene_model.Scene, plant: str = "mujoco"):
+    """The plant ``plant`` names (one of :data:`PLANTS`) for the scenario's robots."""
+    if plant not in PLANTS:
+        raise ValueError(f"unknown plant {plant!r}; plants are: {', '.join(PLANTS)}")
+    realism.check_plant(sc, plant)
+    c1, c2 = coefficients(sc.nonlinearity.r1), coefficients(sc.nonlinearity.r2)
+    followers = scene.roles == 1
+    if plant == "ode":
+        return OdePlant(np.array(sc.robots.initial_position, float), sc.physics.timestep,
+                        c1, c2, followers)
+    return MujocoPlant(scene, c1, c2, followers, friction_force=realism.friction_force(sc))
 
 
 @dataclass
@@ -78,139 +82,45 @@ class RunResult:
     error: str | None = None
 
 
-
-def scene_key(sc: Scenario) -> str:
-    """What the compiled scene and the time grid depend on: variants with equal keys can
-    step together in one batch."""
-    return json.dumps([to_dict(sc.robots), to_dict(sc.physics), sc.horizon], sort_keys=True)
-
-
-def controller_key(sc: Scenario) -> str:
-    """What a batched follower controller's parameters depend on (the actuator limit and
-    ``observer.sees_attack`` are per variant in the loop, so they are left out)."""
-    observer = {k: v for k, v in to_dict(sc.observer).items() if k != "sees_attack"}
-    law = {k: v for k, v in to_dict(sc.controller).items() if k != "limit"}
-    return json.dumps([to_dict(sc.graph), observer, to_dict(sc.network), law,
-                       sc.performance.clip], sort_keys=True)
-
-
-@dataclass
-class _Group:
-    """Variants sharing one batched controller: ``idx`` gathers them from (batch, ...)
-    arrays, ``sel`` scatters into (batch, robots, ...) arrays at the followers."""
-
-    idx: slice | np.ndarray
-    sel: tuple
-    controller: object
-    start_at_sensed: bool = False
-
-
-class _Single:
-    """The single MuJoCo plant behind the batched interface (batch 1)."""
-
-    def __init__(self, plant: MujocoPlant):
-        self.plant = plant
-
-    def reset(self) -> None:
-        self.plant.reset()
-
-    def set_velocity_state(self, robots, v) -> None:
-        self.plant.set_velocity_state(robots, v[0])
-
-    def sense(self) -> np.ndarray:
-        return self.plant.sense()[None]
-
-    def state(self):
-        s0, s1 = self.plant.state()
-        return s0[None], s1[None]
-
-    def actuate(self, u: np.ndarray) -> None:
-        self.plant.actuate(u[0])
-
-    def step(self, substeps: int) -> list[list[str]]:
-        return [self.plant.step(substeps)]
-
-
 class StepLoop:
-    """One scenario on the MuJoCo plant (batch 1), or a list of scenarios that share one
-    scene stepped together on ``mujoco.batch`` (``threads`` MuJoCo threads)."""
+    """One scenario on a plant (``plant``: "mujoco", the default, or "ode"), batch 1.
 
-    def __init__(self, sc: Scenario | Sequence[Scenario], scene: scene_model.Scene | None = None,
-                 *, plant: str = "mujoco", threads: int = 1):
-        if plant != "mujoco":
-            raise ValueError(f"unknown plant {plant!r}; plants are: mujoco")
-        batched = not isinstance(sc, Scenario)
-        variants = list(sc) if batched else [sc]
-        if not variants:
-            raise ValueError("no scenario to run")
-        key = scene_key(variants[0])
-        if any(scene_key(v) != key for v in variants[1:]):
-            raise ValueError("variants of one batch must share robots, physics and horizon")
-        self.variants = variants
-        self.sc = sc0 = variants[0]
-        self.B = len(variants)
-        self.scene = scene if scene is not None else build_scene(sc0)
-        leaders, followers = robot_numbers(sc0)
+    The ODE plant still builds the scene: it names the robots, and its model.xml lets a
+    video show the ODE trajectory.
+    """
+
+    def __init__(self, sc: Scenario, scene: scene_model.Scene | None = None, *,
+                 plant: str = "mujoco"):
+        self.sc = sc
+        self.plant_kind = plant
+        self.scene = scene if scene is not None else build_scene(sc)
+        leaders, followers = robot_numbers(sc)
         self.li, self.fi = leaders - 1, followers - 1
-        R = len(sc0.robots.initial_position)
+        self.lsel, self.fsel = _selector(self.li), _selector(self.fi)   # hot-path indexing
+        R = len(sc.robots.initial_position)
         self.R = R
-        is_follower = np.zeros(R, bool)
-        is_follower[self.fi] = True
-        c1 = np.array([coefficients(v.nonlinearity.r1) for v in variants])
-        c2 = np.array([coefficients(v.nonlinearity.r2) for v in variants])
-        if batched:
-            from fptfc_mj.sim.batch import BatchPlant
-
-            self.plant = BatchPlant(self.scene, c1, c2, is_follower, threads=threads)
-        else:
-            self.plant = _Single(MujocoPlant(self.scene, c1[0], c2[0], is_follower))
-        self.div = sc0.physics.control_divisor
-        self.dt = sc0.physics.timestep * self.div
-        self.K = int(round(sc0.horizon / self.dt))
-        self.t = np.arange(self.K) * self.dt
-        self.leader_ref = np.stack([signals.leader_reference(v, self.t) for v in variants],
-                                   axis=1)                               # (K, B, 3, 2)
-        self._offset_tables, self._offset_of = _shared_tables(
-            variants, lambda v: json.dumps(to_dict(v.formation), sort_keys=True),
-            lambda v: signals.formation_offsets(v, self.t))              # (U, K, R, 3, 2)
-        rho = [rho_table(v, self.t) for v in variants]
-        self.rho = np.stack([r[0] for r in rho], axis=1)                 # (K, B)
-        self.rho_dot = np.stack([r[1] for r in rho], axis=1)
-        self.groups = self._make_groups()
-        self.actuator_attacks, self.sensor_chain, self.channel_chain = attack_lib.stages(
-            variants, self.dt)
-        gains = np.array([v.leader.tracking_gains for v in variants])[:, :, None, None]
-        v0 = self.leader_ref[0, :, None, 1] + self.offsets(0)[:, self.li, 1]
-        self.leaders = LeaderTracker(gains[:, 0], gains[:, 1], len(self.li), v0)
-        limits = np.array([math.inf if v.controller.limit is None else v.controller.limit
-                           for v in variants])
-        self.limit = limits[:, None, None] if np.isfinite(limits).any() else None
-        self.sees_attack = np.array([v.observer.sees_attack for v in variants])[:, None, None]
-
-    def _make_groups(self) -> list[_Group]:
-        keys = [controller_key(v) for v in self.variants]
-        fi = self.fi
-        if len(set(keys)) == 1:
-            v = self.variants[0]
-            c = controllers.make(v, len(fi))
-            return [_Group(slice(None), (slice(None), fi), c, v.observer.start_at_sensed)]
-        groups = []
-        for key in dict.fromkeys(keys):
-            idx = np.array([b for b, k in enumerate(keys) if k == key])
-            v = self.variants[idx[0]]
-            c = controllers.make(v, len(fi))
-            groups.append(_Group(idx, (idx[:, None], fi[None, :]), c,
-                                 v.observer.start_at_sensed))
-        return groups
-
-    @property
-    def controller(self):
-        """The follower controller (of the first group of a batch)."""
-        return self.groups[0].controller
-
-    def offsets(self, k: int) -> np.ndarray:
-        """(batch, R, 3, 2) formation offsets l_{m,0..2}(t_k)."""
-        return self._offset_tables[self._offset_of, k]
+        self.plant = make_plant(sc, self.scene, plant)
+        self.div = sc.physics.control_divisor
+        self.dt = sc.physics.timestep * self.div
+        self.t = time_grid(sc)
+        self.K = self.t.size
+        self.leader_ref = signals.leader_reference(sc, self.t)            # (K, 3, 2)
+        self.offsets = signals.formation_offsets(sc, self.t)              # (K, R, 3, 2)
+        self.rho, self.rho_dot = rho_table(sc, self.t)
+        self.controller = controllers.make(sc, len(self.fi))
+        # attacks (fptfc_mj/attacks.py): omega per step; sensor and broadcast attacks are
+        # stages of the chains, after the realism section's own
+        self.actuator_attacks, spoof, corrupt = attack_lib.stages([sc], self.dt)
+        self.attack_stages = [_Batch1Sensor(s) for s in spoof], corrupt
+        self.sensor_chain: list = realism.sensor_chain(sc) + self.attack_stages[0]
+        self.channel_chain: list = realism.channel_chain(sc) + corrupt
+        self.follower_offsets = np.ascontiguousarray(self.offsets[:, self.fi])  # (K, N, 3, 2)
+        self.leader_targets = self.leader_ref[:, None] + self.offsets[:, self.li]  # (K, L, 3, 2)
+        kp, kd = sc.leader.tracking_gains
+        v0 = self.leader_ref[0, 1] + self.offsets[0, self.li, 1]
+        self.leaders = LeaderTracker(kp, kd, len(self.li), v0)
+        self.limit = realism.accel_limit(sc)
+        self.sees_attack = sc.observer.sees_attack
 
     # ------------------------------------------------------------------ stages
     def sense(self, k: int) -> np.ndarray:
@@ -220,47 +130,35 @@ class StepLoop:
         return w
 
     def observe(self, w: np.ndarray, state=None, *, first: bool = False) -> None:
-        wf = w[:, self.fi]
-        for g in self.groups:
-            c = g.controller
-            if first and g.start_at_sensed:
-                c.s0_hat = wf[g.idx].copy()
-            if c.needs_true_state:  # the full-state oracle baseline only
-                c.observe(wf[g.idx], true_state=(state[0][:, self.fi][g.idx],
-                                                 state[1][:, self.fi][g.idx]))
-            else:
-                c.observe(wf[g.idx])
+        c = self.controller
+        f = self.fsel
+        if first and self.sc.observer.start_at_sensed:
+            c.s0_hat = w[None, f].copy()
+        if c.needs_true_state:  # the full-state oracle baseline only
+            c.observe(w[None, f], true_state=(state[0][None, f], state[1][None, f]))
+        else:
+            c.observe(w[None, f])
 
     def communicate(self, k: int):
         if not self.channel_chain:
             return None
-        shape = (self.B, len(self.fi), 2)
-        s0, s1 = np.empty(shape), np.empty(shape)
-        for g in self.groups:
-            s0[g.idx], s1[g.idx] = g.controller.broadcast()
+        s0, s1 = self.controller.broadcast()
         for stage in self.channel_chain:
             s0, s1 = stage.apply(k, s0, s1)
         return s0, s1
 
     def control(self, k: int, w: np.ndarray, received) -> np.ndarray:
-        u = np.empty((self.B, self.R, 2))
-        offsets = self.offsets(k)
-        lead = self.leader_ref[k]
-        rho, rho_dot = self.rho[k][:, None, None], self.rho_dot[k][:, None, None]
-        off_f = offsets[:, self.fi]
-        for g in self.groups:
-            ref = Reference(leader=lead[g.idx], offset=off_f[g.idx], rho=rho[g.idx],
-                            rho_dot=rho_dot[g.idx])
-            got = None if received is None else (received[0][g.idx], received[1][g.idx])
-            u[g.sel] = g.controller.command(ref, got)
-        lead_target = lead[:, None] + offsets[:, self.li]
-        u[:, self.li] = self.leaders.command(lead_target, w[:, self.li])
+        u = np.empty((self.R, 2))
+        ref = Reference(leader=self.leader_ref[k][None], offset=self.follower_offsets[k][None],
+                        rho=self.rho[k], rho_dot=self.rho_dot[k])
+        u[self.fsel] = self.controller.command(ref, received)[0]
+        u[self.lsel] = self.leaders.command(self.leader_targets[k], w[self.lsel])
         return u
 
     def attack(self, k: int, u_cmd: np.ndarray) -> np.ndarray:
-        omega, self._actuator_active = self.actuator_attacks.omega(k, u_cmd)
-        self._omega = omega
-        u = u_cmd + omega
+        omega, active = self.actuator_attacks.omega(k, u_cmd[None])
+        self._omega, self._active = omega[0], active[0]
+        u = u_cmd + self._omega
         if self.limit is not None:
             u = np.clip(u, -self.limit, self.limit)
         return u
@@ -268,113 +166,134 @@ class StepLoop:
     def actuate(self, u_applied: np.ndarray) -> None:
         self.plant.actuate(u_applied)
 
-    def step(self, u_cmd: np.ndarray, u_applied: np.ndarray) -> list[list[str]]:
+    def step(self, u_cmd: np.ndarray, u_applied: np.ndarray) -> list[str]:
         warnings = self.plant.step(self.div)
-        u_obs = np.where(self.sees_attack, u_applied, u_cmd)[:, self.fi]
-        for g in self.groups:
-            g.controller.advance(u_obs[g.idx], self.dt)
-        self.leaders.advance(u_applied[:, self.li], self.dt)
+        u_obs = u_applied if self.sees_attack else u_cmd
+        self.controller.advance(u_obs[None, self.fsel], self.dt)
+        self.leaders.advance(u_applied[self.lsel], self.dt)
         return warnings
 
     def log(self, k: int, log: TrajectoryLog, state, u_cmd, u_applied) -> None:
-        a = log.arrays
+        a, c, fi = log.arrays, self.controller, self.fsel
         a["t"][k] = self.t[k]
         a["pos"][k], a["vel"][k] = state
+        a["pos_hat"][k, fi] = c.s0_hat[0]
+        a["vel_hat"][k, fi] = c.s1_hat[0]
         a["u_cmd"][k] = u_cmd
         a["attack"][k] = self._omega
         a["u_applied"][k] = u_applied
-        active = self._actuator_active * np.uint8(attack_lib.ACTIVE_BITS["actuator"])
-        for stage in self.sensor_chain:
-            a["sensor_attack"][k] += stage.delta
-            active |= stage.active * np.uint8(attack_lib.ACTIVE_BITS["sensor"])
-        error = a["broadcast_error"][k]
-        error[:, self.fi] = 0.0
-        for stage in self.channel_chain:
-            error[:, self.fi] += stage.error
-            active[:, self.fi] |= stage.active * np.uint8(attack_lib.ACTIVE_BITS["broadcast"])
+        active = self._active * np.uint8(attack_lib.ACTIVE_BITS["actuator"])
+        for stage in self.attack_stages[0]:
+            a["sensor_attack"][k] = stage.stage.delta[0]
+            active |= stage.stage.active[0] * np.uint8(attack_lib.ACTIVE_BITS["sensor"])
+        a["broadcast_error"][k, fi] = 0.0
+        for stage in self.attack_stages[1]:
+            a["broadcast_error"][k, fi] = stage.error[0]
+            active[fi] |= stage.active[0] * np.uint8(attack_lib.ACTIVE_BITS["broadcast"])
         a["attack_active"][k] = active
-        for g in self.groups:
-            c = g.controller
-            a["pos_hat"][k][g.sel] = c.s0_hat
-            a["vel_hat"][k][g.sel] = c.s1_hat
-            for key, value in c.telemetry().items():
-                a[key][k][g.sel] = value
+        for key, value in c.telemetry().items():
+            a[key][k, fi] = value[0]
         a["rho"][k], a["rho_dot"][k] = self.rho[k], self.rho_dot[k]
-        a["offset"][k] = self.offsets(k)[:, :, 0]
+        a["offset"][k] = self.offsets[k, :, 0]
         a["leader"][k] = self.leader_ref[k]
+        log.steps = k + 1
+
+    ESTIMATES = (("position estimate", "s0_hat"), ("velocity estimate", "s1_hat"),
+                 ("NN weights beta_1", "beta1"), ("NN weights beta_2", "beta2"))
+    """Follower-controller arrays (batch, N, ...) checked every step, where the controller
+    has them."""
+
+    def nonfinite(self, state, w: np.ndarray, u_applied: np.ndarray) -> str | None:
+        """None when every value the step depends on is finite, else what is not and whose.
+
+        Checked at each control time t_k, before anything is actuated: the true state (R, 2)
+        x 2, the sensed positions (R, 2), the followers' estimates and network weights (as
+        the controller holds them for t_k) and the applied input (R, 2). The fast test is one
+        sum of squares per array (~1 us each); values whose squares overflow a float (about
+        1e154) count as divergence too.
+        """
+        c = self.controller
+        estimates = [(what, getattr(c, attr)) for what, attr in self.ESTIMATES
+                     if hasattr(c, attr)]
+        total = 0.0
+        for a in (state[0], state[1], w, u_applied, *(v for _, v in estimates)):
+            total += np.vdot(a, a)
+        if math.isfinite(total):
+            return None
+        names = self.scene.names
+        # causes before effects: states, then estimates, then the input computed from them
+        checks = [("true position", state[0], None), ("true velocity state", state[1], None),
+                  ("sensed position", w, None)]
+        checks += [(what, v[0], self.fi) for what, v in estimates]
+        checks.append(("control input", u_applied, None))
+        for what, values, rows in checks:
+            bad = np.where(~np.isfinite(values).reshape(len(values), -1).all(axis=1))[0]
+            if bad.size:
+                robots = bad if rows is None else rows[bad]
+                return f"non-finite {what} of " + ", ".join(str(names[i]) for i in robots)
+        # all finite, but their squares overflow: name the largest
+        what, values, rows = max(checks, key=lambda c: float(np.abs(c[1]).max()))
+        flat = np.abs(values).reshape(len(values), -1).max(axis=1)
+        i = int(flat.argmax())
+        robot = names[i if rows is None else rows[i]]
+        return f"{what} of {robot} reached {flat[i]:.3g} (its square overflows a float)"
 
     # ------------------------------------------------------------------ driver
     def run(self, *, progress=None, stop_flag=None) -> RunResult:
-        """Run the horizon of a single scenario (see :meth:`run_all`)."""
-        return self.run_all(progress=progress, stop_flag=stop_flag)[0]
-
-    def run_all(self, *, progress=None, stop_flag=None) -> list[RunResult]:
-        """Run the horizon for every variant; one :class:`RunResult` each.
-
-        ``progress`` is called with the number of steps done; ``stop_flag()`` returning true
-        ends the run early (interrupts). A variant that diverges (non-finite input or a
-        MuJoCo warning) keeps its trajectory up to that step and its error; the others run
-        on. In a batch, ``loop_seconds`` is each variant's share of the batch's loop time.
-        """
-        plant = self.plant
-        log = TrajectoryLog(self.K, self.R, self.scene.names, self.scene.roles, batch=self.B)
+        """Run the horizon. ``progress`` is called with the number of steps done;
+        ``stop_flag()`` returning true ends the run early (interrupts)."""
+        plant, log = self.plant, TrajectoryLog(self.K, self.R, self.scene.names,
+                                               self.scene.roles)
         plant.reset()
-        for g in self.groups:
-            g.controller.reset(len(np.arange(self.B)[g.idx]))
+        self.controller.reset(1)
         self.leaders.reset()
         plant.set_velocity_state(self.li, self.leaders.v_cmd)
-        errors: list[str | None] = [None] * self.B
-        alive = np.ones(self.B, bool)
+        error = None
         start = time.perf_counter()
-        quiet = np.errstate(invalid="ignore", over="ignore", divide="ignore")
-        with quiet if self.B > 1 else contextlib.nullcontext():
-            for k in range(self.K):
-                w = self.sense(k)
-                state = tuple(x.copy() for x in plant.state())
-                self.observe(w, state, first=k == 0)
-                received = self.communicate(k)
-                u_cmd = self.control(k, w, received)
-                u_applied = self.attack(k, u_cmd)
-                bad = alive & ~np.isfinite(u_applied).all(axis=(1, 2))
-                for b in np.where(bad)[0]:
-                    errors[b] = str(DivergenceError(
-                        self.t[k], _nonfinite(u_applied[b], self.scene.names)))
+        for k in range(self.K):
+            w = self.sense(k)
+            state = plant.state()
+            self.observe(w, state, first=k == 0)
+            received = self.communicate(k)
+            u_cmd = self.control(k, w, received)
+            u_applied = self.attack(k, u_cmd)
+            bad = self.nonfinite(state, w, u_applied)
+            if bad is not None:
+                error = str(DivergenceError(self.t[k], bad))
                 self.log(k, log, state, u_cmd, u_applied)
-                log.steps[alive] = k + 1
-                u_applied[~alive | bad] = 0.0
-                alive &= ~bad
-                if not alive.any():
-                    break
-                self.actuate(u_applied)
-                warnings = self.step(u_cmd, u_applied)
-                for b, names in enumerate(warnings):
-                    if names and alive[b]:
-                        errors[b] = str(DivergenceError(
-                            self.t[k], "MuJoCo warning: " + "; ".join(names)))
-                        alive[b] = False
-                if not alive.any():
-                    break
-                if progress is not None and (k + 1) % 500 == 0:
-                    progress(k + 1)
-                if stop_flag is not None and stop_flag():
-                    for b in np.where(alive)[0]:
-                        errors[b] = f"interrupted at t = {self.t[k]:.4f} s"
-                    break
-        seconds = (time.perf_counter() - start) / self.B
-        return [RunResult(log.finished(b), self.scene, seconds,
-                          errors[b] is None and log.steps[b] == self.K, errors[b])
-                for b in range(self.B)]
+                break
+            self.actuate(u_applied)
+            self.log(k, log, state, u_cmd, u_applied)
+            warnings = self.step(u_cmd, u_applied)
+            if warnings:
+                describe = getattr(self.plant, "describe_warning", str)
+                error = str(DivergenceError(self.t[k], "MuJoCo warning: " + "; ".join(
+                    describe(m) for m in warnings)))
+                break
+            if progress is not None and (k + 1) % 500 == 0:
+                progress(k + 1)
+            if stop_flag is not None and stop_flag():
+                error = f"interrupted at t = {self.t[k]:.4f} s"
+                break
+        seconds = time.perf_counter() - start
+        complete = error is None and log.steps == self.K
+        return RunResult(log.finished(), self.scene, seconds, complete, error)
 
 
-def _shared_tables(variants, key, make):
-    """Tables that many variants share computed once: (unique tables stacked, index of
-    each variant's table)."""
-    keys = [key(v) for v in variants]
-    unique = list(dict.fromkeys(keys))
-    tables = np.stack([make(variants[keys.index(u)]) for u in unique])
-    return tables, np.array([unique.index(k) for k in keys])
 
 
-def _nonfinite(u: np.ndarray, names) -> str:
-    bad = np.where(~np.isfinite(u).all(axis=1))[0]
-    return "non-finite control for " + ", ".join(str(names[i]) for i in bad)
+class _Batch1Sensor:
+    """A batched sensor stage of :mod:`fptfc_mj.attacks` in the (R, 2) sensor chain."""
+
+    def __init__(self, stage):
+        self.stage = stage
+
+    def apply(self, k: int, w: np.ndarray) -> np.ndarray:
+        return self.stage.apply(k, w[None])[0]
+
+
+def _selector(index: np.ndarray):
+    """A slice for a contiguous run of indices (cheap basic indexing), else the indices."""
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + index.size)
+    return index

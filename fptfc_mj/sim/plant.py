@@ -12,12 +12,13 @@ The step is split as MuJoCo's mj_step1 / mj_step2 so that the position sensor re
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
-from fptfc_mj.method.dynamics import drift
+from fptfc_mj.method.dynamics import drifts
 from fptfc_mj.sim import warnings as mj_warnings
 from fptfc_mj.sim.model import Scene
 
@@ -62,9 +63,17 @@ class MujocoPlant:
         scene: the compiled scene.
         c1, c2: (6,) coefficients of r_{m,1} and r_{m,2} (method.dynamics.TERMS order).
         followers: (R,) bool, which robots carry the nonlinearity.
+        friction_force: Coulomb friction force the drive assumes and feeds forward through
+            the ``ff_<axis>`` actuators (scene built with ``friction_compensation``), N:
+            f = friction_force tanh(v_set / FRICTION_VELOCITY), v_set = s1 + r1 the servo's
+            velocity setpoint.
     """
 
-    def __init__(self, scene: Scene, c1: np.ndarray, c2: np.ndarray, followers: np.ndarray):
+    #: velocity scale of the smooth sign in the friction feed-forward, m/s.
+    FRICTION_VELOCITY = 0.01
+
+    def __init__(self, scene: Scene, c1: np.ndarray, c2: np.ndarray, followers: np.ndarray,
+                 *, friction_force: float = 0.0):
         self.model = scene.model
         self.data = mujoco.MjData(self.model)
         self.ix = Indices.of(scene)
@@ -75,11 +84,18 @@ class MujocoPlant:
         self._followers = np.asarray(followers, bool)
         self._fmask = self._followers[:, None].astype(float)
         self.timestep = float(self.model.opt.timestep)
+        self._state: tuple[np.ndarray, np.ndarray] | None = None
+        self.friction_force = float(friction_force)
+        self._ff = None
+        if self.friction_force:
+            self._ff = np.array([[self.model.actuator(f"{n}/ff_{a}").id for a in "xy"]
+                                 for n in scene.names])
 
     def reset(self) -> None:
         """Initial state from the scene's keyframe ``initial``; zero velocity states."""
         mujoco.mj_resetDataKeyframe(self.model, self.data, self.model.key("initial").id)
         mujoco.mj_forward(self.model, self.data)
+        self._state = None
         mj_warnings.pop()
 
     def set_velocity_state(self, robots: np.ndarray, v: np.ndarray) -> None:
@@ -90,6 +106,7 @@ class MujocoPlant:
         d.act[self._act_bias2[robots]] = 0.0
         d.qvel[self.ix.dofs[robots]] = v
         mujoco.mj_forward(self.model, d)
+        self._state = None
 
     @property
     def time(self) -> float:
@@ -98,12 +115,16 @@ class MujocoPlant:
     def sense(self) -> np.ndarray:
         """(R, 2) positions from the ``position`` framepos sensors at the current state."""
         mujoco.mj_step1(self.model, self.data)
+        self._state = None
         return self.data.sensordata[self._sensor]
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
-        """True (s0, s1): (R, 2) joint positions and the paper's velocity state."""
-        d = self.data
-        return d.qpos[self._qpos], d.act[self._act_cmd] + d.act[self._act_bias2]
+        """True (s0, s1): (R, 2) joint positions and the paper's velocity state (fresh
+        arrays, computed once per state and reused until the state changes)."""
+        if self._state is None:
+            d = self.data
+            self._state = (d.qpos[self._qpos], d.act[self._act_cmd] + d.act[self._act_bias2])
+        return self._state
 
     def actuate(self, u: np.ndarray) -> None:
         """Write the acceleration-channel input (R, 2) to ``cmd`` and the plant's own
@@ -114,14 +135,28 @@ class MujocoPlant:
     def _write_biases(self) -> None:
         s0, s1 = self.state()
         ctrl = self.data.ctrl
-        ctrl[self._bias1] = self._fmask * drift(s0, s1, self._c1)
-        ctrl[self._bias2] = self._fmask * drift(s0, s1, self._c2)
+        r1, r2 = drifts(s0, s1, self._c1, self._c2)
+        r1 = self._fmask * r1
+        ctrl[self._bias1] = r1
+        ctrl[self._bias2] = self._fmask * r2
+        if self._ff is not None:
+            ctrl[self._ff] = self.friction_force * np.tanh((s1 + r1) / self.FRICTION_VELOCITY)
+
+    def describe_warning(self, message: str) -> str:
+        """``message`` with the robot and joint of the DOF it names ("... at DOF 3 ...")."""
+        found = re.search(r"DOF (\d+)", message)
+        if found is None or int(found.group(1)) >= self.model.nv:
+            return message
+        joint = self.model.joint(int(self.model.dof_jntid[int(found.group(1))])).name
+        return f"{message} (joint {joint})"
 
     def step(self, substeps: int = 1) -> list[str]:
         """Advance ``substeps`` physics steps with ``cmd`` held; returns MuJoCo warnings."""
         mujoco.mj_step2(self.model, self.data)
+        self._state = None
         for _ in range(substeps - 1):
             mujoco.mj_step1(self.model, self.data)
             self._write_biases()
             mujoco.mj_step2(self.model, self.data)
+            self._state = None
         return mj_warnings.pop()

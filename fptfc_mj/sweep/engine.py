@@ -1,7 +1,7 @@
 """Running a sweep: plan batches, run them on an executor, keep one record per variant.
 
 - Planning: variants whose scenarios share a compiled scene (robots, physics, horizon:
-  :func:`fptfc_mj.sim.loop.scene_key`) are cut into batches of at most ``sweep.batch``
+  :func:`fptfc_mj.sim.batch.scene_key`) are cut into batches of at most ``sweep.batch``
   (and at most ``ceil(n / workers)``, so every worker gets work). A batch steps together on
   one ``mujoco.batch.Batch`` with the batched controller.
 - Executors: ``local`` runs batches in worker processes (in this process when workers is
@@ -65,6 +65,7 @@ def run_batch(task: Task) -> list[dict]:
     import fptfc_mj  # noqa: F401  (EGL before mujoco)
     from fptfc_mj.output import metrics
     from fptfc_mj.scenario import from_dict
+    from fptfc_mj.sim.batch import BatchLoop, batchable
     from fptfc_mj.sim.loop import StepLoop, build_scene
 
     records, runnable = [], []
@@ -77,7 +78,11 @@ def run_batch(task: Task) -> list[dict]:
         return records
     scs = [sc for _, _, sc in runnable]
     try:
-        results = StepLoop(scs, build_scene(scs[0])).run_all()
+        scene = build_scene(scs[0])
+        if all(batchable(sc) for sc in scs):
+            results = BatchLoop(scs, scene).run_all()
+        else:  # realism effects live in StepLoop only: one variant at a time
+            results = [StepLoop(sc, scene).run() for sc in scs]
     except Exception:
         if len(runnable) == 1:
             vid, params, _ = runnable[0]
@@ -118,7 +123,7 @@ def _last_line() -> str:
 def plan(sweep: Sweep, variants: list[Variant], workers: int) -> list[Task]:
     """Batches of variants that share a scene; invalid variants go alone."""
     from fptfc_mj.scenario import from_dict
-    from fptfc_mj.sim.loop import scene_key
+    from fptfc_mj.sim.batch import scene_key
 
     groups: dict[str, list] = {}
     for v in variants:
