@@ -149,8 +149,8 @@ def build(
     # that model.xml reloads to the same initial state. When each robot has only its x and y
     # slide joints, robot i owns qpos 2i, 2i + 1 and the scene is serialised once (checked
     # after compiling); otherwise the keyframe is read off a first compile.
-    simple = all([j.name for j in arena.find_all("joint")][2 * i: 2 * i + 2] == ["x", "y"]
-                  for i in range(len(names))) and len(arena.find_all("joint")) == 2 * len(names)
+    joints = [j.name for j in arena.find_all("joint")]
+    simple = joints == ["x", "y"] * len(names)
     if simple:
         qpos0 = np.asarray(initial_position, float).reshape(-1)
     else:
