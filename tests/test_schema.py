@@ -11,7 +11,7 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fptfc_mj import cli
+from fptfc_mj import cli, paths
 from fptfc_mj.errors import ScenarioError
 from fptfc_mj.output.log import ROBOT_ARRAYS, TrajectoryLog
 from fptfc_mj.paths import ROOT
@@ -60,7 +60,10 @@ def _mutations(full):
 
 
 def test_walk_covers_every_field_of_every_dataclass(full):
-    seen = {leaf.owner for leaf in walk(SCHEMA_ROOT, full) if leaf.owner}
+    # the swarm section generates robots and graph.edges, so it has its own scenario
+    swarm = to_dict(load(paths.SCENARIOS / "swarm_100.yaml"))
+    seen = {leaf.owner for data in (full, swarm) for leaf in walk(SCHEMA_ROOT, data)
+            if leaf.owner}
     every = {(cls, f.name) for cls in dataclasses_of(SCHEMA_ROOT) for f in dataclasses.fields(cls)}
     assert every - seen == set()
 
@@ -168,7 +171,7 @@ def test_path_problems(tmp_path, capsys):
     ("physics.control_divisor=7", "physics.control_divisor: 7 does not divide"),
     ("horizon=0.0105", "horizon: 0.0105 s is not a whole number of physics steps"),
     ("horizon=1e9", "horizon: 1e+09 s at a timestep of 0.001 s is 1e+12 physics steps"),
-    ("horizon=600", f"horizon: 600 s logs 600000 samples of 9 robots, about 1.73 GB; the "
+    ("horizon=600", f"horizon: 600 s logs 600000 samples of 9 robots, about 1.94 GB; the "
                     f"limit is {MAX_ROBOT_SAMPLES:.0e} robot-samples"),
     ("horizon=" + "9" * 400, "horizon: expected a finite number, got an integer too large"),
     ("observer.y1=0", "observer.y1: expected a value > 0"),
@@ -217,7 +220,9 @@ def test_log_memory_per_robot_sample_is_what_the_limit_assumes():
 
     per_robot_sample = (nbytes(5) - nbytes(4)) / 100
     tables = (3 * 2 + 2) * 8            # the loop's offsets (K,R,3,2) and omega (K,R,2) tables
-    assert per_robot_sample == len(ROBOT_ARRAYS) * 16 + 2 + 32 + 32   # layout of output/log.py
+    # layout of output/log.py: robot arrays, clipped, r_hat, beta_norm, then the attack
+    # ground truth sensor_attack, broadcast_error, attack_active
+    assert per_robot_sample == len(ROBOT_ARRAYS) * 16 + 2 + 32 + 32 + 16 + 32 + 1
     assert per_robot_sample + tables <= BYTES_PER_ROBOT_SAMPLE < 1.1 * (per_robot_sample + tables)
 
 

@@ -9,9 +9,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse
 
 from fptfc_mj.controllers.base import FollowerController, Reference
 from fptfc_mj.method import control, graph, observer, rbf
+from fptfc_mj.scenario.swarm import graph_matrices
 
 
 @dataclass(frozen=True)
@@ -38,12 +40,16 @@ class FptfcParams:
     nn_terms: str = "damping"
 
 
-def f_matrices(sc) -> tuple[np.ndarray, np.ndarray]:
+def f_matrices(sc):
     """(F, the F^{-1} the law uses) of a scenario: ``controller.f_inverse`` global or
-    diagonal (each follower divides by its own d_m + c_m)."""
-    g = graph.matrices(np.array(sc.graph.adjacency), normalize=sc.graph.normalize)
-    F_inv = g.F_inv if sc.controller.f_inverse == "global" else np.diag(1.0 / np.diag(g.F))
-    return g.F, F_inv
+    diagonal (each follower divides by its own d_m + c_m). Dense arrays for
+    ``graph.adjacency``; sparse operators (CSR product, sparse LU solve) for ``graph.edges``."""
+    g = graph_matrices(sc)
+    if sc.controller.f_inverse == "global":
+        return g.F, g.F_inv
+    if isinstance(g.F, graph.SparseOperator):
+        return g.F, graph.SparseOperator(scipy.sparse.diags_array(1.0 / g.F.diagonal()))
+    return g.F, np.diag(1.0 / np.diag(g.F))
 
 
 def params_from_scenario(sc, *, nn_terms: str = "damping") -> FptfcParams:

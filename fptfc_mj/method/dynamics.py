@@ -27,7 +27,7 @@ def combine(values: tuple, coeffs: np.ndarray):
     """sum_i coeffs[i] * values[i]: r(s) of (4.1) from its :func:`terms`."""
     out = None
     for c, v in zip(coeffs, values):
-        if c:
+        if np.any(c):  # c: a scalar, or per variant of a batch (batch, 1, 1)
             out = c * v if out is None else out + c * v
     return np.zeros_like(values[0], dtype=float) if out is None else out
 
@@ -37,6 +37,8 @@ def drift(s0: np.ndarray, s1: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
 
     Args:
         s0, s1: arrays of one shape (any), position and velocity state.
+        coeffs: (6,) or (6, ...) with the trailing shape broadcasting against ``s0`` (one
+            set of coefficients per variant of a batch: (6, batch, 1, 1)).
     """
     return combine(terms(s0, s1), coeffs)
 

@@ -21,11 +21,13 @@ caused and the largest such change.
 from __future__ import annotations
 
 import numpy as np
+import scipy.spatial
 
-from fptfc_mj.method import control, graph
+from fptfc_mj.method import control
 from fptfc_mj.method.dynamics import coefficients, drift
 from fptfc_mj.scenario import signals
 from fptfc_mj.scenario.schema import Scenario
+from fptfc_mj.scenario.swarm import graph_matrices
 
 
 def convergence_time(t: np.ndarray, inside: np.ndarray) -> float | None:
@@ -58,7 +60,7 @@ def errors(arrays: dict, sc: Scenario) -> dict[str, np.ndarray]:
     b0, b0_hat = b["b0"], b["b0_hat"]
     b1 = vel - lead[:, None, 1] - offs[:, :, 1]
     b1_hat = vel_hat - lead[:, None, 1] - offs[:, :, 1]
-    g = graph.matrices(np.array(sc.graph.adjacency), normalize=sc.graph.normalize)
+    g = graph_matrices(sc)
     e0 = control.consensus_error(g.F, pos, lead[:, None, 0], offs[:, :, 0])
     e1 = control.consensus_error(g.F, vel, lead[:, None, 1], offs[:, :, 1])
     sigma = control.sliding_surface(e0, e1, sc.controller.gamma)
@@ -86,10 +88,10 @@ def formation_spacing(sc: Scenario, t: np.ndarray) -> float:
     nearer another robot's slot than its own: the scale "small" is judged against."""
     lead = signals.leader_reference(sc, t)[:, 0]                   # (K, 2)
     desired = lead[:, None] + signals.formation_offsets(sc, t)[:, :, 0]   # (K, R, 2)
-    d = np.linalg.norm(desired[:, :, None] - desired[:, None], axis=-1)
-    R = desired.shape[1]
-    d[:, np.arange(R), np.arange(R)] = np.inf
-    return float(d.min())
+    if desired.shape[1] < 2:
+        return float("inf")
+    # nearest other desired position per sample: a k-d tree, O(K R log R) for swarms
+    return float(min(scipy.spatial.cKDTree(p).query(p, k=2)[0][:, 1].min() for p in desired))
 
 
 def attack_effect(attacked: dict, clean: dict, sc: Scenario) -> dict:

@@ -19,8 +19,8 @@ import yaml
 
 from fptfc_mj.errors import ScenarioError
 from fptfc_mj.method import graph
-from fptfc_mj.scenario import signals
-from fptfc_mj.scenario.schema import Scenario, _kind, parse_section
+from fptfc_mj.scenario import signals, swarm
+from fptfc_mj.scenario.schema import ATTACK_WAVEFORMS, Scenario, _kind, parse_section
 
 _TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
 
@@ -30,9 +30,9 @@ MAX_NODES = 200_000
 """YAML nodes a document may expand to, aliases counted at every use (the paper's has ~250)."""
 MAX_DEPTH = 32
 """Nesting depth of a YAML document (the schema's deepest key is 4 levels down)."""
-BYTES_PER_ROBOT_SAMPLE = 320
+BYTES_PER_ROBOT_SAMPLE = 360
 """Memory one robot costs per logged sample: the trajectory log's arrays (output/log.py,
-242 bytes per robot and sample now) and the loop's precomputed offset and attack tables (64
+291 bytes per robot and sample now) and the loop's precomputed offset and attack tables (64
 more), rounded up; a test keeps this within 10% of the log's actual layout."""
 MAX_ROBOT_SAMPLES = 5_000_000
 """Logged samples x robots a run may hold: 5e6 x 320 B = 1.6 GB for the trajectory alone,
@@ -139,6 +139,7 @@ def from_dict(data: Any, overrides: list[str] | tuple[str, ...] = ()) -> Scenari
     data = copy.deepcopy(data)
     for item in overrides:
         data = apply_override(data, item)
+    data = swarm.expand(data)
     scenario = parse_section(Scenario, data, "")
     cross_check(scenario)
     return scenario
@@ -149,12 +150,19 @@ def apply_override(data: Any, item: str) -> Any:
     if "=" not in item:
         raise ScenarioError("--set", f"expected key.path=value, got {item!r}")
     key, _, raw = item.partition("=")
-    tokens = _split_path(key.strip())
+    _split_path(key.strip())
     try:
         value = read_yaml(raw, f"--set {key.strip()}=")
     except ScenarioError as exc:
         inner = f"{key.strip()}.{exc.path}" if exc.path else key.strip()
         raise ScenarioError(inner, f"cannot read the value: {exc.message}") from None
+    return set_path(data, key.strip(), value)
+
+
+def set_path(data: Any, key: str, value: Any) -> Any:
+    """Set ``key`` (a path such as ``attacks[0].amplitude``) of ``data`` to ``value``
+    (plain data); returns ``data``."""
+    tokens = _split_path(key)
     if not isinstance(data, dict):
         raise ScenarioError("", f"a scenario is a mapping of keys, got {_kind(data)}")
     node = data
@@ -212,6 +220,31 @@ def cross_check(sc: Scenario) -> None:
     followers = count - len(sc.robots.leaders)
     if followers < 1:
         raise ScenarioError("robots.leaders", "every robot is a leader; there is no follower")
+    if bool(sc.graph.adjacency) == bool(sc.graph.edges):
+        raise ScenarioError("graph.adjacency", "give the graph as adjacency (dense) or as "
+                            "edges (sparse), exactly one of them")
+    if sc.graph.adjacency:
+        _check_adjacency(sc, followers)
+    else:
+        _check_edges(sc, followers)
+    follower_numbers = set(range(1, count + 1)) - set(sc.robots.leaders)
+    for i, number in enumerate(sc.formation.zero_offset):
+        if not 1 <= number <= count:
+            raise ScenarioError(f"formation.zero_offset[{i}]", f"robot {number} does not exist")
+    for a, attack in enumerate(sc.attacks):
+        for i, number in enumerate(attack.robots):
+            if number not in follower_numbers:
+                raise ScenarioError(f"attacks[{a}].robots[{i}]", f"robot {number} is not a "
+                                    f"follower; followers are {sorted(follower_numbers)}")
+        if attack.stop <= attack.start:
+            raise ScenarioError(f"attacks[{a}].stop", f"must be after start ({attack.start})")
+        _check_attack(attack, f"attacks[{a}]")
+    _check_horizon(sc, count)
+    _check_realism(sc)
+    _check_signals(sc)  # parses every expression (signals.py) and evaluates it
+
+
+def _check_adjacency(sc: Scenario, followers: int) -> None:
     adj = sc.graph.adjacency
     if len(adj) != followers:
         raise ScenarioError("graph.adjacency", f"expected {followers} rows (one per follower), "
@@ -237,20 +270,50 @@ def cross_check(sc: Scenario) -> None:
                             "leader: no spanning tree rooted at the leader (Sec. 2.1), so "
                             "F = L + C is singular; give each a path from a follower with an "
                             "empty row")
-    follower_numbers = set(range(1, count + 1)) - set(sc.robots.leaders)
-    for i, number in enumerate(sc.formation.zero_offset):
-        if not 1 <= number <= count:
-            raise ScenarioError(f"formation.zero_offset[{i}]", f"robot {number} does not exist")
-    for a, attack in enumerate(sc.attacks):
-        for i, number in enumerate(attack.robots):
-            if number not in follower_numbers:
-                raise ScenarioError(f"attacks[{a}].robots[{i}]", f"robot {number} is not a "
-                                    f"follower; followers are {sorted(follower_numbers)}")
-        if attack.stop <= attack.start:
-            raise ScenarioError(f"attacks[{a}].stop", f"must be after start ({attack.start})")
-    _check_horizon(sc, count)
-    _check_realism(sc)
-    _check_signals(sc)  # parses every expression (signals.py) and evaluates it
+
+
+def _check_edges(sc: Scenario, followers: int) -> None:
+    seen = set()
+    for i, (m, n, w) in enumerate(sc.graph.edges):
+        for j, v in enumerate((m, n)):
+            if not 1 <= v <= followers:
+                raise ScenarioError(f"graph.edges[{i}][{j}]", f"follower {v} does not exist "
+                                    f"(followers are 1..{followers})")
+        if m == n:
+            raise ScenarioError(f"graph.edges[{i}]", "self-loops are not allowed")
+        if w <= 0:
+            raise ScenarioError(f"graph.edges[{i}][2]", f"weights are > 0, got {w}")
+        if (m, n) in seen:
+            raise ScenarioError(f"graph.edges[{i}]", f"edge ({m}, {n}) is listed twice")
+        seen.add((m, n))
+    e = np.array(sc.graph.edges, float).reshape(-1, 3) - np.array([1.0, 1.0, 0.0])
+    lost = np.where(~graph.reached_from_pinned(followers, e))[0]
+    if lost.size:
+        raise ScenarioError("graph.edges", f"{lost.size} followers (first: {lost[0] + 1}) are "
+                            "not reachable from the leader: no spanning tree rooted at the "
+                            "leader (Sec. 2.1), so F = L + C is singular")
+
+
+def _check_attack(attack, where: str) -> None:
+    """The keys each attack kind needs, and which targets it may act on."""
+    if attack.kind in ATTACK_WAVEFORMS and attack.amplitude is None:
+        raise ScenarioError(f"{where}.amplitude", f"required for kind {attack.kind}")
+    if attack.kind in ("delay", "drop") and attack.target != "broadcast":
+        raise ScenarioError(f"{where}.target", f"kind {attack.kind} acts on a broadcast; set "
+                            "target: broadcast")
+    if attack.kind == "delay" and attack.delay <= 0:
+        raise ScenarioError(f"{where}.delay", "kind delay needs a delay > 0 s")
+    if attack.kind == "replay":
+        if attack.target == "broadcast":
+            raise ScenarioError(f"{where}.target", "replay acts on actuator or sensor")
+        for key in ("record_start", "record_stop"):
+            if getattr(attack, key) is None:
+                raise ScenarioError(f"{where}.{key}", "required for kind replay")
+        if attack.record_stop <= attack.record_start:
+            raise ScenarioError(f"{where}.record_stop", "must be after record_start")
+        if attack.record_stop > attack.start:
+            raise ScenarioError(f"{where}.record_stop", f"the recording must end by the "
+                                f"replay's start ({attack.start})")
 
 
 def _check_horizon(sc: Scenario, robots: int) -> None:

@@ -103,9 +103,39 @@ class Graph:
     """The followers' communication graph (Sec. 2.1)."""
 
     adjacency: tuple[tuple[float, ...], ...] = spec(
-        doc="follower x follower weights; row m lists whom follower m hears", min_length=1)
+        (), doc="follower x follower weights; row m lists whom follower m hears (dense; "
+        "give this or edges)")
+    edges: tuple[tuple[int, int, float], ...] = spec(
+        (), doc="sparse form: (m, n, w), follower m hears follower n with weight w > 0 "
+        "(1-based follower numbers); the graph operations are then sparse")
     normalize: bool = spec(True, doc="row-normalise as Sec. 2.1 defines; false uses the "
                            "weights as given with L = diag(row sums) - A")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Swarm:
+    """A generated swarm: one leader robot (number 1, carrying the reference) and
+    ``followers`` followers; generates ``robots.initial_position``, ``robots.leaders``,
+    ``graph.edges`` and the ``formation`` expressions (see fptfc_mj/scenario/swarm.py)."""
+
+    followers: int = spec(doc="number of followers", ge=1)
+    topology: Literal["ring", "line", "tree", "knn"] = spec(
+        "ring", doc="ring: follower m hears m - 1 and m + 1, follower 1 pinned to the leader "
+        "(it hears no follower); line: m hears m - 1; tree: m hears a parent drawn uniformly "
+        "from 1..m-1 (seeded); knn: m hears its k nearest formation slots, made rooted at "
+        "follower 1 by linking nearest unreached followers")
+    k: int = spec(3, doc="neighbours of the knn topology", ge=1)
+    shape: Literal["circle", "grid", "v", "rotating_ring"] = spec(
+        "grid", doc="circle: a fixed ring around the leader; grid: rows behind the leader; v: "
+        "two arms behind the leader; rotating_ring: the paper's ring turning at `rate`")
+    spacing: float = spec(0.4, doc="distance between neighbouring slots", unit="m", gt=0.0)
+    radius: float | None = spec(None, doc="ring radius (circle, rotating_ring); null: "
+                                "spacing x followers / (2 pi)", unit="m", gt=0.0)
+    rate: float = spec(1.2, doc="angular rate of the rotating ring", unit="rad/s")
+    angle: float = spec(30.0, doc="half-angle of the v", unit="deg", gt=0.0, lt=90.0)
+    spread: float = spec(0.2, doc="initial positions: each follower starts within this "
+                         "distance of its slot (seeded)", unit="m", ge=0.0)
+    seed: int = spec(0, doc="seed of the tree and of the initial scatter", ge=0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -138,6 +168,9 @@ class Observer:
                              "matched assumption); false: by mu only")
     initial_position: float = spec(0.0, doc="initial position estimate", unit="m")
     initial_velocity: float = spec(0.0, doc="initial velocity estimate", unit="m/s")
+    start_at_sensed: bool = spec(False, doc="true: each position estimate starts at its "
+                                 "robot's first sensed position (initial_position unused); "
+                                 "the paper starts every estimate at 0")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -205,16 +238,52 @@ class Controller:
         (2.0, 1.0), doc="ppc_hgo: (a1, a2) of s^2 + a1 s + a2 (Hurwitz)", length=2, gt=0.0)
 
 
+ATTACK_WAVEFORMS = ("sinusoid", "bias", "ramp", "noise", "bernoulli")
+ATTACK_KINDS = ATTACK_WAVEFORMS + ("replay", "delay", "drop")
+
+
 @dataclass(frozen=True, kw_only=True)
 class Attack:
-    """One false-data-injection attack on the acceleration channel's ctrl."""
+    """One attack: a kind of signal applied at one place (``target``) of the step loop to a
+    set of followers and axes within the time window [start, stop).
 
-    kind: Literal["sinusoid", "bias"] = spec(doc="sinusoid: a sin(w t + p); bias: constant a")
+    Units follow the target: m/s^2 on the actuator's acceleration channel, m on the position
+    sensor, m (or m/s for ``state: velocity``) on a broadcast observer state.
+    """
+
+    kind: Literal["sinusoid", "bias", "ramp", "noise", "bernoulli", "replay", "delay",
+                  "drop"] = spec(
+        doc="sinusoid: a sin(w t + p); bias: constant a (step); ramp: a (t - start), a stress "
+        "test that breaks the bounded-attack assumption; noise: Gaussian, standard deviation "
+        "a; bernoulli: a while a coin drawn every `period` s shows on (probability "
+        "`probability`); replay: the signal recorded over [record_start, record_stop) is "
+        "played back in place of the true one; delay (broadcast only): neighbours receive "
+        "the state of `delay` s earlier; drop (broadcast only): each step the broadcast is "
+        "lost with probability `probability` and neighbours hold the last one received")
+    target: Literal["actuator", "sensor", "broadcast"] = spec(
+        "actuator", doc="actuator: added to the acceleration channel's ctrl (omega of (3.1)); "
+        "sensor: added to the position sensor reading (spoofing); broadcast: applied to the "
+        "observer state a follower sends its out-neighbours")
     robots: tuple[int, ...] = spec(doc="attacked robot numbers (followers)", min_length=1)
     axes: tuple[Literal["x", "y"], ...] = spec(("x", "y"), doc="attacked axes", min_length=1)
-    amplitude: float = spec(doc="amplitude a", unit="m/s^2")
-    frequency: float = spec(0.0, doc="angular frequency w", unit="rad/s")
-    phase: float = spec(0.0, doc="phase p", unit="rad")
+    amplitude: float | None = spec(
+        None, doc="a of the waveform kinds (ramp: its rate, per s); required for them",
+        unit="target's unit")
+    frequency: float = spec(0.0, doc="angular frequency w (sinusoid)", unit="rad/s")
+    phase: float = spec(0.0, doc="phase p (sinusoid)", unit="rad")
+    probability: float = spec(0.5, doc="probability of on (bernoulli) or of a loss (drop)",
+                              ge=0.0, le=1.0)
+    period: float = spec(0.0, doc="hold time of each bernoulli draw; 0 draws every control "
+                         "step", unit="s", ge=0.0)
+    delay: float = spec(0.0, doc="delay of the broadcast (delay)", unit="s", ge=0.0)
+    record_start: float | None = spec(None, doc="replay: start of the recorded window",
+                                      unit="s", ge=0.0)
+    record_stop: float | None = spec(None, doc="replay: end of the recorded window (at most "
+                                     "start)", unit="s", ge=0.0)
+    state: Literal["position", "velocity"] = spec(
+        "position", doc="broadcast waveform kinds: which broadcast state is corrupted")
+    seed: int | None = spec(None, doc="seed of noise, bernoulli and drop; null derives one "
+                            "from the scenario seed and the attack's index", ge=0)
     start: float = spec(doc="window start", unit="s", ge=0.0)
     stop: float = spec(doc="window end (exclusive)", unit="s", ge=0.0)
 
@@ -361,11 +430,12 @@ class Scenario:
     controller: Controller = spec(doc="the control law")
     nonlinearity: Nonlinearity = spec(Nonlinearity(), doc="the plant's nonlinearities")
     physics: Physics = spec(Physics(), doc="MuJoCo options")
-    attacks: tuple[Attack, ...] = spec((), doc="FDI attacks on the actuator ctrl")
+    attacks: tuple[Attack, ...] = spec((), doc="attacks on actuators, sensors and broadcasts")
     video: Video = spec(Video(), doc="the MP4")
     realism: Realism = spec(Realism(), doc="physical effects beyond the ideal plant")
     seed: int = spec(0, doc="seed of every random source (fits a signed 64-bit integer)", ge=0,
                      le=SEED_MAX)
+    swarm: Swarm | None = spec(None, doc="generate robots, graph and formation for a swarm")
 
 
 # --------------------------------------------------------------------------- parsing

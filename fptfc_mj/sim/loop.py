@@ -107,10 +107,13 @@ class StepLoop:
         self.leader_ref = signals.leader_reference(sc, self.t)            # (K, 3, 2)
         self.offsets = signals.formation_offsets(sc, self.t)              # (K, R, 3, 2)
         self.rho, self.rho_dot = rho_table(sc, self.t)
-        self.omega = attack_lib.total_signal(sc.attacks, self.t, R)       # (K, R, 2)
         self.controller = controllers.make(sc, len(self.fi))
-        self.sensor_chain: list = realism.sensor_chain(sc)
-        self.channel_chain: list = realism.channel_chain(sc)
+        # attacks (fptfc_mj/attacks.py): omega per step; sensor and broadcast attacks are
+        # stages of the chains, after the realism section's own
+        self.actuator_attacks, spoof, corrupt = attack_lib.stages([sc], self.dt)
+        self.attack_stages = [_Batch1Sensor(s) for s in spoof], corrupt
+        self.sensor_chain: list = realism.sensor_chain(sc) + self.attack_stages[0]
+        self.channel_chain: list = realism.channel_chain(sc) + corrupt
         self.follower_offsets = np.ascontiguousarray(self.offsets[:, self.fi])  # (K, N, 3, 2)
         self.leader_targets = self.leader_ref[:, None] + self.offsets[:, self.li]  # (K, L, 3, 2)
         kp, kd = sc.leader.tracking_gains
@@ -126,9 +129,11 @@ class StepLoop:
             w = stage.apply(k, w)
         return w
 
-    def observe(self, w: np.ndarray, state=None) -> None:
+    def observe(self, w: np.ndarray, state=None, *, first: bool = False) -> None:
         c = self.controller
         f = self.fsel
+        if first and self.sc.observer.start_at_sensed:
+            c.s0_hat = w[None, f].copy()
         if c.needs_true_state:  # the full-state oracle baseline only
             c.observe(w[None, f], true_state=(state[0][None, f], state[1][None, f]))
         else:
@@ -151,7 +156,9 @@ class StepLoop:
         return u
 
     def attack(self, k: int, u_cmd: np.ndarray) -> np.ndarray:
-        u = u_cmd + self.omega[k]
+        omega, active = self.actuator_attacks.omega(k, u_cmd[None])
+        self._omega, self._active = omega[0], active[0]
+        u = u_cmd + self._omega
         if self.limit is not None:
             u = np.clip(u, -self.limit, self.limit)
         return u
@@ -173,8 +180,17 @@ class StepLoop:
         a["pos_hat"][k, fi] = c.s0_hat[0]
         a["vel_hat"][k, fi] = c.s1_hat[0]
         a["u_cmd"][k] = u_cmd
-        a["attack"][k] = self.omega[k]
+        a["attack"][k] = self._omega
         a["u_applied"][k] = u_applied
+        active = self._active * np.uint8(attack_lib.ACTIVE_BITS["actuator"])
+        for stage in self.attack_stages[0]:
+            a["sensor_attack"][k] = stage.stage.delta[0]
+            active |= stage.stage.active[0] * np.uint8(attack_lib.ACTIVE_BITS["sensor"])
+        a["broadcast_error"][k, fi] = 0.0
+        for stage in self.attack_stages[1]:
+            a["broadcast_error"][k, fi] = stage.error[0]
+            active[fi] |= stage.active[0] * np.uint8(attack_lib.ACTIVE_BITS["broadcast"])
+        a["attack_active"][k] = active
         for key, value in c.telemetry().items():
             a[key][k, fi] = value[0]
         a["rho"][k], a["rho_dot"][k] = self.rho[k], self.rho_dot[k]
@@ -237,7 +253,7 @@ class StepLoop:
         for k in range(self.K):
             w = self.sense(k)
             state = plant.state()
-            self.observe(w, state)
+            self.observe(w, state, first=k == 0)
             received = self.communicate(k)
             u_cmd = self.control(k, w, received)
             u_applied = self.attack(k, u_cmd)
@@ -264,6 +280,16 @@ class StepLoop:
         return RunResult(log.finished(), self.scene, seconds, complete, error)
 
 
+
+
+class _Batch1Sensor:
+    """A batched sensor stage of :mod:`fptfc_mj.attacks` in the (R, 2) sensor chain."""
+
+    def __init__(self, stage):
+        self.stage = stage
+
+    def apply(self, k: int, w: np.ndarray) -> np.ndarray:
+        return self.stage.apply(k, w[None])[0]
 
 
 def _selector(index: np.ndarray):

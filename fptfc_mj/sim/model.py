@@ -16,6 +16,9 @@ ROLE_RGBA = {
     "follower": (0.20, 0.45, 0.85, 1.0),
 }
 ATTACKED_RGBA = (0.90, 0.15, 0.15, 1.0)
+MAX_MATERIALS = 1000
+"""MuJoCo's renderer holds at most this many materials (mjMAXMATERIAL); each robot brings
+two, so larger swarms colour their geoms by rgba instead (same colours, no materials)."""
 
 
 @dataclass(frozen=True)
@@ -120,6 +123,12 @@ def build(
         robot.model = robot_name(number, is_leader)
         role = "leader" if is_leader else "follower"
         robot.find("material", "body").rgba = ROLE_RGBA[role]
+        if 2 * len(initial_position) + 1 > MAX_MATERIALS:
+            for geom in robot.find_all("geom"):
+                material = geom.material
+                geom.material, geom.rgba = None, material.rgba
+            for material in robot.find_all("material"):
+                material.remove()
         chassis = robot.find("geom", "chassis")
         chassis.mass = mass
         chassis.size = (radius, 0.04)
@@ -136,18 +145,28 @@ def build(
         mount.attach(robot)
         names.append(robot.model)
         roles.append(0 if is_leader else 1)
+    # The initial positions go in a keyframe (the slide joints' reference is the origin), so
+    # that model.xml reloads to the same initial state. When each robot has only its x and y
+    # slide joints, robot i owns qpos 2i, 2i + 1 and the scene is serialised once (checked
+    # after compiling); otherwise the keyframe is read off a first compile.
+    joints = [j.name for j in arena.find_all("joint")]
+    simple = joints == ["x", "y"] * len(names)
+    if simple:
+        qpos0 = np.asarray(initial_position, float).reshape(-1)
+    else:
+        model = mujoco.MjModel.from_xml_string(arena.to_xml_string(precision=17),
+                                               arena.get_assets())
+        qpos0 = model.qpos0.copy()
+        for name, (x, y) in zip(names, np.asarray(initial_position, float)):
+            qpos0[model.joint(f"{name}/x").qposadr[0]] = x
+            qpos0[model.joint(f"{name}/y").qposadr[0]] = y
+    arena.keyframe.add("key", name="initial", qpos=qpos0)
     xml = arena.to_xml_string(precision=17)
     model = mujoco.MjModel.from_xml_string(xml, arena.get_assets())
-    qpos0 = model.qpos0.copy()
     for name, (x, y) in zip(names, np.asarray(initial_position, float)):
-        qpos0[model.joint(f"{name}/x").qposadr[0]] = x
-        qpos0[model.joint(f"{name}/y").qposadr[0]] = y
-    # qpos0 lives in the XML as each joint's "ref"-free initial state: write it through a
-    # keyframe so that model.xml reloads to the same initial state.
-    key = arena.keyframe.add("key", name="initial", qpos=qpos0)
-    del key
-    xml = arena.to_xml_string(precision=17)
-    model = mujoco.MjModel.from_xml_string(xml, arena.get_assets())
+        adr = (model.joint(f"{name}/x").qposadr[0], model.joint(f"{name}/y").qposadr[0])
+        if tuple(model.key_qpos[0, list(adr)]) != (x, y):
+            raise RuntimeError(f"initial keyframe misses {name}: qpos {adr}")
     return Scene(xml=xml, model=model, names=tuple(names), roles=np.array(roles, dtype=np.int8))
 
 
