@@ -25,10 +25,15 @@ def terms(s0, s1) -> tuple:
 
 def combine(values: tuple, coeffs: np.ndarray):
     """sum_i coeffs[i] * values[i]: r(s) of (4.1) from its :func:`terms`."""
+    coeffs = np.asarray(coeffs)
+    if coeffs.ndim == 1:                      # one set: plain floats, zero terms skipped
+        pairs = [(c, v) for c, v in zip(coeffs.tolist(), values) if c]
+    else:                                     # per variant of a batch: (6, batch, 1, 1)
+        nonzero = coeffs.reshape(coeffs.shape[0], -1).any(axis=1)
+        pairs = [(coeffs[i], v) for i, v in enumerate(values) if nonzero[i]]
     out = None
-    for c, v in zip(coeffs, values):
-        if np.any(c):  # c: a scalar, or per variant of a batch (batch, 1, 1)
-            out = c * v if out is None else out + c * v
+    for c, v in pairs:
+        out = c * v if out is None else out + c * v
     return np.zeros_like(values[0], dtype=float) if out is None else out
 
 
