@@ -5,6 +5,10 @@ Run: python benchmarks/bench_loop.py [--horizon S] [--json PATH]
 
 from __future__ import annotations
 
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco
+
 import argparse
 import json
 import time

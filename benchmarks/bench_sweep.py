@@ -16,6 +16,10 @@ Run: python benchmarks/bench_sweep.py [--batch 16] [--steps 2000] [--swarm-steps
 
 from __future__ import annotations
 
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco
+
 import argparse
 import json
 import time

@@ -6,6 +6,10 @@ Run: python benchmarks/bench_video.py [--seconds S] [--json PATH]
 
 from __future__ import annotations
 
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco
+
 import argparse
 import json
 import tempfile
