@@ -38,7 +38,7 @@ from fptfc_mj.scenario import robot_numbers, signals, to_dict
 from fptfc_mj.scenario.schema import Realism, Scenario
 from fptfc_mj.scenario.signals import rho_table
 from fptfc_mj.sim import model as scene_model
-from fptfc_mj.sim.loop import RunResult, build_scene
+from fptfc_mj.sim.loop import RunResult, build_scene, sense_through
 from fptfc_mj.sim.model import Scene
 from fptfc_mj.sim.plant import Indices
 
@@ -229,10 +229,7 @@ class BatchLoop:
 
     # ------------------------------------------------------------------ stages
     def sense(self, k: int) -> np.ndarray:
-        w = self.plant.sense()
-        for stage in self.sensor_chain:
-            w = stage.apply(k, w)
-        return w
+        return sense_through(self.plant, self.sensor_chain, k)
 
     def observe(self, w: np.ndarray, state=None, *, first: bool = False) -> None:
         wf = w[:, self.fi]

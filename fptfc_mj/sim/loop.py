@@ -124,10 +124,7 @@ class StepLoop:
 
     # ------------------------------------------------------------------ stages
     def sense(self, k: int) -> np.ndarray:
-        w = self.plant.sense()
-        for stage in self.sensor_chain:
-            w = stage.apply(k, w)
-        return w
+        return sense_through(self.plant, self.sensor_chain, k)
 
     def observe(self, w: np.ndarray, state=None, *, first: bool = False) -> None:
         c = self.controller
@@ -290,6 +287,14 @@ class _Batch1Sensor:
 
     def apply(self, k: int, w: np.ndarray) -> np.ndarray:
         return self.stage.apply(k, w[None])[0]
+
+
+def sense_through(plant, chain: list, k: int) -> np.ndarray:
+    """The ``sense`` stage: the plant's position sensors, then each ``sensor_chain`` stage."""
+    w = plant.sense()
+    for stage in chain:
+        w = stage.apply(k, w)
+    return w
 
 
 def _selector(index: np.ndarray):
