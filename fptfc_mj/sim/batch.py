@@ -32,7 +32,7 @@ from fptfc_mj import controllers
 from fptfc_mj.controllers.base import Reference
 from fptfc_mj.controllers.leader import LeaderTracker
 from fptfc_mj.errors import DivergenceError
-from fptfc_mj.method.dynamics import coefficients, drift
+from fptfc_mj.method.dynamics import coefficients, drifts
 from fptfc_mj.output.log import TrajectoryLog
 from fptfc_mj.scenario import robot_numbers, signals, to_dict
 from fptfc_mj.scenario.schema import Realism, Scenario
@@ -102,8 +102,9 @@ class BatchPlant:
 
     def _write_biases(self) -> None:
         s0, s1 = self.state()
-        self._ctrl[:, self.ix.bias1] = self._fmask * drift(s0, s1, self._c1)
-        self._ctrl[:, self.ix.bias2] = self._fmask * drift(s0, s1, self._c2)
+        r1, r2 = drifts(s0, s1, self._c1, self._c2)
+        self._ctrl[:, self.ix.bias1] = self._fmask * r1
+        self._ctrl[:, self.ix.bias2] = self._fmask * r2
 
     def step(self, substeps: int = 1, *, ids: np.ndarray | None = None) -> list[list[str]]:
         """Advance ``substeps`` physics steps with ``cmd`` held; per variant, the names of
