@@ -3,7 +3,9 @@ scenario or a batch of variants, and time each stage of the step.
 
 Stage times come from wrapping the core's stage methods (and the controller's and the
 plant's) with counters for one extra run; the wrappers cost ~0.3 µs per call, so the run
-that gives the loop's own cost is made without them.
+that gives the loop's own cost is made without them. A fused run (``Simulation.stepping``
+"fused") calls no stage method: its profile is that of the same run through the stage
+methods (``fused=False``), beside that run's own loop time.
 """
 
 from __future__ import annotations
@@ -89,10 +91,25 @@ def run_single(sc, scene=None, *, profile: bool = False) -> dict:
     sim = Simulation(sc, scene=scene)
     result = sim.run()
     out = {"us_per_step": 1e6 * result.loop_seconds / sim.K, "xml": result.scene.xml,
-           "steps": sim.K, "physics_steps": sim.K * sim.div, "complete": result.complete}
+           "steps": sim.K, "physics_steps": sim.K * sim.div, "complete": result.complete,
+           "stepping": sim.stepping}
     if profile:
-        out["stages_us"] = _profile(Simulation(sc, scene=scene))
+        out.update(_staged(sim.stepping, lambda: Simulation(sc, scene=scene, fused=False)))
     return out
+
+
+def _staged(stepping: str, make) -> dict:
+    """A fused run's staged twin, timed (its loop, then per stage: what the fused step saves
+    and where the stage methods spend), or a staged run's stage profile."""
+    if stepping != "fused":
+        return {"stages_us": _profile(make())}
+    sim = make()
+    sim.run()
+    fused = make()
+    fused.use_fused = True
+    fused.reset()
+    return {"staged_us_per_step": 1e6 * sim.loop_seconds / sim.K, "stages_us": _profile(make()),
+            "fused_stages_us": _profile(fused)}
 
 
 def run_batched(variants, scene, *, profile: bool = False) -> dict:
@@ -103,9 +120,10 @@ def run_batched(variants, scene, *, profile: bool = False) -> dict:
     Simulation(short, scene=scene).run()
     sim = Simulation(variants, scene=scene)
     sim.run()
-    out = {"seconds": sim.loop_seconds, "steps": sim.K}
+    out = {"seconds": sim.loop_seconds, "steps": sim.K, "stepping": sim.stepping}
     if profile:
-        out["stages_us"] = _profile(Simulation(variants, scene=scene))
+        out.update(_staged(sim.stepping, lambda: Simulation(variants, scene=scene,
+                                                            fused=False)))
     return out
 
 

@@ -29,6 +29,7 @@ def measure(name: str, horizon: float) -> dict:
     return {"scenario": name, "loop_us_per_step": run["us_per_step"],
             "control_steps": run["steps"], "physics_steps": run["physics_steps"],
             "mj_step_us": phys_us, "ratio": loop_s / (phys_us * run["physics_steps"]),
+            "stepping": run["stepping"], "staged_us_per_step": run.get("staged_us_per_step"),
             "stages_us": run["stages_us"]}
 
 
@@ -43,6 +44,11 @@ def main() -> None:
         print(f"{name}: loop {r['loop_us_per_step']:.1f} µs per control step, mj_step "
               f"{r['mj_step_us']:.1f} µs x {r['physics_steps'] // r['control_steps']} per "
               f"control step: ratio {r['ratio']:.1f} x")
+        if r["staged_us_per_step"] is not None:
+            print(f"    fused step; the same run through the stage methods "
+                  f"{r['staged_us_per_step']:.1f} µs per control step, by stage:")
+        else:
+            print(f"    {r['stepping']}; by stage:")
         for stage, us in r["stages_us"].items():
             print(f"    {stage:<24}{us:8.1f} µs/step")
     if a.json:

@@ -51,7 +51,11 @@ def throughput(batch: int, steps: int) -> dict:
     physics = batch_physics(scene.model, batch, run["steps"])
     return {"batch": batch, "steps": run["steps"], "batched_variant_steps_per_s": batched,
             "batch_physics_sim_steps_per_s": physics, "ratio": batched / physics,
-            "stages_us": run["stages_us"]}
+            "stepping": run["stepping"], "stages_us": run["stages_us"],
+            "staged_us_per_step": run.get("staged_us_per_step"),
+            "fused_stages_us": run.get("fused_stages_us"),
+            "staged_variant_steps_per_s": (batch * 1e6 / run["staged_us_per_step"]
+                                           if run.get("staged_us_per_step") else None)}
 
 
 def swarm(followers: int, steps: int, *, profile: bool = False) -> dict:
@@ -81,6 +85,9 @@ def main() -> None:
     print(f"sweep, paper scenario, {a.batch} variants x {t['steps']} steps: batched core "
           f"{t['batched_variant_steps_per_s']:.0f} variant-steps/s, physics-only Batch "
           f"{t['batch_physics_sim_steps_per_s']:.0f} sim-steps/s: ratio {t['ratio']:.2f}")
+    if t["staged_variant_steps_per_s"]:
+        print(f"    fused step; the same batch through the stage methods "
+              f"{t['staged_variant_steps_per_s']:.0f} variant-steps/s, by stage:")
     for stage, us in t["stages_us"].items():
         print(f"    {stage:<24}{us:10.1f} µs per batch step")
     rows = [swarm(n, a.swarm_steps, profile=n == 999) for n in (8, 99, 999)]

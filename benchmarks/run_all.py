@@ -38,6 +38,22 @@ def _top(stages: dict[str, float], n: int = 4) -> str:
     return ", ".join(f"{k.removeprefix('stage ')} {v:.0f} µs" for k, v in rows[:n])
 
 
+def _where(run: dict, per: str, physics_us: float | None = None) -> str:
+    """What a run's time goes to: the fused step's physics and kernels (and what the stage
+    methods would take), or the costliest stages of a staged run."""
+    if run.get("stepping") != "fused":
+        return f"{run.get('stepping', 'staged')}; per {per}: " + _top(run["stages_us"])
+    if physics_us is None:
+        physics_us = run.get("fused_stages_us", {}).get("plant.step")
+    text = "fused step"
+    if physics_us is not None:
+        text += f"; physics {physics_us:.0f} µs per {per}, the kernels and their calls the rest"
+    staged = run.get("staged_us_per_step")
+    if staged:
+        text += f" (through the stage methods: {staged:.0f} µs per {per})"
+    return text
+
+
 def targets(r: dict) -> list[tuple[str, str, str, bool, str]]:
     """(what, measured, target, met, what limits it) per target of the issue."""
     out = []
@@ -48,19 +64,20 @@ def targets(r: dict) -> list[tuple[str, str, str, bool, str]]:
                     f"{ratio:.1f} x ({loop['loop_us_per_step']:.0f} µs vs "
                     f"{loop['physics_steps'] // loop['control_steps']} x "
                     f"{loop['mj_step_us']:.1f} µs)", "<= 3 x (stretch 2 x)", ratio <= 3.0,
-                    "per control step: " + _top(loop["stages_us"])))
+                    _where(loop, "control step", loop["mj_step_us"] * loop["physics_steps"]
+                           / loop["control_steps"])))
     sw = r["sweep"]["throughput"]
     per_step_phys = 1e6 * sw["batch"] / sw["batch_physics_sim_steps_per_s"]
     out.append((f"batched sweep {sw['batch']} variants / physics-only Batch",
                 f"{sw['ratio']:.2f}", ">= 0.7", sw["ratio"] >= 0.7,
-                f"per batch step (Batch physics alone {per_step_phys:.0f} µs): "
-                + _top(sw["stages_us"])))
+                f"Batch physics alone {per_step_phys:.0f} µs per batch step; "
+                + _where(sw, "batch step")))
     big = r["sweep"]["scaling"][-1]
     out.append((f"{big['robots']} robots at a 1 kHz step / real time",
                 f"{big['real_time_factor']:.2f} x ({big['loop_us_per_step']:.0f} µs per 1 ms "
                 f"step)", ">= 1 x", big["real_time_factor"] >= 1.0,
                 f"mj_step of that model alone {big['mj_step_us_per_step']:.0f} µs; "
-                + _top(big["stages_us"])))
+                + _where(big, "step")))
     job = r["job"]
     out.append(("main job `fptfc-mj run scenarios/paper.yaml` / bare Renderer, same frames",
                 f"{job['ratio']:.2f} ({job['job_s']:.0f} s vs {job['bare_renderer_s']:.0f} s, "

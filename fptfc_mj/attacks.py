@@ -86,6 +86,11 @@ class Injection:
         if s.kind == "replay" and s.record_start <= t < s.record_stop:
             self.recorded.append(clean[self.idx].copy())
 
+    def wave_values(self, t):
+        """A waveform kind's value at t (a time or an array of times): the one evaluation
+        that :meth:`delta` and :meth:`ActuatorStage.table` share."""
+        return self.wave.waveform(np.asarray(t, float))
+
     def delta(self, k: int, t: float, clean: np.ndarray) -> np.ndarray:
         """(rows, axes) value to add to ``clean[rows, axes]`` at step k (inside the window).
 
@@ -95,7 +100,7 @@ class Injection:
         if self.k_start is None:
             self.k_start = k
         if self.wave is not None:
-            return np.full(shape, float(self.wave.waveform(np.array(t))))
+            return np.full(shape, float(self.wave_values(t)))
         if self.plugin is not None:
             out = np.asarray(self.plugin.delta(k, t, clean), float)
             if out.shape != shape:
@@ -163,6 +168,30 @@ class ActuatorStage:
                 if inj.active(t):
                     omega[b][inj.idx] += inj.delta(k, t, u_cmd[b])
                     _flag(active, b, inj.rows)
+        return omega, active
+
+
+    def tabled(self) -> bool:
+        """Whether every injection is a waveform kind (no random stream, no recording, no
+        registered kind): omega is then a function of time alone (:meth:`table`)."""
+        return all(inj.wave is not None for v in self.per_variant for inj in v)
+
+    def table(self, k0: int, k1: int, robots: int) -> tuple[np.ndarray, np.ndarray]:
+        """(omega (k1 - k0, batch, R, 2), active (k1 - k0, batch, R)) of steps k0 .. k1-1 at
+        once, as :meth:`omega` gives them step by step (waveform kinds only: :meth:`tabled`);
+        the fused step reads its rows."""
+        t = np.arange(k0, k1) * self.dt
+        omega = np.zeros((t.size, len(self.per_variant), robots, 2))
+        active = np.zeros((t.size, len(self.per_variant), robots), bool)
+        for b, injections in enumerate(self.per_variant):
+            for inj in injections:
+                on = (inj.spec.start <= t) & (t < inj.spec.stop)
+                if not on.any():
+                    continue
+                mine = omega[:, b]
+                mine[:, inj.rows[:, None], inj.cols[None, :]] += np.where(
+                    on, inj.wave_values(t), 0.0)[:, None, None]
+                active[:, b, inj.rows] |= on[:, None]
         return omega, active
 
 

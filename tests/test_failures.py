@@ -27,7 +27,13 @@ SLOW_DIVERGENCE = "observer.y1=2010"    # |1 - y1 dt| = 1.01: diverges at t = 0.
 STARTUP = 3.0
 LONG = 120
 """Horizon (s) of the runs a signal interrupts: at least ~8 s of loop even on a quiet
-machine with the compiled step, so the signal sent STARTUP s after start lands in it."""
+machine, so the signal sent STARTUP s after start lands in it (with STAGED: ~80 µs a step;
+a fused run of the paper scenario takes ~12 µs a step, and asks its stop flag every 500
+steps: ``test_stop_flag_ends_a_fused_run_after_that_chunk``)."""
+STAGED_SET = "realism.sensor={noise_std: 1.0e-9}"
+"""A sensor stage (a nanometre of noise) keeps a run on the stage methods, which ask the
+stop flag after every step (the tests that count polls)."""
+STAGED = ("--set", STAGED_SET)
 
 SMALL_VIDEO = ("--set", "video.width=160", "--set", "video.height=120", "--set",
                "video.fps=20")
@@ -84,7 +90,8 @@ def test_signal_to_a_real_run_ends_it_cleanly(tmp_path, sig, code):
     out = tmp_path / "run"
     video = sig == signal.SIGINT and _has_video()
     p = _cli("run", str(PAPER), "--out", str(out), "--no-figures", "--no-report",
-             "--horizon", str(LONG), *(SMALL_VIDEO if video else ("--no-video",)), cwd=tmp_path)
+             "--horizon", str(LONG), *STAGED, *(SMALL_VIDEO if video else ("--no-video",)),
+             cwd=tmp_path)
     first = p.stderr.readline()                 # printed once the scenario is loaded
     assert "simulating" in first, first
     time.sleep(STARTUP)                         # into the loop (20 s take several seconds)
@@ -103,10 +110,25 @@ def test_signal_to_a_real_run_ends_it_cleanly(tmp_path, sig, code):
 
 def test_stop_flag_in_process_ends_the_loop_at_that_step():
     calls = []
-    result = Simulation(paper_with("horizon=0.05")).run(
+    result = Simulation(paper_with("horizon=0.05"), fused=False).run(
         stop_flag=lambda: calls.append(1) or len(calls) >= 7)
     assert not result.complete and result.arrays["t"].size == 7
     assert result.error == "interrupted at t = 0.0060 s"
+
+
+def test_stop_flag_ends_a_fused_run_after_that_chunk():
+    """Asked after step 1 (a flag already set stops a run there, as through the stages),
+    then at steps 500, 1000, ..."""
+    from fptfc_mj.sim import fused
+
+    calls = []
+    sim = Simulation(paper_with("horizon=2.0"))
+    result = sim.run(stop_flag=lambda: calls.append(1) or len(calls) >= 3)
+    if sim.stepping != "fused":
+        pytest.skip(sim.stepping)
+    steps = 2 * fused.CHUNK             # asked at steps 1, CHUNK and 2 CHUNK
+    assert not result.complete and result.arrays["t"].size == steps
+    assert result.error == f"interrupted at t = {(steps - 1) * 0.001:.4f} s"
 
 
 @pytest.mark.parametrize("attr,what", [("s0_hat", "position estimate"),
@@ -261,7 +283,7 @@ def test_stop_during_render_keeps_the_frames_and_marks_incomplete(tmp_path, monk
     fake = _FakeVideo()
     monkeypatch.setitem(sys.modules, "fptfc_mj.output.video",
                         types.SimpleNamespace(write_video=fake.write_video))
-    sc = paper_with("horizon=0.5", "video.fps=60")
+    sc = paper_with("horizon=0.5", "video.fps=60", STAGED_SET)
     polls = []
 
     def stop():                      # the loop polls once per step (500), one check after it,
@@ -293,7 +315,7 @@ def test_the_reference_and_T_phi_runs_step_in_one_batch_with_the_run():
 
 
 def test_a_stop_in_the_simulation_stops_the_companions_too(tmp_path):
-    sc = paper_with("horizon=0.2")
+    sc = paper_with("horizon=0.2", STAGED_SET)
     polls = []
 
     def stop():
@@ -402,7 +424,8 @@ def test_divergent_rerun_leaves_a_playable_mp4_and_the_good_run_intact(tmp_path)
 def test_stop_during_a_real_render(tmp_path):
     """output.video removes its partial file when the render is cut: the run says so."""
     pytest.importorskip("fptfc_mj.output.video")
-    sc = paper_with("horizon=0.5", "video.width=160", "video.height=120", "video.fps=20")
+    sc = paper_with("horizon=0.5", "video.width=160", "video.height=120", "video.fps=20",
+                    STAGED_SET)
     polls = []
     outcome = _quick(sc, tmp_path / "v", video=True,
                      stop_flag=lambda: polls.append(1) or len(polls) > 500 + 1 + 3)
@@ -465,7 +488,7 @@ def test_second_sigint_skips_the_render_and_keeps_the_rest(tmp_path):
     pytest.importorskip("fptfc_mj.output.video")
     out = tmp_path / "run"
     p = _cli("run", str(PAPER), "--out", str(out), "--no-figures", "--no-report", "--horizon",
-             str(LONG), cwd=tmp_path)
+             str(LONG), *STAGED, cwd=tmp_path)
     assert "simulating" in p.stderr.readline()
     time.sleep(STARTUP)
     p.send_signal(signal.SIGINT)

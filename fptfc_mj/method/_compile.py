@@ -39,9 +39,11 @@ _PACKAGE = Path(__file__).resolve().parents[1]
 
 
 def _digest() -> str:
-    """Of the sources holding scalar-form equations and kernels (method/, controllers/)."""
+    """Of the sources holding scalar-form equations and kernels (method/, controllers/,
+    sim/: the plant's, the core's and the fused step's kernels call the others)."""
     h = hashlib.sha256()
-    for path in sorted([*_PACKAGE.glob("method/*.py"), *_PACKAGE.glob("controllers/*.py")]):
+    for path in sorted([*_PACKAGE.glob("method/*.py"), *_PACKAGE.glob("controllers/*.py"),
+                        *_PACKAGE.glob("sim/*.py")]):
         h.update(path.name.encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:16]

@@ -49,6 +49,7 @@ from fptfc_mj.method import _compile
 from fptfc_mj.scenario import Scenario, signals, to_dict
 from fptfc_mj.scenario.derived import derived
 from fptfc_mj.scenario.signals import rho_table
+from fptfc_mj.sim import fused as fused_lib
 from fptfc_mj.sim import plants, realism
 from fptfc_mj.trajectory import TrajectoryLog
 
@@ -122,10 +123,13 @@ class Simulation:
             of the single run).
         scene: a scene built before for the same robots (e.g. by another Simulation), reused.
         threads: MuJoCo threads stepping a batch.
+        fused: step in the compiled fused step (:mod:`fptfc_mj.sim.fused`) where every
+            stage allows it (:attr:`stepping` says whether and why not); False: always
+            through the stage methods (the same numbers, bit for bit).
     """
 
     def __init__(self, scenarios: Scenario | Sequence[Scenario], *, plant: str = "mujoco",
-                 batch: int = 1, scene=None, threads: int = 1):
+                 batch: int = 1, scene=None, threads: int = 1, fused: bool = True):
         if isinstance(scenarios, Scenario):
             variants = [scenarios] * int(batch)
         else:
@@ -171,6 +175,7 @@ class Simulation:
         self._all_see = bool(self.sees_attack.all())
         # a batch keeps stepping the variants that diverged: quiet their floating warnings
         self._quiet = _quiet if B > 1 else contextlib.nullcontext
+        self.use_fused = bool(fused)
         self.reset()
 
     # ------------------------------------------------------------------ set-up
@@ -239,6 +244,23 @@ class Simulation:
         self._sensor_truth = self._channel_truth = None
         self._omega = np.zeros((self.B, self.R, 2))
         self._actuator_active = np.zeros((self.B, self.R), bool)
+        self._fused = fused_lib.plan(self) if self.use_fused else None
+        if self._fused is not None:
+            self._fused.warm_up()
+
+    @property
+    def stepping(self) -> str:
+        """"fused" where the run steps in the compiled fused step, else why it steps
+        through the stage methods."""
+        if not self.use_fused:
+            return "staged: fused=False"
+        why = fused_lib.why_not(self) if self._fused is None else self._fused.why_not()
+        return "fused" if why is None else "staged: " + why
+
+    def _fusable(self) -> bool:
+        """Whether the next steps can be fused (checked at each call: a user may add a
+        stage to a chain after the reset)."""
+        return self._fused is not None and self._fused.why_not() is None
 
     @property
     def time(self) -> float:
@@ -548,32 +570,45 @@ class Simulation:
     def step(self, n: int = 1) -> None:
         """``n`` control steps (fewer where the horizon or divergence comes first)."""
         start = time.perf_counter()
-        for _ in range(int(n)):
-            if self.done:
-                break
-            self.commit()
+        n = int(n)
+        if n > 0 and not self.done and self._fusable():
+            if self._pending is not None:   # a prepared step is committed as prepared
+                self.commit()
+                n -= 1
+            self._fused.advance(min(self.K, self.k + n))
+        else:
+            for _ in range(n):
+                if self.done:
+                    break
+                self.commit()
         self.loop_seconds += time.perf_counter() - start
 
     def run(self, *, progress=None, stop_flag=None):
         """From t = 0 to the horizon: a :class:`RunResult` at B = 1, a list otherwise.
 
         ``progress`` is called with the number of steps done (every 500); ``stop_flag()``
-        returning true ends the run at that step (interrupts), the running variants marked
-        interrupted.
+        returning true ends the run there (interrupts), the running variants marked
+        interrupted. It is asked after every step through the stage methods; in a fused run
+        after the first step, then every ``fused.CHUNK`` (500) steps, a few ms apart (no
+        signal handler runs inside a compiled call anyway).
         """
         if self.k:
             self.reset()
         start = time.perf_counter()
-        commit = self.commit
-        for k in range(self.K):
-            commit()
+        fused, chunk = self._fusable(), fused_lib.CHUNK
+        while not self.done:
+            if fused:   # step 1 alone: a flag set before the run stops it there
+                self._fused.advance(1 if self.k == 0 else
+                                    min(self.K, (self.k // chunk + 1) * chunk))
+            else:
+                self.commit()
             if not self.alive.any():
                 break
-            if progress is not None and (k + 1) % 500 == 0:
-                progress(k + 1)
+            if progress is not None and self.k % 500 == 0:
+                progress(self.k)
             if stop_flag is not None and stop_flag():
                 for b in np.where(self.alive)[0]:
-                    self._stop(b, f"interrupted at t = {self.t[k]:.4f} s")
+                    self._stop(b, f"interrupted at t = {self.t[self.k - 1]:.4f} s")
                 break
         self.loop_seconds += time.perf_counter() - start
         results = self.results()
@@ -584,17 +619,7 @@ _SQUARES = 8
 """Arrays the compiled divergence check takes at once (padded with empty ones): the state,
 the sensed positions, the input and up to four controller arrays."""
 _EMPTY = np.zeros(0)
-
-
-@_compile.kernel
-def _sum_squares(arrays):
-    """sum of x^2 over every entry of every (1-D) array: the divergence check's fast test
-    (no BLAS call per array)."""
-    total = 0.0
-    for x in arrays:
-        for i in range(x.size):
-            total += x[i] * x[i]
-    return total
+_sum_squares = fused_lib._sum_squares
 
 
 def _quiet():

@@ -1,0 +1,135 @@
+"""The fused step (fptfc_mj/sim/fused.py) against the stage methods it fuses: the same
+arrays, bit for bit, for a single run (the compiled loop that calls MuJoCo itself, and the
+Python loop around the kernels), a batch of differing variants, divergence and MuJoCo
+warnings; and the runs that must not be fused are not."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fptfc_mj.method import _compile
+from fptfc_mj.sim import fused
+from fptfc_mj.sim.core import Simulation
+from tests.conftest import paper_with
+
+pytestmark = pytest.mark.skipif(not _compile.enabled(), reason="the fused step is compiled")
+
+# the paper's attack (two followers, both axes) and a second one, inside a short horizon
+ATTACKS = ("attacks=[{kind: sinusoid, robots: [4, 7], axes: [x, y], amplitude: 0.5, "
+           "frequency: 2.0, start: 0.1, stop: 0.4}, {kind: ramp, robots: [7, 9], axes: [y], "
+           "amplitude: -3.0, start: 0.2, stop: 0.6}, {kind: bias, robots: [5], axes: [x], "
+           "amplitude: 0.7, start: 0.3, stop: 0.5}]")
+
+
+def _equal(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for key in a:
+        nan = a[key].dtype.kind == "f"
+        assert np.array_equal(a[key], b[key], equal_nan=nan), key
+
+
+def _pair(variants, **kw):
+    f, s = Simulation(variants, **kw), Simulation(variants, fused=False, **kw)
+    assert f.stepping == "fused" and s.stepping == "staged: fused=False"
+    return f, s
+
+
+@pytest.mark.parametrize("c_loop", [True, False], ids=["compiled-loop", "python-loop"])
+def test_a_single_run_fused_equals_the_stages(c_loop, monkeypatch):
+    if not c_loop:
+        monkeypatch.setattr(fused, "_C", None)
+    elif fused._C is None:
+        pytest.skip("libmujoco's C entry points are not found here")
+    sc = paper_with("horizon=0.7", ATTACKS, "controller.limit=30.0",
+                    "physics.control_divisor=2")
+    f, s = _pair(sc)
+    assert f._fused.single is c_loop
+    a, b = f.run(), s.run()
+    assert a.complete and b.complete
+    _equal(a.arrays, b.arrays)
+    assert np.abs(a.arrays["attack"]).max() > 0.5      # the attacks acted
+    # and the state left behind is the same: a step further by the stage methods
+    for sim in (f, s):
+        sim.reset()
+        sim.step(333)
+    _equal(f.arrays(), s.arrays())
+    np.testing.assert_array_equal(f.controller.beta1, s.controller.beta1)
+
+
+def test_step_n_and_prepare_commit_mix_with_fused_runs():
+    sc = paper_with("horizon=0.3", ATTACKS)
+    f, s = _pair(sc)
+    f.step(7)
+    p = f.prepare()                 # the two-phase step stays staged
+    f.commit(mu=p.mu * 0.5)
+    f.step(120)
+    s.step(7)
+    p = s.prepare()
+    s.commit(mu=p.mu * 0.5)
+    s.step(120)
+    assert f.k == s.k == 128
+    _equal(f.arrays(), s.arrays())
+
+
+def test_a_batch_of_variants_fused_equals_the_stages():
+    variants = [paper_with("horizon=0.5", ATTACKS, "performance.T_phi=0.3"),
+                paper_with("horizon=0.5", "performance.T_phi=2.0", "controller.limit=20.0"),
+                paper_with("horizon=0.5", ATTACKS, "observer.sees_attack=false",
+                           "nonlinearity.r2.pos=-2.0")]
+    f, s = _pair(variants)
+    for a, b in zip(f.run(), s.run()):
+        assert a.complete and b.complete
+        _equal(a.arrays, b.arrays)
+
+
+def test_a_diverging_variant_stops_alone_and_is_named_as_staged():
+    bad = ("attacks=[{kind: bias, robots: [4], amplitude: 1.0e308, start: 0.05, "
+           "stop: 0.2}]")
+    variants = [paper_with("horizon=0.2"), paper_with("horizon=0.2", bad),
+                paper_with("horizon=0.2")]
+    f, s = _pair(variants)
+    got, want = f.run(), s.run()
+    assert not got[1].complete and got[1].error == want[1].error
+    assert "follower_4" in got[1].error and got[0].complete and got[2].complete
+    for a, b in zip(got, want):
+        _equal(a.arrays, b.arrays)
+    single_f, single_s = _pair(variants[1])
+    a, b = single_f.run(), single_s.run()
+    assert not a.complete and a.error == b.error
+    _equal(a.arrays, b.arrays)
+
+
+def test_a_mujoco_warning_ends_a_fused_run_as_it_ends_a_staged_one():
+    # a velocity command far beyond what the solver integrates: MuJoCo flags bad QACC/QVEL
+    sc = paper_with("horizon=0.2", "attacks=[{kind: bias, robots: [6], amplitude: 1.0e150, "
+                    "start: 0.05, stop: 0.2}]")
+    f, s = _pair(sc)
+    a, b = f.run(), s.run()
+    assert not b.complete
+    assert a.error == b.error
+    _equal(a.arrays, b.arrays)
+
+
+@pytest.mark.parametrize("override, why", [
+    ("realism.sensor={noise_std: 0.01}", "a sensor or channel stage"),
+    ("attacks=[{kind: noise, robots: [4], amplitude: 0.1, start: 0.0, stop: 0.1}]",
+     "not a waveform"),
+    ("controller.kind=linear", "not the paper's"),
+])
+def test_what_the_kernels_do_not_know_steps_through_the_stages(override, why):
+    sim = Simulation(paper_with("horizon=0.05", override))
+    assert sim.stepping.startswith("staged: ") and why in sim.stepping
+    assert sim.run().complete
+
+
+def test_the_attack_table_equals_the_stage_step_by_step():
+    sc = paper_with("horizon=0.7", ATTACKS)
+    sim = Simulation(sc, fused=False)
+    stage = sim.actuator_attacks
+    omega, active = stage.table(50, 650, sim.R)
+    u = np.zeros((1, sim.R, 2))
+    for k in range(50, 650):
+        o, act = stage.omega(k, u)
+        np.testing.assert_array_equal(omega[k - 50], o)
+        np.testing.assert_array_equal(active[k - 50], act)
