@@ -105,11 +105,7 @@ def _staged(stepping: str, make) -> dict:
         return {"stages_us": _profile(make())}
     sim = make()
     sim.run()
-    fused = make()
-    fused.use_fused = True
-    fused.reset()
-    return {"staged_us_per_step": 1e6 * sim.loop_seconds / sim.K, "stages_us": _profile(make()),
-            "fused_stages_us": _profile(fused)}
+    return {"staged_us_per_step": 1e6 * sim.loop_seconds / sim.K, "stages_us": _profile(make())}
 
 
 def run_batched(variants, scene, *, profile: bool = False) -> dict:

@@ -53,7 +53,6 @@ def throughput(batch: int, steps: int) -> dict:
             "batch_physics_sim_steps_per_s": physics, "ratio": batched / physics,
             "stepping": run["stepping"], "stages_us": run["stages_us"],
             "staged_us_per_step": run.get("staged_us_per_step"),
-            "fused_stages_us": run.get("fused_stages_us"),
             "staged_variant_steps_per_s": (batch * 1e6 / run["staged_us_per_step"]
                                            if run.get("staged_us_per_step") else None)}
 

@@ -43,11 +43,10 @@ def _where(run: dict, per: str, physics_us: float | None = None) -> str:
     methods would take), or the costliest stages of a staged run."""
     if run.get("stepping") != "fused":
         return f"{run.get('stepping', 'staged')}; per {per}: " + _top(run["stages_us"])
-    if physics_us is None:
-        physics_us = run.get("fused_stages_us", {}).get("plant.step")
     text = "fused step"
     if physics_us is not None:
-        text += f"; physics {physics_us:.0f} µs per {per}, the kernels and their calls the rest"
+        text += (f"; physics alone {physics_us:.0f} µs per {per}, the kernels and their "
+                 "calls the rest")
     staged = run.get("staged_us_per_step")
     if staged:
         text += f" (through the stage methods: {staged:.0f} µs per {per})"
@@ -70,8 +69,7 @@ def targets(r: dict) -> list[tuple[str, str, str, bool, str]]:
     per_step_phys = 1e6 * sw["batch"] / sw["batch_physics_sim_steps_per_s"]
     out.append((f"batched sweep {sw['batch']} variants / physics-only Batch",
                 f"{sw['ratio']:.2f}", ">= 0.7", sw["ratio"] >= 0.7,
-                f"Batch physics alone {per_step_phys:.0f} µs per batch step; "
-                + _where(sw, "batch step")))
+                _where(sw, "batch step", per_step_phys)))
     big = r["sweep"]["scaling"][-1]
     out.append((f"{big['robots']} robots at a 1 kHz step / real time",
                 f"{big['real_time_factor']:.2f} x ({big['loop_us_per_step']:.0f} µs per 1 ms "
