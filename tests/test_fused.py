@@ -133,3 +133,21 @@ def test_the_attack_table_equals_the_stage_step_by_step():
         o, act = stage.omega(k, u)
         np.testing.assert_array_equal(omega[k - 50], o)
         np.testing.assert_array_equal(active[k - 50], act)
+
+
+def test_a_replaced_stage_or_the_numpy_path_keeps_a_run_staged(monkeypatch):
+    sc = paper_with("horizon=0.05")
+
+    class Probed(Simulation):
+        def attack(self, k, u_cmd, omega=None):
+            return super().attack(k, u_cmd, omega)
+
+    assert Probed(sc).stepping == "staged: the core's attack is replaced"
+    sim = Simulation(sc)
+    steps = []
+    step = sim.plant.step
+    monkeypatch.setattr(sim.plant, "step", lambda n=1: steps.append(n) or step(n))
+    assert sim.stepping == "staged: plant.step is replaced on the instance"
+    assert sim.run().complete and len(steps) == sim.K       # the probe saw every step
+    monkeypatch.setenv(_compile.ENV, "0")
+    assert Simulation(sc).stepping == "staged: the compiled path is off"
