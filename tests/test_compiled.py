@@ -57,6 +57,25 @@ def test_each_compiled_twin_equals_its_equation(fn):
         np.testing.assert_allclose(fn.jit(*args), fn(*args), rtol=1e-14, atol=0)
 
 
+
+@needs_numba
+def test_the_feature_twin_skips_only_exact_zeros():
+    """rbf.decay's twin returns 0.0 without calling exp beyond EXP_ZERO: bit for bit what
+    the compiled exp itself gives, across the cut and far beyond it (numpy's vector exp
+    differs from the scalar one by an ulp at most)."""
+    q = np.concatenate([np.linspace(0.0, 800.0, 4001), rbf.EXP_ZERO + np.array([-1e-9, 0.0,
+                        1e-9]), np.geomspace(800.0, 1e12, 50)])
+    plain = _compile.numba.njit(lambda v: np.exp(-v))
+    expected = np.array([plain(float(v)) for v in q])
+    assert expected[q > rbf.EXP_ZERO].max() == 0.0 and expected[q < 740].min() > 0.0
+    np.testing.assert_array_equal([rbf.decay.jit(float(v)) for v in q], expected)
+    np.testing.assert_allclose(expected, rbf.decay(q), rtol=1e-15, atol=0)
+    s0 = np.array([0.0, 0.01, 0.05, 0.5, 3.0, -8.0, 24.0])
+    for c in (0.0, 8.0, -24.0):
+        got = [rbf.feature.jit(float(a), float(a) * 0.5, c, 0.02) for a in s0]
+        np.testing.assert_allclose(got, rbf.feature(s0, s0 * 0.5, c, 0.02), rtol=1e-15,
+                                   atol=0)
+
 def test_without_numba_the_twins_are_absent(monkeypatch):
     monkeypatch.setattr(_compile, "numba", None)
     assert not _compile.enabled()
@@ -67,6 +86,18 @@ def test_without_numba_the_twins_are_absent(monkeypatch):
 def _has_compiled_path(kind: str) -> bool:
     sc = paper_with(f"controller.kind={kind}")
     return hasattr(controllers.make(sc, 7), "compiled")
+
+
+
+def _assert_equal_runs(fast: dict, plain: dict) -> None:
+    """Every logged array of the two runs equal: floats to 1e-10, the rest exactly."""
+    for key, value in plain.items():
+        value = np.asarray(value)
+        if value.dtype.kind == "f":
+            np.testing.assert_allclose(fast[key], value, rtol=0, atol=1e-10, equal_nan=True,
+                                       err_msg=key)
+        else:
+            np.testing.assert_array_equal(fast[key], value, err_msg=key)
 
 
 @needs_numba
@@ -82,13 +113,7 @@ def test_compiled_run_equals_numpy_run(kind, monkeypatch):
     assert plain["t"].size == 1000
     assert np.any(plain["attack_active"] & 1) and np.any(plain["attack_active"] & 2)
     assert np.any(plain["attack_active"] & 4)
-    for key, value in plain.items():
-        value = np.asarray(value)
-        if value.dtype.kind == "f":
-            np.testing.assert_allclose(fast[key], value, rtol=0, atol=1e-10, equal_nan=True,
-                                       err_msg=key)
-        else:
-            np.testing.assert_array_equal(fast[key], value, err_msg=key)
+    _assert_equal_runs(fast, plain)
 
 
 @needs_numba
@@ -120,3 +145,23 @@ def test_plant_kernel_writes_the_inputs_the_numpy_plant_writes(realistic, monkey
         p.actuate(u)
         ctrl[flag] = np.array(p._ctrl)
     np.testing.assert_allclose(ctrl["1"], ctrl["0"], rtol=0, atol=1e-12)
+
+
+@needs_numba
+def test_compiled_swarm_run_equals_numpy_run(monkeypatch):
+    """A knn swarm with the global F^{-1} (the sparse LU: the compiled solve against
+    SuperLU's), with and without received states (a broadcast attack), 300 steps."""
+    from fptfc_mj import paths
+    from fptfc_mj.scenario import load
+
+    sc = load(paths.SCENARIOS / "swarm_100.yaml", [
+        "swarm.followers=40", "swarm.topology=knn", "swarm.k=3", "horizon=0.3",
+        "attacks=[{kind: sinusoid, robots: [5], amplitude: 0.5, frequency: 5.0, start: 0.05,"
+        " stop: 0.25}, {kind: delay, target: broadcast, robots: [9, 20], delay: 0.01,"
+        " start: 0.1, stop: 0.2}]"])
+    monkeypatch.setenv(_compile.ENV, "0")
+    plain = run_arrays(sc)
+    monkeypatch.setenv(_compile.ENV, "1")
+    fast = run_arrays(sc)
+    assert plain["t"].size == 300 and np.any(plain["attack_active"] & 4)
+    _assert_equal_runs(fast, plain)

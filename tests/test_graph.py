@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
+import scipy.sparse
 
-from fptfc_mj.method import graph
+from fptfc_mj.method import _compile, graph
 
 PAPER_A = np.array([
     [0, 0, 0, 0, 0, 0, 0],
@@ -56,3 +57,50 @@ def test_spanning_tree():
 def test_not_square_rejected():
     with pytest.raises(ValueError):
         graph.matrices(np.zeros((2, 3)))
+
+
+needs_numba = pytest.mark.skipif(_compile.numba is None, reason="numba is not installed")
+
+
+def _pivoting_matrix(n: int, seed: int) -> scipy.sparse.csr_array:
+    """A sparse non-symmetric (n, n) matrix whose LU needs row pivoting (small diagonal)."""
+    rng = np.random.default_rng(seed)
+    a = scipy.sparse.random_array((n, n), density=4.0 / n, rng=rng, format="csr")
+    return scipy.sparse.csr_array(a + scipy.sparse.diags_array(rng.uniform(1e-3, 1e-2, n))
+                                  + scipy.sparse.eye_array(n, k=1))
+
+
+@needs_numba
+@pytest.mark.parametrize("seed", [0, 1])
+def test_compiled_lu_solve_equals_scipys_solve(seed):
+    """The compiled substitutions with SuperLU's factors against SuperLU's own solve and a
+    dense solve, on a matrix whose factors permute both rows and columns."""
+    a = _pivoting_matrix(300, seed)
+    inv = graph.SparseInverse(a)
+    assert not np.array_equal(inv.lu.perm_r, np.arange(300))
+    assert not np.array_equal(inv.lu.perm_c, np.arange(300))
+    x = np.random.default_rng(seed + 10).normal(size=(3, 300, 2))
+    got = inv.solve(x)
+    scale = np.abs(got).max()
+    np.testing.assert_allclose(got, inv @ x, rtol=0, atol=1e-12 * scale)
+    dense = np.linalg.solve(a.toarray(), np.moveaxis(x, 1, 0).reshape(300, -1))
+    np.testing.assert_allclose(got, np.moveaxis(dense.reshape(300, 3, 2), 0, 1), rtol=0,
+                               atol=1e-10 * scale)
+    with pytest.raises(ValueError, match="solve takes"):
+        inv.solve(x[..., :1])
+
+
+@needs_numba
+def test_compiled_lu_solve_of_a_swarm_graph():
+    """F^{-1} of a generated 1000-follower knn swarm (as scenarios/swarm_1000.yaml): the
+    compiled solve equals SuperLU's to 1e-12 and F times it gives x back."""
+    from fptfc_mj.scenario.schema import Swarm
+    from fptfc_mj.scenario.swarm import edges, shape_expressions, slot_positions
+
+    sw = Swarm(followers=1000, topology="knn", k=4, shape="grid", spacing=0.3, seed=0)
+    pairs = edges(sw, slot_positions(sw, shape_expressions(sw)[0]))
+    g = graph.sparse_matrices(1000, np.column_stack([pairs, np.ones(len(pairs))]))
+    x = np.random.default_rng(2).normal(size=(1, 1000, 2))
+    got = g.F_inv.solve(x)
+    np.testing.assert_allclose(got, g.F_inv @ x, rtol=0, atol=1e-12 * np.abs(got).max())
+    np.testing.assert_allclose(g.F @ got, x, rtol=0, atol=1e-10)

@@ -90,6 +90,8 @@ class FptfcController(FollowerController):
             if _compile.numba is None:
                 raise ValueError("the compiled path needs numba")
             self._graph = _graph_arrays(p.F, p.F_inv)
+            if isinstance(p.F_inv, graph.SparseInverse):
+                self._lu = p.F_inv.factors()
             self._params = np.array([p.y1, p.y2, p.width, p.xi, p.alpha1, p.alpha2, p.gamma,
                                      p.chi1, p.chi2, p.varrho, p.clip, self.gain])
             self._centers = np.ascontiguousarray(p.centers, dtype=float)
@@ -173,9 +175,9 @@ class FptfcController(FollowerController):
         (mu, self.sigma, self.sigma_bar, self.clipped, self.innovation, self.feats,
          feedback) = out
         self.r1_hat, self.r2_hat = self._r_hat[..., 0], self._r_hat[..., 1]
-        if Gp.size == 0:  # F^{-1} only solves (a sparse LU): its product outside the kernel
-            finv = self.p.F_inv @ feedback
-            mu = _finish_kernel(mu, finv, self.innovation, ref.leader, self._params)
+        if Gp.size == 0:  # F^{-1} only solves (a sparse LU): its product in its own kernel
+            finv = graph.lu_solve(feedback, *self._lu)
+            mu = _finish_kernel(mu, finv, self.innovation, c(ref.leader), self._params)
         return mu
 
     def telemetry(self) -> dict[str, np.ndarray]:
@@ -237,22 +239,44 @@ def _consensus_errors(b, m, a, s0h, s1h, lead, off, recv0, recv1, has_recv, Fp, 
                       diag, pin):
     """(e0, e1, h2) of (4.17)/(4.18) for variant b, follower m, axis a: the row m of the
     graph products, F in CSR arrays (:func:`_graph_arrays`), as
-    :func:`fptfc_mj.method.control.consensus_error` and ``formation_term`` take them."""
+    :func:`fptfc_mj.method.control.consensus_error` and ``formation_term`` take them; from
+    the received states where ``has_recv``."""
+    if has_recv:
+        return _received_errors(b, m, a, s0h, s1h, lead, off, recv0, recv1, Fp, Fi, Fd,
+                                diag, pin)
+    return _own_errors(b, m, a, s0h, s1h, lead, off, Fp, Fi, Fd)
+
+
+@_compile.helper
+def _own_errors(b, m, a, s0h, s1h, lead, off, Fp, Fi, Fd):
+    """:func:`_consensus_errors` from the followers' own estimates."""
     e0 = 0.0
     e1 = 0.0
     h2 = 0.0
     for i in range(Fp[m], Fp[m + 1]):
         n = Fi[i]
-        if has_recv:
-            e0 += Fd[i] * (recv0[b, n, a] - off[b, n, 0, a])
-            e1 += Fd[i] * (recv1[b, n, a] - off[b, n, 1, a])
-        else:
-            e0 += Fd[i] * (s0h[b, n, a] - lead[b, 0, a] - off[b, n, 0, a])
-            e1 += Fd[i] * (s1h[b, n, a] - lead[b, 1, a] - off[b, n, 1, a])
+        e0 += Fd[i] * (s0h[b, n, a] - lead[b, 0, a] - off[b, n, 0, a])
+        e1 += Fd[i] * (s1h[b, n, a] - lead[b, 1, a] - off[b, n, 1, a])
         h2 += Fd[i] * off[b, n, 2, a]
-    if has_recv:
-        e0 = twins.received_error(e0, diag[m], s0h[b, m, a], recv0[b, m, a], pin[m], lead[b, 0, a])
-        e1 = twins.received_error(e1, diag[m], s1h[b, m, a], recv1[b, m, a], pin[m], lead[b, 1, a])
+    return e0, e1, -h2
+
+
+@_compile.helper
+def _received_errors(b, m, a, s0h, s1h, lead, off, recv0, recv1, Fp, Fi, Fd, diag, pin):
+    """:func:`_consensus_errors` from the states received from the neighbours
+    (:func:`fptfc_mj.method.control.received_error`). One row loop per case, in helpers of
+    their own: compiled, one helper with the branch inside its row loop cost ~6x as much
+    at 1000 followers (measured)."""
+    e0 = 0.0
+    e1 = 0.0
+    h2 = 0.0
+    for i in range(Fp[m], Fp[m + 1]):
+        n = Fi[i]
+        e0 += Fd[i] * (recv0[b, n, a] - off[b, n, 0, a])
+        e1 += Fd[i] * (recv1[b, n, a] - off[b, n, 1, a])
+        h2 += Fd[i] * off[b, n, 2, a]
+    e0 = twins.received_error(e0, diag[m], s0h[b, m, a], recv0[b, m, a], pin[m], lead[b, 0, a])
+    e1 = twins.received_error(e1, diag[m], s1h[b, m, a], recv1[b, m, a], pin[m], lead[b, 1, a])
     return e0, e1, -h2
 
 
@@ -275,9 +299,22 @@ def _step_kernel(s0h, s1h, beta1, beta2, w, lead, off, rho, rho_dot, recv0, recv
     feats = np.empty((B, N, 2, J))
     feedback = np.empty((B, N, 2))
     nn = np.empty((B, N, 2))
+    E = np.empty((3, N, 2))        # (e0, e1, h2) of one variant
     for b in range(B):
         rb = rho[b if rho.size > 1 else 0]
         K = twins.envelope_rate(rb, rho_dot[b if rho_dot.size > 1 else 0])
+        # the graph products first, in a loop of their own per case (a branch per follower
+        # costs ~10% of this kernel at 1000 followers, measured)
+        if has_recv:
+            for m in range(N):
+                for a in range(2):
+                    E[0, m, a], E[1, m, a], E[2, m, a] = _received_errors(
+                        b, m, a, s0h, s1h, lead, off, recv0, recv1, Fp, Fi, Fd, diag, pin)
+        else:
+            for m in range(N):
+                for a in range(2):
+                    E[0, m, a], E[1, m, a], E[2, m, a] = _own_errors(
+                        b, m, a, s0h, s1h, lead, off, Fp, Fi, Fd)
         for m in range(N):
             for a in range(2):
                 innovation[b, m, a] = w[b, m, a] - s0h[b, m, a]
@@ -298,8 +335,7 @@ def _step_kernel(s0h, s1h, beta1, beta2, w, lead, off, rho, rho_dot, recv0, recv
                 r_hat[b, m, a, 1] = r2
                 beta_norm[b, m, a, 0] = np.sqrt(q1)
                 beta_norm[b, m, a, 1] = np.sqrt(q2)
-                e0, e1, h2 = _consensus_errors(b, m, a, s0h, s1h, lead, off, recv0, recv1,
-                                               has_recv, Fp, Fi, Fd, diag, pin)
+                e0, e1, h2 = E[0, m, a], E[1, m, a], E[2, m, a]
                 sg = twins.sliding_surface(e0, e1, gamma)
                 sb, eps, cl = twins.transform(sg, rb, clip)
                 sigma[b, m, a] = sg

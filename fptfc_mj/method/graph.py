@@ -9,6 +9,8 @@ import scipy.sparse
 import scipy.sparse.csgraph
 import scipy.sparse.linalg
 
+from fptfc_mj.method import _compile
+
 
 @dataclass(frozen=True)
 class GraphMatrices:
@@ -122,14 +124,86 @@ class SparseOperator:
 
 
 class SparseInverse:
-    """F^{-1} as a sparse LU factorisation: ``F_inv @ x`` solves F y = x."""
+    """F^{-1} as a sparse LU factorisation: ``F_inv @ x`` solves F y = x (scipy's SuperLU);
+    :meth:`solve` does the same in compiled code from the same factors."""
 
     def __init__(self, matrix):
-        self.lu = scipy.sparse.linalg.splu(scipy.sparse.csc_matrix(matrix))
+        # minimum degree on F^T + F: 11 000 entries in each factor for the 1000-follower knn
+        # swarm against COLAMD's 17 000, and a solve 1.2x (SuperLU) to 1.5x (compiled) faster
+        self.lu = scipy.sparse.linalg.splu(scipy.sparse.csc_matrix(matrix),
+                                           permc_spec="MMD_AT_PLUS_A")
         self.shape = matrix.shape
+        self._factors = None
 
     def __matmul__(self, x: np.ndarray) -> np.ndarray:
         return _on_robot_axis(self.lu.solve, x)
+
+    def factors(self) -> tuple[np.ndarray, ...]:
+        """The factors as arrays for :func:`lu_solve` (see :func:`lu_arrays`), made once."""
+        if self._factors is None:
+            self._factors = lu_arrays(self.lu)
+        return self._factors
+
+    def solve(self, x: np.ndarray) -> np.ndarray:
+        """F^{-1} x for x (B, N, 2): :func:`lu_solve` (compiled; needs numba)."""
+        x = np.ascontiguousarray(x, dtype=float)
+        if x.ndim != 3 or x.shape[1:] != (self.shape[0], 2):
+            raise ValueError(f"solve takes (batch, {self.shape[0]}, 2), got {x.shape}")
+        return lu_solve(x, *self.factors())
+
+
+def lu_arrays(lu) -> tuple[np.ndarray, ...]:
+    """A ``scipy.sparse.linalg.splu`` factorisation Pr F Pc = L U as the arrays of
+    :func:`lu_solve`: (perm_r, perm_c, L's strictly lower part in CSR (indptr, indices,
+    data), U's strictly upper part in CSR, U's diagonal). L's unit diagonal is implied (SuperLU
+    stores it as ones)."""
+    lower = scipy.sparse.csr_array(scipy.sparse.tril(lu.L, -1))
+    upper = scipy.sparse.csr_array(scipy.sparse.triu(lu.U, 1))
+    if not np.array_equal(lu.L.diagonal(), np.ones(lu.shape[0])):
+        raise ValueError("the LU factor L has no unit diagonal")
+    for m in (lower, upper):
+        m.sort_indices()
+    i64 = np.int64
+    return (lu.perm_r.astype(i64), lu.perm_c.astype(i64),
+            lower.indptr.astype(i64), lower.indices.astype(i64), lower.data.astype(float),
+            upper.indptr.astype(i64), upper.indices.astype(i64), upper.data.astype(float),
+            np.ascontiguousarray(lu.U.diagonal(), dtype=float))
+
+
+@_compile.kernel
+def lu_solve(x, perm_r, perm_c, Lp, Li, Lx, Up, Ui, Ux, Ud):
+    """y = F^{-1} x along the robot axis of x (B, N, 2), from the factors of
+    :func:`lu_arrays` (Pr F Pc = L U): z = Pr x, forward substitution with L, back
+    substitution with U, y = Pc z. Row-oriented, both axes' sums carried together (two
+    independent chains: 1.5x faster than one per axis here); equal to SuperLU's solve up to
+    rounding (~1e-15 relative)."""
+    B, N = x.shape[0], x.shape[1]
+    y = np.empty((B, N, 2))
+    z = np.empty((N, 2))
+    for b in range(B):
+        for i in range(N):
+            z[perm_r[i], 0] = x[b, i, 0]
+            z[perm_r[i], 1] = x[b, i, 1]
+        for i in range(N):                        # L z' = z, unit diagonal
+            a0 = z[i, 0]
+            a1 = z[i, 1]
+            for e in range(Lp[i], Lp[i + 1]):
+                a0 -= Lx[e] * z[Li[e], 0]
+                a1 -= Lx[e] * z[Li[e], 1]
+            z[i, 0] = a0
+            z[i, 1] = a1
+        for i in range(N - 1, -1, -1):            # U z'' = z'
+            a0 = z[i, 0]
+            a1 = z[i, 1]
+            for e in range(Up[i], Up[i + 1]):
+                a0 -= Ux[e] * z[Ui[e], 0]
+                a1 -= Ux[e] * z[Ui[e], 1]
+            z[i, 0] = a0 / Ud[i]
+            z[i, 1] = a1 / Ud[i]
+        for i in range(N):
+            y[b, i, 0] = z[perm_c[i], 0]
+            y[b, i, 1] = z[perm_c[i], 1]
+    return y
 
 
 def sparse_matrices(count: int, edges: np.ndarray, *, normalize: bool = True) -> GraphMatrices:

@@ -4,7 +4,27 @@ from __future__ import annotations
 
 import numpy as np
 
-from fptfc_mj.method._compile import scalar
+from fptfc_mj.method._compile import numba, scalar
+
+#: exp(-q) rounds to 0.0 in double precision for every q beyond this (exp(-745.14) is half
+#: the smallest subnormal, 2^-1075)
+EXP_ZERO = 746.0
+
+
+def decay(q):
+    """exp(-q). Its compiled twin skips the exp call where the result rounds to 0.0
+    (q > :data:`EXP_ZERO`, where np.exp gives 0.0 too): with the paper's width c = 0.02 ~92%
+    of the features of a swarm are such zeros."""
+    return np.exp(-q)
+
+
+def _decay_twin(q):
+    if q > EXP_ZERO:
+        return 0.0
+    return np.exp(-q)
+
+
+decay.jit = None if numba is None else numba.njit(inline="always", cache=True)(_decay_twin)
 
 
 @scalar
@@ -13,7 +33,7 @@ def feature(s0, s1, center, width):
     point (s0, s1), centre (N_j, N_j), width c (scalar form: any broadcasting shapes)."""
     d0 = s0 - center
     d1 = s1 - center
-    return np.exp(-(d0 * d0 + d1 * d1) / (2.0 * width * width))
+    return decay((d0 * d0 + d1 * d1) / (2.0 * width * width))
 
 
 def features(s0: np.ndarray, s1: np.ndarray, centers: np.ndarray, width: float) -> np.ndarray:
