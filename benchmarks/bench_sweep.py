@@ -8,9 +8,11 @@ measured in one run and printed as ratios.
 2. 1000 robots: the generated swarm (scenarios/swarm_1000.yaml, knn graph), control every
    1 ms physics step: the loop's cost per step against the 1 ms of simulated time it
    covers, beside mj_step of the same model alone; with 9 and 100 robots for the scaling.
+   Each row is the fastest of ``--repeats`` runs, loop and mj_step alike, taken in turn on
+   one scene (the machine is shared: a single run moves by 10-30% with the load).
 
 Run: python benchmarks/bench_sweep.py [--batch 256] [--steps 1000] [--swarm-steps 300]
-     [--json PATH]
+     [--repeats 3] [--swarm-only] [--json PATH]
 """
 
 from __future__ import annotations
@@ -54,19 +56,25 @@ def throughput(batch: int, steps: int) -> dict:
             "stages_us": run["stages_us"]}
 
 
-def swarm(followers: int, steps: int, *, profile: bool = False) -> dict:
+def swarm(followers: int, steps: int, *, profile: bool = False, repeats: int = 1) -> dict:
     sc = load(paths.SCENARIOS / "swarm_1000.yaml",
               [f"swarm.followers={followers}", f"horizon={steps * 0.001!r}",
                "physics.control_divisor=1", "attacks=[]"])
     start = time.perf_counter()
     scene = build_scene(sc)
     build = time.perf_counter() - start
-    run = run_single(sc, scene, profile=profile)
-    out = {"robots": followers + 1, "loop_us_per_step": run["us_per_step"],
-           "mj_step_us_per_step": physics_only(scene.xml, steps), "build_s": build,
-           "real_time_factor": 1000.0 / run["us_per_step"]}
+    loops, physics, stages = [], [], None
+    for i in range(repeats):
+        run = run_single(sc, scene, profile=profile and i == 0)
+        stages = stages or run.get("stages_us")
+        loops.append(run["us_per_step"])
+        physics.append(physics_only(scene.xml, steps))
+    loop_us, mj_us = min(loops), min(physics)
+    out = {"robots": followers + 1, "loop_us_per_step": loop_us, "mj_step_us_per_step": mj_us,
+           "build_s": build, "real_time_factor": 1000.0 / loop_us, "loop_runs_us": loops,
+           "mj_step_runs_us": physics, "rest_us_per_step": loop_us - mj_us}
     if profile:
-        out["stages_us"] = run["stages_us"]
+        out["stages_us"] = stages
     return out
 
 
@@ -75,20 +83,24 @@ def main() -> None:
     p.add_argument("--batch", type=int, default=256)
     p.add_argument("--steps", type=int, default=1000)
     p.add_argument("--swarm-steps", type=int, default=300)
+    p.add_argument("--repeats", type=int, default=3, help="runs per robot count (fastest)")
+    p.add_argument("--swarm-only", action="store_true", help="the robot-count rows alone")
     p.add_argument("--json")
     a = p.parse_args()
-    t = throughput(a.batch, a.steps)
-    print(f"sweep, paper scenario, {a.batch} variants x {t['steps']} steps: batched core "
-          f"{t['batched_variant_steps_per_s']:.0f} variant-steps/s, physics-only Batch "
-          f"{t['batch_physics_sim_steps_per_s']:.0f} sim-steps/s: ratio {t['ratio']:.2f}")
-    for stage, us in t["stages_us"].items():
-        print(f"    {stage:<24}{us:10.1f} µs per batch step")
-    rows = [swarm(n, a.swarm_steps, profile=n == 999) for n in (8, 99, 999)]
-    print(f"swarm, knn grid, {a.swarm_steps} steps of 1 ms:")
+    t = None
+    if not a.swarm_only:
+        t = throughput(a.batch, a.steps)
+        print(f"sweep, paper scenario, {a.batch} variants x {t['steps']} steps: batched core "
+              f"{t['batched_variant_steps_per_s']:.0f} variant-steps/s, physics-only Batch "
+              f"{t['batch_physics_sim_steps_per_s']:.0f} sim-steps/s: ratio {t['ratio']:.2f}")
+        for stage, us in t["stages_us"].items():
+            print(f"    {stage:<24}{us:10.1f} µs per batch step")
+    rows = [swarm(n, a.swarm_steps, profile=n == 999, repeats=a.repeats) for n in (8, 99, 999)]
+    print(f"swarm, knn grid, {a.swarm_steps} steps of 1 ms, fastest of {a.repeats} runs:")
     for r in rows:
         print(f"  {r['robots']:>5} robots: loop {r['loop_us_per_step']:8.0f} µs/step, mj_step "
-              f"{r['mj_step_us_per_step']:6.0f} µs, {r['real_time_factor']:.2f} x real time "
-              f"(build {r['build_s']:.1f} s)")
+              f"{r['mj_step_us_per_step']:6.0f} µs (rest {r['rest_us_per_step']:6.0f} µs), "
+              f"{r['real_time_factor']:.2f} x real time (build {r['build_s']:.1f} s)")
     for stage, us in rows[-1]["stages_us"].items():
         print(f"    {stage:<24}{us:10.1f} µs/step")
     if a.json:
