@@ -65,9 +65,10 @@ needs_numba = pytest.mark.skipif(_compile.numba is None, reason="numba is not in
 def _pivoting_matrix(n: int, seed: int) -> scipy.sparse.csr_array:
     """A sparse non-symmetric (n, n) matrix whose LU needs row pivoting (small diagonal)."""
     rng = np.random.default_rng(seed)
-    a = scipy.sparse.random_array((n, n), density=4.0 / n, rng=rng, format="csr")
+    rows, cols = rng.integers(0, n, 4 * n), rng.integers(0, n, 4 * n)
+    a = scipy.sparse.csr_array((rng.uniform(0.0, 1.0, 4 * n), (rows, cols)), shape=(n, n))
     return scipy.sparse.csr_array(a + scipy.sparse.diags_array(rng.uniform(1e-3, 1e-2, n))
-                                  + scipy.sparse.eye_array(n, k=1))
+                                  + scipy.sparse.diags_array(np.ones(n - 1), offsets=1))
 
 
 @needs_numba

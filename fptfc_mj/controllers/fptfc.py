@@ -6,8 +6,10 @@ Two forms of the network terms in the law: ``damping`` (the paper's (4.29), Youn
 Two paths over the same equations: numpy on whole arrays, and compiled per-step kernels
 (:func:`_step_kernel`, :func:`_advance_kernel`) that loop over batch, follower and axis and
 call each equation's compiled twin (:mod:`fptfc_mj.method._compile`); only the sums over
-centres and the graph products are written out in them. The compiled path is taken where
-numba is present (``FPTFC_MJ_JIT=0`` turns it off).
+centres and the graph products are written out in them (a sparse graph's global F^{-1}:
+the compiled substitutions of :func:`fptfc_mj.method.graph.lu_solve` with SuperLU's
+factors). The compiled path is taken where numba is present (``FPTFC_MJ_JIT=0`` turns it
+off).
 """
 
 from __future__ import annotations
