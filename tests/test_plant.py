@@ -113,3 +113,34 @@ def test_step_split_matches_mj_step(paper):
         mujoco.mj_step2(scene.model, d2)
     np.testing.assert_array_equal(d1.qpos, d2.qpos)
     np.testing.assert_array_equal(d1.act, d2.act)
+
+
+@pytest.mark.parametrize(("index", "regular"), [
+    ([[0, 1], [2, 3], [4, 5]], True), ([[1, 3], [5, 7]], True), ([[7, 8]], True),
+    ([[0, 1], [3, 4]], False), ([[2, 0], [4, 6]], False), ([[3, 3], [3, 3]], False)])
+def test_state_addresses_read_as_slices_where_regular(index, regular):
+    """plant._as_slice: the same entries, in the same order, as the indexed read."""
+    from fptfc_mj.sim.plant import _as_slice
+
+    index = np.array(index)
+    data = np.arange(3 * 12.0).reshape(3, 12)
+    got = _as_slice(index)
+    assert isinstance(got, slice) == regular
+    np.testing.assert_array_equal(data[:, got].reshape(3, *index.shape), data[:, index])
+
+
+def test_state_reads_the_joints_and_activations(paper):
+    """plant.state against the model's own addresses, read one robot at a time."""
+    scene = build_scene(paper)
+    plant = MujocoPlant([paper], scene)
+    plant.reset()
+    plant.actuate(np.random.default_rng(0).uniform(-1, 1, (1, len(scene.names), 2)))
+    plant.step(5)
+    s0, s1 = plant.state()
+    m, d = scene.model, plant.data
+    for r, name in enumerate(scene.names):
+        for a, axis in enumerate("xy"):
+            assert s0[0, r, a] == d.qpos[m.jnt_qposadr[m.joint(f"{name}/{axis}").id]]
+            act = [d.act[m.actuator_actadr[m.actuator(f"{name}/{kind}_{axis}").id]]
+                   for kind in ("cmd", "bias2")]
+            assert s1[0, r, a] == act[0] + act[1]

@@ -83,6 +83,17 @@ class Indices:
                        sensor=adr[:, None] + np.arange(2))
 
 
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """An (R, 2) address array as the slice it equals where its entries are an arithmetic
+    progression (the usual layout; a sliced read of 1000 robots costs a quarter of the
+    indexed one, measured), else itself."""
+    flat = index.ravel()
+    step = int(flat[1] - flat[0]) if flat.size > 1 else 1
+    if step > 0 and np.array_equal(flat, flat[0] + step * np.arange(flat.size)):
+        return slice(int(flat[0]), int(flat[0]) + step * flat.size, step)
+    return index
+
+
 def drift_coefficients(variants: Sequence) -> tuple[np.ndarray, np.ndarray]:
     """r_{m,1}, r_{m,2} coefficients of the variants: (6,) plain floats when they all agree
     (zero terms are then skipped), else (6, B, 1, 1)."""
@@ -143,6 +154,8 @@ class MujocoPlant:
             self._ff = np.array([[m.actuator(f"{n}/ff_{a}").id for a in "xy"]
                                  for n in scene.names])
         self._state: tuple[np.ndarray, np.ndarray] | None = None
+        self._state_index = tuple(_as_slice(i) for i in (self.ix.qpos, self.ix.act_cmd,
+                                                         self.ix.act_bias2))
         self.compiled = _compile.enabled()
         if self.compiled:  # the inputs written by one kernel (:func:`_write_inputs`)
             ix = self.ix
@@ -197,8 +210,11 @@ class MujocoPlant:
         """True (s0, s1): (B, R, 2) joint positions and the paper's velocity state (fresh
         arrays, computed once per state and reused until the state changes)."""
         if self._state is None:
-            act, ix = self._act, self.ix
-            self._state = (self._qpos[:, ix.qpos], act[:, ix.act_cmd] + act[:, ix.act_bias2])
+            shape = (self.batch, *self.ix.qpos.shape)
+            qpos, cmd, bias2 = self._state_index
+            act = self._act
+            self._state = (np.array(self._qpos[:, qpos].reshape(shape)),
+                           (act[:, cmd] + act[:, bias2]).reshape(shape))
         return self._state
 
     def actuate(self, u: np.ndarray) -> None:
