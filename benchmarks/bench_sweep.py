@@ -9,7 +9,8 @@ measured in one run and printed as ratios.
    1 ms physics step: the loop's cost per step against the 1 ms of simulated time it
    covers, beside mj_step of the same model alone; with 9 and 100 robots for the scaling.
    Each row is the fastest of ``--repeats`` runs, loop and mj_step alike, taken in turn on
-   one scene (the machine is shared: a single run moves by 10-30% with the load).
+   one scene, and each stage's cost the smallest of as many instrumented runs (the machine
+   is shared: a single run moves by 10-30% with the load).
 
 Run: python benchmarks/bench_sweep.py [--batch 256] [--steps 1000] [--swarm-steps 300]
      [--repeats 3] [--swarm-only] [--json PATH]
@@ -63,18 +64,18 @@ def swarm(followers: int, steps: int, *, profile: bool = False, repeats: int = 1
     start = time.perf_counter()
     scene = build_scene(sc)
     build = time.perf_counter() - start
-    loops, physics, stages = [], [], None
-    for i in range(repeats):
-        run = run_single(sc, scene, profile=profile and i == 0)
-        stages = stages or run.get("stages_us")
+    loops, physics, profiles = [], [], []
+    for _ in range(repeats):
+        run = run_single(sc, scene, profile=profile)
         loops.append(run["us_per_step"])
         physics.append(physics_only(scene.xml, steps))
+        profiles.append(run.get("stages_us"))
     loop_us, mj_us = min(loops), min(physics)
     out = {"robots": followers + 1, "loop_us_per_step": loop_us, "mj_step_us_per_step": mj_us,
            "build_s": build, "real_time_factor": 1000.0 / loop_us, "loop_runs_us": loops,
            "mj_step_runs_us": physics, "rest_us_per_step": loop_us - mj_us}
-    if profile:
-        out["stages_us"] = stages
+    if profile:  # each stage's least disturbed figure
+        out["stages_us"] = {k: min(p[k] for p in profiles) for k in profiles[0]}
     return out
 
 
