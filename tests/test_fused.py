@@ -151,3 +151,18 @@ def test_a_replaced_stage_or_the_numpy_path_keeps_a_run_staged(monkeypatch):
     assert sim.run().complete and len(steps) == sim.K       # the probe saw every step
     monkeypatch.setenv(_compile.ENV, "0")
     assert Simulation(sc).stepping == "staged: the compiled path is off"
+
+
+def test_a_sparse_swarm_fused_equals_the_stages():
+    """graph.edges: F^{-1} is the compiled LU solve inside the fused step."""
+    from fptfc_mj import paths
+    from fptfc_mj.scenario import load
+
+    sc = load(paths.SCENARIOS / "swarm_1000.yaml",
+              ["swarm.followers=40", "horizon=0.08", "physics.control_divisor=1",
+               "attacks=[{kind: sinusoid, robots: [12, 30], amplitude: 0.5, frequency: 2.0, "
+               "start: 0.02, stop: 0.06}]"])
+    f, s = _pair(sc)
+    a, b = f.run(), s.run()
+    assert a.complete and b.complete
+    _equal(a.arrays, b.arrays)

@@ -24,12 +24,12 @@ twins the stage methods call, in the stages' order, on the same values, so a fus
 bit-identical to a staged one (``tests/test_fused.py``).
 
 Which runs are fused (:func:`plan`): the compiled path enabled, the MuJoCo slide robots
-(``sim.plant.MujocoPlant``), one ``fptfc`` controller for every variant with a graph
-product for F^{-1}, no sensor or channel stage (no sensor noise, bias, delay or packet
-loss; no sensor or broadcast attack) and actuator attacks of the waveform kinds only
-(sinusoid, bias, ramp). Anything else steps through the stage methods. The two-phase step
-(:meth:`~fptfc_mj.sim.core.Simulation.prepare` / ``commit``) of the environments is always
-staged.
+(``sim.plant.MujocoPlant``), one ``fptfc`` controller for every variant (F^{-1} a graph
+product, or a sparse graph's compiled LU solve), no sensor or channel stage (no sensor
+noise, bias, delay or packet loss; no sensor or broadcast attack) and actuator attacks of
+the waveform kinds only (sinusoid, bias, ramp). Anything else steps through the stage
+methods. The two-phase step (:meth:`~fptfc_mj.sim.core.Simulation.prepare` / ``commit``)
+of the environments is always staged.
 
 Divergence: a step whose true state, sensed position, estimate, weight or input is not
 finite (or overflows) returns before anything of it is logged or actuated, and the core
@@ -46,10 +46,16 @@ import mujoco
 import numpy as np
 
 from fptfc_mj import mjsetup
-from fptfc_mj.controllers.fptfc import FptfcController, _advance_kernel, _step_kernel
+from fptfc_mj.controllers.fptfc import (
+    FptfcController,
+    _advance_kernel,
+    _finish_kernel,
+    _step_kernel,
+)
 from fptfc_mj.controllers.leader import _tracking_kernel
 from fptfc_mj.errors import DivergenceError
 from fptfc_mj.method import _compile
+from fptfc_mj.method.graph import lu_solve
 from fptfc_mj.sim.plant import MujocoPlant, _write_inputs
 
 #: control steps per call of :func:`_run` (and per attack table)
@@ -103,7 +109,7 @@ def _pre(k, plant, tables, graph, state, v_cmd, log, alive, omega_tab, active_ta
     (qpos, act, ctrl, sens, sidx, cmd, bias1, bias2, qadr, acmd, abias2, ff, c1, c2, fmask,
      friction_force, friction_velocity) = plant
     tgrid, lead, offsets, off_of, rho, rho_dot = tables
-    Fp, Fi, Fd, diag, pin, Gp, Gi, Gd, centers, P, cancel, r_hat, beta_norm = graph
+    Fp, Fi, Fd, diag, pin, Gp, Gi, Gd, centers, P, cancel, r_hat, beta_norm, lu = graph
     s0h, s1h, beta1, beta2 = state
     li, fi, kp, kd, limit, has_limit, sees, dt = misc
     (t_log, pos_log, vel_log, ucmd_log, attack_log, uapp_log, active_log, berr_log,
@@ -142,9 +148,13 @@ def _pre(k, plant, tables, graph, state, v_cmd, log, alive, omega_tab, active_ta
                 for i in range(3):
                     ref[b, m, i, a] = lead_k[b, i, a] + off[li[m], i, a]
     # control
-    (mu, sigma, sigma_bar, clipped, innovation, feats, _) = _step_kernel(
+    (mu, sigma, sigma_bar, clipped, innovation, feats, feedback) = _step_kernel(
         s0h, s1h, beta1, beta2, wf, lead_k, off_f, rho[k], rho_dot[k], s0h, s1h, False,
         Fp, Fi, Fd, diag, pin, Gp, Gi, Gd, centers, P, cancel, r_hat, beta_norm)
+    if Gp.size == 0:  # a sparse graph's global F^{-1}: its LU solve, then the law's rest
+        finv = lu_solve(feedback, lu[0], lu[1], lu[2], lu[3], lu[4], lu[5], lu[6], lu[7],
+                        lu[8])
+        mu = _finish_kernel(mu, finv, innovation, lead_k, P)
     u_lead = _tracking_kernel(ref, p_lead, v_cmd, kp, kd)
     u_cmd = np.empty((B, R, 2))
     for b in range(B):
@@ -309,8 +319,8 @@ def why_not(sim) -> str | None:
     c = sim.groups[0].controller
     if type(c) is not FptfcController or not c.compiled:
         return "the controller is not the paper's (fptfc)"
-    if c._graph[5].size == 0:
-        return "F^-1 is a sparse LU solve"
+    if c._graph[5].size == 0 and getattr(c, "_lu", None) is None:
+        return "F^-1 has neither a product nor a compiled solve"
     if sim.sensor_chain or sim.channel_chain:
         return "a sensor or channel stage (realism or attack) is on"
     if sim._plant_telemetry is not None:
@@ -318,6 +328,12 @@ def why_not(sim) -> str | None:
     if not sim.actuator_attacks.tabled():
         return "an actuator attack is not a waveform"
     return _patched(sim)
+
+
+_I, _F = np.zeros(0, np.int64), np.zeros(0)
+_NO_LU = (_I, _I, _I, _I, _F, _I, _I, _F, _F)
+"""The LU factors' place (:func:`fptfc_mj.method.graph.lu_arrays`) where F^{-1} is a
+product."""
 
 
 class Fused:
@@ -333,7 +349,8 @@ class Fused:
                            *plant._kernel_args)
         self.tables = (sim.t, sim.leader_ref, sim._offset_tables,
                        np.ascontiguousarray(sim._offset_of, np.int64), sim.rho, sim.rho_dot)
-        self.graph = (*c._graph, c._centers, c._params, c._cancel, c._r_hat, c._beta_norm)
+        self.graph = (*c._graph, c._centers, c._params, c._cancel, c._r_hat, c._beta_norm,
+                      getattr(c, "_lu", _NO_LU))
         limit = np.full(B, np.inf) if sim.limit is None else sim.limit.reshape(B).copy()
         self.misc = (np.asarray(sim.li, np.int64), np.asarray(sim.fi, np.int64),
                      *sim.leaders._gains, limit, sim.limit is not None,
