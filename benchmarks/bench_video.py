@@ -28,14 +28,21 @@ SIZES = ((1280, 720), (640, 480))
 
 
 def bare_renderer_fps(xml: str, width: int, height: int, frames: int) -> float:
-    """Frames per second of update_scene + render of the arena camera, nothing drawn on top."""
+    """Frames per second of update_scene + render of the arena camera, nothing drawn on top.
+
+    The state is the model's keyframe after ``mj_forward``, as a user renders it: the
+    cameras' and lights' poses come from ``mj_camlight`` (``mj_kinematics`` alone leaves the
+    camera at the origin, a frame nearly all black that costs a third of the real one)."""
     model = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, 0)
-    mujoco.mj_kinematics(model, data)
+    mujoco.mj_forward(model, data)
     with mujoco.Renderer(model, height, width) as r:
         r.update_scene(data, "overhead")
-        r.render()
+        first = r.render()
+        # the arena's floor fills the frame: a mostly black frame is a camera left unplaced
+        if (first.max(axis=-1) < 16).mean() > 0.5:
+            raise RuntimeError("the bare renderer's frame is mostly black: camera not placed")
         start = time.perf_counter()
         for _ in range(frames):
             r.update_scene(data, "overhead")

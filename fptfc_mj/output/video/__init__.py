@@ -18,9 +18,14 @@ both (the wide one as a picture-in-picture). On top of the MuJoCo scene each fra
 - a scale bar, a clock, the attacked robots, a legend, robot numbers where they fit and,
   for an incomplete run, ``INCOMPLETE RUN``.
 
+The scene holds the arena and the robots only, drawn without multisampling; the slots,
+halos, trails and outlines are drawn into the frame's pixels after readback, anti-aliased,
+at their height in the world (hidden under the robots by the frame's depth buffer).
+
 Modules: :mod:`.timing` (frame grid), :mod:`.camera` (views, projection, scale),
-:mod:`.decorations` (scene geoms), :mod:`.overlay` and :mod:`.inset` (pixels over the
-frame), :mod:`.encoder` (ffmpeg), :mod:`.painter` (one frame).
+:mod:`.gl` (render and read back colour and depth), :mod:`.decorations` and :mod:`.raster`
+(the decorations, as pixels), :mod:`.overlay` and :mod:`.inset` (panels over the frame),
+:mod:`.encoder` (ffmpeg), :mod:`.painter` (one frame).
 """
 
 from __future__ import annotations

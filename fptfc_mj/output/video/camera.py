@@ -28,7 +28,7 @@ def project(cam: mujoco.MjvGLCamera, points: np.ndarray, width: int, height: int
     """World points to pixel coordinates of an image rendered from ``cam``.
 
     Args:
-        cam: ``renderer.scene.camera[0]`` after ``update_scene``.
+        cam: the camera the scene was drawn with, :func:`scene_camera`.
         points: (N, 3) world points, m.
         width, height: image size, px.
 
@@ -54,6 +54,13 @@ def project(cam: mujoco.MjvGLCamera, points: np.ndarray, width: int, height: int
     out[ok, 0] = (xn[ok] - (centre - half)) / (2 * half) * width
     out[ok, 1] = (top - yn[ok]) / (top - bottom) * height
     return out
+
+
+def scene_camera(scene: mujoco.MjvScene) -> mujoco.MjvGLCamera:
+    """The camera a scene is drawn with: without stereo ``mjr_render`` uses the average of
+    the scene's two eye cameras (``camera[0]`` alone sits half the model's ``ipd`` to the
+    left: ~6 px at 720p in the follow view)."""
+    return mujoco.mjv_averageCamera(scene.camera[0], scene.camera[1])
 
 
 def focal_px(fovy_deg: float, height: int) -> float:

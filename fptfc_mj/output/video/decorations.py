@@ -1,8 +1,13 @@
-"""Decoration geoms added to a rendered scene: desired slots, attack halos, trails, and
-outlines of robots that touch or overlap.
+"""Decorations of a frame: desired slots, attack halos, trails, and outlines of robots that
+touch or overlap.
 
-Thin ``mjGEOM_LINE`` segments throughout: on a software GL (llvmpipe) hundreds of them cost
-about 1 ms where capsules cost about 0.4 ms each.
+Two painters of the same decorations: :class:`Decorator` adds them to a MuJoCo scene as geoms
+(the interactive viewer), thin ``mjGEOM_LINE`` segments throughout; :class:`PixelDecorator`
+draws them into the rendered frame (the MP4), anti-aliased, from the camera's own
+projection, hidden behind the robots by the frame's depth buffer. On a software GL
+(llvmpipe) each line geom costs a draw call: the ~400 of a 9-robot frame doubled the
+frame's render time, and their edges needed the 4x multisampling that costs as much again
+(measured, docs/benchmarks.md); drawn as pixels they cost ~2 ms.
 """
 
 from __future__ import annotations
@@ -11,6 +16,9 @@ import math
 
 import mujoco
 import numpy as np
+
+from fptfc_mj.output.video import raster
+from fptfc_mj.output.video.camera import project
 
 SLOT_RGBA = (0.10, 0.62, 0.32, 0.90)
 """Ring of a follower's desired slot."""
@@ -33,6 +41,10 @@ HALO_SCALE = 1.9
 """Attack halo radius over robot radius."""
 CONTACT_SCALE = 1.18
 """Contact outline radius over robot radius."""
+
+Z_FILL, Z_SLOT, Z_HALO, Z_TRAIL = 0.001, 0.003, 0.005, 0.006
+"""Heights the decorations are drawn at, m (below the robots' tops; the contact outlines
+at the tops)."""
 
 _EYE = np.eye(3).ravel()
 _ZERO3 = np.zeros(3)
@@ -128,7 +140,6 @@ class Decorator:
             trail_pos: (M, R, 2) past positions, newest first, or None for no trail.
             width_scale: factor on line widths (the follow view's zoom).
         """
-        z_slot, z_trail = 0.003, 0.006
         ring = SLOT_SCALE * self.radius
         fill = np.array([ring, 0.001, 0.0])
         slot_w = 0.8 * self.line_px * width_scale
@@ -136,11 +147,11 @@ class Decorator:
             c = slots[i]
             if not np.isfinite(c).all():
                 continue
-            self.add(scn, _CYLINDER, fill, np.array([c[0], c[1], z_slot - 0.002]), self._fill)
-            self.ring(scn, c, ring, z_slot, slot_w, self._slot)
+            self.add(scn, _CYLINDER, fill, np.array([c[0], c[1], Z_FILL]), self._fill)
+            self.ring(scn, c, ring, Z_SLOT, slot_w, self._slot)
         halo = np.array([HALO_SCALE * self.radius, 0.001, 0.0])
         for i in np.where(attacked)[0]:
-            self.add(scn, _CYLINDER, halo, np.array([pos[i, 0], pos[i, 1], z_slot + 0.002]),
+            self.add(scn, _CYLINDER, halo, np.array([pos[i, 0], pos[i, 1], Z_HALO]),
                      self._halo)
         cw = 2.0 * self.line_px * width_scale
         for i in np.where(touching)[0]:
@@ -148,10 +159,10 @@ class Decorator:
         if trail_pos is None or trail_pos.shape[0] < 2:
             return
         m = trail_pos.shape[0]
-        alpha = 0.75 * (1.0 - np.arange(m - 1) / (m - 1)) + 0.05           # (m-1,)
+        alpha = trail_alpha(m)
         pts = np.empty((m, trail_pos.shape[1], 3))
         pts[..., :2] = trail_pos
-        pts[..., 2] = z_trail
+        pts[..., 2] = Z_TRAIL
         w = self.line_px * width_scale
         for i in range(trail_pos.shape[1]):
             rgba = self.trail_rgba[i].copy()
@@ -162,13 +173,123 @@ class Decorator:
 
     def trail_index(self, t: np.ndarray, k: int, trail: float, fps: float) -> np.ndarray | None:
         """Sample indices of the trail ending at sample ``k``, newest first (None: none)."""
-        if trail <= 0:
-            return None
-        dt = float(t[1] - t[0])
-        n = int(min(self.trail_segments, max(2, math.ceil(trail * fps))))
-        tt = t[k] - np.arange(n + 1) * (trail / n)
-        tt = tt[tt >= t[0] - 0.5 * dt]
-        if tt.size < 2:
-            return None
-        idx = np.unique(np.clip(np.rint((tt - t[0]) / dt).astype(np.int64), 0, k))[::-1]
-        return idx if idx.size >= 2 else None
+        return trail_index(t, k, trail, fps, self.trail_segments)
+
+
+def trail_alpha(m: int) -> np.ndarray:
+    """Opacity of each of the m - 1 segments of an m-point trail, newest first (fading)."""
+    return 0.75 * (1.0 - np.arange(m - 1) / (m - 1)) + 0.05
+
+
+def trail_index(t: np.ndarray, k: int, trail: float, fps: float,
+                most: int) -> np.ndarray | None:
+    """Sample indices of the trail ending at sample ``k``, newest first, at most ``most + 1``
+    of them (None: none)."""
+    if trail <= 0:
+        return None
+    dt = float(t[1] - t[0])
+    n = int(min(most, max(2, math.ceil(trail * fps))))
+    tt = t[k] - np.arange(n + 1) * (trail / n)
+    tt = tt[tt >= t[0] - 0.5 * dt]
+    if tt.size < 2:
+        return None
+    idx = np.unique(np.clip(np.rint((tt - t[0]) / dt).astype(np.int64), 0, k))[::-1]
+    return idx if idx.size >= 2 else None
+
+
+def _rgb(rgba) -> np.ndarray:
+    return np.array([255.0 * c for c in rgba[:3]])
+
+
+class PixelDecorator:
+    """Draws the decorations of one frame into its pixels (what :class:`Decorator` adds as
+    geoms), each at its height in the world, hidden where the rendered scene stands above it.
+
+    Args: as :class:`Decorator`.
+    """
+
+    def __init__(self, *, radius: float, top_z: float, robots: int, line_px: float,
+                 trail_rgba: np.ndarray, has_slot: np.ndarray):
+        self.radius, self.top_z, self.line_px = radius, top_z, line_px
+        self.trail_segments = segments(robots)[1]
+        self.trail_rgb = np.asarray(trail_rgba, float)[:, :3] * 255.0
+        self.has_slot = np.where(has_slot)[0]
+        self._canvas: raster.Canvas | None = None
+
+    def trail_index(self, t: np.ndarray, k: int, trail: float, fps: float) -> np.ndarray | None:
+        """Sample indices of the trail ending at sample ``k``, newest first (None: none)."""
+        return trail_index(t, k, trail, fps, self.trail_segments)
+
+    @staticmethod
+    def _ellipses(cam, centres: np.ndarray, radius: float, z: float, width: int, height: int):
+        """Image centres (N, 2) and axes (N, 2, 2) of horizontal circles at height ``z``."""
+        n = centres.shape[0]
+        pts = np.empty((3, n, 3))
+        pts[:, :, :2] = centres
+        pts[:, :, 2] = z
+        pts[1, :, 0] += radius
+        pts[2, :, 1] += radius
+        uv = project(cam, pts.reshape(-1, 3), width, height).reshape(3, n, 2)
+        return uv[0], np.stack([uv[1] - uv[0], uv[2] - uv[0]], axis=-1)
+
+    def draw(self, frame: np.ndarray, depth: raster.Depth | None, cam, *, pos: np.ndarray,
+             slots: np.ndarray, attacked: np.ndarray, touching: np.ndarray,
+             trail_pos: np.ndarray | None) -> None:
+        """Slot discs and rings, attack halos, trails and contact outlines, in that order.
+
+        Args:
+            frame: (H, W, 3) uint8 rendered image, drawn into.
+            depth: its depth buffer (:class:`~fptfc_mj.output.video.raster.Depth`).
+            cam: the camera of the render (:func:`~fptfc_mj.output.video.camera.scene_camera`).
+            pos, slots, attacked, touching, trail_pos: as :meth:`Decorator.draw`.
+        """
+        H, W = frame.shape[:2]
+        if raster.kernels() is not None and (self._canvas is None or
+                                              (self._canvas.H, self._canvas.W) != (H, W)):
+            self._canvas = raster.Canvas(W, H)
+
+        def layer(z: float) -> raster.Layer:
+            return raster.Layer(frame, depth, z, self._canvas)
+
+        ring = SLOT_SCALE * self.radius
+        slot = slots[self.has_slot]
+        slot = slot[np.isfinite(slot).all(axis=1)]
+        if slot.shape[0]:
+            n = slot.shape[0]
+            c, ax = self._ellipses(cam, slot, ring, Z_FILL, W, H)
+            lay = layer(Z_FILL)
+            lay.ellipses(c, ax, np.full(n, SLOT_FILL_RGBA[3]), np.tile(_rgb(SLOT_FILL_RGBA),
+                                                                         (n, 1)))
+            lay.blend()
+            c, ax = self._ellipses(cam, slot, ring, Z_SLOT, W, H)
+            lay = layer(Z_SLOT)
+            lay.ellipses(c, ax, np.full(n, SLOT_RGBA[3]), np.tile(_rgb(SLOT_RGBA), (n, 1)),
+                           width=0.8 * self.line_px)
+            lay.blend()
+        hit = pos[np.asarray(attacked, bool)]
+        if hit.shape[0]:
+            c, ax = self._ellipses(cam, hit, HALO_SCALE * self.radius, Z_HALO, W, H)
+            lay = layer(Z_HALO)
+            lay.ellipses(c, ax, HALO_RGBA[3] * np.ones(hit.shape[0]),
+                           np.tile(_rgb(HALO_RGBA), (hit.shape[0], 1)))
+            lay.blend()
+        if trail_pos is not None and trail_pos.shape[0] >= 2:
+            m, R = trail_pos.shape[:2]
+            alpha = trail_alpha(m)
+            pts = np.empty((m, R, 3))
+            pts[..., :2] = trail_pos
+            pts[..., 2] = Z_TRAIL
+            uv = project(cam, pts.reshape(-1, 3), W, H).reshape(m, R, 2)
+            lay = layer(Z_TRAIL)
+            lay.segments(uv[1:].reshape(-1, 2), uv[:-1].reshape(-1, 2), self.line_px,
+                           np.repeat(alpha, R), np.tile(self.trail_rgb, (m - 1, 1)))
+            lay.blend()
+        touch = pos[np.asarray(touching, bool)]
+        if touch.shape[0]:
+            n = touch.shape[0]
+            c, ax = self._ellipses(cam, touch, CONTACT_SCALE * self.radius, self.top_z, W, H)
+            lay = layer(self.top_z)
+            lay.ellipses(c, ax, CONTACT_RGBA[3] * np.ones(n), np.tile(_rgb(CONTACT_RGBA),
+                                                                        (n, 1)),
+                           width=2.0 * self.line_px)
+            lay.blend()

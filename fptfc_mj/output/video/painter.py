@@ -18,6 +18,8 @@ from fptfc_mj.output.video import camera as cams
 from fptfc_mj.output.video import decorations as deco
 from fptfc_mj.output.video import inset as insets
 from fptfc_mj.output.video import overlay as ov
+from fptfc_mj.output.video import raster
+from fptfc_mj.output.video.gl import Offscreen
 from fptfc_mj.output.video.timing import fill_nonfinite, frame_samples, is_incomplete
 
 CAMERAS = ("follow", "overhead", "both", "oblique")
@@ -116,11 +118,13 @@ class Painter:
         model.vis.headlight.diffuse[:] = HEADLIGHT[1]
         model.light_diffuse[:] *= LIGHT_SCALE
         # software GL (llvmpipe) pays per triangle: flat cylinders seen from above need no
-        # stacks (200 robots: ~3x faster). Multisampling stays: without it the thin rings
-        # and trails alias badly, and llvmpipe's 2x costs as much as its 4x.
+        # stacks (200 robots: ~3x faster). No multisampling: the thin rings and trails that
+        # needed it are drawn as anti-aliased pixels (decorations.PixelDecorator), and
+        # llvmpipe's 4x (or 2x) multisampling costs 2.5x the whole render at 720p (measured)
         q = model.vis.quality
         q.numslices = min(int(q.numslices), QUALITY["numslices"])
         q.numstacks = min(int(q.numstacks), QUALITY["numstacks"])
+        q.offsamples = 0
         self.model, self.data = model, mujoco.MjData(model)
         if model.nkey:
             self.data.qpos[:] = model.key_qpos[0]
@@ -180,14 +184,13 @@ class Painter:
             self.follow = (centre, depth, cams.focal_px(fovy, self.height))
 
         self._grow_floor()
-        self.renderer = mujoco.Renderer(model, self.height, self.width,
-                                        max_geom=model.ngeom + deco.extra_geoms(R))
+        self.view = Offscreen(model, self.width, self.height, max_geom=model.ngeom + 64)
         self.option = mujoco.MjvOption()
         self.option.sitegroup[:] = 0
         self.line_px = max(1.0, 2.5 * self.height / 720)     # trail width, px
         trail_rgba = np.array([self.colours["leader" if r.role == 0 else "follower"]
                                for r in self.robots], np.float32)
-        self.deco = deco.Decorator(radius=self.radius, top_z=self.top_z, robots=R,
+        self.deco = deco.PixelDecorator(radius=self.radius, top_z=self.top_z, robots=R,
                                    line_px=self.line_px, trail_rgba=trail_rgba,
                                    has_slot=self.has_slot)
 
@@ -347,12 +350,13 @@ class Painter:
         self._min_size(frame)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_camlight(m, d)                       # cameras and lights (no physics)
-        self.renderer.update_scene(d, camera=self._view(frame), scene_option=self.option)
+        self.view.update(d, self._view(frame), self.option)
+        img = self.view.render(depth=True)
+        cam = cams.scene_camera(self.view.scene)
         idx = self.deco.trail_index(self.t, k, self.trail, self.fps)
-        self.deco.draw(self.renderer.scene, pos=self.pos[k], slots=self.slots[k],
-                       attacked=attacked, touching=touching,
+        self.deco.draw(img, raster.Depth(self.view.depth, cam), cam, pos=self.pos[k],
+                       slots=self.slots[k], attacked=attacked, touching=touching,
                        trail_pos=None if idx is None else self.pos[idx])
-        img = self.renderer.render()
         self._overlay(img, frame, k, attacked, touching)
         return img
 
@@ -374,7 +378,7 @@ class Painter:
             (ov.LABEL_MIN_PX if len(self.robots) <= OBLIQUE_LABELS else 0.0)
         uv = None
         if r_px >= ov.LABEL_MIN_PX:
-            cam = self.renderer.scene.camera[0]            # before the picture-in-picture
+            cam = cams.scene_camera(self.view.scene)       # before the picture-in-picture
             pts = np.column_stack([self.pos[k], np.full(len(self.robots), self.top_z)])
             uv = cams.project(cam, pts, self.width, self.height)
         if self.pip is not None:
@@ -416,7 +420,7 @@ class Painter:
         corners = np.array([[centre[frame, 0] - half[0], centre[frame, 1] + half[1], self.top_z],
                             [centre[frame, 0] + half[0], centre[frame, 1] - half[1],
                              self.top_z]])
-        uv = cams.project(r.scene.camera[0], corners, w, h)
+        uv = cams.project(cams.scene_camera(r.scene), corners, w, h)
         if np.isfinite(uv).all():
             (u0, v0), (u1, v1) = np.clip(np.rint(uv), 0, [w - 1, h - 1]).astype(int)
             small[v0:v1 + 1, [u0, u1]] = FOOTPRINT
@@ -424,7 +428,7 @@ class Painter:
         img[y:y + h, x:x + w] = small
 
     def close(self) -> None:
-        self.renderer.close()
+        self.view.close()
         if self.pip is not None:
             self.pip[0].close()
 

@@ -1,0 +1,71 @@
+"""An offscreen MuJoCo view that reads back colour and depth of one render into buffers
+it owns (what ``mujoco.Renderer`` does for colour alone, allocating a new image per frame).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+import fptfc_mj  # noqa: F401  (sets MUJOCO_GL before mujoco's GL loads)
+from fptfc_mj import mjsetup as _mj_warnings  # noqa: F401  (no MUJOCO_LOG.TXT)
+
+
+class Offscreen:
+    """A scene, a GL context and a MuJoCo render context of ``width`` x ``height`` px.
+
+    Args:
+        model: the model drawn (its ``vis.global_.offwidth/offheight`` must hold the size).
+        width, height: image size, px.
+        max_geom: geoms the scene may hold.
+    """
+
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, max_geom: int):
+        from mujoco import gl_context
+
+        self.model, self.width, self.height = model, int(width), int(height)
+        self.scene = mujoco.MjvScene(model, maxgeom=max_geom)
+        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
+        self._gl = gl_context.GLContext(self.width, self.height)
+        self._gl.make_current()
+        self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._ctx)
+        self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+        self._rgb = np.empty((self.height, self.width, 3), np.uint8)
+        self._depth = np.empty((self.height, self.width), np.float32)
+        self.depth = np.empty_like(self._depth)
+
+    def update(self, data: mujoco.MjData, camera: int | mujoco.MjvCamera,
+               option: mujoco.MjvOption) -> None:
+        """The scene of ``data`` seen from a fixed camera id (-1: the default free camera)
+        or an ``MjvCamera``."""
+        if not isinstance(camera, mujoco.MjvCamera):
+            cid = int(camera)
+            camera = mujoco.MjvCamera()
+            if cid == -1:
+                mujoco.mjv_defaultFreeCamera(self.model, camera)
+            else:
+                camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+                camera.fixedcamid = cid
+        mujoco.mjv_updateScene(self.model, data, option, None, camera,
+                               mujoco.mjtCatBit.mjCAT_ALL.value, self.scene)
+
+    def render(self, depth: bool = False) -> np.ndarray:
+        """Draw the scene: a new (H, W, 3) uint8 colour image, row 0 at the top (with
+        ``depth`` also the depth buffer, MuJoCo's ``mjDEPTH_ZEROFAR`` map, row 0 at the top,
+        into :attr:`depth`, which the next render reuses)."""
+        self._gl.make_current()
+        mujoco.mjr_render(self._rect, self.scene, self._ctx)
+        mujoco.mjr_readPixels(self._rgb, self._depth if depth else None, self._rect, self._ctx)
+        if depth:
+            np.copyto(self.depth, self._depth[::-1])
+        return self._rgb[::-1].copy()
+
+    def close(self) -> None:
+        """Free the render context, then the GL context (once)."""
+        if self._ctx is None:
+            return
+        with self._gl.as_current():
+            self._ctx.free()
+        self._ctx = None
+        self._gl.free()
