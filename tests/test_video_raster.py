@@ -140,7 +140,7 @@ def painter(gl):  # noqa: F811
 
 def test_projection_matches_where_gl_draws_the_robots(painter):
     p, frame = painter, FRAME
-    img = p.view.render()
+    img, _ = p.view.render()
     cam = cams.scene_camera(p.view.scene)
     k = int(p.index[frame])
     uv = cams.project(cam, np.column_stack([p.pos[k], np.full(len(p.robots),
@@ -164,7 +164,7 @@ def test_projection_matches_where_gl_draws_the_robots(painter):
 
 def test_trails_hide_under_the_robots_and_show_on_the_floor(painter):
     p, frame = painter, FRAME
-    img = p.view.render(depth=True)
+    img, depth = p.view.render(depth=True)
     cam = cams.scene_camera(p.view.scene)
     k = int(p.index[frame])
     uv = cams.project(cam, np.column_stack([p.pos[k], np.full(len(p.robots), 0.006)]),
@@ -189,7 +189,7 @@ def test_trails_hide_under_the_robots_and_show_on_the_floor(painter):
     c, d = pick
     drawn = img.copy()
     canvas = raster.Canvas(640, 360) if raster.kernels() is not None else None
-    ly = raster.Layer(drawn, raster.Depth(p.view.depth, cam), 0.006, canvas)
+    ly = raster.Layer(drawn, raster.Depth(depth, cam), 0.006, canvas)
     ly.segments(c[None], (c + length * d)[None], 5.0, [1.0], np.array([[255.0, 0, 0]]))
     ly.blend()
     changed = (drawn != img).any(axis=-1)

@@ -108,12 +108,14 @@ def write_video(
         scale_bar: draw the scale bar (straight-down views).
 
     Returns:
-        ``{"frames": F, "render_ms_per_frame": ..., "encode_ms_per_frame": ...,
-        "wall_s": ..., "encoder_cpu_ms_per_frame": ...}``: per frame, ms, the render time
-        (scene, GL, overlay; calling thread) and the encoder thread's time handing frames
-        to ffmpeg plus its final flush (ffmpeg encodes in its own process, overlapping
-        the rendering, so this is the part the pipe could not hide); the total wall time,
-        s; and ffmpeg's CPU time per frame, ms (POSIX only, from ``RUSAGE_CHILDREN``).
+        ``{"frames": F, "render_ms_per_frame": ..., "scene_ms_per_frame": ...,
+        "encode_ms_per_frame": ..., "wall_s": ..., "encoder_cpu_ms_per_frame": ...}``: per
+        frame, ms, the render time (calling thread: scene, decorations, overlays), the
+        part of it that drew the scene (robots placed, GL render and readback), and the
+        encoder thread's time handing frames to ffmpeg plus its final flush (ffmpeg
+        encodes in its own process, overlapping the rendering, so this is the part the
+        pipe could not hide); the total wall time, s; and ffmpeg's CPU time per frame, ms
+        (POSIX only, from ``RUSAGE_CHILDREN``).
     """
     path = Path(path)
     start = time.perf_counter()
@@ -126,15 +128,17 @@ def write_video(
     try:
         enc.start()
     except BaseException:
-        painter.close()
         tmp.unlink(missing_ok=True)
         raise
-    render_s = 0.0
+    render_s = scene_s = 0.0
     done = False
     try:
         for i in range(n):
             t0 = time.perf_counter()
-            img = painter.render(i)
+            shot = painter.scene(i)
+            t1 = time.perf_counter()
+            img = painter.finish(i, shot)
+            scene_s += t1 - t0
             render_s += time.perf_counter() - t0
             enc.put(img)
             if enc.error is not None:
@@ -154,6 +158,7 @@ def write_video(
     stats = {
         "frames": int(n),
         "render_ms_per_frame": 1000.0 * render_s / n,
+        "scene_ms_per_frame": 1000.0 * scene_s / n,
         "encode_ms_per_frame": 1000.0 * enc.encode_s / n,
         "wall_s": time.perf_counter() - start,
         "camera": str(camera),

@@ -33,7 +33,6 @@ class Offscreen:
         self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
         self._rgb = np.empty((self.height, self.width, 3), np.uint8)
         self._depth = np.empty((self.height, self.width), np.float32)
-        self.depth = np.empty_like(self._depth)
 
     def update(self, data: mujoco.MjData, camera: int | mujoco.MjvCamera,
                option: mujoco.MjvOption) -> None:
@@ -50,16 +49,14 @@ class Offscreen:
         mujoco.mjv_updateScene(self.model, data, option, None, camera,
                                mujoco.mjtCatBit.mjCAT_ALL.value, self.scene)
 
-    def render(self, depth: bool = False) -> np.ndarray:
-        """Draw the scene: a new (H, W, 3) uint8 colour image, row 0 at the top (with
-        ``depth`` also the depth buffer, MuJoCo's ``mjDEPTH_ZEROFAR`` map, row 0 at the top,
-        into :attr:`depth`, which the next render reuses)."""
+    def render(self, depth: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+        """Draw the scene: a new (H, W, 3) uint8 colour image and, with ``depth``, a new
+        (H, W) float32 depth buffer (MuJoCo's ``mjDEPTH_ZEROFAR`` map), row 0 at the top
+        (else None)."""
         self._gl.make_current()
         mujoco.mjr_render(self._rect, self.scene, self._ctx)
         mujoco.mjr_readPixels(self._rgb, self._depth if depth else None, self._rect, self._ctx)
-        if depth:
-            np.copyto(self.depth, self._depth[::-1])
-        return self._rgb[::-1].copy()
+        return self._rgb[::-1].copy(), (self._depth[::-1].copy() if depth else None)
 
     def close(self) -> None:
         """Free the render context, then the GL context (once)."""

@@ -47,6 +47,21 @@ FOOTPRINT = (230, 40, 40)
 
 
 @dataclass(frozen=True)
+class Shot:
+    """The GL part of one frame (:meth:`Painter.scene`): the logged sample ``k``, the
+    read-back image (H, W, 3) uint8 and depth buffer (H, W) float32 (row 0 at the top),
+    the camera that drew them, the robots under attack within the frame, and the
+    picture-in-picture image (or None)."""
+
+    k: int
+    img: np.ndarray
+    depth: np.ndarray
+    cam: mujoco.MjvGLCamera
+    attacked: np.ndarray
+    pip: np.ndarray | None
+
+
+@dataclass(frozen=True)
 class _Robot:
     name: str
     number: int
@@ -184,7 +199,7 @@ class Painter:
             self.follow = (centre, depth, cams.focal_px(fovy, self.height))
 
         self._grow_floor()
-        self.view = Offscreen(model, self.width, self.height, max_geom=model.ngeom + 64)
+        self.view: Offscreen | None = None          # GL: made by the thread that draws
         self.option = mujoco.MjvOption()
         self.option.sitegroup[:] = 0
         self.line_px = max(1.0, 2.5 * self.height / 720)     # trail width, px
@@ -199,12 +214,12 @@ class Painter:
         self.tiny = ov.font(max(8, int(round(s * 0.68))))
         pad = lay.pad
         self._build_panels(arrays, inset, scale_bar)
-        self.pip = None
+        self.pip = None                                 # (w, h, x, y) of the overhead inset
         if self.mode == "both":
             pw = max(16, (lay.side or self.width // 4) - 2 * pad)
             ph = max(16, int(round(pw * self.height / self.width)))
-            self.pip = (mujoco.Renderer(model, ph, pw, max_geom=model.ngeom + 16),
-                        pad, self.height - pad - ph)
+            self.pip = (pw, ph, pad, self.height - pad - ph)
+        self._pip_view: Offscreen | None = None
         self.labels = ov.Labels(self.small, [r.number for r in self.robots])
 
     def _grow_floor(self) -> None:
@@ -330,13 +345,28 @@ class Painter:
 
     def render(self, frame: int) -> np.ndarray:
         """Frame ``frame`` as an (H, W, 3) uint8 image."""
+        return self.finish(frame, self.scene(frame))
+
+    def _open_gl(self) -> None:
+        """The GL views, made in (and current to) the calling thread."""
+        m = self.model
+        self.view = Offscreen(m, self.width, self.height, max_geom=m.ngeom + 64)
+        if self.pip is not None:
+            pw, ph, _, _ = self.pip
+            self._pip_view = Offscreen(m, pw, ph, max_geom=m.ngeom + 16)
+
+    def scene(self, frame: int) -> Shot:
+        """The GL part of frame ``frame``: the robots placed, the scene drawn and read back
+        (and the picture-in-picture); only this touches the model, data and GL. The GL
+        views are made by the first call, current to its thread (:meth:`close` there)."""
+        if self.view is None:
+            self._open_gl()
         k = int(self.index[frame])
         half = 0.5 / self.fps
         lo = int(np.clip(np.ceil((self.times[frame] - half - self.t[0]) / self.dt), 0, k))
         hi = int(np.clip(np.floor((self.times[frame] + half - self.t[0]) / self.dt), k,
                          self.t.size - 1))
         attacked = self.attacked[lo:hi + 1].any(axis=0)             # within this frame
-        touching = self.touching[frame]
         m, d = self.model, self.data
         if self.joint_pos is not None and np.isfinite(self.joint_pos[k]).all():
             d.qpos[:] = self.joint_pos[k]
@@ -351,13 +381,21 @@ class Painter:
         mujoco.mj_kinematics(m, d)
         mujoco.mj_camlight(m, d)                       # cameras and lights (no physics)
         self.view.update(d, self._view(frame), self.option)
-        img = self.view.render(depth=True)
+        img, depth = self.view.render(depth=True)
         cam = cams.scene_camera(self.view.scene)
+        pip = self._pip(frame) if self.pip is not None else None
+        return Shot(k, img, depth, cam, attacked, pip)
+
+    def finish(self, frame: int, shot: Shot) -> np.ndarray:
+        """Frame ``frame`` from its :meth:`scene`: the decorations and the overlays drawn
+        into the shot's image (no GL), which is returned."""
+        k, img, cam, attacked = shot.k, shot.img, shot.cam, shot.attacked
+        touching = self.touching[frame]
         idx = self.deco.trail_index(self.t, k, self.trail, self.fps)
-        self.deco.draw(img, raster.Depth(self.view.depth, cam), cam, pos=self.pos[k],
+        self.deco.draw(img, raster.Depth(shot.depth, cam), cam, pos=self.pos[k],
                        slots=self.slots[k], attacked=attacked, touching=touching,
                        trail_pos=None if idx is None else self.pos[idx])
-        self._overlay(img, frame, k, attacked, touching)
+        self._overlay(img, frame, k, cam, attacked, touching, shot.pip)
         return img
 
     def _min_size(self, frame: int) -> None:
@@ -369,8 +407,8 @@ class Painter:
         m.geom_size[self._chassis, 0] = self._sizes[0] * grow
         m.geom_size[self._marker[self._has_marker], 0] = self._sizes[1] * grow
 
-    def _overlay(self, img: np.ndarray, frame: int, k: int, attacked: np.ndarray,
-                 touching: np.ndarray) -> None:
+    def _overlay(self, img: np.ndarray, frame: int, k: int, cam, attacked: np.ndarray,
+                 touching: np.ndarray, pip: np.ndarray | None) -> None:
         pad = self.layout.pad
         ppm = self.px_per_m(frame)
         # robot radius on screen; a view without one scale (oblique) labels small teams
@@ -378,11 +416,11 @@ class Painter:
             (ov.LABEL_MIN_PX if len(self.robots) <= OBLIQUE_LABELS else 0.0)
         uv = None
         if r_px >= ov.LABEL_MIN_PX:
-            cam = cams.scene_camera(self.view.scene)       # before the picture-in-picture
             pts = np.column_stack([self.pos[k], np.full(len(self.robots), self.top_z)])
             uv = cams.project(cam, pts, self.width, self.height)
-        if self.pip is not None:
-            self._pip(img, frame)
+        if pip is not None:
+            _, _, x, y = self.pip
+            img[y:y + pip.shape[0], x:x + pip.shape[1]] = pip
         if self.inset is not None:
             y, x = self.inset_at
             self.inset.paste(img, y, x, float(self.t[k]))
@@ -407,11 +445,12 @@ class Painter:
         if uv is not None:
             self.labels.draw(img, uv, r_px, self.boxes)
 
-    def _pip(self, img: np.ndarray, frame: int) -> None:
-        """The overhead view, small, bottom left, with the follow view's footprint."""
-        r, x, y = self.pip
-        r.update_scene(self.data, camera=self.cam_id, scene_option=self.option)
-        small = r.render()
+    def _pip(self, frame: int) -> np.ndarray:
+        """The overhead view, small (for the bottom left), with the follow view's
+        footprint."""
+        r = self._pip_view
+        r.update(self.data, self.cam_id, self.option)
+        small, _ = r.render()
         h, w = small.shape[:2]
         small[[0, -1], :] = 120
         small[:, [0, -1]] = 120
@@ -425,12 +464,14 @@ class Painter:
             (u0, v0), (u1, v1) = np.clip(np.rint(uv), 0, [w - 1, h - 1]).astype(int)
             small[v0:v1 + 1, [u0, u1]] = FOOTPRINT
             small[[v0, v1], u0:u1 + 1] = FOOTPRINT
-        img[y:y + h, x:x + w] = small
+        return small
 
     def close(self) -> None:
-        self.view.close()
-        if self.pip is not None:
-            self.pip[0].close()
+        """Free the GL views (from the thread that drew the scenes)."""
+        for v in (self.view, self._pip_view):
+            if v is not None:
+                v.close()
+        self.view = self._pip_view = None
 
 
 def _floor_square(model: mujoco.MjModel) -> float | None:
