@@ -86,6 +86,7 @@ def test_compiled_and_numpy_paths_draw_the_same_pixels():
     b[:5] = a[:5]                                       # points, too
     centres = rng.uniform(0, W, (12, 2))
     axes = rng.normal(0, 12, (12, 2, 2))
+    axes[:4] = 35.0 * np.eye(2) + rng.normal(0, 4, (4, 2, 2))     # large, near-round rings
     out = []
     for canvas in (None, raster.Canvas(W, H)):
         frame = base.copy()

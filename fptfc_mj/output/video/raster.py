@@ -128,21 +128,53 @@ def _kernels():
         for n in range(x0.size):
             g0, g1, g2, g3, g4 = geo[n, 0], geo[n, 1], geo[n, 2], geo[n, 3], geo[n, 4]
             ll = g2 * g2 + g3 * g3
-            # a segment along its major axis, only the pixels across within r / cos(angle)
-            # (+1) of it: a superset of those it covers, ~3x fewer than its box
+            # the pixels visited: a superset of those the shape covers. A segment along its
+            # major axis, only those across within r / cos(angle) (+1) of it (~3x fewer
+            # than its box); an ellipse row by row, between the chords of the ellipses
+            # |q| = 1 -+ reach sigma (reach: the ring's half width + 1 px; sigma: the largest
+            # singular value of the inverse axes: one pixel moves |q| at most sigma),
+            # leaving out a ring's hole
             scan = kind == 0 and ll > 0.0
-            along_x = not scan or abs(g2) >= abs(g3)
-            if along_x:
+            along_x = scan and abs(g2) >= abs(g3)
+            if along_x:                                 # columns, then rows across
                 m0, m1, q0, q1, a0, b0, da, db = x0[n], x1[n], y0[n], y1[n], g0, g1, g2, g3
-            else:
+            else:                                       # rows, then columns across
                 m0, m1, q0, q1, a0, b0, da, db = y0[n], y1[n], x0[n], x1[n], g1, g0, g3, g2
             span = g4 * np.sqrt(ll) / abs(da) + 1.0 if scan else 0.0
+            ea = g2 * g2 + g4 * g4                   # |q|^2 = ea x^2 + 2 eb x y + ec y^2
+            eb = g2 * g3 + g4 * geo[n, 5] if kind == 1 else 0.0
+            ec = g3 * g3 + geo[n, 5] * geo[n, 5] if kind == 1 else 0.0
+            hw = geo[n, 6] if kind == 1 else 0.0
+            sigma = np.sqrt(0.5 * (ea + ec) + np.sqrt(0.25 * (ea - ec) ** 2 + eb * eb))
+            reach = (hw if hw > 0.0 else 0.0) + 1.0
+            s_out = 1.0 + reach * sigma
+            s_in = 1.0 - reach * sigma if hw >= 0.0 else 0.0
             for m in range(m0, m1):
-                lo, hi = q0, q1
+                lo, hi, h0, h1 = q0, q1, q1, q1               # the row: [lo, h0) + [h1, hi)
                 if scan:
                     mid = b0 + min(max((m + 0.5 - a0) / da, 0.0), 1.0) * db
                     lo = max(q0, int(np.floor(mid - span)))
                     hi = min(q1, int(np.floor(mid + span)) + 1)
+                    h0 = hi
+                elif kind == 1:
+                    y = m + 0.5 - g1
+                    disc = eb * eb * y * y - ea * (ec * y * y - s_out * s_out)
+                    if disc < 0.0:
+                        continue
+                    root = np.sqrt(disc)
+                    lo = max(q0, int(np.floor(g0 + (-eb * y - root) / ea - 0.5)))
+                    hi = min(q1, int(np.floor(g0 + (-eb * y + root) / ea - 0.5)) + 2)
+                    h0 = h1 = hi
+                    inner = eb * eb * y * y - ea * (ec * y * y - s_in * s_in)
+                    if s_in > 0.0 and inner > 0.0:
+                        root = np.sqrt(inner)
+                        h0 = max(lo, int(np.floor(g0 + (-eb * y - root) / ea - 0.5)) + 2)
+                        h1 = min(hi, int(np.floor(g0 + (-eb * y + root) / ea - 0.5)) - 1)
+                        if h1 <= h0:
+                            h0 = h1 = hi
+                for q in range(lo, hi):
+                    if q >= h0 and q < h1:
+                        continue
                 for q in range(lo, hi):
                     row, col = (q, m) if along_x else (m, q)
                     if kind == 0:
