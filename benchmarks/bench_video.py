@@ -60,18 +60,27 @@ def main() -> None:
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
         for w, h in SIZES:
+            frames = int(round(a.seconds * 30))
+            # the bare renderer before and after the video, averaged: the machine's load
+            # drifts over a run (a shared machine), and so both see the same on average
+            before = bare_renderer_fps(xml, w, h, frames)
             start = time.perf_counter()
             stats = write_video(Path(tmp) / f"v{w}.mp4", xml, arrays, width=w,
                                 height=h, fps=30, horizon=sc.horizon)
             wall = time.perf_counter() - start
             video_fps = stats["frames"] / wall
-            bare = bare_renderer_fps(xml, w, h, stats["frames"])
+            after = bare_renderer_fps(xml, w, h, stats["frames"])
+            bare = 2.0 / (1.0 / before + 1.0 / after)          # frames over the mean time
             rows[f"{w}x{h}"] = {"video_fps": video_fps, "bare_renderer_fps": bare,
+                                "bare_before_fps": before, "bare_after_fps": after,
                                 "ratio": video_fps / bare, "frames": stats["frames"],
                                 "render_ms_per_frame": stats["render_ms_per_frame"],
-                                "encode_ms_per_frame": stats["encode_ms_per_frame"]}
-            print(f"{w}x{h}: render+encode {video_fps:6.1f} fps, bare Renderer {bare:6.1f} fps, "
-                  f"ratio {video_fps / bare:4.2f}")
+                                "scene_ms_per_frame": stats.get("scene_ms_per_frame"),
+                                "encode_ms_per_frame": stats["encode_ms_per_frame"],
+                                "encoder_cpu_ms_per_frame":
+                                    stats.get("encoder_cpu_ms_per_frame")}
+            print(f"{w}x{h}: render+encode {video_fps:6.1f} fps, bare Renderer {bare:6.1f} fps "
+                  f"({before:.1f} before, {after:.1f} after), ratio {video_fps / bare:4.2f}")
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=2))
 

@@ -18,12 +18,17 @@ QUEUE_FRAMES = 8
 """Rendered frames that may wait for the encoder."""
 
 X264_PARAMS = [
-    "-preset", "veryfast", "-crf", "20", "-tune", "animation",
+    "-preset", "superfast", "-crf", "20",
     "-threads", "1", "-x264-params", "threads=1:sliced-threads=0:lookahead-threads=1",
     "-fflags", "+bitexact", "-flags", "+bitexact", "-map_metadata", "-1",
     "-movflags", "+faststart",
 ]
-"""ffmpeg output options: deterministic, single-threaded libx264 without metadata."""
+"""ffmpeg output options: deterministic, single-threaded libx264 without metadata.
+
+``superfast`` without the animation tune: on the paper's 720p frames ffmpeg takes 13
+against 24 ms of CPU per frame for ``veryfast -tune animation`` (on a 2-core machine that
+is CPU the renderer needs), at a higher PSNR against the frames (40.5 against 39.3 dB);
+the file is ~1.8x larger (measured on 150 frames of the paper video)."""
 
 
 class Encoder:
