@@ -126,8 +126,10 @@ def write_video(
     enc = Encoder(tmp, width, height, fps)
     cpu0 = children_cpu_s()
     try:
+        painter.open_gl()                       # a missing GL fails before ffmpeg starts
         enc.start()
     except BaseException:
+        painter.close()
         tmp.unlink(missing_ok=True)
         raise
     render_s = scene_s = 0.0

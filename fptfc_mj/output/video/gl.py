@@ -11,6 +11,21 @@ import fptfc_mj  # noqa: F401  (sets MUJOCO_GL before mujoco's GL loads)
 from fptfc_mj import mjsetup as _mj_warnings  # noqa: F401  (no MUJOCO_LOG.TXT)
 
 
+def _owned_context():
+    """MuJoCo's GL context class with its finaliser left to :meth:`Offscreen.close` (as
+    ``mujoco.Renderer`` does: the context's own ``__del__`` frees it out of order, and on
+    a context that failed to start it prints an ignored AttributeError)."""
+    from mujoco import gl_context
+
+    global _OWNED
+    if _OWNED is None:
+        _OWNED = type("_OwnedGLContext", (gl_context.GLContext,), {"__del__": lambda self: None})
+    return _OWNED
+
+
+_OWNED = None
+
+
 class Offscreen:
     """A scene, a GL context and a MuJoCo render context of ``width`` x ``height`` px.
 
@@ -21,16 +36,19 @@ class Offscreen:
     """
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int, max_geom: int):
-        from mujoco import gl_context
-
         self.model, self.width, self.height = model, int(width), int(height)
+        self._ctx = None
         self.scene = mujoco.MjvScene(model, maxgeom=max_geom)
         self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
-        self._gl = gl_context.GLContext(self.width, self.height)
-        self._gl.make_current()
-        self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._ctx)
-        self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+        self._gl = _owned_context()(self.width, self.height)
+        try:
+            self._gl.make_current()
+            self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._ctx)
+            self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+        except BaseException:
+            self._gl.free()
+            raise
         self._rgb = np.empty((self.height, self.width, 3), np.uint8)
         self._depth = np.empty((self.height, self.width), np.float32)
 

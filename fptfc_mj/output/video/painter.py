@@ -347,8 +347,11 @@ class Painter:
         """Frame ``frame`` as an (H, W, 3) uint8 image."""
         return self.finish(frame, self.scene(frame))
 
-    def _open_gl(self) -> None:
-        """The GL views, made in (and current to) the calling thread."""
+    def open_gl(self) -> None:
+        """Make the GL views (current to the calling thread; :meth:`scene` makes them on
+        its first call otherwise). Raises what the GL backend raises when none works."""
+        if self.view is not None:
+            return
         m = self.model
         self.view = Offscreen(m, self.width, self.height, max_geom=m.ngeom + 64)
         if self.pip is not None:
@@ -360,7 +363,7 @@ class Painter:
         (and the picture-in-picture); only this touches the model, data and GL. The GL
         views are made by the first call, current to its thread (:meth:`close` there)."""
         if self.view is None:
-            self._open_gl()
+            self.open_gl()
         k = int(self.index[frame])
         half = 0.5 / self.fps
         lo = int(np.clip(np.ceil((self.times[frame] - half - self.t[0]) / self.dt), 0, k))
