@@ -148,11 +148,18 @@ def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
     result, others, sim = simulate(sc, plant=plant, report=report, figures=figures,
                                    progress=progress, stop_flag=stop_flag)
     staging = files.staging_dir(out)
+    writing = None
     try:
-        files.write_via(staging / "trajectory.npz", lambda tmp: log.save(tmp, result.arrays))
-        files.write_text(staging / "model.xml", result.scene.xml)
-        m = metrics.compute(result.arrays, sc, loop_seconds=result.loop_seconds,
-                            complete=result.complete, error=result.error)
+        def write_run() -> dict:
+            files.write_via(staging / "trajectory.npz", lambda tmp: log.save(tmp, result.arrays))
+            files.write_text(staging / "model.xml", result.scene.xml)
+            return metrics.compute(result.arrays, sc, loop_seconds=result.loop_seconds,
+                                   complete=result.complete, error=result.error)
+
+        # with a video, the trajectory, model and metrics are written while the frames
+        # render (zlib and numpy release the GIL: ~2 s of the main job off its path)
+        writing = _Beside(write_run) if video else None
+        m = None if writing else write_run()
         complete, error = result.complete, result.error
         late_stop = _later(stop_flag)
         if not result.complete and progress and (video or figures):
@@ -164,10 +171,6 @@ def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
             complete, error = False, error or reason
             m["complete"], m["error"] = complete, error
 
-        if report and result.complete and sc.attacks:
-            clean = others.get("attack_free")
-            if clean is not None:
-                m["overall"].update(metrics.attack_effect(result.arrays, clean, sc))
         drawing = None
         if figures:
             variants = None
@@ -181,9 +184,15 @@ def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
         stats = None
         if video:
             stats = _render(sc, sim.dt, result, staging, progress, late_stop)
+            m = writing.result()
+            writing = None
             m["timing"]["video"] = stats
             if stats.get("stopped"):
                 interrupt(stats["stopped"])
+        if report and result.complete and sc.attacks:
+            clean = others.get("attack_free")
+            if clean is not None:
+                m["overall"].update(metrics.attack_effect(result.arrays, clean, sc))
         if drawing is not None:
             if late_stop is not None and late_stop():
                 drawing.cancel()
@@ -209,9 +218,39 @@ def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
     except BaseException:
         import shutil
 
+        if writing is not None:
+            writing.join()
         shutil.rmtree(staging, ignore_errors=True)
         raise
     return RunOutcome(folder, complete, error, m, stats, judged)
+
+
+class _Beside:
+    """``fn()`` run in a thread beside the caller; :meth:`result` waits and returns its
+    value or raises what it raised."""
+
+    def __init__(self, fn):
+        import threading
+
+        self._value = self._error = None
+        self._thread = threading.Thread(target=self._run, args=(fn,), daemon=True,
+                                        name="fptfc-write-run")
+        self._thread.start()
+
+    def _run(self, fn) -> None:
+        try:
+            self._value = fn()
+        except BaseException as exc:  # noqa: BLE001  (raised again by result())
+            self._error = exc
+
+    def join(self) -> None:
+        self._thread.join()
+
+    def result(self):
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._value
 
 
 class Figures:
