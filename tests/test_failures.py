@@ -21,10 +21,11 @@ from tests.conftest import PAPER, paper_with
 
 UNSTABLE = "observer.y1=3000"      # y1 dt = 3: the Euler observer's error grows 2x per step
 SLOW_DIVERGENCE = "observer.y1=2010"    # |1 - y1 dt| = 1.01: diverges at t = 0.825 s
-#: seconds from "simulating" to well inside the loop of a 20 s paper run: the start-up after
-#: that line (building the scene, loading the compiled kernels: ~0.4 s more than the numpy
-#: path, ~1 s more at a load of 10 on two cores, measured) must have passed
-STARTUP = 3.0
+#: seconds from "simulating" to well inside the loop of a LONG staged run: the start-up
+#: after that line (building the scene, loading the compiled kernels: ~0.4 s more than the
+#: numpy path, ~1 s more at a load of 10 on two cores, measured; more while a suite runs
+#: beside it at a load of 5) must have passed
+STARTUP = 4.0
 LONG = 120
 """Horizon (s) of the runs a signal interrupts: at least ~8 s of loop even on a quiet
 machine, so the signal sent STARTUP s after start lands in it (with STAGED: ~80 µs a step;
