@@ -170,7 +170,6 @@ class ActuatorStage:
                     _flag(active, b, inj.rows)
         return omega, active
 
-
     def tabled(self) -> bool:
         """Whether every injection is a waveform kind (no random stream, no recording, no
         registered kind): omega is then a function of time alone (:meth:`table`)."""

@@ -77,6 +77,24 @@ def _join(tokens: list[str | int]) -> str:
     return out
 
 
+def required(raw: dict, key: str, tp: type):
+    """``raw[key]`` of a study file (a sweep's or a tune's), which must be there and a
+    ``tp``; the error names ``key``."""
+    if key not in raw:
+        raise ScenarioError(key, "required key is missing")
+    if not isinstance(raw[key], tp):
+        raise ScenarioError(key, f"expected a {tp.__name__}")
+    return raw[key]
+
+
+def fixed_overrides(raw: dict) -> list[str]:
+    """A study file's ``set:`` list of ``key.path=value`` strings (empty where absent)."""
+    fixed = raw.get("set", []) or []
+    if not isinstance(fixed, list) or not all(isinstance(x, str) for x in fixed):
+        raise ScenarioError("set", "expected a list of key.path=value strings")
+    return list(fixed)
+
+
 def variant_data(base: dict, fixed, params: dict) -> dict:
     """Plain scenario data of one variant of ``base`` (a sweep's or a tune's): a copy with
     the ``fixed`` ``key.path=value`` overrides applied, then each ``params`` key set to its

@@ -60,7 +60,7 @@ from typing import Any
 import numpy as np
 
 from fptfc_mj.errors import ScenarioError
-from fptfc_mj.scenario.overrides import _split_path, variant_data
+from fptfc_mj.scenario.overrides import _split_path, fixed_overrides, required, variant_data
 from fptfc_mj.scenario.yamlio import read_file, read_yaml
 
 _TOP = ("name", "base", "set", "space", "objective", "constraints", "trials", "batch", "seed",
@@ -175,16 +175,14 @@ def load(path: str | Path) -> Tune:
     for key in raw:
         if key not in _TOP:
             raise ScenarioError(str(key), f"unknown key; keys here are: {', '.join(_TOP)}")
-    name = _need(raw, "name", str)
+    name = required(raw, "name", str)
     if not name or "/" in name or name.startswith("."):
         raise ScenarioError("name", "expected a plain folder name")
-    base_path = (path.parent / _need(raw, "base", str)).resolve()
+    base_path = (path.parent / required(raw, "base", str)).resolve()
     base = _read(base_path, "scenario file", where="base")
     if not isinstance(base, dict):
         raise ScenarioError("base", f"{base_path} is not a scenario (a mapping of keys)")
-    fixed = raw.get("set", []) or []
-    if not isinstance(fixed, list) or not all(isinstance(x, str) for x in fixed):
-        raise ScenarioError("set", "expected a list of key.path=value strings")
+    fixed = fixed_overrides(raw)
     space = _space(raw.get("space"))
     objective, sign = _objective(raw.get("objective"))
     constraints = _constraints(raw.get("constraints", {}) or {})
@@ -232,14 +230,6 @@ def _read(path: Path, what: str, where: str = "") -> Any:
     if data is None:
         raise ScenarioError(where, f"{str(path)!r} is empty")
     return data
-
-
-def _need(raw: dict, key: str, tp: type):
-    if key not in raw:
-        raise ScenarioError(key, "required key is missing")
-    if not isinstance(raw[key], tp):
-        raise ScenarioError(key, f"expected a {tp.__name__}")
-    return raw[key]
 
 
 def _integer(raw: dict, key: str, default, low: int) -> int:

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from fptfc_mj.errors import ScenarioError
-from fptfc_mj.scenario.overrides import _split_path, variant_data
+from fptfc_mj.scenario.overrides import _split_path, fixed_overrides, required, variant_data
 
 DEFAULT_PLOTS = ("overall.max_pos_error_after_T_phi", "overall.rms_pos_error_after_T_phi",
                  "overall.max_pos_error_hat_after_T_phi", "overall.envelope_violations_estimated",
@@ -105,22 +105,19 @@ def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Sweep
     for key in raw:
         if key not in _TOP:
             raise ScenarioError(str(key)[:60], f"unknown key; keys here are: {', '.join(_TOP)}")
-    name = _need(raw, "name", str)
+    name = required(raw, "name", str)
     if not re.fullmatch(NAME_PATTERN, name):
         raise ScenarioError("name", f"expected letters, digits, '.', '_', '-' (starting with a "
                             f"letter or digit, at most 64): it names a folder under "
                             f"renders/sweeps/; got {name[:60]!r}")
-    base_path = (path.parent / _need(raw, "base", str)).resolve()
+    base_path = (path.parent / required(raw, "base", str)).resolve()
     try:
         base = read_file(base_path, "scenario")
     except ScenarioError as exc:
         raise ScenarioError("base", exc.message) from None
     if not isinstance(base, dict):
         raise ScenarioError("base", f"{str(base_path)!r} is not a scenario (a mapping of keys)")
-    fixed = raw.get("set", []) or []
-    if not isinstance(fixed, list) or not all(isinstance(x, str) for x in fixed):
-        raise ScenarioError("set", "expected a list of key.path=value strings")
-    fixed = list(fixed) + list(overrides)
+    fixed = fixed_overrides(raw) + list(overrides)
     grid = raw.get("grid", {}) or {}
     if not isinstance(grid, dict):
         raise ScenarioError("grid", "expected a mapping of key path to a list of values")
@@ -227,14 +224,6 @@ def _sample_count(spec: Any) -> int:
         return 0
     count = spec.get("count")
     return count if isinstance(count, int) and not isinstance(count, bool) and count > 0 else 0
-
-
-def _need(raw: dict, key: str, tp: type):
-    if key not in raw:
-        raise ScenarioError(key, "required key is missing")
-    if not isinstance(raw[key], tp):
-        raise ScenarioError(key, f"expected a {tp.__name__}")
-    return raw[key]
 
 
 def _check_path(where: str, key: Any) -> None:
