@@ -1,4 +1,5 @@
-"""fptfc-mj view: a run folder replayed, or a scenario stepped live, in mujoco.viewer."""
+"""fptfc-mj view: a run folder replayed, or a scenario stepped live, in mujoco.viewer or
+(``--web``) in a browser through MuJoCo Studio's web client."""
 
 from __future__ import annotations
 
@@ -8,8 +9,8 @@ from pathlib import Path
 
 from fptfc_mj.commands import common
 
-HELP = ("watch a scenario live or replay a run folder in the MuJoCo viewer (pause, step, "
-        "scrub, real-time factor)")
+HELP = ("watch a scenario live or replay a run folder in the MuJoCo viewer, or in a browser "
+        "with --web (pause, step, scrub, real-time factor)")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -30,6 +31,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="close after this many frames (scripts and tests)")
     p.add_argument("--screenshot", type=Path, default=None,
                    help="with --frames: save the X display to this PNG before closing")
+    p.add_argument("--web", action="store_true",
+                   help="serve it to a browser (MuJoCo Studio's web client; no display "
+                   "needed) until Ctrl-C; the first line printed is its address")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="--web: 127.0.0.1 (default, this machine only) or 0.0.0.0 / :: "
+                   "(every interface: anyone who reaches the port sees it, no password)")
+    p.add_argument("--port", type=int, default=0,
+                   help="--web: TCP port (default: the first free one from 8080)")
     common.add_set_argument(p)
 
 
@@ -47,6 +56,19 @@ def main(args) -> int:
         return _usage(f"--screenshot: {args.screenshot} exists (give a new path)")
     if args.start < 0:
         return _usage(f"--start: must be at least 0, got {args.start:g}")
+    if not args.web and (args.host != "127.0.0.1" or args.port):
+        return _usage("--host/--port: only with --web")
+    if args.web:
+        if args.frames is not None or args.screenshot is not None:
+            return _usage("--frames/--screenshot: the desktop window's; a browser takes "
+                          "its own screenshots")
+        if not 0 <= args.port <= 65535:
+            return _usage(f"--port: must be in 0..65535, got {args.port}")
+        from fptfc_mj.viewer import web
+
+        problem = web.host_problem(args.host) or web.problem()
+        if problem is not None:
+            return _usage(problem)
     from fptfc_mj.viewer import app
 
     if target.is_dir():
@@ -63,7 +85,7 @@ def main(args) -> int:
         trail = sc.video.trail if args.trail is None else args.trail
     from fptfc_mj import viewer
 
-    problem = viewer.display_problem()
+    problem = None if args.web else viewer.display_problem()
     if problem is not None:
         return _usage(problem)
     if source is None:
@@ -71,8 +93,28 @@ def main(args) -> int:
     player = app.Player(source, trail=trail, speed=args.speed, paused=args.paused)
     if args.start:
         player.seek(args.start)
+    if args.web:
+        return _serve(player, args.host, args.port)
     app.run(player, frames=args.frames, screenshot=args.screenshot)
     return common.EXIT_OK
+
+
+def _serve(player, host: str, port: int) -> int:
+    """Serve until Ctrl-C or SIGTERM; exit 128 + the signal's number, as every command."""
+    import signal
+
+    from fptfc_mj.viewer import web
+
+    if host not in web.LOOPBACK:
+        print(f"fptfc-mj: warning: --host {host}: the viewer is open to every interface, "
+              "without authentication", file=sys.stderr)
+    try:
+        stopped = web.serve(player, host=host, port=port,
+                            announce=lambda line: print(line, flush=True))
+    except RuntimeError as exc:
+        return _usage(f"--port: {exc}" if "in use" in str(exc) else str(exc))
+    print("fptfc-mj view: stopped", flush=True)
+    return 128 + int(stopped if stopped is not None else signal.SIGINT)
 
 
 def _usage(message: str) -> int:

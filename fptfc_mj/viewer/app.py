@@ -202,9 +202,27 @@ class Player:
         return (t1 - t0) / (w1 - w0) if w1 > w0 else None
 
     def draw(self, viewer) -> None:
+        shown = self.frame()
+        if shown is None:
+            return
+        a, k, attacked = shown
+        with viewer.lock():
+            self.overlay.place(self.data, a, k, attacked)
+            self.overlay.decorate(viewer.user_scn, a, k, attacked)
+        rows = self.panel(a, k, attacked)
+        viewer.set_texts([
+            (None, mujoco.mjtGridPos.mjGRID_TOPLEFT, "\n".join(r[0] for r in rows),
+             "\n".join(r[1] for r in rows)),
+            (mujoco.mjtFontScale.mjFONTSCALE_100, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT,
+             HELP, "")])
+        viewer.sync()
+
+    def frame(self) -> tuple[dict, int, np.ndarray] | None:
+        """(arrays, sample shown, (R,) attacked since the last frame) of the next frame, or
+        None before the first sample; updates the real-time factor's window."""
         a = self.src.arrays()
         if a["t"].size == 0:
-            return
+            return None
         k = min(self.k, a["t"].size - 1)
         lo = min(self._last_k, k) if not self.paused else k
         attacked = draw.attacked_between(a, lo, k)
@@ -213,35 +231,27 @@ class Player:
         self._shown.append((now, k * self.src.dt))
         while self._shown and now - self._shown[0][0] > 1.0:
             self._shown.popleft()
-        with viewer.lock():
-            self.overlay.place(self.data, a, k, attacked)
-            self.overlay.decorate(viewer.user_scn, a, k, attacked)
-        viewer.set_texts([
-            (None, mujoco.mjtGridPos.mjGRID_TOPLEFT, self._labels(), self._values(a, k,
-                                                                                   attacked)),
-            (mujoco.mjtFontScale.mjFONTSCALE_100, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT,
-             HELP, "")])
-        viewer.sync()
+        return a, k, attacked
 
-    def _labels(self) -> str:
-        rows = ["t", "speed", "real-time factor", "state"]
-        if self.src.live:
-            rows.insert(3, "core can run")
-        return "\n".join(rows + ["FDI on"])
+    def state_word(self) -> str:
+        """``playing``, ``paused``, and live also ``done`` (the horizon) or ``stopped``."""
+        if self.src.live and self.src.sim.done:
+            return "done" if self.src.sim.k >= self.src.K else "stopped"
+        return "paused" if self.paused else "playing"
 
-    def _values(self, a, k: int, attacked: np.ndarray) -> str:
+    def panel(self, a, k: int, attacked: np.ndarray) -> list[tuple[str, str]]:
+        """The panel's (label, value) rows: time, speed, real-time factor, (live) what the
+        core can run, state, and the robots under FDI by their scene names."""
         horizon = self.src.K * self.src.dt
         rtf = self.real_time_factor()
-        state = "paused" if self.paused else "playing"
-        if self.src.live and self.src.sim.done:
-            state = "done" if self.src.sim.k >= self.src.K else "stopped"
-        hit = [draw_name(n) for n, x in zip(self.src.names, attacked) if x]
-        rows = [f"{a['t'][k]:.3f} / {horizon:.2f} s", draw.speed_label(self.speed),
-                "n/a" if rtf is None else f"{rtf:.2f}", state]
+        rows = [("t", f"{a['t'][k]:.3f} / {horizon:.2f} s"),
+                ("speed", draw.speed_label(self.speed)),
+                ("real-time factor", "n/a" if rtf is None else f"{rtf:.2f}")]
         if self.src.live:
             cap = self.src.capacity
-            rows.insert(3, "n/a" if cap is None else f"{cap:.2f}x real time")
-        return "\n".join(rows + [", ".join(hit) or "none"])
+            rows.append(("core can run", "n/a" if cap is None else f"{cap:.2f}x real time"))
+        hit = [str(n) for n, x in zip(self.src.names, attacked) if x]
+        return rows + [("state", self.state_word()), ("FDI on", ", ".join(hit) or "none")]
 
 
 MAX_MODEL_BYTES = 64 * 2**20
@@ -275,10 +285,6 @@ def _model_xml(path: Path, names) -> str:
     except ValueError as exc:
         raise ScenarioError(str(path), str(exc)) from None
     return xml
-
-
-def draw_name(name) -> str:
-    return str(name).replace("_", " ")
 
 
 def run(player: Player, *, frames: int | None = None, screenshot: Path | None = None) -> int:
@@ -316,18 +322,21 @@ def run(player: Player, *, frames: int | None = None, screenshot: Path | None = 
 
 
 def _frame_camera(viewer, player: Player) -> None:
-    """A free camera looking straight down on the whole run (its logged positions)."""
-    pos = player.src.points()
-    pos = pos[np.isfinite(pos).all(axis=1)]
+    with viewer.lock():
+        overhead(viewer.cam, player.src.points())
+
+
+def overhead(cam: mujoco.MjvCamera, points: np.ndarray) -> None:
+    """``cam`` made a free camera looking straight down on ``points`` ((M, 2), m: the
+    source's :meth:`points`)."""
+    pos = points[np.isfinite(points).all(axis=1)]
     if pos.size == 0:
         pos = np.zeros((1, 2))
     lo, hi = pos.min(axis=0), pos.max(axis=0)
-    with viewer.lock():
-        cam = viewer.cam
-        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        cam.lookat[:] = [*(0.5 * (lo + hi)), 0.0]
-        cam.distance = float(max(hi - lo) * 0.9 + 1.0)
-        cam.elevation, cam.azimuth = -90.0, 90.0
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = [*(0.5 * (lo + hi)), 0.0]
+    cam.distance = float(max(hi - lo) * 0.9 + 1.0)
+    cam.elevation, cam.azimuth = -90.0, 90.0
 
 
 def _grab(path: Path) -> None:

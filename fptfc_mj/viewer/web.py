@@ -1,0 +1,360 @@
+"""The viewer in a browser: MuJoCo Studio's web client (``fptfc-mj view --web``).
+
+MuJoCo Studio (the ``mujoco-studio`` and ``mujoco-studio-wasm`` packages of mujoco >= 4.1)
+serves, from one port, a page running its WebAssembly client, the compiled model, and two
+WebSockets: ``/state`` (the physics state, the camera and up to
+``state_payload.MAX_EXTRA_GEOMS`` extra geoms, ~60 Hz) and ``/ui`` (a Dear ImGui interface
+built here, headless, drawn in the browser, its input sent back). It needs no display.
+
+What the desktop viewer shows, carried the way the client allows:
+
+- the robots, placed from the trajectory as in :mod:`.app` (the same :class:`app.Player`
+  drives time, pause, step, scrub and speed), in their role colours (the model's materials);
+- the decorations of :class:`fptfc_mj.viewer.draw.Overlay` (slots, halos, contact outlines,
+  trails) as extra geoms. The client draws ``mjGEOM_LINE`` without its colour, so every line
+  is sent as a thin capsule over the same two points; above the client's geom cap the trail
+  segments are thinned evenly and the panel says so;
+- a robot under attack drawn red: the client keeps the model it loaded (its geom colours
+  cannot change per frame without reloading the page), so a red cylinder of the chassis'
+  size, slightly larger, covers the robot instead;
+- the panel (time, speed, real-time factor, what the core can run, state, the robots under
+  FDI by their scene names) and buttons and a time slider for pause, step, scrub and speed,
+  as an ImGui window; the desktop viewer's keys work while the 3-D view has the focus.
+
+The server listens on 127.0.0.1 unless told otherwise; Studio binds either loopback or all
+interfaces (``::``), nothing in between, and has no authentication.
+"""
+
+# No ``from __future__ import annotations``: Studio reads each handler's message type from
+# its annotation at class creation, and the message classes here are made in functions.
+import contextlib
+import copy
+import dataclasses
+import io
+import signal
+import threading
+import time
+
+import mujoco
+import numpy as np
+
+from fptfc_mj.output.video import decorations as deco
+from fptfc_mj.viewer import app
+
+LOOPBACK = ("127.0.0.1", "localhost")
+"""``--host`` values that keep the server on this machine (Studio's ``private``)."""
+ALL_INTERFACES = ("0.0.0.0", "::")
+"""``--host`` values that open it to every interface (Studio's default, no authentication)."""
+TRAIL_WIDTH, RING_WIDTH, CONTACT_WIDTH = 0.10, 0.07, 0.12
+"""Capsule radius of a trail, a slot ring and a contact outline segment, over the robot
+radius (the desktop viewer's lines are 2.5 px and 2 px wide)."""
+ATTACKED_SCALE = 1.04
+"""Size of the red cover of an attacked robot over its chassis (radius and height)."""
+FRAME_S = 1.0 / 30.0
+"""Wall time per frame sent, s (the client draws at its own rate in between)."""
+START_TIMEOUT_S = 30.0
+"""How long the server may take to bind its port and load the model."""
+
+_LINE = int(mujoco.mjtGeom.mjGEOM_LINE)
+_CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
+_CYLINDER = int(mujoco.mjtGeom.mjGEOM_CYLINDER)
+
+
+def problem() -> str | None:
+    """None when MuJoCo Studio's web client can be served here, else why not (one line)."""
+    try:
+        import mujoco_studio_wasm  # noqa: F401
+        from mujoco.studio import (
+            launch_web,  # noqa: F401
+            web_viewer,  # noqa: F401  (its logger binds stdout now)
+        )
+    except ImportError as exc:
+        return (f"--web needs MuJoCo Studio's web client (mujoco >= 4.1 installs "
+                f"mujoco-studio and mujoco-studio-wasm): {exc}")
+    return None
+
+
+def host_problem(host: str) -> str | None:
+    """None when Studio can bind ``host``, else why not (one line)."""
+    if host in LOOPBACK or host in ALL_INTERFACES:
+        return None
+    return (f"--host: MuJoCo Studio binds loopback or every interface only; give one of "
+            f"{', '.join(LOOPBACK + ALL_INTERFACES)}, got {host!r}")
+
+
+# ----------------------------------------------------------------------------- messages
+def _messages():
+    """The two messages between the stepping loop and the viewer thread (made on first use:
+    ``mujoco.studio`` is imported only for ``--web``)."""
+    global _MSG
+    if _MSG is None:
+        from mujoco.studio import messages
+
+        @dataclasses.dataclass(frozen=True)
+        class Frame(messages.Snapshot):
+            """What the viewer shows besides the state: extra geoms and the panel rows."""
+
+            geoms: tuple
+            rows: tuple
+            cursor: float
+            end: float
+            live: bool
+            paused: bool
+
+        @dataclasses.dataclass(frozen=True)
+        class Command(messages.Event):
+            """A key of :mod:`.app` (``key``), or a time to show (``seek``, s)."""
+
+            key: int | None = None
+            seek: float | None = None
+
+        _MSG = (Frame, Command)
+    return _MSG
+
+
+_MSG = None
+
+
+# ----------------------------------------------------------------------------- geoms
+class Geoms:
+    """The frame's decorations as the client draws them (see the module docstring).
+
+    Args:
+        player: the :class:`app.Player` whose overlay and model are drawn.
+        cap: most extra geoms the client takes.
+    """
+
+    def __init__(self, player: app.Player, cap: int):
+        self.player, self.cap = player, int(cap)
+        ov = player.overlay
+        self.scene = mujoco.MjvScene(player.model, maxgeom=deco.extra_geoms(len(ov.chassis)))
+        self.radius = ov.radius
+        m = player.model
+        self.cover_size = np.column_stack([m.geom_size[ov.chassis, 0] * ATTACKED_SCALE,
+                                           m.geom_size[ov.chassis, 1] * ATTACKED_SCALE])
+        self.cover_rgba = ov.attacked_rgba
+        self.thinned = False
+
+    def frame(self, arrays, k: int, attacked: np.ndarray) -> tuple:
+        """The extra geoms of sample ``k`` (robots already placed in the player's data)."""
+        ov, data = self.player.overlay, self.player.data
+        ov.decorate(self.scene, arrays, k, attacked)
+        solid, lines, trail = [], [], []
+        for i in range(self.scene.ngeom):
+            g = self.scene.geoms[i]
+            if g.type != _LINE:
+                solid.append(copy.copy(g))
+            elif abs(g.pos[2] - deco.Z_TRAIL) < 1e-9:
+                trail.append(g)
+            else:
+                lines.append(g)
+        for i in np.flatnonzero(attacked):
+            g = mujoco.MjvGeom()
+            mujoco.mjv_initGeom(g, _CYLINDER, np.array([*self.cover_size[i], 0.0]),
+                                data.geom_xpos[ov.chassis[i]], np.eye(3).ravel(),
+                                self.cover_rgba)
+            g.category = int(mujoco.mjtCatBit.mjCAT_DECOR)
+            solid.append(g)
+        room = max(0, self.cap - len(solid) - len(lines))
+        stride = int(np.ceil(len(trail) / room)) if room else 0
+        self.thinned = bool(trail) and stride != 1
+        kept = trail[::stride] if stride else []
+        out = solid + [self._capsule(g) for g in lines[:self.cap - len(solid)]]
+        return tuple(out + [self._capsule(g) for g in kept])[:self.cap]
+
+    def _capsule(self, line: mujoco.MjvGeom) -> mujoco.MjvGeom:
+        """A capsule over the two ends of an ``mjGEOM_LINE`` connector, its colour kept (the
+        connector's frame has its z axis along the line, as a capsule's)."""
+        g = copy.copy(line)
+        z = float(line.pos[2])
+        width = (CONTACT_WIDTH if z > deco.Z_TRAIL + 1e-9 else TRAIL_WIDTH
+                 if abs(z - deco.Z_TRAIL) < 1e-9 else RING_WIDTH) * self.radius
+        half = 0.5 * float(line.size[2])
+        g.type = _CAPSULE
+        g.pos[:] = np.asarray(line.pos) + np.asarray(line.mat)[:, 2] * half
+        g.size[:] = (width, width, half)
+        return g
+
+
+# ----------------------------------------------------------------------------- plugins
+def _plugins(player: app.Player):
+    """(viewer-side panel, sim-side bridge) plugins for one player."""
+    from mujoco.studio import messages, plugin
+    from mujoco.studio.dear_imgui import dear_imgui as imgui
+
+    Frame, Command = _messages()
+    keys = {imgui.Key.Space: app.KEY_SPACE, imgui.Key.RightArrow: app.KEY_RIGHT,
+            imgui.Key.LeftArrow: app.KEY_LEFT, imgui.Key.UpArrow: app.KEY_UP,
+            imgui.Key.DownArrow: app.KEY_DOWN, imgui.Key.Home: app.KEY_HOME,
+            imgui.Key.End: app.KEY_END, imgui.Key.Equal: app.KEY_EQUAL,
+            imgui.Key.Minus: app.KEY_MINUS}
+    points = player.src.points()
+
+    class Panel(plugin.ViewerPlugin):
+        """Extra geoms and the panel window, on the viewer thread."""
+
+        def __init__(self):
+            self.ready = threading.Event()          # the port bound, the model loaded
+            self.connected = threading.Event()      # a browser draws the panel
+            self.port: int | None = None
+            self.frame = None
+
+        @messages.handler(priority=0)          # after the web viewer's own (INTERNAL = 1)
+        def on_model(self, event: messages.PostModelEvent) -> None:
+            self.port = int(self.viewer.port)
+            self.ready.set()
+
+        @messages.handler
+        def on_frame(self, frame: Frame) -> None:
+            self.frame = frame
+            self.viewer.extra_geoms[:] = list(frame.geoms)
+
+        @messages.handler
+        def on_gui(self, event: messages.BuildGuiEvent) -> None:
+            if not self.connected.is_set():
+                # the browser adopts a camera the viewer changes after it connected
+                app.overhead(self.viewer.camera, points)
+                self.connected.set()
+            f = self.frame
+            if f is None:
+                return
+            send = self.viewer.send_to_sim
+            if not imgui.GetIO().WantCaptureKeyboard:
+                for key, code in keys.items():
+                    if imgui.IsKeyPressed(key):
+                        send(Command(key=code))
+            imgui.SetNextWindowPos(imgui.Vec2(12, 12), int(imgui.Cond.FirstUseEver))
+            imgui.Begin("fptfc-mj", None, int(imgui.WindowFlags.AlwaysAutoResize))
+            for label, value in f.rows:
+                imgui.Text(f"{label:<17} {value}")
+            imgui.Separator()
+            buttons = [("Play" if f.paused else "Pause", app.KEY_SPACE)]
+            if not f.live:
+                buttons = [("|<", app.KEY_HOME), ("-1 s", app.KEY_DOWN),
+                           ("<", app.KEY_LEFT)] + buttons + [(">", app.KEY_RIGHT),
+                                                             ("+1 s", app.KEY_UP),
+                                                             (">|", app.KEY_END)]
+            else:
+                buttons += [(">", app.KEY_RIGHT)]
+            buttons += [("slower", app.KEY_MINUS), ("faster", app.KEY_EQUAL)]
+            for i, (text, code) in enumerate(buttons):
+                if i:
+                    imgui.SameLine()
+                if imgui.Button(text):
+                    send(Command(key=code))
+            if not f.live and f.end > 0:
+                changed, t = imgui.SliderFloat("t, s", f.cursor, 0.0, f.end, "%.3f")
+                if changed:
+                    send(Command(seek=float(t)))
+            imgui.End()
+
+    class Bridge(plugin.SimPlugin):
+        """The panel's commands, on the stepping thread, into the player."""
+
+        @messages.handler
+        def on_command(self, event: Command) -> None:
+            if event.key is not None:
+                player.on_key(event.key)
+            elif event.seek is not None:
+                player.paused = True
+                player.seek(event.seek)
+
+    return Panel(), Bridge()
+
+
+# ----------------------------------------------------------------------------- serving
+class Stop(Exception):
+    """SIGTERM while serving (SIGINT arrives as KeyboardInterrupt)."""
+
+
+def serve(player: app.Player, *, host: str = "127.0.0.1", port: int = 0,
+          announce=print) -> int:
+    """Serve ``player`` in the browser until Ctrl-C (SIGINT) or SIGTERM.
+
+    Args:
+        player: the time cursor over a live or replayed source (:class:`app.Player`).
+        host: 127.0.0.1 / localhost (this machine only) or 0.0.0.0 / :: (every interface).
+        port: the TCP port; 0 takes the first free one from 8080.
+        announce: called with the first line (the address, its port) once the server
+            listens and holds the model.
+
+    Returns:
+        The signal that stopped it (``signal.SIGINT`` or ``signal.SIGTERM``).
+
+    Raises:
+        RuntimeError: the port is taken (Studio's message), or the server did not start.
+    """
+    from mujoco.studio import launch_web, viewer_protocol
+    from mujoco.studio.web import state_payload
+
+    Frame, _ = _messages()
+    panel, bridge = _plugins(player)
+    geoms = Geoms(player, state_payload.MAX_EXTRA_GEOMS)
+    config = viewer_protocol.ViewerConfig(gfx="web", title="fptfc-mj", http_port=int(port),
+                                          private=host in LOOPBACK)
+    banner = io.StringIO()
+    previous = signal.signal(signal.SIGTERM, _raise_stop)
+    stopped = signal.SIGINT
+    handle = None
+    try:
+        # Studio prints its own banner from the viewer thread: kept off the terminal, so
+        # that the first line printed is ours, with the port.
+        with contextlib.redirect_stdout(banner):
+            handle = launch_web.launch(config, plugins=[panel, bridge])
+            handle.set_model(player.model, data=player.data)
+            start = time.monotonic()
+            while not panel.ready.wait(0.05):
+                if not handle.is_running() or time.monotonic() - start > START_TIMEOUT_S:
+                    raise RuntimeError("the web viewer did not start")
+        shown = "127.0.0.1" if host in LOOPBACK else host
+        announce(f"fptfc-mj view: http://{'[::1]' if shown == '::' else shown}:{panel.port}/ "
+                 "(MuJoCo Studio's web client; Ctrl-C stops it)")
+        last, last_frame = time.perf_counter(), {}
+        while handle.is_running():
+            now = time.perf_counter()
+            if panel.connected.is_set():         # time runs once someone is watching
+                player.tick(now - last)
+            last = now
+            _publish(player, geoms, handle, Frame, last_frame)
+            handle.sync()
+            took = time.perf_counter() - now      # at least as long again for the server
+            time.sleep(max(FRAME_S - took, took))
+    except KeyboardInterrupt:
+        stopped = signal.SIGINT
+    except Stop:
+        stopped = signal.SIGTERM
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        if handle is not None:
+            with contextlib.redirect_stdout(io.StringIO()):
+                handle.close()
+    return stopped
+
+
+def _publish(player: app.Player, geoms: Geoms, handle, Frame, last: dict) -> None:
+    """Place the robots of the player's current sample and send the frame's extras (the
+    geoms made again only when the sample or the attacked robots changed: a few hundred
+    geoms cost milliseconds of Python that the server's thread needs too)."""
+    shown = player.frame()
+    if shown is None:
+        return
+    a, k, attacked = shown
+    key = (k, attacked.tobytes(), a["t"].size)
+    if key != last.get("key"):
+        player.overlay.place(player.data, a, k, attacked)
+        last["key"], last["geoms"] = key, geoms.frame(a, k, attacked)
+    rows = player.panel(a, k, attacked)
+    if geoms.thinned:
+        rows.append(("trails", "thinned (the client's geom cap)"))
+    src = player.src
+    end = max(src.available - 1, 0) * src.dt
+    frame = dict(rows=tuple(rows), cursor=float(k * src.dt), end=float(end),
+                 live=bool(src.live), paused=bool(player.paused))
+    if key == last.get("sent") and frame == last.get("frame"):
+        return
+    last["sent"], last["frame"] = key, frame
+    handle.send_to_viewer(Frame(geoms=last["geoms"], **frame))
+
+
+def _raise_stop(signum, frame) -> None:
+    raise Stop
