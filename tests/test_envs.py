@@ -38,7 +38,8 @@ def test_attacker_is_registered_with_gymnasium():
     env = gymnasium.make(envs.ATTACKER_ID, scenario=PAPER, overrides=SHORT)
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs)
-    assert env.unwrapped.channels.labels == ("robot 4 x", "robot 4 y", "robot 7 x", "robot 7 y")
+    assert env.unwrapped.channels.labels == ("follower_4 x", "follower_4 y", "follower_7 x",
+                                              "follower_7 y")
 
 
 def test_formation_passes_pettingzoo_parallel_api_test():

@@ -21,7 +21,8 @@ def run(name: str, *args: str) -> str:
 
 def test_random_attacker_example():
     text = run("env_random_attacker.py", "--horizon", "1.2")
-    assert "channels: robot 4 x, robot 4 y, robot 7 x, robot 7 y; bound 0.5 m/s^2" in text
+    assert ("channels: follower_4 x, follower_4 y, follower_7 x, follower_7 y; bound 0.5 m/s^2"
+            in text)
     random_, paper = map(float, re.search(r"random ([\d.]+) m s, paper's sinusoid ([\d.]+)",
                                           text).groups())
     assert random_ > 0 and paper > 0

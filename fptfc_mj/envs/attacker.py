@@ -17,6 +17,7 @@ import numpy as np
 
 from fptfc_mj import attacks as attack_lib
 from fptfc_mj.envs import core
+from fptfc_mj.envs import render as sp_render
 from fptfc_mj.envs import spaces as sp
 from fptfc_mj.scenario import robot_numbers, signals
 from fptfc_mj.scenario.load import time_grid
@@ -27,12 +28,17 @@ class AttackerGame:
     """B variants of one scenario under an attack agent, stepped together."""
 
     def __init__(self, scenario, *, batch: int = 1, overrides=(), plant: str = "mujoco",
-                 threads: int = 1):
+                 threads: int = 1, normalize_actions: bool = False):
         self.scenario = sp.load(scenario, overrides)
-        self.batch, self.plant, self.threads = batch, plant, threads
+        self.batch = sp.positive_int(batch, "num_envs")
+        self.threads = sp.positive_int(threads, "threads")
+        self.plant = plant
+        self.normalize = sp.flag(normalize_actions, "normalize_actions")
         self.channels = sp.attack_channels(self.scenario)
-        self.observation_space, self.action_space = sp.attacker_spaces(self.scenario,
-                                                                        self.channels)
+        self.observation_space, self.omega_space = sp.attacker_spaces(self.scenario,
+                                                                       self.channels)
+        self.action_space = (sp.normalized(self.omega_space) if self.normalize
+                             else self.omega_space)
         sc = self.scenario
         _, followers = robot_numbers(sc)
         self.fi = followers - 1
@@ -49,6 +55,7 @@ class AttackerGame:
         self.windows = np.stack([self.channels.active(float(x)) for x in t])    # (K, C)
         self._seeds: tuple | None = None
         self.sim = None
+        self._frames = None
 
     def scenario_actions(self) -> np.ndarray:
         """(K, C) the scenario's own deterministic actuator attacks (sinusoid, bias, ramp)
@@ -69,20 +76,32 @@ class AttackerGame:
         pos, vel = self.sim.state()
         return self._obs(pos, vel, self.slots_now[0], 0.0)
 
-    def omega(self, action: np.ndarray) -> np.ndarray:
-        """(B, R, 2) omega, m/s^2, from (B, C) channel actions: clipped to the bounds, zero
-        outside the channels' windows."""
+    def omega(self, action, *, name: str = "action") -> np.ndarray:
+        """(B, R, 2) omega, m/s^2, from (B, C) channel actions (the action space's values;
+        normalised ones times the bounds): checked (:func:`spaces.check_action`), clipped to
+        the bounds, zero outside the channels' windows."""
         ch = self.channels
-        a = np.minimum(np.maximum(np.asarray(action, float).reshape(self.batch, -1),
-                                  -ch.bound), ch.bound)
+        space = self.action_space
+        batched = sp.box((self.batch, *space.shape), np.broadcast_to(space.low, (
+            self.batch, *space.shape)), np.broadcast_to(space.high, (self.batch, *space.shape)))
+        a = sp.check_action(action, batched, name=name, labels=ch.labels)
+        if self.normalize:
+            a = a * ch.bound
         out = np.zeros((self.batch, self.R, 2))
         out[:, ch.robot, ch.axis] = np.where(self.windows[self.sim.k], a, 0.0)  # distinct
         return out
 
-    def step(self, action: np.ndarray):
-        """(obs, reward (B,), diverged (B,), at_horizon, info) after one control step."""
+    def step(self, action, *, name: str = "action"):
+        """(obs, reward (B,), diverged (B,), at_horizon, info) after one control step.
+
+        Raises:
+            RuntimeError: before the first :meth:`reset`.
+            ValueError: a wrong action (:meth:`omega`), nothing stepped.
+        """
+        if self.sim is None:
+            raise RuntimeError("step before reset: call reset() first")
         k = self.sim.k
-        omega = self.omega(action)
+        omega = self.omega(action, name=name)
         self.sim.prepare()
         self.sim.commit(omega=omega)
         pos, vel = self.sim.state()
@@ -98,39 +117,67 @@ class AttackerGame:
         obs = {"pos": pos, "vel": vel,
                "formation_error": pos[:, self.fi] - slots if b0 is None else b0,
                "time": np.full((pos.shape[0], 1), t)}
-        if not (np.isfinite(pos).all() and np.isfinite(vel).all()):   # diverged: in the space
-            big = 1.0e300
-            obs = {k: np.nan_to_num(v, nan=0.0, posinf=big, neginf=-big)
-                   for k, v in obs.items()}
+        space = self.observation_space
+        if not all(((v >= space[k].low) & (v <= space[k].high)).all() for k, v in obs.items()):
+            obs = sp.clamp(obs, space)                       # a diverged step: in the space
         return obs
+
+    def frames(self) -> sp_render.Frames:
+        """The ``rgb_array`` painter of this game's scene."""
+        if self._frames is None:
+            self._frames = sp_render.Frames(self.scenario, self.sim.scene)
+        return self._frames
+
+    def frame(self, b: int) -> np.ndarray:
+        """(H, W, 3) uint8: variant ``b`` as the MP4 would draw it now."""
+        a = self.sim.arrays()
+        pos, _ = self.sim.state()
+        return self.frames().frame(a if self.batch == 1 else sp_render.variant(a, b), pos[b])
 
 
 class AttackerEnv(gymnasium.Env):
     """An attack agent against the scenario's formation (Gymnasium ``Env``).
 
     Action: Box (C,), omega on each attacked (robot, axis) channel (``channels.labels``),
-    m/s^2, within +-bound (``attacks[i].bound``, default the attack's |amplitude|); applied
-    only inside the attack's [start, stop) window; it replaces the scenario's own waveform.
+    m/s^2, within +-bound (``attacks[i].bound``, default the attack's |amplitude|); with
+    ``normalize_actions=True`` a float32 Box in [-1, 1], omega = action x bound. Values
+    beyond the bounds are clipped; a NaN, a wrong shape (a scalar or a transposed array
+    included) or non-numbers are a ValueError naming ``action``. Applied only inside the
+    attack's [start, stop) window; it replaces the scenario's own waveform.
     Observation: Dict ``pos`` (R, 2) m, ``vel`` (R, 2) m/s (true states), ``formation_error``
-    (N, 2) m, ``time`` (1,) s (see :data:`fptfc_mj.envs.spaces.UNITS`).
+    (N, 2) m, ``time`` (1,) s (see :data:`fptfc_mj.envs.spaces.UNITS`; finite bounds, see
+    :mod:`fptfc_mj.envs.spaces`).
     Reward: the true formation error, module docstring. The episode ends at the horizon
-    (``truncated``) or when the core reports divergence (``terminated``, reward 0).
+    (``truncated``) or when the core reports divergence (``terminated``, reward 0); a step
+    after that, or before the first reset, is a RuntimeError.
 
     ``reset(seed=s)`` seeds every random stage of the scenario with ``s``: the same seed and
     actions give the same episode bit for bit. Without a seed the first episode uses the
     scenario's ``seed``, later ones draw from the env's generator.
+
+    ``render_mode``: ``rgb_array`` (the MP4's frame of the run so far, the scenario's
+    ``video`` settings) or ``human`` (the desktop viewer); ``metadata["render_fps"]`` is
+    the control rate (:mod:`fptfc_mj.envs.render`).
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": list(sp_render.RENDER_MODES), "render_fps": 1000.0}
 
-    def __init__(self, scenario, *, overrides=(), plant: str = "mujoco"):
-        self.game = AttackerGame(scenario, overrides=overrides, plant=plant)
+    def __init__(self, scenario, *, overrides=(), plant: str = "mujoco",
+                 normalize_actions: bool = False, render_mode: str | None = None):
+        self.render_mode = sp_render.check_mode(render_mode)
+        self.game = AttackerGame(scenario, overrides=overrides, plant=plant,
+                                 normalize_actions=normalize_actions)
+        self.metadata = {**type(self).metadata, "render_fps": sp_render.fps(self.game.scenario)}
         self.observation_space = self.game.observation_space
         self.action_space = self.game.action_space
         self.channels = self.game.channels
         self._seeded = False
+        self._ended: str | None = "reset"
+        self._window = None
 
     def reset(self, *, seed: int | None = None, options=None):
+        if seed is not None:
+            sp.seed(seed, "seed")
         super().reset(seed=seed)
         if seed is not None:
             stage_seed, self._seeded = int(seed), True
@@ -139,17 +186,46 @@ class AttackerEnv(gymnasium.Env):
         else:
             stage_seed = int(self.np_random.integers(SEED_MAX))
         obs = self.game.reset([stage_seed])
+        self._ended = None
+        if self.render_mode == "human":
+            self.render()
         return _first(obs), {"seed": stage_seed}
 
     def step(self, action):
-        obs, reward, diverged, end, info = self.game.step(np.asarray(action)[None])
+        if self._ended is not None:
+            raise RuntimeError("step before reset: call reset() first" if self._ended ==
+                               "reset" else f"step after the episode ended ({self._ended}): "
+                               "call reset()")
+        a = sp.check_action(action, self.action_space, labels=self.channels.labels)
+        obs, reward, diverged, end, info = self.game.step(a[None])
         err = self.game.sim.errors[0]
-        return (_first(obs), float(reward[0]), bool(diverged[0]), bool(end and not diverged[0]),
+        terminated, truncated = bool(diverged[0]), bool(end and not diverged[0])
+        if terminated or truncated:
+            self._ended = "terminated: diverged" if terminated else "truncated at the horizon"
+        if self.render_mode == "human":
+            self.render()
+        return (_first(obs), float(reward[0]), terminated, truncated,
                 {"omega": info["omega"][0], "error": err})
 
+    def render(self):
+        """``rgb_array``: (H, W, 3) uint8 frame; ``human``: draws the window, None."""
+        if self.render_mode is None or self.game.sim is None:
+            return None
+        if self.render_mode == "rgb_array":
+            return self.game.frame(0)
+        self._window = self._window or sp_render.window(self.game.sim, self.game.scenario)
+        self._window.show()
+        return None
+
+    def close(self):
+        self._window = sp_render.close(self._window)
+
     def scenario_action(self) -> np.ndarray:
-        """(C,) the scenario's own attack at this step (the paper's sinusoid on paper.yaml)."""
-        return self.game.scenario_actions()[min(self.game.sim.k, self.game.K - 1)]
+        """(C,) the scenario's own attack at this step (the paper's sinusoid on paper.yaml),
+        in the action space's units (normalised with ``normalize_actions``)."""
+        a = self.game.scenario_actions()[min(self.game.sim.k, self.game.K - 1)]
+        return a / np.where(self.channels.bound > 0, self.channels.bound, 1.0) \
+            if self.game.normalize else a
 
     @property
     def simulation(self):

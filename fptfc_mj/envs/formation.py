@@ -14,9 +14,11 @@ Reward of agent m for step k: ``-dt * |e_{m,0}(t_{k+1})|``, its true position co
 from __future__ import annotations
 
 import numpy as np
+from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from fptfc_mj.envs import core
+from fptfc_mj.envs import render as sp_render
 from fptfc_mj.envs import spaces as sp
 from fptfc_mj.method import control
 from fptfc_mj.scenario import robot_numbers, signals
@@ -24,32 +26,55 @@ from fptfc_mj.scenario.load import time_grid
 
 
 class FormationEnv(ParallelEnv):
-    """Followers as agents (PettingZoo ``ParallelEnv``); names ``follower_<robot number>``.
+    """Followers as agents (PettingZoo ``ParallelEnv``); names are the scene's robot names,
+    ``follower_<robot number>``.
 
     Observation of an agent: Dict (:data:`fptfc_mj.envs.spaces.UNITS`) ``sensed`` (2,),
     ``estimate`` (2, 2), ``offset`` (3, 2), ``leader`` (3, 2), ``rho`` (2,), and, for a
     follower with in-neighbours, ``neighbours`` (n_in, 2, 2) and ``neighbour_offset``
-    (n_in, 3, 2). Action: Box (2,), mu, m/s^2. The scenario's attacks apply as written.
+    (n_in, 3, 2); finite bounds (:mod:`fptfc_mj.envs.spaces`). Action: Box (2,), mu, m/s^2,
+    unbounded as in the paper (a NaN or an infinity is a ValueError naming the agent); with
+    ``normalize_actions=True`` a float32 Box in [-1, 1], mu = action x ``action_bound``
+    (m/s^2; default the scenario's ``controller.limit``), values beyond it clipped.
+    ``state()``: every robot's true position and velocity state and t, flattened
+    (``state_space``). The scenario's attacks apply as written.
     The episode ends at the horizon (truncations) or on divergence (terminations); the last
-    observation then repeats the one of the last step (nothing is sensed past it).
+    observation then repeats the one of the last step (nothing is sensed past it); a step
+    after that, or before the first reset, is a RuntimeError.
     """
 
-    metadata = {"name": "fptfc_mj_formation_v0", "render_modes": [], "is_parallelizable": True}
+    metadata = {"name": "fptfc_mj_formation_v0", "render_modes": list(sp_render.RENDER_MODES),
+                "render_fps": 1000.0, "is_parallelizable": True}
 
-    def __init__(self, scenario, *, overrides=(), plant: str = "mujoco"):
+    def __init__(self, scenario, *, overrides=(), plant: str = "mujoco",
+                 normalize_actions: bool = False, action_bound: float | None = None,
+                 render_mode: str | None = None):
+        self.render_mode = sp_render.check_mode(render_mode)
         self.scenario = sc = sp.load(scenario, overrides)
+        self.metadata = {**type(self).metadata, "render_fps": sp_render.fps(sc)}
+        self.normalize = sp.flag(normalize_actions, "normalize_actions")
         self.possible_agents = sp.follower_names(sc)
         self.agents: list[str] = []
         self.hoods = sp.neighbourhoods(sc)
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
-        self._obs_spaces = {a: sp.follower_space(h) for a, h in zip(self.possible_agents,
-                                                                     self.hoods)}
-        self._act_space = sp.box((2,))
+        _, followers = robot_numbers(sc)
+        self.fi = followers - 1
+        bounds = sp.grid_bounds(sc)
+        self._obs_spaces = {a: sp.follower_space(h, bounds, self.fi)
+                            for a, h in zip(self.possible_agents, self.hoods)}
+        self.bound = None
+        if self.normalize:
+            self.bound = sp.action_bound(action_bound, sc)
+            self._act_space = sp.normalized(sp.box((2,)))
+        else:
+            if action_bound is not None:
+                raise ValueError("action_bound: only with normalize_actions=True (mu is "
+                                 "unbounded otherwise, as in the paper)")
+            self._act_space = spaces.Box(-np.inf, np.inf, shape=(2,), dtype=np.float64)
+        self.state_space = sp.state_space(sc)
         from fptfc_mj.scenario.swarm import graph_matrices
 
         self.F = graph_matrices(sc).F
-        _, followers = robot_numbers(sc)
-        self.fi = followers - 1
         t = time_grid(sc)
         self.K = t.size
         self.dt = float(sc.physics.timestep * sc.physics.control_divisor)
@@ -59,6 +84,8 @@ class FormationEnv(ParallelEnv):
         self.sim = core.simulation([sc], plant=plant)
         self._prepared = None
         self._obs = None
+        self._ended: str | None = "reset"
+        self._frames = self._window = None
 
     def observation_space(self, agent):
         return self._obs_spaces[agent]
@@ -70,19 +97,42 @@ class FormationEnv(ParallelEnv):
     def reset(self, seed=None, options=None):
         """t = 0; ``seed`` replaces the scenario seed of every random stage (None: the
         scenario's own ``seed``)."""
-        self.sim.reset(seed=self.scenario.seed if seed is None else int(seed))
+        self.sim.reset(seed=self.scenario.seed if seed is None else sp.seed(seed))
         self.agents = list(self.possible_agents)
+        self._ended = None
         self._prepare()
+        if self.render_mode == "human":
+            self.render()
         return self._obs, {a: {} for a in self.agents}
 
     def reference_action(self, agent: str) -> np.ndarray:
-        """The scenario controller's mu (2,) for ``agent`` at this step, m/s^2."""
-        return self._prepared.mu[0, self._index[agent]].copy()
+        """The scenario controller's mu (2,) for ``agent`` at this step, m/s^2 (normalised
+        and clipped to [-1, 1] with ``normalize_actions``)."""
+        mu = self._prepared.mu[0, self._agent(agent, "agent")].copy()
+        if self.normalize:
+            return np.clip(mu / self.bound, -1.0, 1.0).astype(np.float32)
+        return mu
+
+    def state(self) -> np.ndarray:
+        """(4 R + 1,) the true positions (R, 2), m, and velocity states (R, 2), m/s, of every
+        robot, then t, s (``state_space``)."""
+        pos, vel = self.sim.state()
+        s = np.concatenate([pos[0].ravel(), vel[0].ravel(), [self.sim.time]])
+        space = self.state_space
+        return np.clip(np.nan_to_num(s, nan=0.0), space.low, space.high)
 
     def step(self, actions):
+        if self._ended is not None:
+            raise RuntimeError("step before reset: call reset() first" if self._ended ==
+                               "reset" else f"step after the episode ended ({self._ended}): "
+                               "call reset()")
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions: expected a mapping of agent names to actions, got "
+                             f"{type(actions).__name__}")
         mu = self._prepared.mu.copy()
         for agent, a in actions.items():
-            mu[0, self._index[agent]] = a
+            i = self._agent(agent, "actions")
+            mu[0, i] = self._mu(a, agent)
         k = self.sim.k
         self.sim.commit(mu=mu)
         pos, _ = self.sim.state()
@@ -101,7 +151,43 @@ class FormationEnv(ParallelEnv):
         infos = {a: {} for a in self.agents}
         if diverged or end:
             self.agents = []
+            self._ended = "terminated: diverged" if diverged else "truncated at the horizon"
+        if self.render_mode == "human":
+            self.render()
         return obs, rewards, terminations, truncations, infos
+
+    def _agent(self, agent, name: str) -> int:
+        if agent not in self._index:
+            raise ValueError(f"{name}: no agent {agent!r}; agents are "
+                             f"{', '.join(self.possible_agents)}")
+        return self._index[agent]
+
+    def _mu(self, action, agent: str) -> np.ndarray:
+        """One agent's mu (2,), m/s^2, from its action, checked."""
+        a = sp.check_action(action, self._act_space, name=f"actions[{agent!r}]",
+                            labels=("x", "y"))
+        if self.normalize:
+            return a * self.bound
+        if not np.isfinite(a).all():
+            raise ValueError(f"actions[{agent!r}]: mu must be finite, got {a.tolist()}")
+        return a
+
+    def render(self):
+        """``rgb_array``: (H, W, 3) uint8 frame (the MP4's, of the run so far); ``human``:
+        the desktop viewer, None."""
+        if self.render_mode is None:
+            return None
+        if self.render_mode == "rgb_array":
+            if self._frames is None:
+                self._frames = sp_render.Frames(self.scenario, self.sim.scene)
+            pos, _ = self.sim.state()
+            return self._frames.frame(self.sim.arrays(), pos[0])
+        self._window = self._window or sp_render.window(self.sim, self.scenario)
+        self._window.show()
+        return None
+
+    def close(self):
+        self._window = sp_render.close(self._window)
 
     def arrays(self) -> dict:
         """The trajectory so far (trajectory.npz's keys and shapes)."""

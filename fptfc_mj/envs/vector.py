@@ -14,21 +14,31 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from fptfc_mj.envs import render as sp_render
+from fptfc_mj.envs import spaces as sp
 from fptfc_mj.envs.attacker import AttackerGame
 from fptfc_mj.scenario.schema import SEED_MAX
 
 
 class AttackerVectorEnv(VectorEnv):
-    """``num_envs`` attack agents, one batched core. Spaces: those of AttackerEnv, batched;
-    ``threads``: MuJoCo threads stepping the batch."""
+    """``num_envs`` attack agents, one batched core. Spaces: those of AttackerEnv, batched
+    (``normalize_actions`` as there); actions of shape (num_envs, C), checked as the single
+    env's; ``threads``: MuJoCo threads stepping the batch. ``render_mode``: ``rgb_array``
+    (a tuple of every variant's frame) or ``human`` (variant 0 in the desktop viewer)."""
 
-    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata = {"render_modes": list(sp_render.RENDER_MODES), "render_fps": 1000.0,
+                "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, scenario, *, num_envs: int = 1, overrides=(), plant: str = "mujoco",
-                 threads: int = 1):
+                 threads: int = 1, normalize_actions: bool = False,
+                 render_mode: str | None = None):
+        self.render_mode = sp_render.check_mode(render_mode)
         self.game = AttackerGame(scenario, batch=num_envs, overrides=overrides, plant=plant,
-                                 threads=threads)
-        self.num_envs = num_envs
+                                 threads=threads, normalize_actions=normalize_actions)
+        self.metadata = {**type(self).metadata, "render_fps": sp_render.fps(self.game.scenario)}
+        self.num_envs = self.game.batch
+        num_envs = self.num_envs
+        self._window = None
         self.single_observation_space = self.game.observation_space
         self.single_action_space = self.game.action_space
         self.observation_space = batch_space(self.single_observation_space, num_envs)
@@ -40,11 +50,17 @@ class AttackerVectorEnv(VectorEnv):
         self._last = None
 
     def reset(self, *, seed: int | list[int] | None = None, options=None):
-        super().reset(seed=seed if isinstance(seed, int) else None)
         if isinstance(seed, (list, tuple)):
-            seeds, self._seeded = [int(s) for s in seed], True
+            if len(seed) != self.num_envs:
+                raise ValueError(f"seed: expected {self.num_envs} seeds (one per "
+                                 f"sub-environment), got {len(seed)}")
+            seeds = [sp.seed(s, f"seed[{b}]") for b, s in enumerate(seed)]
         elif seed is not None:
-            seeds, self._seeded = [int(seed) + b for b in range(self.num_envs)], True
+            seeds = [sp.seed(seed, "seed") + b for b in range(self.num_envs)]
+            sp.seed(seeds[-1], f"seed + {self.num_envs - 1}")
+        super().reset(seed=seed if isinstance(seed, int) else None)
+        if seed is not None:
+            self._seeded = True
         elif not self._seeded:
             seeds = [self.game.scenario.seed + b for b in range(self.num_envs)]
         else:
@@ -58,15 +74,35 @@ class AttackerVectorEnv(VectorEnv):
     def scenario_action(self) -> np.ndarray:
         """(B, C) the scenario's own attack at this step, for every variant."""
         k = min(self.game.sim.k, self.game.K - 1)
-        return np.tile(self.game.scenario_actions()[k], (self.num_envs, 1))
+        a = self.game.scenario_actions()[k]
+        if self.game.normalize:
+            bound = self.channels.bound
+            a = a / np.where(bound > 0, bound, 1.0)
+        return np.tile(a, (self.num_envs, 1))
+
+    def render(self):
+        """``rgb_array``: a tuple of (H, W, 3) uint8 frames, one per variant; ``human``:
+        variant 0 in the window, None."""
+        if self.render_mode is None or self.game.sim is None:
+            return None
+        if self.render_mode == "rgb_array":
+            return tuple(self.game.frame(b) for b in range(self.num_envs))
+        self._window = self._window or sp_render.window(self.game.sim, self.game.scenario)
+        self._window.show()
+        return None
+
+    def close_extras(self, **kwargs):
+        self._window = sp_render.close(self._window)
 
     def step(self, actions):
         B = self.num_envs
+        if self.game.sim is None:
+            raise RuntimeError("step before reset: call reset() first")
         if self._reset_next:
             obs, info = self.reset()
             zeros = np.zeros(B, bool)
             return obs, np.zeros(B), zeros, zeros.copy(), info
-        obs, reward, diverged, end, info = self.game.step(actions)
+        obs, reward, diverged, end, info = self.game.step(actions, name="actions")
         newly = diverged & ~self._ended
         held = self._ended
         reward = np.where(held, 0.0, reward)

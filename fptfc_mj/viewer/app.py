@@ -26,6 +26,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from fptfc_mj.envs.window import overhead, scenario_points
 from fptfc_mj.viewer import draw
 
 KEY_SPACE, KEY_RIGHT, KEY_LEFT, KEY_DOWN, KEY_UP = 32, 262, 263, 264, 265
@@ -84,14 +85,7 @@ class LiveSource:
         self.names, self.roles = self.sim.scene.names, self.sim.scene.roles
         self.capacity: float | None = None       # simulated s per wall s of the core
         self._cache = None
-        from fptfc_mj.scenario import signals
-        from fptfc_mj.scenario.load import time_grid
-
-        t = time_grid(sc)[::50]
-        slots = (signals.leader_reference(sc, t)[:, None, 0]
-                 + signals.formation_offsets(sc, t)[:, :, 0])
-        self._points = np.concatenate([slots.reshape(-1, 2),
-                                       np.asarray(sc.robots.initial_position, float)])
+        self._points = scenario_points(sc)
 
     @property
     def available(self) -> int:
@@ -324,19 +318,6 @@ def run(player: Player, *, frames: int | None = None, screenshot: Path | None = 
 def _frame_camera(viewer, player: Player) -> None:
     with viewer.lock():
         overhead(viewer.cam, player.src.points())
-
-
-def overhead(cam: mujoco.MjvCamera, points: np.ndarray) -> None:
-    """``cam`` made a free camera looking straight down on ``points`` ((M, 2), m: the
-    source's :meth:`points`)."""
-    pos = points[np.isfinite(points).all(axis=1)]
-    if pos.size == 0:
-        pos = np.zeros((1, 2))
-    lo, hi = pos.min(axis=0), pos.max(axis=0)
-    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.lookat[:] = [*(0.5 * (lo + hi)), 0.0]
-    cam.distance = float(max(hi - lo) * 0.9 + 1.0)
-    cam.elevation, cam.azimuth = -90.0, 90.0
 
 
 def _grab(path: Path) -> None:
