@@ -329,7 +329,9 @@ env = envs.AttackerEnv("scenarios/paper.yaml", overrides=["horizon=0.05", "video
 env.reset(seed=0)
 for _ in range(20):
     env.step(np.full(4, 0.5))
-time.sleep(1.0)
+for _ in range(6):                     # the window's thread draws what sync() handed it
+    env.render()
+    time.sleep(0.5)
 ImageGrab.grab(xdisplay=sys.argv[2]).save(sys.argv[1])
 env.close()
 """
