@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/scenario.schema.json
 # The paper's Sec. 5 example: nine planar robots, FDI on the actuator channel.
 #
 # Every number below is the paper's unless a comment says it is an interpretation.

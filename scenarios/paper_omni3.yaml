@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/scenario.schema.json
 # The paper's Sec. 5 example on a three-omni-wheel base (assets/omni3): nine robots, FDI on the
 # actuator channel. Everything but the robots section and the realism section (collisions:
 # physical robots cannot pass through each other) is scenarios/paper.yaml; the comments

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/scenario.schema.json
 # The paper's Sec. 5 example on a plausible small physical robot, every realism effect on.
 #
 # Everything but the robot, the physics and the realism section is scenarios/paper.yaml

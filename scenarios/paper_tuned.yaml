@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/scenario.schema.json
 # The paper's Sec. 5 example (scenarios/paper.yaml) with the smallest set of changes under which
 # its claims hold for the robots' TRUE formation error where they can (docs/tuning.md):
 # found by `fptfc-mj tune scenarios/tune/paper_observer.yaml` (seed 0, best trial 94), then
