@@ -33,6 +33,11 @@ error that names the key path (`graph.adjacency[2][5]`) and what was expected; t
 exits with status 2 and writes nothing. `--set key.path=value` overrides (YAML syntax for the
 value, `a.b[2].c` for the path) go through the same checks. `fptfc-mj check SCENARIO` runs
 them without simulating and reports the theory's preconditions.
+
+`fptfc-mj schema --json` prints the same declarations as a JSON Schema
+(`docs/scenario.schema.json`); every shipped scenario names it on its first line,
+`# yaml-language-server: $schema=../docs/scenario.schema.json`, so editors with a YAML
+language server complete and check the keys.
 """
 
 CROSS_CHECKS = """## Checks across keys

@@ -15,8 +15,8 @@ both (the wide one as a picture-in-picture). On top of the MuJoCo scene each fra
 - a fading trail of the last ``trail`` seconds of every robot;
 - a live inset: the followers' normalised errors sigma_bar inside the prescribed +-1 and
   the true formation error, revealed up to the frame's time, the attack window shaded;
-- a scale bar, a clock, the attacked robots, a legend, robot numbers where they fit and,
-  for an incomplete run, ``INCOMPLETE RUN``.
+- a scale bar, a clock, the attacked robots, a legend, robot names (the scene's, e.g.
+  ``follower_4``) where they fit and, for an incomplete run, ``INCOMPLETE RUN``.
 
 The scene holds the arena and the robots only, drawn without multisampling; the slots,
 halos, trails and outlines are drawn into the frame's pixels after readback, anti-aliased,

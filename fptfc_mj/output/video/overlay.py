@@ -1,5 +1,5 @@
 """Pixels drawn over the rendered frame: the layout of the panels, the legend, the clock,
-the scale bar and the robot numbers.
+the scale bar and the robot names.
 
 Everything that does not change is drawn once with PIL into premultiplied patches; a frame
 only blends those patches (numpy) and redraws the clock's few lines of text in its own small
@@ -17,11 +17,11 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 LABEL_MIN_PX = 7.0
-"""A robot's number is drawn only where the robot is at least this many px in radius."""
+"""A robot's name is drawn only where the robot is at least this many px in radius."""
 LABEL_MAX = 150
-"""Most robot numbers drawn in one frame."""
+"""Most robot names drawn in one frame."""
 FDI_LIST_MAX = 8
-"""Attacked robots listed by number in the clock panel; more are counted."""
+"""Attacked robots listed by name in the clock panel; more are counted."""
 SIDE = 0.25
 """Width of each side strip (clock and legend left, inset right) over the frame width."""
 SIDE_MIN_WIDTH = 640
@@ -212,14 +212,15 @@ class ScaleBar:
 
 
 class Labels:
-    """Robot numbers beside the robots, only where they fit (robots large enough on screen,
-    labels that do not overlap each other or the panels)."""
+    """Robot names (the scene's: ``leader_1``, ``follower_4``) beside the robots, only where
+    they fit (robots large enough on screen, labels that do not overlap each other or the
+    panels)."""
 
-    def __init__(self, fnt, numbers: list[int]):
-        self.font, self.numbers = fnt, numbers
-        self._cache: dict[int, Patch] = {}
+    def __init__(self, fnt, names: list[str]):
+        self.font, self.names = fnt, names
+        self._cache: dict[str, Patch] = {}
 
-    def _glyph(self, n: int) -> Patch:
+    def _glyph(self, n: str) -> Patch:
         if n not in self._cache:
             text = str(n)
             s = getattr(self.font, "size", 12)
@@ -233,7 +234,7 @@ class Labels:
 
     def draw(self, frame: np.ndarray, uv: np.ndarray, radius_px: float,
              blocked: list[tuple[int, int, int, int]]) -> int:
-        """Draw the numbers that fit next to the (R, 2) pixel positions ``uv``; ``blocked``:
+        """Draw the names that fit next to the (R, 2) pixel positions ``uv``; ``blocked``:
         (x0, y0, x1, y1) boxes to keep clear. Returns how many were drawn."""
         if radius_px < LABEL_MIN_PX:
             return 0
@@ -241,7 +242,7 @@ class Labels:
         off = radius_px * 0.75 + 2
         taken = list(blocked)
         drawn = 0
-        for n, (u, v) in zip(self.numbers, uv):
+        for n, (u, v) in zip(self.names, uv):
             if drawn >= LABEL_MAX or not np.isfinite(u):
                 continue
             g = self._glyph(n)

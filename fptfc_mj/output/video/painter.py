@@ -1,6 +1,6 @@
 """One frame of the video: robots placed from the log, the scene from the chosen view, the
 decorations, then the overlays (inset, legend, clock, scale bar, picture-in-picture,
-robot numbers)."""
+robot names)."""
 
 from __future__ import annotations
 
@@ -220,7 +220,7 @@ class Painter:
             ph = max(16, int(round(pw * self.height / self.width)))
             self.pip = (pw, ph, pad, self.height - pad - ph)
         self._pip_view: Offscreen | None = None
-        self.labels = ov.Labels(self.small, [r.number for r in self.robots])
+        self.labels = ov.Labels(self.small, [r.name for r in self.robots])
 
     def _grow_floor(self) -> None:
         """Extend the floor plane (this video's model copy only; its squares keep their
@@ -270,7 +270,7 @@ class Painter:
             lines += [(self.font, "INCOMPLETE RUN"), (self.small, self._ends_text())]
         ever = np.where(self.attacked.any(axis=0))[0]
         if ever.size:
-            lines.append((self.small, self._fdi_text([self.robots[i].number for i in ever])))
+            lines.append((self.small, self._fdi_text([self.robots[i].name for i in ever])))
         if self.touching.any():
             lines.append((self.small, self._touch_text(len(self.robots), int(self.pairs.max()))))
         max_w = (lay.side - pad) if lay.side else self.width - pad
@@ -315,10 +315,10 @@ class Painter:
         return f"log ends at {self.t.size * self.dt:.2f} s{of}"
 
     @staticmethod
-    def _fdi_text(numbers: list[int]) -> str:
-        shown = ", ".join(str(n) for n in numbers[:ov.FDI_LIST_MAX])
-        more = f" (+{len(numbers) - ov.FDI_LIST_MAX})" if len(numbers) > ov.FDI_LIST_MAX else ""
-        return f"FDI on robot {shown}{more}"
+    def _fdi_text(names: list[str]) -> str:
+        shown = ", ".join(names[:ov.FDI_LIST_MAX])
+        more = f" (+{len(names) - ov.FDI_LIST_MAX})" if len(names) > ov.FDI_LIST_MAX else ""
+        return f"FDI on {shown}{more}"
 
     @staticmethod
     def _touch_text(robots: int, pairs: int) -> str:
@@ -433,7 +433,7 @@ class Painter:
         if self.incomplete:
             texts += [(self.font, "INCOMPLETE RUN", (200, 20, 20)),
                       (self.small, self._ends_text(), (90, 20, 20))]
-        hit = [r.number for r, a in zip(self.robots, attacked) if a]
+        hit = [r.name for r, a in zip(self.robots, attacked) if a]
         if hit:
             texts.append((self.small, self._fdi_text(hit), (200, 20, 20)))
         if touching.any():
