@@ -214,8 +214,9 @@ def test_check_and_run_agree(tmp_path_factory, change, kind, restore_signals):
 
 
 def untimed(rec: dict) -> dict:
-    return rec | {"metrics": {k: v for k, v in rec["metrics"].items()
-                              if not k.startswith("timing.")}}
+    """A record less what differs between runs of one variant: timing, so the digest."""
+    return {k: v for k, v in rec.items() if k != "digest"} | {"metrics": {
+        k: v for k, v in rec["metrics"].items() if not k.startswith("timing.")}}
 
 
 def test_damaged_variant_records_are_rerun_not_trusted(tmp_path):

@@ -12,7 +12,7 @@ from fptfc_mj import cli, paths
 from fptfc_mj.errors import ScenarioError
 from fptfc_mj.output import metrics
 from fptfc_mj.sim.core import Simulation
-from fptfc_mj.studies.sweep import engine, spec
+from fptfc_mj.studies.sweep import engine, records, spec
 from tests.conftest import paper_with
 
 
@@ -130,3 +130,83 @@ def test_ray_gives_the_local_numbers(tmp_path):
     assert local == remote and len(local) == 4
     rec = json.loads(next((tmp_path / "ray" / "variants").iterdir()).read_text())
     assert rec["status"] == "ok" and np.isfinite(rec["metrics"]["overall.peak_control"])
+
+
+def _stable_record(rec: dict) -> dict:
+    """A record less what differs between runs of one variant (timing, so the digest)."""
+    return {k: ({m: x for m, x in v.items() if not m.startswith(engine.TIMING_PREFIX)}
+                if k == "metrics" else v) for k, v in rec.items() if k != "digest"}
+
+
+def test_a_damaged_record_is_not_trusted_and_its_variant_runs_again(tmp_path, capsys):
+    s = spec.load(_write(tmp_path, TINY))
+    out = tmp_path / "out"
+    engine.run(s, out, workers=1, progress=False)
+    ids = [v.id for v in s.variants]
+    before = {vid: json.loads(records.record_path(out, vid).read_text()) for vid in ids}
+    # an edited number (still valid JSON: the old reader took it), a cut write, a record of
+    # an earlier version without a digest; the fourth is left whole
+    edited = dict(before[ids[0]])
+    edited["metrics"] = {**edited["metrics"], "overall.peak_control": 0.0}
+    records.record_path(out, ids[0]).write_text(json.dumps(edited))
+    text = records.record_path(out, ids[1]).read_text()
+    records.record_path(out, ids[1]).write_text(text[: len(text) // 2])
+    legacy = {k: v for k, v in before[ids[2]].items() if k != "digest"}
+    records.record_path(out, ids[2]).write_text(json.dumps(legacy))
+    capsys.readouterr()
+    again = engine.run(s, out, workers=1, progress=False)
+    assert (again.ran, again.skipped, again.damaged) == (3, 1, 3)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "3 damaged variant records not trusted, run again" in err[0]
+    for vid, why in zip(ids, ("content does not match its digest", "not JSON", "no digest")):
+        assert f"variants/{vid}.json ({why}" in err[0]
+    for vid in ids:            # rerun: the same numbers as the first run
+        rec, why = records.read_record(out, vid)
+        assert why is None and _stable_record(rec) == _stable_record(before[vid])
+
+
+def test_a_record_that_is_a_link_is_refused(tmp_path, capsys):
+    path = _write(tmp_path, TINY.replace("horizon=0.05", "horizon=0.02"))
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(path), "--workers", "1", "--out", str(out), "--quiet"]) == 0
+    for name in ("variants/" + next((out / "variants").iterdir()).name, "results.csv"):
+        target = tmp_path / "elsewhere.json"
+        (out / name).rename(target)
+        (out / name).symlink_to(target)
+        kept = target.read_bytes()
+        capsys.readouterr()
+        assert cli.main(["sweep", str(path), "--workers", "1", "--out", str(out),
+                         "--quiet"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "is a symbolic link" in err[0] and name in err[0], err
+        assert target.read_bytes() == kept and (out / name).is_symlink()
+        (out / name).unlink()
+        target.rename(out / name)
+
+
+def test_plan_cuts_batches_to_the_memory_bound(tmp_path, monkeypatch):
+    from fptfc_mj.scenario.derived import derived
+
+    s = spec.load(_write(tmp_path, TINY.replace("[1.0, 3.0]", "[1.0, 2.0, 3.0]")))
+    facts = derived(spec.resolve(s)[0])
+    per_variant = engine.PEAK_BYTES_PER_ROBOT_STEP * facts.robots * facts.K
+    assert [len(t.ids) for t in engine.plan(s, list(s.variants), 1)] == [6]
+    monkeypatch.setattr(engine, "MEMORY_PER_TASK", 4 * per_variant)
+    assert [len(t.ids) for t in engine.plan(s, list(s.variants), 1)] == [4, 2]
+    monkeypatch.setattr(engine, "MEMORY_PER_TASK", per_variant // 2)   # one at a time
+    assert [len(t.ids) for t in engine.plan(s, list(s.variants), 1)] == [1] * 6
+
+
+@pytest.mark.parametrize("scenario", ["paper.yaml", "paper_realistic.yaml"])
+def test_the_memory_bound_covers_a_log(scenario):
+    """PEAK_BYTES_PER_ROBOT_STEP holds a variant's log three times over (the log, and the
+    copies read back and judged), measured on the slide robots and the omni base."""
+    from fptfc_mj.scenario import load
+    from fptfc_mj.scenario.derived import derived
+
+    sc = load(paths.SCENARIOS / scenario, ["horizon=0.02"])
+    result = Simulation(sc).run()
+    steps = int(result.arrays["steps"])
+    per = sum(a.nbytes for k, a in result.arrays.items() if k not in ("names", "roles"))
+    assert steps == derived(sc).K > 0
+    assert 3 * per / (steps * derived(sc).robots) <= engine.PEAK_BYTES_PER_ROBOT_STEP

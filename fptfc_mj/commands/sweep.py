@@ -26,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def main(args) -> int:
     from fptfc_mj.output import files
     from fptfc_mj.studies import expect
-    from fptfc_mj.studies.sweep import engine, report, spec
+    from fptfc_mj.studies.sweep import engine, folder, report, spec
 
     overrides = list(args.overrides or [])
     if args.horizon is not None:
@@ -40,19 +40,27 @@ def main(args) -> int:
         for i, text in enumerate(sc.expect):
             expect.parse(text, f"expect[{i}]")
     common.check_cluster(args)           # a bounded wait, before anything is written
+    # one sweep at a time in a folder, and no link among its files: refused before any write
+    writer = folder.Writer(out, "sweep")
+    writer.check()
+    folder.refuse_links(out, report.output_names(sweep) + [folder.LOCK_FILE, "variants",
+                                                          "variants/*"])
     owned = files.OwnedFolder(out, "sweep")
-    outcome = engine.run(sweep, owned, executor=args.executor, workers=workers,
-                         address=args.address, retry_failed=args.retry_failed,
-                         progress=not args.quiet)
-    counts = {s: sum(r["status"] == s for r in outcome.records)
-              for s in ("ok", "diverged", "failed")}
-    rate = outcome.variant_steps / outcome.seconds if outcome.seconds > 0 and outcome.ran else 0
-    summary = (f"{len(outcome.records)} variants: {counts['ok']} ok, {counts['diverged']} "
-               f"diverged, {counts['failed']} failed; this run: {outcome.ran} ran, "
-               f"{outcome.skipped} skipped (already recorded), {outcome.seconds:.1f} s, "
-               f"{rate:.0f} variant-steps/s ({args.executor}, {workers} workers).")
-    owned.claim(*report.output_names(sweep))
-    report.write_all(out, sweep, outcome.records, summary)
+    owned.claim(folder.LOCK_FILE, *report.output_names(sweep))
+    with writer:
+        outcome = engine.run(sweep, owned, executor=args.executor, workers=workers,
+                             address=args.address, retry_failed=args.retry_failed,
+                             progress=not args.quiet)
+        counts = {s: sum(r["status"] == s for r in outcome.records)
+                  for s in ("ok", "diverged", "failed")}
+        rate = (outcome.variant_steps / outcome.seconds
+                if outcome.seconds > 0 and outcome.ran else 0)
+        again = f", {outcome.damaged} of them over a damaged record" if outcome.damaged else ""
+        summary = (f"{len(outcome.records)} variants: {counts['ok']} ok, {counts['diverged']} "
+                   f"diverged, {counts['failed']} failed; this run: {outcome.ran} ran{again}, "
+                   f"{outcome.skipped} skipped (already recorded), {outcome.seconds:.1f} s, "
+                   f"{rate:.0f} variant-steps/s ({args.executor}, {workers} workers).")
+        report.write_all(out, sweep, outcome.records, summary)
     print(f"wrote {out}/results.csv — {summary}")
     judged = []
     by_id = {r["id"]: r for r in outcome.records}

@@ -4,6 +4,7 @@ as YAML, applied to plain scenario data before it is parsed."""
 from __future__ import annotations
 
 import copy
+import math
 import re
 from typing import Any
 
@@ -105,3 +106,88 @@ def variant_data(base: dict, fixed, params: dict) -> dict:
     for key, value in params.items():
         data = set_path(data, key, copy.deepcopy(value))
     return data
+
+
+MAX_MAGNITUDE = 1e15
+"""Largest magnitude of a range end in a study file (a sweep's sample, a tune's space): every
+integer up to it is exact as a float, so a range is the same whichever type reads it."""
+
+
+def is_number(value: Any, *, integer: bool = False, limit: float | None = None) -> bool:
+    """Whether ``value`` is a finite number of a study file (int or float, not bool), with
+    ``integer`` a whole one, with ``limit`` of magnitude at most ``limit``. Integers too
+    large for a float are not finite numbers here (no OverflowError, no TypeError)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        x = float(value)
+    except OverflowError:
+        return False
+    if not math.isfinite(x) or (limit is not None and abs(x) > limit):
+        return False
+    return not integer or x.is_integer()
+
+
+def shown(value: Any, limit: int = 40) -> str:
+    """``value`` for an error message: its repr, cut to ``limit`` characters; text that
+    reads as a number says so (YAML 1.1 reads ``1e30`` as text: a float needs a dot and a
+    signed exponent, ``1.0e+30``)."""
+    text = repr(value)
+    text = text if len(text) <= limit else text[: limit - 3] + "..."
+    if isinstance(value, str):
+        try:
+            reads = math.isfinite(float(value))
+        except ValueError:
+            reads = False
+        if reads:
+            return f"{text} (text, not a number: YAML wants a float as 1.0e+30)"
+    return text
+
+
+def check_plain(value: Any, where: str) -> None:
+    """ScenarioError at ``where`` unless ``value`` is plain scenario data of a study file (a
+    swept or searched value): numbers finite, mapping keys text, nested as deep as YAML
+    allows."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ScenarioError(where, f"expected a finite number, got {value}")
+    if isinstance(value, dict):
+        for k, v in value.items():
+            if not isinstance(k, str):
+                raise ScenarioError(where, f"a mapping's keys are text, got {shown(k)}")
+            check_plain(v, f"{where}.{k}")
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            check_plain(v, f"{where}[{i}]")
+
+
+def read_study(path, what: str, top: tuple[str, ...], folder: str) -> tuple[dict, str, Any, dict]:
+    """A study file (``what``: "sweep", "tune") read as strictly as a scenario
+    (:func:`fptfc_mj.scenario.yamlio.read_file`): (its mapping, its ``name``, the base's
+    resolved path, the base's plain data). ScenarioError naming the key: the file is not a
+    mapping of the ``top`` keys, ``name`` is not one folder name (it names a folder under
+    ``folder``), ``base`` (relative to the file) is not a scenario file."""
+    from pathlib import Path
+
+    from fptfc_mj.scenario.schema import NAME_PATTERN
+    from fptfc_mj.scenario.yamlio import read_file
+
+    path = Path(path)
+    raw = read_file(path, what)
+    if not isinstance(raw, dict):
+        raise ScenarioError("<top>", f"a {what} file is a mapping of {', '.join(top)}")
+    for key in raw:
+        if key not in top:
+            raise ScenarioError(str(key)[:60], f"unknown key; keys here are: {', '.join(top)}")
+    name = required(raw, "name", str)
+    if not re.fullmatch(NAME_PATTERN, name):
+        raise ScenarioError("name", f"expected letters, digits, '.', '_', '-' (starting with a "
+                            f"letter or digit, at most 64): it names a folder under "
+                            f"{folder}/; got {shown(name)}")
+    base_path = (path.parent / required(raw, "base", str)).resolve()
+    try:
+        base = read_file(base_path, "scenario")
+    except ScenarioError as exc:
+        raise ScenarioError("base", exc.message) from None
+    if not isinstance(base, dict):
+        raise ScenarioError("base", f"{str(base_path)!r} is not a scenario (a mapping of keys)")
+    return raw, name, base_path, base

@@ -1,16 +1,19 @@
 """Running a sweep: plan batches, run them on an executor, keep one record per variant.
 
-- Planning: variants whose scenarios share a compiled scene (robots, physics, horizon:
-  :func:`fptfc_mj.sim.core.scene_key`) are cut into batches of at most ``sweep.batch``
-  (and at most ``ceil(n / workers)``, so every worker gets work). A batch steps together on
-  one :class:`fptfc_mj.sim.core.Simulation` (``mujoco.batch.Batch``), realism variants too.
-- Executors: ``local`` runs batches in worker processes (in this process when workers is
-  1); ``ray`` submits the same batches as Ray tasks. Both call :func:`run_batch` on the same
-  plan, so they give the same numbers.
-- Records: ``<out>/variants/<id>.json`` per finished variant (status ``ok``, ``diverged`` or
-  ``failed``), written atomically as each batch returns. A rerun skips variants that have a
-  record (``retry_failed`` reruns the failed ones). A batch that raises is rerun one variant
-  at a time, so one bad variant fails alone.
+- Planning (:func:`plan`): variants whose scenarios share a compiled scene (robots,
+  physics, horizon: :func:`fptfc_mj.sim.core.scene_key`) are cut into batches of at most
+  ``sweep.batch`` (at most ``ceil(n / workers)``, so every worker gets work, and no more
+  than fit in :data:`MEMORY_PER_TASK`). A batch steps together on one
+  :class:`fptfc_mj.sim.core.Simulation` (``mujoco.batch.Batch``), realism variants too.
+- Executors (:func:`execute`, the one entry a sweep and a tune both use): ``local`` runs
+  batches in worker processes (in this process when workers is 1); ``ray`` submits the same
+  batches as Ray tasks. Both call :func:`run_batch` on the same plan, so they give the same
+  numbers.
+- Records: ``<out>/variants/<id>.json`` per finished variant (:mod:`.records`: status
+  ``ok``, ``diverged`` or ``failed``, with a digest), written atomically as each batch
+  returns. A rerun skips variants that have a whole record (``retry_failed`` reruns the
+  failed ones) and reruns those whose record is damaged. A batch that raises is rerun one
+  variant at a time, so one bad variant fails alone.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from pathlib import Path
 
 from fptfc_mj.errors import ScenarioError
 from fptfc_mj.output import files
+from fptfc_mj.studies.sweep import folder, records
 from fptfc_mj.studies.sweep.spec import Sweep, Variant
 
 #: the metrics.json entries that differ between runs of the same variant
@@ -118,22 +122,49 @@ def _last_line() -> str:
 # --------------------------------------------------------------------------- planning
 
 
-def plan(sweep: Sweep, variants: list[Variant], workers: int) -> list[Task]:
-    """Batches of variants that share a scene; invalid variants go alone."""
+MEMORY_PER_TASK = 2 * 2**30
+"""Bytes one batch may take at its peak: the variants' trajectory logs and the copies made
+when each is read back and judged (:data:`PEAK_BYTES_PER_ROBOT_STEP`)."""
+PEAK_BYTES_PER_ROBOT_STEP = 1024
+"""Peak bytes of one variant per robot and control step: its log (``fptfc_mj.trajectory``,
+about 310 on the paper's robots, held below a third of this by tests/test_sweep.py) and
+the copies :func:`run_batch` makes to judge it."""
+
+
+def plan(spec, variants: list[Variant], workers: int, *, batch: int | None = None
+         ) -> list[Task]:
+    """Batches of variants that share a scene; invalid variants go alone.
+
+    Args:
+        spec: what the variants come from: its ``scenario_data(params)`` gives a variant's
+            plain scenario data (a :class:`Sweep`, a tune), ``spec.batch`` the default of
+            ``batch``.
+        variants: the variants to run, in order.
+        workers: processes the batches will share; a group is cut so that each gets work.
+        batch: the most variants stepping together (default ``spec.batch``); fewer where
+            their logs would take more than :data:`MEMORY_PER_TASK`.
+    """
     from fptfc_mj.scenario import from_dict
+    from fptfc_mj.scenario.derived import derived
     from fptfc_mj.sim.core import scene_key
 
+    most = spec.batch if batch is None else batch
     groups: dict[str, list] = {}
+    fits: dict[str, int] = {}
     for v in variants:
-        data = sweep.scenario_data(v.params)
+        data = spec.scenario_data(v.params)
         try:
-            key = scene_key(from_dict(data))
+            sc = from_dict(data)
+            key = scene_key(sc)
+            facts = derived(sc)
+            fits.setdefault(key, MEMORY_PER_TASK // max(
+                1, PEAK_BYTES_PER_ROBOT_STEP * facts.robots * facts.K))
         except ScenarioError:
             key = f"invalid:{v.id}"
         groups.setdefault(key, []).append((v, data))
     tasks = []
-    for members in groups.values():
-        size = max(1, min(sweep.batch, math.ceil(len(members) / max(1, workers))))
+    for key, members in groups.items():
+        size = max(1, min(most, fits.get(key, 1), math.ceil(len(members) / max(1, workers))))
         for i in range(0, len(members), size):
             chunk = members[i:i + size]
             tasks.append(Task(tuple(v.id for v, _ in chunk), tuple(v.params for v, _ in chunk),
@@ -141,51 +172,31 @@ def plan(sweep: Sweep, variants: list[Variant], workers: int) -> list[Task]:
     return tasks
 
 
-# --------------------------------------------------------------------------- records
+EXECUTORS = ("local", "ray")
 
 
-def record_path(out: Path, vid: str) -> Path:
-    return Path(out) / "variants" / f"{vid}.json"
+def check_executor(executor: str) -> None:
+    """ScenarioError naming ``--executor`` unless it is one of :data:`EXECUTORS`."""
+    if executor not in EXECUTORS:
+        raise ScenarioError("--executor", f"unknown executor {executor!r}; executors are: "
+                            f"{', '.join(EXECUTORS)}")
 
 
-MAX_RECORD_BYTES = 16 * 2**20
+def execute(tasks: list[Task], on_done: Callable[[list[dict]], None], *,
+            executor: str = "local", workers: int = 1, address: str | None = None) -> None:
+    """Run every task of a :func:`plan` on ``executor``; ``on_done(records)`` is called in
+    this process with each batch's records (:func:`run_batch`) as it returns.
 
-
-def read_record(out: Path, vid: str) -> dict | None:
-    """The record of variant ``vid``, or None when there is none or it is not one this
-    project wrote (damaged, too large, another shape): the variant then runs again."""
-    path = record_path(out, vid)
-    try:
-        if not path.is_file() or path.stat().st_size > MAX_RECORD_BYTES:
-            return None
-        rec = json.loads(path.read_text())
-    except (OSError, ValueError, RecursionError):
-        return None
-    if not isinstance(rec, dict) or rec.get("id") != vid or \
-            rec.get("status") not in ("ok", "diverged", "failed") or \
-            not isinstance(rec.get("metrics", {}), dict) or \
-            not isinstance(rec.get("params", {}), dict):
-        return None
-    return rec
-
-
-def write_record(out: Path, rec: dict, owned: files.OwnedFolder | None = None) -> None:
-    path = record_path(out, rec["id"])
-    if owned is not None:
-        owned.claim(f"variants/{rec['id']}.json")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    files.write_text(path, json.dumps(_clean(rec), indent=1, sort_keys=True,
-                                      allow_nan=False) + "\n")
-
-
-def _clean(x):
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
-    if isinstance(x, list):
-        return [_clean(v) for v in x]
-    return x
+    ``local``: in this process for one worker (or one task), else ``workers`` spawned
+    processes. ``ray``: Ray tasks on the cluster at ``address`` or on a local instance
+    with ``workers`` CPUs (ClusterError when a worker cannot run a batch). Both run the same
+    :func:`run_batch` on the same tasks, so they give the same records.
+    """
+    check_executor(executor)
+    if executor == "local":
+        _run_local(tasks, workers, on_done)
+    else:
+        _run_ray(tasks, workers, on_done, address)
 
 
 # --------------------------------------------------------------------------- executors
@@ -323,60 +334,70 @@ def _run_ray(tasks: list[Task], workers: int, on_done: Callable, address: str | 
 
 @dataclass
 class Outcome:
+    """What :func:`run` did: every whole record (in the sweep's order), how many variants
+    ran, were skipped (recorded before) and had a damaged record (run again)."""
+
     records: list[dict]
     ran: int
     skipped: int
     seconds: float
     variant_steps: int
+    damaged: int = 0
 
 
 def run(sweep: Sweep, out: Path, *, executor: str = "local", workers: int = 1,
         address: str | None = None, retry_failed: bool = False,
-        progress: bool = True) -> Outcome:
-    """Run every variant of ``sweep`` that has no record in ``out``; all records, in order.
+        progress: bool = True, say=None) -> Outcome:
+    """Run every variant of ``sweep`` that has no whole record in ``out``; all records, in
+    order.
 
     ``out`` is checked first (files.OwnedFolder: absent, empty or a sweep folder the
-    project wrote) and every file is listed in its marker before it is written."""
-    if executor not in ("local", "ray"):
-        raise ScenarioError("--executor", f"unknown executor {executor!r}; executors are: "
-                            "local, ray")
+    project wrote; no record a link) and every file is listed in its marker before it is
+    written. A damaged record (:func:`records.read_record`) is not trusted: its variant runs
+    again, and ``say(line)`` (default: print to stderr) names the records once.
+    """
+    check_executor(executor)
     if executor == "ray" and address:
         check_address(address)  # before anything is written
     owned = out if isinstance(out, files.OwnedFolder) else files.OwnedFolder(out, "sweep")
     out = owned.path
-    todo, skipped = [], 0
+    folder.refuse_links(out, ["variants", "variants/*"])
+    todo, skipped, damaged = [], 0, []
     for v in sweep.variants:
-        rec = read_record(out, v.id)
+        rec, why = records.read_record(out, v.id)
+        if why is not None:
+            damaged.append(f"{records.relative(v.id)} ({why})")
         if rec is not None and not (retry_failed and rec.get("status") == "failed"):
             skipped += 1
         else:
             todo.append(v)
+    if damaged:
+        line = (f"sweep {sweep.name}: {len(damaged)} damaged variant record"
+                f"{'s' if len(damaged) > 1 else ''} not trusted, run again: "
+                + ", ".join(damaged[:3]) + (f" and {len(damaged) - 3} more"
+                                            if len(damaged) > 3 else ""))
+        (say or (lambda text: print(text, file=sys.stderr)))(line)
     tasks = plan(sweep, todo, workers)
     bar = _bar(len(todo), progress)
     steps = [0]
 
-    def on_done(records: list[dict]) -> None:
-        for rec in records:
-            write_record(out, rec, owned)
+    def on_done(recs: list[dict]) -> None:
+        for rec in recs:
+            records.write_record(out, rec, owned)
             steps[0] += rec.get("steps", 0)
         if bar is not None:
-            bar.update(len(records))
+            bar.update(len(recs))
 
     start = time.perf_counter()
     try:
-        if executor == "local":
-            _run_local(tasks, workers, on_done)
-        elif executor == "ray":
-            _run_ray(tasks, workers, on_done, address)
-        else:
-            raise ScenarioError("--executor", f"unknown executor {executor!r}; executors are: "
-                                "local, ray")
+        execute(tasks, on_done, executor=executor, workers=workers, address=address)
     finally:
         if bar is not None:
             bar.close()
     seconds = time.perf_counter() - start
-    records = [read_record(out, v.id) for v in sweep.variants]
-    return Outcome([r for r in records if r is not None], len(todo), skipped, seconds, steps[0])
+    found = [records.read_record(out, v.id)[0] for v in sweep.variants]
+    return Outcome([r for r in found if r is not None], len(todo), skipped, seconds, steps[0],
+                   len(damaged))
 
 
 def _bar(total: int, enabled: bool):

@@ -110,7 +110,8 @@ def write_plots(out: Path, sweep: Sweep, records: list[dict]) -> list[Path]:
         fig.suptitle(f"{sweep.name}: metrics against {key}", fontsize=9)
         fig.tight_layout()
         path = Path(out) / plot_name(key)
-        fig.savefig(path, dpi=110, metadata={"Software": None})
+        files.write_via(path, lambda p, fig=fig: fig.savefig(p, format="png", dpi=110,
+                                                             metadata={"Software": None}))
         plt.close(fig)
         written.append(path)
     return written

@@ -33,7 +33,16 @@ from typing import Any
 import numpy as np
 
 from fptfc_mj.errors import ScenarioError
-from fptfc_mj.scenario.overrides import _split_path, fixed_overrides, required, variant_data
+from fptfc_mj.scenario.overrides import (
+    MAX_MAGNITUDE,
+    _split_path,
+    check_plain,
+    fixed_overrides,
+    is_number,
+    read_study,
+    shown,
+    variant_data,
+)
 
 DEFAULT_PLOTS = ("overall.max_pos_error_after_T_phi", "overall.rms_pos_error_after_T_phi",
                  "overall.max_pos_error_hat_after_T_phi", "overall.envelope_violations_estimated",
@@ -63,6 +72,7 @@ class Sweep:
         variants: every variant, in order.
         batch: the most variants stepping together.
         plot: metric columns to plot against each key.
+        grid_keys: the keys of ``grid`` (the rest of ``keys`` are sampled).
     """
 
     name: str
@@ -73,6 +83,7 @@ class Sweep:
     variants: tuple[Variant, ...]
     batch: int
     plot: tuple[str, ...]
+    grid_keys: tuple[str, ...] = ()
 
     def scenario_data(self, params: dict[str, Any]) -> dict:
         """The plain scenario data of a variant (base, fixed overrides, then params)."""
@@ -81,8 +92,6 @@ class Sweep:
 
 MAX_VARIANTS = 10_000
 """Variants a sweep may have (grid points x sample count), checked before any is built."""
-NAME_PATTERN = r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}"
-"""A sweep's name is one folder name under renders/sweeps/ (no '/', no '..')."""
 
 
 def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Sweep:
@@ -96,27 +105,8 @@ def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Sweep
     """
     import re
 
-    from fptfc_mj.scenario.yamlio import read_file
-
     path = Path(path)
-    raw = read_file(path, "sweep")
-    if not isinstance(raw, dict):
-        raise ScenarioError("<top>", f"a sweep file is a mapping of {', '.join(_TOP)}")
-    for key in raw:
-        if key not in _TOP:
-            raise ScenarioError(str(key)[:60], f"unknown key; keys here are: {', '.join(_TOP)}")
-    name = required(raw, "name", str)
-    if not re.fullmatch(NAME_PATTERN, name):
-        raise ScenarioError("name", f"expected letters, digits, '.', '_', '-' (starting with a "
-                            f"letter or digit, at most 64): it names a folder under "
-                            f"renders/sweeps/; got {name[:60]!r}")
-    base_path = (path.parent / required(raw, "base", str)).resolve()
-    try:
-        base = read_file(base_path, "scenario")
-    except ScenarioError as exc:
-        raise ScenarioError("base", exc.message) from None
-    if not isinstance(base, dict):
-        raise ScenarioError("base", f"{str(base_path)!r} is not a scenario (a mapping of keys)")
+    raw, name, base_path, base = read_study(path, "sweep", _TOP, "renders/sweeps")
     fixed = fixed_overrides(raw) + list(overrides)
     grid = raw.get("grid", {}) or {}
     if not isinstance(grid, dict):
@@ -127,7 +117,7 @@ def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Sweep
         if not isinstance(values, list) or not values:
             raise ScenarioError(f"grid.{key}", "expected a non-empty list of values")
         for i, v in enumerate(values):
-            _check_value(v, f"grid.{key}[{i}]")
+            check_plain(v, f"grid.{key}[{i}]")
         size *= len(values)
         if size > MAX_VARIANTS:
             raise ScenarioError(f"grid.{key}", f"the grid has more than {MAX_VARIANTS} points "
@@ -141,7 +131,7 @@ def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Sweep
         raise ScenarioError("grid", "a sweep needs a grid or a sample")
     batch = raw.get("batch", 16)
     if isinstance(batch, bool) or not isinstance(batch, int) or not 1 <= batch <= 4096:
-        raise ScenarioError("batch", f"expected an integer in 1..4096, got {_short(batch)}")
+        raise ScenarioError("batch", f"expected an integer in 1..4096, got {shown(batch)}")
     plot = raw.get("plot", list(DEFAULT_PLOTS))
     if not isinstance(plot, list) or not plot or not all(
             isinstance(x, str) and re.fullmatch(r"(overall|followers)\.[A-Za-z0-9._-]+", x)
@@ -159,9 +149,13 @@ def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Sweep
             variants.append(Variant(_hash({"at": fingerprint, "params": params}), params))
     ids = [v.id for v in variants]
     if len(set(ids)) != len(ids):
-        raise ScenarioError("grid", "two variants are the same; remove repeated values")
+        if len({_hash(p) for p in grid_points}) != len(grid_points):
+            raise ScenarioError("grid", "two variants are the same; remove repeated values")
+        raise ScenarioError("sample", "two drawn variants are the same (a choice or an "
+                            "integers range with fewer values than count?); draw fewer or "
+                            "widen the ranges")
     return Sweep(name=name, base=base, base_path=base_path, fixed=tuple(fixed), keys=keys,
-                 variants=tuple(variants), batch=batch, plot=tuple(plot))
+                 variants=tuple(variants), batch=batch, plot=tuple(plot), grid_keys=tuple(grid))
 
 
 def resolve(sweep: Sweep) -> list:
@@ -181,15 +175,11 @@ def resolve(sweep: Sweep) -> list:
             out.append(from_dict(sweep.scenario_data(v.params)))
         except ScenarioError as exc:
             key = _culprit(exc.path, v.params)
-            where = (f"grid.{key}" if key in _grid_keys(sweep) else f"sample.keys.{key}") \
+            where = (f"grid.{key}" if key in sweep.grid_keys else f"sample.keys.{key}") \
                 if key else "grid"
-            shown = ", ".join(f"{k}={_short(p)}" for k, p in v.params.items())
-            raise ScenarioError(where, f"variant {shown} is invalid: {exc}") from None
+            text = ", ".join(f"{k}={shown(p)}" for k, p in v.params.items())
+            raise ScenarioError(where, f"variant {text} is invalid: {exc}") from None
     return out
-
-
-def _grid_keys(sweep: Sweep) -> tuple[str, ...]:
-    return sweep.keys
 
 
 def _culprit(path: str, params: dict) -> str | None:
@@ -200,23 +190,6 @@ def _culprit(path: str, params: dict) -> str | None:
             if best is None or len(key) > len(best):
                 best = key
     return best or (next(iter(params)) if len(params) == 1 else None)
-
-
-def _check_value(value: Any, where: str) -> None:
-    """Swept values are plain finite data (numbers finite)."""
-    if isinstance(value, float) and not np.isfinite(value):
-        raise ScenarioError(where, f"expected a finite number, got {value}")
-    if isinstance(value, dict):
-        for k, v in value.items():
-            _check_value(v, f"{where}.{k}")
-    elif isinstance(value, list):
-        for i, v in enumerate(value):
-            _check_value(v, f"{where}[{i}]")
-
-
-def _short(value: Any, limit: int = 40) -> str:
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _sample_count(spec: Any) -> int:
@@ -264,15 +237,17 @@ def _sample(spec: Any) -> list[dict]:
             raise ScenarioError(f"{where}.{kind}", "expected a list")
         if kind == "choice":
             for i, v in enumerate(args):
-                _check_value(v, f"{where}.{kind}[{i}]")
+                check_plain(v, f"{where}.{kind}[{i}]")
             picks = rng.integers(0, len(args), size=count)
             columns[key] = [copy.deepcopy(args[i]) for i in picks]
             continue
-        if len(args) != 2 or not all(isinstance(a, (int, float)) and not isinstance(a, bool)
-                                     and np.isfinite(a) and abs(a) <= 1e15 for a in args) \
-                or args[1] <= args[0]:
-            raise ScenarioError(f"{where}.{kind}", "expected [low, high], finite numbers of "
-                                "magnitude at most 1e15, with low < high")
+        whole = kind == "integers"
+        bad = [a for a in args if not is_number(a, integer=whole, limit=MAX_MAGNITUDE)]
+        if len(args) != 2 or bad or args[1] <= args[0]:
+            got = f"{shown(bad[0])} is not one" if bad else f"got {shown(args)}"
+            raise ScenarioError(f"{where}.{kind}", f"expected [low, high], "
+                                f"{'whole' if whole else 'finite'} numbers of magnitude at "
+                                f"most {MAX_MAGNITUDE:g}, with low < high; {got}")
         if kind == "uniform":
             columns[key] = [float(x) for x in rng.uniform(args[0], args[1], size=count)]
         else:
