@@ -73,7 +73,7 @@ def test_three_trials_resume_and_determinism(tmp_path, restore_signals):
     part = _write(tmp_path, TINY.format(trials=2), "t2.yaml")
     assert cli.main(["tune", str(part), "--out", str(b), "--workers", "1", "--quiet"]) == 0
     assert len(_rows(b / "trials.csv")) == 2
-    study = tuning.open_study(tuning.load(whole), b)
+    study, _ = tuning.open_study(tuning.load(whole), b)
     study.ask()                                        # a trial left running, as by a kill
     assert cli.main(["tune", str(whole), "--out", str(b), "--workers", "1", "--quiet"]) == 0
     assert [_stable(r) for r in _rows(b / "trials.csv")] == [_stable(r) for r in rows]
@@ -135,10 +135,27 @@ BAD = [  # (the lines that replace GOOD's, None: drop that key), the message
     ({"sampler": "sampler: grid\n"}, "unknown sampler 'grid'"),
     ({"constraints": "constraints:\n  overall.peak_control: {below: 3}\n"},
      "constraints.overall.peak_control.below: unknown key"),
-    ({"trials": "trials: 0\n"}, "trials: expected an integer >= 1"),
+    ({"trials": "trials: 0\n"}, "trials: expected an integer in 1..10000"),
     ({"objective": "objective: {minimize: overall.no_such_metric}\n"},
      "no metric 'overall.no_such_metric'"),
     ({"set": "set: [horizon=-1]\n"}, "horizon"),
+    # sizes and weights that made the search hang (every value NaN, asked again for ever;
+    # a batch of 10**9 asks): refused at the key
+    ({"penalty": "penalty: .nan\n"}, "penalty: expected a finite number in (0, 1e+12], got nan"),
+    ({"penalty": "penalty: .inf\n"}, "penalty: expected a finite number in (0, 1e+12], got inf"),
+    ({"penalty": "penalty: 1.0e+300\n"}, "penalty: expected a finite number"),
+    ({"trials": "trials: 1000000000\nbatch: 1000000000\n"},
+     "trials: expected an integer in 1..10000, got 1000000000"),
+    ({"batch": "batch: 1000000000\n"}, "batch: expected an integer in 1..256"),
+    ({"space": "space:\n  seed: {range: [0, 1000000000000000000000000000000]}\n"},
+     "space.seed.range: expected [low, high] with low < high; 1000000000000000000000000000000"),
+    # metrics that are not numbers: refused before any work, not a TypeError after it
+    ({"objective": "objective: {minimize: contacts.robots}\n"},
+     "objective.minimize: contacts.robots is not a number in metrics.json (it is str"),
+    ({"constraints": "constraints:\n  controller: {max: 1}\n"},
+     "constraints.controller: controller is not a number in metrics.json"),
+    ({"objective": "objective: {minimize: timing.loop_seconds}\n"},
+     "objective.minimize: timing.loop_seconds is a measurement of the machine"),
 ]
 
 
@@ -246,3 +263,79 @@ def test_paper_tuned_report_says_what_holds_on_the_true_error(tmp_path, restore_
     assert "| max true formation error after T_phi <= half the slot spacing | **holds** |" \
         in text
     assert "by follower: follower_3 " in text and "not by T_phi: follower_3 |" in text
+
+
+FLOATS = """name: floats
+set: [horizon=0.1, performance.T_phi=0.05]
+space:
+  observer.y2: {range: [50.0, 3000.0], log: true}
+  controller.gamma: {range: [2.0, 8.0]}
+objective: {minimize: overall.max_pos_error_after_T_phi}
+constraints:
+  overall.peak_control: {max: 200.0}
+trials: 6
+batch: 2
+seed: 3
+"""
+"""A float-only space: sampler auto is CMA-ES (the batch after the first tells a generation)."""
+
+
+@pytest.fixture(scope="module")
+def floats_run(tmp_path_factory):
+    """An uninterrupted 6-trial CMA-ES tune: (tune file, folder)."""
+    import signal
+
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    tmp = tmp_path_factory.mktemp("floats")
+    path = _write(tmp, FLOATS)
+    assert cli.main(["tune", str(path), "--out", str(tmp / "a"), "--workers", "1",
+                     "--quiet"]) == 0
+    for s, handler in saved.items():
+        signal.signal(s, handler)
+    return path, tmp / "a"
+
+
+def _glued(data: bytes) -> bytes:
+    """A cut last line with the next append glued onto it (what Optuna's own reader then
+    let happen: every later open failed)."""
+    lines = data.splitlines(keepends=True)
+    return b"".join(lines[:-2]) + lines[-2][:-30] + lines[-1]
+
+
+def _inside(data: bytes) -> bytes:
+    lines = data.splitlines(keepends=True)
+    mid = len(lines) * 2 // 3
+    return b"".join(lines[:mid]) + b'{"op_code": 6, "trial_id": \n' + b"".join(lines[mid + 1:])
+
+
+JOURNAL_DAMAGE = {"a cut last line": lambda d: d[:-40], "a cut line appended to": _glued,
+                  "a damaged line inside": _inside,
+                  "damage from the first line": lambda d: b"\x00" + d[1:]}
+
+
+@pytest.mark.parametrize("damage", JOURNAL_DAMAGE)
+def test_a_damaged_journal_is_recovered_and_the_rerun_equals_an_uninterrupted_run(
+        tmp_path, capsys, floats_run, damage, restore_signals):
+    import shutil
+
+    from fptfc_mj.studies.tune import journal
+
+    path, whole = floats_run
+    out = tmp_path / "b"
+    shutil.copytree(whole, out)
+    j = out / journal.JOURNAL
+    j.write_bytes(JOURNAL_DAMAGE[damage](j.read_bytes()))
+    capsys.readouterr()
+    assert cli.main(["tune", str(path), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "was cut or damaged at line" in err[0] and \
+        "complete trials (the study rebuilt from them)" in err[0], err
+    assert [_stable(r) for r in _rows(out / "trials.csv")] == \
+        [_stable(r) for r in _rows(whole / "trials.csv")]
+    assert (out / "best.yaml").read_text() == (whole / "best.yaml").read_text()
+    loaded = journal.load(j)                     # whole again, numbered as asked
+    assert not loaded.damaged and [t.number for t in loaded.trials] == list(range(6))
+    assert [t.user_attrs["index"] for t in loaded.trials] == list(range(6))
+    capsys.readouterr()
+    assert cli.main(["tune", str(path), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    assert capsys.readouterr().err == ""         # nothing left to recover

@@ -25,41 +25,48 @@ def main(args) -> int:
 
     from fptfc_mj.output import files
     from fptfc_mj.studies import tune as tuning
+    from fptfc_mj.studies.sweep import folder
 
     tune = tuning.load(args.tune)
     workers = common.executor_options(args)
-    tuning.check_metrics(tune, tuning.metric_names(tune))
-    out = args.out if args.out is not None else Path("renders") / "tune" / tune.name
+    out = common.destination(args.out, Path("renders") / "tune" / tune.name, kind="tune")
+    # one tune at a time in a folder, and never through a link: refused at once
+    writer = folder.Writer(out, "tune")
+    writer.check()
+    folder.refuse_links(out, [f for f in tuning.OUTPUT_FILES if f != tuning.journal.OPTUNA_LOCK])
+    tuning.check_metrics(tune, tuning.probe(tune))      # a three-step run of the base
     common.check_cluster(args)           # a bounded wait, before anything is written
     # absent, empty or a tune folder the project wrote (OutputError, exit 2, otherwise);
     # every file is listed in the folder's marker before it is written
     owned = files.OwnedFolder(out, "tune")
-    out = owned.path
     owned.claim(*tuning.OUTPUT_FILES)
+    with writer:
+        return _search(args, tune, owned.path, workers, tuning, time.perf_counter())
+
+
+def _search(args, tune, out: Path, workers: int, tuning, start: float) -> int:
+    import time
+
     stop = common.StopFlag().install()
-    start = time.perf_counter()
 
     def progress(done: int, total: int) -> None:
         if not args.quiet:
             print(f"tune {tune.name}: {done}/{total} trials, {time.perf_counter() - start:.0f} s",
                   file=sys.stderr)
 
-    interrupted = False
     try:
         outcome = tuning.run(tune, out, executor=args.executor, workers=workers,
                              address=args.address, stop=stop, progress=progress)
-        trials, ran, resumed = outcome.trials, outcome.ran, outcome.resumed
+        trials, study = outcome.trials, outcome.study
+        note = (f"This run: {outcome.ran} trials in {outcome.seconds:.0f} s ({args.executor}, "
+                f"{workers} workers), {outcome.resumed} resumed from the study."
+                + (f" Recovered: {outcome.note}." if outcome.note else ""))
+        stopped = stop() or outcome.stopped
     except KeyboardInterrupt:       # a worker stopped by the signal: the batch is lost
-        interrupted = True
-        study = tuning.open_study(tune, out)
+        study, _ = tuning.open_study(tune, out)
         trials = sorted(tuning.completed(study), key=lambda t: t.user_attrs["index"])
-        ran, resumed = None, None
-    seconds = time.perf_counter() - start
-    study = tuning.open_study(tune, out)
-    stopped = interrupted or stop() or len(trials) < tune.trials
-    note = (f"This run: {ran} trials in {seconds:.0f} s ({args.executor}, {workers} workers), "
-            f"{resumed} resumed from the study." if ran is not None else
-            f"This run was stopped after {seconds:.0f} s.")
+        note = f"This run was stopped after {time.perf_counter() - start:.0f} s."
+        stopped = True
     if stopped:
         note += f" Stopped with {len(trials)} of {tune.trials} trials: rerun to resume."
     tuning.write_all(out, tune, study, trials, note)
