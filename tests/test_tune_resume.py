@@ -59,13 +59,13 @@ def _in_process(path: Path, out: Path) -> int:
             signal.signal(s, handler)
 
 
-def _start(path: Path, out: Path) -> subprocess.Popen:
+def _start(path: Path, out: Path, **popen) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
         [str(Path(__file__).resolve().parents[1])] + [p for p in os.environ.get(
             "PYTHONPATH", "").split(os.pathsep) if p]))
     return subprocess.Popen([sys.executable, "-m", "fptfc_mj.cli", "tune", str(path), "--out",
                              str(out), "--workers", "1", "--quiet"], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen)
 
 
 def _wait_for_trials(proc: subprocess.Popen, journal: Path, n: int, timeout: float = 240.0):
@@ -169,3 +169,34 @@ def test_a_file_of_the_folder_that_is_a_link_is_refused(tmp_path, capsys, tune_f
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{str(out / name)!r} is a symbolic link" in err[0], err
     assert outside.read_bytes() == kept and (out / name).is_symlink()
+
+
+def test_a_full_disk_in_batch_2_is_exit_4_and_the_rerun_recovers(tmp_path, uninterrupted):
+    """A file-size limit (RLIMIT_FSIZE, as a full disk) that cuts the journal inside the
+    second batch's writes: exit 4, one line; the rerun recovers the cut journal in one line
+    and ends with the uninterrupted trials."""
+    import resource
+
+    path, whole = uninterrupted("cmaes")
+    data = (whole / tuning.journal.JOURNAL).read_bytes()
+    third = data.index(CREATE_TRIAL, data.index(CREATE_TRIAL, data.index(CREATE_TRIAL) + 1) + 1)
+    limit = third + 100                     # inside the third trial's first writes
+
+    def small_disk():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    out = tmp_path / "b"
+    proc = _start(path, out, preexec_fn=small_disk)
+    _, err = proc.communicate(timeout=240)
+    assert proc.returncode == 4, err[-400:]
+    assert err.strip().splitlines()[-1].startswith("fptfc-mj: error: ") and \
+        "File too large" in err
+    j = out / tuning.journal.JOURNAL
+    assert j.stat().st_size == limit and not j.read_bytes().endswith(b"\n")   # a cut line
+    rerun = _start(path, out)
+    _, err = rerun.communicate(timeout=240)
+    assert rerun.returncode == 0, err[-400:]
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "study.journal was cut or damaged at line" in lines[0] and \
+        "recovered 2 complete trials" in lines[0], lines
+    assert _stable_rows(out) == _stable_rows(whole)
