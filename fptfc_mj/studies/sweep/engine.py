@@ -127,7 +127,7 @@ MEMORY_PER_TASK = 2 * 2**30
 when each is read back and judged (:data:`PEAK_BYTES_PER_ROBOT_STEP`)."""
 PEAK_BYTES_PER_ROBOT_STEP = 1024
 """Peak bytes of one variant per robot and control step: its log (``fptfc_mj.trajectory``,
-about 310 on the paper's robots, held below a third of this by tests/test_sweep.py) and
+about 300 on the paper's robots, held below a third of this by tests/test_sweep.py) and
 the copies :func:`run_batch` makes to judge it."""
 
 
