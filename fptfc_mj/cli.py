@@ -13,8 +13,8 @@ import sys
 
 import fptfc_mj  # noqa: F401  (MUJOCO_GL before anything imports mujoco)
 from fptfc_mj import commands
-from fptfc_mj.commands.common import EXIT_CLUSTER, EXIT_OUTPUT, EXIT_USAGE
-from fptfc_mj.errors import ClusterError, OutputError, ScenarioError
+from fptfc_mj.commands.common import EXIT_CLUSTER, EXIT_INSTALL, EXIT_OUTPUT, EXIT_USAGE
+from fptfc_mj.errors import ClusterError, InstallationError, OutputError, ScenarioError
 
 DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
 
@@ -58,6 +58,9 @@ def main(argv: list[str] | None = None) -> int:
     except ClusterError as exc:
         print(f"fptfc-mj: error: {exc}", file=sys.stderr)
         return EXIT_CLUSTER
+    except InstallationError as exc:
+        print(f"fptfc-mj: error: {exc}", file=sys.stderr)
+        return EXIT_INSTALL
     except OSError as exc:
         where = f" writing {exc.filename}" if getattr(exc, "filename", None) else ""
         what = "the disk is full" if exc.errno in DISK_FULL else "an output could not be written"

@@ -38,3 +38,11 @@ class ClusterError(RuntimeError):
 
     def __init__(self, message: str):
         super().__init__(_one_line(message))
+
+
+class InstallationError(RuntimeError):
+    """A file the installation ships (an asset, a shipped scenario, the lock) is missing: the
+    package is installed incompletely, not the user's input or output at fault."""
+
+    def __init__(self, message: str):
+        super().__init__(_one_line(message))

@@ -10,7 +10,7 @@ HELP = "validate a scenario and report the theory's preconditions (no simulation
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("scenario", help=common.SCENARIO_HELP)
     p.add_argument("--horizon", type=float, help="simulated time, s (overrides horizon)")
     p.add_argument("--strict", action="store_true",
                    help="exit 3 when a precondition of the theory fails (default: a warning)")

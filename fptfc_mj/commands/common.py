@@ -17,6 +17,12 @@ EXIT_CLUSTER = 5
 EXIT_VIDEO = 6
 """The MP4 could not be rendered (no working EGL); every other output was written and
 metrics.json says why under timing.video.failed."""
+EXIT_INSTALL = 7
+"""The installation is incomplete: a file it ships (an asset, a shipped scenario, the lock)
+is missing."""
+
+
+SCENARIO_HELP = "scenario YAML file, or a shipped scenario's name (fptfc-mj scenarios)"
 
 
 def add_set_argument(p: argparse.ArgumentParser) -> None:
@@ -123,13 +129,29 @@ def figure_options(args) -> tuple[tuple[str, ...], int]:
 
 
 def load_scenario(args):
-    """The scenario of ``args.scenario`` with ``--set`` (and ``--horizon``) applied."""
+    """The scenario of ``args.scenario`` with ``--set`` (and ``--horizon``) applied; a shipped
+    scenario's bare name (``paper``) is replaced in ``args`` by its file
+    (:func:`fptfc_mj.paths.scenario_file`), so the command records the file it ran."""
+    from fptfc_mj import paths
     from fptfc_mj.scenario import load
 
+    args.scenario = paths.scenario_file(args.scenario)
     overrides = list(getattr(args, "overrides", []) or [])
     if getattr(args, "horizon", None) is not None:
         overrides.append(f"horizon={args.horizon!r}")
     return load(args.scenario, overrides), overrides
+
+
+def note_lock() -> None:
+    """One line on stderr when the installed versions differ from the lock
+    (:func:`fptfc_mj.output.manifest.lock_note`); nothing when they are the locked ones."""
+    import sys
+
+    from fptfc_mj.output import manifest
+
+    note = manifest.lock_note()
+    if note:
+        print(note, file=sys.stderr)
 
 
 class StopFlag:

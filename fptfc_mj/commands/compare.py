@@ -13,7 +13,7 @@ HELP = ("run several controllers on one scenario; writes table1.md/.csv, formati
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("scenario", help=common.SCENARIO_HELP)
     p.add_argument("--controllers", help="comma-separated controller kinds, any registered "
                    "(default: the project's seven)")
     p.add_argument("--out", type=Path, help="output folder (default renders/<name>_compare/)")

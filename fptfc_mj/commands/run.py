@@ -13,7 +13,7 @@ HELP = "simulate a scenario; writes MP4, metrics, trajectory, figures, REPORT.md
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("scenario", help=common.SCENARIO_HELP)
     p.add_argument("--out", type=Path, help="output folder (default renders/<name>/)")
     p.add_argument("--horizon", type=float, help="simulated time, s (overrides horizon)")
     p.add_argument("--no-video", action="store_true", help="skip the MP4")
@@ -53,6 +53,7 @@ def main(args) -> int:
     formats, dpi = common.figure_options(args)
     out = common.destination(args.out, Path("renders") / sc.name)
     warn_preconditions(sc)
+    common.note_lock()
     if not args.quiet:
         print(f"fptfc-mj: simulating {sc.name!r} for {sc.horizon:g} s into {out}/ (Ctrl-C "
               "stops it and keeps what ran)", file=sys.stderr, flush=True)

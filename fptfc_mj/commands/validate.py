@@ -13,7 +13,7 @@ HELP = "open-loop fidelity, closed-loop pairing and realism ladder of a scenario
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("scenario", help=common.SCENARIO_HELP)
     p.add_argument("--out", type=Path,
                    help="output folder (default renders/<name>/validation/)")
     p.add_argument("--horizon", type=float, help="simulated time, s (overrides horizon)")

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from fptfc_mj import paths
 from fptfc_mj.errors import ScenarioError
 from fptfc_mj.scenario import swarm
 from fptfc_mj.scenario.crosscheck import (  # noqa: F401  (re-exported)
@@ -37,7 +38,9 @@ from fptfc_mj.scenario.yamlio import (  # noqa: F401  (re-exported)
 
 
 def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
-    """Load and validate the scenario at ``path`` with ``key.path=value`` overrides."""
+    """Load and validate the scenario at ``path`` (a file, or a shipped scenario's name such as
+    ``"paper"``: :func:`fptfc_mj.paths.scenario_file`) with ``key.path=value`` overrides."""
+    path = paths.scenario_file(path)
     data = read_file(path)
     if data is None:
         raise ScenarioError("", f"{str(path)!r} is empty; a scenario is a mapping of keys "
