@@ -57,7 +57,7 @@ def test_docs_ci_shows_the_workflow_step():
 
 def test_ci_script_runs_exactly_the_readme_test_command():
     readme = (ROOT / "README.md").read_text()
-    command = ("python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' && "
-               ".venv/bin/python -m pytest")
+    command = ("python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' -c "
+               "fptfc_mj/lock.txt && .venv/bin/python -m pytest")
     assert command in readme
     assert (ROOT / ".ci" / "run").read_text().strip().splitlines()[-1] == command

@@ -11,7 +11,7 @@ jobs:
         with:
           python-version: "3.11"
       - name: install
-        run: python -m venv .venv && .venv/bin/pip install -q -e .
+        run: python -m venv .venv && .venv/bin/pip install -q -e . -c fptfc_mj/lock.txt
       - name: smoke
         run: >-
           .venv/bin/fptfc-mj run scenarios/paper.yaml --horizon 3 --out renders/smoke
