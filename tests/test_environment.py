@@ -16,13 +16,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fptfc_mj import cli
+from fptfc_mj import cli, paths
 from fptfc_mj.commands import common
-from fptfc_mj.output import files
+from fptfc_mj.output import files, manifest
 from fptfc_mj.studies.sweep import engine
 
-ROOT = Path(__file__).resolve().parent.parent
-PAPER = ROOT / "scenarios" / "paper.yaml"
+PAPER = paths.SCENARIOS / "paper.yaml"
 QUICK = ["--horizon", "0.01", "--no-video", "--no-figures", "--quiet"]
 
 
@@ -65,7 +64,8 @@ def test_a_full_disk_is_one_line_exit_4_and_keeps_the_previous_run(good_run, nth
         assert rc == 0
         return
     text = err.getvalue()
-    assert rc == common.EXIT_OUTPUT and text.count("\n") == 1, text
+    lines = [ln for ln in text.splitlines() if not ln.startswith(manifest.LOCK_NOTE)]
+    assert rc == common.EXIT_OUTPUT and len(lines) == 1 and text.endswith("\n"), text
     assert ("disk is full" in text) == (kind != errno.EIO)
     after = {p: p.read_bytes() for p in good_run.rglob("*") if p.is_file()}
     assert after == before
@@ -133,7 +133,11 @@ def test_unreachable_ray_address_is_exit_5_quickly_and_writes_nothing(tmp_path, 
 
 def test_a_port_that_is_not_ray_is_a_bounded_wait(tmp_path, capsys, monkeypatch):
     """Something accepts connections but is no Ray cluster: ray.init alone would wait for
-    minutes; the sweep gives up after RAY_JOIN_SECONDS (shortened here) with exit 5."""
+    minutes (or, since ray 2.61, refuse at once with its own words); either way the sweep
+    exits 5 with one line naming the address, within RAY_JOIN_SECONDS (shortened here) and
+    the start-up around it, whatever Ray says."""
+    import time
+
     server = socket.socket()
     server.bind(("127.0.0.1", 0))
     server.listen(16)
@@ -156,14 +160,20 @@ def test_a_port_that_is_not_ray_is_a_bounded_wait(tmp_path, capsys, monkeypatch)
     monkeypatch.setattr(engine, "RAY_JOIN_SECONDS", 4.0)
     try:
         out = tmp_path / "out"
+        began = time.monotonic()
         rc = cli.main(["sweep", str(_sweep(tmp_path)), "--executor", "ray", "--address",
                        f"127.0.0.1:{port}", "--out", str(out), "--quiet"])
+        took = time.monotonic() - began
     finally:
         stop.set()
         t.join()
         server.close()
     err = capsys.readouterr().err
-    assert rc == common.EXIT_CLUSTER and "no Ray cluster joined within 4 s" in err, err
+    assert rc == common.EXIT_CLUSTER and err.count("\n") == 1, err
+    assert err.startswith("fptfc-mj: error: ") and f"127.0.0.1:{port}" in err, err
+    # the bound plus the connect check and a sweep's start-up: seconds, where an unbounded
+    # ray.init waits minutes
+    assert took < engine.RAY_JOIN_SECONDS + engine.RAY_CONNECT_SECONDS + 30, took
     assert not out.exists()
 
 
