@@ -3,7 +3,12 @@
 Array names, shapes (K samples, R robots, 2 axes) and meanings:
 
 - ``t`` (K,): control times t_k, s.
-- ``pos``, ``vel`` (K,R,2): true position s_{m,0} and the paper's velocity state s_{m,1}.
+- ``pos`` (K,R,2): true position s_{m,0}, m.
+- ``vel`` (K,R,2): the robots' physical velocity, the rate of ``pos`` (MuJoCo's qvel; the
+  ODE plant's s1 + r1(s)), m/s.
+- ``s1`` (K,R,2): the plant's velocity state: the paper's s_{m,1} of (4.1) on the slide and
+  ODE plants (the body moves at s1 + r1); the tracked point's velocity on the wheeled
+  robots, which have no separate state, m/s.
 - ``pos_hat``, ``vel_hat`` (K,R,2): observer estimates; NaN for leaders.
 - ``u_cmd`` (K,R,2): the controller's mu (the leaders' own tracking command for leaders).
 - ``attack`` (K,R,2): ground truth of the actuator attacks: the injected omega
@@ -44,7 +49,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROBOT_ARRAYS = ("pos", "vel", "pos_hat", "vel_hat", "u_cmd", "attack", "u_applied",
+ROBOT_ARRAYS = ("pos", "vel", "s1", "pos_hat", "vel_hat", "u_cmd", "attack", "u_applied",
                 "sigma_hat", "sigma_bar", "offset", "disturbance_hat")
 
 

@@ -9,7 +9,7 @@ from fptfc_mj.sim.core import Simulation
 from tests.conftest import paper_with
 
 SHORT = "horizon=0.1"
-COMPARED = ("pos", "vel", "pos_hat", "vel_hat", "u_cmd", "u_applied", "attack", "sigma_hat",
+COMPARED = ("pos", "vel", "s1", "pos_hat", "vel_hat", "u_cmd", "u_applied", "attack", "sigma_hat",
             "sensor_attack", "broadcast_error", "attack_active", "rho", "leader")
 
 

@@ -55,7 +55,7 @@ def test_metrics_recomputed_by_a_plain_loop():
     g = graph.matrices(np.array(sc.graph.adjacency))
     k, j = t.size - 1, 3
     s = 0.0
-    for tau, key in ((0, "pos"), (1, "vel")):
+    for tau, key in ((0, "pos"), (1, "s1")):
         x = [a[key][k, fi[n], 0] - offs[k, fi[n], tau, 0] for n in range(len(fi))]
         e = sum(g.weights[j, n] * (x[j] - x[n]) for n in range(len(fi)))
         e += g.pinning[j, j] * (x[j] - a["leader"][k, tau, 0])
@@ -67,7 +67,7 @@ def test_metrics_recomputed_by_a_plain_loop():
     ("pos", "max_pos_error_after_T_phi"),
     ("pos_hat", "max_pos_error_hat_after_T_phi"),
     ("pos_hat", "max_observer_pos_error_after_T_phi"),
-    ("vel", "max_vel_error_after_T_phi"),
+    ("s1", "max_vel_error_after_T_phi"),
     ("u_cmd", "peak_control"),
     ("r_hat", "max_nn_error_zeta1"),
 ])

@@ -14,7 +14,8 @@ from fptfc_mj.sim.ode_plant import OdePlant
 from fptfc_mj.sim.plant import MujocoPlant
 from tests.conftest import PAPER, paper_with
 
-METHODS = ("reset", "sense", "state", "actuate", "step", "set_velocity_state", "timestep")
+METHODS = ("reset", "sense", "state", "velocity", "actuate", "step", "set_velocity_state",
+           "timestep")
 
 
 def test_both_plants_have_the_same_methods():
@@ -38,12 +39,12 @@ def _replay_error(arrays, sc, div: int) -> float:
     worst = 0.0
     for role, (a, b) in ((1, (c1, c2)), (0, (zero, zero))):
         sel = roles == role
-        s0, s1 = arrays["pos"][:-1, sel], arrays["vel"][:-1, sel]
+        s0, s1 = arrays["pos"][:-1, sel], arrays["s1"][:-1, sel]
         u = arrays["u_applied"][:-1, sel]
         for _ in range(div):
             s0, s1 = euler_step(s0, s1, u, dt, a, b)
         worst = max(worst, np.abs(s0 - arrays["pos"][1:, sel]).max(),
-                    np.abs(s1 - arrays["vel"][1:, sel]).max())
+                    np.abs(s1 - arrays["s1"][1:, sel]).max())
     return worst
 
 
@@ -53,7 +54,7 @@ def test_one_step_replay_error_is_round_off(div):
     with a control divisor the input is held (ZOH) over the divisor's physics steps."""
     sc = paper_with("horizon=0.5", f"physics.control_divisor={div}")
     arrays = Simulation(sc, plant="ode").run().arrays
-    scale = max(1.0, np.abs(arrays["vel"]).max())
+    scale = max(1.0, np.abs(arrays["s1"]).max())
     assert _replay_error(arrays, sc, div) <= 1e-12 * scale
 
 
@@ -110,3 +111,18 @@ def test_run_command_plant_ode_writes_plant_in_manifest(tmp_path, capsys):
     assert rc == 2
     assert "realism.collisions" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
+
+
+@pytest.mark.parametrize("plant", ["ode", "mujoco"])
+def test_logged_velocity_is_the_rate_of_the_position(plant):
+    """``vel`` is the robots' physical velocity: the rate of ``pos``. Explicit Euler (the
+    ODE plant) moves pos by dt vel(k); MuJoCo's semi-implicit step by dt vel(k + 1). The
+    velocity state ``s1`` differs from it by the drift r1 (4.1) on the followers."""
+    sc = paper_with("horizon=0.3")
+    a = Simulation(sc, plant=plant).run().arrays
+    dt = sc.physics.timestep
+    rate = np.diff(a["pos"], axis=0) / dt
+    vel = a["vel"][:-1] if plant == "ode" else a["vel"][1:]
+    np.testing.assert_allclose(rate, vel, rtol=0, atol=1e-10)   # round-off of pos / dt
+    fi = a["roles"] == 1
+    assert np.abs(a["vel"][:, fi] - a["s1"][:, fi]).max() > 0.1  # the drift r1 between them

@@ -64,7 +64,7 @@ def test_replay_of_logged_input_reproduces_positions():
     fi = a["roles"] == 1
     c1, c2 = coefficients(sc.nonlinearity.r1), coefficients(sc.nonlinearity.r2)
     dt = sc.physics.timestep
-    pos, vel, u = a["pos"][:, fi], a["vel"][:, fi], a["u_applied"][:, fi]
+    pos, vel, u = a["pos"][:, fi], a["s1"][:, fi], a["u_applied"][:, fi]
     p1, _ = euler_step(pos[:-1], vel[:-1], u[:-1], dt, c1, c2)
     one_step = np.abs(p1 - pos[1:]).max()
     assert one_step <= 1e-3

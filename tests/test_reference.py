@@ -60,7 +60,9 @@ def test_rerun_matches_reference(name, path, monkeypatch):
     arrays = run_arrays(sc)
     ref = np.load(paths.ROOT / "tests" / "data" / f"reference_{name}.npz")
     for key in KEYS:
-        got = np.asarray(arrays[key])[::stride]
+        # the stored "vel" is the velocity state, logged as "s1" since "vel" became the
+        # physical velocity
+        got = np.asarray(arrays["s1" if key == "vel" and "s1" in arrays else key])[::stride]
         assert got.shape[0] >= 2, f"{name}: the rerun is too short to compare"
         np.testing.assert_allclose(got, ref[key][:got.shape[0]], rtol=0, atol=1e-10,
                                    equal_nan=True, err_msg=f"{name}: {key}")

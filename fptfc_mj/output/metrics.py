@@ -54,7 +54,7 @@ def errors(arrays: dict, sc: Scenario) -> dict[str, np.ndarray]:
     t = a["t"]
     offs = signals.formation_offsets(sc, t)[:, fi]                 # (K, N, 3, 2)
     lead = a["leader"]                                             # (K, 3, 2)
-    pos, vel = a["pos"][:, fi], a["vel"][:, fi]
+    pos, vel = a["pos"][:, fi], a.get("s1", a["vel"])[:, fi]  # the velocity state s1
     pos_hat, vel_hat = a["pos_hat"][:, fi], a["vel_hat"][:, fi]
     b = _position_error(a, sc)
     b0, b0_hat = b["b0"], b["b0_hat"]

@@ -38,7 +38,7 @@ MAX_NAME_CHARS = 256
 # name -> (shape in symbols K, R and numbers; dtype kinds accepted); required unless optional
 ARRAYS: dict[str, tuple[tuple, str]] = {
     "t": (("K",), "f"), "rho": (("K",), "f"), "rho_dot": (("K",), "f"),
-    "pos": (("K", "R", 2), "f"), "vel": (("K", "R", 2), "f"),
+    "pos": (("K", "R", 2), "f"), "vel": (("K", "R", 2), "f"), "s1": (("K", "R", 2), "f"),
     "pos_hat": (("K", "R", 2), "f"), "vel_hat": (("K", "R", 2), "f"),
     "u_cmd": (("K", "R", 2), "f"), "attack": (("K", "R", 2), "f"),
     "u_applied": (("K", "R", 2), "f"), "sigma_hat": (("K", "R", 2), "f"),
@@ -49,7 +49,7 @@ ARRAYS: dict[str, tuple[tuple, str]] = {
     "disturbance_hat": (("K", "R", 2), "f"), "sensor_attack": (("K", "R", 2), "f"),
     "broadcast_error": (("K", "R", 2, 2), "f"), "attack_active": (("K", "R"), "u"),
 }
-OPTIONAL = frozenset({"disturbance_hat", "sensor_attack", "broadcast_error", "attack_active"})
+OPTIONAL = frozenset({"s1", "disturbance_hat", "sensor_attack", "broadcast_error", "attack_active"})
 EXTRA_BYTES_PER_ROBOT_SAMPLE = 64
 """An array this reader does not know (a newer log's) may hold at most this much per robot
 and sample; it must be numeric with K rows."""

@@ -424,7 +424,8 @@ class Simulation:
         """The ``log`` stage: row k of every variant."""
         a = self.log.arrays
         a["t"][k] = self.t[k]
-        a["pos"][k], a["vel"][k] = state
+        a["pos"][k], a["s1"][k] = state
+        a["vel"][k] = self.plant.velocity()
         a["u_cmd"][k] = u_cmd
         a["attack"][k] = self._omega
         a["u_applied"][k] = u_applied

@@ -107,12 +107,12 @@ def _pre(k, plant, tables, graph, state, v_cmd, log, alive, omega_tab, active_ta
     features, innovation, u_cmd, the input actuated); status 1: an alive variant diverged at
     t_k, and nothing of step k was written (the stage methods step it)."""
     (qpos, act, ctrl, sens, sidx, cmd, bias1, bias2, qadr, acmd, abias2, ff, c1, c2, fmask,
-     friction_force, friction_velocity) = plant
+     friction_force, friction_velocity, qvel, dofs) = plant
     tgrid, lead, offsets, off_of, rho, rho_dot = tables
     Fp, Fi, Fd, diag, pin, Gp, Gi, Gd, centers, P, cancel, r_hat, beta_norm, lu = graph
     s0h, s1h, beta1, beta2 = state
     li, fi, kp, kd, limit, has_limit, sees, dt = misc
-    (t_log, pos_log, vel_log, ucmd_log, attack_log, uapp_log, active_log, berr_log,
+    (t_log, pos_log, vel_log, s1_log, ucmd_log, attack_log, uapp_log, active_log, berr_log,
      poshat_log, velhat_log, sigma_log, sbar_log, clipped_log, rhat_log, bnorm_log, rho_log,
      rhod_log, offset_log, leader_log, steps) = log
     B, R, N, L = alive.size, sidx.shape[0], fi.size, li.size
@@ -123,12 +123,14 @@ def _pre(k, plant, tables, graph, state, v_cmd, log, alive, omega_tab, active_ta
     w = np.empty((B, R, 2))
     s0 = np.empty((B, R, 2))
     s1 = np.empty((B, R, 2))
+    v = np.empty((B, R, 2))
     for b in range(B):
         for r in range(R):
             for a in range(2):
                 w[b, r, a] = sens[b, sidx[r, a]]
                 s0[b, r, a] = qpos[b, qadr[r, a]]
                 s1[b, r, a] = act[b, acmd[r, a]] + act[b, abias2[r, a]]
+                v[b, r, a] = qvel[b, dofs[r, a]]
     wf = np.empty((B, N, 2))
     off_f = np.empty((B, N, 3, 2))
     lead_k = np.empty((B, 3, 2))
@@ -184,7 +186,8 @@ def _pre(k, plant, tables, graph, state, v_cmd, log, alive, omega_tab, active_ta
     # log row k
     t_log[k] = tgrid[k]
     pos_log[k] = s0
-    vel_log[k] = s1
+    vel_log[k] = v
+    s1_log[k] = s1
     ucmd_log[k] = u_cmd
     attack_log[k] = omega
     uapp_log[k] = u
@@ -255,7 +258,7 @@ def _run(k0, k1, step1, step2, model, data, warnings, seen, divisor, plant, tabl
     (status, k, state, v_cmd): status 0 all done (k = k1), 1 step k diverged before it was
     logged, 2 a MuJoCo warning counter grew in step k - 1 (which was completed)."""
     (qpos, act, ctrl, sens, sidx, cmd, bias1, bias2, qadr, acmd, abias2, ff, c1, c2, fmask,
-     friction_force, friction_velocity) = plant
+     friction_force, friction_velocity, qvel, dofs) = plant
     no_u = np.zeros((alive.size, sidx.shape[0], 2))
     for k in range(k0, k1):
         step1(model, data)  # sense: the positions belong to the state controlled
@@ -346,7 +349,8 @@ class Fused:
         B = sim.B
         self.plant_args = (plant._qpos, plant._act, plant._ctrl, plant._sensordata,
                            np.ascontiguousarray(plant.ix.sensor, np.int64),
-                           *plant._kernel_args)
+                           *plant._kernel_args, plant._qvel,
+                           np.ascontiguousarray(plant.ix.dofs, np.int64))
         self.tables = (sim.t, sim.leader_ref, sim._offset_tables,
                        np.ascontiguousarray(sim._offset_of, np.int64), sim.rho, sim.rho_dot)
         self.graph = (*c._graph, c._centers, c._params, c._cancel, c._r_hat, c._beta_norm,
@@ -357,7 +361,7 @@ class Fused:
                      np.ascontiguousarray(sim.sees_attack.reshape(B)), float(sim.dt))
         a = sim.log.arrays
         self.log = tuple(a[key] for key in (
-            "t", "pos", "vel", "u_cmd", "attack", "u_applied", "attack_active",
+            "t", "pos", "vel", "s1", "u_cmd", "attack", "u_applied", "attack_active",
             "broadcast_error", "pos_hat", "vel_hat", "sigma_hat", "sigma_bar", "clipped",
             "r_hat", "beta_norm", "rho", "rho_dot", "offset", "leader")) + (sim.log.steps,)
         self.single = B == 1 and _C is not None

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from fptfc_mj.method.dynamics import euler_step
+from fptfc_mj.method.dynamics import drift, euler_step
 from fptfc_mj.sim.plant import drift_coefficients
 
 _NO_DRIFT = np.zeros(6)
@@ -60,6 +60,14 @@ class OdePlant:
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """True (s0, s1), each (B, R, 2)."""
         return self.s0, self.s1
+
+    def velocity(self) -> np.ndarray:
+        """(B, R, 2) the position's rate ds0/dt of (4.1), m/s: s1 + r1(s) for followers,
+        s1 for leaders (4.2)."""
+        v = self.s1.copy()
+        f = self._fol
+        v[:, f] = self.s1[:, f] + drift(self.s0[:, f], self.s1[:, f], self._c1)
+        return v
 
     def actuate(self, u: np.ndarray) -> None:
         """Hold the acceleration-channel input ``u`` (B, R, 2), m/s^2, until the next call."""

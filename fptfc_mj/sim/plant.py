@@ -156,6 +156,7 @@ class MujocoPlant:
         self._state: tuple[np.ndarray, np.ndarray] | None = None
         self._state_index = tuple(_as_slice(i) for i in (self.ix.qpos, self.ix.act_cmd,
                                                          self.ix.act_bias2))
+        self._dof_index = _as_slice(self.ix.dofs)
         self.compiled = _compile.enabled()
         if self.compiled:  # the inputs written by one kernel (:func:`_write_inputs`)
             ix = self.ix
@@ -216,6 +217,12 @@ class MujocoPlant:
             self._state = (np.array(self._qpos[:, qpos].reshape(shape)),
                            (act[:, cmd] + act[:, bias2]).reshape(shape))
         return self._state
+
+    def velocity(self) -> np.ndarray:
+        """(B, R, 2) the bodies' physical velocity, m/s: the slide joints' qvel (the servo
+        drives it to s1 + r1 within m / kv; the paper's state s1 is :meth:`state`'s)."""
+        shape = (self.batch, *self.ix.dofs.shape)
+        return np.array(self._qvel[:, self._dof_index].reshape(shape))
 
     def actuate(self, u: np.ndarray) -> None:
         """Write the acceleration-channel input (B, R, 2) to ``cmd`` and the plant's own

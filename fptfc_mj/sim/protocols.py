@@ -41,6 +41,11 @@ class Plant(Protocol):
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """True (s0, s1), each (B, R, 2): position, m, and velocity state, m/s."""
 
+    def velocity(self) -> np.ndarray:
+        """(B, R, 2) the robots' physical velocity (the rate of their sensed position),
+        m/s; it differs from the velocity state s1 where the plant has the paper's drift
+        r1 in its position channel (4.1)."""
+
     def actuate(self, u: np.ndarray) -> None:
         """Hold the acceleration-channel input ``u`` (B, R, 2), m/s^2 (mu + omega: what the
         actuator command channel carries after any attack), until the next call."""

@@ -167,6 +167,11 @@ class WheeledPlant:
         s1 = np.stack([d.qvel[self.v_xy] for d in self.data])
         return s0, s1
 
+    def velocity(self) -> np.ndarray:
+        """(B, R, 2) the tracked point's physical velocity, m/s (the same as :meth:`state`'s
+        s1: a wheeled robot has no separate velocity state)."""
+        return np.stack([d.qvel[self.v_xy] for d in self.data])
+
     def actuate(self, u: np.ndarray) -> None:
         """Hold the acceleration command ``u`` (B, R, 2), m/s^2, world frame."""
         self.u[:] = np.asarray(u, float).reshape(self.u.shape)
