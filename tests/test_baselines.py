@@ -15,7 +15,7 @@ import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from fptfc_mj import attacks as attack_lib
-from fptfc_mj import controllers
+from fptfc_mj import controllers, registry
 from fptfc_mj.controllers.base import Reference
 from fptfc_mj.method import consensus, control, eso, graph, observer, sliding_mode
 from fptfc_mj.method.dynamics import coefficients, follower_rhs
@@ -264,6 +264,31 @@ def test_oracle_is_handed_the_true_state_only_when_it_asks():
     arrays = Simulation(sc).run().arrays
     fi = arrays["roles"] == 1
     np.testing.assert_array_equal(arrays["pos_hat"][:, fi], arrays["pos"][:, fi])
+
+
+@pytest.mark.parametrize("start_at_sensed", [False, True])
+@pytest.mark.parametrize("kind", sorted(registry.controllers.names()))
+def test_every_controller_starts_its_estimates_where_the_scenario_says(kind, start_at_sensed):
+    """Through the step loop (short): with observer.start_at_sensed each follower's first
+    position estimate is its first sensed position (the initial position: no sensor effect
+    here), without it observer.initial_position; the oracle's is the true state either way.
+    A sensor bias tells the sensed position from the true one."""
+    sc = paper_with("horizon=0.02", f"controller.kind={kind}",
+                    f"observer.start_at_sensed={str(start_at_sensed).lower()}",
+                    "observer.initial_position=0.3", "realism.sensor.noise_std=0.0",
+                    "realism.sensor.bias=[0.01, -0.02]")
+    arrays = Simulation(sc).run().arrays
+    fi = arrays["roles"] == 1
+    assert int(arrays["steps"]) == arrays["t"].size
+    assert np.isfinite(arrays["pos_hat"][:, fi]).all() and np.isfinite(arrays["u_cmd"]).all()
+    first = arrays["pos_hat"][0, fi]
+    start = np.array(sc.robots.initial_position, float)[fi]
+    if kind == "ppc_oracle":
+        np.testing.assert_array_equal(arrays["pos_hat"][:, fi], arrays["pos"][:, fi])
+    elif start_at_sensed:
+        np.testing.assert_allclose(first, start + [0.01, -0.02], rtol=0, atol=1e-12)
+    else:
+        np.testing.assert_array_equal(first, np.full_like(first, 0.3))
 
 
 def test_unknown_kind_is_a_scenario_error():

@@ -30,7 +30,21 @@ from fptfc_mj.method import _compile, consensus, control, eso, observer, sliding
 from fptfc_mj.method._compile import twins
 
 
-class FtsmcController(ObserverFormationController):
+class _ObservedBaseline(ObserverFormationController):
+    """A baseline on a :class:`LinearObserver` whose position estimate the loop may set:
+    ``observer.start_at_sensed`` puts the first sensed positions there before the first
+    step."""
+
+    @property
+    def s0_hat(self) -> np.ndarray:
+        return self.obs.s0_hat
+
+    @s0_hat.setter
+    def s0_hat(self, value: np.ndarray) -> None:
+        self.obs.s0_hat = np.array(value, float)
+
+
+class FtsmcController(_ObservedBaseline):
     """mu = equivalent control with the reaching law k1 sig(sigma)^a + k2 sigma."""
 
     LAW = LAW_FTSMC
@@ -53,7 +67,7 @@ class FtsmcController(ObserverFormationController):
             reaching=reaching)
 
 
-class LinearController(ObserverFormationController):
+class LinearController(_ObservedBaseline):
     """mu_m = s_{0,2} + l_{m,2} - (k1 e_{m,0} + k2 e_{m,1}) / (d_m + c_m)."""
 
     LAW = LAW_LINEAR
@@ -72,7 +86,7 @@ class LinearController(ObserverFormationController):
                                     k1=self.k1, k2=self.k2)
 
 
-class PpcController(ObserverFormationController):
+class PpcController(_ObservedBaseline):
     """The PPC law (4.29) without networks: equivalent control with K sigma + varrho eps.
 
     With ``obs`` None it is the full-state oracle: :attr:`needs_true_state` is set and the
@@ -100,6 +114,15 @@ class PpcController(ObserverFormationController):
     def s0_hat(self) -> np.ndarray:
         return self._s[0] if self.obs is None else self.obs.s0_hat
 
+    @s0_hat.setter
+    def s0_hat(self, value: np.ndarray) -> None:
+        """The observer's position estimate; the oracle's stand-in for the true position
+        until :meth:`observe` hands it over (its estimates are the true state)."""
+        if self.obs is None:
+            self._s = (np.array(value, float), self._s[1])
+        else:
+            self.obs.s0_hat = np.array(value, float)
+
     @property
     def s1_hat(self) -> np.ndarray:
         return self._s[1] if self.obs is None else self.obs.s1_hat
@@ -108,6 +131,8 @@ class PpcController(ObserverFormationController):
         if self.obs is not None:
             self.obs.compiled = self.compiled
             self.obs.reset((batch, self.n, 2))
+        else:   # the true state is handed over at each observe; zero until the first
+            self._s = (np.zeros((batch, self.n, 2)), np.zeros((batch, self.n, 2)))
         FormationController.reset(self, batch)
 
     def observe(self, w: np.ndarray, true_state=None) -> None:
