@@ -1,5 +1,5 @@
 # The paper's Sec. 5 example (scenarios/paper.yaml) with the smallest set of changes under which
-# its claims hold for the robots' TRUE formation error where they can (docs/tuning.md):
+# its claims hold for the robots' TRUE formation error, on their physical motion (docs/tuning.md):
 # found by `fptfc-mj tune scenarios/tune/paper_observer.yaml` (seed 0, best trial 94), then
 # reduced to the four of its ten keys that change the outcome (the others: networks' width and
 # centres, chi, gamma, varrho move max true error after T_phi by <= 0.006 m):
@@ -11,10 +11,12 @@
 #   performance.theta0 8 -> 23.5: rho(0) = 24.5 holds the start-up transient (with theta0 = 8
 #     the estimate is clipped at the envelope in 527 samples).
 # Unchanged: the plant, graph, formation, attack, T_phi = 2 s and theta_T = 1.
-# What still does not hold, and why (structural, no parameter of the method removes it): the
-# pinned follower's (robot 3) true sigma stays ~1 off sigma_hat, because r_1 enters
-# ds0/dt = s1 + r1 exactly as s1 does, so positions cannot tell them apart (fptfc-mj check
-# prints this as a warning). Its true sigma therefore leaves +-theta_T after T_phi.
+# On the robots' physical motion (positions and their rate) every true-error claim holds: the
+# true sigma never leaves +-rho, every follower is inside +-theta_T by 1.46 s, max error after
+# T_phi 0.065 m. Read on the paper's velocity state s1 instead, the pinned follower's (robot 3)
+# sigma stays ~1 off sigma_hat and leaves +-theta_T: r_1 enters ds0/dt = s1 + r1 exactly as s1
+# does, so positions cannot tell them apart, and a perfect formation has b_m,1 = -r_m,1 on s1
+# (fptfc-mj check prints the shift as a warning; REPORT.md shows the s1 reading beside).
 #
 # The paper scenario's own notes:
 # The paper's Sec. 5 example: nine planar robots, FDI on the actuator channel.

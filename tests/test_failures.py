@@ -302,17 +302,23 @@ def test_stop_during_render_keeps_the_frames_and_marks_incomplete(tmp_path, monk
 
 
 def test_the_reference_and_T_phi_runs_step_in_one_batch_with_the_run():
-    """REPORT.md's attack-free reference and Fig. 8's variants are companions of the run in
-    one batch; each equals its own separate run (a second code path, batch 1)."""
-    sc = paper_with("horizon=0.2", "attacks[0].start=0.05")   # report needs a 2nd run
+    """REPORT.md's attack-free reference and its run with the other observer model, and
+    Fig. 8's variants are companions of the run in one batch; each equals its own separate
+    run (a second code path, batch 1)."""
+    sc = paper_with("horizon=0.2", "attacks[0].start=0.05")   # report needs two more runs
     main, others, sim = runner.simulate(sc, report=True, figures=True, progress=False)
-    assert sim.B == 1 + 1 + len(runner.T_PHI_FACTORS) - 1
+    assert sim.B == 1 + 2 + len(runner.T_PHI_FACTORS) - 1
     alone = Simulation(sc).run().arrays
     clean = Simulation(runner.attack_free(sc)).run().arrays
+    flipped = Simulation(runner.observer_flipped(sc)).run().arrays
+    assert not runner.observer_flipped(sc).observer.sees_attack
     for name in ("pos", "pos_hat", "u_applied", "attack"):
         np.testing.assert_allclose(main.arrays[name], alone[name], rtol=0, atol=1e-12)
         np.testing.assert_allclose(others["attack_free"][name], clean[name], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(others["observer_flipped"][name], flipped[name], rtol=0,
+                                   atol=1e-12)
     assert np.abs(main.arrays["attack"]).max() > 0 and np.abs(clean["attack"]).max() == 0
+    assert np.nanmax(np.abs(flipped["pos_hat"] - alone["pos_hat"])) > 0   # observers differ
 
 
 def test_a_stop_in_the_simulation_stops_the_companions_too(tmp_path):

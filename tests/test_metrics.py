@@ -51,23 +51,87 @@ def test_metrics_recomputed_by_a_plain_loop():
             last_out = k
     expected = t[0] if last_out is None else t[last_out + 1]
     assert m["convergence_time_estimated"] == pytest.approx(expected)
-    # the true sliding variable, by (4.17)/(4.19) written out neighbour by neighbour
+    # the true sliding variable, by (4.17)/(4.19) written out neighbour by neighbour: on
+    # the physical motion (pos and its rate vel) and on the velocity state s1
     g = graph.matrices(np.array(sc.graph.adjacency))
     k, j = t.size - 1, 3
-    s = 0.0
-    for tau, key in ((0, "pos"), (1, "s1")):
-        x = [a[key][k, fi[n], 0] - offs[k, fi[n], tau, 0] for n in range(len(fi))]
-        e = sum(g.weights[j, n] * (x[j] - x[n]) for n in range(len(fi)))
-        e += g.pinning[j, j] * (x[j] - a["leader"][k, tau, 0])
-        s += (sc.controller.gamma if tau == 0 else 1.0) * e
-    assert metrics.errors(a, sc)["sigma"][k, j, 0] == pytest.approx(s, rel=1e-9, abs=1e-12)
+    e = metrics.errors(a, sc)
+    for reading, velocity in (("sigma", "vel"), ("sigma_s1", "s1")):
+        s = 0.0
+        for tau, key in ((0, "pos"), (1, velocity)):
+            x = [a[key][k, fi[n], 0] - offs[k, fi[n], tau, 0] for n in range(len(fi))]
+            err = sum(g.weights[j, n] * (x[j] - x[n]) for n in range(len(fi)))
+            err += g.pinning[j, j] * (x[j] - a["leader"][k, tau, 0])
+            s += (sc.controller.gamma if tau == 0 else 1.0) * err
+        assert e[reading][k, j, 0] == pytest.approx(s, rel=1e-9, abs=1e-12), reading
+    # the readings differ by F r1 on the paper's plant (4.1): the body moves at s1 + r1
+    assert np.abs(e["sigma"] - e["sigma_s1"]).max() > 0.1
+
+
+def test_the_physical_reading_is_the_rate_of_the_position_error():
+    """b_m,1 = d/dt b_m,0 on the physical reading (Remark 4.1), by finite differences of
+    the logged positions; on s1 it is off by -r_m,1 (4.1), computed by hand."""
+    sc, a = short_run()
+    e = metrics.errors(a, sc)
+    dt = sc.physics.timestep
+    rate = np.diff(e["b0"], axis=0) / dt                  # MuJoCo: pos moves by dt vel(k+1)
+    # the reference's finite difference is off its rate by at most dt / 2 max |acceleration|
+    fi = a["roles"] == 1
+    acc = a["leader"][:, None, 2] + signals.formation_offsets(sc, a["t"])[:, fi, 2]
+    np.testing.assert_allclose(rate, e["b1"][1:], rtol=0,
+                               atol=0.5 * dt * np.abs(acc).max() * 1.01)
+    pos, s1 = a["pos"][:, fi], a["s1"][:, fi]
+    r1 = 0.3 * np.cos(s1) + 0.9 * np.cos(pos)             # the paper's r_m,1, Sec. 5
+    # over the step from t_k the servo drives the body to s1 + r1 at t_k, with the lag
+    # m a / kv (a the body's acceleration); the first step starts from rest
+    gap = (e["b1"] - e["b1_s1"])[2:] + (s1[2:] - s1[1:-1])          # vel(k+1) - s1(k)
+    lag = sc.robots.mass / sc.physics.servo_gain * np.abs(np.diff(a["vel"][:, fi], axis=0)
+                                                          / dt).max()
+    np.testing.assert_allclose(gap, r1[1:-1], rtol=0, atol=1.5 * lag + 1e-9)
+
+
+def test_without_the_drift_the_nn_error_is_measured_against_zero():
+    """A wheeled robot with loop.drifts: none has no r_m,n: the metrics' r is 0 and zeta is
+    -r_hat, whatever the scenario's nonlinearity says."""
+    sc, a = short_run()
+    wheeled = dataclasses.replace(sc, robots=dataclasses.replace(
+        sc.robots, model="omni3", omni3=dataclasses.replace(
+            sc.robots.omni3, loop=dataclasses.replace(sc.robots.omni3.loop, drifts="none"))))
+    assert np.abs(metrics.errors(a, sc)["r"]).max() > 0.1
+    e = metrics.errors(a, wheeled)
+    fi = a["roles"] == 1
+    assert np.abs(e["r"]).max() == 0.0
+    np.testing.assert_array_equal(e["zeta"], -a["r_hat"][:, fi])
+    o = metrics.compute(a, wheeled)["overall"]
+    assert o["rms_drift_r1_after_T_phi"] == 0.0 and o["rms_drift_r2_after_T_phi"] == 0.0
+
+
+def test_observer_models_effect_names_each_model():
+    sc, a = short_run()
+    clean, flipped = _copy(a), _copy(a)
+    fi = np.where(a["roles"] == 1)[0]
+    clean["pos"][:, fi] -= 0.02
+    flipped["pos"][:, fi] -= 0.015
+    out = metrics.observer_models_effect(a, flipped, clean, sc)
+    assert sc.observer.sees_attack
+    assert out["max_attack_deviation_matched_observer"] == pytest.approx(0.02 * np.sqrt(2))
+    assert out["max_attack_deviation_unmatched_observer"] == pytest.approx(0.005 * np.sqrt(2))
+    unmatched = dataclasses.replace(sc, observer=dataclasses.replace(sc.observer,
+                                                                      sees_attack=False))
+    swapped = metrics.observer_models_effect(a, flipped, clean, unmatched)
+    assert swapped["max_attack_deviation_unmatched_observer"] == pytest.approx(
+        0.02 * np.sqrt(2))
 
 
 @pytest.mark.parametrize("array, key", [
     ("pos", "max_pos_error_after_T_phi"),
     ("pos_hat", "max_pos_error_hat_after_T_phi"),
     ("pos_hat", "max_observer_pos_error_after_T_phi"),
-    ("s1", "max_vel_error_after_T_phi"),
+    ("vel", "max_vel_error_after_T_phi"),
+    ("s1", "max_vel_error_s1_after_T_phi"),
+    ("s1", "max_observer_vel_error_after_T_phi"),
+    ("vel", "max_abs_sigma_after_T_phi"),
+    ("s1", "max_abs_sigma_s1_after_T_phi"),
     ("u_cmd", "peak_control"),
     ("r_hat", "max_nn_error_zeta1"),
 ])

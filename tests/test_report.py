@@ -12,16 +12,21 @@ BASE = {
     "overall": {
         "formation_spacing": 0.4,
         "envelope_violations_estimated": 0, "envelope_exits_true": 0,
+        "envelope_exits_true_s1": 0,
         "convergence_time_estimated": 1.0, "convergence_time_true": 1.5,
+        "convergence_time_true_s1": 1.5,
         "max_pos_error_hat_after_T_phi": 0.05, "max_pos_error_after_T_phi": 0.1,
         "max_attack_deviation": 0.05, "max_attack_deviation_hat": 0.05,
         "attack_gain": 0.1, "attack_gain_hat": 0.1,
         "rms_nn_error_zeta1_after_T_phi": 0.1, "rms_drift_r1_after_T_phi": 1.0,
         "rms_nn_error_zeta2_after_T_phi": 0.1, "rms_drift_r2_after_T_phi": 1.0,
         "max_observer_pos_error_after_T_phi": 0.1, "rms_observer_pos_error_after_T_phi": 0.05,
-        "rms_observer_vel_error_after_T_phi": 0.1,
+        "max_observer_vel_error_after_T_phi": 0.5, "rms_observer_vel_error_after_T_phi": 0.1,
+        "rms_observer_rate_error_after_T_phi": 0.1, "max_vel_s1_gap": 0.0,
     },
 }
+CLAIMS = 8
+PPC, CONV, SMALL, FDI, NN1, NN2, OBS_POS, OBS_VEL = range(CLAIMS)
 
 
 def _verdicts(m):
@@ -29,30 +34,77 @@ def _verdicts(m):
 
 
 def test_all_claims_hold_on_good_numbers():
-    assert _verdicts(BASE) == [report.HOLDS] * 6
+    assert _verdicts(BASE) == [report.HOLDS] * CLAIMS
+    assert all(c.scope for c in report.claims(BASE))        # every verdict names its scope
 
 
 def test_each_criterion_flips_its_verdict():
     cases = [
-        (0, {"envelope_exits_true": 3}, report.EST_ONLY),
-        (0, {"envelope_violations_estimated": 1, "envelope_exits_true": 1}, report.FAILS),
-        (1, {"convergence_time_true": None}, report.EST_ONLY),
-        (1, {"convergence_time_true": 2.5, "convergence_time_estimated": 2.1}, report.FAILS),
-        (2, {"max_pos_error_after_T_phi": 0.21}, report.EST_ONLY),     # half spacing 0.2
-        (3, {"max_attack_deviation": 0.3, "max_attack_deviation_hat": 0.3}, report.FAILS),
-        (3, {"max_attack_deviation": None}, report.UNMEASURED),
-        (4, {"rms_nn_error_zeta2_after_T_phi": 0.6}, report.FAILS),
-        (4, {"rms_nn_error_zeta1_after_T_phi": None}, report.UNMEASURED),
-        (5, {"max_observer_pos_error_after_T_phi": 0.25}, report.FAILS),
-        (5, {"controller": "ppc_oracle"}, report.UNMEASURED),
+        (PPC, {"envelope_exits_true": 3}, report.EST_ONLY),
+        (PPC, {"envelope_violations_estimated": 1, "envelope_exits_true": 1}, report.FAILS),
+        (CONV, {"convergence_time_true": None}, report.EST_ONLY),
+        (CONV, {"convergence_time_true": 2.5, "convergence_time_estimated": 2.1}, report.FAILS),
+        (SMALL, {"max_pos_error_after_T_phi": 0.21}, report.EST_ONLY),     # half spacing 0.2
+        (FDI, {"max_attack_deviation": 0.3, "max_attack_deviation_hat": 0.3}, report.FAILS),
+        (FDI, {"max_attack_deviation": None}, report.UNMEASURED),
+        (NN1, {"rms_nn_error_zeta1_after_T_phi": 0.6}, report.FAILS),
+        (NN2, {"rms_nn_error_zeta2_after_T_phi": 0.6}, report.FAILS),
+        (NN1, {"rms_drift_r1_after_T_phi": 0.0}, report.UNMEASURED),     # no r_m,1 to learn
+        (NN2, {"rms_drift_r2_after_T_phi": 0.0}, report.UNMEASURED),
+        (OBS_POS, {"max_observer_pos_error_after_T_phi": 0.25}, report.FAILS),
+        (OBS_VEL, {"max_observer_vel_error_after_T_phi": 1.01}, report.FAILS),   # theta_T 1
     ]
     for index, change, verdict in cases:
         m = copy.deepcopy(BASE)
         m["overall"].update(change)
-        m.update({k: v for k, v in change.items() if k == "controller"})
         got = _verdicts(m)
         assert got[index] == verdict, (change, got)
-        assert got[:index] + got[index + 1:] == [report.HOLDS] * 5, change
+        assert got[:index] + got[index + 1:] == [report.HOLDS] * (CLAIMS - 1), change
+
+
+def test_a_plant_without_drift_leaves_the_networks_not_measured():
+    """r == 0 (RMS zeta ~ 1e-9 of an idle network against RMS r = 0): nothing to learn,
+    "not measured", not "does not hold"."""
+    m = copy.deepcopy(BASE)
+    m["overall"].update(rms_drift_r1_after_T_phi=0.0, rms_drift_r2_after_T_phi=0.0,
+                        rms_nn_error_zeta1_after_T_phi=1e-9,
+                        rms_nn_error_zeta2_after_T_phi=1e-9)
+    c = report.claims(m)
+    assert [c[NN1].verdict, c[NN2].verdict] == [report.UNMEASURED] * 2
+    assert "the plant has no r_m,1" in c[NN1].numbers
+
+
+def test_the_oracle_has_no_observer_to_judge():
+    m = copy.deepcopy(BASE)
+    m["controller"] = "ppc_oracle"
+    got = _verdicts(m)
+    assert got[OBS_POS] == got[OBS_VEL] == report.UNMEASURED
+    assert got[:OBS_POS] == [report.HOLDS] * OBS_POS
+
+
+def test_the_velocity_estimate_is_judged_beside_the_position_estimate():
+    """A position estimate inside its bound does not carry the velocity estimate: an
+    s_hat_1 that is 1.24 m/s off s_1 (r_1 unlearnt) fails its own row."""
+    m = copy.deepcopy(BASE)
+    m["overall"].update(max_observer_vel_error_after_T_phi=1.66,
+                        rms_observer_vel_error_after_T_phi=1.24,
+                        rms_observer_rate_error_after_T_phi=0.028)
+    c = report.claims(m)
+    assert c[OBS_POS].verdict == report.HOLDS and c[OBS_VEL].verdict == report.FAILS
+    assert "RMS 1.24 m/s; against the physical velocity RMS 0.028 m/s" in c[OBS_VEL].numbers
+
+
+def test_fdi_verdict_says_where_the_robustness_comes_from():
+    m = copy.deepcopy(BASE)
+    m["overall"].update(max_attack_deviation_matched_observer=0.0365,
+                        max_attack_deviation_unmatched_observer=0.000545)
+    text = report.claims(m)[FDI].numbers
+    assert "driven by mu + omega" in text and ": 0.0365 m" in text and ": 0.000545 m" in text
+    assert "the innovation rejects it 67x better" in text                # 0.0365 / 0.000545
+    m["overall"].update(max_attack_deviation_unmatched_observer=0.0365)
+    assert "changes nothing here" in report.claims(m)[FDI].numbers
+    del m["overall"]["max_attack_deviation_unmatched_observer"]
+    assert "where it comes from" not in report.claims(m)[FDI].numbers
 
 
 def test_report_of_a_run_quotes_its_metrics():
@@ -61,8 +113,11 @@ def test_report_of_a_run_quotes_its_metrics():
     text = report.render(m, title="t")
     o = m["overall"]
     assert f"estimated {o['envelope_violations_estimated']}, true " \
-           f"{o['envelope_exits_true']}" in text
+           f"{o['envelope_exits_true']}; on s1 {o['envelope_exits_true_s1']}" in text
     assert "\\|sigma\\|" in text                               # table cells escaped
+    # the slide robot: the readings differ, and the report says why in one sentence
+    assert o["max_vel_s1_gap"] > 0.5
+    assert "moves the body at s1 + r1" in text and "cannot be measured" in text
 
 
 def test_true_error_verdicts_name_the_followers_that_break_them():
@@ -70,18 +125,33 @@ def test_true_error_verdicts_name_the_followers_that_break_them():
     m["timing"] = {"steps": 100}
     m["followers"] = {
         "follower_3": {"envelope_exits_true": 30, "convergence_time_true": None,
-                       "max_pos_error_after_T_phi": 0.15},
+                       "max_pos_error_after_T_phi": 0.15, "envelope_exits_true_s1": 60,
+                       "convergence_time_true_s1": None},
         "follower_4": {"envelope_exits_true": 0, "convergence_time_true": 1.5,
-                       "max_pos_error_after_T_phi": 0.1}}
+                       "max_pos_error_after_T_phi": 0.1, "envelope_exits_true_s1": 0,
+                       "convergence_time_true_s1": 1.5}}
     m["overall"].update(envelope_exits_true=30, convergence_time_true=None,
-                        max_pos_error_after_T_phi=0.15)
+                        max_pos_error_after_T_phi=0.15, envelope_exits_true_s1=60,
+                        convergence_time_true_s1=None)
     v = report.true_error_verdicts(m)
     assert [x.holds for x in v] == [False, False, True]
     assert "30 samples outside (15% of follower-samples); by follower: follower_3 30" \
         in v[0].numbers                                   # 30 / (100 steps * 2 followers)
+    assert "60 samples outside (30% of follower-samples)" in v[0].s1_numbers
     assert "not by T_phi: follower_3" in v[1].numbers
     assert "0.15 m (criterion 0.2 m); largest at follower_3" in v[2].numbers
     text = report.render(m, title="t")
     assert "1 of 3 hold" in text and "| **does not hold** |" in text
+    assert "the two readings coincide" in text            # max_vel_s1_gap 0: a wheeled robot
     good = copy.deepcopy(BASE)
     assert [x.holds for x in report.true_error_verdicts(good)] == [True, True, True]
+
+
+def test_the_contact_sentence_says_whether_the_contacts_are_physical():
+    m = copy.deepcopy(BASE)
+    m["contacts"] = {"radius": 0.07, "samples_with_contact": 3, "fraction_of_time": 0.01,
+                     "sample_step": 0.01, "max_pairs": 1, "robots_ever_touching": 2,
+                     "first_contact_time": 1.09, "collisions": True}
+    assert "bumpers pushed each other" in report.render(m, title="t")
+    m["contacts"]["collisions"] = False
+    assert "pass through each other" in report.render(m, title="t")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 
 import pytest
 
@@ -227,7 +228,12 @@ def test_paper_observer_search_finds_paper_tuned(tmp_path, restore_signals):
 
 @pytest.mark.slow
 def test_paper_tuned_report_says_what_holds_on_the_true_error(tmp_path, restore_signals):
+    """The true-error verdicts hold on the physical motion, recomputed from the run folder
+    by plain numpy (tests/physical_audit.py, which does not use the metrics); on the
+    velocity state s1 the pinned follower (robot 3) stays ~r1 off (docs/tuning.md)."""
     import json
+
+    from tests.physical_audit import audit
 
     out = tmp_path / "run"
     assert cli.main(["run", str(paths.SCENARIOS / "paper_tuned.yaml"), "--no-video",
@@ -237,12 +243,21 @@ def test_paper_tuned_report_says_what_holds_on_the_true_error(tmp_path, restore_
     half = 0.5 * o["formation_spacing"]
     assert o["envelope_violations_estimated"] == 0 and o["convergence_time_estimated"] <= 2.0
     assert o["max_pos_error_after_T_phi"] <= half
-    # only the pinned follower's true sigma leaves the envelope (docs/tuning.md, point 3)
-    assert f["follower_3"]["envelope_exits_true"] > 0
-    assert all(v["envelope_exits_true"] == 0 and v["convergence_time_true"] <= 2.0
-               for k, v in f.items() if k != "follower_3")
+    independent = audit(out, paths.SCENARIOS / "paper_tuned.yaml")
+    phys, s1 = independent["physical"], independent["s1"]
+    assert phys["exits"] == 0 == o["envelope_exits_true"]
+    assert max(phys["into_theta_T"].values()) <= 2.0 and o["convergence_time_true"] <= 2.0
+    assert abs(max(phys["into_theta_T"].values()) - o["convergence_time_true"]) <= 0.01
+    for name, v in f.items():     # central differences against the logged rate: O(dt a)
+        assert abs(phys["max_abs_sigma_after_T_phi"][name]
+                   - v["max_abs_sigma_after_T_phi"]) <= 0.02, name
+    assert independent["max_b0_after_T_phi"] == pytest.approx(o["max_pos_error_after_T_phi"])
+    # on s1 only the pinned follower's sigma leaves the envelope (docs/tuning.md, point 3)
+    assert s1["exits"] > 0 and s1["into_theta_T"]["follower_3"] is None
+    assert abs(s1["exits"] - o["envelope_exits_true_s1"]) <= 0.001 * s1["exits"] + 2
+    assert f["follower_3"]["envelope_exits_true_s1"] == o["envelope_exits_true_s1"]
     text = (out / "REPORT.md").read_text()
-    assert "| Small max formation error after T_phi | **holds** |" in text
-    assert "| max true formation error after T_phi <= half the slot spacing | **holds** |" \
-        in text
-    assert "by follower: follower_3 " in text and "not by T_phi: follower_3 |" in text
+    for claim in ("PPC satisfied", "Convergence within T_phi", "Small max formation error"):
+        assert re.search(rf"\| {claim}[^\n]*\| \*\*holds\*\* \|", text), claim
+    assert "3 of 3 hold" in text and "the innovation rejects it" in text
+    assert "by follower: follower_3 " in text and "not by T_phi: follower_3;" in text

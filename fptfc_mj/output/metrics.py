@@ -4,13 +4,30 @@ True and estimated errors are reported side by side: the paper's guarantees are 
 estimated sliding variable sigma_hat (built from observer states), while a robot's user cares
 about the true formation error.
 
+Two readings of the true velocity error. The *physical* one (the metrics' "true" keys) is
+the robots' motion: ``pos`` and its rate ``vel``, compared with the reference's position
+and rate (Remark 4.1: l_{m,1} = d/dt l_{m,0}; the leader's s_{0,1} is its position rate by
+(4.2)), so that b_{m,1} = d/dt b_{m,0}. The *s1* one (keys with ``_s1``) puts the plant's
+velocity state s_{m,1} in its place, as Remark 4.2 writes b_{m,1}: on the paper's plant (4.1)
+the body moves at s1 + r1, so b_{m,1} on s1 cannot vanish while the formation holds (it is
+-r_{m,1} then), sigma = 0 on s1 holds a robot about F r1 / gamma off its slot, and s1 cannot
+be measured on a robot. On the wheeled robots s1 is the measured velocity: the readings
+coincide.
+
 Errors (per follower m, Euclidean norm over the two axes):
 - position formation error b_{m,0} = s_{m,0} - s_{0,0} - l_{m,0} (Remark 4.2), estimated
   b_hat_{m,0} with s_hat in place of s;
-- velocity formation error b_{m,1} = s_{m,1} - s_{0,1} - l_{m,1};
+- velocity formation error b_{m,1} = v_m - s_{0,1} - l_{m,1} (v_m the physical velocity), and
+  ``b1_s1`` on s_{m,1};
 - true sliding variable sigma = gamma e_0 + e_1 with e_tau = F (s_tau - s_{0,tau} - l_tau),
-  the same (4.17)/(4.19) as the controller's sigma_hat but on the true state;
-- observer error s - s_hat; NN approximation error zeta_{m,n} = r_{m,n}(s) - r_hat_{m,n}.
+  the same (4.17)/(4.19) as the controller's sigma_hat but on the physical motion
+  (``sigma_s1`` on s1);
+- observer error s - s_hat: position, and velocity E_{m,1} = s_{m,1} - s_hat_{m,1} of (4.9)
+  (the velocity estimate estimates s1); ``obs_rate_err`` compares s_hat_1 with the physical
+  velocity instead;
+- NN approximation error zeta_{m,n} = r_{m,n}(s) - r_hat_{m,n}, on the paper's state
+  s = (s0, s1), with the drifts the plant has (none on a wheeled robot with
+  ``loop.drifts: none``).
 
 Attack measures: ``attack_error_ratio`` (one run) is the RMS position error during the
 attack window over the RMS after T_phi and before the window; :func:`attack_effect` (two runs,
@@ -47,36 +64,53 @@ def _max(x: np.ndarray, axis=0):
     return np.max(x, axis=axis) if x.shape[axis] else np.full(x.shape[1:], np.nan)
 
 
+def plant_drifts(sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """(6,) coefficients of the r_{m,1}, r_{m,2} the followers' plant has: the scenario's
+    ``nonlinearity``, or none on a wheeled robot whose ``loop.drifts`` is ``none``."""
+    model = sc.robots.model
+    if model != "slide" and getattr(sc.robots, model).loop.drifts == "none":
+        return np.zeros(6), np.zeros(6)
+    return coefficients(sc.nonlinearity.r1), coefficients(sc.nonlinearity.r2)
+
+
 def errors(arrays: dict, sc: Scenario) -> dict[str, np.ndarray]:
-    """Error signals over the followers: each (K, N) norms or (K, N, 2) per axis."""
+    """Error signals over the followers: each (K, N) norms or (K, N, 2) per axis (see the
+    module docstring for the two readings)."""
     a = arrays
     fi = np.where(a["roles"] == 1)[0]
     t = a["t"]
     offs = signals.formation_offsets(sc, t)[:, fi]                 # (K, N, 3, 2)
     lead = a["leader"]                                             # (K, 3, 2)
-    pos, vel = a["pos"][:, fi], a.get("s1", a["vel"])[:, fi]  # the velocity state s1
+    pos, vel = a["pos"][:, fi], a["vel"][:, fi]                    # the physical motion
+    s1 = a.get("s1", a["vel"])[:, fi]                              # the velocity state
     pos_hat, vel_hat = a["pos_hat"][:, fi], a["vel_hat"][:, fi]
     b = _position_error(a, sc)
     b0, b0_hat = b["b0"], b["b0_hat"]
-    b1 = vel - lead[:, None, 1] - offs[:, :, 1]
-    b1_hat = vel_hat - lead[:, None, 1] - offs[:, :, 1]
+    ref1 = lead[:, None, 1] + offs[:, :, 1]
+    b1, b1_s1, b1_hat = vel - ref1, s1 - ref1, vel_hat - ref1
     g = graph_matrices(sc)
     e0 = control.consensus_error(g.F, pos, lead[:, None, 0], offs[:, :, 0])
     e1 = control.consensus_error(g.F, vel, lead[:, None, 1], offs[:, :, 1])
-    sigma = control.sliding_surface(e0, e1, sc.controller.gamma)
-    c1, c2 = coefficients(sc.nonlinearity.r1), coefficients(sc.nonlinearity.r2)
-    zeta1 = drift(pos, vel, c1) - a["r_hat"][:, fi][..., 0]
-    zeta2 = drift(pos, vel, c2) - a["r_hat"][:, fi][..., 1]
+    e1_s1 = control.consensus_error(g.F, s1, lead[:, None, 1], offs[:, :, 1])
+    gamma = sc.controller.gamma
+    c1, c2 = plant_drifts(sc)
+    r1, r2 = drift(pos, s1, c1), drift(pos, s1, c2)
     return {
-        "b0": b0, "b1": b1, "b0_hat": b0_hat, "b1_hat": b1_hat,              # (K, N, 2)
+        "b0": b0, "b1": b1, "b1_s1": b1_s1, "b0_hat": b0_hat, "b1_hat": b1_hat,  # (K, N, 2)
         "pos_err": np.linalg.norm(b0, axis=-1), "vel_err": np.linalg.norm(b1, axis=-1),
+        "vel_err_s1": np.linalg.norm(b1_s1, axis=-1),
         "pos_err_hat": np.linalg.norm(b0_hat, axis=-1),
         "vel_err_hat": np.linalg.norm(b1_hat, axis=-1),
-        "sigma": sigma, "sigma_hat": a["sigma_hat"][:, fi],
+        "sigma": control.sliding_surface(e0, e1, gamma),
+        "sigma_s1": control.sliding_surface(e0, e1_s1, gamma),
+        "sigma_hat": a["sigma_hat"][:, fi],
         "obs_pos_err": np.linalg.norm(pos - pos_hat, axis=-1),
-        "obs_vel_err": np.linalg.norm(vel - vel_hat, axis=-1),
-        "zeta": np.stack([zeta1, zeta2], axis=-1),                  # (K, N, 2, 2)
-        "r": np.stack([drift(pos, vel, c1), drift(pos, vel, c2)], axis=-1),  # (K, N, 2, 2)
+        "obs_vel_err": np.linalg.norm(s1 - vel_hat, axis=-1),
+        "obs_rate_err": np.linalg.norm(vel - vel_hat, axis=-1),
+        "vel_s1_gap": np.linalg.norm(vel - s1, axis=-1),
+        "zeta": np.stack([r1 - a["r_hat"][:, fi][..., 0],
+                          r2 - a["r_hat"][:, fi][..., 1]], axis=-1),     # (K, N, 2, 2)
+        "r": np.stack([r1, r2], axis=-1),                                # (K, N, 2, 2)
         "u_norm": np.linalg.norm(a["u_cmd"][:, fi], axis=-1),
         "clipped": a["clipped"][:, fi].any(axis=-1),
     }
@@ -120,6 +154,23 @@ def attack_effect(attacked: dict, clean: dict, sc: Scenario) -> dict:
         out[f"max_attack_deviation{sfx}"] = (
             None if den == 0.0 else _f(np.linalg.norm(diff, axis=-1).max()))
     return out
+
+
+def observer_models_effect(attacked: dict, flipped: dict, clean: dict, sc: Scenario) -> dict:
+    """How far the attack moves the followers under each observer model, from three runs of
+    one scenario: ``attacked`` (as given), ``flipped`` (the same with
+    ``observer.sees_attack`` the other way) and ``clean`` (without the attack).
+
+    Returns ``max_attack_deviation_matched_observer`` (m): max |b_att - b_clean| with the
+    observer driven by mu + omega (the paper's matched model (4.7)), and
+    ``max_attack_deviation_unmatched_observer`` with it driven by mu alone; None without an
+    attack signal.
+    """
+    own = attack_effect(attacked, clean, sc)["max_attack_deviation"]
+    other = attack_effect(flipped, clean, sc)["max_attack_deviation"]
+    matched, unmatched = (own, other) if sc.observer.sees_attack else (other, own)
+    return {"max_attack_deviation_matched_observer": matched,
+            "max_attack_deviation_unmatched_observer": unmatched}
 
 
 def _position_error(a: dict, sc: Scenario) -> dict[str, np.ndarray]:
@@ -218,7 +269,11 @@ def compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None = None,
     after = t >= T_phi
     sig_hat_in = (np.abs(e["sigma_hat"]) <= theta_T).all(axis=-1)          # (K, N)
     sig_in = (np.abs(e["sigma"]) <= theta_T).all(axis=-1)
+    sig_in_s1 = (np.abs(e["sigma_s1"]) <= theta_T).all(axis=-1)
     true_exit = (np.abs(e["sigma"]) >= rho[:, None, None]).any(axis=-1)
+    true_exit_s1 = (np.abs(e["sigma_s1"]) >= rho[:, None, None]).any(axis=-1)
+    abs_sigma = np.abs(e["sigma"]).max(axis=-1)                             # (K, N)
+    abs_sigma_s1 = np.abs(e["sigma_s1"]).max(axis=-1)
     window = attack_window(sc)
     phases = {"after_T_phi": after}
     if window is not None:
@@ -234,12 +289,17 @@ def compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None = None,
         m = {
             "convergence_time_estimated": convergence_time(t, sig_hat_in[:, j]),
             "convergence_time_true": convergence_time(t, sig_in[:, j]),
+            "convergence_time_true_s1": convergence_time(t, sig_in_s1[:, j]),
             "envelope_violations_estimated": int(e["clipped"][:, j].sum()),
             "envelope_exits_true": int(true_exit[:, j].sum()),
+            "envelope_exits_true_s1": int(true_exit_s1[:, j].sum()),
+            "max_abs_sigma_after_T_phi": _f(per(abs_sigma[:, j], np.max, after)),
+            "max_abs_sigma_s1_after_T_phi": _f(per(abs_sigma_s1[:, j], np.max, after)),
             "max_pos_error_after_T_phi": _f(per(e["pos_err"][:, j], np.max, after)),
             "rms_pos_error_after_T_phi": _f(per(e["pos_err"][:, j], _rms, after)),
             "max_vel_error_after_T_phi": _f(per(e["vel_err"][:, j], np.max, after)),
             "rms_vel_error_after_T_phi": _f(per(e["vel_err"][:, j], _rms, after)),
+            "max_vel_error_s1_after_T_phi": _f(per(e["vel_err_s1"][:, j], np.max, after)),
             "max_pos_error_hat_after_T_phi": _f(per(e["pos_err_hat"][:, j], np.max, after)),
             "rms_pos_error_hat_after_T_phi": _f(per(e["pos_err_hat"][:, j], _rms, after)),
             "max_vel_error_hat_after_T_phi": _f(per(e["vel_err_hat"][:, j], np.max, after)),
@@ -262,20 +322,32 @@ def compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None = None,
         vals = [v[key] for v in followers.values() if v[key] is not None]
         return fn(vals) if vals else None
 
-    conv_hat = [v["convergence_time_estimated"] for v in followers.values()]
-    conv_true = [v["convergence_time_true"] for v in followers.values()]
+    def latest(key):
+        times = [v[key] for v in followers.values()]
+        return None if None in times or not times else max(times)
+
+    conv_hat, conv_true = latest("convergence_time_estimated"), latest("convergence_time_true")
+    conv_s1 = latest("convergence_time_true_s1")
     overall = {
-        "convergence_time_estimated": None if None in conv_hat else max(conv_hat),
-        "convergence_time_true": None if None in conv_true else max(conv_true),
-        "converged_within_T_phi_estimated": bool(None not in conv_hat and max(conv_hat) <= T_phi),
-        "converged_within_T_phi_true": bool(None not in conv_true and max(conv_true) <= T_phi),
+        "convergence_time_estimated": conv_hat,
+        "convergence_time_true": conv_true,
+        "convergence_time_true_s1": conv_s1,
+        "converged_within_T_phi_estimated": bool(conv_hat is not None and conv_hat <= T_phi),
+        "converged_within_T_phi_true": bool(conv_true is not None and conv_true <= T_phi),
+        "converged_within_T_phi_true_s1": bool(conv_s1 is not None and conv_s1 <= T_phi),
         "envelope_violations_estimated": int(e["clipped"].sum()),
         "envelope_exits_true": int(true_exit.sum()),
+        "envelope_exits_true_s1": int(true_exit_s1.sum()),
+        "max_abs_sigma_after_T_phi": worst("max_abs_sigma_after_T_phi"),
+        "max_abs_sigma_s1_after_T_phi": worst("max_abs_sigma_s1_after_T_phi"),
+        "max_vel_s1_gap": _f(_max(e["vel_s1_gap"].max(axis=-1))) if e["vel_s1_gap"].size
+        else None,
         "max_pos_error_after_T_phi": worst("max_pos_error_after_T_phi"),
         "rms_pos_error_after_T_phi": _f(per(e["pos_err"], _rms_all, after)),
         "max_pos_error_hat_after_T_phi": worst("max_pos_error_hat_after_T_phi"),
         "rms_pos_error_hat_after_T_phi": _f(per(e["pos_err_hat"], _rms_all, after)),
         "max_vel_error_after_T_phi": worst("max_vel_error_after_T_phi"),
+        "max_vel_error_s1_after_T_phi": worst("max_vel_error_s1_after_T_phi"),
         "max_vel_error_hat_after_T_phi": worst("max_vel_error_hat_after_T_phi"),
         "max_observer_pos_error": worst("max_observer_pos_error"),
         "max_observer_vel_error": worst("max_observer_vel_error"),
@@ -285,7 +357,9 @@ def compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None = None,
         "rms_control": _f(per(e["u_norm"], _rms_all, np.ones_like(after))),
         "rms_observer_pos_error_after_T_phi": _f(per(e["obs_pos_err"], _rms_all, after)),
         "rms_observer_vel_error_after_T_phi": _f(per(e["obs_vel_err"], _rms_all, after)),
+        "rms_observer_rate_error_after_T_phi": _f(per(e["obs_rate_err"], _rms_all, after)),
         "max_observer_pos_error_after_T_phi": _f(per(e["obs_pos_err"], np.max, after)),
+        "max_observer_vel_error_after_T_phi": _f(per(e["obs_vel_err"], np.max, after)),
         "formation_spacing": formation_spacing(sc, t),
     }
     for n in (0, 1):
@@ -311,7 +385,9 @@ def compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None = None,
     return {"complete": bool(complete), "error": error, "controller": sc.controller.kind,
             "T_phi": T_phi, "theta_T": theta_T,
             "attack_window": list(window) if window else None, "overall": overall,
-            "followers": followers, "contacts": contact_summary(a, sc.robots.radius),
+            "followers": followers,
+            "contacts": contact_summary(a, sc.robots.radius)
+            | {"collisions": sc.realism.collisions is not None},
             "timing": timing, "null_reasons": reasons}
 
 

@@ -38,6 +38,13 @@ def attack_free(sc: Scenario) -> Scenario:
     return dataclasses.replace(sc, attacks=())
 
 
+def observer_flipped(sc: Scenario) -> Scenario:
+    """The same scenario with ``observer.sees_attack`` the other way: REPORT.md's FDI
+    verdict says how far the attack moves the followers under each observer model."""
+    return dataclasses.replace(sc, observer=dataclasses.replace(
+        sc.observer, sees_attack=not sc.observer.sees_attack))
+
+
 def t_phi_scenarios(sc: Scenario, *, factors=T_PHI_FACTORS) -> list[tuple[float, Scenario]]:
     """Fig. 8's variants of ``sc``: (T_phi, the scenario with it), T_phi = T_phi(sc) x
     ``factors``, over the same horizon as ``sc`` (so that they step in one batch with it)."""
@@ -87,10 +94,12 @@ def t_phi_variants(sc: Scenario, arrays: dict | None = None, *, factors=T_PHI_FA
 
 def companions(sc: Scenario, *, report: bool, figures: bool) -> list[tuple[str, Scenario]]:
     """The runs a run folder takes besides ``sc`` itself, stepped in one batch with it:
-    the attack-free reference of REPORT.md's attack effect, and Fig. 8's T_phi variants."""
+    the attack-free reference of REPORT.md's attack effect and the run with the other
+    observer model (:func:`observer_flipped`), and Fig. 8's T_phi variants."""
     out = []
     if report and sc.attacks:
         out.append(("attack_free", attack_free(sc)))
+        out.append(("observer_flipped", observer_flipped(sc)))
     if figures:
         out += [(f"T_phi={T!r}", v) for T, v in t_phi_scenarios(sc) if v is not sc]
     return out
@@ -193,6 +202,10 @@ def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
             clean = others.get("attack_free")
             if clean is not None:
                 m["overall"].update(metrics.attack_effect(result.arrays, clean, sc))
+                flipped = others.get("observer_flipped")
+                if flipped is not None:
+                    m["overall"].update(metrics.observer_models_effect(
+                        result.arrays, flipped, clean, sc))
         if drawing is not None:
             if late_stop is not None and late_stop():
                 drawing.cancel()
