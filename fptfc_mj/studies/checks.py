@@ -27,10 +27,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fptfc_mj.method import control, graph, observer, rbf
-from fptfc_mj.method.dynamics import coefficients, drift
+from fptfc_mj.method.dynamics import drift
 from fptfc_mj.scenario import robot_numbers, signals
 from fptfc_mj.scenario.derived import derived, graph_matrices
 from fptfc_mj.scenario.schema import Scenario
+from fptfc_mj.studies import budget
 
 S_SCALE = 10.0
 """S_m = 10 I for K_1: any S_m > 5 I makes (S_m - 5 I)/2 positive definite (Remark 4.4);
@@ -77,10 +78,17 @@ class Report:
     conditions: list[Condition] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     observer: ObserverDiagnostics | None = None
+    budget: budget.Budget | None = None
 
     @property
     def all_satisfied(self) -> bool:
+        """Every precondition of the theory holds."""
         return all(c.satisfied for c in self.conditions)
+
+    @property
+    def within_budget(self) -> bool:
+        """What the scenario asks of the robots is inside their drive's limits."""
+        return self.budget is None or self.budget.within
 
 
 def initial_sigma(sc: Scenario) -> tuple[np.ndarray, float]:
@@ -94,17 +102,11 @@ def initial_sigma(sc: Scenario) -> tuple[np.ndarray, float]:
     graph's F, dense or sparse (:func:`fptfc_mj.scenario.derived.graph_matrices`).
     """
     followers = derived(sc).followers
-    N = followers.size
     g = graph_matrices(sc)
     t0 = np.zeros(1)
     lead = signals.leader_reference(sc, t0)[0]                          # (3, 2)
     offs = signals.formation_offsets(sc, t0)[0, followers]              # (N, 3, 2)
-    s0_hat = np.full((1, N, 2), sc.observer.initial_position)
-    if sc.observer.start_at_sensed:
-        s0_hat = np.array(sc.robots.initial_position, float)[None, followers]
-        if sc.realism.sensor is not None:
-            s0_hat = s0_hat + np.array(sc.realism.sensor.bias, float)
-    s1_hat = np.full((1, N, 2), sc.observer.initial_velocity)
+    s0_hat, s1_hat, _ = budget.initial_estimates(sc)
     e0 = control.consensus_error(g.F, s0_hat, lead[None, None, 0], offs[None, :, 0])
     e1 = control.consensus_error(g.F, s1_hat, lead[None, None, 1], offs[None, :, 1])
     rho0 = float(signals.rho_table(sc, t0)[0][0])
@@ -199,6 +201,7 @@ def analyse(sc: Scenario) -> Report:
     report.conditions.append(derivatives_condition(sc))
     _notes(sc, report)
     report.observer = observer_diagnostics(sc)
+    report.budget = budget.analyse(sc)
     return report
 
 
@@ -270,7 +273,7 @@ def expected_states(sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
 def observer_diagnostics(sc: Scenario) -> ObserverDiagnostics:
     """The observer error system's modes against T_phi, the networks' coverage and the
     steady shift of the true sigma from sigma_hat (see :class:`ObserverDiagnostics`)."""
-    from fptfc_mj.output.metrics import formation_spacing
+    from fptfc_mj.output.metrics import formation_spacing, plant_drifts
     from fptfc_mj.scenario.load import time_grid
 
     ob, net, ctl = sc.observer, sc.network, sc.controller
@@ -290,8 +293,9 @@ def observer_diagnostics(sc: Scenario) -> ObserverDiagnostics:
     feats = rbf.features(s0, s1, np.array(net.centers, float), net.width)   # (K, N, 2, J)
     largest = feats.max(axis=-1)
     r_hat = net.initial_weight * feats.sum(axis=-1)
-    zeta1 = drift(s0, s1, coefficients(sc.nonlinearity.r1)) - r_hat
-    zeta2 = drift(s0, s1, coefficients(sc.nonlinearity.r2)) - r_hat
+    c1, c2 = plant_drifts(sc)      # none on a wheeled robot with loop.drifts: none
+    zeta1 = drift(s0, s1, c1) - r_hat
+    zeta2 = drift(s0, s1, c2) - r_hat
     steady = float(np.abs(zeta2).max()) / ob.y2
     g = graph_matrices(sc)
     v = (ctl.gamma + ob.y1) / ob.y2 * zeta2 - zeta1                          # (K, N, 2)
@@ -312,6 +316,8 @@ def observer_diagnostics(sc: Scenario) -> ObserverDiagnostics:
 
 
 def _observer_warnings(sc: Scenario, d: ObserverDiagnostics) -> None:
+    from fptfc_mj.output.metrics import plant_drifts
+
     T_phi, theta_T = sc.performance.T_phi, sc.performance.theta_T
     net = sc.network
     if d.step_radius >= 1.0:
@@ -333,7 +339,7 @@ def _observer_warnings(sc: Scenario, d: ObserverDiagnostics) -> None:
             f"rings at {d.natural_frequency:.3g} rad/s for about "
             f"{d.natural_frequency / (2 * np.pi * d.decay_rate):.3g} periods per e-fold "
             "(y1 ~ 1.4 sqrt(y2) gives 0.7)")
-    if d.coverage_fraction < COVERAGE_SHARE:
+    if d.coverage_fraction < COVERAGE_SHARE and any(c.any() for c in plant_drifts(sc)):
         spacing = np.diff(np.sort(net.centers))
         gap = f", centres {spacing.min():g} apart" if spacing.size else ""
         d.warnings.append(
@@ -418,9 +424,15 @@ def format_report(sc: Scenario, report: Report, source: str) -> str:
     if report.observer is not None:
         out += ["observer (does the guarantee on sigma_hat carry to the true error?):"]
         out += [f"  {line}" for line in observer_lines(sc, report.observer)]
+    if report.budget is not None:
+        out += ["actuation budget (what the scenario asks of the robots' drive, before any "
+                "simulation):"]
+        out += [f"  {line}" for line in budget.lines(report.budget)]
     out += [f"note: {n}" for n in report.notes]
     if report.observer is not None:
         out += [f"warning: {w}" for w in report.observer.warnings]
+    if report.budget is not None:
+        out += [f"warning: {w}" for w in report.budget.warnings()]
     failed = [c for c in report.conditions if not c.satisfied]
     if failed:
         out.append(f"warning: {len(failed)} precondition(s) not satisfied; the scenario runs, "
