@@ -1,0 +1,180 @@
+# The paper's Sec. 5 method on the differential-drive base (assets/diffdrive), physical
+# collisions on, with a task the robot can carry out: scenarios/paper_diffdrive.yaml with the
+# changes below, each commented at its key with what it buys (docs/robots.md, "Where the
+# method holds"). Kept: the paper's gains (observer, sliding surface, envelope, T_phi), the
+# graph, the formation ring, the attack and the networks.
+# `fptfc-mj check scenarios/diffdrive_feasible.yaml` prints the actuation budget: every demand
+# (the reference, the law (4.29) at t = 0, the leaders' tracking) inside the robot's limits.
+#
+# The paper scenario's own notes (scenarios/paper_diffdrive.yaml):
+# Every number below is the paper's unless a comment says it is an interpretation.
+# The paper's example is one-dimensional (v = 1); here each robot moves in the plane and the
+# 1-D formulas apply per axis (the paper's Kronecker products with I_v, v = 2).
+name: diffdrive_feasible
+horizon: 20.0          # s; the paper's figures run to 20 s
+seed: 0
+
+robots:
+  # Interpretation: "agents 1 and 2 are the leaders"; robots 3-9 are the seven followers,
+  # rows 1-7 of the 7x7 adjacency. Robot 1 carries the reference (l_1 = 0, as the paper says)
+  # and robot 2 is a leader robot that moves along the reference plus its own ring offset.
+  leaders: [1, 2]
+  # Changed (paper: the nine numbers on the x axis, y = 0): robot 1 at the reference's start,
+  # leader robot 2 at its ring slot at t = 0, and each follower on the ray of its own slot at
+  # t = 0, 0.65 m from robot 1 (0.15 m outside the 0.5 m ring). A differential drive that
+  # bumps into another cannot slide past it: the two jam, saturate, and the global F^{-1}
+  # spreads the runaway to every follower (one contact: 4.4 m, docs/robots.md). From the
+  # paper's line, and from every spread start tried (the paper's distances on the slot
+  # rays; all followers at 1.0-2.0 m), the formation's paths to the turning ring cross;
+  # from 0.65 m they do not (0.18 m between centres at the closest, 0.14 is a contact). From
+  # the paper's line (the rest of this file kept): 4.9 m after T_phi (12 s).
+  initial_position:
+    - [0.0, 0.0]
+    - [0.5, 0.0]
+    - [0.46, 0.46]
+    - [0.0, 0.65]
+    - [-0.46, 0.46]
+    - [-0.65, 0.0]
+    - [-0.46, -0.46]
+    - [0.0, -0.65]
+    - [0.46, -0.46]
+  # The MuJoCo robot: a 0.8 kg differential-drive base, 0.14 m across, two 60 mm wheels
+  # and a ball caster, the gearmotors of omni3; the double-integrator command reaches it
+  # through the point-offset transform (docs/robots.md). robots.mass is the slide robot's.
+  model: diffdrive
+  mass: 1.0            # kg; the slide robot's (unused by diffdrive: robots.diffdrive.mass)
+  # m: the bumper radius; robots 2 and 6 start 0.15 m apart, so the base is 0.14 m across
+  radius: 0.07
+  diffdrive:
+    mass: 0.8              # kg: plate, battery, two gearmotors, two wheels, caster
+    wheel_radius: 0.03     # m: 60 mm wheels
+    track: 0.1             # m between the wheels
+    # m: the controlled and sensed point is 5 cm ahead of the axle (the near-identity
+    # point offset; the transform's yaw demand grows as 1 / offset)
+    offset: 0.05
+    traction: 0.8          # rubber on the floor
+    # Pololu 25D HP 6 V 4.4:1 gearmotor at 6 V: 2200 rpm no-load, 1.2 kg cm stall
+    motor: {stall_torque: 0.118, free_speed: 230.4, torque_limit: 0.118}
+    # Changed (paper scenario: forces): no drift forces. The paper's r1 as a force through
+    # the loop's damping, b r1 = 32 N s/m x 1.2 m/s, is ~38 N against the ~4.6 N the tyres
+    # give (check: the reference then needs 66 m/s^2); with them 4.2 m after T_phi (12 s).
+    loop: {bandwidth: 40.0, integral: 10.0, drifts: none}
+
+leader:
+  # Changed (paper: x = 4 sin t, which asks 4.72 m/s^2 and 4.6 m/s of robots whose tyres
+  # give 3.9-4.5 m/s^2 and whose wheels top out at 4.38 m/s): a circle of radius 2 m at
+  # 0.5 rad/s (1 m/s, 0.5 m/s^2) started from rest, phase phi = 0.5 (t - 1 + exp(-t)), so
+  # that at t = 0 the followers at rest have only the ring's 0.6 m/s to catch up; with the
+  # ring the reference asks at most 1.72 m/s^2 and 1.6 m/s. With 4 sin t (the rest of this
+  # file kept): 10.3 m after T_phi (12 s).
+  position: ["2*sin(0.5*(t - 1 + exp(-t)))", "2*(1 - cos(0.5*(t - 1 + exp(-t))))"]
+  velocity: ["(1 - exp(-t))*cos(0.5*(t - 1 + exp(-t)))",
+             "(1 - exp(-t))*sin(0.5*(t - 1 + exp(-t)))"]
+  acceleration: ["exp(-t)*cos(0.5*(t - 1 + exp(-t))) - 0.5*(1 - exp(-t))**2*sin(0.5*(t - 1 + exp(-t)))",
+                 "exp(-t)*sin(0.5*(t - 1 + exp(-t))) + 0.5*(1 - exp(-t))**2*cos(0.5*(t - 1 + exp(-t)))"]
+  tracking_gains: [400.0, 40.0]   # leader robots' own PD loop around the feed-forward
+
+formation:
+  # The paper: l_{m,0} = 0.5 cos(1.2 t + pi/4 (m - 2)), l_{m,1} = -0.6 sin(...).
+  # Interpretation: that is the x component; the y component is the quarter-turn partner
+  # 0.5 sin(...), so robots 2-9 fill eight slots 45 degrees apart on a 0.5 m ring that turns
+  # at 1.2 rad/s around robot 1 (l_1 = 0, as the paper states).
+  offset: ["0.5*cos(1.2*t + pi/4*(m - 2))", "0.5*sin(1.2*t + pi/4*(m - 2))"]
+  velocity: ["-0.6*sin(1.2*t + pi/4*(m - 2))", "0.6*cos(1.2*t + pi/4*(m - 2))"]
+  acceleration: ["-0.72*cos(1.2*t + pi/4*(m - 2))", "-0.72*sin(1.2*t + pi/4*(m - 2))"]
+  zero_offset: [1]
+
+graph:
+  # The paper's 7x7 matrix, followers 1-7 = robots 3-9. Row 1 has no in-neighbour, so by
+  # Sec. 2.1 follower 1 (robot 3) is pinned to the leader (c_1 = 1).
+  # Interpretation: the matrix is printed as "normalized" but its rows sum to 1.5, 1.5, 0.8,
+  # 0.6, 1.15, 0.95; normalize: true applies Sec. 2.1's definition (each row divided by its
+  # sum), which is what Remark 2.1 and the matrix form of (4.17) need.
+  adjacency:
+    - [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    - [0.8, 0.0, 0.7, 0.0, 0.0, 0.0, 0.0]
+    - [0.6, 0.0, 0.0, 0.9, 0.0, 0.0, 0.0]
+    - [0.0, 0.5, 0.0, 0.0, 0.3, 0.0, 0.0]
+    - [0.0, 0.0, 0.4, 0.0, 0.0, 0.2, 0.0]
+    - [0.0, 0.0, 0.0, 0.6, 0.0, 0.0, 0.55]
+    - [0.0, 0.0, 0.0, 0.0, 0.95, 0.0, 0.0]
+  normalize: true
+
+nonlinearity:
+  # r_{m,1} = 0.3 cos(s_{m,1}) + 0.9 cos(s_{m,0});  r_{m,2} = -s_{m,0} + 0.6 sin(s_{m,0}) - 0.3 cos(s_{m,1})
+  r1: {cos_vel: 0.3, cos_pos: 0.9}
+  r2: {pos: -1.0, sin_pos: 0.6, cos_vel: -0.3}
+
+observer:
+  y1: 1.0
+  y2: 50.0
+  # The paper's matched assumption (Sec. 4.2): the observer is driven by mu + omega.
+  sees_attack: true
+  initial_position: 0.0   # unused with start_at_sensed
+  initial_velocity: 0.0
+  # Changed (paper: estimates start at 0): the estimates start at the sensed positions. From
+  # 0 the innovation term (gamma y1 + y2) E_0 asks up to 36 m/s^2 at t = 0: the robots
+  # saturate, bump into each other and the formation is lost (12 s: 4.8 m after T_phi).
+  start_at_sensed: true
+
+network:
+  # N_m = [-24, -16, -8, 0, 8, 16, 24]: seven centres. Interpretation: centre j is the point
+  # (N_j, N_j) in each axis' (s0, s1) input plane; the paper's "Xi = I_{6x1}, beta = 0_{6x1}"
+  # is read as Xi = identity and zero initial weights, one weight per centre (seven).
+  centers: [-24.0, -16.0, -8.0, 0.0, 8.0, 16.0, 24.0]
+  width: 0.02             # c; with centres 8 apart every feature is ~0 off the centres
+  xi: 1.0
+  alpha: [2.8, 1.8]
+  initial_weight: 0.0
+
+performance:
+  # The Sec. 5 form: theta(t) = (theta0 - t/T_phi) b^(1 - T_phi/(T_phi - t)) + theta_T.
+  # Interpretation: T_phi = "2 sigma" is read as 2 s, and the base b as e (the paper writes
+  # b^(-K t) for exp(-K t) in the proof of Theorem 4.7). rho(0) = theta0 + theta_T = 9.
+  form: exponential
+  theta0: 8.0
+  theta_T: 1.0
+  T_phi: 2.0
+  base: 2.718281828459045
+  clip: 1.0e-6
+
+controller:
+  # gamma_m = 5, chi_1 = chi_2 = 10, varrho = diag(1.5, ...) (printed with six entries for
+  # seven followers; read as 1.5 for every follower).
+  gamma: 5.0
+  chi: [10.0, 10.0]
+  varrho: 1.5
+  # (4.29) as written: F^{-1} couples every follower's terms (not a distributed law).
+  f_inverse: global
+  limit: null           # the paper has no actuator limit
+
+attacks:
+  # omega = 0.5 sin(2 t) on [5 s, 10 s] on "selected follower agents". Interpretation: the
+  # paper does not say which; robots 4 and 7 (followers 2 and 5) on both axes.
+  - kind: sinusoid
+    robots: [4, 7]
+    axes: [x, y]
+    amplitude: 0.5
+    frequency: 2.0
+    phase: 0.0
+    start: 5.0
+    stop: 10.0
+
+physics:
+  timestep: 0.001       # s; the controller runs every physics step
+  integrator: implicitfast
+  servo_gain: 1.0e5     # N s/m; servo time constant m/kv = 10 us (1e4 lags at dt <= 0.25 ms)
+  control_divisor: 1
+
+realism:
+  # Robot-robot contacts through a bumper of robots.radius (2 ms, the stiffest stable).
+  collisions: {}
+
+video:
+  width: 1280
+  height: 720
+  fps: 30
+  # chase: follows robot 1 (the leader at the ring's centre) at 1 m, so the wheels show;
+  # `--set video.camera=overhead` shows the whole arena
+  camera: chase
+  trail: 2.0
