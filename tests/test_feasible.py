@@ -55,7 +55,8 @@ def test_feasible_scenarios_hold_every_claim_on_the_physical_motion(name, tmp_pa
                      "--no-figures", "--quiet", "--out", str(out)]) == 0
     text = (out / "REPORT.md").read_text()
     assert "3 of 3 hold" in text
-    verdicts = re.findall(r"^\| [^|]+ \| [^|]+ \| \*\*([a-z ]+)\*\* \|", text, re.M)
+    cell = r"(?:[^|\\]|\\.)+"                     # a table cell, escaped bars included
+    verdicts = re.findall(rf"^\| {cell} \| {cell} \| \*\*([a-z ]+)\*\* \|", text, re.M)
     assert len(verdicts) == 8 and set(verdicts) <= {"holds", "not measured"}, verdicts
     m = json.loads((out / "metrics.json").read_text())
     sc = load(paths.SCENARIOS / f"{name}.yaml", [])

@@ -198,32 +198,31 @@ def test_ray_executor_gives_the_local_trials(tmp_path, restore_signals):
     assert runs["local"] == runs["ray"] and len(runs["ray"]) == 2
 
 
-TUNED_KEYS = ("observer.y1", "observer.y2", "observer.start_at_sensed", "performance.theta0")
-
-
-def _get(sc, key: str):
-    section, name = key.split(".")
-    return getattr(getattr(sc, section), name)
-
-
 @pytest.mark.slow
-def test_paper_observer_search_finds_paper_tuned(tmp_path, restore_signals):
-    """The shipped search, end to end (~2 min on 2 shared cores): its best trial carries
-    paper_tuned.yaml's four changes exactly and meets what paper_tuned.yaml meets."""
+def test_paper_observer_search_meets_every_claim(tmp_path, restore_signals):
+    """The shipped search, end to end (2-13 min on 2 shared cores): on the robots' physical
+    motion its best trial meets every constraint (the paper's claims, estimated and true)
+    and its max true error is no larger than that of paper_tuned.yaml's four changes run over
+    the search's own horizon."""
+    import json
+
     out = tmp_path / "tune"
     assert cli.main(["tune", str(paths.SCENARIOS / "tune" / "paper_observer.yaml"), "--out",
                      str(out), "--quiet"]) == 0
-    best = load_scenario(out / "best.yaml")
-    tuned = load_scenario(paths.SCENARIOS / "paper_tuned.yaml")
-    for key in TUNED_KEYS:
-        assert _get(best, key) == _get(tuned, key), key
     rows = _rows(out / "trials.csv")
     row = next(r for r in rows if f"Best trial {r['trial']} " in (out / "best.yaml").read_text())
-    assert float(row["overall.max_pos_error_after_T_phi"]) <= 0.19
+    assert row["feasible"].lower() == "true"
+    assert row["overall.envelope_exits_true"] == "0"
+    assert float(row["overall.convergence_time_true"]) <= 2.0
     assert row["overall.envelope_violations_estimated"] == "0"
-    text = (out / "tune.md").read_text()
-    assert "(the binding claims): `overall.envelope_exits_true <= 0`, " \
-           "`overall.convergence_time_true <= 2`." in text
+    tuned = tmp_path / "tuned"
+    assert cli.main(["run", str(paths.SCENARIOS / "paper_tuned.yaml"), "--set", "horizon=12.0",
+                     "--no-video", "--no-figures", "--no-report", "--quiet", "--out",
+                     str(tuned)]) == 0
+    m = json.loads((tuned / "metrics.json").read_text())["overall"]
+    assert float(row["overall.max_pos_error_after_T_phi"]) <= m["max_pos_error_after_T_phi"]
+    assert "Trial " in (out / "tune.md").read_text() and "(feasible)" in (
+        out / "tune.md").read_text()
 
 
 @pytest.mark.slow

@@ -1,10 +1,11 @@
-"""Regenerate the numbers, the figure and the frames of docs/robots.md (about 5 minutes).
+"""Regenerate the numbers, the figure and the frames of docs/robots.md (about 15 minutes).
 
     .venv/bin/python docs/robots/measure.py [OUT_DIR]
 
 Runs the paper's example (20 s) on the ODE model (4.1), the slide robot, omni3 and
-diffdrive (each with the paper's r1, r2 as forces and without them), and an open-loop replay
-of the slide robot's recorded input on each plant against a tight solve of (4.1). Writes
+diffdrive (each with the paper's r1, r2 as forces and without them), the two feasible
+wheeled scenarios (scenarios/omni3_feasible.yaml, diffdrive_feasible.yaml), and an open-loop
+replay of the slide robot's recorded input on each plant against a tight solve of (4.1). Writes
 results.json, robots_error.png and a frame of each run's video into OUT_DIR (default
 docs/robots/).
 """
@@ -35,7 +36,11 @@ CASES = [
     ("diffdrive", S / "paper_diffdrive.yaml", [], "mujoco"),
     ("diffdrive, no r1 r2", S / "paper_diffdrive.yaml", ["robots.diffdrive.loop.drifts=none"],
      "mujoco"),
+    ("omni3_feasible", S / "omni3_feasible.yaml", [], "mujoco"),
+    ("diffdrive_feasible", S / "diffdrive_feasible.yaml", [], "mujoco"),
 ]
+FEASIBLE = ("omni3_feasible", "diffdrive_feasible")
+"""Scenarios of their own (not the paper's example): no ODE departure, no open-loop replay."""
 OPEN_LOOP_S = 1.0
 FRAME_T = 10.0
 
@@ -56,12 +61,16 @@ def main() -> None:
         sim = fptfc_mj.Simulation(sc, plant=plant)
         res = sim.run()
         seconds = time.perf_counter() - start
-        m = metrics.compute(res.arrays, sc)["overall"]
+        full = metrics.compute(res.arrays, sc)
+        m = full["overall"]
         row = {k: m[k] for k in ("max_pos_error_after_T_phi", "rms_pos_error_after_T_phi",
                                  "max_pos_error_hat_after_T_phi",
                                  "rms_pos_error_hat_after_T_phi",
                                  "envelope_violations_estimated", "envelope_exits_true",
-                                 "peak_control", "max_observer_pos_error_after_T_phi")}
+                                 "envelope_exits_true_s1", "convergence_time_true",
+                                 "convergence_time_true_s1", "peak_control",
+                                 "max_observer_pos_error_after_T_phi")}
+        row["contact_samples"] = full["contacts"]["samples_with_contact"]
         row["complete"] = res.complete
         row["seconds"] = round(seconds, 1)
         p = sim.plant
@@ -75,7 +84,7 @@ def main() -> None:
         print(label, json.dumps(row), flush=True)
     ode_pos = runs["ode (4.1)"][1].arrays["pos"]
     for label, (_, res) in runs.items():
-        results[label]["closed_loop_departure_from_ode"] = float(
+        results[label]["closed_loop_departure_from_ode"] = None if label in FEASIBLE else float(
             np.abs(res.arrays["pos"] - ode_pos).max())
     _open_loop(runs["slide"], results)
     (OUT / "results.json").write_text(json.dumps(results, indent=1) + "\n")
@@ -102,6 +111,8 @@ def _open_loop(slide_run, results: dict) -> None:
     inputs = {"recorded": slide.arrays["u_applied"][:K], "feasible": feasible,
               "zero": np.zeros((K, R, 2))}
     for label, path, over, plant in CASES:
+        if label in FEASIBLE:
+            continue
         sc = fptfc_mj.load_scenario(path, over + ["realism.collisions=null"])
         ref_over = ["nonlinearity.r1={}", "nonlinearity.r2={}"] if "no r1" in label else []
         ref_sc = fptfc_mj.load_scenario(S / "paper.yaml", ref_over)
