@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 
 import pytest
 
@@ -214,37 +215,41 @@ def test_ray_executor_gives_the_local_trials(tmp_path, restore_signals):
     assert runs["local"] == runs["ray"] and len(runs["ray"]) == 2
 
 
-TUNED_KEYS = ("observer.y1", "observer.y2", "observer.start_at_sensed", "performance.theta0")
-
-
-def _get(sc, key: str):
-    section, name = key.split(".")
-    return getattr(getattr(sc, section), name)
-
-
 @pytest.mark.slow
-def test_paper_observer_search_finds_paper_tuned(tmp_path, restore_signals):
-    """The shipped search, end to end (~2 min on 2 shared cores): its best trial carries
-    paper_tuned.yaml's four changes exactly and meets what paper_tuned.yaml meets."""
+def test_paper_observer_search_meets_every_claim(tmp_path, restore_signals):
+    """The shipped search, end to end (2-13 min on 2 shared cores): on the robots' physical
+    motion its best trial meets every constraint (the paper's claims, estimated and true)
+    and its max true error is no larger than that of paper_tuned.yaml's four changes run over
+    the search's own horizon."""
+    import json
+
     out = tmp_path / "tune"
     assert cli.main(["tune", str(paths.SCENARIOS / "tune" / "paper_observer.yaml"), "--out",
                      str(out), "--quiet"]) == 0
-    best = load_scenario(out / "best.yaml")
-    tuned = load_scenario(paths.SCENARIOS / "paper_tuned.yaml")
-    for key in TUNED_KEYS:
-        assert _get(best, key) == _get(tuned, key), key
     rows = _rows(out / "trials.csv")
     row = next(r for r in rows if f"Best trial {r['trial']} " in (out / "best.yaml").read_text())
-    assert float(row["overall.max_pos_error_after_T_phi"]) <= 0.19
+    assert row["feasible"].lower() == "true"
+    assert row["overall.envelope_exits_true"] == "0"
+    assert float(row["overall.convergence_time_true"]) <= 2.0
     assert row["overall.envelope_violations_estimated"] == "0"
-    text = (out / "tune.md").read_text()
-    assert "(the binding claims): `overall.envelope_exits_true <= 0`, " \
-           "`overall.convergence_time_true <= 2`." in text
+    tuned = tmp_path / "tuned"
+    assert cli.main(["run", str(paths.SCENARIOS / "paper_tuned.yaml"), "--set", "horizon=12.0",
+                     "--no-video", "--no-figures", "--no-report", "--quiet", "--out",
+                     str(tuned)]) == 0
+    m = json.loads((tuned / "metrics.json").read_text())["overall"]
+    assert float(row["overall.max_pos_error_after_T_phi"]) <= m["max_pos_error_after_T_phi"]
+    assert "Trial " in (out / "tune.md").read_text() and "(feasible)" in (
+        out / "tune.md").read_text()
 
 
 @pytest.mark.slow
 def test_paper_tuned_report_says_what_holds_on_the_true_error(tmp_path, restore_signals):
+    """The true-error verdicts hold on the physical motion, recomputed from the run folder
+    by plain numpy (tests/physical_audit.py, which does not use the metrics); on the
+    velocity state s1 the pinned follower (robot 3) stays ~r1 off (docs/tuning.md)."""
     import json
+
+    from tests.physical_audit import audit
 
     out = tmp_path / "run"
     assert cli.main(["run", str(paths.SCENARIOS / "paper_tuned.yaml"), "--no-video",
@@ -254,15 +259,24 @@ def test_paper_tuned_report_says_what_holds_on_the_true_error(tmp_path, restore_
     half = 0.5 * o["formation_spacing"]
     assert o["envelope_violations_estimated"] == 0 and o["convergence_time_estimated"] <= 2.0
     assert o["max_pos_error_after_T_phi"] <= half
-    # only the pinned follower's true sigma leaves the envelope (docs/tuning.md, point 3)
-    assert f["follower_3"]["envelope_exits_true"] > 0
-    assert all(v["envelope_exits_true"] == 0 and v["convergence_time_true"] <= 2.0
-               for k, v in f.items() if k != "follower_3")
+    independent = audit(out, paths.SCENARIOS / "paper_tuned.yaml")
+    phys, s1 = independent["physical"], independent["s1"]
+    assert phys["exits"] == 0 == o["envelope_exits_true"]
+    assert max(phys["into_theta_T"].values()) <= 2.0 and o["convergence_time_true"] <= 2.0
+    assert abs(max(phys["into_theta_T"].values()) - o["convergence_time_true"]) <= 0.01
+    for name, v in f.items():     # central differences against the logged rate: O(dt a)
+        assert abs(phys["max_abs_sigma_after_T_phi"][name]
+                   - v["max_abs_sigma_after_T_phi"]) <= 0.02, name
+    assert independent["max_b0_after_T_phi"] == pytest.approx(o["max_pos_error_after_T_phi"])
+    # on s1 only the pinned follower's sigma leaves the envelope (docs/tuning.md, point 3)
+    assert s1["exits"] > 0 and s1["into_theta_T"]["follower_3"] is None
+    assert abs(s1["exits"] - o["envelope_exits_true_s1"]) <= 0.001 * s1["exits"] + 2
+    assert f["follower_3"]["envelope_exits_true_s1"] == o["envelope_exits_true_s1"]
     text = (out / "REPORT.md").read_text()
-    assert "| Small max formation error after T_phi | **holds** |" in text
-    assert "| max true formation error after T_phi <= half the slot spacing | **holds** |" \
-        in text
-    assert "by follower: follower_3 " in text and "not by T_phi: follower_3 |" in text
+    for claim in ("PPC satisfied", "Convergence within T_phi", "Small max formation error"):
+        assert re.search(rf"\| {claim}[^\n]*\| \*\*holds\*\* \|", text), claim
+    assert "3 of 3 hold" in text and "the innovation rejects it" in text
+    assert "by follower: follower_3 " in text and "not by T_phi: follower_3;" in text
 
 
 FLOATS = """name: floats
