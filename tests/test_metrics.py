@@ -122,3 +122,40 @@ def test_formation_spacing_of_the_paper_ring(paper):
     wide = dataclasses.replace(paper, formation=dataclasses.replace(
         paper.formation, offset=("2*cos(pi/4*(m - 2))", "2*sin(pi/4*(m - 2))")))
     assert metrics.formation_spacing(wide, t) == pytest.approx(4 * np.sin(np.pi / 8))
+
+
+def _spacing_by_loops(sc, t) -> float:
+    """The smallest distance between two desired positions s_0,0 + l_m, a plain loop over
+    samples and pairs (the reference position included, as the definition reads)."""
+    lead = signals.leader_reference(sc, t)[:, 0]
+    offs = signals.formation_offsets(sc, t)[:, :, 0]
+    best = math.inf
+    for k in range(t.size):
+        p = [(float(lead[k, 0] + o[0]), float(lead[k, 1] + o[1])) for o in offs[k]]
+        for i in range(len(p)):
+            for j in range(i + 1, len(p)):
+                best = min(best, math.hypot(p[i][0] - p[j][0], p[i][1] - p[j][1]))
+    return best
+
+
+@pytest.mark.parametrize("scenario,sets", [
+    ("paper.yaml", ()),                                        # 9 robots: every pair
+    ("swarm_100.yaml", ()),                                    # 101 on a turning ring: trees
+    ("swarm_100.yaml", ("swarm.shape=grid", "swarm.topology=ring")),   # a fixed grid
+])
+def test_formation_spacing_equals_a_plain_loop(scenario, sets):
+    from fptfc_mj import paths
+    from fptfc_mj.scenario import load
+
+    sc = load(paths.SCENARIOS / scenario, list(sets))
+    t = np.linspace(0.0, 4.0, 9)
+    assert metrics.formation_spacing(sc, t) == pytest.approx(_spacing_by_loops(sc, t),
+                                                             rel=1e-12)
+    offsets = signals.formation_offsets(sc, t)[:, :, 0]
+    assert metrics.formation_spacing(sc, t, offsets) == metrics.formation_spacing(sc, t)
+
+
+def test_formation_spacing_of_a_run_comes_from_its_logged_offsets():
+    sc, a = short_run()
+    assert metrics.compute(a, sc)["overall"]["formation_spacing"] == \
+        metrics.formation_spacing(sc, a["t"])

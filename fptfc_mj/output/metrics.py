@@ -21,7 +21,6 @@ caused and the largest such change.
 from __future__ import annotations
 
 import numpy as np
-import scipy.spatial
 
 from fptfc_mj.method import control
 from fptfc_mj.method.dynamics import coefficients, drift
@@ -82,16 +81,51 @@ def errors(arrays: dict, sc: Scenario) -> dict[str, np.ndarray]:
     }
 
 
-def formation_spacing(sc: Scenario, t: np.ndarray) -> float:
+SPACING_PAIRWISE_ROBOTS = 64
+"""Up to this many robots :func:`formation_spacing` takes every pair's distance at every
+sample in array code; above it, a k-d tree per distinct configuration."""
+SPACING_CHUNK = 2**22
+"""Pair distances :func:`formation_spacing` holds at once (32 MB of float64)."""
+
+
+def formation_spacing(sc: Scenario, t: np.ndarray, offsets: np.ndarray | None = None) -> float:
     """The smallest distance between two robots' desired positions s_{0,0} + l_m over ``t``
     (every robot, leaders included), m. Half of it is the error at which a robot can be
-    nearer another robot's slot than its own: the scale "small" is judged against."""
-    lead = signals.leader_reference(sc, t)[:, 0]                   # (K, 2)
-    desired = lead[:, None] + signals.formation_offsets(sc, t)[:, :, 0]   # (K, R, 2)
-    if desired.shape[1] < 2:
+    nearer another robot's slot than its own: the scale "small" is judged against.
+
+    The reference position s_{0,0}(t) is common to every slot at one instant, so the
+    distances are those between the offsets l_m(t): (K, R, 2) of
+    :func:`fptfc_mj.scenario.signals.formation_offsets`, each pair at each sample
+    (O(K R^2), chunked), or, above :data:`SPACING_PAIRWISE_ROBOTS` robots, a k-d tree per
+    distinct configuration (a fixed formation is one configuration).
+
+    Args:
+        sc: the scenario.
+        t: (K,) times, s.
+        offsets: (K, R, 2) l_{m,0}(t) already evaluated at ``t`` (a run's logged
+            ``offset``), m; evaluated from the scenario when None.
+    """
+    if offsets is None:
+        offsets = signals.formation_offsets(sc, t)[:, :, 0]              # (K, R, 2)
+    offsets = np.asarray(offsets, float)
+    K, R = offsets.shape[:2]
+    if R < 2 or K == 0:
         return float("inf")
-    # nearest other desired position per sample: a k-d tree, O(K R log R) for swarms
-    return float(min(scipy.spatial.cKDTree(p).query(p, k=2)[0][:, 1].min() for p in desired))
+    if R <= SPACING_PAIRWISE_ROBOTS:
+        i, j = np.triu_indices(R, 1)
+        rows = max(1, SPACING_CHUNK // i.size)
+        best = np.inf
+        for a in range(0, K, rows):
+            d = offsets[a:a + rows, i] - offsets[a:a + rows, j]          # (rows, P, 2)
+            best = min(best, float(np.sqrt(np.min(np.einsum("kpa,kpa->kp", d, d)))))
+        return best
+    import scipy.spatial
+
+    if (offsets == offsets[:1]).all():
+        distinct = offsets[:1]
+    else:
+        distinct = np.unique(offsets.reshape(K, -1), axis=0).reshape(-1, R, 2)
+    return float(min(scipy.spatial.cKDTree(p).query(p, k=2)[0][:, 1].min() for p in distinct))
 
 
 def attack_effect(attacked: dict, clean: dict, sc: Scenario) -> dict:
@@ -163,6 +197,8 @@ def contacts(pos: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
             touching[a + rows, iu[cols]] = True
             touching[a + rows, ju[cols]] = True
         return pairs, touching
+    import scipy.spatial
+
     for s in range(S):
         p = pos[s]
         ok = np.isfinite(p).all(axis=1)
@@ -286,7 +322,7 @@ def compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None = None,
         "rms_observer_pos_error_after_T_phi": _f(per(e["obs_pos_err"], _rms_all, after)),
         "rms_observer_vel_error_after_T_phi": _f(per(e["obs_vel_err"], _rms_all, after)),
         "max_observer_pos_error_after_T_phi": _f(per(e["obs_pos_err"], np.max, after)),
-        "formation_spacing": formation_spacing(sc, t),
+        "formation_spacing": formation_spacing(sc, t, a["offset"]),
     }
     for n in (0, 1):
         overall[f"rms_nn_error_zeta{n + 1}_after_T_phi"] = _f(

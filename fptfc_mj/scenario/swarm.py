@@ -26,7 +26,6 @@ import math
 from typing import Any
 
 import numpy as np
-import scipy.spatial
 
 from fptfc_mj.errors import ScenarioError
 from fptfc_mj.method import graph
@@ -135,6 +134,8 @@ def edges(sw: Swarm, slots: np.ndarray) -> np.ndarray:
 
 
 def _knn(slots: np.ndarray, k: int) -> np.ndarray:
+    import scipy.spatial  # here: loading a scenario without a knn swarm needs no k-d tree
+
     N = len(slots)
     if N == 1:
         return np.zeros((0, 2), int)
