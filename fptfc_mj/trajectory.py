@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import io
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -90,19 +91,39 @@ class TrajectoryLog:
         return out
 
 
+PROBE_BYTES = 1 << 16
+"""How much of an array :func:`save` deflates to decide whether deflating it pays."""
+DEFLATE_BELOW = 1 / 3
+"""An array is deflated when its probe shrinks below this fraction, else stored."""
+
+
 def save(path: Path, arrays: dict[str, np.ndarray]) -> None:
     """Write ``arrays`` as an npz that numpy.load reads.
+
+    Each array is an uncompressed ``.npy`` entry of the zip unless deflating the first
+    :data:`PROBE_BYTES` of it (zlib level 1) leaves less than :data:`DEFLATE_BELOW`: the
+    arrays that are mostly NaN, zeros or flags (a leader's estimates, the attack signals
+    of unattacked robots, ``clipped``) shrink 30-1000x at a few ms per MB, while the
+    trajectories themselves shrink by 10-25% at ~50 ms per MB, several times the step
+    loop's cost. (The paper's 20 s run: 36 MB written in ~0.1 s, against 27 MB in
+    ~1.1 s with every entry deflated.)
 
     Unlike numpy.savez, every zip entry gets a fixed timestamp, so identical arrays give
     identical bytes (same scenario, same seed: bit-identical outputs).
     """
-    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+    with zipfile.ZipFile(path, "w") as zf:
         for name in sorted(arrays):
             buf = io.BytesIO()
             np.lib.format.write_array(buf, np.asanyarray(arrays[name]), allow_pickle=False)
+            data = buf.getbuffer()
             info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_DEFLATED
-            zf.writestr(info, buf.getvalue())
+            probe = data[:PROBE_BYTES]
+            if len(zlib.compress(probe, 1)) < DEFLATE_BELOW * len(probe):
+                info.compress_type = zipfile.ZIP_DEFLATED
+                zf.writestr(info, data, compresslevel=1)
+            else:
+                info.compress_type = zipfile.ZIP_STORED
+                zf.writestr(info, data)
 
 
 def load(path: str | Path) -> dict[str, np.ndarray]:

@@ -182,3 +182,24 @@ def test_generated_headers_never_allocate_or_crash(good, tmp_path_factory, key, 
     with pytest.raises(ScenarioError) as info:
         rundir.read(folder)
     assert "trajectory.npz" in str(info.value) and "\n" not in str(info.value)
+
+
+def test_the_trajectory_stores_what_does_not_compress_and_loads_with_numpy(tmp_path):
+    """trajectory.npz: entries that deflate well (NaN, zeros, flags) are deflated, the
+    trajectories themselves stored; numpy.load reads every array back exactly; two saves
+    of the same arrays are the same bytes."""
+    rng = np.random.default_rng(0)
+    arrays = {"noisy": rng.normal(size=(4000, 9, 2)), "nan": np.full((4000, 9, 2), np.nan),
+              "zeros": np.zeros((4000, 9, 2)), "flags": np.zeros((4000, 9), bool),
+              "names": np.array(["leader_1", "follower_2"]), "steps": np.array(4000)}
+    log.save(tmp_path / "a.npz", arrays)
+    log.save(tmp_path / "b.npz", arrays)
+    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+    with zipfile.ZipFile(tmp_path / "a.npz") as zf:
+        kinds = {i.filename[:-4]: i.compress_type for i in zf.infolist()}
+    assert kinds["noisy"] == zipfile.ZIP_STORED
+    assert {kinds[k] for k in ("nan", "zeros", "flags")} == {zipfile.ZIP_DEFLATED}
+    with np.load(tmp_path / "a.npz", allow_pickle=False) as back:
+        assert sorted(back.files) == sorted(arrays)
+        for k, v in arrays.items():
+            np.testing.assert_array_equal(back[k], v, strict=True)
