@@ -253,3 +253,72 @@ def test_two_cli_runs_into_one_folder_at_once(tmp_path):
     assert files.foreign_entry(out) is None
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["seed"] in (1, 2) and manifest["complete"] is True
+
+
+def _published(dest: Path, tag: str) -> None:
+    staging = files.staging_dir(dest)
+    (staging / "who.txt").write_text(tag)
+    (staging / "metrics.json").write_text('{"complete": true}')
+    files.publish(staging, dest, complete=True)
+
+
+@pytest.mark.parametrize("replaced", [True, False])
+def test_a_folder_moved_aside_while_it_is_checked_is_read_again(tmp_path, monkeypatch,
+                                                                replaced):
+    """Another writer moving the destination aside while a command checks it (between the
+    folder's listing and its marker), then renaming its own in (or not yet): the check
+    reads the folder again instead of calling the marker a file fptfc-mj did not write
+    (the round-2 corpus: 23 of 4000 concurrent publishes raised)."""
+    import shutil
+
+    dest = tmp_path / "out"
+    _published(dest, "first")
+    real = files.read_marker
+    done = []
+
+    def interleaved(folder):
+        if Path(folder) == dest and not done:
+            done.append(1)
+            aside = tmp_path / ".out.old-other"
+            os.replace(dest, aside)              # the other writer moves it aside ...
+            found = real(folder)                 # ... while this one reads the marker
+            if replaced:
+                _published(dest, "second")      # ... and renames its own in
+            shutil.rmtree(aside)
+            return found
+        return real(folder)
+
+    monkeypatch.setattr(files, "read_marker", interleaved)
+    assert files.check_destination(dest) == dest
+    assert done
+    monkeypatch.undo()
+    _published(dest, "third")
+    assert (dest / "who.txt").read_text() == "third"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def _racer(args):
+    dest, tag, rounds = args
+    failures = []
+    for i in range(rounds):
+        try:
+            staging = files.staging_dir(Path(dest))
+            (staging / "who.txt").write_text(f"{tag} {i}")
+            (staging / "metrics.json").write_text('{"complete": true}')
+            files.publish(staging, Path(dest), complete=i % 3 != 0)
+        except Exception as exc:  # noqa: BLE001  (counted: the test asserts there are none)
+            failures.append(f"{type(exc).__name__}: {exc}")
+    return failures
+
+
+def test_many_concurrent_publishes_never_raise(tmp_path):
+    """Four writers, 150 publishes each into one folder, complete and incomplete runs
+    mixed (the .incomplete sibling too): none raises, nothing is left beside the two."""
+    dest = tmp_path / "out"
+    ctx = mp.get_context("fork")
+    with ctx.Pool(4) as pool:
+        failures = pool.map(_racer, [(str(dest), f"w{k}", 150) for k in range(4)])
+    assert [f for fs in failures for f in fs] == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "out.incomplete"]
+    assert files.foreign_entry(dest) is None and files.foreign_entry(
+        tmp_path / "out.incomplete") is None

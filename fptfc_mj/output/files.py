@@ -31,7 +31,9 @@ import os
 import re
 import secrets
 import shutil
+import stat
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from fptfc_mj.errors import OutputError
@@ -102,24 +104,23 @@ def check_destination(destination: Path | str, *, kind: str | None = None) -> Pa
     if not os.access(ancestor, os.W_OK | os.X_OK):
         raise OutputError(f"cannot write into {str(ancestor)!r}; choose another --out")
     for folder in (path, path.with_name(path.name + ".incomplete")):
-        if not folder.exists() and not folder.is_symlink():
+        look = _look(folder)
+        if look is None:
             continue
-        if folder.is_symlink() or not folder.is_dir():
+        if not look.is_dir:
             raise OutputError(f"output {str(folder)!r} exists and is not a folder; choose "
                               "another --out")
-        foreign = foreign_entry(folder)
-        if foreign is not None:
+        if look.foreign is not None:
             old = (" (a run folder of an fptfc-mj without markers looks like this: remove it "
-                   "yourself if it is one)" if not read_marker(folder) and
+                   "yourself if it is one)" if not look.marker and
                    (folder / "manifest.json").is_file() else "")
-            raise OutputError(f"output folder {str(folder)!r} holds {foreign!r}, which "
+            raise OutputError(f"output folder {str(folder)!r} holds {look.foreign!r}, which "
                               "fptfc-mj did not write; a command replaces its output "
                               f"folder's contents, so choose another --out (or move it){old}")
-        if kind is not None and any(folder.iterdir()):
-            found = read_marker(folder).get("kind")
-            if found != kind:
-                raise OutputError(f"output folder {str(folder)!r} holds a {found} folder, "
-                                  f"not a {kind} folder; choose another --out")
+        if kind is not None and not look.empty and look.marker.get("kind") != kind:
+            raise OutputError(f"output folder {str(folder)!r} holds a "
+                              f"{look.marker.get('kind')} folder, not a {kind} folder; "
+                              "choose another --out")
     return path
 
 
@@ -189,6 +190,43 @@ def _foreign_under(root: Path, rel: str, listed: set[str]) -> str | None:
         elif sub not in listed:
             return sub
     return None
+
+
+@dataclass(frozen=True)
+class _Look:
+    """One consistent reading of an existing destination."""
+
+    is_dir: bool
+    foreign: str | None
+    marker: dict
+    empty: bool
+    inode: int
+
+
+def _look(folder: Path) -> _Look | None:
+    """What ``folder`` holds (None when it does not exist), read again whenever another
+    writer moved it aside or swapped its own folder in while it was being read (a
+    published folder never changes in place, so an unchanged inode before and after the
+    reading means one folder was read)."""
+    folder = Path(folder)
+    for _ in range(PUBLISH_TRIES):
+        try:
+            before = os.stat(folder, follow_symlinks=False)
+        except FileNotFoundError:
+            return None
+        if stat.S_ISLNK(before.st_mode) or not stat.S_ISDIR(before.st_mode):
+            return _Look(False, folder.name, {}, False, before.st_ino)
+        try:
+            empty = not os.listdir(folder)
+            foreign = foreign_entry(folder)
+            marker = read_marker(folder)
+            after = os.stat(folder, follow_symlinks=False)
+        except FileNotFoundError:
+            continue        # moved aside while being read: look again
+        if after.st_ino == before.st_ino:
+            return _Look(True, foreign, marker, empty, before.st_ino)
+    raise OutputError(f"output folder {str(folder)!r} kept changing while it was read "
+                      "(other writers replacing it); try again")
 
 
 def listing(folder: Path) -> list[str]:
@@ -265,21 +303,15 @@ def publish(staging: Path, destination: Path, *, complete: bool, kind: str | Non
         old = destination.with_name(f".{destination.name}.old-{os.getpid()}-"
                                     f"{secrets.token_hex(4)}")
         moved = False
-        if destination.exists() or destination.is_symlink():
+        look = _look(destination)
+        if look is not None:
+            if look.foreign is not None:
+                raise OutputError(f"output folder {str(destination)!r} now holds "
+                                  f"{look.foreign!r}, which fptfc-mj did not write; outputs "
+                                  f"left in {str(staging)!r}")
             try:
-                before = os.stat(destination, follow_symlinks=False).st_ino
-                foreign = (foreign_entry(destination) if destination.is_dir()
-                           else destination.name)
-                after = os.stat(destination, follow_symlinks=False).st_ino
-            except FileNotFoundError:
-                continue  # another writer moved it aside while we looked: look again
-            if foreign is not None and before != after:
-                continue  # another writer swapped it while we looked: look again
-            if foreign is not None:
-                raise OutputError(f"output folder {str(destination)!r} now holds {foreign!r}, "
-                                  "which fptfc-mj did not write; outputs left in "
-                                  f"{str(staging)!r}")
-            try:
+                if os.stat(destination, follow_symlinks=False).st_ino != look.inode:
+                    continue    # another writer swapped it since: look again
                 os.replace(destination, old)
                 moved = True
             except FileNotFoundError:
