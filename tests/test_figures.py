@@ -102,3 +102,52 @@ def test_figure_flags_on_the_command_line(tmp_path, capsys):
         assert cli.main(["figures", str(out), *bad]) == 2
         err = capsys.readouterr().err
         assert flag in err and "Traceback" not in err
+
+
+def test_each_figure_is_registered_once_with_its_caption_and_paper_figure():
+    """Numbers 1-16, one function each; its files, INDEX.md line and NAMES all come from
+    that one registration."""
+    from fptfc_mj.output.figures import registry
+
+    specs = registry.specs()
+    assert list(specs) == list(range(1, 17))
+    assert len({s.draw for s in specs.values()}) == 16
+    assert len({s.stem for s in specs.values()}) == 16
+    for n, s in specs.items():
+        assert s.stem == f"fig{n:02d}_{s.draw.__name__}"
+        assert s.paper == f"Fig. {n}"
+        assert s.index_caption.endswith(f"(paper Fig. {n}" + (f", {s.differs}"
+                                                               if s.differs else "") + ").")
+        assert figures.NAMES[n] == f"{s.stem}.png" and figures.CAPTIONS[n] == s.index_caption
+    import pytest
+
+    with pytest.raises(ValueError, match="registered twice"):
+        registry.figure(1, caption="x", paper="Fig. 1")(lambda r: None)
+
+
+def test_figures_return_what_they_drew(tmp_path):
+    """Each figure function returns its figure and its data columns (one length each, or
+    the figure's own table)."""
+    from matplotlib.figure import Figure
+
+    from fptfc_mj.output.figures import registry
+    from fptfc_mj.output.figures.common import Drawn, Run
+
+    sc, arrays = short_run()
+    run = Run(arrays, sc)
+    for spec in registry.specs().values():
+        drawn = spec.draw(run)
+        assert isinstance(drawn, Drawn) and isinstance(drawn.figure, Figure), spec.name
+        assert drawn.data is None or all(np.ndim(v) == 1 for v in drawn.data.values())
+
+
+def test_importing_the_figures_package_loads_no_matplotlib():
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom fptfc_mj.output.figures import DPI, parse_formats\n"
+            "parse_formats('png,svg')\nprint(any(m.startswith('matplotlib') for m in "
+            "sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == "False"
