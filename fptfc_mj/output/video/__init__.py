@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from fptfc_mj.output.video.camera import project
-from fptfc_mj.output.video.encoder import Encoder, children_cpu_s
+from fptfc_mj.output.video.encoder import DISK_ERRORS, Encoder, children_cpu_s
 from fptfc_mj.output.video.painter import CAMERAS, Painter
 from fptfc_mj.output.video.timing import frame_samples, is_incomplete
 
@@ -116,6 +116,12 @@ def write_video(
         encodes in its own process, overlapping the rendering, so this is the part the
         pipe could not hide); the total wall time, s; and ffmpeg's CPU time per frame, ms
         (POSIX only, from ``RUSAGE_CHILDREN``).
+
+    Raises:
+        OSError: of ``path``, with errno ENOSPC, EDQUOT or EFBIG, when the disk is full,
+            over quota or over a file-size limit while the file is written (nothing is
+            left at ``path``).
+        RuntimeError: when ffmpeg fails otherwise (its last message).
     """
     path = Path(path)
     start = time.perf_counter()
@@ -155,6 +161,8 @@ def write_video(
             tmp.unlink(missing_ok=True)
     if enc.error is not None:
         tmp.unlink(missing_ok=True)
+        if isinstance(enc.error, OSError) and enc.error.errno in DISK_ERRORS:
+            raise OSError(enc.error.errno, enc.error.strerror, str(path)) from None
         raise RuntimeError(f"encoding {path} failed: {enc.error}") from enc.error
     os.replace(tmp, path)
     stats = {
