@@ -1,16 +1,27 @@
-"""Compose the scene for N robots from one robot model and the arena with dm_control.mjcf."""
+"""Compose the scene for N robots from one robot model and the arena with dm_control.mjcf.
+
+A composed scene is kept in the user's cache (:func:`cached_scene`): the next build of the
+same scene compiles the kept MJCF instead of importing dm_control and composing it again.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import hashlib
+import json
+import os
+import secrets
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from xml.etree import ElementTree
 
 import mujoco
 import numpy as np
-from dm_control import mjcf
 
 import fptfc_mj  # noqa: F401  (sets MUJOCO_GL before mujoco or dm_control load)
-from fptfc_mj import paths
+from fptfc_mj import mjsetup, paths
 
 ROLE_MATERIALS = {"leader": "role_leader", "follower": "role_follower",
                   "attacked": "role_attacked"}
@@ -113,8 +124,32 @@ def build(
         friction_compensation: add a direct force actuator ``ff_<axis>`` per axis (ctrl in
             N) through which the drive feeds forward the Coulomb friction it assumes.
 
-    With every realism argument at its default the MJCF is the ideal plant's.
+    With every realism argument at its default the MJCF is the ideal plant's. The scene
+    comes from the user's cache when it was composed before (:func:`cached_scene`).
     """
+    parameters = {
+        "initial_position": np.asarray(initial_position, float).tolist(),
+        "leaders": sorted(int(n) for n in leaders), "timestep": timestep,
+        "integrator": integrator, "servo_gain": servo_gain, "mass": mass, "radius": radius,
+        "robot_contact": None if robot_contact is None else dataclasses.asdict(robot_contact),
+        "floor_contact": None if floor_contact is None else dataclasses.asdict(floor_contact),
+        "gravity": gravity, "accel_limit": accel_limit, "speed_limit": speed_limit,
+        "force_limit": force_limit, "friction_compensation": friction_compensation}
+    return cached_scene("omni_base", parameters, ("arena", "omni_base"), lambda: _compose(
+        initial_position, leaders, timestep=timestep, integrator=integrator,
+        servo_gain=servo_gain, mass=mass, radius=radius, robot_contact=robot_contact,
+        floor_contact=floor_contact, gravity=gravity, accel_limit=accel_limit,
+        speed_limit=speed_limit, force_limit=force_limit,
+        friction_compensation=friction_compensation))
+
+
+def _compose(initial_position, leaders, *, timestep, integrator, servo_gain, mass, radius,
+             robot_contact, floor_contact, gravity, accel_limit, speed_limit, force_limit,
+             friction_compensation) -> Scene:
+    """:func:`build` itself: dm_control.mjcf composes the arena and the robots."""
+    from dm_control import mjcf
+
+    mjsetup.install()  # importing dm_control routes MuJoCo's warnings to absl: take them back
     arena = mjcf.from_path(str(paths.asset("arena", "arena.xml")))
     arena.option.timestep = timestep
     arena.option.integrator = integrator
@@ -222,6 +257,70 @@ def _add_realism(robot, chassis, *, robot_contact, floor_contact, accel_limit, s
             robot.actuator.add("general", name=f"ff_{axis}", joint=axis, dyntype="none",
                                gaintype="fixed", gainprm=(1.0,), biastype="none",
                                ctrllimited="false")
+
+
+SCENE_CACHE_ENV = "FPTFC_MJ_SCENE_CACHE"
+"""Environment variable: "0" composes every scene anew (no cache read or written)."""
+
+
+def scene_cache_dir() -> Path:
+    """Where composed scenes are kept: ``<user cache>/fptfc-mj/scenes`` (``$XDG_CACHE_HOME``
+    or ``~/.cache``), never in the repository or a run folder."""
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "fptfc-mj" / "scenes"
+
+
+def cached_scene(robot: str, parameters: dict, assets: Sequence[str],
+                 compose: Callable[[], Scene]) -> Scene:
+    """The scene ``compose()`` builds, kept in :func:`scene_cache_dir` as its MJCF, names and
+    roles, and compiled from there the next time.
+
+    The key covers everything the composition depends on: ``robot`` and ``parameters``
+    (JSON: the scenario's robot, physics and realism values the composer reads), the bytes
+    of the MJCF files in the asset folders ``assets``, the sources of the composing modules
+    (this one and ``sim/wheeled/``) and the versions of fptfc-mj, mujoco and dm_control. A
+    kept scene that cannot be read or compiled is composed again and replaced; a cache that
+    cannot be written is skipped. Same key, same MJCF string: the outputs stay bit-identical.
+    """
+    if os.environ.get(SCENE_CACHE_ENV, "1") == "0":
+        return compose()
+    path = scene_cache_dir() / f"{robot}-{_scene_key(robot, parameters, assets)}.json"
+    try:
+        kept = json.loads(path.read_text(encoding="utf-8"))
+        return Scene(xml=kept["xml"], model=mujoco.MjModel.from_xml_string(kept["xml"]),
+                     names=tuple(kept["names"]), roles=np.array(kept["roles"], np.int8))
+    except (OSError, ValueError, KeyError, TypeError):
+        pass    # not kept yet, or damaged: compose it (again)
+    scene = compose()
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(3)}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(json.dumps({"xml": scene.xml, "names": list(scene.names),
+                                   "roles": [int(r) for r in scene.roles]}), encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError:     # an unwritable cache: the scene is composed each time
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+    return scene
+
+
+def _scene_key(robot: str, parameters: dict, assets: Sequence[str]) -> str:
+    from importlib import metadata
+
+    h = hashlib.sha256(json.dumps([robot, parameters], sort_keys=True).encode())
+    for name in ("fptfc-mj", "mujoco", "dm-control"):
+        try:
+            h.update(f"{name}={metadata.version(name)};".encode())
+        except metadata.PackageNotFoundError:
+            h.update(f"{name}=none;".encode())
+    here = Path(__file__).resolve().parent
+    sources = [Path(__file__).resolve(), *sorted((here / "wheeled").glob("*.py"))]
+    for folder in assets:
+        sources += sorted(paths.ASSETS.joinpath(folder).glob("*.xml"))
+    for source in sources:
+        h.update(source.name.encode())
+        h.update(source.read_bytes())
+    return h.hexdigest()[:24]
 
 
 def build_scene(sc) -> Scene:

@@ -15,13 +15,20 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from dm_control import mjcf
 
 import fptfc_mj  # noqa: F401  (sets MUJOCO_GL before mujoco or dm_control load)
-from fptfc_mj import paths
+from fptfc_mj import mjsetup, paths
 from fptfc_mj.errors import ScenarioError
+from fptfc_mj.scenario import to_dict
 from fptfc_mj.scenario.schema import Scenario, wheeled_conflict
-from fptfc_mj.sim.model import ROBOT_BIT, ROBOT_SOLIMP, ROLE_RGBA, Scene, robot_name
+from fptfc_mj.sim.model import (
+    ROBOT_BIT,
+    ROBOT_SOLIMP,
+    ROLE_RGBA,
+    Scene,
+    cached_scene,
+    robot_name,
+)
 from fptfc_mj.sim.wheeled.kinematics import OMNI_ANGLES
 
 #: the wheeled models and their wheels, in actuator order.
@@ -73,12 +80,26 @@ def applies(sc: Scenario) -> bool:
 
 
 def build(sc: Scenario) -> Scene:
-    """The scene of ``sc`` on its wheeled model (``robots.model`` omni3 or diffdrive)."""
+    """The scene of ``sc`` on its wheeled model (``robots.model`` omni3 or diffdrive), from
+    the user's cache when it was composed before (:func:`fptfc_mj.sim.model.cached_scene`,
+    keyed by the robots, physics and collisions sections it reads)."""
     kind = sc.robots.model
     if kind not in WHEELS:
         raise ValueError(f"robots.model {kind!r} is not wheeled; wheeled models: "
                          f"{', '.join(WHEELS)}")
     check(sc)
+    parameters = {"robots": to_dict(sc.robots), "physics": to_dict(sc.physics),
+                  "collisions": to_dict(sc.realism.collisions)
+                  if sc.realism.collisions is not None else None}
+    return cached_scene(kind, parameters, ("arena", kind), lambda: _compose(sc))
+
+
+def _compose(sc: Scenario) -> Scene:
+    """:func:`build` itself: dm_control.mjcf composes the arena and the robots."""
+    from dm_control import mjcf
+
+    mjsetup.install()  # importing dm_control routes MuJoCo's warnings to absl: take them back
+    kind = sc.robots.model
     p = params(sc)
     arena = mjcf.from_path(str(paths.asset("arena", "arena.xml")))
     arena.option.timestep = sc.physics.timestep
