@@ -13,24 +13,24 @@ import numpy as np
 import pytest
 
 from fptfc_mj import cli, trajectory
+from fptfc_mj.controllers.base import FollowerController
 from fptfc_mj.errors import OutputError
 from fptfc_mj.paths import ROOT
 from fptfc_mj.sim.core import Simulation
-from fptfc_mj.studies import runner
+from fptfc_mj.studies import companions, render, runner
 from tests.conftest import PAPER, paper_with
+from tests.terminal import Tty
 
 UNSTABLE = "observer.y1=3000"      # y1 dt = 3: the Euler observer's error grows 2x per step
 SLOW_DIVERGENCE = "observer.y1=2010"    # |1 - y1 dt| = 1.01: diverges at t = 0.825 s
-#: seconds from "simulating" to well inside the loop of a LONG staged run: the start-up
-#: after that line (building the scene, loading the compiled kernels: ~0.4 s more than the
-#: numpy path, ~1 s more at a load of 10 on two cores, measured; more while a suite runs
-#: beside it at a load of 5) must have passed
-STARTUP = 4.0
 LONG = 120
 """Horizon (s) of the runs a signal interrupts: at least ~8 s of loop even on a quiet
-machine, so the signal sent STARTUP s after start lands in it (with STAGED: ~80 µs a step;
-a fused run of the paper scenario takes ~12 µs a step, and asks its stop flag every 500
-steps: ``test_stop_flag_ends_a_fused_run_after_that_chunk``)."""
+machine (with STAGED: ~80 µs a step; a fused run of the paper scenario takes ~12 µs a step,
+and asks its stop flag every 500 steps: ``test_stop_flag_ends_a_fused_run_after_that_chunk``).
+The signal is sent once the run's "simulate" bar shows (:func:`_cli_tty`), so however
+long the start-up takes on a loaded machine, it lands in the loop."""
+IN_LOOP = 1.0
+"""Seconds after the simulate bar appears before the signal (well inside the loop)."""
 STAGED_SET = "realism.sensor={noise_std: 1.0e-9}"
 """A sensor stage (a nanometre of noise) keeps a run on the stage methods, which ask the
 stop flag after every step (the tests that count polls)."""
@@ -51,6 +51,19 @@ def _cli(*args, cwd):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     return subprocess.Popen([sys.executable, "-m", "fptfc_mj.cli", *args], cwd=cwd, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _after_frames(n: int):
+    """A stop flag that turns true once ``n`` frames are rendered: only its calls from the
+    render's per-frame callback count (the loop's and the phases' are answered False)."""
+    frames = [0]
+
+    def stop() -> bool:
+        if sys._getframe(1).f_code.co_name == "on_frame":
+            frames[0] += 1
+        return frames[0] >= n
+
+    return stop
 
 
 def _quick(sc, out, **kw):
@@ -90,15 +103,14 @@ def test_signal_to_a_real_run_ends_it_cleanly(tmp_path, sig, code):
     """SIGINT also renders the MP4 of what ran (when output.video exists): it must decode."""
     out = tmp_path / "run"
     video = sig == signal.SIGINT and _has_video()
-    p = _cli("run", str(PAPER), "--out", str(out), "--no-figures", "--no-report",
-             "--horizon", str(LONG), *STAGED, *(SMALL_VIDEO if video else ("--no-video",)),
-             cwd=tmp_path)
-    first = p.stderr.readline()                 # printed once the scenario is loaded
-    assert "simulating" in first, first
-    time.sleep(STARTUP)                         # into the loop (20 s take several seconds)
-    p.send_signal(sig)
-    _, err = p.communicate(timeout=300)
-    assert p.returncode == code, err
+    run = Tty("run", str(PAPER), "--out", str(out), "--no-figures", "--no-report",
+               "--horizon", str(LONG), *STAGED, *(SMALL_VIDEO if video else ("--no-video",)),
+               cwd=tmp_path)
+    run.wait_for("simulate:")                   # the loop's bar: the start-up is over
+    time.sleep(IN_LOOP)
+    run.p.send_signal(sig)
+    rc, err = run.finish()
+    assert rc == code, err
     assert "interrupted at t = " in err and "Traceback" not in err
     assert _json(out / "metrics.json")["complete"] is False
     assert _json(out / "manifest.json")["complete"] is False
@@ -285,13 +297,7 @@ def test_stop_during_render_keeps_the_frames_and_marks_incomplete(tmp_path, monk
     monkeypatch.setitem(sys.modules, "fptfc_mj.output.video",
                         types.SimpleNamespace(write_video=fake.write_video))
     sc = paper_with("horizon=0.5", "video.fps=60", STAGED_SET)
-    polls = []
-
-    def stop():                      # the loop polls once per step (500), one check after it,
-        polls.append(1)              # then once per rendered frame
-        return len(polls) > 500 + 1 + 10
-
-    outcome = _quick(sc, tmp_path / "v", video=True, stop_flag=stop)
+    outcome = _quick(sc, tmp_path / "v", video=True, stop_flag=_after_frames(11))
     assert not outcome.complete and outcome.error == "interrupted while rendering, after 11 frames"
     m = _json(outcome.folder / "metrics.json")
     assert m["complete"] is False and m["timing"]["video"]["frames"] == 11
@@ -306,9 +312,9 @@ def test_the_reference_and_T_phi_runs_step_in_one_batch_with_the_run():
     one batch; each equals its own separate run (a second code path, batch 1)."""
     sc = paper_with("horizon=0.2", "attacks[0].start=0.05")   # report needs a 2nd run
     main, others, sim = runner.simulate(sc, report=True, figures=True, progress=False)
-    assert sim.B == 1 + 1 + len(runner.T_PHI_FACTORS) - 1
+    assert sim.B == 1 + 1 + len(companions.T_PHI_FACTORS) - 1
     alone = Simulation(sc).run().arrays
-    clean = Simulation(runner.attack_free(sc)).run().arrays
+    clean = Simulation(companions.attack_free(sc)).run().arrays
     for name in ("pos", "pos_hat", "u_applied", "attack"):
         np.testing.assert_allclose(main.arrays[name], alone[name], rtol=0, atol=1e-12)
         np.testing.assert_allclose(others["attack_free"][name], clean[name], rtol=0, atol=1e-12)
@@ -347,10 +353,10 @@ def test_render_gets_only_rows_with_finite_positions():
     arrays = {"t": np.arange(4.0), "pos": np.zeros((4, 3, 2)), "roles": np.ones(3),
               "names": np.array(["a", "b", "c"]), "steps": np.array(4)}
     arrays["pos"][2, 1, 0] = np.nan
-    cut = runner.finite_prefix(arrays)
+    cut = render.finite_prefix(arrays)
     assert cut["t"].tolist() == [0.0, 1.0] and cut["pos"].shape == (2, 3, 2)
     assert cut["roles"] is arrays["roles"] and cut["names"].size == 3 and cut["steps"] == 2
-    assert runner.finite_prefix({**arrays, "pos": np.zeros((4, 3, 2))})["t"].size == 4
+    assert render.finite_prefix({**arrays, "pos": np.zeros((4, 3, 2))})["t"].size == 4
 
 
 # ------------------------------------------------------------ every command
@@ -427,9 +433,7 @@ def test_stop_during_a_real_render(tmp_path):
     pytest.importorskip("fptfc_mj.output.video")
     sc = paper_with("horizon=0.5", "video.width=160", "video.height=120", "video.fps=20",
                     STAGED_SET)
-    polls = []
-    outcome = _quick(sc, tmp_path / "v", video=True,
-                     stop_flag=lambda: polls.append(1) or len(polls) > 500 + 1 + 3)
+    outcome = _quick(sc, tmp_path / "v", video=True, stop_flag=_after_frames(4))
     stats = _json(outcome.folder / "metrics.json")["timing"]["video"]
     assert not outcome.complete and stats["stopped"].startswith("interrupted while rendering")
     assert stats["frames"] == 4 and stats["file"] is None     # the partial MP4 was removed
@@ -488,19 +492,214 @@ def test_divergence_on_the_ode_plant_is_caught_before_inf():
 def test_second_sigint_skips_the_render_and_keeps_the_rest(tmp_path):
     pytest.importorskip("fptfc_mj.output.video")
     out = tmp_path / "run"
-    p = _cli("run", str(PAPER), "--out", str(out), "--no-figures", "--no-report", "--horizon",
-             str(LONG), *STAGED, cwd=tmp_path)
-    assert "simulating" in p.stderr.readline()
-    time.sleep(STARTUP)
-    p.send_signal(signal.SIGINT)
-    while "writing the outputs of what ran" not in (line := p.stderr.readline()):
-        assert line, "the run ended without announcing its outputs"
-    time.sleep(0.5)                      # inside a 1280x720 render of >= 1.5 s of frames
-    p.send_signal(signal.SIGINT)
-    _, err = p.communicate(timeout=300)
-    assert p.returncode == 130, err
+    run = Tty("run", str(PAPER), "--out", str(out), "--no-figures", "--no-report",
+               "--horizon", str(LONG), *STAGED, cwd=tmp_path)
+    run.wait_for("simulate:")
+    time.sleep(IN_LOOP)
+    run.p.send_signal(signal.SIGINT)
+    run.wait_for("writing the outputs of what ran")
+    run.wait_for("render:")              # the MP4's bar: inside the render
+    run.p.send_signal(signal.SIGINT)
+    rc, err = run.finish()
+    assert rc == 130, err
     m = _json(out / "metrics.json")
     assert m["complete"] is False and m["error"].startswith("interrupted at t = ")
     assert m["timing"]["video"]["stopped"].startswith("interrupted while rendering")
     assert not (out / "paper.mp4").exists()
     assert int(trajectory.load(out / "trajectory.npz")["steps"]) > 0
+
+
+# ------------------------------------------------------------ a full disk while the MP4 is written
+
+def _used(path) -> int:
+    st = os.statvfs(path)
+    return (st.f_blocks - st.f_bfree) * st.f_frsize
+
+
+@pytest.fixture
+def tmpfs(tmp_path):
+    """A real tmpfs mounted at tmp_path/disk (root only), unmounted after."""
+    if os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root (the file-size-limit test runs instead)")
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64m", "tmpfs", str(disk)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        yield disk
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], capture_output=True)
+
+
+def test_a_full_disk_while_the_mp4_is_written_exits_4_and_keeps_the_previous_run(tmpfs):
+    """The issue's reproduction on a real tmpfs: a complete run, then a rerun into the same
+    --out on a disk with room for everything but its MP4."""
+    out = tmpfs / "r"
+    base = ["run", str(PAPER), "--horizon", "1", "--no-figures", "--no-report", "--quiet",
+            "--out", str(out)]
+    first = _cli(*base, "--no-video", cwd=tmpfs.parent)
+    assert first.communicate(timeout=300) and first.returncode == 0
+    before = _files(out)
+    used = _used(tmpfs)
+    # room for the staged trajectory and model.xml (as large as the first run's) and
+    # ~100 kB more: the 1 s MP4 at 1280x720 (~370 kB) does not fit
+    size = (2 * used + 100_000 + 4095) // 4096 * 4096
+    assert subprocess.run(["mount", "-o", f"remount,size={size}", str(tmpfs)]).returncode == 0
+    second = _cli(*base, cwd=tmpfs.parent)
+    _, err = second.communicate(timeout=300)
+    assert second.returncode == 4, err
+    assert err.strip().splitlines() == [
+        f"fptfc-mj: error: the disk is full writing {out}/paper.mp4: No space left on "
+        "device; nothing was published (a previous run in the folder is kept)"]
+    assert _files(out) == before
+    assert sorted(p.name for p in tmpfs.iterdir()) == ["r"]
+
+
+def test_a_file_size_limit_on_the_encoder_is_the_disks_error(tmp_path, monkeypatch,
+                                                             restore_signals, capsys):
+    """RLIMIT_FSIZE on the real ffmpeg (the way to fill a disk without root): its SIGXFSZ
+    is EFBIG, exit 4, nothing published, the previous run kept."""
+    import resource
+
+    from fptfc_mj.output.video import encoder
+
+    out = tmp_path / "r"
+    base = ["run", str(PAPER), "--horizon", "0.5", "--no-figures", "--no-report", "--quiet",
+            "--out", str(out)]
+    assert cli.main(base + ["--no-video"]) == 0
+    before = _files(out)
+    popen = subprocess.Popen
+
+    def limited(cmd, **kw):        # the encoder's ffmpeg (reading raw frames) only
+        def limit():
+            resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
+        if "rawvideo" in cmd:
+            return popen(cmd, preexec_fn=limit, **kw)
+        return popen(cmd, **kw)
+
+    monkeypatch.setattr(encoder.subprocess, "Popen", limited)
+    capsys.readouterr()
+    assert cli.main(base) == 4
+    err = capsys.readouterr().err
+    assert err.strip().splitlines() == [
+        f"fptfc-mj: error: an output could not be written writing {out}/paper.mp4: File too "
+        "large; nothing was published (a previous run in the folder is kept)"]
+    assert _files(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+
+
+# ------------------------------------------------------------ signals while the outputs are written
+
+@pytest.mark.parametrize("module,name,where", [
+    ("fptfc_mj.trajectory", "save", "while writing the trajectory"),
+    ("fptfc_mj.output.metrics", "compute", "while computing the metrics"),
+    ("fptfc_mj.output.manifest", "build", "while writing the outputs")])
+def test_a_signal_while_the_outputs_are_written_shows_in_the_exit_code(
+        module, name, where, tmp_path, monkeypatch, restore_signals, capsys):
+    """A real SIGTERM to the command while it writes trajectory.npz, computes the metrics
+    or writes the manifest: exit 143, the run published as incomplete beside the complete
+    one before it (README, "Checking a scenario, exit codes")."""
+    import importlib
+
+    out = tmp_path / "r"
+    argv = ["run", str(PAPER), "--horizon", "0.05", "--no-video", "--no-figures",
+            "--no-report", "--quiet", "--out", str(out)]
+    assert cli.main(argv) == 0
+    before = _files(out)
+    target = importlib.import_module(module)
+    real = getattr(target, name)
+
+    def signalled(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGTERM)     # handled by the command's StopFlag
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(target, name, signalled)
+    capsys.readouterr()
+    assert cli.main(argv) == 143
+    err = capsys.readouterr().err
+    assert f"run incomplete: interrupted after the simulation, {where}" in err
+    assert "Traceback" not in err
+    assert _files(out) == before
+    partial = tmp_path / "r.incomplete"
+    m, man = _json(partial / "metrics.json"), _json(partial / "manifest.json")
+    assert m["complete"] is False and man["complete"] is False
+    assert m["error"].startswith(f"interrupted after the simulation, {where}")
+    assert int(trajectory.load(partial / "trajectory.npz")["steps"]) == 50
+
+
+# ------------------------------------------------------------ an error inside the simulation
+
+class _FailsAtStep(FollowerController):
+    """A follower controller (zero command) whose ``command`` raises a MuJoCo error at its
+    31st call, as a MuJoCo error raised inside the loop reaches Python."""
+
+    def __init__(self, scenario, n_followers: int):
+        self.n, self.calls = n_followers, 0
+
+    def reset(self, batch: int) -> None:
+        self.s0_hat = np.zeros((batch, self.n, 2))
+        self.s1_hat = np.zeros((batch, self.n, 2))
+        self.calls = 0
+
+    def observe(self, w):
+        pass
+
+    def broadcast(self):
+        return self.s0_hat, self.s1_hat
+
+    def command(self, ref, received=None):
+        import mujoco
+
+        self.calls += 1
+        if self.calls > 30:
+            raise mujoco.FatalError("mj_stackAlloc: insufficient memory (test)")
+        return np.zeros_like(self.s0_hat)
+
+    def advance(self, u, dt):
+        pass
+
+    def telemetry(self):
+        return {}
+
+
+def test_an_error_inside_the_simulation_keeps_what_ran_marked_incomplete(
+        tmp_path, restore_signals, capsys):
+    import fptfc_mj
+
+    fptfc_mj.register_controller("fails_at_step_31", _FailsAtStep)
+    out = tmp_path / "r"
+    good = _quick(paper_with("horizon=0.05"), out)
+    assert good.complete
+    before = _files(out)
+    argv = ["run", str(PAPER), "--horizon", "0.1", "--set", "controller.kind=fails_at_step_31",
+            "--no-video", "--no-figures", "--quiet", "--out", str(out)]
+    capsys.readouterr()
+    assert cli.main(argv) == 1
+    err = capsys.readouterr().err
+    assert err.strip().splitlines()[-1] == (
+        "fptfc-mj: run incomplete: the simulation failed at t = 0.0300 s: FatalError: "
+        f"mj_stackAlloc: insufficient memory (test); partial outputs in {out}.incomplete/ "
+        "(complete: false)")
+    assert "Traceback" not in err and _files(out) == before
+    partial = tmp_path / "r.incomplete"
+    m = _json(partial / "metrics.json")
+    assert m["complete"] is False and m["error"].startswith("the simulation failed at t = ")
+    assert _json(partial / "manifest.json")["complete"] is False
+    assert (partial / "REPORT.md").is_file()
+    assert int(trajectory.load(partial / "trajectory.npz")["steps"]) == 30
+
+
+def test_figures_of_an_empty_log_is_one_line_exit_2(tmp_path, restore_signals, capsys):
+    out = tmp_path / "r"
+    assert _quick(paper_with("horizon=0.02"), out).complete
+    arrays = trajectory.load(out / "trajectory.npz")
+    empty = {k: (v[:0] if v.ndim and v.shape[0] == arrays["t"].size and k not in
+                 ("roles", "names") else v) for k, v in arrays.items()}
+    empty["steps"] = np.array(0)
+    trajectory.save(out / "trajectory.npz", empty)
+    capsys.readouterr()
+    assert cli.main(["figures", str(out)]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"fptfc-mj: error: {out}/trajectory.npz: t: 0 sample(s); the figures need at least 1"]
+    assert not (out / "figures").exists()

@@ -17,6 +17,7 @@ from fptfc_mj import paths
 from fptfc_mj import trajectory as log
 from fptfc_mj.studies import runner
 from tests.conftest import PAPER, paper_with
+from tests.terminal import Tty
 
 SMALL_VIDEO = ["video.width=320", "video.height=180"]
 
@@ -86,3 +87,110 @@ def test_paper_scenario_full_horizon(tmp_path):
     proc = _cli("run", str(PAPER), "--out", str(out), "--quiet", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert iio.improps(out / "paper.mp4").shape[0] == 600
+
+
+# ------------------------------------------------------------ the Python API as a user runs it
+
+def _first_python_block(text: str, after: str = "") -> str:
+    start = text.index(after) if after else 0
+    begin = text.index("```python\n", start) + len("```python\n")
+    return text[begin:text.index("```", begin)]
+
+
+API_BLOCKS = {
+    "README": lambda: _first_python_block((paths.ROOT / "README.md").read_text(),
+                                          "## Python API and plug-ins"),
+    "docs/api.md": lambda: _first_python_block((paths.ROOT / "docs" / "api.md").read_text()),
+}
+
+
+@pytest.mark.parametrize("how", ["file", "stdin"])
+@pytest.mark.parametrize("doc", sorted(API_BLOCKS))
+def test_the_documented_api_block_runs_as_a_script(doc, how, tmp_path):
+    """The block as a user saves it (no ``if __name__ == "__main__":`` guard) returns, from a
+    file and from stdin, having written its run folder with the MP4 and the figures (drawn
+    by a child process beside the render: nothing re-imports the script)."""
+    block = API_BLOCKS[doc]()
+    assert "run_scenario" in block and "__main__" not in block
+    (tmp_path / "scenarios").symlink_to(paths.SCENARIOS)
+    script = tmp_path / "mine.py"
+    script.write_text(block)
+    env = dict(os.environ, PYTHONPATH=str(paths.ROOT))
+    cmd = [sys.executable, str(script)] if how == "file" else [sys.executable, "-"]
+    with open(script) as stdin:
+        proc = subprocess.run(cmd, cwd=tmp_path, env=env, stdin=stdin if how == "stdin" else
+                              subprocess.DEVNULL, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    out = tmp_path / "renders" / "mine"
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["complete"] is True
+    assert (out / "paper.mp4").is_file() and (out / "figures" / "INDEX.md").is_file()
+    assert len(list((out / "figures").glob("fig*.png"))) == 16
+
+
+def _modules_after(argv: list[str], cwd: Path) -> tuple[int, set[str]]:
+    """(exit code, every module imported) of the CLI run in a fresh process with ``argv``."""
+    code = ("import json, sys\nfrom fptfc_mj import cli\nrc = cli.main(sys.argv[1:])\n"
+            "print(json.dumps([rc, sorted(sys.modules)]))")
+    env = dict(os.environ, PYTHONPATH=str(paths.ROOT))
+    proc = subprocess.run([sys.executable, "-c", code, *argv], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=300)
+    rc, modules = json.loads(proc.stdout.strip().splitlines()[-1])
+    return rc, set(modules)
+
+
+def _has(modules: set[str], package: str) -> bool:
+    return any(m == package or m.startswith(package + ".") for m in modules)
+
+
+def test_commands_import_only_what_they_use(tmp_path):
+    """The smallest run loads no plotting, no k-d trees, no optimiser and no video stack;
+    ``check`` not even the simulator's scene composer."""
+    rc, mods = _modules_after(["run", str(PAPER), "--horizon", "0.01", "--no-video",
+                               "--no-figures", "--no-report", "--quiet", "--out",
+                               str(tmp_path / "r")], tmp_path)
+    assert rc == 0
+    for package in ("matplotlib", "scipy.spatial", "optuna", "fptfc_mj.output.video",
+                    "imageio", "imageio_ffmpeg", "fptfc_mj.output.figures.common"):
+        assert not _has(mods, package), package
+    rc, mods = _modules_after(["check", str(PAPER)], tmp_path)
+    assert rc == 0
+    for package in ("matplotlib", "scipy.spatial", "optuna", "fptfc_mj.output.video",
+                    "dm_control", "fptfc_mj.sim"):
+        assert not _has(mods, package), package
+
+
+def test_metrics_time_every_phase_of_the_run_folder(tmp_path):
+    sc = paper_with("horizon=0.1", *SMALL_VIDEO, "attacks[0].start=0.02")
+    outcome = runner.run(sc, tmp_path / "r", progress=False)
+    phases = json.loads((outcome.folder / "metrics.json").read_text())["timing"]["phases"]
+    assert set(runner.PHASES) <= set(phases) and all(v >= 0 for v in phases.values())
+    assert outcome.metrics["timing"]["phases"] == phases
+
+
+def test_a_horizon_without_a_control_step_is_one_line_exit_2(tmp_path):
+    proc = _cli("run", str(PAPER), "--horizon", "1e-10", "--out", str(tmp_path / "r"),
+                cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        "fptfc-mj: error: horizon: 1e-10 s holds no control step of 0.001 s: nothing to "
+        "simulate (give at least 0.001)"]
+    assert list(tmp_path.iterdir()) == []
+
+
+PHASE_LINES = ("loading the simulator and the scenario", "preparing the simulation", "writing trajectory.npz and model.xml",
+               "computing the metrics", "drawing Figures 1-16", "rendering the MP4",
+               "writing REPORT.md, manifest.json and metrics.json")
+
+
+def test_every_phase_shows_a_status_line_on_a_terminal_and_nothing_off_it(tmp_path):
+    argv = ["run", str(PAPER), "--horizon", "0.1", *(f"--set={s}" for s in SMALL_VIDEO)]
+    tty = Tty(*argv, "--out", str(tmp_path / "tty"), cwd=tmp_path)
+    rc, err = tty.finish()
+    assert rc == 0, err
+    for line in PHASE_LINES:
+        assert f"fptfc-mj: {line}" in err, (line, err)
+    piped = _cli(*argv, "--out", str(tmp_path / "pipe"), cwd=tmp_path)
+    assert piped.returncode == 0, piped.stderr
+    assert not any(line in piped.stderr for line in PHASE_LINES), piped.stderr
+    assert "%|" not in piped.stderr                      # no bars either

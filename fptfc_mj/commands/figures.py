@@ -10,6 +10,8 @@ from pathlib import Path
 from fptfc_mj.commands import common
 
 HELP = "draw the paper's Figures 1-16 from a run folder (trajectory.npz + manifest.json)"
+MIN_SAMPLES = 1
+"""Samples a run folder needs for its figures (an empty log has nothing to draw)."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -30,8 +32,9 @@ def load_run(folder: Path):
 
 
 def main(args) -> int:
+    from fptfc_mj.errors import ScenarioError
     from fptfc_mj.output import figures, files, rundir
-    from fptfc_mj.studies import runner
+    from fptfc_mj.studies import companions
 
     only = None
     if args.only:
@@ -48,10 +51,13 @@ def main(args) -> int:
     out = common.destination(args.out, Path(folder) / "figures")
     run = rundir.read(folder)
     arrays, sc = run.arrays, run.scenario
+    if arrays["t"].size < MIN_SAMPLES:
+        raise ScenarioError(f"{folder}/trajectory.npz: t", f"{arrays['t'].size} sample(s); the "
+                            f"figures need at least {MIN_SAMPLES}")
     complete = int(arrays["steps"]) * sc.physics.timestep * sc.physics.control_divisor >= \
         sc.horizon - 1e-9
     skip = args.no_variants or not complete or (only is not None and 8 not in only)
-    variants = None if skip else runner.t_phi_variants(sc, arrays)
+    variants = None if skip else companions.t_phi_variants(sc, arrays)
     staging = files.staging_dir(out, kind="figures")
     try:
         if only is not None and out.is_dir():  # keep the figures not redrawn

@@ -42,6 +42,9 @@ def warn_preconditions(sc) -> None:
 
 
 def main(args) -> int:
+    from fptfc_mj.studies.feedback import Feedback
+
+    Feedback(not args.quiet).status("loading the simulator and the scenario")
     from fptfc_mj.studies import runner
 
     stop = common.StopFlag().install()
@@ -49,6 +52,7 @@ def main(args) -> int:
     from fptfc_mj.sim import plants
 
     plants.factory(sc, args.plant)          # an unknown plant is bad input, before any work
+    runner.check_horizon(sc)
     expectations = common.expectations(args, sc)
     formats, dpi = common.figure_options(args)
     out = common.destination(args.out, Path("renders") / sc.name)
@@ -74,6 +78,8 @@ def main(args) -> int:
               f"{common.fmt(o[key], why.get('overall.' + key))} m, estimated "
               f"{common.fmt(o['max_pos_error_hat_after_T_phi'])} m; envelope "
               f"violations (estimated) {o['envelope_violations_estimated']}")
+        if stop.exit_code():         # a signal after the folder was published
+            return stop.exit_code()
         if not passed:
             return common.EXIT_EXPECTATION
         return common.EXIT_VIDEO if video_failed else common.EXIT_OK

@@ -1,26 +1,38 @@
-"""Run a scenario end to end: step loop, then trajectory, model, metrics, video, figures,
-REPORT.md and manifest, published atomically into the output folder."""
+"""Run a scenario end to end into its run folder, one phase after another (:class:`RunFolder`):
+simulate, write, judge, draw, render, publish."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
-import errno
-import gc
 import os
+import re
+import shutil
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from fptfc_mj import trajectory as log
+from fptfc_mj.errors import ScenarioError
 from fptfc_mj.output import files, manifest, metrics
 from fptfc_mj.scenario import Scenario
+from fptfc_mj.scenario.derived import derived
 from fptfc_mj.sim.core import Simulation
+from fptfc_mj.studies import companions as extra_runs
+from fptfc_mj.studies.drawing import Drawing
+from fptfc_mj.studies.feedback import Feedback
+from fptfc_mj.studies.render import render
+
+PHASES = ("simulate", "write", "judge", "draw", "render", "publish")
+"""The phases of a run folder, each timed into ``metrics.json``'s ``timing.phases``."""
 
 
 @dataclass
 class RunOutcome:
+    """What :func:`run` wrote: the folder it published, whether the run is complete (and
+    why not), its metrics, the video's stats and the judged expectations."""
+
     folder: Path
     complete: bool
     error: str | None
@@ -29,292 +41,328 @@ class RunOutcome:
     expectations: list = dataclasses.field(default_factory=list)
 
 
-T_PHI_FACTORS = (0.5, 1.0, 1.5, 2.0)
-"""Fig. 8's prescribed times, as multiples of the scenario's T_phi."""
-
-
-def attack_free(sc: Scenario) -> Scenario:
-    """The same scenario without its attacks (the reference of metrics.attack_effect)."""
-    return dataclasses.replace(sc, attacks=())
-
-
-def t_phi_scenarios(sc: Scenario, *, factors=T_PHI_FACTORS) -> list[tuple[float, Scenario]]:
-    """Fig. 8's variants of ``sc``: (T_phi, the scenario with it), T_phi = T_phi(sc) x
-    ``factors``, over the same horizon as ``sc`` (so that they step in one batch with it)."""
-    T0 = sc.performance.T_phi
-    return [(T0 * f, sc if f == 1.0 else dataclasses.replace(
-        sc, performance=dataclasses.replace(sc.performance, T_phi=T0 * f))) for f in factors]
-
-
-def t_phi_window(sc: Scenario, *, factors=T_PHI_FACTORS) -> int:
-    """Control steps Fig. 8 shows: min(horizon, largest T_phi + 3 s)."""
-    dt = sc.physics.timestep * sc.physics.control_divisor
-    horizon = min(sc.horizon, max(sc.performance.T_phi * f for f in factors) + 3.0)
-    return max(1, int(round(horizon / dt)))
-
-
-def cut(arrays: dict, n: int) -> dict:
-    """The first ``n`` samples of a run's arrays."""
-    K = arrays["t"].size
-    out = {k: (v[:n] if getattr(v, "ndim", 0) and v.shape[0] == K else v)
-           for k, v in arrays.items()}
-    out["steps"] = np.array(min(n, int(arrays["steps"])))
-    return out
-
-
-def t_phi_variants(sc: Scenario, arrays: dict | None = None, *, factors=T_PHI_FACTORS,
-                   plant: str = "mujoco", runs: dict | None = None
-                   ) -> list[tuple[float, dict, Scenario]]:
-    """Fig. 8's runs of ``sc`` differing only in T_phi: (T_phi, arrays cut to
-    :func:`t_phi_window`, scenario). ``arrays`` (a run of ``sc`` itself) stands in for the
-    factor 1 run; ``runs`` maps T_phi to arrays already simulated (the runner's batch);
-    the others are simulated here, together in one batch."""
-    n = t_phi_window(sc, factors=factors)
-    dt = sc.physics.timestep * sc.physics.control_divisor
-    have = dict(runs or {})
-    if arrays is not None:
-        have[sc.performance.T_phi] = arrays
-    todo = [(T, v) for T, v in t_phi_scenarios(sc, factors=factors) if T not in have]
-    if todo:
-        short = [dataclasses.replace(v, horizon=n * dt) for _, v in todo]
-        results = Simulation(short, plant=plant).run()
-        results = results if isinstance(results, list) else [results]
-        for (T, _), r in zip(todo, results):
-            have[T] = r.arrays
-    return [(T, cut(have[T], n), dataclasses.replace(v, horizon=n * dt))
-            for T, v in t_phi_scenarios(sc, factors=factors)]
-
-
-def companions(sc: Scenario, *, report: bool, figures: bool) -> list[tuple[str, Scenario]]:
-    """The runs a run folder takes besides ``sc`` itself, stepped in one batch with it:
-    the attack-free reference of REPORT.md's attack effect, and Fig. 8's T_phi variants."""
-    out = []
-    if report and sc.attacks:
-        out.append(("attack_free", attack_free(sc)))
-    if figures:
-        out += [(f"T_phi={T!r}", v) for T, v in t_phi_scenarios(sc) if v is not sc]
-    return out
-
-
-def simulate(sc: Scenario, *, plant: str = "mujoco", report: bool = True,
-             figures: bool = True, progress: bool = True, stop_flag=None):
-    """Run ``sc`` and its :func:`companions` in one batch: (its RunResult, the companions'
-    arrays by name, or None where they did not complete, and the Simulation)."""
-    extra = companions(sc, report=report, figures=figures)
-    sim = Simulation([sc] + [v for _, v in extra], plant=plant,
-                     threads=min(2, os.cpu_count() or 1))
-    bar = _bar(sim.K, progress, "simulate")
-    done = [0]
-
-    def tick(n: int) -> None:
-        bar.update(n - done[0]) if bar else None
-        done[0] = n
-
-    results = sim.run(progress=tick if bar else None, stop_flag=stop_flag)
-    if bar:
-        bar.close()
-    results = results if isinstance(results, list) else [results]
-    others = {name: (r.arrays if r.complete else None) for (name, _), r in zip(extra,
-                                                                                results[1:])}
-    main = results[0]
-    if len(results) > 1:     # the loop time of the run itself, not of its companions
-        main.loop_seconds = sim.loop_seconds / len(results)
-    return main, others, sim
-
-
 def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
         report: bool = True, progress: bool = True, stop_flag=None, source: str | None = None,
         overrides: list[str] = (), plant: str = "mujoco", expectations=(),
         figure_formats: tuple[str, ...] = ("png",), dpi: int | None = None) -> RunOutcome:
     """Simulate ``sc`` on ``plant`` ("mujoco", "ode" or a registered plant) and write its
-    outputs to ``out`` (see README, "Outputs").
+    run folder ``out`` (see README, "Outputs", and :class:`RunFolder`).
 
     With ``report``, REPORT.md judges the paper's claims; when the scenario has attacks this
     takes one more run without them (the attack's effect is the difference). With
     ``figures``, Figures 1-16 go to ``out/figures/`` (Fig. 8 takes T_phi variants). Those
-    runs step in one batch with the run itself (:func:`simulate`).
+    runs step in one batch with the run itself (:func:`simulate`). ``expectations``
+    (fptfc_mj.studies.expect) are judged on the metrics at the end and recorded in
+    metrics.json; the outcome lists the results. ``progress`` shows a status line per phase
+    and bars on a terminal.
+
+    Raises ScenarioError when the horizon holds no control step and OutputError when
+    ``out`` holds something other than a run, both before simulating; OSError when an
+    output cannot be written (nothing is published then).
+    """
+    return RunFolder(sc, out, video=video, figures=figures, report=report, plant=plant,
+                     progress=progress, stop_flag=stop_flag, source=source,
+                     overrides=overrides, expectations=expectations,
+                     figure_formats=figure_formats, dpi=dpi).run()
+
+
+def check_horizon(sc: Scenario) -> None:
+    """ScenarioError naming ``horizon`` when it holds no control step (nothing to run)."""
+    facts = derived(sc)
+    if facts.K == 0:
+        raise ScenarioError("horizon", f"{sc.horizon:g} s holds no control step of "
+                            f"{facts.dt:g} s: nothing to simulate (give at least "
+                            f"{facts.dt:g})")
+
+
+def simulate(sc: Scenario, *, plant: str = "mujoco", report: bool = True,
+             figures: bool = True, progress: bool = True, stop_flag=None,
+             feedback: Feedback | None = None):
+    """Run ``sc`` and its companions (:func:`fptfc_mj.studies.companions.companions`) in one
+    batch: (its RunResult, the companions' arrays by name, or None where they did not
+    complete, and the Simulation).
+
+    An exception the simulation raises while stepping (a MuJoCo error in the compiled
+    loop, a plug-in controller's) ends it there: the steps done so far are kept and every
+    variant still running is marked incomplete with that error (:func:`failed_results`).
+    """
+    feedback = feedback or Feedback(progress)
+    extra = extra_runs.companions(sc, report=report, figures=figures)
+    feedback.status("preparing the simulation (the scene, the compiled kernels)")
+    sim = Simulation([sc] + [v for _, v in extra], plant=plant,
+                     threads=min(2, os.cpu_count() or 1))
+    bar = feedback.bar(sim.K, "simulate", "step")
+    done = [0]
+
+    def tick(n: int) -> None:
+        bar.update(n - done[0])
+        done[0] = n
+
+    start = time.perf_counter()
+    try:
+        results = sim.run(progress=tick if bar is not None else None, stop_flag=stop_flag)
+        results = results if isinstance(results, list) else [results]
+        loop_seconds = sim.loop_seconds
+    except Exception as exc:  # noqa: BLE001  (what ran is kept, marked incomplete)
+        loop_seconds = time.perf_counter() - start
+        results = failed_results(sim, exc, loop_seconds)
+    finally:
+        if bar is not None:
+            bar.close()
+    others = {name: (r.arrays if r.complete else None) for (name, _), r in zip(extra,
+                                                                                results[1:])}
+    main = results[0]
+    if len(results) > 1:     # the loop time of the run itself, not of its companions
+        main.loop_seconds = loop_seconds / len(results)
+    return main, others, sim
+
+
+def failed_results(sim: Simulation, exc: Exception, seconds: float) -> list:
+    """Every variant's RunResult after ``sim.run`` raised ``exc`` ``seconds`` into the
+    loop: the steps each had done, and those still running marked incomplete with
+    ``exc`` (a variant that had already stopped keeps its own error). Raises ``exc``
+    again when not even that can be read."""
+    try:
+        results = sim.results()
+    except Exception:  # noqa: BLE001
+        raise exc from None
+    what = (str(exc).strip().splitlines() or [""])[0][:300]
+    out = []
+    for r in results:
+        r = dataclasses.replace(r, loop_seconds=seconds / len(results))
+        if r.error is None:
+            t = int(r.arrays["steps"]) * sim.dt
+            r = dataclasses.replace(r, complete=False, error=f"the simulation failed at t = "
+                                    f"{t:.4f} s: {type(exc).__name__}: {what}")
+        out.append(r)
+    return out
+
+
+class RunFolder:
+    """One run folder, written phase by phase into a staging folder beside ``out`` and
+    then published (:func:`fptfc_mj.output.files.publish`):
+
+    1. ``simulate``: the run, with its companions in one batch (REPORT.md's attack-free
+       reference, Fig. 8's T_phi variants);
+    2. ``write``: ``trajectory.npz`` and ``model.xml``;
+    3. ``judge``: the metrics, and the attack's effect against the reference run;
+    4. ``draw``: Figures 1-16 and their INDEX.md. With an MP4 to render and a second
+       core, in a child process started by module path right after the simulation, so
+       that they draw while this process writes, judges and renders; else here, in turn;
+    5. ``render``: the MP4;
+    6. ``publish``: the expectations, REPORT.md, manifest.json and metrics.json (with each
+       phase's wall time in ``timing.phases``, s), then the folder renamed into place.
 
     A stop request (``stop_flag()`` true: SIGINT / SIGTERM) during the simulation ends it at
     that step; the partial run is still written, its MP4 and figures included. A request
-    that comes after that (a second Ctrl-C, or the first one after the simulation finished)
-    ends the MP4 and marks the run incomplete (see commands.common.StopFlag).
-
-    ``expectations`` (fptfc_mj.studies.expect) are judged on the metrics at the end and
-    recorded in metrics.json; the outcome lists the results.
-
-    Raises OutputError before simulating when ``out`` holds something other than a run.
+    that comes after the simulation ended (a second Ctrl-C, or the first one after it
+    finished) skips the draw and render still to come (an MP4 being rendered ends at its
+    frame, figures being drawn are cancelled), writes the rest and marks the run
+    incomplete (see commands.common.StopFlag). Nothing of this needs the caller's
+    ``if __name__ == "__main__":`` guard.
     """
-    out = files.check_destination(out)
-    result, others, sim = simulate(sc, plant=plant, report=report, figures=figures,
-                                   progress=progress, stop_flag=stop_flag)
-    staging = files.staging_dir(out)
-    writing = None
-    try:
-        def write_run() -> dict:
-            files.write_via(staging / "trajectory.npz", lambda tmp: log.save(tmp, result.arrays))
-            files.write_text(staging / "model.xml", result.scene.xml)
-            return metrics.compute(result.arrays, sc, loop_seconds=result.loop_seconds,
-                                   complete=result.complete, error=result.error)
 
-        # with a video, the trajectory, model and metrics are written while the frames
-        # render (zlib and numpy release the GIL: ~2 s of the main job off its path)
-        writing = _Beside(write_run) if video else None
-        m = None if writing else write_run()
-        complete, error = result.complete, result.error
-        late_stop = _later(stop_flag)
-        if not result.complete and progress and (video or figures):
+    def __init__(self, sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
+                 report: bool = True, plant: str = "mujoco", progress: bool = True,
+                 stop_flag=None, source: str | None = None, overrides=(), expectations=(),
+                 figure_formats: tuple[str, ...] = ("png",), dpi: int | None = None):
+        check_horizon(sc)
+        self.out = files.check_destination(out)
+        self.sc, self.plant, self.stop_flag = sc, plant, stop_flag
+        self.video, self.figures, self.report = video, figures, report
+        self.source, self.overrides = source, list(overrides)
+        self.expectations = list(expectations)
+        self.formats, self.dpi = tuple(figure_formats), dpi
+        self.feedback = Feedback(progress)
+        self.progress = progress
+        self.timing: dict[str, float] = {}
+        self.staging: Path | None = None
+        self.drawing: Drawing | None = None
+        self.video_stats: dict | None = None
+        self.complete, self.error = True, None
+        self._late = None
+
+    # ------------------------------------------------------------------ the phases
+    def run(self) -> RunOutcome:
+        """Every phase in turn; the staging folder (and a figures process) go on failure."""
+        self.simulate()
+        self.staging = files.staging_dir(self.out)
+        try:
+            beside = self.figures and self.video and (os.cpu_count() or 1) >= 2
+            if beside:
+                self.draw(beside=True)
+            self.write()
+            self.judge()
+            if self.figures and not beside:
+                self.draw(beside=False)
+            if self.video:
+                self.render()
+            if self.drawing is not None:
+                self.finish_drawing()
+            return self.publish()
+        except OSError as exc:
+            self._discard()
+            raise self._where(exc) from None
+        except BaseException:
+            self._discard()
+            raise
+
+    def simulate(self) -> None:
+        with self._phase("simulate"):
+            self.result, self.others, self.sim = simulate(
+                self.sc, plant=self.plant, report=self.report, figures=self.figures,
+                stop_flag=self.stop_flag, feedback=self.feedback)
+        self.complete, self.error = self.result.complete, self.result.error
+        self._late = _later(self.stop_flag)
+        if not self.complete and self.progress and (self.video or self.figures):
             print("fptfc-mj: writing the outputs of what ran; Ctrl-C again skips the MP4 and "
                   "figures", file=sys.stderr, flush=True)
 
-        def interrupt(reason: str) -> None:
-            nonlocal complete, error
-            complete, error = False, error or reason
-            m["complete"], m["error"] = complete, error
+    def write(self) -> None:
+        with self._phase("write", "writing trajectory.npz and model.xml"):
+            files.write_via(self.staging / "trajectory.npz",
+                            lambda tmp: log.save(tmp, self.result.arrays))
+            files.write_text(self.staging / "model.xml", self.result.scene.xml)
+        self._stopped("while writing the trajectory")
 
-        drawing = None
-        if figures:
+    def judge(self) -> None:
+        with self._phase("judge", "computing the metrics"):
+            r = self.result
+            self.m = metrics.compute(r.arrays, self.sc, loop_seconds=r.loop_seconds,
+                                     complete=r.complete, error=r.error)
+            clean = self.others.get("attack_free")
+            if self.report and r.complete and self.sc.attacks and clean is not None:
+                self.m["overall"].update(metrics.attack_effect(r.arrays, clean, self.sc))
+        self._stopped("while computing the metrics")
+
+    def draw(self, *, beside: bool) -> None:
+        if self._stopped("before the figures") or self.result.arrays["t"].size == 0:
+            return          # (a simulation that failed at its first step has nothing to draw)
+        where = "beside the MP4, in a child process" if beside else "here"
+        with self._phase("draw", f"drawing Figures 1-16 ({where})"):
             variants = None
-            if complete:
-                runs = {v.performance.T_phi: others[name] for name, v in
-                        companions(sc, report=False, figures=True) if others.get(name) is not None}
-                variants = t_phi_variants(sc, result.arrays, plant=plant, runs=runs)
-            # drawn while the frames render (another core), else here
-            drawing = Figures(result.arrays, sc, staging / "figures", variants,
-                              background=video, formats=figure_formats, dpi=dpi)
-        stats = None
-        if video:
-            stats = _render(sc, sim.dt, result, staging, progress, late_stop)
-            m = writing.result()
-            writing = None
-            m["timing"]["video"] = stats
-            if stats.get("stopped"):
-                interrupt(stats["stopped"])
-        if report and result.complete and sc.attacks:
-            clean = others.get("attack_free")
-            if clean is not None:
-                m["overall"].update(metrics.attack_effect(result.arrays, clean, sc))
-        if drawing is not None:
-            if late_stop is not None and late_stop():
-                drawing.cancel()
-                interrupt("interrupted after the simulation; the figures still to come skipped")
-            else:
-                drawing.wait()
+            if self.result.complete:
+                runs = {v.performance.T_phi: self.others[name] for name, v in
+                        extra_runs.companions(self.sc, report=False, figures=True)
+                        if self.others.get(name) is not None}
+                variants = extra_runs.t_phi_variants(self.sc, self.result.arrays,
+                                                     plant=self.plant, runs=runs)
+            self.drawing = Drawing(self.result.arrays, self.sc, self.staging / "figures",
+                                   variants, formats=self.formats, dpi=self.dpi,
+                                   beside=beside)
+
+    def render(self) -> None:
+        if self._stopped("before the MP4"):
+            return
+        with self._phase("render"):
+            self.feedback.status("rendering the MP4")
+            self.video_stats = render(self.sc, self.sim.dt, self.result.scene.xml,
+                                      self.result.arrays, self.staging,
+                                      feedback=self.feedback, stop_flag=self._late)
+        if self.video_stats.get("stopped"):
+            self._incomplete(self.video_stats["stopped"])
+
+    def finish_drawing(self) -> None:
+        """Wait for a figures process (a stop cancels it); its own time is ``draw``'s."""
+        start = time.perf_counter()
+        if self.drawing.running():
+            self.feedback.status("waiting for the figures")
+        finished = self.drawing.wait(stop_flag=self._late)
+        self.timing["draw_wait"] = time.perf_counter() - start
+        if self.drawing.seconds is not None:
+            self.timing["draw"] = self.drawing.seconds
+        if not finished:
+            self._incomplete("interrupted after the simulation; the figures still to come "
+                             "skipped")
+
+    def publish(self) -> RunOutcome:
+        self._stopped("while writing the outputs")
+        start = time.perf_counter()
+        self.feedback.status("writing " + ("REPORT.md, " if self.report else "")
+                             + f"manifest.json and metrics.json into {self.out}/")
+        if self.video_stats is not None:
+            self.m["timing"]["video"] = self.video_stats
+        before = (self.complete, self.error)
+        judged = self._records()
+        self._stopped("while writing the outputs")
+        if (self.complete, self.error) != before:   # a stop came while they were written
+            judged = self._records()
+        self.timing["publish"] = time.perf_counter() - start
+        self.m["timing"]["phases"] = {name: self.timing[name] for name in
+                                      (*PHASES, "draw_wait") if name in self.timing}
+        files.write_json(self.staging / "metrics.json", self.m)
+        folder = files.publish(self.staging, self.out, complete=self.complete)
+        return RunOutcome(folder, self.complete, self.error, self.m, self.video_stats, judged)
+
+    def _records(self) -> list:
+        """The expectations judged, REPORT.md and manifest.json, as the run stands now."""
+        m = self.m
+        m["complete"], m["error"] = self.complete, self.error
         judged = []
-        if expectations:
+        if self.expectations:
             from fptfc_mj.studies import expect
 
-            judged = expect.judge_all(list(expectations), m, sc.name)
+            judged = expect.judge_all(self.expectations, m, self.sc.name)
             m["expectations"] = [expect.as_dict(r) for r in judged]
-        files.write_json(staging / "metrics.json", m)
-        if report:
+        if self.report:
             from fptfc_mj.output import report as rep
 
-            rep.write(staging / "REPORT.md", m,
-                      title=f"Claims of the paper on '{sc.name}' ({sc.controller.kind})")
-        files.write_json(staging / "manifest.json", manifest.build(
-            sc, staging, source=source, overrides=list(overrides), complete=complete,
-            plant=plant))
-        folder = files.publish(staging, out, complete=complete)
-    except BaseException:
-        import shutil
+            rep.write(self.staging / "REPORT.md", m, title=f"Claims of the paper on "
+                      f"'{self.sc.name}' ({self.sc.controller.kind})")
+        files.write_json(self.staging / "manifest.json", manifest.build(
+            self.sc, self.staging, source=self.source, overrides=self.overrides,
+            complete=self.complete, plant=self.plant))
+        return judged
 
-        if writing is not None:
-            writing.join()
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
-    return RunOutcome(folder, complete, error, m, stats, judged)
+    # ------------------------------------------------------------------ helpers
+    def _discard(self) -> None:
+        """The staging folder (and a figures process) go: nothing is published."""
+        if self.drawing is not None:
+            self.drawing.cancel()
+        shutil.rmtree(self.staging, ignore_errors=True)
 
-
-class _Beside:
-    """``fn()`` run in a thread beside the caller; :meth:`result` waits and returns its
-    value or raises what it raised."""
-
-    def __init__(self, fn):
-        import threading
-
-        self._value = self._error = None
-        self._thread = threading.Thread(target=self._run, args=(fn,), daemon=True,
-                                        name="fptfc-write-run")
-        self._thread.start()
-
-    def _run(self, fn) -> None:
+    def _where(self, exc: OSError) -> OSError:
+        """``exc`` naming the file in the destination folder rather than in the staging
+        folder, without a temporary name's decoration."""
         try:
-            self._value = fn()
-        except BaseException as exc:  # noqa: BLE001  (raised again by result())
-            self._error = exc
+            rel = Path(exc.filename).relative_to(self.staging)
+        except (TypeError, ValueError):
+            return exc
+        name = re.sub(r"^\.(.+?)(\.\d+\.[0-9a-f]+\.tmp|\.partial)$", r"\1", rel.name)
+        shown = self.out / rel.parent / name
+        return OSError(exc.errno, exc.strerror, str(shown))
 
-    def join(self) -> None:
-        self._thread.join()
+    @contextlib.contextmanager
+    def _phase(self, name: str, status: str | None = None):
+        if status is not None:
+            self.feedback.status(status)
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.timing[name] = self.timing.get(name, 0.0) + time.perf_counter() - start
 
-    def result(self):
-        self._thread.join()
-        if self._error is not None:
-            raise self._error
-        return self._value
+    def _stopped(self, where: str) -> bool:
+        """Whether a stop came after the simulation; the first one seen marks the run
+        incomplete, saying ``where`` it came and what it skips."""
+        if self._late is None or not self._late():
+            return False
+        skipped = [what for what, todo in (
+            ("the MP4", self.video and self.video_stats is None),
+            ("the figures", self.figures and self.drawing is None)) if todo]
+        self._incomplete(f"interrupted after the simulation, {where}"
+                         + (f"; {' and '.join(skipped)} skipped" if skipped else ""))
+        return True
 
-
-class Figures:
-    """Figures 1-16 of a run drawn into ``folder``: in a child process when ``background``
-    (the parent renders the MP4 meanwhile; :meth:`wait` joins it and raises what it raised),
-    else at once."""
-
-    def __init__(self, arrays: dict, sc: Scenario, folder: Path, variants, *,
-                 background: bool, formats: tuple[str, ...] = ("png",), dpi: int | None = None):
-        self.process = None
-        options = {"formats": tuple(formats), "dpi": dpi}
-        if not background or (os.cpu_count() or 1) < 2:
-            _draw(arrays, sc, folder, variants, options)
-            return
-        import multiprocessing as mp
-
-        ctx = mp.get_context("spawn")
-        self.receive, send = ctx.Pipe(duplex=False)
-        self.process = ctx.Process(target=_draw_child, args=(send, arrays, sc, folder,
-                                                             variants, options), daemon=True)
-        self.process.start()
-        send.close()
-
-    def wait(self) -> None:
-        if self.process is None:
-            return
-        failure = self.receive.recv() if self.receive.poll(None) else None
-        self.process.join()
-        if failure is None and self.process.exitcode != 0:
-            failure = f"the figures' process ended with exit code {self.process.exitcode}"
-        if failure:
-            raise RuntimeError(f"drawing the figures failed: {failure}")
-
-    def cancel(self) -> None:
-        if self.process is not None and self.process.is_alive():
-            self.process.terminate()
-            self.process.join()
-
-
-def _draw(arrays, sc, folder, variants, options: dict) -> None:
-    from fptfc_mj.output import figures as figs
-
-    dpi = figs.DPI if options.get("dpi") is None else options["dpi"]
-    figs.draw_all(arrays, sc, folder, variants=variants, formats=options["formats"], dpi=dpi)
-
-
-def _draw_child(send, arrays, sc, folder, variants, options) -> None:
-    """The figures' child process: draw, then send None, or the failure as one line."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent counts the user's Ctrl-C
-    try:
-        import fptfc_mj  # noqa: F401  (MUJOCO_GL first)
-
-        _draw(arrays, sc, folder, variants, options)
-        send.send(None)
-    except BaseException as exc:  # noqa: BLE001  (reported to the parent, which raises)
-        send.send(f"{type(exc).__name__}: {exc}")
-    finally:
-        send.close()
+    def _incomplete(self, reason: str) -> None:
+        if self.complete:
+            self.complete, self.error = False, reason
+        elif self.error is None:
+            self.error = reason
 
 
 def _later(stop_flag):
-    """A stop flag for the stages after the simulation: it fires on a request that comes
+    """A stop flag for the phases after the simulation: it fires on a request that comes
     after now. A flag that counts requests (commands.common.StopFlag) fires on the next
     one; a plain callable fires if it was not already true (None if it was)."""
     if stop_flag is None:
@@ -323,111 +371,3 @@ def _later(stop_flag):
     if seen is not None:
         return lambda: stop_flag.count > seen
     return None if stop_flag() else stop_flag
-
-
-class _RenderStopped(Exception):
-    """Raised from the render's per-frame callback when a stop was requested."""
-
-
-def _render(sc: Scenario, dt: float, result, staging: Path, progress: bool, stop_flag) -> dict:
-    """Write the MP4 of the logged trajectory; a stop request ends it at the current frame.
-
-    Only the leading rows with finite positions are rendered (a run stopped for a
-    non-finite state logs that state as its last row). When a stop ends the render, the
-    frames written so far stay in the MP4 if it decodes, and the returned stats carry
-    ``stopped``.
-    """
-    from fptfc_mj.output.video import write_video
-
-    arrays = finite_prefix(result.arrays)
-    if arrays["t"].size < 2:
-        return {"frames": 0, "skipped": f"{arrays['t'].size} finite sample(s): too few to "
-                "render"}
-    v = sc.video
-    vbar = _bar(int(arrays["t"].size * dt * v.fps), progress, "render")
-    frames = [0]
-
-    def on_frame(n: int) -> None:
-        frames[0] += 1
-        if vbar:
-            vbar.update(1)
-        if stop_flag is not None and stop_flag():
-            raise _RenderStopped
-
-    path = staging / f"{sc.name}.mp4"
-    stopped = False
-    try:
-        stats = write_video(path, result.scene.xml, arrays, width=v.width, height=v.height,
-                            fps=v.fps, camera=v.camera, trail=v.trail, horizon=sc.horizon,
-                            progress=on_frame, inset=v.inset)
-    except _RenderStopped:
-        stopped = True
-    except (KeyboardInterrupt, MemoryError):
-        raise
-    except OSError as exc:
-        if exc.errno in DISK_ERRNOS:
-            raise  # the disk, not rendering: the CLI's exit 4
-        return _render_failed(path, exc)
-    except Exception as exc:  # no working EGL, a MuJoCo renderer or ffmpeg error
-        return _render_failed(path, exc)
-    finally:
-        if vbar:
-            vbar.close()
-    if not stopped:
-        return dict(stats or {})
-    # The writer was abandoned mid-file: once nothing refers to it, closing it (its
-    # finaliser) makes ffmpeg write the index. A file that still does not decode is removed.
-    gc.collect()
-    playable = path.exists() and _decodes(path)
-    if path.exists() and not playable:
-        path.unlink()
-    return {"stopped": f"interrupted while rendering, after {frames[0]} frames",
-            "frames": frames[0], "file": path.name if playable else None}
-
-
-DISK_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
-
-
-def _render_failed(path: Path, exc: BaseException) -> dict:
-    """The MP4 could not be made: the partial file goes, the run keeps every other output,
-    and metrics.json's timing.video.failed says why."""
-    gc.collect()
-    if path.exists():
-        path.unlink()
-    first = (str(exc).strip().splitlines() or [""])[0][:300]
-    return {"frames": 0, "file": None,
-            "failed": f"rendering failed ({type(exc).__name__}: {first}) with MUJOCO_GL="
-                      f"{os.environ.get('MUJOCO_GL')}; EGL needs a GPU driver or Mesa's EGL"}
-
-
-def _decodes(path: Path) -> bool:
-    """Whether ffmpeg decodes ``path`` to at least one frame."""
-    import imageio_ffmpeg
-
-    try:
-        return imageio_ffmpeg.count_frames_and_secs(str(path))[0] > 0
-    except (RuntimeError, OSError):
-        return False
-
-
-PER_ROBOT_STATIC = ("roles", "names")
-
-
-def finite_prefix(arrays: dict) -> dict:
-    """``arrays`` cut to the rows before the first non-finite true position."""
-    bad = ~np.isfinite(arrays["pos"]).all(axis=(1, 2))
-    n = int(np.argmax(bad)) if bad.any() else bad.size
-    if n == bad.size:
-        return arrays
-    out = {k: (v if k in PER_ROBOT_STATIC or k == "steps" else v[:n]) for k, v in arrays.items()}
-    out["steps"] = np.array(n)
-    return out
-
-
-def _bar(total: int, enabled: bool, desc: str):
-    if not enabled:
-        return None
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=desc, unit="step" if desc == "simulate" else "frame",
-                file=sys.stderr, dynamic_ncols=True, leave=False, disable=None)

@@ -7,20 +7,25 @@ pickle written by that parent into the pipe: ``{"arrays", "scenario", "folder",
 "variants", "formats", "dpi"}`` (:func:`fptfc_mj.output.figures.draw_all`'s arguments).
 One JSON line on stdout answers: ``{"seconds": s}``, or ``{"error": "Type: message"}`` with
 exit code 1. Ctrl-C is the parent's to count (it cancels this process), so SIGINT is
-ignored here.
+ignored here. ``--nice N`` lowers this process's priority by N first (the parent's render
+is the job's critical path: the figures take the cycles it leaves).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import pickle
 import signal
 import sys
 import time
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--nice"] and hasattr(os, "nice"):
+        os.nice(int(argv[1]))
     start = time.perf_counter()
     try:
         job = pickle.load(sys.stdin.buffer)
