@@ -315,7 +315,7 @@ def test_many_concurrent_publishes_never_raise(tmp_path):
     """Four writers, 150 publishes each into one folder, complete and incomplete runs
     mixed (the .incomplete sibling too): none raises, nothing is left beside the two."""
     dest = tmp_path / "out"
-    ctx = mp.get_context("fork")
+    ctx = mp.get_context("spawn")       # not fork: this process has threads (and locks)
     with ctx.Pool(4) as pool:
         failures = pool.map(_racer, [(str(dest), f"w{k}", 150) for k in range(4)])
     assert [f for fs in failures for f in fs] == []

@@ -152,7 +152,7 @@ def plots(report: dict, series: dict, folder: Path, *, formats: tuple[str, ...] 
     cl = series["closed_loop"]
     fig = Figure(figsize=(10, 4.2), layout="constrained")
     ax = fig.subplots()
-    col = figures._colors(len(cl["names"]))
+    col = figures.colors(len(cl["names"]))
     data = {"t_s": np.asarray(cl["t"])}
     for i, name in enumerate(cl["names"]):
         ax.semilogy(cl["t"], np.maximum(cl["divergence"][:, i], 1e-16), lw=0.8, color=col[i],

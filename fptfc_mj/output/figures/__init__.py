@@ -27,12 +27,12 @@ import importlib
 
 from fptfc_mj.output.figures.saving import CSV_ROWS, DPI, FORMATS, Output, parse_formats, to_csv
 
-__all__ = ["CAPTIONS", "CSV_ROWS", "DPI", "FORMATS", "NAMES", "Output", "draw_all",
+__all__ = ["CAPTIONS", "CSV_ROWS", "DPI", "FORMATS", "NAMES", "Output", "colors", "draw_all",
            "formation_grid", "parse_formats", "run_tag", "save", "specs", "to_csv"]
 
 _LAZY = {"draw_all": "registry", "run_tag": "registry", "specs": "registry",
          "write_index": "registry", "save": "saving", "formation_grid": "comparison",
-         "Run": "common", "Drawn": "common", "snapshot_times": "common"}
+         "Run": "common", "Drawn": "common", "snapshot_times": "common", "colors": "common"}
 
 
 def __getattr__(name: str):
