@@ -307,18 +307,51 @@ def test_stop_during_render_keeps_the_frames_and_marks_incomplete(tmp_path, monk
     assert fake.arrays["t"].size == 500
 
 
-def test_the_reference_and_T_phi_runs_step_in_one_batch_with_the_run():
-    """REPORT.md's attack-free reference and Fig. 8's variants are companions of the run in
-    one batch; each equals its own separate run (a second code path, batch 1)."""
-    sc = paper_with("horizon=0.2", "attacks[0].start=0.05")   # report needs a 2nd run
+@pytest.mark.parametrize("sets", [(), (STAGED_SET,)], ids=["fused", "staged"])
+def test_the_reference_and_T_phi_runs_equal_their_own_runs(sets):
+    """REPORT.md's attack-free reference and Fig. 8's variants: after the run, one by one
+    (Fig. 8's over their window) where it steps fused, in one batch with it where it steps
+    through the stage methods; each equals its own separate run (batch 1, the horizon
+    of Fig. 8's window)."""
+    sc = paper_with("horizon=0.2", "attacks[0].start=0.05", *sets)   # report: a 2nd run
     main, others, sim = runner.simulate(sc, report=True, figures=True, progress=False)
-    assert sim.B == 1 + 1 + len(companions.T_PHI_FACTORS) - 1
+    fused = Simulation(sc).stepping == "fused"
+    assert sim.B == (1 if fused else 1 + 1 + len(companions.T_PHI_FACTORS) - 1)
     alone = Simulation(sc).run().arrays
     clean = Simulation(companions.attack_free(sc)).run().arrays
     for name in ("pos", "pos_hat", "u_applied", "attack"):
         np.testing.assert_allclose(main.arrays[name], alone[name], rtol=0, atol=1e-12)
         np.testing.assert_allclose(others["attack_free"][name], clean[name], rtol=0, atol=1e-12)
     assert np.abs(main.arrays["attack"]).max() > 0 and np.abs(clean["attack"]).max() == 0
+    n = companions.t_phi_window(sc)
+    for T, v in companions.t_phi_scenarios(sc):
+        if v is not sc:
+            own = Simulation(v).run().arrays["pos"][:n]
+            np.testing.assert_allclose(others[f"T_phi={T!r}"]["pos"][:n], own, rtol=0,
+                                       atol=1e-12)
+
+
+def test_a_stop_in_a_companion_run_leaves_the_run_incomplete(tmp_path):
+    """A fused run complete, then a stop while its attack-free reference runs: the run is
+    written whole but marked incomplete (its attack effect is missing), as README's exit
+    codes promise for a signal."""
+    sc = paper_with("horizon=0.2", "attacks[0].start=0.05")
+
+    fired = []
+
+    def stop() -> bool:        # true from the time the reference run (no attacks) asks
+        caller = sys._getframe(1).f_locals.get("self")
+        if isinstance(caller, Simulation) and not caller.variants[0].attacks:
+            fired.append(1)
+        return bool(fired)
+
+    outcome = _quick(sc, tmp_path / "r", report=True, stop_flag=stop)
+    if Simulation(sc).stepping != "fused":
+        pytest.skip("staged: the reference steps in one batch with the run")
+    assert not outcome.complete
+    assert outcome.error.startswith("interrupted in the attack-free reference run")
+    assert "attack_gain" not in _json(outcome.folder / "metrics.json")["overall"]
+    assert int(trajectory.load(outcome.folder / "trajectory.npz")["steps"]) == 200
 
 
 def test_a_stop_in_the_simulation_stops_the_companions_too(tmp_path):

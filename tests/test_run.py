@@ -178,8 +178,9 @@ def test_a_horizon_without_a_control_step_is_one_line_exit_2(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-PHASE_LINES = ("loading the simulator and the scenario", "preparing the simulation", "writing trajectory.npz and model.xml",
-               "computing the metrics", "drawing Figures 1-16", "rendering the MP4",
+PHASE_LINES = ("loading the simulator and the scenario", "preparing the simulation",
+               "writing trajectory.npz and model.xml", "computing the metrics",
+               "drawing Figures 1-16", "rendering the MP4",
                "writing REPORT.md, manifest.json and metrics.json")
 
 

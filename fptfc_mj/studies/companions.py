@@ -1,5 +1,5 @@
-"""The runs a run folder steps in one batch with the run itself: the attack-free reference
-of REPORT.md's attack effect, and Fig. 8's variants differing only in T_phi."""
+"""The runs a run folder takes besides the run itself: the attack-free reference of
+REPORT.md's attack effect, and Fig. 8's variants differing only in T_phi."""
 
 from __future__ import annotations
 
@@ -21,7 +21,8 @@ def attack_free(sc: Scenario) -> Scenario:
 
 def t_phi_scenarios(sc: Scenario, *, factors=T_PHI_FACTORS) -> list[tuple[float, Scenario]]:
     """Fig. 8's variants of ``sc``: (T_phi, the scenario with it), T_phi = T_phi(sc) x
-    ``factors``, over the same horizon as ``sc`` (so that they step in one batch with it)."""
+    ``factors``, over the same horizon as ``sc`` (so that they can step in one batch with
+    it)."""
     T0 = sc.performance.T_phi
     return [(T0 * f, sc if f == 1.0 else dataclasses.replace(
         sc, performance=dataclasses.replace(sc.performance, T_phi=T0 * f))) for f in factors]
@@ -67,8 +68,9 @@ def t_phi_variants(sc: Scenario, arrays: dict | None = None, *, factors=T_PHI_FA
 
 
 def companions(sc: Scenario, *, report: bool, figures: bool) -> list[tuple[str, Scenario]]:
-    """The runs a run folder takes besides ``sc`` itself, stepped in one batch with it:
-    the attack-free reference of REPORT.md's attack effect, and Fig. 8's T_phi variants."""
+    """The runs a run folder takes besides ``sc`` itself (:func:`fptfc_mj.studies.runner.
+    simulate` steps them with it or after it): the attack-free reference of REPORT.md's
+    attack effect, and Fig. 8's T_phi variants."""
     out = []
     if report and sc.attacks:
         out.append(("attack_free", attack_free(sc)))
