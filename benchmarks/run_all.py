@@ -4,7 +4,8 @@ in the same run, as ratios, with met / not met and, where not met, what limits i
 Run: python benchmarks/run_all.py [--json PATH] [--quick]
 
 ``--quick`` shortens every measurement (2 s horizons, 64 variants, a 4 s main job); the
-ratios are noisier but the same quantities.
+ratios are noisier but the same quantities. The commands (the main job among them) are
+timed from outside, as processes (``bench_commands.py``).
 """
 
 from __future__ import annotations
@@ -76,13 +77,31 @@ def targets(r: dict) -> list[tuple[str, str, str, bool, str]]:
                 f"step)", ">= 1 x", big["real_time_factor"] >= 1.0,
                 f"mj_step of that model alone {big['mj_step_us_per_step']:.0f} µs; "
                 + _where(big, "step")))
-    job = r["job"]
-    out.append(("main job `fptfc-mj run scenarios/paper.yaml` / bare Renderer, same frames",
-                f"{job['ratio']:.2f} ({job['job_s']:.0f} s vs {job['bare_renderer_s']:.0f} s, "
-                f"{job['frames']} frames)", "<= 1.3", job["ratio"] <= 1.3,
-                f"loop {job['loop_s']:.1f} s, video {job['video_s']:.1f} s, rest (reference "
-                f"run, figures, Fig. 8's runs, start-up) {job['rest_s']:.1f} s, one after "
-                f"the other"))
+    c = r["commands"]
+    step = c["per_step"]
+    out.append(("`run --no-video --no-figures --no-report` per simulated step from outside / "
+                "mj_step", f"{step['ratio']:.1f} x ({step['us_per_step_from_outside']:.0f} µs "
+                f"vs {step['mj_step_us']:.1f} µs)", "<= 3 x", step["ratio"] <= 3.0,
+                "phases of the 20 s run: " + ", ".join(
+                    f"{k} {v:.2f} s" for k, v in step["phases_20s"].items())))
+    st = c["startup"]
+    kernels = c["kernels"]
+    why = (f"imports {c['imports']['total_ms']:.0f} ms (" + ", ".join(
+        f"{k} {v:.0f}" for k, v in list(c["imports"]["self_ms_by_package"].items())[:5])
+        + f"); the compiled kernels' cache load {kernels['kernel_load_s']:.2f} s")
+    out.append(("smallest run (`--horizon 0.1`, no outputs) / `python -c 'import mujoco, "
+                "numpy'`", f"{st['smallest_ratio']:.2f} x ({st['smallest_run_s']:.2f} s vs "
+                f"{st['import_floor_s']:.2f} s)", "<= 3 x", st["smallest_ratio"] <= 3.0, why))
+    out.append(("`check` / the import floor", f"{st['check_ratio']:.2f} x "
+                f"({st['check_s']:.2f} s)", "<= 2 x", st["check_ratio"] <= 2.0,
+                "scenario loading imports numba (method/_compile) and scipy.sparse "
+                "(method/graph)"))
+    job = c["job"]
+    out.append(("main job `fptfc-mj run scenarios/paper.yaml` / a bare Renderer's process, "
+                "same frames", f"{job['ratio']:.2f} ({job['job_s']:.0f} s vs "
+                f"{job['bare_renderer_s']:.0f} s, {job['frames']} frames)",
+                "<= 1.3 (stretch 1.0)", job["ratio"] <= 1.3,
+                "phases: " + ", ".join(f"{k} {v:.1f} s" for k, v in job["phases"].items())))
     v = r["video"]["1280x720"]
     out.append(("video 1280x720 / bare Renderer", f"{v['ratio']:.2f} ({v['video_fps']:.1f} vs "
                 f"{v['bare_renderer_fps']:.1f} fps)", ">= 0.8", v["ratio"] >= 0.8,
@@ -111,7 +130,8 @@ def main() -> None:
         "sweep": _run("bench_sweep.py", "--batch", "64" if q else "256",
                       "--steps", "300" if q else "1000", "--swarm-steps", "100" if q else "300"),
         "video": _run("bench_video.py", "--seconds", "2" if q else "4"),
-        "job": _run("bench_job.py", *(["--horizon", "4"] if q else [])),
+        "commands": _run("bench_commands.py", *(["--repeat", "3", "--job-horizon", "4"]
+                                                if q else [])),
         "envs": _run("bench_envs.py", "--steps", "300" if q else "1000", "--batch", "64"),
     }
     results["seconds"] = time.perf_counter() - start
