@@ -178,18 +178,25 @@ def main() -> None:
             steps[HORIZONS[1]] - steps[HORIZONS[0]])
         mj = statistics.median(float(_output([sys.executable, "-c", MJ_STEP, str(xml),
                                               str(steps[HORIZONS[1]])])) for _ in range(3))
-        phases = json.loads((tmp / f"h{HORIZONS[1]:g}" / "metrics.json").read_text())[
-            "timing"]["phases"]
+        timing = {h: json.loads((tmp / f"h{h:g}" / "metrics.json").read_text())["timing"]
+                  for h in HORIZONS}
+        extra_steps = steps[HORIZONS[1]] - steps[HORIZONS[0]]
+        parts = {k: 1e6 * (v - timing[HORIZONS[0]]["phases"].get(k, 0.0)) / extra_steps
+                 for k, v in timing[HORIZONS[1]]["phases"].items()}
+        parts["of which the loop"] = 1e6 * (timing[HORIZONS[1]]["loop_seconds"]
+                                            - timing[HORIZONS[0]]["loop_seconds"]) / extra_steps
         out["per_step"] = {"horizons_s": list(HORIZONS), "wall_s": [walls[h] for h in HORIZONS],
                            "steps": [steps[h] for h in HORIZONS],
                            "us_per_step_from_outside": per_step, "mj_step_us": mj,
-                           "ratio": per_step / mj, "phases_20s": phases}
+                           "ratio": per_step / mj,
+                           "phases_20s": timing[HORIZONS[1]]["phases"],
+                           "us_per_step_by_phase": parts}
         print(f"run --no-video --no-figures --no-report: {walls[HORIZONS[0]]:.2f} s at "
               f"{HORIZONS[0]:g} s, {walls[HORIZONS[1]]:.2f} s at {HORIZONS[1]:g} s: "
               f"{per_step:.1f} µs per simulated step from outside; mj_step {mj:.2f} µs: "
               f"{per_step / mj:.2f} x")
-        print("    phases of the 20 s run: " + ", ".join(f"{k} {v:.2f} s"
-                                                      for k, v in phases.items()))
+        print("    per simulated step, by phase (20 s run less 2 s run): "
+              + ", ".join(f"{k} {v:.1f} µs" for k, v in parts.items()))
 
         imports = import_profile(tmp)
         jit = statistics.median(float(_output([sys.executable, "-c", KERNELS, str(PAPER)]))

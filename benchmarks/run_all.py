@@ -82,8 +82,8 @@ def targets(r: dict) -> list[tuple[str, str, str, bool, str]]:
     out.append(("`run --no-video --no-figures --no-report` per simulated step from outside / "
                 "mj_step", f"{step['ratio']:.1f} x ({step['us_per_step_from_outside']:.0f} µs "
                 f"vs {step['mj_step_us']:.1f} µs)", "<= 3 x", step["ratio"] <= 3.0,
-                "phases of the 20 s run: " + ", ".join(
-                    f"{k} {v:.2f} s" for k, v in step["phases_20s"].items())))
+                "per simulated step, by phase: " + ", ".join(
+                    f"{k} {v:.0f} µs" for k, v in step["us_per_step_by_phase"].items())))
     st = c["startup"]
     kernels = c["kernels"]
     why = (f"imports {c['imports']['total_ms']:.0f} ms (" + ", ".join(
