@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../docs/scenario.schema.json
 # The paper's Sec. 5 method on the differential-drive base (assets/diffdrive), physical
 # collisions on, with a task the robot can carry out: scenarios/paper_diffdrive.yaml with the
 # changes below, each commented at its key with what it buys (docs/robots.md, "Where the

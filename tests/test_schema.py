@@ -171,7 +171,7 @@ def test_path_problems(tmp_path, capsys):
     ("physics.control_divisor=7", "physics.control_divisor: 7 does not divide"),
     ("horizon=0.0105", "horizon: 0.0105 s is not a whole number of physics steps"),
     ("horizon=1e9", "horizon: 1e+09 s at a timestep of 0.001 s is 1e+12 physics steps"),
-    ("horizon=600", f"horizon: 600 s logs 600000 samples of 9 robots, about 1.94 GB; the "
+    ("horizon=600", f"horizon: 600 s logs 600000 samples of 9 robots, about 2.05 GB; the "
                     f"limit is {MAX_ROBOT_SAMPLES:.0e} robot-samples"),
     ("horizon=" + "9" * 400, "horizon: expected a finite number, got an integer too large"),
     ("observer.y1=0", "observer.y1: expected a value > 0"),

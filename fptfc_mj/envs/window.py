@@ -11,6 +11,7 @@ decorations go into a scene's geoms. Nothing here steps physics.
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Mapping
 
 import mujoco
@@ -113,7 +114,7 @@ class Window:
 
     def __init__(self, sim, sc, b: int = 0):
         self.sim, self.sc, self.b = sim, sc, b
-        self.model = self.data = self.overlay = self.viewer = None
+        self.model = self.data = self.overlay = self.viewer = self.thread = None
 
     def show(self) -> None:
         """Draw the simulation's latest sample (opens the window the first time)."""
@@ -126,9 +127,13 @@ class Window:
                 self.data.qpos[:] = self.model.key_qpos[0]
             self.overlay = Overlay(self.model, self.sim.scene.names, self.sim.scene.roles,
                                    trail=self.sc.video.trail)
+            before = set(threading.enumerate())
             self.viewer = mujoco.viewer.launch_passive(self.model, self.data,
                                                        show_left_ui=False,
                                                        show_right_ui=False)
+            # the viewer's render thread (a daemon): close() waits for it, so the window is
+            # gone before the model it draws, or the interpreter, is
+            self.thread = next((t for t in threading.enumerate() if t not in before), None)
             with self.viewer.lock():
                 overhead(self.viewer.cam, scenario_points(self.sc))
         if not self.viewer.is_running():
@@ -150,9 +155,12 @@ class Window:
         self.viewer.sync()
 
     def close(self) -> None:
+        """Close the window and wait (up to 10 s) for the viewer's thread to end."""
         if self.viewer is not None:
             self.viewer.close()
-            self.viewer = None
+            if self.thread is not None:
+                self.thread.join(timeout=10.0)
+            self.viewer = self.thread = None
 
 
 def scenario_points(sc) -> np.ndarray:

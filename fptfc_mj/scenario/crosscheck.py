@@ -17,14 +17,14 @@ from fptfc_mj.scenario.schema import (
     wheeled_conflict,
 )
 
-BYTES_PER_ROBOT_SAMPLE = 360
+BYTES_PER_ROBOT_SAMPLE = 380
 """Memory one robot costs per logged sample: the trajectory log's arrays (output/log.py,
-291 bytes per robot and sample now) and the loop's precomputed offset and attack tables (64
+307 bytes per robot and sample now) and the loop's precomputed offset and attack tables (64
 more), rounded up; a test keeps this within 10% of the log's actual layout."""
 
 
 MAX_ROBOT_SAMPLES = 5_000_000
-"""Logged samples x robots a run may hold: 5e6 x 320 B = 1.6 GB for the trajectory alone,
+"""Logged samples x robots a run may hold: 5e6 x 380 B = 1.9 GB for the trajectory alone,
 which the metrics' error signals roughly double; the paper scenario (9 robots, 1 ms) reaches
 it at a horizon of 556 s. Raise ``physics.control_divisor`` to log less often."""
 

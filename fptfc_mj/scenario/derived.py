@@ -72,3 +72,33 @@ def graph_matrices(sc: Scenario):
         e = np.array(g.edges, float).reshape(-1, 3) - np.array([1.0, 1.0, 0.0])
         return graph.sparse_matrices(count, e, normalize=g.normalize)
     return graph.matrices(np.array(g.adjacency, float), normalize=g.normalize)
+
+
+# ------------------------------------------------- the plant's physical facts (realism)
+
+
+def plant_mass(sc: Scenario) -> float:
+    """The robots' true mass, kg: ``realism.mismatch.mass`` if given, else ``robots.mass``."""
+    mm = sc.realism.mismatch
+    return mm.mass if mm is not None else sc.robots.mass
+
+
+def plant_friction(sc: Scenario) -> float | None:
+    """The floor's true sliding friction coefficient, or None without a floor."""
+    fl, mm = sc.realism.floor, sc.realism.mismatch
+    if fl is None:
+        return None
+    if mm is not None and mm.friction is not None:
+        return mm.friction
+    return fl.sliding_friction
+
+
+def accel_limit(sc: Scenario) -> float | None:
+    """The bound on the applied |mu + omega| per axis, m/s^2: the tighter of the
+    controller's own saturation (controller.limit) and the drive's ctrlrange
+    (realism.actuator_limits.acceleration); None for none."""
+    limits = [sc.controller.limit]
+    if sc.realism.actuator_limits is not None:
+        limits.append(sc.realism.actuator_limits.acceleration)
+    limits = [x for x in limits if x is not None]
+    return min(limits) if limits else None

@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from fptfc_mj.errors import ScenarioError
+from fptfc_mj.scenario.derived import accel_limit, plant_friction, plant_mass  # noqa: F401
 from fptfc_mj.scenario.schema import Scenario
 from fptfc_mj.sim.model import Contact
 
@@ -33,22 +34,6 @@ STREAM_SENSOR, STREAM_LOSS = 1, 2
 
 
 # --------------------------------------------------------------------------- MJCF side
-
-
-def plant_mass(sc: Scenario) -> float:
-    """The robots' true mass, kg: ``realism.mismatch.mass`` if given, else ``robots.mass``."""
-    mm = sc.realism.mismatch
-    return mm.mass if mm is not None else sc.robots.mass
-
-
-def plant_friction(sc: Scenario) -> float | None:
-    """The floor's true sliding friction coefficient, or None without a floor."""
-    fl, mm = sc.realism.floor, sc.realism.mismatch
-    if fl is None:
-        return None
-    if mm is not None and mm.friction is not None:
-        return mm.friction
-    return fl.sliding_friction
 
 
 def servo_gain(sc: Scenario) -> float:
@@ -66,17 +51,6 @@ def friction_force(sc: Scenario) -> float:
     if fl is None:
         return 0.0
     return fl.sliding_friction * sc.robots.mass * fl.gravity
-
-
-def accel_limit(sc: Scenario) -> float | None:
-    """The bound on the applied |mu + omega| per axis, m/s^2: the tighter of the
-    controller's own saturation (controller.limit) and the drive's ctrlrange
-    (realism.actuator_limits.acceleration); None for none."""
-    limits = [sc.controller.limit]
-    if sc.realism.actuator_limits is not None:
-        limits.append(sc.realism.actuator_limits.acceleration)
-    limits = [x for x in limits if x is not None]
-    return min(limits) if limits else None
 
 
 def scene_options(sc: Scenario) -> dict:

@@ -382,14 +382,14 @@ def _scale_to_one(fn, lo: float = 0.0, hi: float = 1.0) -> float:
 
 def command_limit(sc: Scenario) -> float | None:
     """The bound on the applied |mu + omega| per axis, m/s^2 (controller.limit, the
-    drive's acceleration limit): :func:`fptfc_mj.sim.realism.accel_limit`."""
-    from fptfc_mj.sim.realism import accel_limit
+    drive's acceleration limit): :func:`fptfc_mj.scenario.derived.accel_limit`."""
+    from fptfc_mj.scenario.derived import accel_limit
 
     return accel_limit(sc)
 
 
 def _slide(sc: Scenario, items: list[Demand], budget: Budget) -> None:
-    from fptfc_mj.sim.realism import plant_friction, plant_mass
+    from fptfc_mj.scenario.derived import plant_friction, plant_mass
 
     lim = sc.realism.actuator_limits
     accel = command_limit(sc)
