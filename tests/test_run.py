@@ -195,3 +195,20 @@ def test_every_phase_shows_a_status_line_on_a_terminal_and_nothing_off_it(tmp_pa
     assert piped.returncode == 0, piped.stderr
     assert not any(line in piped.stderr for line in PHASE_LINES), piped.stderr
     assert "%|" not in piped.stderr                      # no bars either
+
+
+def test_run_warns_on_the_actuation_budget_before_simulating_and_says_na_without_a_unit(
+        tmp_path):
+    """``run`` prints the warnings ``check`` prints (the preconditions and the actuation
+    budget) before it simulates; a horizon that ends before T_phi has no error after T_phi,
+    said as "n/a (why)" with no unit behind it."""
+    out = _cli("run", "scenarios/paper_omni3.yaml", "--horizon", "0.05", "--no-video",
+               "--no-figures", "--no-report", "--quiet", "--out", str(tmp_path / "r"),
+               cwd=Path(__file__).resolve().parent.parent)
+    assert out.returncode == 0, out.stderr
+    budget = [x for x in out.stderr.splitlines()
+              if x.startswith("fptfc-mj: warning: actuation budget:")]
+    assert budget and all("x the" in x for x in budget), out.stderr
+    summary = out.stdout.strip().splitlines()[-1]
+    assert "true n/a (after T_phi: horizon 0.05 s ends at or before T_phi" in summary, summary
+    assert ") m," not in summary and "estimated n/a;" in summary, summary

@@ -188,7 +188,8 @@ class StopFlag:
         return None if self.signum is None else 128 + self.signum
 
 
-def fmt(x, reason: str | None = None) -> str:
+def fmt(x, reason: str | None = None, unit: str = "") -> str:
+    """``x`` to 3 significant digits with its unit, or "n/a" and why (no unit)."""
     if x is None:
         return f"n/a ({reason})" if reason else "n/a"
-    return f"{x:.3g}"
+    return f"{x:.3g}{' ' + unit if unit else ''}"

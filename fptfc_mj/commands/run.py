@@ -31,7 +31,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def warn_preconditions(sc) -> None:
-    """Each failed precondition of the theory as a warning on stderr (before simulating)."""
+    """Each failed precondition of the theory and each demand beyond the robots' actuation
+    budget as a warning on stderr (before simulating), as ``check`` prints them."""
     from fptfc_mj.studies import checks
 
     report = checks.analyse(sc)
@@ -39,6 +40,9 @@ def warn_preconditions(sc) -> None:
         if not c.satisfied:
             print(f"fptfc-mj: warning: precondition not satisfied: {c.name} ({c.source}): "
                   f"{c.detail}", file=sys.stderr)
+    if report.budget is not None:
+        for w in report.budget.warnings():
+            print(f"fptfc-mj: warning: {w}", file=sys.stderr)
 
 
 def main(args) -> int:
@@ -76,8 +80,8 @@ def main(args) -> int:
     if outcome.complete:
         key = "max_pos_error_after_T_phi"
         print(f"wrote {outcome.folder}/ — max position error after T_phi: true "
-              f"{common.fmt(o[key], why.get('overall.' + key))} m, estimated "
-              f"{common.fmt(o['max_pos_error_hat_after_T_phi'])} m; envelope "
+              f"{common.fmt(o[key], why.get('overall.' + key), 'm')}, estimated "
+              f"{common.fmt(o['max_pos_error_hat_after_T_phi'], unit='m')}; envelope "
               f"violations (estimated) {o['envelope_violations_estimated']}")
         if stop.exit_code():         # a signal after the folder was published
             return stop.exit_code()

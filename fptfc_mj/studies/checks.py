@@ -190,11 +190,12 @@ def analyse(sc: Scenario) -> Report:
     sigma0, rho0 = initial_sigma(sc)
     ratio = np.abs(sigma0) / rho0
     outside = np.argwhere(ratio >= 1.0)
-    detail = (f"max |sigma_hat(0)| / rho(0) = {ratio.max():.3g} (rho(0) = {rho0:.4g}; follower "
-              f"{np.unravel_index(ratio.argmax(), ratio.shape)[0] + 1}, axis "
-              f"{'xy'[np.unravel_index(ratio.argmax(), ratio.shape)[1]]})")
+    _, numbers = robot_numbers(sc)
+    worst_m, worst_a = np.unravel_index(ratio.argmax(), ratio.shape)
+    detail = (f"max |sigma_hat(0)| / rho(0) = {ratio.max():.3g} (rho(0) = {rho0:.4g}; robot "
+              f"{numbers[worst_m]}, axis {'xy'[worst_a]})")
     if outside.size:
-        detail += "; outside: " + ", ".join(f"follower {m + 1} {'xy'[a]}" for m, a in outside)
+        detail += "; outside: " + ", ".join(f"robot {numbers[m]} {'xy'[a]}" for m, a in outside)
     report.conditions.append(Condition(
         "|sigma_hat(0)| < rho(0) per follower and axis", "Theorem 4.7", outside.size == 0,
         detail))

@@ -56,7 +56,7 @@ def convergence_vs_T_phi(r: Run) -> Drawn:
 
 @figure(14, paper="Fig. 14",
         caption="Estimated sliding variable, its normalised value sigma_bar in (-1, 1) and "
-                "the true one")
+                "the true one (on the robots' physical motion)")
 def normalized_sliding_error(r: Run) -> Drawn:
     fig = Figure(figsize=(11, 9), layout="constrained")
     axs = fig.subplots(3, 1, sharex=True)
@@ -77,13 +77,14 @@ def normalized_sliding_error(r: Run) -> Drawn:
     axs[2].set_yscale("symlog", linthresh=1.0)
     axs[0].set_ylabel("sigma_hat (m/s)")
     axs[1].set_ylabel("sigma_bar = sigma_hat / rho (-)")
-    axs[2].set_ylabel("sigma / rho, true state (-)")
+    axs[2].set_ylabel("sigma / rho, physical motion (-)")
     axs[0].set_title("estimated sliding variable and the envelope +-rho(t) (x solid, y dashed)",
                      fontsize=9)
     axs[1].set_title(f"normalised, estimated: must stay in (-1, 1); clipped samples: "
                      f"{int(r.e['clipped'].sum())}", fontsize=9)
     exits = int((np.abs(sig) >= rho[:, None, None]).any(axis=-1).sum())
-    axs[2].set_title(f"normalised, from the true state (symlog axis); samples outside: {exits}",
+    axs[2].set_title(f"normalised, from the robots' physical motion (symlog axis); samples "
+                     f"outside: {exits}",
                      fontsize=9)
     for ax in axs:
         r.mark(ax)

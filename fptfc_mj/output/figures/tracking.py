@@ -46,11 +46,12 @@ def position_error(r: Run) -> Drawn:
 
 
 @figure(2, paper="Fig. 2",
-        caption="Velocity formation error b_m,1 of every follower per axis, true and "
-                "estimated")
+        caption="Velocity formation error b_m,1 of every follower per axis, true (the "
+                "robot's physical velocity v_m) and estimated")
 def velocity_error(r: Run) -> Drawn:
     return per_axis(r, r.e["b1"], r.e["b1_hat"], "b_m,1 (m/s)",
-                    "Fig. 2  Velocity formation error b_m,1 = s_m,1 - s_0,1 - l_m,1")
+                    "Fig. 2  Velocity formation error b_m,1 = v_m - s_0,1 - l_m,1 "
+                    "(v_m physical velocity)")
 
 
 @figure(7, paper="Fig. 7",
