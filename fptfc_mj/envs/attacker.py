@@ -20,6 +20,7 @@ from fptfc_mj.envs import core
 from fptfc_mj.envs import render as sp_render
 from fptfc_mj.envs import spaces as sp
 from fptfc_mj.scenario import robot_numbers, signals
+from fptfc_mj.scenario.derived import derived
 from fptfc_mj.scenario.load import time_grid
 from fptfc_mj.scenario.schema import SEED_MAX
 
@@ -42,9 +43,9 @@ class AttackerGame:
         sc = self.scenario
         _, followers = robot_numbers(sc)
         self.fi = followers - 1
-        self.R = len(sc.robots.initial_position)
+        self.R = derived(sc).robots
         t = time_grid(sc)
-        self.dt = float(sc.physics.timestep * sc.physics.control_divisor)
+        self.dt = float(derived(sc).dt)
         after = t + self.dt                                      # t_{k+1}, k = 0..K-1
         self.K = t.size
         self.t = t

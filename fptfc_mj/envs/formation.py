@@ -22,6 +22,7 @@ from fptfc_mj.envs import render as sp_render
 from fptfc_mj.envs import spaces as sp
 from fptfc_mj.method import control
 from fptfc_mj.scenario import robot_numbers, signals
+from fptfc_mj.scenario.derived import derived
 from fptfc_mj.scenario.load import time_grid
 
 
@@ -77,7 +78,7 @@ class FormationEnv(ParallelEnv):
         self.F = graph_matrices(sc).F
         t = time_grid(sc)
         self.K = t.size
-        self.dt = float(sc.physics.timestep * sc.physics.control_divisor)
+        self.dt = float(derived(sc).dt)
         after = t + self.dt
         self.lead_next = signals.leader_reference(sc, after)[:, None, 0]            # (K, 1, 2)
         self.offs_next = signals.formation_offsets(sc, after)[:, self.fi, 0]        # (K, N, 2)

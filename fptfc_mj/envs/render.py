@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from fptfc_mj.scenario.derived import derived
+
 RENDER_MODES = ("rgb_array", "human")
 
 
@@ -38,7 +40,7 @@ def check_mode(render_mode: str | None) -> str | None:
 
 def fps(sc) -> float:
     """Control steps per second of scenario ``sc`` (the environments' ``render_fps``)."""
-    return 1.0 / float(sc.physics.timestep * sc.physics.control_divisor)
+    return 1.0 / float(derived(sc).dt)
 
 
 def variant(arrays: dict, b: int) -> dict:

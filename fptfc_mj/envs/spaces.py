@@ -31,6 +31,7 @@ from gymnasium import spaces
 
 from fptfc_mj.errors import ScenarioError
 from fptfc_mj.scenario import robot_numbers, signals
+from fptfc_mj.scenario.derived import derived
 from fptfc_mj.scenario.load import time_grid
 from fptfc_mj.scenario.schema import AXES, Scenario
 
@@ -90,7 +91,7 @@ class GridBounds:
 def grid_bounds(sc: Scenario) -> GridBounds:
     """The bounds of :class:`GridBounds` for scenario ``sc``."""
     t = time_grid(sc)
-    dt = float(sc.physics.timestep * sc.physics.control_divisor)
+    dt = float(derived(sc).dt)
     grid = np.append(t, t[-1] + dt) if t.size else np.array([0.0])      # t_k and t_{k+1}
     lead = signals.leader_reference(sc, grid)
     offs = signals.formation_offsets(sc, grid)
@@ -283,7 +284,7 @@ def attack_channels(sc: Scenario) -> AttackChannels:
 def attacker_spaces(sc: Scenario, channels: AttackChannels):
     """(observation space, action space) of :class:`fptfc_mj.envs.AttackerEnv` (the action
     in m/s^2; see :func:`normalized`)."""
-    R = len(sc.robots.initial_position)
+    R = derived(sc).robots
     N = R - len(sc.robots.leaders)
     g = grid_bounds(sc)
     vel = (box((R, 2)) if g.speed is None else box((R, 2), -g.speed, g.speed))
@@ -297,7 +298,7 @@ def state_space(sc: Scenario) -> spaces.Box:
     """The PettingZoo global state of :class:`fptfc_mj.envs.FormationEnv`: every robot's
     true position (R, 2), m, and velocity state (R, 2), m/s, then t, s, flattened to
     (4 R + 1,)."""
-    R = len(sc.robots.initial_position)
+    R = derived(sc).robots
     g = grid_bounds(sc)
     v = STATE_BOUND if g.speed is None else g.speed
     low = np.concatenate([np.full(2 * R, -STATE_BOUND), np.full(2 * R, -v), [g.time[0]]])

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from fptfc_mj.errors import ScenarioError
+from fptfc_mj.scenario.derived import derived
 
 MAX_JSON_BYTES = 64 * 2**20
 """manifest.json holds the resolved scenario: a 10000-robot swarm's is a few MB."""
@@ -165,7 +166,7 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
         _fail(shown, "missing (not a run folder?)")
     if not stat.S_ISREG(st.st_mode):
         _fail(shown, "not a regular file")
-    R = len(sc.robots.initial_position)
+    R = derived(sc).robots
     K_max = int(time_grid(sc).size)
     try:
         zf = zipfile.ZipFile(path)

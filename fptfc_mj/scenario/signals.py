@@ -11,6 +11,7 @@ import numpy as np
 
 from fptfc_mj.method import performance
 from fptfc_mj.scenario import expr
+from fptfc_mj.scenario.derived import derived
 from fptfc_mj.scenario.schema import Scenario
 
 
@@ -28,7 +29,7 @@ def leader_reference(sc: Scenario, t: np.ndarray) -> np.ndarray:
 def formation_offsets(sc: Scenario, t: np.ndarray) -> np.ndarray:
     """(K, R, 3, 2): l_{m,0..2}(t) per robot and axis; zero for ``formation.zero_offset``."""
     t = np.asarray(t, dtype=float)
-    count = len(sc.robots.initial_position)
+    count = derived(sc).robots
     m = np.arange(1, count + 1, dtype=float)
     out = np.empty((t.size, count, 3, 2))
     for d, key in enumerate(("offset", "velocity", "acceleration")):

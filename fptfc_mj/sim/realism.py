@@ -21,7 +21,12 @@ from __future__ import annotations
 import numpy as np
 
 from fptfc_mj.errors import ScenarioError
-from fptfc_mj.scenario.derived import accel_limit, plant_friction, plant_mass  # noqa: F401
+from fptfc_mj.scenario.derived import (  # noqa: F401  (accel_limit and the plant's facts: re-exported)
+    accel_limit,
+    derived,
+    plant_friction,
+    plant_mass,
+)
 from fptfc_mj.scenario.schema import Scenario
 from fptfc_mj.sim.model import Contact
 
@@ -190,7 +195,7 @@ def delay_steps(sc: Scenario) -> int:
     d = sc.realism.delay
     if d is None:
         return 0
-    return int(round(d.latency / (sc.physics.timestep * sc.physics.control_divisor)))
+    return int(round(d.latency / derived(sc).dt))
 
 
 def channel_chain(variants) -> list:

@@ -51,7 +51,7 @@ import numpy as np
 from fptfc_mj.method import control, rbf
 from fptfc_mj.method.dynamics import coefficients, drifts
 from fptfc_mj.scenario import robot_numbers, signals
-from fptfc_mj.scenario.derived import graph_matrices
+from fptfc_mj.scenario.derived import derived, graph_matrices
 from fptfc_mj.scenario.schema import Scenario
 
 SAMPLES = 2001
@@ -227,7 +227,7 @@ def sample_times(sc: Scenario) -> np.ndarray:
     from fptfc_mj.scenario.load import time_grid
 
     t = time_grid(sc)
-    n = max(MIN_SAMPLES, min(SAMPLES, ROBOT_SAMPLES // len(sc.robots.initial_position)))
+    n = max(MIN_SAMPLES, min(SAMPLES, ROBOT_SAMPLES // derived(sc).robots))
     return np.linspace(t[0], t[-1], n) if t.size > n else t
 
 
@@ -285,7 +285,7 @@ def demands(sc: Scenario) -> list[Demand]:
     from fptfc_mj.controllers.leader import tracking
 
     leaders, followers = robot_numbers(sc)
-    R = len(sc.robots.initial_position)
+    R = derived(sc).robots
     fol = np.zeros(R, bool)
     fol[followers - 1] = True
     t = sample_times(sc)
@@ -610,7 +610,7 @@ def analyse(sc: Scenario) -> Budget:
         i = int(size.argmax())
         line = f"acceleration up to {size[i]:.3g} m/s^2 ({d.labels[i]})"
         if d.name == "reference and formation":
-            t = np.repeat(sample_times(sc), len(sc.robots.initial_position))
+            t = np.repeat(sample_times(sc), derived(sc).robots)
             late = t >= T_phi
             if late.any() and not late.all():
                 j = int(np.where(late, size, -1.0).argmax())

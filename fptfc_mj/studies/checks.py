@@ -310,7 +310,7 @@ def observer_diagnostics(sc: Scenario) -> ObserverDiagnostics:
         coverage_fraction=float(np.mean(largest >= COVERAGE_TOL)),
         steady_position_error=steady, sigma_shift=float(shift.max()),
         sigma_shift_at=(int(followers[m]), "xy"[a]))
-    d.control_step = sc.physics.timestep * sc.physics.control_divisor
+    d.control_step = derived(sc).dt
     d.step_radius = float(np.abs(1.0 + d.control_step * poles).max())
     _observer_warnings(sc, d)
     return d

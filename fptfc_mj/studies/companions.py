@@ -9,6 +9,7 @@ import dataclasses
 import numpy as np
 
 from fptfc_mj.scenario import Scenario
+from fptfc_mj.scenario.derived import derived
 from fptfc_mj.sim.core import Simulation
 
 T_PHI_FACTORS = (0.5, 1.0, 1.5, 2.0)
@@ -38,7 +39,7 @@ def t_phi_scenarios(sc: Scenario, *, factors=T_PHI_FACTORS) -> list[tuple[float,
 
 def t_phi_window(sc: Scenario, *, factors=T_PHI_FACTORS) -> int:
     """Control steps Fig. 8 shows: min(horizon, largest T_phi + 3 s)."""
-    dt = sc.physics.timestep * sc.physics.control_divisor
+    dt = derived(sc).dt
     horizon = min(sc.horizon, max(sc.performance.T_phi * f for f in factors) + 3.0)
     return max(1, int(round(horizon / dt)))
 
@@ -60,7 +61,7 @@ def t_phi_variants(sc: Scenario, arrays: dict | None = None, *, factors=T_PHI_FA
     factor 1 run; ``runs`` maps T_phi to arrays already simulated (the runner's batch);
     the others are simulated here, together in one batch."""
     n = t_phi_window(sc, factors=factors)
-    dt = sc.physics.timestep * sc.physics.control_divisor
+    dt = derived(sc).dt
     have = dict(runs or {})
     if arrays is not None:
         have[sc.performance.T_phi] = arrays

@@ -234,7 +234,7 @@ def open_loop(sc: Scenario, recorded_u: np.ndarray, *, horizon: float) -> dict:
     """
     dt = sc.physics.timestep
     K = int(round(horizon / dt))
-    R = len(sc.robots.initial_position)
+    R = derived(sc).robots
     inputs = {"zero input": np.zeros((K, R, 2)), "recorded input": recorded_u[:K]}
     cases = {}
     for name, u in inputs.items():

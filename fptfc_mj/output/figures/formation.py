@@ -18,6 +18,7 @@ from fptfc_mj.output.figures.common import (
     snapshot_times,
 )
 from fptfc_mj.output.figures.registry import figure
+from fptfc_mj.scenario.derived import derived
 
 
 @figure(3, paper="Fig. 3", differs="the (x, y, t) trajectories, as small multiples",
@@ -139,7 +140,7 @@ FIG15_MAX_FOLLOWERS = 40
 def communication_graph(r: Run) -> Drawn:
     sc = r.sc
     if sc.graph.edges:
-        N = len(sc.robots.initial_position) - len(sc.robots.leaders)
+        N = len(derived(sc).followers)
         if N > FIG15_MAX_FOLLOWERS:
             fig = Figure(figsize=(8, 2.0), layout="constrained")
             ax = fig.subplots()
