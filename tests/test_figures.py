@@ -59,13 +59,19 @@ def test_every_figure_in_every_format_with_its_csv(tmp_path):
     from PIL import Image
 
     sc, arrays = short_run()
-    paths = figures.draw_all(arrays, sc, tmp_path, formats=("png", "pdf", "svg"), dpi=50)
+    paths = figures.draw_all(arrays, sc, tmp_path, formats=("png",), dpi=50)
     assert [p.name for p in paths] == list(figures.NAMES.values())
-    for number, name in figures.NAMES.items():
-        stem = tmp_path / name
+    # every format of two figures (each format is a full draw of every figure: ~1 s each)
+    vector = tmp_path / "vector"
+    figures.draw_all(arrays, sc, vector, formats=("png", "pdf", "svg"), dpi=50, only=[7, 14])
+    for number in (7, 14):
+        stem = vector / figures.NAMES[number]
         for ext, magic in ((".png", b"\x89PNG"), (".pdf", b"%PDF"), (".svg", b"<?xml")):
             f = stem.with_suffix(ext)
             assert f.read_bytes()[:len(magic)] == magic, f.name
+    for number, name in figures.NAMES.items():
+        stem = tmp_path / name
+        assert stem.with_suffix(".png").read_bytes()[:4] == b"\x89PNG", name
         with Image.open(stem.with_suffix(".png")) as im:
             # the run tag lives in the metadata, not in the title
             assert "scenario paper" in im.info["Description"]

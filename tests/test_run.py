@@ -104,8 +104,10 @@ API_BLOCKS = {
 }
 
 
-@pytest.mark.parametrize("how", ["file", "stdin"])
-@pytest.mark.parametrize("doc", sorted(API_BLOCKS))
+@pytest.mark.parametrize(("doc", "how"), [
+    ("README", "file"), ("README", "stdin"), ("docs/api.md", "file"),
+    # stdin is the same path for either block; the README's covers it in the default run
+    pytest.param("docs/api.md", "stdin", marks=pytest.mark.slow)])
 def test_the_documented_api_block_runs_as_a_script(doc, how, tmp_path):
     """The block as a user saves it (no ``if __name__ == "__main__":`` guard) returns, from a
     file and from stdin, having written its run folder with the MP4 and the figures (drawn
