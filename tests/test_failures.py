@@ -53,6 +53,16 @@ def _cli(*args, cwd):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+def _error_lines(err: str) -> list[str]:
+    """stderr's lines less the ones a run prints whatever it meets: the note that the
+    installed versions differ from the lock (a drift job's) and a first run's "compiling the
+    ... kernels" line (an empty kernel cache)."""
+    from fptfc_mj.output.manifest import LOCK_NOTE
+
+    return [x for x in err.strip().splitlines()
+            if not x.startswith((LOCK_NOTE, "fptfc-mj: compiling the "))]
+
+
 def _after_frames(n: int):
     """A stop flag that turns true once ``n`` frames are rendered: only its calls from the
     render's per-frame callback count (the loop's and the phases' are answered False)."""
@@ -588,7 +598,7 @@ def test_a_full_disk_while_the_mp4_is_written_exits_4_and_keeps_the_previous_run
     second = _cli(*base, cwd=tmpfs.parent)
     _, err = second.communicate(timeout=300)
     assert second.returncode == 4, err
-    assert err.strip().splitlines() == [
+    assert _error_lines(err) == [
         f"fptfc-mj: error: the disk is full writing {out}/paper.mp4: No space left on "
         "device; nothing was published (a previous run in the folder is kept)"]
     assert _files(out) == before
@@ -621,7 +631,7 @@ def test_a_file_size_limit_on_the_encoder_is_the_disks_error(tmp_path, monkeypat
     capsys.readouterr()
     assert cli.main(base) == 4
     err = capsys.readouterr().err
-    assert err.strip().splitlines() == [
+    assert _error_lines(err) == [
         f"fptfc-mj: error: an output could not be written writing {out}/paper.mp4: File too "
         "large; nothing was published (a previous run in the folder is kept)"]
     assert _files(out) == before
