@@ -40,3 +40,13 @@ def every_key():
     from fptfc_mj.scenario import to_dict
 
     return to_dict(load(REALISTIC))
+
+
+def error_lines(err: str) -> list[str]:
+    """stderr's lines less the ones a run prints whatever it meets: the note that the
+    installed versions differ from the lock (a drift job's) and a first run's "compiling the
+    ... kernels" line (an empty kernel cache)."""
+    from fptfc_mj.output.manifest import LOCK_NOTE
+
+    return [x for x in err.strip().splitlines()
+            if not x.startswith((LOCK_NOTE, "fptfc-mj: compiling the "))]

@@ -18,7 +18,7 @@ from fptfc_mj.errors import OutputError
 from fptfc_mj.paths import ROOT
 from fptfc_mj.sim.core import Simulation
 from fptfc_mj.studies import companions, render, runner
-from tests.conftest import PAPER, paper_with
+from tests.conftest import PAPER, error_lines, paper_with
 from tests.terminal import Tty
 
 UNSTABLE = "observer.y1=3000"      # y1 dt = 3: the Euler observer's error grows 2x per step
@@ -51,16 +51,6 @@ def _cli(*args, cwd):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     return subprocess.Popen([sys.executable, "-m", "fptfc_mj.cli", *args], cwd=cwd, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-
-
-def _error_lines(err: str) -> list[str]:
-    """stderr's lines less the ones a run prints whatever it meets: the note that the
-    installed versions differ from the lock (a drift job's) and a first run's "compiling the
-    ... kernels" line (an empty kernel cache)."""
-    from fptfc_mj.output.manifest import LOCK_NOTE
-
-    return [x for x in err.strip().splitlines()
-            if not x.startswith((LOCK_NOTE, "fptfc-mj: compiling the "))]
 
 
 def _after_frames(n: int):
@@ -598,7 +588,7 @@ def test_a_full_disk_while_the_mp4_is_written_exits_4_and_keeps_the_previous_run
     second = _cli(*base, cwd=tmpfs.parent)
     _, err = second.communicate(timeout=300)
     assert second.returncode == 4, err
-    assert _error_lines(err) == [
+    assert error_lines(err) == [
         f"fptfc-mj: error: the disk is full writing {out}/paper.mp4: No space left on "
         "device; nothing was published (a previous run in the folder is kept)"]
     assert _files(out) == before
@@ -631,7 +621,7 @@ def test_a_file_size_limit_on_the_encoder_is_the_disks_error(tmp_path, monkeypat
     capsys.readouterr()
     assert cli.main(base) == 4
     err = capsys.readouterr().err
-    assert _error_lines(err) == [
+    assert error_lines(err) == [
         f"fptfc-mj: error: an output could not be written writing {out}/paper.mp4: File too "
         "large; nothing was published (a previous run in the folder is kept)"]
     assert _files(out) == before

@@ -24,6 +24,7 @@ import pytest
 
 from fptfc_mj import cli, paths
 from fptfc_mj.commands import common
+from tests.conftest import error_lines
 
 SOURCES = ("pyproject.toml", "setup.py", "README.md", "LICENSE", "fptfc_mj", "assets",
            "scenarios")
@@ -216,8 +217,8 @@ def test_a_missing_installation_file_is_exit_7_in_one_line(tmp_path, monkeypatch
             "--no-figures", "--no-report", "--quiet", "--out", str(out)]
     monkeypatch.setattr(paths, "ASSETS", tmp_path / "no-assets")
     assert cli.main(args) == common.EXIT_INSTALL
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "assets folder" in err and "no-assets" in err, err
+    err = error_lines(capsys.readouterr().err)
+    assert len(err) == 1 and "assets folder" in err[0] and "no-assets" in err[0], err
     assert list(tmp_path.iterdir()) == []
     monkeypatch.undo()
 
