@@ -15,7 +15,10 @@ jobs:
       - uses: actions/setup-python@v5
         with:
           python-version: "3.11"
-      - name: X server for the viewer tests
-        run: sudo apt-get update -qq && sudo apt-get install -y -qq xvfb
+      - name: X server for the viewer tests, a Chromium for view --web's browser test
+        # the runner image ships Google Chrome; Ubuntu's own chromium package is a snap
+        run: |
+          sudo apt-get update -qq && sudo apt-get install -y -qq xvfb
+          command -v chromium || sudo ln -s "$(command -v google-chrome)" /usr/local/bin/chromium
       - name: suite on the newest versions
         run: bash .ci/latest
