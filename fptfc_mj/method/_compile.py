@@ -43,7 +43,7 @@ def _digest() -> str:
     sim/: the plant's, the core's and the fused step's kernels call the others)."""
     h = hashlib.sha256()
     for path in sorted([*_PACKAGE.glob("method/*.py"), *_PACKAGE.glob("controllers/*.py"),
-                        *_PACKAGE.glob("sim/*.py")]):
+                        *_PACKAGE.glob("sim/*.py"), *_PACKAGE.glob("sim/wheeled/*.py")]):
         h.update(path.name.encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:16]

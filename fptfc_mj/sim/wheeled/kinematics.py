@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from fptfc_mj.method._compile import scalar
+
 #: angles of the omni base's wheels from the body x axis, rad (assets/omni3/omni3.xml).
 OMNI_ANGLES = np.deg2rad([90.0, 210.0, 330.0])
 
@@ -41,14 +43,21 @@ def rotate(v: np.ndarray, psi: np.ndarray, *, inverse: bool = False) -> np.ndarr
     return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], axis=-1)
 
 
+@scalar
+def offset_accel(ux, uy, psi, v, w, d):
+    """The point-offset transform in scalar form (one robot, or arrays of one shape):
+    (vdot, wdot) giving the offset point the world acceleration (ux, uy)."""
+    c, s = np.cos(psi), np.sin(psi)
+    along = c * ux + s * uy
+    across = -s * ux + c * uy
+    return along + d * w * w, (across - v * w) / d
+
+
 def point_offset_accel(u: np.ndarray, psi: np.ndarray, v: np.ndarray, w: np.ndarray,
                        d: float) -> tuple[np.ndarray, np.ndarray]:
     """(vdot, wdot) that give the offset point the acceleration ``u`` (..., 2), world frame,
     at heading ``psi``, forward speed ``v`` and yaw rate ``w`` (each (...))."""
-    c, s = np.cos(psi), np.sin(psi)
-    along = c * u[..., 0] + s * u[..., 1]
-    across = -s * u[..., 0] + c * u[..., 1]
-    return along + d * w * w, (across - v * w) / d
+    return offset_accel(u[..., 0], u[..., 1], psi, v, w, d)
 
 
 def point_offset_velocity(v: np.ndarray, w: np.ndarray, psi: np.ndarray, d: float):

@@ -20,7 +20,13 @@ that b r1 shifts the steady velocity by r1 as the slide robot's servo bias does)
 (``robots.<model>.loop.drifts``). State (s0, s1) is the tracked point's position and true
 velocity; the sensor is its ``position`` framepos.
 
-Variants are MjData instances stepped one after another (B = 1 is the single run).
+Variants are MjData instances stepped one after another (B = 1 is the single run). The
+firmware's equations live in :mod:`fptfc_mj.sim.wheeled.firmware`; on the compiled path
+(numba, ``FPTFC_MJ_JIT`` not 0) each variant's substeps of a control step are one kernel
+call that runs MuJoCo's ``mj_step1``/``mj_step2`` through libmujoco's C entry points (as
+:mod:`fptfc_mj.sim.fused` does), the firmware between them and the warning counters after
+each; otherwise a Python loop calls the bindings and the firmware's numpy path. Both give
+the same bits (``tests/test_wheel_firmware.py``).
 """
 
 from __future__ import annotations
@@ -31,15 +37,15 @@ import mujoco
 import numpy as np
 
 from fptfc_mj import mjsetup
-from fptfc_mj.method.dynamics import coefficients, drifts
+from fptfc_mj.method import _compile
+from fptfc_mj.method.dynamics import coefficients
 from fptfc_mj.scenario.schema import Scenario
+from fptfc_mj.sim.fused import _C
 from fptfc_mj.sim.model import Scene
 from fptfc_mj.sim.plant import WARNINGS, describe_warning
+from fptfc_mj.sim.wheeled import firmware as fw
 from fptfc_mj.sim.wheeled import kinematics as kin
 from fptfc_mj.sim.wheeled import model as wmodel
-
-#: speed scale of the smooth sign in the gearbox-friction feed-forward, rad/s.
-FRICTION_SPEED = 0.5
 
 
 class WheeledPlant:
@@ -85,22 +91,24 @@ class WheeledPlant:
         self.c1 = np.array([coefficients(v.nonlinearity.r1) for v in variants])
         self.c2 = np.array([coefficients(v.nonlinearity.r2) for v in variants])
         g = self.geo
-        motor = p.motor
-        self.tau_s, self.w0 = motor.stall_torque, motor.free_speed
-        self.friction, self.deadband = motor.friction, motor.deadband
-        kv = p.loop.bandwidth
-        self.damping = g.mass * kv                      # chassis-level loop damping, N s/m
         if self.kind == "omni3":
             self.J = kin.omni_jacobian(g.wheel_radius, g.distance)          # (W, 3)
-            # wheel gain giving translational bandwidth kv: F = 1.5 k / R^2 dv
-            self.k_wheel = g.mass * kv * g.wheel_radius**2 / 1.5
-            t = kin.omni_directions()
-            self.Winv = np.linalg.inv(np.vstack([t.T, np.full(3, g.distance)]))  # f = Winv [F; M]
-        else:
-            self.k_wheel = g.mass * kv * g.wheel_radius**2 / 2.0
-        self.ki = p.loop.integral
+        #: the firmware's numbers (:mod:`fptfc_mj.sim.wheeled.firmware`)
+        self.fw = fw.constants(self.kind, g, p, self.timestep)
         #: the wheels' rim speed at the motors' no-load speed, m/s: the setpoints stop there
-        self.top_speed = motor.free_speed * g.wheel_radius
+        self.top_speed = self.fw.top_speed
+        #: the firmware runs as its kernel (numba present, ``FPTFC_MJ_JIT`` not 0)
+        self.compiled = _compile.enabled()
+        ints = lambda a: np.ascontiguousarray(a, np.int64)  # noqa: E731
+        self._scalars, self._wheels = self.fw.scalars(), self.fw.wheels()
+        self._index = (ints(self.s_heading), ints(self.s_encoder), ints(self.q_xy),
+                       ints(self.v_xy), ints(self.v_yaw), ints(self.act))
+        self._follower = self.followers[:, 0].astype(float)
+        self._mj = [(d.sensordata, d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.actuator_force)
+                    for d in self.data]
+        #: MuJoCo's C entry points and the model's address: with them, the compiled path
+        #: runs the whole substep loop as one kernel call (:func:`firmware._substeps`)
+        self._c = None if _C is None else (*_C, m._address)
         shape = (self.batch, self.R)
         self.u = np.zeros(shape + (2,))
         self.v_ref = np.zeros(shape + (2,))     # omni: world velocity; diffdrive: (v, w)
@@ -182,22 +190,34 @@ class WheeledPlant:
         each naming its robot and joint or actuator. A variant stops at its first warning."""
         out: list[list[str]] = []
         for b, d in enumerate(self.data):
+            if self.compiled and self._c is not None and substeps > 0:
+                warned = fw._substeps(*self._c, d._address, substeps, bool(self._fresh[b]),
+                                    d.warning.number, self._seen[b], self.fw.omni,
+                                    *self._kernel_args(b))
+                self._fresh[b] = False
+                out.append(self._warned(b, d) if warned else [])
+                continue
             warned: list[str] = []
             for _ in range(substeps):
                 self._step1(b, d)
                 self._low_level(b, d)
                 mujoco.mj_step2(self.model, d)
                 self._fresh[b] = False
-                counts = d.warning.number
-                if (counts > self._seen[b]).any():
-                    new = np.where(counts > self._seen[b])[0]
-                    self._seen[b] = counts
-                    infos = d.warning.lastinfo
-                    warned = [self.describe_warning(WARNINGS[i], int(infos[i])) for i in new]
+                if (d.warning.number > self._seen[b]).any():
+                    warned = self._warned(b, d)
                     break
             out.append(warned)
         mjsetup.pop()
         return out
+
+    def _warned(self, b: int, d) -> list[str]:
+        """The warnings whose counters grew since the last look, one line each; the
+        counters seen move on."""
+        counts = d.warning.number
+        new = np.where(counts > self._seen[b])[0]
+        self._seen[b] = counts
+        infos = d.warning.lastinfo
+        return [self.describe_warning(WARNINGS[i], int(infos[i])) for i in new]
 
     # ------------------------------------------------------------------ low level
     def _step1(self, b: int, d) -> None:
@@ -205,56 +225,29 @@ class WheeledPlant:
             mujoco.mj_step1(self.model, d)
             self._fresh[b] = True
 
+    def _kernel_args(self, b: int) -> tuple:
+        """The arguments of :func:`firmware._firmware` for variant ``b``, after ``omni``."""
+        state = (self.u[b], self.v_ref[b], self.integral[b], self.yaw_rate[b])
+        return (self._scalars, self._wheels, self._index, self._mj[b], state,
+                (self.drifts_on, self._follower, self.c1[b], self.c2[b]),
+                (self.peak_torque, self.peak_slip, b))
+
     def _low_level(self, b: int, d) -> None:
         """Duty cycles (ctrl) and drift forces (qfrc_applied) for variant ``b`` from its
-        sensors (after mj_step1), advancing the velocity setpoints by one physics step."""
-        dt, g = self.timestep, self.geo
-        u = self.u[b]                                          # (R, 2) world accel
+        sensors (after mj_step1), advancing the velocity setpoints by one physics step
+        (:mod:`fptfc_mj.sim.wheeled.firmware`: its kernel, or its numpy path)."""
+        if self.compiled:
+            fw._firmware(self.fw.omni, *self._kernel_args(b))
+            return
         psi = d.sensordata[self.s_heading]                     # (R,)
         speed = d.sensordata[self.s_encoder]                   # (R, W) wheel speeds
-        ref = self.v_ref[b]
-        R = g.wheel_radius
-        if self.kind == "omni3":
-            omega_ref = self.yaw_rate[b] - self.p.heading_gain * psi
-            body_v = kin.rotate(ref, psi, inverse=True)
-            body_a = kin.rotate(u, psi, inverse=True)
-            twist = np.concatenate([body_v, omega_ref[:, None]], axis=1)        # (R, 3)
-            wheel_ref = twist @ self.J.T                                       # (R, W)
-            wheel_acc = np.concatenate([body_a, np.zeros((self.R, 1))], axis=1) @ self.J.T
-            force = np.concatenate([g.mass * body_a, np.zeros((self.R, 1))], axis=1)
-            tau_ff = R * force @ self.Winv.T + g.wheel_inertia * wheel_acc
-            ref += dt * u
-            # anti-windup: the setpoint stops at the wheels' no-load speed
-            norm = np.hypot(ref[:, 0], ref[:, 1])
-            ref *= np.minimum(1.0, self.top_speed / np.maximum(norm, 1e-12))[:, None]
-        else:
-            d_off, half = g.offset, g.distance
-            v, w = ref[:, 0], ref[:, 1]
-            vdot, wdot = kin.point_offset_accel(u, psi, v, w, d_off)
-            wheel_ref = np.stack([v - half * w, v + half * w], axis=1) / R
-            wheel_acc = np.stack([vdot - half * wdot, vdot + half * wdot], axis=1) / R
-            inertia_c = g.yaw_inertia - g.mass * d_off**2        # about the axle midpoint
-            F, M = g.mass * vdot, max(inertia_c, 0.0) * wdot
-            tau_ff = R * np.stack([0.5 * F - 0.5 * M / half, 0.5 * F + 0.5 * M / half],
-                                  axis=1) + g.wheel_inertia * wheel_acc
-            ref[:, 0] = np.clip(ref[:, 0] + dt * vdot, -self.top_speed, self.top_speed)
-            ref[:, 1] = np.clip(ref[:, 1] + dt * wdot, -self.top_speed / half,
-                                self.top_speed / half)
-        error = wheel_ref - speed
-        tau_ff = tau_ff + self.friction * np.tanh(wheel_ref / FRICTION_SPEED)
-        tau = tau_ff + self.k_wheel * (error + self.ki * self.integral[b])
-        duty = (tau + self.tau_s * speed / self.w0) / self.tau_s
-        saturated = np.abs(duty) >= 1.0
-        self.integral[b] += np.where(saturated, 0.0, dt * error)
-        duty = np.clip(duty, -1.0, 1.0)
-        if self.deadband:
-            mag = np.maximum(np.abs(duty) - self.deadband, 0.0) / (1.0 - self.deadband)
-            duty = np.sign(duty) * mag
+        duty, self.v_ref[b], self.integral[b] = fw.low_level(
+            self.fw, self.u[b], psi, speed, self.v_ref[b], self.integral[b], self.yaw_rate[b])
         d.ctrl[self.act] = duty
         if self.drifts_on:
-            s0, s1 = d.qpos[self.q_xy], d.qvel[self.v_xy]
-            r1, r2 = drifts(s0, s1, self.c1[b], self.c2[b])
-            d.qfrc_applied[self.v_xy] = self.followers * (g.mass * r2 + self.damping * r1)
+            d.qfrc_applied[self.v_xy] = fw.drift_forces(
+                self.fw, d.qpos[self.q_xy], d.qvel[self.v_xy], self.c1[b], self.c2[b],
+                self.followers)
         self._measure(b, d, speed, psi)
 
     def _measure(self, b: int, d, speed: np.ndarray, psi: np.ndarray) -> None:
@@ -266,17 +259,7 @@ class WheeledPlant:
     def slip(self, d, speed: np.ndarray, psi: np.ndarray) -> np.ndarray:
         """(R, W) slip speed of each wheel along its rolling direction, m/s: R phidot minus
         the contact's speed along it (0 when rolling without slip)."""
-        g = self.geo
-        vel = d.qvel[self.v_xy]
-        yaw_rate = d.qvel[self.v_yaw]
-        if self.kind == "omni3":
-            body = kin.rotate(vel, psi, inverse=True)
-            twist = np.concatenate([body, yaw_rate[:, None]], axis=1)
-            return g.wheel_radius * speed - twist @ (g.wheel_radius * self.J.T)
-        forward = np.cos(psi) * vel[:, 0] + np.sin(psi) * vel[:, 1]      # c and p share it
-        half = g.distance
-        return g.wheel_radius * speed - np.stack([forward - half * yaw_rate,
-                                                  forward + half * yaw_rate], axis=1)
+        return fw.slip(self.fw, speed, d.qvel[self.v_xy], d.qvel[self.v_yaw], psi)
 
     # ------------------------------------------------------------------ reporting
     def describe_warning(self, name: str, info: int) -> str:

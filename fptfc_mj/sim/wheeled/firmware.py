@@ -1,0 +1,367 @@
+"""The wheeled robots' firmware (docs/robots.md, "The low-level loop"), each equation once.
+
+The equations are written in scalar form, for one robot or one wheel, with operators and
+numpy ufuncs only (:func:`fptfc_mj.method._compile.scalar`): :func:`low_level` calls them
+on arrays, one robot per row and one wheel per column (the numpy path), and the kernel
+:func:`_firmware` calls their compiled twins in its loops over robots and wheels. Both paths
+evaluate the same operations in the same order, so they compute the same bits
+(``tests/test_wheel_firmware.py``); the smooth sign of the friction feed-forward is tanh
+written through ``expm1`` because numpy's SIMD ``tanh`` differs from the C library's
+(the twins') by one ulp in about a quarter of arguments, while ``expm1``, ``sin``, ``cos``
+and ``hypot`` agree.
+
+Per physics step, after ``mj_step1`` (sensors at the current state):
+
+1. setpoints: omni3 rotates the world velocity setpoint and the command into the body
+   frame and holds the heading with a P loop (:func:`omni_setpoint`); diffdrive maps the
+   command through the point-offset transform
+   (:func:`fptfc_mj.sim.wheeled.kinematics.offset_accel`);
+2. inverse kinematics and inverse dynamics per wheel: the wheel-speed setpoint and the
+   torque fed forward (:func:`omni_wheel`, :func:`diff_wheel`);
+3. the setpoints integrate the command, stopped at the top speed (:func:`omni_advance`,
+   :func:`diff_advance`);
+4. per wheel, the PI speed loop with conditional integration, the gearbox-friction
+   feed-forward, back-EMF compensation, the duty's limit and the driver's dead-band
+   (:func:`wheel_duty`);
+5. the followers' drift forces of (4.1) (:func:`drift_force`), and the running peaks of
+   motor torque and wheel slip (:func:`omni_slip`, :func:`diff_slip`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fptfc_mj.method._compile import helper, kernel, scalar, twins
+from fptfc_mj.method.dynamics import drifts
+from fptfc_mj.sim.plant import _combine
+from fptfc_mj.sim.wheeled import kinematics as kin
+from fptfc_mj.sim.wheeled.kinematics import offset_accel
+
+#: speed scale of the smooth sign in the gearbox-friction feed-forward, rad/s.
+FRICTION_SPEED = 0.5
+
+#: |x| beyond which the smooth sign is +-1 in double precision (tanh 20 = 1 - 8e-18)
+_SIGN_FLAT = 20.0
+
+
+# --------------------------------------------------------------------------- equations
+
+@scalar
+def to_body(x, y, psi):
+    """World vector (x, y) in the body frame at heading ``psi``."""
+    c, s = np.cos(psi), np.sin(psi)
+    return c * x + s * y, c * y - s * x
+
+
+@scalar
+def omni_setpoint(ux, uy, psi, ref_x, ref_y, yaw_rate, heading_gain):
+    """omni3: (body velocity setpoint x, y, body command x, y, yaw-rate setpoint) from the
+    world velocity setpoint ``ref`` and command ``u``; the heading is held by a P loop
+    around the yaw-rate setpoint ``yaw_rate``."""
+    bvx, bvy = to_body(ref_x, ref_y, psi)
+    bax, bay = to_body(ux, uy, psi)
+    return bvx, bvy, bax, bay, yaw_rate - heading_gain * psi
+
+
+@scalar
+def omni_wheel(bvx, bvy, omega, bax, bay, tx, ty, fx, fy, distance, radius, mass,
+               wheel_inertia):
+    """omni3, one wheel: (speed setpoint, feed-forward torque). Inverse kinematics
+    R phidot = t . v_body + L omega (rolling direction t = (tx, ty)); the torque gives the
+    chassis the commanded acceleration, the wheel's share (fx, fy) of the body force
+    (the row of the inverse force map) plus the wheel's own inertia."""
+    ref = (tx * bvx + ty * bvy + distance * omega) / radius
+    acc = (tx * bax + ty * bay) / radius
+    tau = radius * (fx * (mass * bax) + fy * (mass * bay)) + wheel_inertia * acc
+    return ref, tau
+
+
+@scalar
+def omni_advance(ref_x, ref_y, ux, uy, dt, top_speed):
+    """omni3: the world velocity setpoint integrated over one step, its norm stopped at the
+    wheels' top speed (anti-windup)."""
+    nx, ny = ref_x + dt * ux, ref_y + dt * uy
+    scale = np.minimum(1.0, top_speed / np.maximum(np.hypot(nx, ny), 1e-12))
+    return nx * scale, ny * scale
+
+
+@scalar
+def diff_wheel(v, w, vdot, wdot, side, half, radius, mass, inertia_c, wheel_inertia):
+    """diffdrive, one wheel (``side`` -1 left, +1 right): (speed setpoint, feed-forward
+    torque). R phidot = v + side b w; each wheel gives half the force m vdot and its share
+    of the moment I_c wdot about the axle midpoint, plus its own inertia."""
+    ref = (v + side * half * w) / radius
+    acc = (vdot + side * half * wdot) / radius
+    tau = radius * (0.5 * (mass * vdot) + side * (0.5 * (inertia_c * wdot) / half)) \
+        + wheel_inertia * acc
+    return ref, tau
+
+
+@scalar
+def diff_advance(v, w, vdot, wdot, dt, top_speed, half):
+    """diffdrive: forward speed and yaw rate setpoints integrated over one step, each
+    stopped where a wheel would reach the top speed."""
+    top_w = top_speed / half
+    return (np.minimum(np.maximum(v + dt * vdot, -top_speed), top_speed),
+            np.minimum(np.maximum(w + dt * wdot, -top_w), top_w))
+
+
+@scalar
+def smooth_sign(x):
+    """tanh x, as expm1(2x) / (expm1(2x) + 2) (exact in both paths; see the module)."""
+    e = np.expm1(2.0 * np.minimum(np.maximum(x, -_SIGN_FLAT), _SIGN_FLAT))
+    return e / (e + 2.0)
+
+
+@scalar
+def wheel_duty(wheel_ref, speed, tau_ff, integral, k_wheel, ki, friction, stall, free_speed,
+               deadband, dt):
+    """One wheel's speed loop: (duty in [-1, 1], the PI integral after the step).
+
+    torque = feed-forward + gearbox friction tau_f tanh(ref / FRICTION_SPEED)
+    + k (e + ki int e); duty = (torque + stall phidot / free_speed) / stall (back-EMF
+    compensated with the encoder); the integral stops while the duty saturates; the
+    driver's dead-band rescales the rest of the range."""
+    error = wheel_ref - speed
+    tau = tau_ff + friction * smooth_sign(wheel_ref / FRICTION_SPEED)
+    tau = tau + k_wheel * (error + ki * integral)
+    duty = (tau + stall * speed / free_speed) / stall
+    integral = integral + (np.abs(duty) < 1.0) * (dt * error)
+    duty = np.minimum(np.maximum(duty, -1.0), 1.0)
+    if deadband > 0.0:
+        duty = np.sign(duty) * (np.maximum(np.abs(duty) - deadband, 0.0) / (1.0 - deadband))
+    return duty, integral
+
+
+@scalar
+def omni_slip(speed, bvx, bvy, yaw_rate, tx, ty, distance, radius):
+    """omni3, one wheel: slip speed along its rolling direction, m/s (R phidot minus the
+    contact's speed t . v_body + L omega)."""
+    return radius * speed - (tx * bvx + ty * bvy + distance * yaw_rate)
+
+
+@scalar
+def diff_slip(speed, forward, yaw_rate, side, half, radius):
+    """diffdrive, one wheel: R phidot minus the contact's speed v + side b omega."""
+    return radius * speed - (forward + side * half * yaw_rate)
+
+
+@scalar
+def drift_force(follower, mass, r2, damping, r1):
+    """The applied force carrying (4.1)'s drifts on a follower: F = m r2 + b r1
+    (``follower`` 1, a leader 0)."""
+    return follower * (mass * r2 + damping * r1)
+
+
+# --------------------------------------------------------------------------- constants
+
+@dataclass(frozen=True)
+class Constants:
+    """The firmware's numbers for one scene (every robot equal)."""
+
+    omni: bool
+    dt: float
+    heading_gain: float
+    radius: float
+    mass: float
+    wheel_inertia: float
+    distance: float           # omni: centre to wheel; diffdrive: half track
+    offset: float             # diffdrive: point offset d
+    inertia_c: float          # diffdrive: yaw inertia about the axle midpoint (>= 0)
+    k_wheel: float
+    ki: float
+    friction: float
+    stall: float
+    free_speed: float
+    deadband: float
+    top_speed: float
+    damping: float
+    tx: np.ndarray            # (W,) omni: rolling directions (body frame)
+    ty: np.ndarray
+    fx: np.ndarray            # (W,) omni: the wheels' shares of the body force
+    fy: np.ndarray
+    side: np.ndarray          # (W,) diffdrive: -1 left, +1 right
+
+    def scalars(self) -> tuple:
+        """The floats in the order :func:`_firmware` unpacks them."""
+        return (self.dt, self.heading_gain, self.radius, self.mass, self.wheel_inertia,
+                self.distance, self.offset, self.inertia_c, self.k_wheel, self.ki,
+                self.friction, self.stall, self.free_speed, self.deadband, self.top_speed,
+                self.damping)
+
+    def wheels(self) -> tuple:
+        return self.tx, self.ty, self.fx, self.fy, self.side
+
+
+def constants(kind: str, geo, p, dt: float) -> Constants:
+    """:class:`Constants` of a scene from its geometry (:func:`model.geometry`) and
+    parameters (:func:`model.params`)."""
+    kv, motor = p.loop.bandwidth, p.motor
+    omni = kind == "omni3"
+    if omni:
+        t = kin.omni_directions()
+        share = np.linalg.inv(np.vstack([t.T, np.full(len(t), geo.distance)]))  # f = S [F; M]
+        tx, ty = t[:, 0].copy(), t[:, 1].copy()
+        fx, fy = share[:, 0].copy(), share[:, 1].copy()
+        side = np.zeros(len(t))
+        k_wheel = geo.mass * kv * geo.wheel_radius**2 / 1.5   # F = 1.5 k / R^2 dv
+        heading_gain = p.heading_gain
+    else:
+        tx = ty = fx = fy = np.zeros(2)
+        side = np.array([-1.0, 1.0])
+        k_wheel = geo.mass * kv * geo.wheel_radius**2 / 2.0
+        heading_gain = 0.0
+    return Constants(
+        omni=omni, dt=dt, heading_gain=heading_gain, radius=geo.wheel_radius, mass=geo.mass,
+        wheel_inertia=geo.wheel_inertia, distance=geo.distance, offset=geo.offset,
+        inertia_c=max(geo.yaw_inertia - geo.mass * geo.offset**2, 0.0), k_wheel=k_wheel,
+        ki=p.loop.integral, friction=motor.friction, stall=motor.stall_torque,
+        free_speed=motor.free_speed, deadband=motor.deadband,
+        top_speed=motor.free_speed * geo.wheel_radius, damping=geo.mass * kv,
+        tx=tx, ty=ty, fx=fx, fy=fy, side=side)
+
+
+# --------------------------------------------------------------------------- numpy path
+
+def low_level(c: Constants, u, psi, speed, ref, integral, yaw_rate):
+    """The firmware for every robot of one variant: (duty (R, W), setpoint after the step
+    (R, 2), integral after the step (R, W)). ``u``, ``ref`` (R, 2); ``psi``, ``yaw_rate``
+    (R,); ``speed``, ``integral`` (R, W)."""
+    ux, uy = u[:, 0], u[:, 1]
+    col = np.newaxis
+    if c.omni:
+        bvx, bvy, bax, bay, omega = omni_setpoint(ux, uy, psi, ref[:, 0], ref[:, 1], yaw_rate,
+                                                  c.heading_gain)
+        wheel_ref, tau_ff = omni_wheel(bvx[:, col], bvy[:, col], omega[:, col], bax[:, col],
+                                       bay[:, col], c.tx, c.ty, c.fx, c.fy, c.distance,
+                                       c.radius, c.mass, c.wheel_inertia)
+        nx, ny = omni_advance(ref[:, 0], ref[:, 1], ux, uy, c.dt, c.top_speed)
+    else:
+        v, w = ref[:, 0], ref[:, 1]
+        vdot, wdot = offset_accel(ux, uy, psi, v, w, c.offset)
+        wheel_ref, tau_ff = diff_wheel(v[:, col], w[:, col], vdot[:, col], wdot[:, col],
+                                       c.side, c.distance, c.radius, c.mass, c.inertia_c,
+                                       c.wheel_inertia)
+        nx, ny = diff_advance(v, w, vdot, wdot, c.dt, c.top_speed, c.distance)
+    duty, integral = wheel_duty(wheel_ref, speed, tau_ff, integral, c.k_wheel, c.ki,
+                                c.friction, c.stall, c.free_speed, c.deadband, c.dt)
+    return duty, np.stack([nx, ny], axis=1), integral
+
+
+def drift_forces(c: Constants, s0, s1, c1, c2, follower):
+    """(R, 2) the drift forces of (4.1) at state (s0, s1) (R, 2); ``follower`` (R, 1)."""
+    r1, r2 = drifts(s0, s1, c1, c2)
+    return drift_force(follower, c.mass, r2, c.damping, r1)
+
+
+def slip(c: Constants, speed, vel, yaw_rate, psi):
+    """(R, W) each wheel's slip speed along its rolling direction, m/s, from the wheel
+    speeds (R, W), the chassis velocity (R, 2), yaw rate and heading (R,)."""
+    col = np.newaxis
+    if c.omni:
+        bx, by = to_body(vel[:, 0], vel[:, 1], psi)
+        return omni_slip(speed, bx[:, col], by[:, col], yaw_rate[:, col], c.tx, c.ty,
+                         c.distance, c.radius)
+    forward = np.cos(psi) * vel[:, 0] + np.sin(psi) * vel[:, 1]
+    return diff_slip(speed, forward[:, col], yaw_rate[:, col], c.side, c.distance, c.radius)
+
+
+# --------------------------------------------------------------------------- compiled path
+
+@helper
+def _peak(peak, x, i):
+    """peak[i] <- max(peak[i], max |x|), left as it is where x holds a NaN (as Python's
+    max(peak, np.abs(x).max()) leaves it)."""
+    top = 0.0
+    bad = False
+    for v in x.ravel():
+        a = abs(v)
+        if a > top:
+            top = a
+        elif a != a:
+            bad = True
+    if not bad and top > peak[i]:
+        peak[i] = top
+
+
+@kernel
+def _firmware(omni, scalars, wheels, index, mj, state, drift, peaks):
+    """:func:`low_level`, :func:`drift_forces` and the peaks of one variant, compiled:
+    reads the sensors and writes ``ctrl`` and ``qfrc_applied`` of its MjData (``mj``),
+    advances ``state`` = (u, ref, integral, yaw_rate) in place and the running peaks
+    ``peaks`` = (peak torque, peak slip, variant)."""
+    (dt, heading_gain, radius, mass, wheel_inertia, distance, offset, inertia_c, k_wheel,
+     ki, friction, stall, free_speed, deadband, top_speed, damping) = scalars
+    tx, ty, fx, fy, side = wheels
+    s_heading, s_encoder, q_xy, v_xy, v_yaw, act = index
+    sensordata, qpos, qvel, ctrl, qfrc_applied, actuator_force = mj
+    u, ref, integral, yaw_rate = state
+    drifts_on, follower, c1, c2 = drift
+    peak_torque, peak_slip, b = peaks
+    R, W = s_encoder.shape
+    torque = np.empty((R, W))
+    slips = np.empty((R, W))
+    for r in range(R):
+        psi = sensordata[s_heading[r]]
+        ux, uy = u[r, 0], u[r, 1]
+        vx, vy, yaw = qvel[v_xy[r, 0]], qvel[v_xy[r, 1]], qvel[v_yaw[r]]
+        if omni:
+            bvx, bvy, bax, bay, omega = twins.omni_setpoint(ux, uy, psi, ref[r, 0], ref[r, 1],
+                                                            yaw_rate[r], heading_gain)
+            bx, by = twins.to_body(vx, vy, psi)
+            v = w = vdot = wdot = forward = 0.0
+        else:
+            v, w = ref[r, 0], ref[r, 1]
+            vdot, wdot = twins.offset_accel(ux, uy, psi, v, w, offset)
+            forward = np.cos(psi) * vx + np.sin(psi) * vy
+            bvx = bvy = bax = bay = omega = bx = by = 0.0
+        for i in range(W):
+            speed = sensordata[s_encoder[r, i]]
+            if omni:
+                wheel_ref, tau_ff = twins.omni_wheel(bvx, bvy, omega, bax, bay, tx[i], ty[i],
+                                                     fx[i], fy[i], distance, radius, mass,
+                                                     wheel_inertia)
+                slips[r, i] = twins.omni_slip(speed, bx, by, yaw, tx[i], ty[i], distance,
+                                              radius)
+            else:
+                wheel_ref, tau_ff = twins.diff_wheel(v, w, vdot, wdot, side[i], distance,
+                                                     radius, mass, inertia_c, wheel_inertia)
+                slips[r, i] = twins.diff_slip(speed, forward, yaw, side[i], distance, radius)
+            duty, integral[r, i] = twins.wheel_duty(wheel_ref, speed, tau_ff, integral[r, i],
+                                                    k_wheel, ki, friction, stall, free_speed,
+                                                    deadband, dt)
+            ctrl[act[r, i]] = duty
+            torque[r, i] = actuator_force[act[r, i]]
+        if omni:
+            ref[r, 0], ref[r, 1] = twins.omni_advance(ref[r, 0], ref[r, 1], ux, uy, dt,
+                                                      top_speed)
+        else:
+            ref[r, 0], ref[r, 1] = twins.diff_advance(v, w, vdot, wdot, dt, top_speed,
+                                                      distance)
+        if drifts_on:
+            for a in range(2):
+                terms = twins.terms(qpos[q_xy[r, a]], qvel[v_xy[r, a]])
+                qfrc_applied[v_xy[r, a]] = twins.drift_force(
+                    follower[r], mass, _combine(terms, c2), damping, _combine(terms, c1))
+    _peak(peak_torque, torque, b)
+    _peak(peak_slip, slips, b)
+
+
+@kernel
+def _substeps(step1, step2, model, data, n, fresh, warnings, seen, omni, scalars, wheels,
+              index, mj, state, drift, peaks):
+    """``n`` physics steps of one variant with the firmware before each (``step1``,
+    ``step2``: MuJoCo's C entry points; ``model``, ``data``: their addresses; ``fresh``:
+    mj_step1 already ran for the first). Stops after the step in which a warning counter
+    grew past ``seen``; returns whether one did."""
+    for k in range(n):
+        if k > 0 or not fresh:
+            step1(model, data)
+        _firmware(omni, scalars, wheels, index, mj, state, drift, peaks)
+        step2(model, data)
+        for i in range(seen.size):
+            if warnings[i] > seen[i]:
+                return True
+    return False
