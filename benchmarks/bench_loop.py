@@ -1,11 +1,13 @@
 """Step-loop cost beside physics-only mj_step of the same model.xml, measured in one run, on
-the paper scenario and on paper_realistic (every realism effect on), with the cost of each
-stage of the step.
+the paper scenario and on paper_realistic (every realism effect on), and on the wheeled
+robots (paper_omni3, paper_diffdrive), with the cost of each stage of the step.
 
 The ratio compares the loop with ``mj_step`` over the same number of physics steps
-(paper_realistic controls every 10th physics step).
+(paper_realistic controls every 10th physics step). The wheeled rows add the same run with
+the plant's firmware on its numpy path (a Python loop over the physics steps calling the
+bindings), beside the compiled substep loop.
 
-Run: python benchmarks/bench_loop.py [--horizon S] [--json PATH]
+Run: python benchmarks/bench_loop.py [--horizon S] [--json PATH] [--only NAME ...]
 """
 
 from __future__ import annotations
@@ -17,8 +19,20 @@ from _core import physics_only, run_single
 
 from fptfc_mj import paths
 from fptfc_mj.scenario import load
+from fptfc_mj.sim.core import Simulation
 
-SCENARIOS = ("paper", "paper_realistic")
+SCENARIOS = ("paper", "paper_realistic", "paper_omni3", "paper_diffdrive")
+#: the scenarios on the wheeled robots (their plant has a numpy path to compare with)
+WHEELED = ("paper_omni3", "paper_diffdrive")
+
+
+def numpy_firmware_us(sc) -> float:
+    """µs per control step of a run of ``sc`` with the wheeled plant's firmware on its
+    numpy path (the controller as in the compiled run)."""
+    sim = Simulation(sc)
+    sim.plant.compiled = False
+    sim.run()
+    return 1e6 * sim.loop_seconds / sim.K
 
 
 def measure(name: str, horizon: float) -> dict:
@@ -26,20 +40,24 @@ def measure(name: str, horizon: float) -> dict:
     run = run_single(sc, profile=True)
     loop_s = run["us_per_step"] * run["steps"]
     phys_us = physics_only(run["xml"], run["physics_steps"])
-    return {"scenario": name, "loop_us_per_step": run["us_per_step"],
-            "control_steps": run["steps"], "physics_steps": run["physics_steps"],
-            "mj_step_us": phys_us, "ratio": loop_s / (phys_us * run["physics_steps"]),
-            "stepping": run["stepping"], "staged_us_per_step": run.get("staged_us_per_step"),
-            "stages_us": run["stages_us"]}
+    row = {"scenario": name, "loop_us_per_step": run["us_per_step"],
+           "control_steps": run["steps"], "physics_steps": run["physics_steps"],
+           "mj_step_us": phys_us, "ratio": loop_s / (phys_us * run["physics_steps"]),
+           "stepping": run["stepping"], "staged_us_per_step": run.get("staged_us_per_step"),
+           "stages_us": run["stages_us"]}
+    if name in WHEELED:
+        row["numpy_firmware_us_per_step"] = numpy_firmware_us(sc)
+    return row
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--horizon", type=float, default=5.0)
     p.add_argument("--json")
+    p.add_argument("--only", nargs="+", choices=SCENARIOS, help="these scenarios alone")
     a = p.parse_args()
     rows = {}
-    for name in SCENARIOS:
+    for name in a.only or SCENARIOS:
         r = rows[name] = measure(name, a.horizon)
         print(f"{name}: loop {r['loop_us_per_step']:.1f} µs per control step, mj_step "
               f"{r['mj_step_us']:.1f} µs x {r['physics_steps'] // r['control_steps']} per "
@@ -51,6 +69,10 @@ def main() -> None:
             print(f"    {r['stepping']}; by stage:")
         for stage, us in r["stages_us"].items():
             print(f"    {stage:<24}{us:8.1f} µs/step")
+        if "numpy_firmware_us_per_step" in r:
+            numpy_us = r["numpy_firmware_us_per_step"]
+            print(f"    the firmware on its numpy path: loop {numpy_us:.1f} µs per control "
+                  f"step, {numpy_us / r['loop_us_per_step']:.2f} x the compiled loop")
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(rows, fh, indent=2)

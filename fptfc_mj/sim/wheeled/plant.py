@@ -119,6 +119,9 @@ class WheeledPlant:
         self.peak_slip = np.zeros(self.batch)
         self._fresh = np.zeros(self.batch, bool)
         self._seen = np.zeros((self.batch, len(WARNINGS)), np.int64)
+        if self.compiled and self._c is not None:
+            _compile.announce("wheeled")
+            self._substeps(0, 0)  # compile (or load) it now, outside the step loop
 
     # ------------------------------------------------------------------ protocol
     def reset(self) -> None:
@@ -191,9 +194,7 @@ class WheeledPlant:
         out: list[list[str]] = []
         for b, d in enumerate(self.data):
             if self.compiled and self._c is not None and substeps > 0:
-                warned = fw._substeps(*self._c, d._address, substeps, bool(self._fresh[b]),
-                                    d.warning.number, self._seen[b], self.fw.omni,
-                                    *self._kernel_args(b))
+                warned = self._substeps(b, substeps)
                 self._fresh[b] = False
                 out.append(self._warned(b, d) if warned else [])
                 continue
@@ -209,6 +210,14 @@ class WheeledPlant:
             out.append(warned)
         mjsetup.pop()
         return out
+
+    def _substeps(self, b: int, substeps: int) -> bool:
+        """``substeps`` physics steps of variant ``b`` in one kernel call; whether a
+        warning counter grew (the variant stopped after that step)."""
+        d = self.data[b]
+        return fw._substeps(*self._c, d._address, substeps, bool(self._fresh[b]),
+                            d.warning.number, self._seen[b], self.fw.omni,
+                            *self._kernel_args(b))
 
     def _warned(self, b: int, d) -> list[str]:
         """The warnings whose counters grew since the last look, one line each; the
