@@ -169,19 +169,27 @@ class WheeledPlant:
         out = np.empty((self.batch, self.R, 2))
         for b, d in enumerate(self.data):
             self._step1(b, d)
-            out[b] = d.sensordata[self.s_pos]
+            out[b] = self._mj[b][0][self.s_pos]
         return out
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """True (s0, s1), each (B, R, 2): tracked-point position and velocity."""
-        s0 = np.stack([d.qpos[self.q_xy] for d in self.data])
-        s1 = np.stack([d.qvel[self.v_xy] for d in self.data])
-        return s0, s1
+        return self._gather(1, self.q_xy), self.velocity()
 
     def velocity(self) -> np.ndarray:
         """(B, R, 2) the tracked point's physical velocity, m/s (the same as :meth:`state`'s
         s1: a wheeled robot has no separate velocity state)."""
-        return np.stack([d.qvel[self.v_xy] for d in self.data])
+        return self._gather(2, self.v_xy)
+
+    def _gather(self, field: int, index: np.ndarray) -> np.ndarray:
+        """(B, R, 2) entries ``index`` of each variant's MjData array ``self._mj[b][field]``
+        (1 qpos, 2 qvel)."""
+        if self.batch == 1:
+            return self._mj[0][field][index][None]
+        out = np.empty((self.batch, self.R, 2))
+        for b, views in enumerate(self._mj):
+            out[b] = views[field][index]
+        return out
 
     def actuate(self, u: np.ndarray) -> None:
         """Hold the acceleration command ``u`` (B, R, 2), m/s^2, world frame."""
@@ -282,7 +290,10 @@ class WheeledPlant:
     def telemetry(self) -> dict[str, np.ndarray]:
         """Arrays the core logs every control step: ``joint_pos`` (B, nq) float32, every
         joint position (chassis, heading, wheels), so that a video shows the wheels turn."""
-        return {"joint_pos": np.stack([d.qpos for d in self.data]).astype(np.float32)}
+        out = np.empty((self.batch, self.model.nq), np.float32)
+        for b, views in enumerate(self._mj):
+            out[b] = views[1]
+        return {"joint_pos": out}
 
 
 def make(variants: Sequence[Scenario], scene: Scene | None = None, *,
