@@ -97,6 +97,8 @@ class WheeledPlant:
         self.fw = fw.constants(self.kind, g, p, self.timestep)
         #: the wheels' rim speed at the motors' no-load speed, m/s: the setpoints stop there
         self.top_speed = self.fw.top_speed
+        #: the motors' stall torque, N m (the peak torque's scale)
+        self.tau_s = self.fw.stall
         #: the firmware runs as its kernel (numba present, ``FPTFC_MJ_JIT`` not 0)
         self.compiled = _compile.enabled()
         ints = lambda a: np.ascontiguousarray(a, np.int64)  # noqa: E731
