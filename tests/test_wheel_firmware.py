@@ -132,3 +132,26 @@ def test_run_through_the_core_is_bit_identical_either_way(kind):
         x, y = out[0][key], out[1][key]
         assert (np.array_equal(x, y, equal_nan=True) if x.dtype.kind == "f"
                 else np.array_equal(x, y)), key
+
+
+def test_past_the_arena_headroom_a_variant_steps_through_the_bindings(monkeypatch):
+    """A variant that has used more than ARENA_HEADROOM of MuJoCo's arena leaves the compiled
+    substep loop (where MuJoCo's fatal error would end the process) for the bindings' steps,
+    with the same numbers."""
+    from fptfc_mj.sim.wheeled import plant as wplant
+
+    calls = []
+    real = fw._substeps
+    monkeypatch.setattr(fw, "_substeps", lambda *a: calls.append(1) or real(*a))
+    out = []
+    for headroom in (wplant.ARENA_HEADROOM, 0.0):
+        monkeypatch.setattr(wplant, "ARENA_HEADROOM", headroom)
+        sim = fptfc_mj.Simulation(paper("omni3", "horizon=0.05"))
+        calls.clear()                       # the plant's warm-up call at construction
+        result = sim.run()
+        assert result.complete, result.error
+        assert bool(calls) == (headroom > 0.0)
+        out.append(result.arrays)
+    for key in out[0]:
+        x, y = out[0][key], out[1][key]
+        assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), key

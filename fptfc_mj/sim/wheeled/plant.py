@@ -47,6 +47,13 @@ from fptfc_mj.sim.wheeled import firmware as fw
 from fptfc_mj.sim.wheeled import kinematics as kin
 from fptfc_mj.sim.wheeled import model as wmodel
 
+ARENA_HEADROOM = 0.5
+"""The compiled substep loop runs while a variant has used less than this share of MuJoCo's
+arena (``mjData.maxuse_arena`` against ``mjModel.narena``); past it the variant steps
+through the bindings, the same C functions, where a fatal error for an outgrown arena (a
+pile-up's contacts) is an exception and the run keeps what ran, marked incomplete, instead
+of ending the process from compiled code."""
+
 
 class WheeledPlant:
     """B variants of one wheeled scene, (B, R, 2) in and out.
@@ -203,7 +210,8 @@ class WheeledPlant:
         each naming its robot and joint or actuator. A variant stops at its first warning."""
         out: list[list[str]] = []
         for b, d in enumerate(self.data):
-            if self.compiled and self._c is not None and substeps > 0:
+            if (self.compiled and self._c is not None and substeps > 0
+                    and d.maxuse_arena < ARENA_HEADROOM * self.model.narena):
                 warned = self._substeps(b, substeps)
                 self._fresh[b] = False
                 out.append(self._warned(b, d) if warned else [])
