@@ -76,6 +76,88 @@ def test_the_feature_twin_skips_only_exact_zeros():
         np.testing.assert_allclose(got, rbf.feature(s0, s0 * 0.5, c, 0.02), rtol=1e-15,
                                    atol=0)
 
+@needs_numba
+def test_numba_is_imported_on_first_use_only(tmp_path):
+    """Importing every equation, controller, the plant, the core and the fused step loads
+    no numba; the first call of a twin does, and then every stand-in among the package's
+    modules is numba's dispatcher (the kernels compile against those)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from fptfc_mj import paths
+
+    code = """if True:
+        import json, sys
+        import fptfc_mj.sim.core, fptfc_mj.sim.fused, fptfc_mj.controllers.baselines
+        from fptfc_mj.method import _compile, control, rbf
+        before = "numba" in sys.modules
+        value = control.sliding_surface.jit(0.25, 0.5, 5.0)
+        pending = [f"{name}.{key}" for name, mod in list(sys.modules.items())
+                   if name.startswith("fptfc_mj") for key, v in vars(mod).items()
+                   if isinstance(v, _compile.Pending)
+                   or isinstance(getattr(v, "jit", None), _compile.Pending)]
+        kinds = {type(fptfc_mj.sim.fused._run).__name__, type(rbf.decay.jit).__name__,
+                 type(fptfc_mj.sim.core._sum_squares).__name__,
+                 type(_compile.twins.transform).__name__}
+        print(json.dumps([before, "numba" in sys.modules, value, pending, sorted(kinds)]))
+    """
+    env = dict(os.environ, PYTHONPATH=str(paths.ROOT))
+    proc = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    before, after, value, pending, kinds = json.loads(proc.stdout.splitlines()[-1])
+    assert before is False and after is True
+    assert value == control.sliding_surface(0.25, 0.5, 5.0)
+    assert pending == [] and kinds == ["CPUDispatcher"]
+
+
+def test_the_auto_policy_reads_the_scenario_alone(monkeypatch):
+    """compiled="auto": a run of fewer than AUTO_COMPILED_STEPS physics steps takes the
+    numpy path (plant, controller and leaders alike), whatever the batch; FPTFC_MJ_JIT=1
+    makes it the compiled path, FPTFC_MJ_JIT=0 makes every choice the numpy path."""
+    from fptfc_mj.sim import core
+
+    monkeypatch.delenv(_compile.ENV, raising=False)
+    n = core.AUTO_COMPILED_STEPS
+    short = paper_with(f"horizon={(n - 1) * 0.001:.3f}")
+    long = paper_with(f"horizon={n * 0.001:.3f}")
+    compiled, why = core.compiled_path(short, "auto")
+    assert not compiled and why.startswith(f"a short run ({n - 1} physics steps < {n}")
+    assert core.compiled_path(long, "auto") == (_compile.enabled(), None if
+                                                _compile.enabled() else
+                                                "the compiled path is off")
+    assert core.compiled_path(long, False) == (False, "compiled=False")
+    for batch in (1, 3):
+        sim = core.Simulation(short, batch=batch, compiled="auto")
+        assert sim.stepping == "staged: " + why
+        assert not (sim.compiled or sim.plant.compiled or sim.controller.compiled
+                    or sim.leaders.compiled)
+    with pytest.raises(ValueError, match="compiled must be"):
+        core.compiled_path(long, "yes")
+    if _compile.enabled():
+        monkeypatch.setenv(_compile.ENV, "1")
+        assert core.compiled_path(short, "auto") == (True, None)
+    monkeypatch.setenv(_compile.ENV, "0")
+    assert core.compiled_path(long, True) == (False, "the compiled path is off")
+
+
+def test_a_short_auto_run_is_the_numpy_run(monkeypatch):
+    """The numpy path that "auto" takes is the one compiled=False (and FPTFC_MJ_JIT=0)
+    take: the same arrays, bit for bit."""
+    from fptfc_mj.sim.core import Simulation
+
+    monkeypatch.delenv(_compile.ENV, raising=False)
+    sc = paper_with("horizon=0.3", ATTACKS)
+    auto = Simulation(sc, compiled="auto").run().arrays
+    plain = Simulation(sc, compiled=False).run().arrays
+    assert auto.keys() == plain.keys()
+    for key in auto:
+        assert np.array_equal(auto[key], plain[key],
+                              equal_nan=auto[key].dtype.kind == "f"), key
+
+
 def test_without_numba_the_twins_are_absent(monkeypatch):
     monkeypatch.setattr(_compile, "numba", None)
     assert not _compile.enabled()

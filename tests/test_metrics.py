@@ -223,3 +223,21 @@ def test_formation_spacing_of_a_run_comes_from_its_logged_offsets():
     sc, a = short_run()
     assert metrics.compute(a, sc)["overall"]["formation_spacing"] == \
         metrics.formation_spacing(sc, a["t"])
+
+
+def test_the_two_component_helpers_are_numpys_reductions_bit_for_bit():
+    """metrics' norm, all, any and max over the (x, y) axis, written as elementwise
+    operations, against np.linalg.norm and the reductions, with NaN, inf and signed
+    zeros among the values."""
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(500, 7, 2)) * rng.choice([1e-160, 1.0, 1e150], size=(500, 7, 2))
+    x[::17, :, 0] = np.nan
+    x[::23, 3, 1] = np.inf
+    x[::29, 2] = [-0.0, 0.0]
+    np.testing.assert_array_equal(metrics._norm(x), np.linalg.norm(x, axis=-1))
+    np.testing.assert_array_equal(metrics._larger(np.abs(x)), np.abs(x).max(axis=-1))
+    flags = x > 0.3
+    np.testing.assert_array_equal(metrics._both(flags), flags.all(axis=-1))
+    np.testing.assert_array_equal(metrics._either(flags), flags.any(axis=-1))
+    assert metrics._followers(np.array([0, 0, 1, 1, 1])) == slice(2, 5)
+    np.testing.assert_array_equal(metrics._followers(np.array([1, 0, 1])), [0, 2])

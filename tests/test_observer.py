@@ -1,18 +1,25 @@
 import numpy as np
+import pytest
 import scipy.linalg
 
 from fptfc_mj.method import observer, rbf
 
 
-def test_lyapunov_R_against_kronecker_solve():
-    A = observer.error_matrix(1.0, 50.0)
+@pytest.mark.parametrize("y1, y2", [(1.0, 50.0), (0.3, 2.0), (4.0, 0.5)])
+def test_lyapunov_R_against_scipys_solve(y1, y2):
+    """The Kronecker solve of (4.5) against scipy's Bartels-Stewart solve, and the
+    equation itself: A^T R + R A = -S."""
+    A = observer.error_matrix(y1, y2)
     S = np.array([[2.0, 0.3], [0.3, 1.0]])
     R = observer.lyapunov_R(A, S)
-    # Second code path: vec(A^T R + R A) = (I (x) A^T + A^T (x) I) vec(R) = -vec(S).
-    M = np.kron(np.eye(2), A.T) + np.kron(A.T, np.eye(2))
-    R2 = np.linalg.solve(M, -S.flatten(order="F")).reshape(2, 2, order="F")
-    np.testing.assert_allclose(R, R2, rtol=1e-12)
+    np.testing.assert_allclose(R, scipy.linalg.solve_continuous_lyapunov(A.T, -S),
+                               rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(A.T @ R + R @ A, -S, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(R, R.T, rtol=1e-12)
     assert np.all(np.linalg.eigvalsh(R) > 0)
+    np.testing.assert_allclose(observer.lyapunov_R(A),
+                               scipy.linalg.solve_continuous_lyapunov(A.T, -np.eye(2)),
+                               rtol=1e-12, atol=1e-14)
 
 
 def test_observer_poles_are_the_papers():

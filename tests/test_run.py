@@ -128,11 +128,13 @@ def test_the_documented_api_block_runs_as_a_script(doc, how, tmp_path):
     assert len(list((out / "figures").glob("fig*.png"))) == 16
 
 
-def _modules_after(argv: list[str], cwd: Path) -> tuple[int, set[str]]:
-    """(exit code, every module imported) of the CLI run in a fresh process with ``argv``."""
+def _modules_after(argv: list[str], cwd: Path, env: dict | None = None
+                   ) -> tuple[int, set[str]]:
+    """(exit code, every module imported) of the CLI run in a fresh process with ``argv``
+    (in ``env``, by default this process's environment)."""
     code = ("import json, sys\nfrom fptfc_mj import cli\nrc = cli.main(sys.argv[1:])\n"
             "print(json.dumps([rc, sorted(sys.modules)]))")
-    env = dict(os.environ, PYTHONPATH=str(paths.ROOT))
+    env = dict(os.environ if env is None else env, PYTHONPATH=str(paths.ROOT))
     proc = subprocess.run([sys.executable, "-c", code, *argv], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=300)
     rc, modules = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -144,19 +146,22 @@ def _has(modules: set[str], package: str) -> bool:
 
 
 def test_commands_import_only_what_they_use(tmp_path):
-    """The smallest run loads no plotting, no k-d trees, no optimiser and no video stack;
+    """The smallest run loads no plotting, no k-d trees, no optimiser and no video stack,
+    and, stepping on the numpy path (``compiled="auto"``), neither numba nor scipy;
     ``check`` not even the simulator's scene composer."""
+    env = {k: v for k, v in os.environ.items() if k != "FPTFC_MJ_JIT"}
     rc, mods = _modules_after(["run", str(PAPER), "--horizon", "0.01", "--no-video",
                                "--no-figures", "--no-report", "--quiet", "--out",
-                               str(tmp_path / "r")], tmp_path)
+                               str(tmp_path / "r")], tmp_path, env)
     assert rc == 0
-    for package in ("matplotlib", "scipy.spatial", "optuna", "fptfc_mj.output.video",
-                    "imageio", "imageio_ffmpeg", "fptfc_mj.output.figures.common"):
+    for package in ("matplotlib", "scipy", "optuna", "fptfc_mj.output.video",
+                    "imageio", "imageio_ffmpeg", "fptfc_mj.output.figures.common", "numba",
+                    "llvmlite"):
         assert not _has(mods, package), package
-    rc, mods = _modules_after(["check", str(PAPER)], tmp_path)
+    rc, mods = _modules_after(["check", str(PAPER)], tmp_path, env)
     assert rc == 0
-    for package in ("matplotlib", "scipy.spatial", "optuna", "fptfc_mj.output.video",
-                    "dm_control", "fptfc_mj.sim"):
+    for package in ("matplotlib", "scipy", "optuna", "fptfc_mj.output.video",
+                    "dm_control", "fptfc_mj.sim", "numba", "llvmlite"):
         assert not _has(mods, package), package
 
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse
 
 from fptfc_mj.controllers.base import FollowerController, Reference
 from fptfc_mj.method import _compile, control, graph, observer, rbf
@@ -57,6 +56,8 @@ def f_matrices(sc):
     if sc.controller.f_inverse == "global":
         return g.F, g.F_inv
     if isinstance(g.F, graph.SparseOperator):
+        import scipy.sparse  # a sparse graph: scipy.sparse is loaded already
+
         return g.F, graph.SparseOperator(scipy.sparse.diags_array(1.0 / g.F.diagonal()))
     return g.F, np.diag(1.0 / np.diag(g.F))
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse
-import scipy.sparse.csgraph
-import scipy.sparse.linalg
 
 from fptfc_mj.method import _compile
+
+# scipy.sparse (~0.3 s to import) only where a graph is kept sparse: imported by the
+# functions that need it, so that the dense graphs of small formations never load it
 
 
 @dataclass(frozen=True)
@@ -107,6 +107,8 @@ class SparseOperator:
     """A sparse (N, N) matrix acting as ``F @ x`` on (..., N, 2) arrays."""
 
     def __init__(self, matrix):
+        import scipy.sparse
+
         self.matrix = scipy.sparse.csr_array(matrix)
         self.shape = self.matrix.shape
 
@@ -128,6 +130,9 @@ class SparseInverse:
     :meth:`solve` does the same in compiled code from the same factors."""
 
     def __init__(self, matrix):
+        import scipy.sparse
+        import scipy.sparse.linalg
+
         # minimum degree on F^T + F: 11 000 entries in each factor for the 1000-follower knn
         # swarm against COLAMD's 17 000, and a solve 1.2x (SuperLU) to 1.5x (compiled) faster
         self.lu = scipy.sparse.linalg.splu(scipy.sparse.csc_matrix(matrix),
@@ -157,6 +162,8 @@ def lu_arrays(lu) -> tuple[np.ndarray, ...]:
     :func:`lu_solve`: (perm_r, perm_c, L's strictly lower part in CSR (indptr, indices,
     data), U's strictly upper part in CSR, U's diagonal). L's unit diagonal is implied (SuperLU
     stores it as ones)."""
+    import scipy.sparse
+
     lower = scipy.sparse.csr_array(scipy.sparse.tril(lu.L, -1))
     upper = scipy.sparse.csr_array(scipy.sparse.triu(lu.U, 1))
     if not np.array_equal(lu.L.diagonal(), np.ones(lu.shape[0])):
@@ -218,6 +225,8 @@ def sparse_matrices(count: int, edges: np.ndarray, *, normalize: bool = True) ->
         GraphMatrices whose ``weights``, ``laplacian``, ``pinning`` are CSR arrays, ``F`` a
         :class:`SparseOperator` and ``F_inv`` a :class:`SparseInverse`.
     """
+    import scipy.sparse
+
     e = np.asarray(edges, dtype=float).reshape(-1, 3)
     rows, cols, w = e[:, 0].astype(int), e[:, 1].astype(int), e[:, 2]
     a = scipy.sparse.csr_array((w, (rows, cols)), shape=(count, count))
@@ -238,6 +247,9 @@ def sparse_matrices(count: int, edges: np.ndarray, *, normalize: bool = True) ->
 def reached_from_pinned(count: int, edges: np.ndarray) -> np.ndarray:
     """(N,) bool: which followers the pinned ones (no in-neighbour) reach; edge list form
     of :func:`rooted_spanning_tree` (edges 0-based (m, n, w): m hears n)."""
+    import scipy.sparse
+    import scipy.sparse.csgraph
+
     e = np.asarray(edges, dtype=float).reshape(-1, 3)
     rows, cols = e[:, 0].astype(int), e[:, 1].astype(int)
     pinned = np.ones(count, bool)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
 
 from fptfc_mj.method._compile import scalar
 
@@ -14,9 +13,19 @@ def error_matrix(y1: float, y2: float) -> np.ndarray:
 
 
 def lyapunov_R(A: np.ndarray, S: np.ndarray | None = None) -> np.ndarray:
-    """R_m solving A^T R + R A = -S, Eq. (4.5) (S = I by default)."""
-    S = np.eye(A.shape[0]) if S is None else S
-    return scipy.linalg.solve_continuous_lyapunov(A.T, -S)
+    """R_m solving A^T R + R A = -S, Eq. (4.5) (S = I by default).
+
+    Solved as the linear system it is on vec(R) (column-major):
+    (I (x) A^T + A^T (x) I) vec(R) = -vec(S), 4 unknowns for the 2x2 A_m; numpy alone (the
+    Bartels-Stewart solve of scipy.linalg gives the same R to rounding and costs ~0.1 s of
+    imports).
+    """
+    A = np.asarray(A, dtype=float)
+    n = A.shape[0]
+    S = np.eye(n) if S is None else np.asarray(S, dtype=float)
+    eye = np.eye(n)
+    M = np.kron(eye, A.T) + np.kron(A.T, eye)
+    return np.linalg.solve(M, -S.flatten(order="F")).reshape(n, n, order="F")
 
 
 def weight_gain(y1: float, y2: float) -> float:

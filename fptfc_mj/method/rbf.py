@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from fptfc_mj.method._compile import numba, scalar
+from fptfc_mj.method import _compile
+from fptfc_mj.method._compile import scalar
 
 #: exp(-q) rounds to 0.0 in double precision for every q beyond this (exp(-745.14) is half
 #: the smallest subnormal, 2^-1075)
@@ -24,7 +25,7 @@ def _decay_twin(q):
     return np.exp(-q)
 
 
-decay.jit = None if numba is None else numba.njit(inline="always", cache=True)(_decay_twin)
+decay.jit = _compile.helper(_decay_twin)
 
 
 @scalar

@@ -40,7 +40,7 @@ from __future__ import annotations
 import numpy as np
 
 from fptfc_mj.method import control
-from fptfc_mj.method.dynamics import coefficients, drift
+from fptfc_mj.method.dynamics import coefficients, drifts
 from fptfc_mj.scenario import signals
 from fptfc_mj.scenario.derived import graph_matrices
 from fptfc_mj.scenario.schema import Scenario
@@ -72,18 +72,52 @@ def plant_drifts(sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
     return coefficients(sc.nonlinearity.r1), coefficients(sc.nonlinearity.r2)
 
 
+def _norm(x: np.ndarray) -> np.ndarray:
+    """The Euclidean norm over the last axis (two components, x and y): what
+    ``np.linalg.norm(x, axis=-1)`` gives, bit for bit (sqrt(x0 x0 + x1 x1)), without
+    numpy's reduction over a length-2 axis (~8x the cost on a run's (K, N, 2) arrays)."""
+    a, b = x[..., 0], x[..., 1]
+    return np.sqrt(a * a + b * b)
+
+
+def _both(x: np.ndarray) -> np.ndarray:
+    """``x.all(axis=-1)`` over two components (x and y), as one elementwise operation."""
+    return x[..., 0] & x[..., 1]
+
+
+def _either(x: np.ndarray) -> np.ndarray:
+    """``x.any(axis=-1)`` over two components, as one elementwise operation."""
+    return x[..., 0] | x[..., 1]
+
+
+def _larger(x: np.ndarray) -> np.ndarray:
+    """``x.max(axis=-1)`` over two components, as one elementwise operation (NaN
+    propagates as in the reduction)."""
+    return np.maximum(x[..., 0], x[..., 1])
+
+
+def _followers(roles: np.ndarray) -> slice | np.ndarray:
+    """The followers' robot indices: a slice where they are contiguous (robots 3-9 of the
+    paper), so that gathering them is a view, not a copy; the indices otherwise."""
+    fi = np.flatnonzero(np.asarray(roles) == 1)
+    if fi.size and np.array_equal(fi, np.arange(fi[0], fi[0] + fi.size)):
+        return slice(int(fi[0]), int(fi[0]) + fi.size)
+    return fi
+
+
 def errors(arrays: dict, sc: Scenario) -> dict[str, np.ndarray]:
     """Error signals over the followers: each (K, N) norms or (K, N, 2) per axis (see the
-    module docstring for the two readings)."""
+    module docstring for the two readings). Every one is array code over all samples at
+    once; the formation's offsets and the drift terms are evaluated once."""
     a = arrays
-    fi = np.where(a["roles"] == 1)[0]
+    fi = _followers(a["roles"])
     t = a["t"]
     offs = signals.formation_offsets(sc, t)[:, fi]                 # (K, N, 3, 2)
     lead = a["leader"]                                             # (K, 3, 2)
     pos, vel = a["pos"][:, fi], a["vel"][:, fi]                    # the physical motion
     s1 = a.get("s1", a["vel"])[:, fi]                              # the velocity state
     pos_hat, vel_hat = a["pos_hat"][:, fi], a["vel_hat"][:, fi]
-    b = _position_error(a, sc)
+    b = _position_error(a, sc, offs[:, :, 0])
     b0, b0_hat = b["b0"], b["b0_hat"]
     ref1 = lead[:, None, 1] + offs[:, :, 1]
     b1, b1_s1, b1_hat = vel - ref1, s1 - ref1, vel_hat - ref1
@@ -92,25 +126,22 @@ def errors(arrays: dict, sc: Scenario) -> dict[str, np.ndarray]:
     e1 = control.consensus_error(g.F, vel, lead[:, None, 1], offs[:, :, 1])
     e1_s1 = control.consensus_error(g.F, s1, lead[:, None, 1], offs[:, :, 1])
     gamma = sc.controller.gamma
-    c1, c2 = plant_drifts(sc)
-    r1, r2 = drift(pos, s1, c1), drift(pos, s1, c2)
+    r1, r2 = drifts(pos, s1, *plant_drifts(sc))
+    r_hat = a["r_hat"][:, fi]
     return {
         "b0": b0, "b1": b1, "b1_s1": b1_s1, "b0_hat": b0_hat, "b1_hat": b1_hat,  # (K, N, 2)
-        "pos_err": np.linalg.norm(b0, axis=-1), "vel_err": np.linalg.norm(b1, axis=-1),
-        "vel_err_s1": np.linalg.norm(b1_s1, axis=-1),
-        "pos_err_hat": np.linalg.norm(b0_hat, axis=-1),
-        "vel_err_hat": np.linalg.norm(b1_hat, axis=-1),
+        "pos_err": _norm(b0), "vel_err": _norm(b1), "vel_err_s1": _norm(b1_s1),
+        "pos_err_hat": _norm(b0_hat), "vel_err_hat": _norm(b1_hat),
         "sigma": control.sliding_surface(e0, e1, gamma),
         "sigma_s1": control.sliding_surface(e0, e1_s1, gamma),
         "sigma_hat": a["sigma_hat"][:, fi],
-        "obs_pos_err": np.linalg.norm(pos - pos_hat, axis=-1),
-        "obs_vel_err": np.linalg.norm(s1 - vel_hat, axis=-1),
-        "obs_rate_err": np.linalg.norm(vel - vel_hat, axis=-1),
-        "vel_s1_gap": np.linalg.norm(vel - s1, axis=-1),
-        "zeta": np.stack([r1 - a["r_hat"][:, fi][..., 0],
-                          r2 - a["r_hat"][:, fi][..., 1]], axis=-1),     # (K, N, 2, 2)
+        "obs_pos_err": _norm(pos - pos_hat),
+        "obs_vel_err": _norm(s1 - vel_hat),
+        "obs_rate_err": _norm(vel - vel_hat),
+        "vel_s1_gap": _norm(vel - s1),
+        "zeta": np.stack([r1 - r_hat[..., 0], r2 - r_hat[..., 1]], axis=-1),  # (K, N, 2, 2)
         "r": np.stack([r1, r2], axis=-1),                                # (K, N, 2, 2)
-        "u_norm": np.linalg.norm(a["u_cmd"][:, fi], axis=-1),
+        "u_norm": _norm(a["u_cmd"][:, fi]),
         "clipped": a["clipped"][:, fi].any(axis=-1),
     }
 
@@ -148,10 +179,12 @@ def formation_spacing(sc: Scenario, t: np.ndarray, offsets: np.ndarray | None = 
     if R <= SPACING_PAIRWISE_ROBOTS:
         i, j = np.triu_indices(R, 1)
         rows = max(1, SPACING_CHUNK // i.size)
+        x, y = np.ascontiguousarray(offsets[..., 0]), np.ascontiguousarray(offsets[..., 1])
         best = np.inf
         for a in range(0, K, rows):
-            d = offsets[a:a + rows, i] - offsets[a:a + rows, j]          # (rows, P, 2)
-            best = min(best, float(np.sqrt(np.min(np.einsum("kpa,kpa->kp", d, d)))))
+            dx = x[a:a + rows, i] - x[a:a + rows, j]                      # (rows, P)
+            dy = y[a:a + rows, i] - y[a:a + rows, j]
+            best = min(best, float(np.sqrt(np.min(dx * dx + dy * dy))))
         return best
     import scipy.spatial
 
@@ -207,10 +240,13 @@ def observer_models_effect(attacked: dict, flipped: dict, clean: dict, sc: Scena
             "max_attack_deviation_unmatched_observer": unmatched}
 
 
-def _position_error(a: dict, sc: Scenario) -> dict[str, np.ndarray]:
-    """(K, N, 2) position formation errors b0 (true) and b0_hat (estimated)."""
-    fi = np.where(a["roles"] == 1)[0]
-    offs = signals.formation_offsets(sc, a["t"])[:, fi, 0]
+def _position_error(a: dict, sc: Scenario, offs: np.ndarray | None = None
+                    ) -> dict[str, np.ndarray]:
+    """(K, N, 2) position formation errors b0 (true) and b0_hat (estimated); ``offs`` the
+    followers' (K, N, 2) l_{m,0} where evaluated already."""
+    fi = _followers(a["roles"])
+    if offs is None:
+        offs = signals.formation_offsets(sc, a["t"])[:, fi, 0]
     lead = a["leader"][:, None, 0]
     return {"b0": a["pos"][:, fi] - lead - offs, "b0_hat": a["pos_hat"][:, fi] - lead - offs}
 
@@ -303,13 +339,16 @@ def compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None = None,
     theta_T = sc.performance.theta_T
     T_phi = sc.performance.T_phi
     after = t >= T_phi
-    sig_hat_in = (np.abs(e["sigma_hat"]) <= theta_T).all(axis=-1)          # (K, N)
-    sig_in = (np.abs(e["sigma"]) <= theta_T).all(axis=-1)
-    sig_in_s1 = (np.abs(e["sigma_s1"]) <= theta_T).all(axis=-1)
-    true_exit = (np.abs(e["sigma"]) >= rho[:, None, None]).any(axis=-1)
-    true_exit_s1 = (np.abs(e["sigma_s1"]) >= rho[:, None, None]).any(axis=-1)
-    abs_sigma = np.abs(e["sigma"]).max(axis=-1)                             # (K, N)
-    abs_sigma_s1 = np.abs(e["sigma_s1"]).max(axis=-1)
+    abs_sigma_hat = np.abs(e["sigma_hat"])
+    abs_sigma2, abs_sigma2_s1 = np.abs(e["sigma"]), np.abs(e["sigma_s1"])  # (K, N, 2)
+    sig_hat_in = _both(abs_sigma_hat <= theta_T)                           # (K, N)
+    sig_in = _both(abs_sigma2 <= theta_T)
+    sig_in_s1 = _both(abs_sigma2_s1 <= theta_T)
+    abs_sigma = _larger(abs_sigma2)                                         # (K, N)
+    abs_sigma_s1 = _larger(abs_sigma2_s1)
+    true_exit = _either(abs_sigma2 >= rho[:, None, None])
+    true_exit_s1 = _either(abs_sigma2_s1 >= rho[:, None, None])
+    zeta_peak = [_larger(np.abs(e["zeta"][..., n])) for n in (0, 1)]       # (K, N) each
     window = attack_window(sc)
     phases = {"after_T_phi": after}
     if window is not None:
@@ -320,38 +359,52 @@ def compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None = None,
     def per(values, reducer, mask):
         return reducer(values[mask]) if mask.any() else np.nan
 
+    def each(values, reducer, mask=None):
+        """``reducer`` over the samples in ``mask`` (None: every sample) of each follower's
+        column of ``values`` (K, N): (N,), NaN where there is no sample. Each follower's
+        samples are one contiguous row, reduced as that column alone would be (the same
+        pairwise sums, bit for bit)."""
+        rows = np.ascontiguousarray((values if mask is None else values[mask]).T)
+        if rows.shape[-1] == 0:
+            return np.full(rows.shape[0], np.nan)
+        return reducer(rows, axis=-1)
+
+    columns = {
+        "max_abs_sigma_after_T_phi": each(abs_sigma, np.max, after),
+        "max_abs_sigma_s1_after_T_phi": each(abs_sigma_s1, np.max, after),
+        "max_pos_error_after_T_phi": each(e["pos_err"], np.max, after),
+        "rms_pos_error_after_T_phi": each(e["pos_err"], _rms, after),
+        "max_vel_error_after_T_phi": each(e["vel_err"], np.max, after),
+        "rms_vel_error_after_T_phi": each(e["vel_err"], _rms, after),
+        "max_vel_error_s1_after_T_phi": each(e["vel_err_s1"], np.max, after),
+        "max_pos_error_hat_after_T_phi": each(e["pos_err_hat"], np.max, after),
+        "rms_pos_error_hat_after_T_phi": each(e["pos_err_hat"], _rms, after),
+        "max_vel_error_hat_after_T_phi": each(e["vel_err_hat"], np.max, after),
+        "rms_vel_error_hat_after_T_phi": each(e["vel_err_hat"], _rms, after),
+        "max_observer_pos_error": each(e["obs_pos_err"], np.max),
+        "max_observer_vel_error": each(e["obs_vel_err"], np.max),
+        "max_nn_error_zeta1": each(zeta_peak[0], np.max),
+        "max_nn_error_zeta2": each(zeta_peak[1], np.max),
+        "peak_control": each(e["u_norm"], np.max),
+        "rms_control": each(e["u_norm"], _rms),
+        "rms_observer_pos_error_after_T_phi": each(e["obs_pos_err"], _rms, after),
+        "rms_observer_vel_error_after_T_phi": each(e["obs_vel_err"], _rms, after),
+    }
+    for phase, mask in phases.items():
+        columns[f"rms_pos_error_{phase}"] = each(e["pos_err"], _rms, mask)
+        columns[f"rms_pos_error_hat_{phase}"] = each(e["pos_err_hat"], _rms, mask)
+    counts = {"envelope_violations_estimated": e["clipped"].sum(axis=0),
+              "envelope_exits_true": true_exit.sum(axis=0),
+              "envelope_exits_true_s1": true_exit_s1.sum(axis=0)}
     followers = {}
     for j, name in enumerate(names):
         m = {
             "convergence_time_estimated": convergence_time(t, sig_hat_in[:, j]),
             "convergence_time_true": convergence_time(t, sig_in[:, j]),
             "convergence_time_true_s1": convergence_time(t, sig_in_s1[:, j]),
-            "envelope_violations_estimated": int(e["clipped"][:, j].sum()),
-            "envelope_exits_true": int(true_exit[:, j].sum()),
-            "envelope_exits_true_s1": int(true_exit_s1[:, j].sum()),
-            "max_abs_sigma_after_T_phi": _f(per(abs_sigma[:, j], np.max, after)),
-            "max_abs_sigma_s1_after_T_phi": _f(per(abs_sigma_s1[:, j], np.max, after)),
-            "max_pos_error_after_T_phi": _f(per(e["pos_err"][:, j], np.max, after)),
-            "rms_pos_error_after_T_phi": _f(per(e["pos_err"][:, j], _rms, after)),
-            "max_vel_error_after_T_phi": _f(per(e["vel_err"][:, j], np.max, after)),
-            "rms_vel_error_after_T_phi": _f(per(e["vel_err"][:, j], _rms, after)),
-            "max_vel_error_s1_after_T_phi": _f(per(e["vel_err_s1"][:, j], np.max, after)),
-            "max_pos_error_hat_after_T_phi": _f(per(e["pos_err_hat"][:, j], np.max, after)),
-            "rms_pos_error_hat_after_T_phi": _f(per(e["pos_err_hat"][:, j], _rms, after)),
-            "max_vel_error_hat_after_T_phi": _f(per(e["vel_err_hat"][:, j], np.max, after)),
-            "rms_vel_error_hat_after_T_phi": _f(per(e["vel_err_hat"][:, j], _rms, after)),
-            "max_observer_pos_error": _f(_max(e["obs_pos_err"][:, j])),
-            "max_observer_vel_error": _f(_max(e["obs_vel_err"][:, j])),
-            "max_nn_error_zeta1": _f(_max(np.abs(e["zeta"][:, j, :, 0]).max(axis=-1))),
-            "max_nn_error_zeta2": _f(_max(np.abs(e["zeta"][:, j, :, 1]).max(axis=-1))),
-            "peak_control": _f(_max(e["u_norm"][:, j])),
-            "rms_control": _f(_rms(e["u_norm"][:, j])),
-            "rms_observer_pos_error_after_T_phi": _f(per(e["obs_pos_err"][:, j], _rms, after)),
-            "rms_observer_vel_error_after_T_phi": _f(per(e["obs_vel_err"][:, j], _rms, after)),
+            **{key: int(v[j]) for key, v in counts.items()},
+            **{key: _f(v[j]) for key, v in columns.items()},
         }
-        for phase, mask in phases.items():
-            m[f"rms_pos_error_{phase}"] = _f(per(e["pos_err"][:, j], _rms, mask))
-            m[f"rms_pos_error_hat_{phase}"] = _f(per(e["pos_err_hat"][:, j], _rms, mask))
         followers[name] = m
 
     def worst(key, fn=max):

@@ -34,6 +34,7 @@ import contextlib
 import dataclasses
 import json
 import math
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -82,6 +83,38 @@ class Pending:
     received: tuple | None
 
 
+AUTO_COMPILED_STEPS = 2000
+"""Physics steps of one variant (control steps x ``physics.control_divisor``) from which
+``compiled="auto"`` takes the compiled kernels. Below it the numpy path costs less than
+importing numba and loading the kernels: ~0.9 s of start-up against 0.4-0.6 ms more per
+control step through the numpy stages on the paper's nine robots, measured on two shared
+cores (docs/benchmarks.md)."""
+
+
+def compiled_path(sc: Scenario, compiled: bool | str = True) -> tuple[bool, str | None]:
+    """(whether a :class:`Simulation` of ``sc`` takes the compiled kernels, why not).
+
+    The rule reads the scenario alone (its horizon and physics), never the batch, the
+    command or the machine: the same scenario takes the same path wherever it runs (a
+    variant alone and in a sweep's batch alike), so that the same scenario and seed give
+    the same numbers bit for bit.
+    """
+    if compiled not in (True, False, "auto"):
+        raise ValueError(f"compiled must be True, False or 'auto', got {compiled!r}")
+    if not _compile.enabled():
+        return False, "the compiled path is off"
+    if compiled is False:
+        return False, "compiled=False"
+    if compiled is True or os.environ.get(_compile.ENV) == "1":
+        return True, None
+    facts = derived(sc)
+    steps = facts.K * sc.physics.control_divisor
+    if steps < AUTO_COMPILED_STEPS:
+        return False, (f"a short run ({steps} physics steps < {AUTO_COMPILED_STEPS}, "
+                       "compiled='auto'): the numpy path, numba not loaded")
+    return True, None
+
+
 def scene_key(sc: Scenario) -> str:
     """What a compiled scene and the time grid depend on: variants with equal keys can step
     together (robots, physics, horizon and the realism effects built into the MJCF)."""
@@ -126,10 +159,17 @@ class Simulation:
         fused: step in the compiled fused step (:mod:`fptfc_mj.sim.fused`) where every
             stage allows it (:attr:`stepping` says whether and why not); False: always
             through the stage methods (the same numbers, bit for bit).
+        compiled: True: the compiled kernels (numba) wherever numba is present; False:
+            the numpy path (the same stage methods, equal to the compiled path to
+            ~1e-10, not bit for bit); "auto": :func:`compiled_path`'s rule (a run of
+            fewer than :data:`AUTO_COMPILED_STEPS` physics steps steps on the numpy path
+            and never imports numba). ``FPTFC_MJ_JIT=0`` in the environment makes every
+            choice the numpy path, ``FPTFC_MJ_JIT=1`` makes "auto" the compiled one.
     """
 
     def __init__(self, scenarios: Scenario | Sequence[Scenario], *, plant: str = "mujoco",
-                 batch: int = 1, scene=None, threads: int = 1, fused: bool = True):
+                 batch: int = 1, scene=None, threads: int = 1, fused: bool = True,
+                 compiled: bool | str = True):
         if isinstance(scenarios, Scenario):
             variants = [scenarios] * int(batch)
         else:
@@ -147,6 +187,19 @@ class Simulation:
         self.variants = variants
         self.sc = sc0 = variants[0]
         self.B = B = len(variants)
+        self.compiled, self._numpy_why = compiled_path(sc0, compiled)
+        with contextlib.nullcontext() if self.compiled else _compile.numpy_path():
+            self._build(variants, plant, scene, threads)
+        # a batch keeps stepping the variants that diverged: quiet their floating warnings
+        self._quiet = _quiet if B > 1 else contextlib.nullcontext
+        self.use_fused = bool(fused)
+        self.reset()
+
+    # ------------------------------------------------------------------ set-up
+    def _build(self, variants, plant, scene, threads) -> None:
+        """The plant, the time tables, the controllers and the leaders (what takes the
+        compiled or the numpy path is made here)."""
+        sc0 = self.sc
         self.plant_kind = plant
         self.plant = plants.factory(sc0, plant)(variants, scene, threads=threads)
         self.scene = self.plant.scene
@@ -173,12 +226,7 @@ class Simulation:
         self.limit = limits[:, None, None] if np.isfinite(limits).any() else None
         self.sees_attack = np.array([v.observer.sees_attack for v in variants])[:, None, None]
         self._all_see = bool(self.sees_attack.all())
-        # a batch keeps stepping the variants that diverged: quiet their floating warnings
-        self._quiet = _quiet if B > 1 else contextlib.nullcontext
-        self.use_fused = bool(fused)
-        self.reset()
 
-    # ------------------------------------------------------------------ set-up
     def _make_groups(self) -> list[_Group]:
         keys = [controller_key(v) for v in self.variants]
         fi = self.fi
@@ -226,7 +274,7 @@ class Simulation:
         for g in self.groups:
             g.controller.reset(g.variants.size)
         self.leaders.reset()
-        if _compile.enabled():  # compile (or load) the divergence check's kernel now
+        if self.compiled:  # compile (or load) the divergence check's kernel now
             _sum_squares((_EMPTY,) * _SQUARES)
         self.plant.set_velocity_state(self.li, self.leaders.v_cmd)
         self.log = TrajectoryLog(self.K, self.R, self.scene.names, self.scene.roles,
@@ -471,7 +519,7 @@ class Simulation:
         estimates = [(what, g, getattr(g.controller, attr)) for g in self.groups
                      for what, attr in self.ESTIMATES if hasattr(g.controller, attr)]
         arrays = (state[0], state[1], w, u_applied, *(v for _, _, v in estimates))
-        if _compile.enabled() and len(arrays) <= _SQUARES:
+        if self.compiled and len(arrays) <= _SQUARES:
             flat = [np.ravel(x) for x in arrays]
             total = _sum_squares(tuple(flat + [_EMPTY] * (_SQUARES - len(flat))))
         else:

@@ -313,8 +313,8 @@ def _core_class():
 
 def why_not(sim) -> str | None:
     """Why ``sim`` steps through its stage methods (None: it is fused)."""
-    if not _compile.enabled():
-        return "the compiled path is off"
+    if not sim.compiled:
+        return sim._numpy_why
     if type(sim.plant) is not MujocoPlant or not sim.plant.compiled:
         return "the plant is not the MuJoCo slide robots"
     if len(sim.groups) != 1:

@@ -87,7 +87,9 @@ def simulate(sc: Scenario, *, plant: str = "mujoco", report: bool = True,
     against 12.3 s in one batch over the horizon, measured at a load of 5 on two cores); a
     run through the stage methods steps in one batch with them (paper_realistic: 14.6 s,
     against 21.0 s one by one). A stop request while a companion runs leaves the run
-    itself incomplete (what REPORT.md and Fig. 8 compare it with is missing).
+    itself incomplete (what REPORT.md and Fig. 8 compare it with is missing). Every
+    Simulation here is ``compiled="auto"`` (:func:`fptfc_mj.sim.core.compiled_path`): a
+    run of fewer than 5000 physics steps steps on the numpy path and never imports numba.
 
     An exception the simulation raises while stepping (a MuJoCo error in the compiled
     loop, a plug-in controller's) ends it there: the steps done so far are kept and every
@@ -96,9 +98,9 @@ def simulate(sc: Scenario, *, plant: str = "mujoco", report: bool = True,
     feedback = feedback or Feedback(progress)
     extra = extra_runs.companions(sc, report=report, figures=figures)
     feedback.status("preparing the simulation (the scene, the compiled kernels)")
-    sim = Simulation(sc, plant=plant)
+    sim = Simulation(sc, plant=plant, compiled="auto")
     if extra and sim.stepping != "fused":
-        sim = Simulation([sc] + [v for _, v in extra], plant=plant,
+        sim = Simulation([sc] + [v for _, v in extra], plant=plant, compiled="auto",
                          threads=min(2, os.cpu_count() or 1))
         results = _stepped(sim, feedback, stop_flag)    # loop_seconds: each one's share
         return results[0], {name: (r.arrays if r.complete else None)
@@ -110,7 +112,8 @@ def simulate(sc: Scenario, *, plant: str = "mujoco", report: bool = True,
     for name, v in extra if main.complete else ():
         if name != "attack_free":            # Fig. 8 shows their first seconds only
             v = dataclasses.replace(v, horizon=extra_runs.t_phi_window(sc) * sim.dt)
-        (r,) = _stepped(Simulation(v, plant=plant, scene=sim.scene), None, stop_flag)
+        (r,) = _stepped(Simulation(v, plant=plant, scene=sim.scene, compiled="auto"), None,
+                        stop_flag)
         others[name] = r.arrays if r.complete else None
         if not r.complete and stop_flag is not None and stop_flag():
             what = ("the attack-free reference run" if name == "attack_free" else
