@@ -13,9 +13,13 @@ as a process in the same run.
   once more without the model's 4x multisampling, as the video draws (for the record: a
   stricter floor); the job's phases from its metrics.json (``timing.phases``);
 - where the smallest run's start-up goes: ``python -X importtime`` of it (the heaviest
-  packages, and whether matplotlib, scipy.spatial, optuna or the video stack were
-  imported at all), and the compiled kernels' cache load (``Simulation(...)`` with the
-  kernels against ``FPTFC_MJ_JIT=0``, each in a fresh process).
+  packages, and whether matplotlib, scipy, numba, optuna or the video stack were
+  imported at all), and what the compiled path costs a process before its loop
+  (``Simulation(...)`` with the kernels, numba's import included, against
+  ``FPTFC_MJ_JIT=0``, each in a fresh process);
+- the ``compiled="auto"`` policy at its threshold: the run of one physics step fewer than
+  :data:`fptfc_mj.sim.core.AUTO_COMPILED_STEPS` (the numpy path) beside the run at the
+  threshold (the compiled path), both as processes.
 
 Each short command runs ``--repeat`` times and its median is taken. Every process gets the
 same environment (the scene cache and the kernels' cache warm: one untimed run first).
@@ -42,7 +46,7 @@ QUIET = ["--no-video", "--no-figures", "--no-report", "--quiet"]
 HORIZONS = (2.0, 20.0)
 """The two horizons of the per-step figure, s."""
 WATCHED = ("matplotlib", "scipy.spatial", "optuna", "fptfc_mj.output.video", "imageio",
-           "imageio_ffmpeg", "dm_control", "scipy.sparse", "numba")
+           "imageio_ffmpeg", "dm_control", "scipy", "numba", "llvmlite")
 """Packages whose import by the smallest run is reported."""
 
 BARE = """
@@ -88,7 +92,8 @@ imported = time.perf_counter()
 Simulation(sc)
 print(time.perf_counter() - imported)
 """
-"""Seconds of ``Simulation(paper, horizon 0.1)`` in a fresh process (after the imports)."""
+"""Seconds of ``Simulation(paper, horizon 0.1)`` in a fresh process (after the imports; on
+the compiled path numba's import and the kernels' cache load)."""
 
 
 def _env(**extra: str) -> dict:
@@ -165,7 +170,13 @@ def main() -> None:
               f"{small:.2f} s = {small / floor:.2f} x; check {check:.2f} s = "
               f"{check / floor:.2f} x")
 
-        # per simulated step: two horizons, the fixed costs cancel
+        # per simulated step: two horizons, the fixed costs cancel (both on the compiled
+        # path: compiled="auto" steps a short run on the numpy path)
+        from fptfc_mj.sim.core import AUTO_COMPILED_STEPS
+
+        if min(HORIZONS) / 0.001 < AUTO_COMPILED_STEPS:
+            raise RuntimeError(f"the horizons {HORIZONS} must both take the compiled path "
+                               f"({AUTO_COMPILED_STEPS} physics steps or more)")
         walls = {}
         for h in HORIZONS:
             cmd = _cli("run", str(PAPER), "--horizon", str(h), *QUIET, "--out",
@@ -198,6 +209,19 @@ def main() -> None:
         print("    per simulated step, by phase (20 s run less 2 s run): "
               + ", ".join(f"{k} {v:.1f} µs" for k, v in parts.items()))
 
+        # the compiled="auto" threshold: one physics step below it and at it
+        below = (AUTO_COMPILED_STEPS - 1) * 0.001
+        numpy_run = _median(_cli("run", str(PAPER), "--horizon", f"{below:.3f}", *QUIET,
+                                 "--out", str(tmp / "below")), max(2, a.repeat // 2))
+        out["auto_threshold"] = {"physics_steps": AUTO_COMPILED_STEPS,
+                                 "numpy_path_s": numpy_run,
+                                 "compiled_path_s": walls[HORIZONS[0]]
+                                 if HORIZONS[0] == AUTO_COMPILED_STEPS * 0.001 else None}
+        print(f"    compiled='auto' at {AUTO_COMPILED_STEPS} physics steps: "
+              f"{AUTO_COMPILED_STEPS - 1} steps on the numpy path {numpy_run:.2f} s"
+              + (f", {AUTO_COMPILED_STEPS} on the compiled path {walls[HORIZONS[0]]:.2f} s"
+                 if out["auto_threshold"]["compiled_path_s"] is not None else ""))
+
         imports = import_profile(tmp)
         jit = statistics.median(float(_output([sys.executable, "-c", KERNELS, str(PAPER)]))
                                 for _ in range(3))
@@ -206,15 +230,15 @@ def main() -> None:
             for _ in range(3))
         out["imports"] = imports
         out["kernels"] = {"simulation_with_kernels_s": jit, "simulation_numpy_s": numpy_path,
-                          "kernel_load_s": jit - numpy_path,
-                          "share_of_smallest_run": (jit - numpy_path) / small}
+                          "kernel_load_s": jit - numpy_path}
         print(f"    imports of the smallest run: {imports['total_ms']:.0f} ms in all; "
               + ", ".join(f"{k} {v:.0f}" for k, v in imports["self_ms_by_package"].items()))
         print("    imported: " + ", ".join(f"{k} {'yes' if v else 'no'}"
                                            for k, v in imports["imported"].items()))
         print(f"    Simulation(paper) {jit:.2f} s with the compiled kernels, {numpy_path:.2f} s "
-              f"with FPTFC_MJ_JIT=0: the kernels' cache load ~{jit - numpy_path:.2f} s = "
-              f"{100 * (jit - numpy_path) / small:.0f} % of the smallest run")
+              f"with FPTFC_MJ_JIT=0: numba's import and the kernels' cache load "
+              f"~{jit - numpy_path:.2f} s (the smallest run, on the numpy path, pays none "
+              f"of it: {small:.2f} s)")
 
         if not a.no_job:
             out["job"] = main_job(tmp, a.job_horizon)

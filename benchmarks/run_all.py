@@ -88,14 +88,17 @@ def targets(r: dict) -> list[tuple[str, str, str, bool, str]]:
     kernels = c["kernels"]
     why = (f"imports {c['imports']['total_ms']:.0f} ms (" + ", ".join(
         f"{k} {v:.0f}" for k, v in list(c["imports"]["self_ms_by_package"].items())[:5])
-        + f"); the compiled kernels' cache load {kernels['kernel_load_s']:.2f} s")
+        + "; numba and scipy: " + ", ".join(
+            f"{k} {'imported' if c['imports']['imported'].get(k) else 'not imported'}"
+            for k in ("numba", "scipy")) + " (the numpy path, compiled='auto'); "
+        f"numba and the kernels would add {kernels['kernel_load_s']:.2f} s")
     out.append(("smallest run (`--horizon 0.1`, no outputs) / `python -c 'import mujoco, "
                 "numpy'`", f"{st['smallest_ratio']:.2f} x ({st['smallest_run_s']:.2f} s vs "
                 f"{st['import_floor_s']:.2f} s)", "<= 3 x", st["smallest_ratio"] <= 3.0, why))
     out.append(("`check` / the import floor", f"{st['check_ratio']:.2f} x "
                 f"({st['check_s']:.2f} s)", "<= 2 x", st["check_ratio"] <= 2.0,
-                "scenario loading imports numba (method/_compile) and scipy.sparse "
-                "(method/graph)"))
+                "the scenario's loading and its checks, imports above all (numba and scipy "
+                "are not imported)"))
     job = c["job"]
     out.append(("main job `fptfc-mj run scenarios/paper.yaml` / a bare Renderer's process, "
                 "same frames", f"{job['ratio']:.2f} ({job['job_s']:.0f} s vs "
