@@ -31,7 +31,8 @@ def _commands() -> dict:
 def _parser(found: dict) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fptfc-mj", description="MuJoCo testbed for finite-time "
                                 "prescribed-performance formation control under FDI attacks")
-    p.add_argument("--version", action="version", version=f"fptfc-mj {_version()}")
+    p.add_argument("--version", action=_Version, nargs=0,
+                   help="show the program's version number and exit")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, module in found.items():
         module.add_arguments(sub.add_parser(name, help=module.HELP, description=module.HELP))
@@ -45,6 +46,15 @@ def _version() -> str:
         return metadata.version("fptfc-mj")
     except metadata.PackageNotFoundError:
         return "unknown (not installed)"
+
+
+class _Version(argparse.Action):
+    """``--version``: the installed version, looked up only when asked (importlib.metadata
+    and the look-up are ~45 ms of every command's start-up otherwise)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"fptfc-mj {_version()}")
+        parser.exit()
 
 
 def main(argv: list[str] | None = None) -> int:

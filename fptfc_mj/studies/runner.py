@@ -89,7 +89,8 @@ def simulate(sc: Scenario, *, plant: str = "mujoco", report: bool = True,
     against 21.0 s one by one). A stop request while a companion runs leaves the run
     itself incomplete (what REPORT.md and Fig. 8 compare it with is missing). Every
     Simulation here is ``compiled="auto"`` (:func:`fptfc_mj.sim.core.compiled_path`): a
-    run of fewer than 5000 physics steps steps on the numpy path and never imports numba.
+    run of fewer than ``AUTO_COMPILED_STEPS`` (2000) physics steps steps on the numpy path
+    and never imports numba.
 
     An exception the simulation raises while stepping (a MuJoCo error in the compiled
     loop, a plug-in controller's) ends it there: the steps done so far are kept and every
