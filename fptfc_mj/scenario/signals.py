@@ -14,7 +14,37 @@ from fptfc_mj.scenario import expr
 from fptfc_mj.scenario.derived import derived
 from fptfc_mj.scenario.schema import Scenario
 
+CACHE_BYTES = 64 * 2**20
+"""Tables up to this size are kept (read-only) for the next caller over the same times: a
+run evaluates the formation over its whole grid in the core, the metrics, the checks and
+the cross-check."""
 
+_cache: dict = {}
+
+
+def _cached(fn):
+    """``fn(sc, t)`` remembered per scenario and times (their bytes) while the result is at
+    most :data:`CACHE_BYTES`; the last 4 results, returned read-only."""
+
+    def cached(sc: Scenario, t: np.ndarray) -> np.ndarray:
+        t = np.ascontiguousarray(t, dtype=float)
+        key = (fn.__name__, sc, t.shape, t.tobytes())
+        hit = _cache.get(key)
+        if hit is not None:
+            return hit
+        out = fn(sc, t)
+        if out.nbytes <= CACHE_BYTES:
+            out.setflags(write=False)
+            while len(_cache) >= 4:
+                _cache.pop(next(iter(_cache)))
+            _cache[key] = out
+        return out
+
+    cached.__doc__, cached.__name__, cached.__wrapped__ = fn.__doc__, fn.__name__, fn
+    return cached
+
+
+@_cached
 def leader_reference(sc: Scenario, t: np.ndarray) -> np.ndarray:
     """(K, 3, 2): the leader's position, velocity and acceleration s_{0,0..2}(t) per axis."""
     t = np.asarray(t, dtype=float)
@@ -26,6 +56,7 @@ def leader_reference(sc: Scenario, t: np.ndarray) -> np.ndarray:
     return out
 
 
+@_cached
 def formation_offsets(sc: Scenario, t: np.ndarray) -> np.ndarray:
     """(K, R, 3, 2): l_{m,0..2}(t) per robot and axis; zero for ``formation.zero_offset``."""
     t = np.asarray(t, dtype=float)
