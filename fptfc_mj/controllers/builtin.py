@@ -31,6 +31,15 @@ def _hgo(sc):
     return baselines.high_gain_observer(sc)
 
 
+def _variant(kind: str):
+    def make(sc, followers: int):
+        from fptfc_mj.controllers import variants
+
+        return variants.make(kind, sc, followers)
+
+    return make
+
+
 BUILTIN = {
     "fptfc": _fptfc("damping"),
     "fptfc_cancel": _fptfc("cancel"),
@@ -39,6 +48,8 @@ BUILTIN = {
     "ppc_oracle": _baseline("PpcController", None),
     "ppc_hgo": _baseline("PpcController", _hgo),
     "adrc": _baseline("AdrcController"),
+    # departures from the paper for physical robots (controllers/variants.py)
+    **{k: _variant(k) for k in ("fptfc_predict", "fptfc_odometry", "fptfc_odometry_predict")},
 }
 for _name, _factory in BUILTIN.items():
     registry.register_controller(_name, _factory)

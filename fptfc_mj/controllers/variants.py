@@ -1,0 +1,109 @@
+"""Variants of the paper's controller for a physical robot: named departures from the paper.
+
+Each is the paper's NN observer and law (:class:`fptfc_mj.controllers.fptfc.FptfcController`,
+damping form, compiled where numba is present) with one piece changed by an equation of
+:mod:`fptfc_mj.method.variants`, registered under its own ``controller.kind``:
+
+- ``fptfc_predict``: the neighbours' broadcasts carried forward over the channel's known
+  latency (``realism.delay.latency``) before the consensus errors (4.17)
+  (:func:`fptfc_mj.method.variants.predicted_broadcast`);
+- ``fptfc_odometry``: the observer's velocity line driven by the robot's measured motion
+  instead of the input (:func:`fptfc_mj.method.variants.measured_motion_velocity`); the
+  measured velocity is the body's velocity (odometry) with white noise of
+  :data:`ODOMETRY_NOISE` per control sample, drawn from the scenario's seed;
+- ``fptfc_odometry_predict``: both.
+
+docs/method.md, "Departures from the paper", says why; docs/robots.md has the measurements.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fptfc_mj.controllers.base import Reference
+from fptfc_mj.controllers.fptfc import FptfcController, params_from_scenario
+from fptfc_mj.method.variants import measured_motion_velocity, predicted_broadcast
+
+ODOMETRY_NOISE = 0.02
+"""Standard deviation of the measured velocity, m/s per axis and control sample: wheel
+odometry from 2 mm-resolution encoder counts over a 10 ms period, or an IMU's integrated
+acceleration, are of this order (an assumption; the plant has no encoder model)."""
+
+STREAM_ODOMETRY = 101
+"""The odometry noise's random stream of the scenario's seed (the realism stages use 1, 2)."""
+
+
+def channel_latency(sc) -> float:
+    """The latency the neighbours' broadcasts arrive with, s (``realism.delay``; 0 without
+    it): what a receiver knows from the packets' time stamps."""
+    d = sc.realism.delay
+    return 0.0 if d is None else float(d.latency)
+
+
+class PredictedBroadcast(FptfcController):
+    """The paper's controller with every received neighbour state carried forward over the
+    channel's latency (:func:`predicted_broadcast`) with its desired acceleration
+    (``predict``; False keeps the received states as they are, the paper's (4.17))."""
+
+    def __init__(self, sc, followers: int, *, predict: bool = True, **kwargs):
+        super().__init__(params_from_scenario(sc), followers, **kwargs)
+        self.delay = channel_latency(sc) if predict else 0.0
+
+    def command(self, ref: Reference, received=None) -> np.ndarray:
+        if received is not None and self.delay > 0.0:
+            acc = ref.leader[:, None, 2] + ref.offset[:, :, 2]
+            received = predicted_broadcast(received[0], received[1], acc, self.delay)
+        return super().command(ref, received)
+
+
+class MeasuredMotionObserver(PredictedBroadcast):
+    """The paper's controller whose observer integrates the robot's measured acceleration
+    (the change of its measured velocity) instead of the input
+    (:func:`measured_motion_velocity`).
+
+    The loop hands it the robots' state (``needs_true_state``); it reads the velocity only,
+    adds the odometry noise and keeps the previous sample and input to correct the last
+    step of (4.7). Positions still come from the sensors alone (with their noise and bias).
+    ``predict``: the received broadcasts carried forward too (:class:`PredictedBroadcast`).
+    """
+
+    needs_true_state = True
+
+    def __init__(self, sc, followers: int, *, predict: bool = False, **kwargs):
+        super().__init__(sc, followers, predict=predict, **kwargs)
+        self.noise = ODOMETRY_NOISE
+        self.seed = sc.seed
+
+    def reset(self, batch: int) -> None:
+        super().reset(batch)
+        self.rng = np.random.default_rng([self.seed, STREAM_ODOMETRY])
+        self.v_prev = None
+        self.u_prev = None
+
+    def observe(self, w: np.ndarray, true_state=None) -> None:
+        if true_state is not None:
+            v = true_state[1] + self.noise * self.rng.standard_normal(true_state[1].shape)
+            if self.v_prev is not None:   # the last Euler step of (4.7) on the measured motion
+                self.s1_hat = measured_motion_velocity(self.s1_hat, v, self.v_prev,
+                                                       self.u_prev, self.dt)
+            self.v_prev = v
+        super().observe(w)
+
+    def advance(self, u_observer: np.ndarray, dt: float) -> None:
+        self.u_prev, self.dt = np.array(u_observer, float), dt
+        super().advance(u_observer, dt)
+
+
+def make(kind: str, sc, followers: int) -> FptfcController:
+    """The variant ``kind`` (one of :data:`KINDS`) for scenario ``sc``."""
+    if kind == "fptfc_predict":
+        return PredictedBroadcast(sc, followers)
+    if kind == "fptfc_odometry":
+        return MeasuredMotionObserver(sc, followers)
+    if kind == "fptfc_odometry_predict":
+        return MeasuredMotionObserver(sc, followers, predict=True)
+    raise ValueError(f"unknown variant {kind!r}; variants are: {', '.join(KINDS)}")
+
+
+KINDS = ("fptfc_predict", "fptfc_odometry", "fptfc_odometry_predict")
+"""The variants' ``controller.kind`` names."""
