@@ -14,6 +14,11 @@ damping form, compiled where numba is present) with one piece changed by an equa
 - ``fptfc_odometry_predict``: both.
 
 docs/method.md, "Departures from the paper", says why; docs/robots.md has the measurements.
+
+A batched controller is built from the first variant of its group (the core groups variants
+by :func:`fptfc_mj.sim.core.controller_key`, which holds neither the seed nor
+``realism.delay``): variants that differ only in those share the first one's latency and
+odometry stream.
 """
 
 from __future__ import annotations
@@ -76,13 +81,20 @@ class MeasuredMotionObserver(PredictedBroadcast):
 
     def reset(self, batch: int) -> None:
         super().reset(batch)
-        self.rng = np.random.default_rng([self.seed, STREAM_ODOMETRY])
+        # one stream per variant, each the scenario's: a variant of a batch draws what its
+        # single run draws (as the realism stages do)
+        self.rngs = [np.random.default_rng([self.seed, STREAM_ODOMETRY]) for _ in range(batch)]
         self.v_prev = None
         self.u_prev = None
 
+    def odometry(self, v: np.ndarray) -> np.ndarray:
+        """The measured velocity: ``v`` (batch, N, 2) plus each variant's noise draw."""
+        noise = np.stack([g.standard_normal(v.shape[1:]) for g in self.rngs])
+        return v + self.noise * noise
+
     def observe(self, w: np.ndarray, true_state=None) -> None:
         if true_state is not None:
-            v = true_state[1] + self.noise * self.rng.standard_normal(true_state[1].shape)
+            v = self.odometry(true_state[1])
             if self.v_prev is not None:   # the last Euler step of (4.7) on the measured motion
                 self.s1_hat = measured_motion_velocity(self.s1_hat, v, self.v_prev,
                                                        self.u_prev, self.dt)
