@@ -7,13 +7,15 @@
 # each commented at its key; docs/robots.md, "Every realism effect on", has the numbers.
 #
 # On this robot the paper's controller (controller.kind fptfc) loses the claims: with the
-# paper's observer gains the estimates run away from bumped and saturated robots (1.7 m
-# after T_phi), and with omni3_feasible's fast observer the 20 ms latency biases (4.17) by
-# the neighbours' motion (0.196 m, above the criterion 0.191 m). Two departures from the
-# paper keep them (fptfc_mj/controllers/variants.py, docs/method.md "Departures from the
-# paper"): the observer integrates the robot's measured motion instead of the command, and
-# the neighbours' broadcasts are carried forward over the known latency. With them the
-# paper's own observer gains and gamma are back.
+# paper's observer gains the estimates run away from bumped and saturated robots (12 s:
+# 1.56 m after T_phi), with omni3_feasible's fast observer and gamma 0.26 m (the 20 ms
+# latency biases (4.17) by the neighbours' motion), and the search of
+# scenarios/tune/omni3_realistic.yaml over its gains finds no better than 0.17 m at 10 s
+# (0.194 m at 20 s, above the criterion 0.191 m). Two departures from the paper keep them
+# (fptfc_mj/controllers/variants.py, docs/method.md "Departures from the paper"): the
+# observer integrates the robot's measured motion instead of the command, and the
+# neighbours' broadcasts are carried forward over the known latency. With them the paper's
+# own observer gains and gamma are back (20 s: 0.049 m after T_phi, no exit).
 #
 # Not modelled: a mass mismatch. realism.mismatch is the slide robot's drive; a wheeled
 # robot's loop assumes robots.omni3.mass exactly (the schema refuses the key on omni3).
@@ -117,8 +119,9 @@ nonlinearity:
 observer:
   # The paper's gains (poles -0.5 +- 7.05i, damping 0.07; omni3_feasible: 28, 400). Driven
   # by the command, this slow observer lets the estimate of a bumped or saturated robot run
-  # away (fptfc here: 1.7 m after T_phi, the true sigma out in 8595 samples); driven by the
-  # measured motion (controller.kind below) it follows the robot (0.048 m).
+  # away (fptfc here, 12 s: 1.56 m after T_phi, the true sigma out in 3083 samples); driven
+  # by the measured motion (controller.kind below) it follows the robot (0.049 m; with
+  # omni3_feasible's 28, 400: 0.043 m).
   y1: 1.0
   y2: 50.0
   # The paper's matched assumption (Sec. 4.2): the observer is driven by mu + omega (with
@@ -128,7 +131,7 @@ observer:
   initial_velocity: 0.0
   # Changed (paper: estimates start at 0): the estimates start at the sensed positions.
   # From 0, with the paper's gains, the start-up is beyond the traction even with the
-  # measured motion (12 s: 1.23 m after T_phi, 2444 true sigma exits).
+  # measured motion (12 s: 1.24 m after T_phi, 3861 true sigma exits).
   start_at_sensed: true
 
 network:
@@ -147,15 +150,16 @@ performance:
   # b^(-K t) for exp(-K t) in the proof of Theorem 4.7). rho(0) = theta0 + theta_T = 9.
   form: exponential
   # Changed (paper: 8): rho(0) = 41 holds sigma_hat(0) of robots that start up to 2.25 m
-  # from their slots (with 8, sigma_hat(0) is outside rho(0), the clipped transform asks
-  # 23.6 m/s^2 at t = 0, sigma_hat is clipped in 52 samples, the true sigma exits in 147).
+  # from their slots (with 8 here: sigma_hat clipped in 102 samples, the true sigma out in
+  # 100, 12 s).
   theta0: 40.0
   theta_T: 1.0
-  # Changed (paper: 2 s, "determined empirically from the MAS initial state configuration"):
-  # 6 s, a time in which these robots can cover their initial errors within their traction
-  # (with 2 s the law asks 5.5 m/s^2 at t = 0, K(0) = -rho_dot / rho being 3 x larger;
-  # the true sigma exits in 3462 samples and is inside theta_T only from 7.2 s).
-  T_phi: 6.0
+  # Changed (paper: 2 s, "determined empirically from the MAS initial state configuration";
+  # omni3_feasible: 6 s): 4 s, a time in which these robots cover their initial errors
+  # within their traction. 12 s runs, the rest of this file: T_phi = 3.5 s holds too
+  # (0.047 m), 3 s and 2 s do not (the true sigma out of rho in 1863 and 793 samples, the
+  # robots at full torque chasing the faster envelope).
+  T_phi: 4.0
   base: 2.718281828459045
   clip: 1.0e-6
 
@@ -168,12 +172,14 @@ controller:
   # - each received neighbour state is carried forward over the 20 ms latency with its
   #   desired acceleration before (4.17): a neighbour moving at 1.6 m/s is otherwise seen
   #   3 cm behind its place, and F^{-1} amplifies that along the graph.
-  # One at a time (12 s, the rest of this file): fptfc 1.70 m, fptfc_predict 1.27 m,
-  # fptfc_odometry (docs/robots.md has the table).
+  # One at a time (12 s, the rest of this file; max true error after T_phi): fptfc 1.56 m,
+  # fptfc_predict 1.32 m, fptfc_odometry 0.197 m, both 0.049 m.
   kind: fptfc_odometry_predict
   # chi_1 = chi_2 = 10, varrho = diag(1.5, ...) (printed with six entries for seven
   # followers; read as 1.5 for every follower). gamma = 5, the paper's (omni3_feasible: 3;
-  # with the measured motion the law's start-up demand fits: 0.048 m against 0.061 m).
+  # here gamma 3 with T_phi 4 s lets the true sigma out in 20 samples). check warns that
+  # the law asks 5.99 m/s^2 at t = 0, 1.5 x the traction: the robots saturate for a moment,
+  # and the observer, on the measured motion, does not run away.
   gamma: 5.0
   chi: [10.0, 10.0]
   varrho: 1.5
@@ -205,8 +211,7 @@ realism:
   # Robot-robot contacts through a bumper of robots.radius (2 ms, the stiffest stable).
   collisions: {}
   # No acceleration clamp in the firmware: the motors' torque and the tyres' traction
-  # (robots.omni3) are the limits. (A clamp at the traction's 3.9 m/s^2 costs accuracy here:
-  # 0.076 against 0.061 m with omni3_feasible's observer.)
+  # (robots.omni3) are the limits (a clamp at the traction's 3.9 m/s^2: 0.048 m, the same).
   actuator_limits: null
   # Overhead camera tracking: 5 mm white noise per sample, 1 cm calibration bias.
   sensor: {noise_std: 0.005, bias: [0.01, -0.01]}
