@@ -110,19 +110,19 @@ def test_each_variant_runs_the_realistic_scenario_reproducibly(kind):
 
 
 def test_the_odometry_observer_follows_the_measured_velocity():
-    """2 s of omni3_realistic (the paper's observer gains; the robots first touch at ~1.1 s):
-    the measured-motion observer's velocity estimate stays within a few noise levels of the
-    robots' velocity (measured: 0.106 m/s), the paper's observer on the command runs away
-    from the bumped robots (1.06 m/s)."""
+    """3 s of omni3_realistic (the paper's observer gains; the robots saturate and bump from
+    ~1.5 s): the measured-motion observer's velocity estimate stays within a few noise levels
+    of the robots' velocity (measured: 0.105 m/s), the paper's observer on the command runs
+    away from them (1.86 m/s)."""
     errs = {}
     for kind in ("fptfc", "fptfc_odometry"):
-        sc = load(REALISTIC, ["horizon=2.0", f"controller.kind={kind}"])
+        sc = load(REALISTIC, ["horizon=3.0", f"controller.kind={kind}"])
         res = Simulation(sc).run()
         assert res.complete, res.error
         a = res.arrays
         f = a["roles"] == 1    # the followers
         errs[kind] = float(np.abs(a["vel_hat"][:, f] - a["vel"][:, f]).max())
-    assert errs["fptfc_odometry"] < 0.2 < 0.5 < errs["fptfc"]
+    assert errs["fptfc_odometry"] < 0.2 < 1.0 < errs["fptfc"]
 
 
 def test_a_batch_of_the_odometry_variant_equals_its_single_run():
