@@ -135,3 +135,14 @@ def test_a_batch_of_the_odometry_variant_equals_its_single_run():
     for b in range(2):
         for key in ("pos", "vel_hat", "u_cmd"):
             assert np.array_equal(arrays[key][b], single[key], equal_nan=True), (b, key)
+
+
+def test_the_shipped_search_reads_and_searches_the_variants():
+    """scenarios/tune/omni3_realistic.yaml reads (every range end and choice a valid
+    scenario) and its controller choice names the paper's controller and every variant."""
+    from fptfc_mj.studies.tune import spec as tune_spec
+
+    tune = tune_spec.load(paths.SCENARIOS / "tune" / "omni3_realistic.yaml")
+    assert tune.base_path == REALISTIC
+    kinds = {k.path: k for k in tune.space}["controller.kind"]
+    assert set(kinds.choices) == {"fptfc", *VARIANTS}
