@@ -9,12 +9,16 @@ import pytest
 
 from fptfc_mj import paths, registry
 from fptfc_mj.method import observer
-from fptfc_mj.method.variants import measured_motion_velocity, predicted_broadcast
+from fptfc_mj.method.variants import (
+    measured_motion_velocity,
+    predicted_broadcast,
+    saturation_auxiliary_rate,
+)
 from fptfc_mj.scenario import load
 from fptfc_mj.sim.core import Simulation
 
 REALISTIC = paths.SCENARIOS / "omni3_realistic.yaml"
-VARIANTS = ("fptfc_predict", "fptfc_odometry", "fptfc_odometry_predict")
+VARIANTS = ("fptfc_predict", "fptfc_odometry", "fptfc_odometry_predict", "fptfc_saturation")
 
 
 def test_prediction_is_exact_for_a_neighbour_at_constant_acceleration():
@@ -139,10 +143,44 @@ def test_a_batch_of_the_odometry_variant_equals_its_single_run():
 
 def test_the_shipped_search_reads_and_searches_the_variants():
     """scenarios/tune/omni3_realistic.yaml reads (every range end and choice a valid
-    scenario) and its controller choice names the paper's controller and every variant."""
+    scenario) and its controller choice names the paper's controller and every variant but
+    the saturation-aware one (searched apart: docs/robots.md)."""
     from fptfc_mj.studies.tune import spec as tune_spec
 
     tune = tune_spec.load(paths.SCENARIOS / "tune" / "omni3_realistic.yaml")
     assert tune.base_path == REALISTIC
     kinds = {k.path: k for k in tune.space}["controller.kind"]
-    assert set(kinds.choices) == {"fptfc", *VARIANTS}
+    assert set(kinds.choices) == {"fptfc", *VARIANTS} - {"fptfc_saturation"}
+
+
+def test_saturation_auxiliary_state_under_a_constant_excess():
+    """Euler steps of d lambda/dt = -kappa lambda + E from 0: lambda_k = E / kappa
+    (1 - (1 - kappa dt)^k), and E / kappa in the limit (written out here)."""
+    E, kappa, dt = -2.5, 5.0, 0.01
+    lam = 0.0
+    for k in range(1, 301):
+        lam = lam + dt * saturation_auxiliary_rate(lam, E, kappa)
+        assert lam == pytest.approx(E / kappa * (1 - (1 - kappa * dt) ** k), abs=1e-12)
+    assert lam == pytest.approx(E / kappa, abs=1e-6)
+
+
+def test_saturation_variant_without_a_bound_is_the_odometry_predict_variant(monkeypatch):
+    """No controller.limit: nothing is cut from mu, lambda stays 0, and the run is
+    fptfc_odometry_predict's bit for bit (both on the numpy path, which this one takes)."""
+    from fptfc_mj.method import _compile
+
+    monkeypatch.setenv(_compile.ENV, "0")
+    a = _run("fptfc_saturation")
+    b = _run("fptfc_odometry_predict")
+    for key in ("pos", "vel_hat", "u_cmd"):
+        assert np.array_equal(a[key], b[key], equal_nan=True), key
+
+
+def test_saturation_variant_acts_at_the_bound():
+    """With a bound the robots reach at the start (2 m/s^2), the auxiliary state changes the
+    command; sigma_hat is still what is logged (its clipped count is of sigma_hat)."""
+    a = _run("fptfc_saturation", "controller.limit=2.0")
+    b = _run("fptfc_odometry_predict", "controller.limit=2.0")
+    assert not np.allclose(a["u_cmd"], b["u_cmd"], atol=1e-6, equal_nan=True)
+    f = a["roles"] == 1
+    assert np.isfinite(a["sigma_hat"][:, f]).all()

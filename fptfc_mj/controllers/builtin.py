@@ -49,7 +49,8 @@ BUILTIN = {
     "ppc_hgo": _baseline("PpcController", _hgo),
     "adrc": _baseline("AdrcController"),
     # departures from the paper for physical robots (controllers/variants.py)
-    **{k: _variant(k) for k in ("fptfc_predict", "fptfc_odometry", "fptfc_odometry_predict")},
+    **{k: _variant(k) for k in ("fptfc_predict", "fptfc_odometry", "fptfc_odometry_predict",
+                                "fptfc_saturation")},
 }
 for _name, _factory in BUILTIN.items():
     registry.register_controller(_name, _factory)

@@ -62,3 +62,24 @@ def measured_motion_velocity(s1_hat, v_now, v_prev, u_prev, dt: float):
         dt: the control period, s.
     """
     return s1_hat - dt * u_prev + (v_now - v_prev)
+
+
+@scalar
+def saturation_auxiliary_rate(lam, excess, kappa: float):
+    """The auxiliary system of a saturation-aware law: d lambda/dt = -kappa lambda + excess.
+
+    Departure from the paper: (4.29) assumes the channel delivers mu; at an actuator bound
+    u_max it delivers sat(mu), and the part it does not, Delta = sat(mu) - mu, enters the
+    sliding variable's dynamics (4.18)-(4.19) as (F Delta)_m. The barrier of (4.22)-(4.23)
+    then sees sigma_hat approach rho and asks still more input the robot cannot give. As in
+    prescribed-performance designs with input saturation (an auxiliary system driven by
+    sat(mu) - mu), lambda follows what the saturation did to sigma_hat, and the law's
+    transform and reaching term act on sigma_hat - lambda: the law stops fighting what the
+    actuator cannot do; lambda decays at kappa once the input is inside the bound.
+
+    Args:
+        lam: (batch, N, 2) the auxiliary state, in sigma_hat's units (m/s).
+        excess: (batch, N, 2) (F Delta)_m, Delta = sat(mu) - mu, m/s^2.
+        kappa: the decay rate, 1/s.
+    """
+    return -kappa * lam + excess
