@@ -184,3 +184,20 @@ def test_saturation_variant_acts_at_the_bound():
     assert not np.allclose(a["u_cmd"], b["u_cmd"], atol=1e-6, equal_nan=True)
     f = a["roles"] == 1
     assert np.isfinite(a["sigma_hat"][:, f]).all()
+
+
+def test_variants_differing_in_seed_or_latency_step_as_their_single_runs():
+    """A batch whose variants differ only in the seed (the odometry stream) or the channel's
+    latency (the prediction's horizon): each variant equals its own single run, not the
+    first variant's."""
+    base = ["horizon=0.2", "controller.kind=fptfc_odometry_predict"]
+    variants = [load(REALISTIC, base), load(REALISTIC, [*base, "seed=7"]),
+                load(REALISTIC, [*base, "realism.delay.latency=0.04"])]
+    batch = Simulation(variants)
+    batch.run()
+    arrays = batch.arrays()
+    for b, sc in enumerate(variants):
+        single = Simulation(sc).run().arrays
+        for key in ("pos", "vel_hat", "u_cmd"):
+            assert np.array_equal(arrays[key][b], single[key], equal_nan=True), (b, key)
+    assert not np.array_equal(arrays["u_cmd"][0], arrays["u_cmd"][1], equal_nan=True)

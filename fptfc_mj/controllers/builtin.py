@@ -37,6 +37,11 @@ def _variant(kind: str):
 
         return variants.make(kind, sc, followers)
 
+    # what these controllers read beyond the core's grouping key: the scenario's seed (the
+    # odometry stream) and the channel's latency; variants differing there get their own
+    # controller (fptfc_mj.sim.core.controller_key)
+    make.batch_key = lambda sc: [sc.seed, None if sc.realism.delay is None
+                                 else sc.realism.delay.latency]
     return make
 
 

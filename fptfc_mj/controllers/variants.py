@@ -19,9 +19,9 @@ damping form, compiled where numba is present) with one piece changed by an equa
 docs/method.md, "Departures from the paper", says why; docs/robots.md has the measurements.
 
 A batched controller is built from the first variant of its group (the core groups variants
-by :func:`fptfc_mj.sim.core.controller_key`, which holds neither the seed nor
-``realism.delay``): variants that differ only in those share the first one's latency and
-odometry stream.
+by :func:`fptfc_mj.sim.core.controller_key`); these controllers' factories add the seed and
+``realism.delay``'s latency to that key (``batch_key`` in controllers/builtin.py), so
+variants differing there get a controller each, with their own latency and odometry stream.
 """
 
 from __future__ import annotations

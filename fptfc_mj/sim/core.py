@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fptfc_mj import attacks as attack_lib
-from fptfc_mj import controllers
+from fptfc_mj import controllers, registry
 from fptfc_mj.controllers.base import Reference
 from fptfc_mj.controllers.leader import LeaderTracker
 from fptfc_mj.errors import DivergenceError
@@ -124,12 +124,17 @@ def scene_key(sc: Scenario) -> str:
 
 def controller_key(sc: Scenario) -> str:
     """What a batched follower controller's parameters depend on (the actuator limit and
-    ``observer.sees_attack`` are per variant in the core, so they are left out)."""
+    ``observer.sees_attack`` are per variant in the core, so they are left out), and what
+    its factory says it reads besides (a ``batch_key(sc)`` attribute of the registered
+    factory, JSON-able: a seed, a latency)."""
     observer = {k: v for k, v in to_dict(sc.observer).items()
                 if k not in ("sees_attack", "start_at_sensed")}
     law = {k: v for k, v in to_dict(sc.controller).items() if k != "limit"}
+    extra = getattr(registry.controllers.get(sc.controller.kind, key="controller.kind"),
+                    "batch_key", None)
     return json.dumps([to_dict(sc.graph), observer, to_dict(sc.network), law,
-                       sc.performance.clip], sort_keys=True)
+                       sc.performance.clip, None if extra is None else extra(sc)],
+                      sort_keys=True)
 
 
 @dataclass
