@@ -17,8 +17,9 @@
 # neighbours' broadcasts are carried forward over the known latency. With them the paper's
 # own observer gains and gamma are back (20 s: 0.049 m after T_phi, no exit).
 #
-# Not modelled: a mass mismatch. realism.mismatch is the slide robot's drive; a wheeled
-# robot's loop assumes robots.omni3.mass exactly (the schema refuses the key on omni3).
+# A mass mismatch too: the robots are 30 % heavier (1.04 kg) than the 0.8 kg the loop is
+# tuned and feeds forward for (realism.mismatch.mass: a payload on the plate); with it the
+# claims still hold (20 s: 0.048 m after T_phi, no exit).
 #
 # The paper scenario's own notes (scenarios/paper_omni3.yaml):
 # Every number below is the paper's unless a comment says it is an interpretation.
@@ -218,6 +219,10 @@ realism:
   # Wi-Fi broadcast of observer states: 20 ms latency (two control periods), 5 % loss.
   delay: {latency: 0.02}
   packet_loss: {probability: 0.05}
+  # A 30 % heavier robot than the loop is tuned and feeds forward for (a 0.24 kg payload on
+  # the plate; robots.omni3.mass 0.8 kg stays what the loop assumes), as paper_realistic's
+  # 1.3 against 1.0 kg. The floor friction stays robots.omni3.traction (friction: null).
+  mismatch: {mass: 1.04, friction: null}
 
 video:
   width: 1280

@@ -142,7 +142,8 @@ NOT_WHEELED = {
     "realism.floor": "the wheeled robots always stand on the floor (their friction is "
                      "robots.<model>.traction)",
     "realism.servo": "the wheeled robots' loop is robots.<model>.loop",
-    "realism.mismatch": "the wheeled robots' loop assumes robots.<model>.mass exactly",
+    "realism.mismatch.friction": "the wheeled robots' floor friction is "
+                                 "robots.<model>.traction (set it to null)",
     "realism.actuator_limits.speed": "its motors' limits are robots.<model>.motor (set it "
                                      "to null)",
     "realism.actuator_limits.force": "its motors' limits are robots.<model>.motor (set it "

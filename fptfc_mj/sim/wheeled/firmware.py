@@ -29,6 +29,7 @@ Per physics step, after ``mj_step1`` (sensors at the current state):
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -195,9 +196,14 @@ class Constants:
         return self.tx, self.ty, self.fx, self.fy, self.side
 
 
-def constants(kind: str, geo, p, dt: float) -> Constants:
+def constants(kind: str, geo, p, dt: float, assumed_mass: float | None = None) -> Constants:
     """:class:`Constants` of a scene from its geometry (:func:`model.geometry`) and
-    parameters (:func:`model.params`)."""
+    parameters (:func:`model.params`). ``assumed_mass``: the mass the loop is tuned for and
+    feeds forward with where it differs from the model's (``realism.mismatch``), the yaw
+    inertia it assumes scaled with it."""
+    if assumed_mass is not None:
+        geo = dataclasses.replace(geo, mass=float(assumed_mass),
+                                  yaw_inertia=geo.yaw_inertia * assumed_mass / geo.mass)
     kv, motor = p.loop.bandwidth, p.motor
     omni = kind == "omni3"
     if omni:

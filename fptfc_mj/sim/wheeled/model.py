@@ -90,7 +90,8 @@ def build(sc: Scenario) -> Scene:
     check(sc)
     parameters = {"robots": to_dict(sc.robots), "physics": to_dict(sc.physics),
                   "collisions": to_dict(sc.realism.collisions)
-                  if sc.realism.collisions is not None else None}
+                  if sc.realism.collisions is not None else None,
+                  "true_mass": true_mass(sc)}
     return cached_scene(kind, parameters, ("arena", kind), lambda: _compose(sc))
 
 
@@ -119,7 +120,7 @@ def _compose(sc: Scenario) -> Scene:
         robot = mjcf.from_path(str(paths.asset(kind, f"{kind}.xml")))
         robot.model = robot_name(number, is_leader)
         robot.find("material", "body").rgba = ROLE_RGBA["leader" if is_leader else "follower"]
-        centre = _shape(robot, kind, p, sc.robots.radius)
+        centre = _shape(robot, kind, p, sc.robots.radius, true_mass(sc))
         _motors(robot, kind, p.motor)
         if col is not None:
             robot.find("body", "base").add(
@@ -173,9 +174,18 @@ def geometry(sc: Scenario, scene: Scene) -> Geometry:
                     distance=distance, offset=0.0 if kind == "omni3" else p.offset)
 
 
-def _shape(robot, kind: str, p, radius: float) -> tuple[float, float, float]:
-    """Set sizes, positions and masses of one robot from its section; returns the chassis
-    centre in the body frame (where the bumper goes)."""
+def true_mass(sc: Scenario) -> float | None:
+    """The robots' true total mass where ``realism.mismatch.mass`` makes it differ from the
+    ``robots.<model>.mass`` the loop assumes (a payload on the plate), else None."""
+    mm = sc.realism.mismatch
+    return None if mm is None else float(mm.mass)
+
+
+def _shape(robot, kind: str, p, radius: float,
+           true_total: float | None = None) -> tuple[float, float, float]:
+    """Set sizes, positions and masses of one robot from its section (``true_total``: the
+    robot's true mass, the difference carried by the plate); returns the chassis centre in
+    the body frame (where the bumper goes)."""
     R = p.wheel_radius
     base = robot.find("body", "base")
     base.pos = (0.0, 0.0, R)
@@ -188,6 +198,11 @@ def _shape(robot, kind: str, p, radius: float) -> tuple[float, float, float]:
     if plate <= 0.0:
         raise ScenarioError(f"robots.{kind}.mass", f"{p.mass} kg does not cover the wheels, "
                             f"motors and battery ({others:.3g} kg); use more than that")
+    if true_total is not None:
+        plate += true_total - p.mass
+        if plate <= 0.0:
+            raise ScenarioError("realism.mismatch.mass", f"{true_total} kg does not cover "
+                                f"the wheels, motors and battery ({others:.3g} kg)")
     chassis.mass = plate
     if kind == "omni3":
         L = p.wheel_distance

@@ -101,7 +101,8 @@ class WheeledPlant:
         if self.kind == "omni3":
             self.J = kin.omni_jacobian(g.wheel_radius, g.distance)          # (W, 3)
         #: the firmware's numbers (:mod:`fptfc_mj.sim.wheeled.firmware`)
-        self.fw = fw.constants(self.kind, g, p, self.timestep)
+        self.fw = fw.constants(self.kind, g, p, self.timestep,
+                               None if wmodel.true_mass(sc) is None else p.mass)
         #: the wheels' rim speed at the motors' no-load speed, m/s: the setpoints stop there
         self.top_speed = self.fw.top_speed
         #: the motors' stall torque, N m (the peak torque's scale)
