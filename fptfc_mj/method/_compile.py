@@ -63,6 +63,9 @@ except ImportError:  # the numpy path serves alone
 else:
     if numba.config.CACHE_DIR != os.environ["NUMBA_CACHE_DIR"]:  # numba imported before us
         numba.config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
+    from fptfc_mj.method import _kcache
+
+    _kcache.install(numba)  # a checked folder, damaged entries recompiled (method/_kcache.py)
 
 
 #: the compiled twins by name, for kernels: ``twins.sliding_surface(e0, e1, gamma)``
