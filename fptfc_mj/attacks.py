@@ -69,7 +69,7 @@ class Injection:
         if spec.kind not in ATTACK_KINDS:  # a registered kind: its factory makes the model
             from fptfc_mj import registry
 
-            self.plugin = registry.attacks.get(spec.kind)(spec, self.rows, dt, self.rng)
+            self.plugin = registry.attacks.make(spec.kind, spec, self.rows, dt, self.rng)
         self.period = max(1, int(round(spec.period / dt))) if spec.period > 0 else 1
         self.delay_steps = int(round(spec.delay / dt))
         self.on = False

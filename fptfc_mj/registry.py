@@ -35,16 +35,28 @@ from fptfc_mj.errors import ScenarioError
 class Registry:
     """Named factories of one kind.
 
+    Installed plug-ins are listed on first look-up but imported only when their own name is
+    asked for, and in isolation: a plug-in whose import fails in any way (an exception,
+    ``sys.exit``, ``KeyboardInterrupt``) is a one-line ScenarioError naming it when that name
+    is used, and no other name is affected.
+
     Args:
         kind: what is registered ("controller", ...), for messages.
         group: the entry-point group read on first look-up.
         builtins: modules whose import registers the project's own entries.
         key: the scenario key that names an entry, for errors (e.g. "controller.kind").
+        methods: the methods and attributes what a factory makes must have (its
+            protocol's, :mod:`fptfc_mj.sim.protocols`), checked by :meth:`make`.
     """
 
-    def __init__(self, kind: str, group: str, builtins: tuple[str, ...], key: str):
+    def __init__(self, kind: str, group: str, builtins: tuple[str, ...], key: str,
+                 methods: tuple[str, ...] = ()):
         self.kind, self.group, self.builtins, self.key = kind, group, builtins, key
+        self.methods = methods
         self._table: dict[str, Callable] = {}
+        self._plugins: dict[str, metadata.EntryPoint] = {}   # listed, not yet imported
+        self._failed: dict[str, str] = {}                    # name -> why its import failed
+        self._own: set[str] = set()                          # the project's own names
         self._loaded = False
         self._loading = False
 
@@ -60,6 +72,10 @@ class Registry:
             if not callable(f):
                 raise TypeError(f"a {self.kind} factory must be callable, got {f!r}")
             self._table[name] = f
+            self._plugins.pop(name, None)
+            self._failed.pop(name, None)
+            if self._loading:
+                self._own.add(name)
             return f
 
         return add if factory is None else add(factory)
@@ -73,45 +89,85 @@ class Registry:
                 importlib.import_module(module)
         finally:
             self._loading = False
-        for ep in metadata.entry_points(group=self.group):
-            if ep.name in self._table:
-                continue
-            try:
-                self._table[ep.name] = ep.load()
-            except Exception as exc:  # a broken plug-in names itself, and breaks nothing else
-                self._table[ep.name] = _broken(self.kind, ep, exc)
+        try:
+            found = metadata.entry_points(group=self.group)
+        except Exception:  # unreadable distribution metadata lists no plug-ins
+            found = ()
+        for ep in found:
+            if ep.name not in self._table and ep.name not in self._plugins:
+                self._plugins[ep.name] = ep
+
+    def _import(self, name: str) -> None:
+        """Import the plug-in ``name`` if it is listed and not yet imported."""
+        ep = self._plugins.pop(name, None)
+        if ep is None:
+            return
+        try:
+            factory = ep.load()
+        except BaseException as exc:  # noqa: BLE001 - a plug-in's import must not end the run
+            self._failed[name] = (f"the plug-in {ep.value!r} failed to load: "
+                                  f"{type(exc).__name__}: {exc}")
+            return
+        if not callable(factory):
+            self._failed[name] = (f"the plug-in {ep.value!r} is not a factory (not callable: "
+                                  f"{type(factory).__name__})")
+            return
+        self._table[name] = factory
 
     def names(self) -> tuple[str, ...]:
-        """Every registered name, the project's own first."""
+        """Every registered name, the project's own first (plug-ins are not imported)."""
         self._load()
-        return tuple(self._table)
+        return tuple(dict.fromkeys([*self._table, *self._plugins, *self._failed]))
 
     def get(self, name: str, *, key: str | None = None) -> Callable:
-        """The factory of ``name``; ScenarioError at ``key`` listing the names if none."""
+        """The factory of ``name``; ScenarioError at ``key`` listing the names if none, or
+        saying why if its plug-in failed to load."""
         self._load()
+        self._import(name)
+        if name in self._failed:
+            raise ScenarioError(key or self.key, f"{self.kind} {name!r}: {self._failed[name]}")
         try:
             return self._table[name]
-        except KeyError:
+        except (KeyError, TypeError):
             raise ScenarioError(key or self.key, f"unknown {self.kind} {name!r}; registered "
-                                f"{self.kind}s are: {', '.join(self._table)}") from None
+                                f"{self.kind}s are: {', '.join(self.names())}") from None
+
+    def make(self, name: str, *args, key: str | None = None, **kwargs):
+        """``get(name)(*args, **kwargs)``, checked: what a plug-in's factory returns must
+        have the protocol's methods, and an exception a plug-in's factory raises becomes a
+        ScenarioError at ``key`` naming the plug-in."""
+        factory = self.get(name, key=key)
+        where = key or self.key
+        own = name in self._own
+        try:
+            made = factory(*args, **kwargs)
+        except ScenarioError:
+            raise
+        except Exception as exc:
+            if own:
+                raise
+            raise ScenarioError(where, f"the {self.kind} plug-in {name!r} failed: "
+                                f"{type(exc).__name__}: {exc}") from exc
+        missing = [m for m in self.methods if getattr(made, m, None) is None]
+        if missing:
+            raise ScenarioError(where, f"the {self.kind} factory {name!r} returned "
+                                f"{type(made).__name__}, which lacks {', '.join(missing)}")
+        return made
 
     def __contains__(self, name: str) -> bool:
         self._load()
-        return name in self._table
-
-
-def _broken(kind: str, ep, exc: Exception) -> Callable:
-    def factory(*args, **kwargs):
-        raise ScenarioError(f"{kind} {ep.name}", f"the plug-in {ep.value!r} failed to load: "
-                            f"{type(exc).__name__}: {exc}")
-
-    return factory
+        return name in self._table or name in self._plugins or name in self._failed
 
 
 controllers = Registry("controller", "fptfc_mj.controllers",
-                       ("fptfc_mj.controllers.builtin",), "controller.kind")
-attacks = Registry("attack kind", "fptfc_mj.attacks", ("fptfc_mj.attacks",), "attacks.kind")
-plants = Registry("plant", "fptfc_mj.plants", ("fptfc_mj.sim.plants",), "robots.model")
+                       ("fptfc_mj.controllers.builtin",), "controller.kind",
+                       ("needs_true_state", "reset", "observe", "broadcast", "command",
+                        "telemetry", "advance"))
+attacks = Registry("attack kind", "fptfc_mj.attacks", ("fptfc_mj.attacks",), "attacks.kind",
+                   ("delta",))
+plants = Registry("plant", "fptfc_mj.plants", ("fptfc_mj.sim.plants",), "robots.model",
+                  ("scene", "reset", "set_velocity_state", "sense", "state", "velocity",
+                   "actuate", "step"))
 
 
 def register_controller(name: str, factory: Callable | None = None):

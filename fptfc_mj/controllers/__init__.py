@@ -22,4 +22,4 @@ KINDS: tuple[str, ...] = ("fptfc", "fptfc_cancel", "ftsmc", "linear", "ppc_oracl
 def make(sc, followers: int) -> FollowerController:
     """The follower controller that ``controller.kind`` of scenario ``sc`` names (any
     registered kind); ScenarioError at ``controller.kind`` listing them if unknown."""
-    return registry.controllers.get(sc.controller.kind)(sc, followers)
+    return registry.controllers.make(sc.controller.kind, sc, followers)

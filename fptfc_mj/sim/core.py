@@ -148,7 +148,7 @@ class Simulation:
         self.sc = sc0 = variants[0]
         self.B = B = len(variants)
         self.plant_kind = plant
-        self.plant = plants.factory(sc0, plant)(variants, scene, threads=threads)
+        self.plant = plants.make(sc0, plant, variants, scene, threads=threads)
         self.scene = self.plant.scene
         facts = derived(sc0)
         self.li, self.fi = facts.leaders, facts.followers

@@ -26,6 +26,14 @@ def resolve(sc, plant: str) -> str:
     return plant
 
 
+def make(sc, plant: str, variants, scene=None, *, threads: int = 1):
+    """The plant a run of ``sc`` on ``plant`` steps, made by its registered factory and
+    checked (:meth:`fptfc_mj.registry.Registry.make`)."""
+    factory(sc, plant)                  # an unknown name: the error at its key
+    key = "robots.model" if plant == MUJOCO else "--plant"
+    return registry.plants.make(resolve(sc, plant), variants, scene, threads=threads, key=key)
+
+
 def factory(sc, plant: str):
     """The registered factory of the plant a run of ``sc`` on ``plant`` uses;
     ScenarioError at ``--plant`` (or ``robots.model``) listing the plants if unknown."""
