@@ -50,9 +50,9 @@ def load_scenario(source, overrides=()):
     from fptfc_mj.scenario import from_dict, load
 
     if isinstance(source, dict):
-        return from_dict(source, list(overrides))
+        return from_dict(source, overrides)
     if isinstance(source, (str, Path)):
-        return load(source, list(overrides))
+        return load(source, overrides)
     raise TypeError(f"load_scenario takes a path or a dict, got {type(source).__name__}")
 
 
@@ -65,8 +65,10 @@ def run_scenario(scenario, out, *, video: bool = True, figures: bool = True,
     ``complete``, ``error``, ``metrics``, ``video``)."""
     from pathlib import Path
 
+    from fptfc_mj.scenario.load import override_list
     from fptfc_mj.studies import runner
 
+    overrides = override_list(overrides)
     if not hasattr(scenario, "horizon"):
         source = source or (str(scenario) if not isinstance(scenario, dict) else None)
         scenario = load_scenario(scenario, overrides)

@@ -40,6 +40,7 @@ from fptfc_mj.scenario.yamlio import (  # noqa: F401  (re-exported)
 def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
     """Load and validate the scenario at ``path`` (a file, or a shipped scenario's name such as
     ``"paper"``: :func:`fptfc_mj.paths.scenario_file`) with ``key.path=value`` overrides."""
+    overrides = override_list(overrides)
     path = paths.scenario_file(path)
     data = read_file(path)
     if data is None:
@@ -48,8 +49,27 @@ def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Scena
     return from_dict(data, overrides)
 
 
+def override_list(overrides) -> list[str]:
+    """``overrides`` as a list of ``key.path=value`` strings: a sequence of str only (one
+    string is refused, not read character by character)."""
+    if isinstance(overrides, (str, bytes)):
+        raise TypeError(f"overrides must be a list of 'key=value' strings, got the string "
+                        f"{overrides!r}; pass [{overrides!r}]")
+    try:
+        items = list(overrides)
+    except TypeError:
+        raise TypeError("overrides must be a list of 'key=value' strings, got "
+                        f"{type(overrides).__name__}") from None
+    for i, item in enumerate(items):
+        if not isinstance(item, str):
+            raise TypeError(f"overrides[{i}] must be a 'key=value' string, got "
+                            f"{type(item).__name__} {item!r}")
+    return items
+
+
 def from_dict(data: Any, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
     """Validate plain data (as read from YAML) with overrides applied."""
+    overrides = override_list(overrides)
     if not isinstance(data, dict):
         raise ScenarioError("", f"a scenario is a mapping of keys, got {_kind(data)}")
     data = copy.deepcopy(data)

@@ -49,8 +49,8 @@ from fptfc_mj.method import _compile
 from fptfc_mj.scenario import Scenario, signals, to_dict
 from fptfc_mj.scenario.derived import derived
 from fptfc_mj.scenario.signals import rho_table
+from fptfc_mj.sim import arguments, plants, realism
 from fptfc_mj.sim import fused as fused_lib
-from fptfc_mj.sim import plants, realism
 from fptfc_mj.trajectory import TrajectoryLog
 
 #: the plants ``plant=`` takes by default: the MuJoCo robots of ``robots.model``, or the ODE.
@@ -130,13 +130,11 @@ class Simulation:
 
     def __init__(self, scenarios: Scenario | Sequence[Scenario], *, plant: str = "mujoco",
                  batch: int = 1, scene=None, threads: int = 1, fused: bool = True):
-        if isinstance(scenarios, Scenario):
-            variants = [scenarios] * int(batch)
-        else:
-            variants = list(scenarios)
-            if batch != 1 and batch != len(variants):
-                raise ValueError("batch is the number of copies of one scenario; pass either "
-                                 "one scenario and batch, or a list of variants")
+        variants = arguments.scenarios(scenarios, batch)
+        threads = arguments.integer(threads, "threads", low=1, high=arguments.THREADS_MAX)
+        fused = arguments.flag(fused, "fused")
+        if not isinstance(plant, str):
+            raise TypeError(f"plant must be a plant's name, got {type(plant).__name__}")
         if not variants:
             raise ValueError("no scenario to simulate")
         key = scene_key(variants[0])
@@ -148,8 +146,10 @@ class Simulation:
         self.sc = sc0 = variants[0]
         self.B = B = len(variants)
         self.plant_kind = plant
+        arguments.scene(scene, key, derived(sc0).roles)
         self.plant = plants.make(sc0, plant, variants, scene, threads=threads)
         self.scene = self.plant.scene
+        arguments.remember_scene(self.scene, key)
         facts = derived(sc0)
         self.li, self.fi = facts.leaders, facts.followers
         self.lsel, self.fsel = _selector(self.li), _selector(self.fi)
@@ -218,6 +218,7 @@ class Simulation:
     def reset(self, seed: int | None = None) -> None:
         """Back to t = 0. ``seed`` replaces every variant's scenario seed (the random stages:
         sensor noise, packet loss, random attacks) from now on."""
+        seed = arguments.seed(seed)
         if seed is not None:
             self.variants = [dataclasses.replace(v, seed=int(seed)) for v in self.variants]
             self.sc = self.variants[0]
@@ -388,7 +389,8 @@ class Simulation:
             ref = Reference(leader=lead[g.idx], offset=off_f[g.idx], rho=rho[g.idx],
                             rho_dot=rho_dot[g.idx])
             got = None if received is None else (received[0][g.idx], received[1][g.idx])
-            u[g.sel] = g.controller.command(ref, got)
+            u[g.sel] = arguments.command(g.controller.command(ref, got),
+                                         (g.variants.size, self.N, 2), self.variants, g.variants)
         target = lead[:, None] + offsets[:, self.lsel]
         u[:, self.lsel] = self.leaders.command(target, w[:, self.lsel])
         return u
@@ -399,7 +401,7 @@ class Simulation:
         if omega is None:
             omega, self._actuator_active = self.actuator_attacks.omega(k, u_cmd)
         else:
-            omega = np.asarray(omega, float).reshape(self.B, self.R, 2)
+            omega = np.asarray(omega, float)
             self._actuator_active = (omega != 0).any(axis=-1)
         self._omega = omega
         u = u_cmd + omega
@@ -536,13 +538,17 @@ class Simulation:
         integrate, as the controller's own would be); ``omega`` (B, R, 2) replaces the
         scenario's actuator attacks at this step (logged as the ``attack`` ground truth).
         """
+        if mu is not None:
+            mu = arguments.array(mu, "mu", (self.B, self.N, 2), "batch, followers, 2")
+        if omega is not None:
+            omega = arguments.array(omega, "omega", (self.B, self.R, 2), "batch, robots, 2")
         p = self.prepare()
         self._pending = None
         k, state, w = p.k, p.state, p.w
         u_cmd = p.u_cmd
         if mu is not None:
             u_cmd = u_cmd.copy()
-            u_cmd[:, self.fsel] = np.asarray(mu, float).reshape(self.B, self.N, 2)
+            u_cmd[:, self.fsel] = mu
         with self._quiet():
             u_applied = self.attack(k, u_cmd, omega)
             bad = self.nonfinite(state, w, u_applied)
@@ -571,7 +577,7 @@ class Simulation:
     def step(self, n: int = 1) -> None:
         """``n`` control steps (fewer where the horizon or divergence comes first)."""
         start = time.perf_counter()
-        n = int(n)
+        n = arguments.integer(n, "n", low=0)
         if n > 0 and not self.done and self._fusable():
             if self._pending is not None:   # a prepared step is committed as prepared
                 self.commit()
