@@ -143,16 +143,69 @@ def _compose(sc: Scenario) -> Scene:
                               geom2=robot.find("geom", "caster"), condim=1, solref=FLOOR_SOLREF)
         names.append(robot.model)
         roles.append(0 if is_leader else 1)
-    first = mujoco.MjModel.from_xml_string(arena.to_xml_string(precision=17), arena.get_assets())
+    first = _compiled(arena.to_xml_string(precision=17), arena.get_assets(), kind, p)
     qpos0 = first.qpos0.copy()
     for name, (x, y) in zip(names, initial):
         qpos0[first.joint(f"{name}/x").qposadr[0]] = x
         qpos0[first.joint(f"{name}/y").qposadr[0]] = y
     qpos0 = _settled(first, names, qpos0)
+    if not np.isfinite(qpos0).all():
+        raise ScenarioError(f"robots.{kind}", "the robots do not come to rest on the floor "
+                            "(MuJoCo's state turns non-finite while they settle): check the "
+                            f"sizes and masses of robots.{kind}")
     arena.keyframe.add("key", name="initial", qpos=qpos0)
     xml = arena.to_xml_string(precision=17)
-    model = mujoco.MjModel.from_xml_string(xml, arena.get_assets())
+    model = _compiled(xml, arena.get_assets(), kind, p)
     return Scene(xml=xml, model=model, names=tuple(names), roles=np.array(roles, np.int8))
+
+
+#: the keys of ``robots.<model>`` that size and weigh each part of the robot's MJCF, by the
+#: part's name (the element MuJoCo names in a compile error)
+PART_KEYS = {"wheel": ("wheel_radius", "wheel_mass"), "roller": ("wheel_radius", "wheel_mass"),
+             "caster": ("wheel_radius",), "motor": ("wheel_distance", "track", "offset"),
+             "base": ("mass",), "chassis": ("mass",), "battery": ("mass",)}
+
+
+def _compiled(xml: str, assets: dict, kind: str, p) -> mujoco.MjModel:
+    """The MjModel of ``xml``; a model MuJoCo cannot compile (values that make a part
+    massless, inverted or degenerate) is a ScenarioError at the ``robots.<kind>`` key that
+    sets the part MuJoCo names."""
+    try:
+        return mujoco.MjModel.from_xml_string(xml, assets)
+    except ValueError as exc:
+        raise model_error(exc, kind, p) from None
+
+
+def model_error(exc: Exception, kind: str, p) -> ScenarioError:
+    """MuJoCo's compile error ``exc`` (several lines: the problem, then the element) as one
+    line at the scenario key that sets the element it names (of those, the one whose value
+    ``p`` (the ``robots.<kind>`` section) moved furthest from its default)."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    problem = lines[0].removeprefix("Error:").strip() if lines else "an error"
+    element = next((line.split("'")[1] for line in lines if line.startswith("Element name '")
+                    and line.count("'") >= 2), "")
+    part = element.rpartition("/")[2]
+    keys = next((keys for name, keys in PART_KEYS.items() if part.startswith(name)), ())
+    default = _section(kind)()
+    keys = sorted((k for k in keys if hasattr(default, k)),
+                  key=lambda k: -_moved(getattr(p, k), getattr(default, k)))
+    path = f"robots.{kind}.{keys[0]}" if keys else f"robots.{kind}"
+    where = f" (part {element!r}" + (f", set by {', '.join(f'robots.{kind}.{k}' for k in keys)})"
+                                     if keys else ")") if element else ""
+    return ScenarioError(path, f"MuJoCo cannot compile the robot: {problem}{where}")
+
+
+def _section(kind: str):
+    from fptfc_mj.scenario import schema
+
+    return {"omni3": schema.Omni3, "diffdrive": schema.DiffDrive}[kind]
+
+
+def _moved(value: float, default: float) -> float:
+    """How far ``value`` is from ``default``, as the size of their log ratio."""
+    if value > 0 and default > 0:
+        return abs(math.log(value / default))
+    return math.inf if value != default else 0.0
 
 
 def geometry(sc: Scenario, scene: Scene) -> Geometry:

@@ -1,0 +1,57 @@
+"""Wheeled robots' values MuJoCo cannot compile: a ScenarioError at the key that sets the
+part (never MuJoCo's multi-line error), in ``check`` as in ``run`` (check builds the model
+run builds), exit 2 with one line."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import fptfc_mj
+from fptfc_mj.errors import ScenarioError
+from fptfc_mj.sim.wheeled import model
+
+KEYS = {"omni3": ("wheel_radius", "wheel_mass", "wheel_distance", "mass"),
+        "diffdrive": ("wheel_radius", "wheel_mass", "track", "offset", "mass")}
+
+
+def _scenario(kind: str, key: str, value: float):
+    return fptfc_mj.load_scenario(f"paper_{kind}", ["horizon=0.05",
+                                                    f"robots.{kind}.{key}={value!r}"])
+
+
+@pytest.mark.parametrize("kind", ["omni3", "diffdrive"])
+@pytest.mark.parametrize("key, value", [("wheel_radius", 1e-9), ("wheel_mass", 1e-12)])
+def test_a_massless_wheel_is_named_at_its_key(kind, key, value):
+    with pytest.raises(ScenarioError) as err:
+        model.build(_scenario(kind, key, value))
+    assert err.value.path == f"robots.{kind}.{key}"
+    assert "\n" not in str(err.value) and "MuJoCo cannot compile the robot" in str(err.value)
+
+
+@settings(max_examples=12, deadline=None)
+@given(kind=st.sampled_from(sorted(KEYS)), data=st.data(),
+       exponent=st.floats(min_value=-14, max_value=8))
+def test_any_size_builds_or_is_a_scenario_error(kind, data, exponent):
+    key = data.draw(st.sampled_from(KEYS[kind]))
+    try:
+        sc = _scenario(kind, key, 10.0 ** exponent)
+        model.build(sc)
+    except ScenarioError as exc:
+        assert "\n" not in str(exc) and str(exc).startswith("robots.")
+
+
+@pytest.mark.parametrize("command", ["check", "run"])
+def test_check_and_run_both_exit_2_with_one_line(command, tmp_path, capsys):
+    from fptfc_mj import cli
+
+    args = [command, "paper_omni3", "--set", "robots.omni3.wheel_radius=1e-9"]
+    if command == "run":
+        args += ["--horizon", "0.05", "--no-video", "--out", str(tmp_path / "out")]
+    assert cli.main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].endswith("(part 'leader_1/wheel_0', set by robots.omni3.wheel_radius, "
+                            "robots.omni3.wheel_mass)")
+    assert not any("Traceback" in line for line in err)
+    assert not (tmp_path / "out").exists()
