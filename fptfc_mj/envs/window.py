@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import threading
+import warnings
 from collections.abc import Mapping
 
 import mujoco
@@ -39,10 +40,21 @@ def display_problem() -> str | None:
         import glfw
     except ImportError:
         return "no display: the viewer needs the glfw package (pip install glfw)"
-    if not glfw.init():
-        return f"no display: cannot open display {os.environ.get('DISPLAY')!r} (GLFW failed)"
+    with warnings.catch_warnings(record=True) as said:  # GLFW warns as it fails: one line
+        warnings.simplefilter("always")
+        opened = glfw.init()
+    if not opened:
+        why = "; ".join(_glfw_text(w.message) for w in said) or "GLFW failed"
+        return f"no display: cannot open display {os.environ.get('DISPLAY')!r} ({why})"
     glfw.terminate()
     return None
+
+
+def _glfw_text(message) -> str:
+    """A GLFW warning's description without its code and bytes quoting."""
+    text = str(message)
+    start, end = text.find("b'"), text.rfind("'")
+    return text[start + 2:end] if 0 <= start < end else text
 
 
 class Overlay:
