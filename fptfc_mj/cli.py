@@ -64,8 +64,10 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         where = f" writing {exc.filename}" if getattr(exc, "filename", None) else ""
         what = "the disk is full" if exc.errno in DISK_FULL else "an output could not be written"
-        print(f"fptfc-mj: error: {what}{where}: {exc.strerror or exc}; nothing was "
-              "published (a previous run in the folder is kept)", file=sys.stderr)
+        kept = getattr(found[args.command], "KEPT_ON_OUTPUT_ERROR",
+                       "nothing was published (a previous run in the folder is kept)")
+        print(f"fptfc-mj: error: {what}{where}: {exc.strerror or exc}; {kept}",
+              file=sys.stderr)
         return EXIT_OUTPUT
     except KeyboardInterrupt:
         print("fptfc-mj: interrupted; nothing written", file=sys.stderr)

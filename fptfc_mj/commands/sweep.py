@@ -8,6 +8,9 @@ from pathlib import Path
 from fptfc_mj.commands import common
 
 HELP = "run a sweep (grid or seeded sample over scenario keys); results.csv, results.md, plots"
+#: what the CLI's exit-4 line says is left when an output cannot be written
+KEPT_ON_OUTPUT_ERROR = ("the variants recorded before it are kept in the folder; rerun the "
+                        "same command to run the rest")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -10,6 +10,9 @@ from fptfc_mj.commands import common
 
 HELP = ("search scenario keys for the best metrics (Optuna, batched runs, resumable); "
         "trials.csv, best.yaml, tune.md, plots")
+#: what the CLI's exit-4 line says is left when an output cannot be written
+KEPT_ON_OUTPUT_ERROR = ("the trials finished before it are kept in the study; rerun the same "
+                        "command to resume it")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -25,6 +25,7 @@ umask: 0755 with the usual umask 022; files 0644).
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import json
 import os
@@ -422,15 +423,20 @@ def write_text(path: Path, text: str) -> None:
 def write_via(path: Path, writer) -> None:
     """``writer(tmp)`` writes the file at a temporary name beside ``path``, which is then
     renamed to ``path`` (a reader never sees a half-written file); the temporary file is
-    removed if ``writer`` fails."""
+    removed if ``writer`` fails, and an OSError that names no file names ``path``."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(3)}.tmp")
     try:
         writer(tmp)
         os.replace(tmp, path)
+    except OSError as exc:
+        if exc.filename is None or os.fspath(exc.filename) == os.fspath(tmp):
+            exc.filename = str(path)        # the file the user knows, not its temporary name
+        raise
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        with contextlib.suppress(OSError):  # its own failure must not hide the writer's
+            if tmp.exists() or tmp.is_symlink():
+                tmp.unlink()
 
 
 def write_json(path: Path, data) -> None:

@@ -165,9 +165,12 @@ def read_study(path, what: str, top: tuple[str, ...], folder: str) -> tuple[dict
     (:func:`fptfc_mj.scenario.yamlio.read_file`): (its mapping, its ``name``, the base's
     resolved path, the base's plain data). ScenarioError naming the key: the file is not a
     mapping of the ``top`` keys, ``name`` is not one folder name (it names a folder under
-    ``folder``), ``base`` (relative to the file) is not a scenario file."""
+    ``folder``), ``base`` (relative to the file, or a shipped scenario's name such as
+    ``paper``, as ``fptfc-mj run`` takes them: :func:`fptfc_mj.paths.scenario_file`) is
+    not a scenario file."""
     from pathlib import Path
 
+    from fptfc_mj import paths
     from fptfc_mj.scenario.schema import NAME_PATTERN
     from fptfc_mj.scenario.yamlio import read_file
 
@@ -183,8 +186,11 @@ def read_study(path, what: str, top: tuple[str, ...], folder: str) -> tuple[dict
         raise ScenarioError("name", f"expected letters, digits, '.', '_', '-' (starting with a "
                             f"letter or digit, at most 64): it names a folder under "
                             f"{folder}/; got {shown(name)}")
-    base_path = (path.parent / required(raw, "base", str)).resolve()
+    given = required(raw, "base", str)
+    base_path = (path.parent / given).resolve()
     try:
+        if not base_path.is_file() and paths.NAME.fullmatch(given):
+            base_path = paths.scenario_file(given)      # a shipped scenario, by name
         base = read_file(base_path, "scenario")
     except ScenarioError as exc:
         raise ScenarioError("base", exc.message) from None

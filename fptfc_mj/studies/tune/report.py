@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -86,8 +87,10 @@ def importances(study, tune: Tune) -> dict[str, float] | None:
     if len(completed(study)) < 2 or len(tune.space) < 1:
         return None
     try:
-        evaluator = optuna.importance.PedAnovaImportanceEvaluator()
-        return dict(optuna.importance.get_param_importances(study, evaluator=evaluator))
+        with warnings.catch_warnings():   # "importances will be equal": the plot shows it
+            warnings.simplefilter("ignore", UserWarning)
+            evaluator = optuna.importance.PedAnovaImportanceEvaluator()
+            return dict(optuna.importance.get_param_importances(study, evaluator=evaluator))
     except (RuntimeError, ValueError, ZeroDivisionError):
         return None
 
@@ -117,7 +120,11 @@ def write_plots(out: Path, tune: Tune, trials: list, imp: dict | None) -> None:
     ax.set_xlabel("trial")
     ax.set_ylabel(tune.objective.replace("overall.", ""))
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7)
+    else:
+        ax.text(0.5, 0.5, "no trial has a value of the objective", ha="center",
+                va="center", transform=ax.transAxes)
     ax.set_title(f"tune {tune.name}: {'minimise' if tune.sign > 0 else 'maximise'} "
                  f"{tune.objective}", fontsize=9)
     fig.tight_layout()
