@@ -53,6 +53,18 @@ class Tty:
             assert time.monotonic() < end, f"no {text!r} within {timeout} s: {self.err}"
             time.sleep(0.05)
 
+    def wait_for_steps(self, bar: str = "simulate", timeout: float = 300.0) -> None:
+        """Wait until the bar ``bar`` shows a count above zero: the loop has stepped (under
+        load the bar can stand at 0 for seconds while the kernels load)."""
+        import re
+
+        pattern = re.compile(rf"{re.escape(bar)}:[^\r\n]*\| *[1-9][0-9]*/[0-9]+")
+        end = time.monotonic() + timeout
+        while not pattern.search(self.err):
+            assert self.p.poll() is None, f"ended before {bar} stepped: {self.err}"
+            assert time.monotonic() < end, f"{bar} did not step within {timeout} s: {self.err}"
+            time.sleep(0.05)
+
     def finish(self, timeout: float = 300.0) -> tuple[int, str]:
         rc = self.p.wait(timeout)
         self._pump.join(10)

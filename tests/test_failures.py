@@ -7,7 +7,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -29,8 +28,6 @@ machine (with STAGED: ~80 µs a step; a fused run of the paper scenario takes ~1
 and asks its stop flag every 500 steps: ``test_stop_flag_ends_a_fused_run_after_that_chunk``).
 The signal is sent once the run's "simulate" bar shows (:func:`_cli_tty`), so however
 long the start-up takes on a loaded machine, it lands in the loop."""
-IN_LOOP = 1.0
-"""Seconds after the simulate bar appears before the signal (well inside the loop)."""
 STAGED_SET = "realism.sensor={noise_std: 1.0e-9}"
 """A sensor stage (a nanometre of noise) keeps a run on the stage methods, which ask the
 stop flag after every step (the tests that count polls)."""
@@ -106,8 +103,7 @@ def test_signal_to_a_real_run_ends_it_cleanly(tmp_path, sig, code):
     run = Tty("run", str(PAPER), "--out", str(out), "--no-figures", "--no-report",
                "--horizon", str(LONG), *STAGED, *(SMALL_VIDEO if video else ("--no-video",)),
                cwd=tmp_path)
-    run.wait_for("simulate:")                   # the loop's bar: the start-up is over
-    time.sleep(IN_LOOP)
+    run.wait_for_steps()                        # the loop's bar counts: it is stepping
     run.p.send_signal(sig)
     rc, err = run.finish()
     assert rc == code, err
@@ -533,8 +529,7 @@ def test_second_sigint_skips_the_render_and_keeps_the_rest(tmp_path):
     out = tmp_path / "run"
     run = Tty("run", str(PAPER), "--out", str(out), "--no-figures", "--no-report",
                "--horizon", str(LONG), *STAGED, cwd=tmp_path)
-    run.wait_for("simulate:")
-    time.sleep(IN_LOOP)
+    run.wait_for_steps()
     run.p.send_signal(signal.SIGINT)
     run.wait_for("writing the outputs of what ran")
     run.wait_for("render:")              # the MP4's bar: inside the render
