@@ -317,6 +317,11 @@ def why_not(sim) -> str | None:
         return "the compiled path is off"
     if type(sim.plant) is not MujocoPlant or not sim.plant.compiled:
         return "the plant is not the MuJoCo slide robots"
+    if any(v.realism.collisions is not None for v in sim.variants):
+        # contacts make MuJoCo's memory use grow step by step; a step that outgrows the
+        # arena raises mju_error, which cannot unwind through compiled code (it would end
+        # the process): through the bindings it is an exception, and what ran is kept
+        return "robots can touch (realism.collisions)"
     if len(sim.groups) != 1:
         return "the variants' controllers differ"
     c = sim.groups[0].controller
