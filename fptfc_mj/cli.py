@@ -28,8 +28,16 @@ def _commands() -> dict:
     return dict(sorted(found.items()))
 
 
+class _Parser(argparse.ArgumentParser):
+    """Command-line errors as one line, like every other bad input (exit 2); the usage is
+    one ``--help`` away."""
+
+    def error(self, message: str):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def _parser(found: dict) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="fptfc-mj", description="MuJoCo testbed for finite-time "
+    p = _Parser(prog="fptfc-mj", description="MuJoCo testbed for finite-time "
                                 "prescribed-performance formation control under FDI attacks")
     p.add_argument("--version", action="version", version=f"fptfc-mj {_version()}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")

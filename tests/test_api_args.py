@@ -124,6 +124,8 @@ def test_a_scene_of_another_scenario_is_refused(sc):
     with pytest.raises(ValueError, match="^scene holds other robots"):
         fptfc_mj.Simulation(swarm, scene=copied)
     fptfc_mj.Simulation(sc, scene=first.scene)        # its own scene is reused
+    shorter = fptfc_mj.load_scenario("paper", ["horizon=0.02"])
+    fptfc_mj.Simulation(shorter, scene=first.scene)   # by a shorter run of the same robots
 
 
 @SETTINGS

@@ -28,11 +28,12 @@ def main(args) -> int:
     from fptfc_mj import registry
     from fptfc_mj.controllers import KINDS
     from fptfc_mj.errors import ScenarioError
-    from fptfc_mj.studies import comparison
+    from fptfc_mj.studies import comparison, runner
 
     sc, overrides = common.load_scenario(args)
+    runner.check_horizon(sc)
     formats, dpi = common.figure_options(args)
-    kinds = list(KINDS) if not args.controllers else [
+    kinds = list(KINDS) if args.controllers is None else [
         k.strip() for k in args.controllers.split(",") if k.strip()]
     for k in kinds:
         registry.controllers.get(k, key="--controllers")

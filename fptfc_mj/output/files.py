@@ -70,6 +70,9 @@ def canonical(destination: Path | str) -> Path:
     path = Path(os.path.abspath(text))
     if path.name in ("", ".", ".."):
         raise OutputError(f"output {text!r} is a file-system root; give a folder inside it")
+    for ancestor in (path.parent, *path.parent.parents):
+        if ancestor.is_symlink() and not ancestor.exists():   # resolving would hide it
+            raise OutputError(f"output {text!r}: {str(ancestor)!r} is a broken link")
     try:
         parent = path.parent.resolve()
     except (OSError, RuntimeError) as exc:
@@ -86,9 +89,9 @@ def check_destination(destination: Path | str, *, kind: str | None = None) -> Pa
     owned folder to have been written by that kind of command. Creates nothing."""
     path = canonical(destination)
     shown = repr(os.fspath(destination))
-    if len(path.name.encode()) > MAX_NAME_BYTES:
+    if len(os.fsencode(path.name)) > MAX_NAME_BYTES:
         raise OutputError(f"output folder name {path.name[:40]!r}... is "
-                          f"{len(path.name.encode())} bytes; the limit is {MAX_NAME_BYTES}")
+                          f"{len(os.fsencode(path.name))} bytes; the limit is {MAX_NAME_BYTES}")
     if len(os.fsencode(path)) > MAX_PATH_BYTES:
         raise OutputError(f"output path {shown[:60]}... is longer than {MAX_PATH_BYTES} bytes")
     cwd = Path.cwd().resolve()
@@ -109,8 +112,9 @@ def check_destination(destination: Path | str, *, kind: str | None = None) -> Pa
         if look is None:
             continue
         if not look.is_dir:
-            raise OutputError(f"output {str(folder)!r} exists and is not a folder; choose "
-                              "another --out")
+            what = ("is a symbolic link (a command replaces its output folder, not what a "
+                    "link points to)" if folder.is_symlink() else "exists and is not a folder")
+            raise OutputError(f"output {str(folder)!r} {what}; choose another --out")
         if look.foreign is not None:
             old = (" (a run folder of an fptfc-mj without markers looks like this: remove it "
                    "yourself if it is one)" if not look.marker and

@@ -20,6 +20,11 @@ def apply_override(data: Any, item: str) -> Any:
     if "=" not in item:
         raise ScenarioError("--set", f"expected key.path=value, got {item!r}")
     key, _, raw = item.partition("=")
+    try:
+        item.encode("utf-8")
+    except UnicodeEncodeError as exc:   # a command line's bytes that are not UTF-8
+        raise ScenarioError("--set", f"{item!r} is not UTF-8 text (character {exc.start + 1})") \
+            from None
     _split_path(key.strip())
     try:
         value = read_yaml(raw, f"--set {key.strip()}=")
@@ -189,7 +194,7 @@ def read_study(path, what: str, top: tuple[str, ...], folder: str) -> tuple[dict
     given = required(raw, "base", str)
     base_path = (path.parent / given).resolve()
     try:
-        if not base_path.is_file() and paths.NAME.fullmatch(given):
+        if not base_path.exists() and paths.NAME.fullmatch(given):
             base_path = paths.scenario_file(given)      # a shipped scenario, by name
         base = read_file(base_path, "scenario")
     except ScenarioError as exc:

@@ -93,8 +93,20 @@ def command(mu, shape: tuple[int, ...], variants, members):
     return mu
 
 
-#: the scenario key (``scene_key``) each scene a Simulation built was built for
+#: the key (:func:`built_for`) of the scenarios each scene a Simulation built was built for
 _built: dict[int, tuple[weakref.ref, str]] = {}
+
+
+def built_for(sc: Scenario) -> str:
+    """What a scene depends on: the robots, the physics and the MJCF-side realism (not the
+    horizon: a shorter run of the same robots reuses the scene)."""
+    import json
+
+    from fptfc_mj.scenario import to_dict
+    from fptfc_mj.sim import realism
+
+    return json.dumps([to_dict(sc.robots), to_dict(sc.physics),
+                       repr(realism.scene_options(sc))], sort_keys=True)
 
 
 def remember_scene(scene, key: str) -> None:
@@ -109,15 +121,15 @@ def remember_scene(scene, key: str) -> None:
 
 def scene(value, key: str, roles: np.ndarray) -> None:
     """A ``scene=`` passed in must be for these robots: built for the same robots,
-    physics and horizon (``key``) where a Simulation built it, and with the robots'
-    roles (R,) in any case."""
+    physics and MJCF-side realism (``key``, :func:`built_for`) where a Simulation built it,
+    and with the robots' roles (R,) in any case."""
     if value is None:
         return
     kept = _built.get(id(value))
     if kept is not None and kept[0]() is value and kept[1] != key:
-        raise ValueError("scene was built for another scenario (its robots, physics, horizon "
-                         "or MJCF-side realism differ); pass scene= only from a Simulation "
-                         "of the same robots")
+        raise ValueError("scene was built for another scenario (its robots, physics or "
+                         "MJCF-side realism differ); pass scene= only from a Simulation of "
+                         "the same robots")
     got = getattr(value, "roles", None)
     if got is None or not np.array_equal(got, roles):
         raise ValueError(f"scene holds other robots than the scenario's {roles.size} (its roles "

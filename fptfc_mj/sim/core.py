@@ -146,10 +146,11 @@ class Simulation:
         self.sc = sc0 = variants[0]
         self.B = B = len(variants)
         self.plant_kind = plant
-        arguments.scene(scene, key, derived(sc0).roles)
+        built_for = arguments.built_for(sc0)
+        arguments.scene(scene, built_for, derived(sc0).roles)
         self.plant = plants.make(sc0, plant, variants, scene, threads=threads)
         self.scene = self.plant.scene
-        arguments.remember_scene(self.scene, key)
+        arguments.remember_scene(self.scene, built_for)
         facts = derived(sc0)
         self.li, self.fi = facts.leaders, facts.followers
         self.lsel, self.fsel = _selector(self.li), _selector(self.fi)

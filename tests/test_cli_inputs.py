@@ -1,0 +1,65 @@
+"""Bad command lines found by the adversarial pass over the CLI, each one line and exit 2
+with nothing written: argparse's errors, --set text that is not UTF-8, horizons without a
+control step in check and compare, an empty --controllers, --out through a broken link or
+as a link itself, an --out name that is not UTF-8 (accepted, as the file system takes it)."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from fptfc_mj import cli
+from fptfc_mj.output import files
+
+
+def _one_line(capsys) -> str:
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(lines) == 1, lines
+    return lines[0]
+
+
+def _main(args) -> int:
+    try:
+        return cli.main(args)
+    except SystemExit as exc:       # argparse ends the process itself
+        return exc.code
+
+
+@pytest.mark.parametrize("args, says", [
+    (["run", "paper", "--horizon", "abc"], "argument --horizon: invalid float value"),
+    (["frobnicate"], "invalid choice: 'frobnicate'"),
+    ([], "the following arguments are required: COMMAND"),
+    (["validate", "--horizon", "1"], "the following arguments are required: scenario"),
+    (["run", "paper", "--set", "name=caf\udce9"], "--set: 'name=caf\\udce9' is not UTF-8 text"),
+    (["check", "paper", "--horizon", "1e-10"], "horizon: 1e-10 s holds no control step"),
+    (["compare", "paper", "--horizon", "1e-10", "--out", "OUT"], "holds no control step"),
+    (["compare", "paper", "--controllers", "", "--out", "OUT"], "no controller given"),
+    (["compare", "paper", "--controllers", " , ", "--out", "OUT"], "no controller given"),
+])
+def test_bad_command_lines_are_one_line_exit_2(tmp_path, capsys, monkeypatch, args, says):
+    monkeypatch.chdir(tmp_path)
+    assert _main([str(tmp_path / "out") if a == "OUT" else a for a in args]) == 2
+    assert says in _one_line(capsys)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_out_through_a_broken_link_or_as_a_link_is_refused(tmp_path, capsys):
+    (tmp_path / "broken").symlink_to(tmp_path / "nowhere")
+    assert _main(["run", "paper", "--horizon", "0.01", "--no-video",
+                  "--out", str(tmp_path / "broken" / "x")]) == 2
+    assert "is a broken link" in _one_line(capsys)
+    assert not (tmp_path / "nowhere").exists()
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "link").symlink_to(tmp_path / "folder")
+    assert _main(["run", "paper", "--horizon", "0.01", "--no-video",
+                  "--out", str(tmp_path / "link")]) == 2
+    assert "is a symbolic link" in _one_line(capsys)
+    assert list((tmp_path / "folder").iterdir()) == []
+
+
+def test_an_out_name_that_is_not_utf8_is_checked_as_bytes(tmp_path):
+    name = os.fsdecode(b"caf\xe9")
+    assert files.check_destination(tmp_path / name) == tmp_path / name
+    with pytest.raises(files.OutputError, match="bytes; the limit is"):
+        files.check_destination(tmp_path / (name * 60))
