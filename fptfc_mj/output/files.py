@@ -270,8 +270,9 @@ def staging_dir(destination: Path, *, kind: str = "run") -> Path:
     except FileExistsError:
         return staging_dir(destination, kind=kind)
     except OSError as exc:
-        raise OutputError(f"cannot create output folder {str(destination.parent)!r}: "
-                          f"{exc.strerror or exc}") from None
+        raise OutputError(f"cannot create output folder {str(destination)!r}: no folder can be "
+                          f"made in {str(destination.parent)!r} ({exc.strerror or exc}); "
+                          "choose another --out") from None
     try:
         write_json(path / MARKER, {"written_by": "fptfc-mj", "kind": kind, "staging": True,
                                    "files": []})
