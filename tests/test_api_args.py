@@ -123,6 +123,8 @@ def test_a_scene_of_another_scenario_is_refused(sc):
     copied = dataclasses.replace(first.scene)          # a scene no Simulation built
     with pytest.raises(ValueError, match="^scene holds other robots"):
         fptfc_mj.Simulation(swarm, scene=copied)
+    with pytest.raises(TypeError, match="^scene must be a scene"):
+        fptfc_mj.Simulation(sc, scene="paper")
     fptfc_mj.Simulation(sc, scene=first.scene)        # its own scene is reused
     shorter = fptfc_mj.load_scenario("paper", ["horizon=0.02"])
     fptfc_mj.Simulation(shorter, scene=first.scene)   # by a shorter run of the same robots

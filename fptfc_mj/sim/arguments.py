@@ -125,6 +125,9 @@ def scene(value, key: str, roles: np.ndarray) -> None:
     and with the robots' roles (R,) in any case."""
     if value is None:
         return
+    if not all(hasattr(value, a) for a in ("model", "names", "roles", "xml")):
+        raise TypeError(f"scene must be a scene (another Simulation's .scene), got "
+                        f"{type(value).__name__}")
     kept = _built.get(id(value))
     if kept is not None and kept[0]() is value and kept[1] != key:
         raise ValueError("scene was built for another scenario (its robots, physics or "
