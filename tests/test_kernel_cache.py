@@ -18,8 +18,9 @@ pytest.importorskip("numba")
 ROOT = Path(__file__).resolve().parents[1]
 
 PROBE = textwrap.dedent("""
-    from fptfc_mj.method import _compile, _kcache  # noqa: F401  (the guard, as a run has it)
-    import numba
+    from fptfc_mj.method import _compile, _kcache
+
+    numba = _compile.numba   # numba loaded as a run loads it: the guard installed first
 
     _kcache.SCOPE += ("__main__",)   # this script's kernel is guarded as the package's are
 

@@ -104,8 +104,10 @@ API_BLOCKS = {
 }
 
 
-@pytest.mark.parametrize("how", ["file", "stdin"])
-@pytest.mark.parametrize("doc", sorted(API_BLOCKS))
+@pytest.mark.parametrize(("doc", "how"), [
+    ("README", "file"), ("README", "stdin"), ("docs/api.md", "file"),
+    # stdin is the same path for either block; the README's covers it in the default run
+    pytest.param("docs/api.md", "stdin", marks=pytest.mark.slow)])
 def test_the_documented_api_block_runs_as_a_script(doc, how, tmp_path):
     """The block as a user saves it (no ``if __name__ == "__main__":`` guard) returns, from a
     file and from stdin, having written its run folder with the MP4 and the figures (drawn
@@ -128,11 +130,13 @@ def test_the_documented_api_block_runs_as_a_script(doc, how, tmp_path):
     assert len(list((out / "figures").glob("fig*.png"))) == 16
 
 
-def _modules_after(argv: list[str], cwd: Path) -> tuple[int, set[str]]:
-    """(exit code, every module imported) of the CLI run in a fresh process with ``argv``."""
+def _modules_after(argv: list[str], cwd: Path, env: dict | None = None
+                   ) -> tuple[int, set[str]]:
+    """(exit code, every module imported) of the CLI run in a fresh process with ``argv``
+    (in ``env``, by default this process's environment)."""
     code = ("import json, sys\nfrom fptfc_mj import cli\nrc = cli.main(sys.argv[1:])\n"
             "print(json.dumps([rc, sorted(sys.modules)]))")
-    env = dict(os.environ, PYTHONPATH=str(paths.ROOT))
+    env = dict(os.environ if env is None else env, PYTHONPATH=str(paths.ROOT))
     proc = subprocess.run([sys.executable, "-c", code, *argv], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=300)
     rc, modules = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -144,19 +148,22 @@ def _has(modules: set[str], package: str) -> bool:
 
 
 def test_commands_import_only_what_they_use(tmp_path):
-    """The smallest run loads no plotting, no k-d trees, no optimiser and no video stack;
+    """The smallest run loads no plotting, no k-d trees, no optimiser and no video stack,
+    and, stepping on the numpy path (``compiled="auto"``), neither numba nor scipy;
     ``check`` not even the simulator's scene composer."""
+    env = {k: v for k, v in os.environ.items() if k != "FPTFC_MJ_JIT"}
     rc, mods = _modules_after(["run", str(PAPER), "--horizon", "0.01", "--no-video",
                                "--no-figures", "--no-report", "--quiet", "--out",
-                               str(tmp_path / "r")], tmp_path)
+                               str(tmp_path / "r")], tmp_path, env)
     assert rc == 0
-    for package in ("matplotlib", "scipy.spatial", "optuna", "fptfc_mj.output.video",
-                    "imageio", "imageio_ffmpeg", "fptfc_mj.output.figures.common"):
+    for package in ("matplotlib", "scipy", "optuna", "fptfc_mj.output.video",
+                    "imageio", "imageio_ffmpeg", "fptfc_mj.output.figures.common", "numba",
+                    "llvmlite"):
         assert not _has(mods, package), package
-    rc, mods = _modules_after(["check", str(PAPER)], tmp_path)
+    rc, mods = _modules_after(["check", str(PAPER)], tmp_path, env)
     assert rc == 0
-    for package in ("matplotlib", "scipy.spatial", "optuna", "fptfc_mj.output.video",
-                    "dm_control", "fptfc_mj.sim"):
+    for package in ("matplotlib", "scipy", "optuna", "fptfc_mj.output.video",
+                    "dm_control", "fptfc_mj.sim", "numba", "llvmlite"):
         assert not _has(mods, package), package
 
 
@@ -195,3 +202,20 @@ def test_every_phase_shows_a_status_line_on_a_terminal_and_nothing_off_it(tmp_pa
     assert piped.returncode == 0, piped.stderr
     assert not any(line in piped.stderr for line in PHASE_LINES), piped.stderr
     assert "%|" not in piped.stderr                      # no bars either
+
+
+def test_run_warns_on_the_actuation_budget_before_simulating_and_says_na_without_a_unit(
+        tmp_path):
+    """``run`` prints the warnings ``check`` prints (the preconditions and the actuation
+    budget) before it simulates; a horizon that ends before T_phi has no error after T_phi,
+    said as "n/a (why)" with no unit behind it."""
+    out = _cli("run", "scenarios/paper_omni3.yaml", "--horizon", "0.05", "--no-video",
+               "--no-figures", "--no-report", "--quiet", "--out", str(tmp_path / "r"),
+               cwd=Path(__file__).resolve().parent.parent)
+    assert out.returncode == 0, out.stderr
+    budget = [x for x in out.stderr.splitlines()
+              if x.startswith("fptfc-mj: warning: actuation budget:")]
+    assert budget and all("x the" in x for x in budget), out.stderr
+    summary = out.stdout.strip().splitlines()[-1]
+    assert "true n/a (after T_phi: horizon 0.05 s ends at or before T_phi" in summary, summary
+    assert ") m," not in summary and "estimated n/a;" in summary, summary
