@@ -28,8 +28,16 @@ def _commands() -> dict:
     return dict(sorted(found.items()))
 
 
+class _Parser(argparse.ArgumentParser):
+    """Command-line errors as one line, like every other bad input (exit 2); the usage is
+    one ``--help`` away."""
+
+    def error(self, message: str):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def _parser(found: dict) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="fptfc-mj", description="MuJoCo testbed for finite-time "
+    p = _Parser(prog="fptfc-mj", description="MuJoCo testbed for finite-time "
                                 "prescribed-performance formation control under FDI attacks")
     p.add_argument("--version", action=_Version, nargs=0,
                    help="show the program's version number and exit")
@@ -74,8 +82,10 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         where = f" writing {exc.filename}" if getattr(exc, "filename", None) else ""
         what = "the disk is full" if exc.errno in DISK_FULL else "an output could not be written"
-        print(f"fptfc-mj: error: {what}{where}: {exc.strerror or exc}; nothing was "
-              "published (a previous run in the folder is kept)", file=sys.stderr)
+        kept = getattr(found[args.command], "KEPT_ON_OUTPUT_ERROR",
+                       "nothing was published (a previous run in the folder is kept)")
+        print(f"fptfc-mj: error: {what}{where}: {exc.strerror or exc}; {kept}",
+              file=sys.stderr)
         return EXIT_OUTPUT
     except KeyboardInterrupt:
         print("fptfc-mj: interrupted; nothing written", file=sys.stderr)

@@ -106,6 +106,9 @@ def _load():
         else:
             if mod.config.CACHE_DIR != os.environ["NUMBA_CACHE_DIR"]:  # imported before us
                 mod.config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
+            from fptfc_mj.method import _kcache
+
+            _kcache.install(mod)  # a checked folder, damaged entries recompiled (_kcache.py)
         globals()["numba"] = mod
         if mod is not None:
             _make_pending(mod)

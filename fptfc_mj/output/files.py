@@ -25,6 +25,7 @@ umask: 0755 with the usual umask 022; files 0644).
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import json
 import os
@@ -69,6 +70,9 @@ def canonical(destination: Path | str) -> Path:
     path = Path(os.path.abspath(text))
     if path.name in ("", ".", ".."):
         raise OutputError(f"output {text!r} is a file-system root; give a folder inside it")
+    for ancestor in (path.parent, *path.parent.parents):
+        if ancestor.is_symlink() and not ancestor.exists():   # resolving would hide it
+            raise OutputError(f"output {text!r}: {str(ancestor)!r} is a broken link")
     try:
         parent = path.parent.resolve()
     except (OSError, RuntimeError) as exc:
@@ -85,9 +89,9 @@ def check_destination(destination: Path | str, *, kind: str | None = None) -> Pa
     owned folder to have been written by that kind of command. Creates nothing."""
     path = canonical(destination)
     shown = repr(os.fspath(destination))
-    if len(path.name.encode()) > MAX_NAME_BYTES:
+    if len(os.fsencode(path.name)) > MAX_NAME_BYTES:
         raise OutputError(f"output folder name {path.name[:40]!r}... is "
-                          f"{len(path.name.encode())} bytes; the limit is {MAX_NAME_BYTES}")
+                          f"{len(os.fsencode(path.name))} bytes; the limit is {MAX_NAME_BYTES}")
     if len(os.fsencode(path)) > MAX_PATH_BYTES:
         raise OutputError(f"output path {shown[:60]}... is longer than {MAX_PATH_BYTES} bytes")
     cwd = Path.cwd().resolve()
@@ -108,8 +112,9 @@ def check_destination(destination: Path | str, *, kind: str | None = None) -> Pa
         if look is None:
             continue
         if not look.is_dir:
-            raise OutputError(f"output {str(folder)!r} exists and is not a folder; choose "
-                              "another --out")
+            what = ("is a symbolic link (a command replaces its output folder, not what a "
+                    "link points to)" if folder.is_symlink() else "exists and is not a folder")
+            raise OutputError(f"output {str(folder)!r} {what}; choose another --out")
         if look.foreign is not None:
             old = (" (a run folder of an fptfc-mj without markers looks like this: remove it "
                    "yourself if it is one)" if not look.marker and
@@ -265,8 +270,9 @@ def staging_dir(destination: Path, *, kind: str = "run") -> Path:
     except FileExistsError:
         return staging_dir(destination, kind=kind)
     except OSError as exc:
-        raise OutputError(f"cannot create output folder {str(destination.parent)!r}: "
-                          f"{exc.strerror or exc}") from None
+        raise OutputError(f"cannot create output folder {str(destination)!r}: no folder can be "
+                          f"made in {str(destination.parent)!r} ({exc.strerror or exc}); "
+                          "choose another --out") from None
     try:
         write_json(path / MARKER, {"written_by": "fptfc-mj", "kind": kind, "staging": True,
                                    "files": []})
@@ -422,15 +428,20 @@ def write_text(path: Path, text: str) -> None:
 def write_via(path: Path, writer) -> None:
     """``writer(tmp)`` writes the file at a temporary name beside ``path``, which is then
     renamed to ``path`` (a reader never sees a half-written file); the temporary file is
-    removed if ``writer`` fails."""
+    removed if ``writer`` fails, and an OSError that names no file names ``path``."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(3)}.tmp")
     try:
         writer(tmp)
         os.replace(tmp, path)
+    except OSError as exc:
+        if exc.filename is None or os.fspath(exc.filename) == os.fspath(tmp):
+            exc.filename = str(path)        # the file the user knows, not its temporary name
+        raise
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        with contextlib.suppress(OSError):  # its own failure must not hide the writer's
+            if tmp.exists() or tmp.is_symlink():
+                tmp.unlink()
 
 
 def write_json(path: Path, data) -> None:

@@ -20,6 +20,11 @@ def apply_override(data: Any, item: str) -> Any:
     if "=" not in item:
         raise ScenarioError("--set", f"expected key.path=value, got {item!r}")
     key, _, raw = item.partition("=")
+    try:
+        item.encode("utf-8")
+    except UnicodeEncodeError as exc:   # a command line's bytes that are not UTF-8
+        raise ScenarioError("--set", f"{item!r} is not UTF-8 text (character {exc.start + 1})") \
+            from None
     _split_path(key.strip())
     try:
         value = read_yaml(raw, f"--set {key.strip()}=")
@@ -165,9 +170,12 @@ def read_study(path, what: str, top: tuple[str, ...], folder: str) -> tuple[dict
     (:func:`fptfc_mj.scenario.yamlio.read_file`): (its mapping, its ``name``, the base's
     resolved path, the base's plain data). ScenarioError naming the key: the file is not a
     mapping of the ``top`` keys, ``name`` is not one folder name (it names a folder under
-    ``folder``), ``base`` (relative to the file) is not a scenario file."""
+    ``folder``), ``base`` (relative to the file, or a shipped scenario's name such as
+    ``paper``, as ``fptfc-mj run`` takes them: :func:`fptfc_mj.paths.scenario_file`) is
+    not a scenario file."""
     from pathlib import Path
 
+    from fptfc_mj import paths
     from fptfc_mj.scenario.schema import NAME_PATTERN
     from fptfc_mj.scenario.yamlio import read_file
 
@@ -183,8 +191,11 @@ def read_study(path, what: str, top: tuple[str, ...], folder: str) -> tuple[dict
         raise ScenarioError("name", f"expected letters, digits, '.', '_', '-' (starting with a "
                             f"letter or digit, at most 64): it names a folder under "
                             f"{folder}/; got {shown(name)}")
-    base_path = (path.parent / required(raw, "base", str)).resolve()
+    given = required(raw, "base", str)
+    base_path = (path.parent / given).resolve()
     try:
+        if not base_path.exists() and paths.NAME.fullmatch(given):
+            base_path = paths.scenario_file(given)      # a shipped scenario, by name
         base = read_file(base_path, "scenario")
     except ScenarioError as exc:
         raise ScenarioError("base", exc.message) from None
