@@ -304,12 +304,13 @@ def test_stop_during_render_keeps_the_frames_and_marks_incomplete(tmp_path, monk
 
 
 @pytest.mark.parametrize("sets", [(), (STAGED_SET,)], ids=["fused", "staged"])
-def test_the_reference_and_T_phi_runs_equal_their_own_runs(sets):
+def test_the_reference_and_T_phi_runs_equal_their_own_runs(sets, monkeypatch):
     """REPORT.md's attack-free reference, its run with the other observer model and Fig. 8's
     variants: after the run, one by one
     (Fig. 8's over their window) where it steps fused, in one batch with it where it steps
     through the stage methods; each equals its own separate run (batch 1, the horizon
     of Fig. 8's window)."""
+    monkeypatch.setenv("FPTFC_MJ_JIT", "1")    # the run folder's 'auto': compiled, short too
     sc = paper_with("horizon=0.2", "attacks[0].start=0.05", *sets)   # report: a 2nd run
     main, others, sim = runner.simulate(sc, report=True, figures=True, progress=False)
     fused = Simulation(sc).stepping == "fused"
@@ -333,10 +334,11 @@ def test_the_reference_and_T_phi_runs_equal_their_own_runs(sets):
                                        atol=1e-12)
 
 
-def test_a_stop_in_a_companion_run_leaves_the_run_incomplete(tmp_path):
+def test_a_stop_in_a_companion_run_leaves_the_run_incomplete(tmp_path, monkeypatch):
     """A fused run complete, then a stop while its attack-free reference runs: the run is
     written whole but marked incomplete (its attack effect is missing), as README's exit
     codes promise for a signal."""
+    monkeypatch.setenv("FPTFC_MJ_JIT", "1")    # the run folder's 'auto': compiled, short too
     sc = paper_with("horizon=0.2", "attacks[0].start=0.05")
 
     fired = []
