@@ -54,8 +54,9 @@ def main(args) -> int:
     if arrays["t"].size < MIN_SAMPLES:
         raise ScenarioError(f"{folder}/trajectory.npz: t", f"{arrays['t'].size} sample(s); the "
                             f"figures need at least {MIN_SAMPLES}")
-    complete = int(arrays["steps"]) * sc.physics.timestep * sc.physics.control_divisor >= \
-        sc.horizon - 1e-9
+    from fptfc_mj.scenario.derived import derived
+
+    complete = int(arrays["steps"]) * derived(sc).dt >= sc.horizon - 1e-9
     skip = args.no_variants or not complete or (only is not None and 8 not in only)
     variants = None if skip else companions.t_phi_variants(sc, arrays)
     staging = files.staging_dir(out, kind="figures")

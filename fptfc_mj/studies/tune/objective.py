@@ -28,11 +28,12 @@ def probe(tune: Tune) -> dict[str, Any]:
     """The flat metrics.json of a three-step run of the base (with ``set``): the names and
     kinds of values a trial will have."""
     from fptfc_mj.scenario import from_dict
+    from fptfc_mj.scenario.derived import derived
     from fptfc_mj.studies.sweep.engine import Task, run_batch
 
     data = tune.scenario_data({})
     sc = from_dict(data)
-    data["horizon"] = 3 * sc.physics.timestep * sc.physics.control_divisor
+    data["horizon"] = 3 * derived(sc).dt
     return run_batch(Task(("probe",), ({},), (data,)))[0]["metrics"]
 
 
