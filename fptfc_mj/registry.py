@@ -29,7 +29,7 @@ import importlib
 from collections.abc import Callable
 from importlib import metadata
 
-from fptfc_mj.errors import ScenarioError
+from fptfc_mj.errors import InstallationError, OutputError, ScenarioError
 
 
 class Registry:
@@ -141,8 +141,8 @@ class Registry:
         own = name in self._own
         try:
             made = factory(*args, **kwargs)
-        except ScenarioError:
-            raise
+        except (ScenarioError, InstallationError, OutputError):
+            raise                       # the project's own errors say where already
         except Exception as exc:
             if own:
                 raise

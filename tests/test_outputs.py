@@ -229,7 +229,7 @@ def test_destination_errors_name_the_problem(tmp_path):
         files.check_destination(f / "sub")
     link = tmp_path / "link"
     link.symlink_to(tmp_path)
-    with pytest.raises(OutputError, match="not a folder"):
+    with pytest.raises(OutputError, match="is a symbolic link"):
         files.check_destination(link)
 
 

@@ -22,10 +22,11 @@ def main(args) -> int:
     """0 when the scenario is valid (a failed precondition or an actuation budget beyond
     the robot's limits is a warning; with --strict it exits 3); an invalid one raises
     ScenarioError, which the CLI turns into one line and exit 2."""
-    from fptfc_mj.studies import checks, expect, runner
+    from fptfc_mj.scenario.derived import check_horizon
+    from fptfc_mj.studies import checks, expect
 
     sc, _ = common.load_scenario(args)
-    runner.check_horizon(sc)               # what run refuses, check refuses
+    check_horizon(sc)                      # what run refuses, check refuses
     expect.parse_all(sc.expect, "expect")
     report = checks.analyse(sc)
     print(checks.format_report(sc, report, str(args.scenario)))

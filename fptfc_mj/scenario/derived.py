@@ -60,6 +60,17 @@ def derived(sc: Scenario) -> Derived:
     return Derived(count, leaders, followers, roles, dt, t, K)
 
 
+def check_horizon(sc: Scenario) -> None:
+    """ScenarioError naming ``horizon`` when it holds no control step (nothing to run)."""
+    from fptfc_mj.errors import ScenarioError
+
+    facts = derived(sc)
+    if facts.K == 0:
+        raise ScenarioError("horizon", f"{sc.horizon:g} s holds no control step of "
+                            f"{facts.dt:g} s: nothing to simulate (give at least "
+                            f"{facts.dt:g})")
+
+
 @functools.lru_cache(maxsize=8)
 def graph_matrices(sc: Scenario):
     """L, C, F = L + C and F^-1 of Sec. 2.1 for ``sc``: dense from ``graph.adjacency``,

@@ -14,10 +14,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from fptfc_mj import trajectory as log
-from fptfc_mj.errors import ScenarioError
 from fptfc_mj.output import files, manifest, metrics
 from fptfc_mj.scenario import Scenario
-from fptfc_mj.scenario.derived import derived
+from fptfc_mj.scenario.derived import check_horizon, derived  # noqa: F401  (check_horizon: re-exported)
 from fptfc_mj.sim.core import Simulation
 from fptfc_mj.studies import companions as extra_runs
 from fptfc_mj.studies.drawing import Drawing
@@ -64,15 +63,6 @@ def run(sc: Scenario, out: Path, *, video: bool = True, figures: bool = True,
                      progress=progress, stop_flag=stop_flag, source=source,
                      overrides=overrides, expectations=expectations,
                      figure_formats=figure_formats, dpi=dpi).run()
-
-
-def check_horizon(sc: Scenario) -> None:
-    """ScenarioError naming ``horizon`` when it holds no control step (nothing to run)."""
-    facts = derived(sc)
-    if facts.K == 0:
-        raise ScenarioError("horizon", f"{sc.horizon:g} s holds no control step of "
-                            f"{facts.dt:g} s: nothing to simulate (give at least "
-                            f"{facts.dt:g})")
 
 
 def simulate(sc: Scenario, *, plant: str = "mujoco", report: bool = True,
