@@ -65,11 +65,16 @@ class PredictedBroadcast(FptfcController):
         super().__init__(params_from_scenario(sc), followers, **kwargs)
         self.delay = channel_latency(sc) if predict else 0.0
 
+    def predicted(self, ref: Reference, received):
+        """``received`` (s0, s1) carried forward over the latency with each neighbour's
+        desired acceleration; as it is without a latency or a broadcast."""
+        if received is None or self.delay <= 0.0:
+            return received
+        acc = ref.leader[:, None, 2] + ref.offset[:, :, 2]
+        return predicted_broadcast(received[0], received[1], acc, self.delay)
+
     def command(self, ref: Reference, received=None) -> np.ndarray:
-        if received is not None and self.delay > 0.0:
-            acc = ref.leader[:, None, 2] + ref.offset[:, :, 2]
-            received = predicted_broadcast(received[0], received[1], acc, self.delay)
-        return super().command(ref, received)
+        return super().command(ref, self.predicted(ref, received))
 
 
 class MeasuredMotionObserver(PredictedBroadcast):
@@ -138,9 +143,7 @@ class SaturationAware(MeasuredMotionObserver):
 
     def command(self, ref: Reference, received=None) -> np.ndarray:
         p, lead, off = self.p, ref.leader, ref.offset
-        if received is not None and self.delay > 0.0:
-            acc = lead[:, None, 2] + off[:, :, 2]
-            received = predicted_broadcast(received[0], received[1], acc, self.delay)
+        received = self.predicted(ref, received)
         r0, r1 = (None, None) if received is None else received
         e0 = control.consensus_error(p.F, self.s0_hat, lead[:, None, 0], off[:, :, 0], r0)
         e1 = control.consensus_error(p.F, self.s1_hat, lead[:, None, 1], off[:, :, 1], r1)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fptfc_mj.errors import ScenarioError
 from fptfc_mj.scenario.schema import Scenario
 
 
@@ -62,8 +63,6 @@ def derived(sc: Scenario) -> Derived:
 
 def check_horizon(sc: Scenario) -> None:
     """ScenarioError naming ``horizon`` when it holds no control step (nothing to run)."""
-    from fptfc_mj.errors import ScenarioError
-
     facts = derived(sc)
     if facts.K == 0:
         raise ScenarioError("horizon", f"{sc.horizon:g} s holds no control step of "

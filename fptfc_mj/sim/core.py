@@ -48,7 +48,7 @@ from fptfc_mj.controllers.leader import LeaderTracker
 from fptfc_mj.errors import DivergenceError
 from fptfc_mj.method import _compile
 from fptfc_mj.scenario import Scenario, signals, to_dict
-from fptfc_mj.scenario.derived import derived
+from fptfc_mj.scenario.derived import accel_limit, derived
 from fptfc_mj.scenario.signals import rho_table
 from fptfc_mj.sim import arguments, plants, realism
 from fptfc_mj.sim import fused as fused_lib
@@ -228,7 +228,7 @@ class Simulation:
         gains = np.array([v.leader.tracking_gains for v in variants], float)[:, :, None, None]
         v0 = self.leader_ref[0, :, None, 1] + self.offsets(0)[:, self.li, 1]
         self.leaders = LeaderTracker(gains[:, 0], gains[:, 1], self.li.size, v0)
-        limits = np.array([realism.accel_limit(v) or math.inf for v in variants])
+        limits = np.array([accel_limit(v) or math.inf for v in variants])
         self.limit = limits[:, None, None] if np.isfinite(limits).any() else None
         self.sees_attack = np.array([v.observer.sees_attack for v in variants])[:, None, None]
         self._all_see = bool(self.sees_attack.all())

@@ -21,12 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from fptfc_mj.errors import ScenarioError
-from fptfc_mj.scenario.derived import (  # noqa: F401  (accel_limit and the plant's facts: re-exported)
-    accel_limit,
-    derived,
-    plant_friction,
-    plant_mass,
-)
+from fptfc_mj.scenario.derived import derived, plant_friction, plant_mass
 from fptfc_mj.scenario.schema import Scenario
 from fptfc_mj.sim.model import Contact
 

@@ -16,7 +16,7 @@ from pathlib import Path
 from fptfc_mj import trajectory as log
 from fptfc_mj.output import files, manifest, metrics
 from fptfc_mj.scenario import Scenario
-from fptfc_mj.scenario.derived import check_horizon, derived  # noqa: F401  (check_horizon: re-exported)
+from fptfc_mj.scenario.derived import check_horizon
 from fptfc_mj.sim.core import Simulation
 from fptfc_mj.studies import companions as extra_runs
 from fptfc_mj.studies.drawing import Drawing
