@@ -25,10 +25,13 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
+from fptfc_mj.method import _compile
 from fptfc_mj.scenario.derived import derived
+from fptfc_mj.stage import Kernel
 from fptfc_mj.scenario.schema import ATTACK_KINDS, AXES, Attack
 
 #: bits of the trajectory's ``attack_active`` labels
@@ -192,6 +195,40 @@ class ActuatorStage:
                     on, inj.wave_values(t), 0.0)[:, None, None]
                 active[:, b, inj.rows] |= on[:, None]
         return omega, active
+
+
+    def kernel(self, what: str, ctx):
+        """The stage kernel (:mod:`fptfc_mj.stage`): the rows of :meth:`table` for the
+        steps ``ctx.k0`` .. ``ctx.k1 - 1``; a reason where an injection is not a
+        waveform."""
+        if not self.tabled():
+            kinds = sorted({inj.spec.kind for v in self.per_variant for inj in v
+                            if inj.wave is None})
+            return f"actuator attacks of kind {', '.join(kinds)} have no table"
+        omega, active = self.table(ctx.k0, ctx.k1, ctx.bus.u.shape[1])
+        return Kernel(_actuator_stage, TableView(omega, active, ctx.k0,
+                                                 np.uint8(ACTIVE_BITS["actuator"])))
+
+
+class TableView(NamedTuple):
+    omega: np.ndarray
+    """(k1 - k0, B, R, 2)"""
+    active: np.ndarray
+    """(k1 - k0, B, R) bool"""
+    k0: int
+    bit: np.uint8
+
+
+@_compile.kernel
+def _actuator_stage(k, bus, view):
+    """Row k of the attack table: ``bus.omega`` and the actuator label."""
+    row = k - view.k0
+    bus.omega[...] = view.omega[row]
+    for b in range(bus.active.shape[0]):
+        for r in range(bus.active.shape[1]):
+            if view.active[row, b, r]:
+                bus.active[b, r] |= view.bit
+    return 0
 
 
 class SensorStage:

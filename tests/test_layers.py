@@ -10,7 +10,7 @@ and both modules. The rules (docs/api.md, "Layers"):
 - sim/ knows no output, study, command or CLI;
 - output/ reads logs and model.xml: no sim/, controllers, attacks, studies, commands;
 - studies/ know no command or CLI; commands/ never import cli.py; nothing imports cli.py;
-- the neutral modules (errors, paths, registry, trajectory, mjsetup) import none
+- the neutral modules (errors, paths, registry, trajectory, mjsetup, stage) import none
   of the layers.
 """
 
@@ -22,7 +22,7 @@ from pathlib import Path
 import fptfc_mj
 
 PACKAGE = Path(fptfc_mj.__file__).resolve().parent
-NEUTRAL = {"errors", "paths", "registry", "trajectory", "mjsetup", "__init__"}
+NEUTRAL = {"errors", "paths", "registry", "trajectory", "mjsetup", "stage", "__init__"}
 LAYERS = ("method", "scenario", "controllers", "attacks", "sim", "output", "studies",
           "envs", "viewer", "commands", "cli")
 FORBIDDEN = {

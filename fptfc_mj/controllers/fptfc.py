@@ -15,6 +15,7 @@ off).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -22,6 +23,7 @@ from fptfc_mj.controllers.base import FollowerController, Reference
 from fptfc_mj.method import _compile, control, graph, observer, rbf
 from fptfc_mj.method._compile import twins
 from fptfc_mj.scenario.derived import graph_matrices
+from fptfc_mj.stage import Kernel
 
 
 @dataclass(frozen=True)
@@ -108,6 +110,7 @@ class FptfcController(FollowerController):
         self.beta2 = np.full(shape + (p.centers.size,), p.beta_init)
         self._r_hat = np.empty(shape + (2,))        # telemetry buffers, refilled each step
         self._beta_norm = np.empty(shape + (2,))
+        self._views = None
         if self.compiled:
             self._warm_up(shape)
 
@@ -171,12 +174,16 @@ class FptfcController(FollowerController):
         Fp, Fi, Fd, diag, pin, Gp, Gi, Gd = self._graph
         c = np.ascontiguousarray   # one compiled specialisation: C-ordered arrays
         self.w = c(self.w)
-        out = _step_kernel(c(self.s0_hat), c(self.s1_hat), self.beta1, self.beta2, self.w,
-                           c(ref.leader), c(ref.offset), rho, rho_dot, c(r0), c(r1), has_recv,
-                           Fp, Fi, Fd, diag, pin, Gp, Gi, Gd, self._centers, self._params,
-                           self._cancel, self._r_hat, self._beta_norm)
-        (mu, self.sigma, self.sigma_bar, self.clipped, self.innovation, self.feats,
-         feedback) = out
+        shape = self.s0_hat.shape
+        mu, self.sigma, self.sigma_bar, self.innovation, feedback = (
+            np.empty(shape) for _ in range(5))
+        self.clipped = np.empty(shape, bool)
+        self.feats = np.empty(shape + (self._centers.size,))
+        _step_kernel(c(self.s0_hat), c(self.s1_hat), self.beta1, self.beta2, self.w,
+                     c(ref.leader), c(ref.offset), rho, rho_dot, c(r0), c(r1), has_recv,
+                     Fp, Fi, Fd, diag, pin, Gp, Gi, Gd, self._centers, self._params,
+                     self._cancel, self._r_hat, self._beta_norm, mu, self.sigma,
+                     self.sigma_bar, self.clipped, self.innovation, self.feats, feedback)
         self.r1_hat, self.r2_hat = self._r_hat[..., 0], self._r_hat[..., 1]
         if Gp.size == 0:  # F^{-1} only solves (a sparse LU): its product in its own kernel
             finv = graph.lu_solve(feedback, *self._lu)
@@ -197,12 +204,46 @@ class FptfcController(FollowerController):
         return {"sigma_hat": self.sigma, "sigma_bar": self.sigma_bar, "clipped": self.clipped,
                 "r_hat": r_hat, "beta_norm": norms}
 
+    def kernel(self, what: str, ctx):
+        """The controller's stage kernels (:mod:`fptfc_mj.sim.stage`): ``"broadcast"``
+        (its observer state into ``bus.recv0``/``recv1``), ``"command"`` (observe, command
+        and log row k) and ``"advance"`` (the Euler step, in place), sharing one view per
+        context; a reason string where it has none."""
+        if not self.compiled:
+            return "the controller steps on its numpy path"
+        if self._views is None or self._views[0] is not ctx:
+            self._views = (ctx, self._view(ctx))
+        view = self._views[1]
+        return Kernel(_STAGES[what], view) if what in _STAGES else None
+
+    def _view(self, ctx) -> FptfcView:
+        B, N, J = self.s0_hat.shape[0], self.n, self.p.centers.size
+        z = np.zeros
+        a = ctx.log
+        state = []
+        for name in ("s0_hat", "s1_hat", "beta1", "beta2"):  # C order, written in place
+            value = np.ascontiguousarray(getattr(self, name))
+            setattr(self, name, value)
+            state.append(value)
+        Fp, Fi, Fd, diag, pin, Gp, Gi, Gd = self._graph
+        return FptfcView(
+            *state, Fp, Fi, Fd, diag, pin, Gp, Gi, Gd, self._centers, self._params,
+            self._cancel, getattr(self, "_lu", _NO_LU), self._r_hat, self._beta_norm,
+            z((B, N, 2)), z((B, N, 2)), z((B, N, 2), bool), z((B, N, 2)), z((B, N, 2, J)),
+            z((B, N, 2)), z((B, N, 2)),
+            z((B, N, 2)), z((B, N, 3, 2)), z((B, 3, 2)), ctx.received,
+            a["pos_hat"], a["vel_hat"], a["sigma_hat"], a["sigma_bar"], a["clipped"],
+            a["r_hat"], a["beta_norm"], ctx.tables, ctx.dt)
+
     def advance(self, u_observer: np.ndarray, dt: float) -> None:
         if self.compiled:
             c = np.ascontiguousarray
-            self.s0_hat, self.s1_hat, self.beta1, self.beta2 = _advance_kernel(
-                c(self.s0_hat), c(self.s1_hat), self.beta1, self.beta2, self.w, c(u_observer),
-                self._r_hat, self.feats, self.innovation, self._params, dt)
+            new = [np.empty(x.shape) for x in (self.s0_hat, self.s1_hat, self.beta1,
+                                               self.beta2)]
+            _advance_kernel(c(self.s0_hat), c(self.s1_hat), self.beta1, self.beta2, self.w,
+                            c(u_observer), self._r_hat, self.feats, self.innovation,
+                            self._params, dt, *new)
+            self.s0_hat, self.s1_hat, self.beta1, self.beta2 = new
             return
         p = self.p
         d0, d1 = observer.observer_rhs(self.s0_hat, self.s1_hat, self.w, u_observer,
@@ -285,22 +326,17 @@ def _received_errors(b, m, a, s0h, s1h, lead, off, recv0, recv1, Fp, Fi, Fd, dia
 
 @_compile.kernel
 def _step_kernel(s0h, s1h, beta1, beta2, w, lead, off, rho, rho_dot, recv0, recv1, has_recv,
-                 Fp, Fi, Fd, diag, pin, Gp, Gi, Gd, centers, P, cancel, r_hat, beta_norm):
+                 Fp, Fi, Fd, diag, pin, Gp, Gi, Gd, centers, P, cancel, r_hat, beta_norm, mu,
+                 sigma, sigma_bar, clipped, innovation, feats, feedback):
     """Observe and command of one control step for every variant: features (Sec. 2.4),
     networks (4.8), consensus errors (4.17)/(4.18), surface (4.19), transform (4.21)-(4.23)
-    and law (4.29). Fills ``r_hat`` and ``beta_norm`` (B, N, 2, 2); returns (mu, sigma,
-    sigma_bar, clipped, innovation, feats, feedback); ``mu`` lacks the F^{-1} product when
-    ``Gp`` is empty (then :func:`_finish_kernel` completes it)."""
+    and law (4.29). Fills ``r_hat`` and ``beta_norm`` (B, N, 2, 2) and the outputs ``mu``,
+    ``sigma``, ``sigma_bar``, ``clipped``, ``innovation``, ``feats``, ``feedback``; ``mu``
+    lacks the F^{-1} product when ``Gp`` is empty (then :func:`_finish_kernel` completes
+    it)."""
     B, N, J = s0h.shape[0], s0h.shape[1], centers.size
     y1, y2, width, gamma = P[0], P[1], P[2], P[6]
     chi1, chi2, varrho, clip = P[7], P[8], P[9], P[10]
-    mu = np.empty((B, N, 2))
-    sigma = np.empty((B, N, 2))
-    sigma_bar = np.empty((B, N, 2))
-    clipped = np.empty((B, N, 2), np.bool_)
-    innovation = np.empty((B, N, 2))
-    feats = np.empty((B, N, 2, J))
-    feedback = np.empty((B, N, 2))
     nn = np.empty((B, N, 2))
     E = np.empty((3, N, 2))        # (e0, e1, h2) of one variant
     for b in range(B):
@@ -361,7 +397,7 @@ def _step_kernel(s0h, s1h, beta1, beta2, w, lead, off, rho, rho_dot, recv0, recv
                 mu[b, m, a] = nn[b, m, a] + twins.equivalent_rest(fv, innovation[b, m, a],
                                                                   lead[b, 2, a], gamma, y1,
                                                                   y2)
-    return mu, sigma, sigma_bar, clipped, innovation, feats, feedback
+    return 0
 
 
 @_compile.kernel
@@ -380,15 +416,14 @@ def _finish_kernel(nn, finv_feedback, innovation, lead, P):
 
 
 @_compile.kernel
-def _advance_kernel(s0h, s1h, beta1, beta2, w, u, r_hat, feats, innovation, P, dt):
-    """One explicit Euler step of the observer (4.7) and the weight law (4.10); new arrays
-    (the old ones may still be held, e.g. by a delayed broadcast)."""
+def _advance_kernel(s0h, s1h, beta1, beta2, w, u, r_hat, feats, innovation, P, dt, n0, n1,
+                    nb1, nb2):
+    """One explicit Euler step of the observer (4.7) and the weight law (4.10) into
+    ``n0``, ``n1``, ``nb1``, ``nb2`` (new arrays on the numpy side, where the old ones may
+    still be held; the state itself in a stage kernel: each entry is read before it is
+    written)."""
     B, N, J = s0h.shape[0], s0h.shape[1], feats.shape[3]
     y1, y2, xi, alpha1, alpha2, gain = P[0], P[1], P[3], P[4], P[5], P[11]
-    n0 = np.empty((B, N, 2))
-    n1 = np.empty((B, N, 2))
-    nb1 = np.empty((B, N, 2, J))
-    nb2 = np.empty((B, N, 2, J))
     for b in range(B):
         for m in range(N):
             for a in range(2):
@@ -403,4 +438,125 @@ def _advance_kernel(s0h, s1h, beta1, beta2, w, u, r_hat, feats, innovation, P, d
                         beta1[b, m, a, j], f, e, xi, alpha1, gain)
                     nb2[b, m, a, j] = beta2[b, m, a, j] + dt * twins.weight_rate(
                         beta2[b, m, a, j], f, e, xi, alpha2, gain)
-    return n0, n1, nb1, nb2
+    return 0
+
+
+# --------------------------------------------------------------------------- stage kernels
+
+_NO_LU = (_EMPTY_INT, _EMPTY_INT, _EMPTY_INT, _EMPTY_INT, np.zeros(0), _EMPTY_INT, _EMPTY_INT,
+          np.zeros(0), np.zeros(0))
+"""The LU factors' place (:func:`fptfc_mj.method.graph.lu_arrays`) where F^{-1} is a
+product."""
+
+
+class FptfcView(NamedTuple):
+    """The controller's arrays for its stage kernels (:meth:`FptfcController.kernel`)."""
+
+    s0_hat: np.ndarray
+    s1_hat: np.ndarray
+    beta1: np.ndarray
+    beta2: np.ndarray
+    Fp: np.ndarray
+    Fi: np.ndarray
+    Fd: np.ndarray
+    diag: np.ndarray
+    pin: np.ndarray
+    Gp: np.ndarray
+    Gi: np.ndarray
+    Gd: np.ndarray
+    centers: np.ndarray
+    params: np.ndarray
+    cancel: bool
+    lu: tuple
+    r_hat: np.ndarray
+    beta_norm: np.ndarray
+    sigma: np.ndarray
+    sigma_bar: np.ndarray
+    clipped: np.ndarray
+    innovation: np.ndarray
+    feats: np.ndarray
+    mu: np.ndarray
+    feedback: np.ndarray
+    w: np.ndarray
+    """(B, N, 2) the followers' sensed positions of the step"""
+    offset: np.ndarray
+    """(B, N, 3, 2) their slots at t_k"""
+    leader: np.ndarray
+    """(B, 3, 2) the leader's broadcast at t_k"""
+    has_recv: bool
+    log_pos_hat: np.ndarray
+    log_vel_hat: np.ndarray
+    log_sigma_hat: np.ndarray
+    log_sigma_bar: np.ndarray
+    log_clipped: np.ndarray
+    log_r_hat: np.ndarray
+    log_beta_norm: np.ndarray
+    tables: tuple
+    dt: float
+
+
+@_compile.kernel
+def _broadcast_stage(k, bus, view):
+    """The followers' observer states, sent: into ``bus.recv0``/``recv1``."""
+    bus.recv0[...] = view.s0_hat
+    bus.recv1[...] = view.s1_hat
+    return 0
+
+
+@_compile.kernel
+def _command_stage(k, bus, view):
+    """Observe and command step k (:func:`_step_kernel`, :func:`_finish_kernel` after a
+    sparse LU solve), mu into ``bus.u_cmd`` at the followers, and row k of the estimates
+    and telemetry into the log."""
+    T = view.tables
+    fi = T.followers
+    B, N = view.s0_hat.shape[0], fi.size
+    for b in range(B):
+        off = T.offsets[T.offset_of[b], k]
+        for a in range(2):
+            for i in range(3):
+                view.leader[b, i, a] = T.leader[k, b, i, a]
+            for m in range(N):
+                view.w[b, m, a] = bus.w[b, fi[m], a]
+                for i in range(3):
+                    view.offset[b, m, i, a] = off[fi[m], i, a]
+    if view.has_recv:
+        r0, r1 = bus.recv0, bus.recv1
+    else:
+        r0, r1 = view.s0_hat, view.s1_hat
+    mu = view.mu
+    _step_kernel(view.s0_hat, view.s1_hat, view.beta1, view.beta2, view.w, view.leader,
+                 view.offset, T.rho[k], T.rho_dot[k], r0, r1, view.has_recv, view.Fp, view.Fi,
+                 view.Fd, view.diag, view.pin, view.Gp, view.Gi, view.Gd, view.centers,
+                 view.params, view.cancel, view.r_hat, view.beta_norm, mu, view.sigma,
+                 view.sigma_bar, view.clipped, view.innovation, view.feats, view.feedback)
+    if view.Gp.size == 0:  # a sparse graph's global F^{-1}: its LU solve, then the rest
+        finv = graph.lu_solve(view.feedback, *view.lu)
+        mu = _finish_kernel(mu, finv, view.innovation, view.leader, view.params)
+    sigma, sigma_bar, clipped = view.sigma, view.sigma_bar, view.clipped
+    for b in range(B):
+        for m in range(N):
+            r = fi[m]
+            for a in range(2):
+                bus.u_cmd[b, r, a] = mu[b, m, a]
+                view.log_pos_hat[k, b, r, a] = view.s0_hat[b, m, a]
+                view.log_vel_hat[k, b, r, a] = view.s1_hat[b, m, a]
+                view.log_sigma_hat[k, b, r, a] = sigma[b, m, a]
+                view.log_sigma_bar[k, b, r, a] = sigma_bar[b, m, a]
+                view.log_clipped[k, b, r, a] = clipped[b, m, a]
+                for n in range(2):
+                    view.log_r_hat[k, b, r, a, n] = view.r_hat[b, m, a, n]
+                    view.log_beta_norm[k, b, r, a, n] = view.beta_norm[b, m, a, n]
+    return 0
+
+
+@_compile.kernel
+def _advance_stage(k, bus, view):
+    """:func:`_advance_kernel` with what each observer sees (``view.u_obs`` is the core's
+    ``observed input``), the state written in place."""
+    return _advance_kernel(view.s0_hat, view.s1_hat, view.beta1, view.beta2, view.w,
+                           bus.u_obs, view.r_hat, view.feats, view.innovation, view.params,
+                           view.dt, view.s0_hat, view.s1_hat, view.beta1, view.beta2)
+
+
+_STAGES = {"broadcast": _broadcast_stage, "command": _command_stage, "advance": _advance_stage}

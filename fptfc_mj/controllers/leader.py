@@ -3,10 +3,13 @@ PD correction on the sensed position and the robot's own commanded velocity (4.2
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from fptfc_mj.method import _compile
 from fptfc_mj.method._compile import scalar, twins
+from fptfc_mj.stage import Kernel
 
 
 @scalar
@@ -51,6 +54,61 @@ class LeaderTracker:
 
     def advance(self, u: np.ndarray, dt: float) -> None:
         self.v_cmd = self.v_cmd + dt * u
+
+    def kernel(self, what: str, ctx):
+        """The stage kernels (:mod:`fptfc_mj.stage`): ``"command"`` (the tracking input
+        into ``bus.u_cmd`` at the leaders) and ``"advance"`` (v_cmd integrated in place)."""
+        if not self.compiled:
+            return "the leaders step on the numpy path"
+        self.v_cmd = np.ascontiguousarray(self.v_cmd)
+        B, L = self.v_cmd.shape[0], self.v_cmd.shape[1]
+        view = LeaderView(self.v_cmd, *self._gains, np.zeros((B, L, 3, 2)),
+                          np.zeros((B, L, 2)), ctx.tables, ctx.dt)
+        return Kernel(_command_stage if what == "command" else _advance_stage, view)
+
+
+class LeaderView(NamedTuple):
+    v_cmd: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+    target: np.ndarray
+    """(B, L, 3, 2) the leaders' slots at t_k: the reference plus their offsets"""
+    p: np.ndarray
+    """(B, L, 2) their sensed positions"""
+    tables: tuple
+    dt: float
+
+
+@_compile.kernel
+def _command_stage(k, bus, view):
+    """:func:`_tracking_kernel` of step k into ``bus.u_cmd`` at the leaders."""
+    T = view.tables
+    li = T.leaders
+    B, L = view.v_cmd.shape[0], li.size
+    for b in range(B):
+        off = T.offsets[T.offset_of[b], k]
+        for m in range(L):
+            for a in range(2):
+                view.p[b, m, a] = bus.w[b, li[m], a]
+                for i in range(3):
+                    view.target[b, m, i, a] = T.leader[k, b, i, a] + off[li[m], i, a]
+    u = _tracking_kernel(view.target, view.p, view.v_cmd, view.kp, view.kd)
+    for b in range(B):
+        for m in range(L):
+            for a in range(2):
+                bus.u_cmd[b, li[m], a] = u[b, m, a]
+    return 0
+
+
+@_compile.kernel
+def _advance_stage(k, bus, view):
+    """v_cmd + dt u of the leaders, in place."""
+    li = view.tables.leaders
+    for b in range(view.v_cmd.shape[0]):
+        for m in range(li.size):
+            for a in range(2):
+                view.v_cmd[b, m, a] = view.v_cmd[b, m, a] + view.dt * bus.u[b, li[m], a]
+    return 0
 
 
 @_compile.kernel

@@ -58,6 +58,7 @@ _scalars: dict[str, object] = {}
 _numpy_only = contextvars.ContextVar("fptfc_mj_numpy_only", default=False)
 
 
+@functools.cache
 def _digest() -> str:
     """Of the sources holding scalar-form equations and kernels (method/, controllers/,
     sim/: the plant's, the core's and the fused step's kernels call the others)."""

@@ -1,31 +1,27 @@
 """The stepping core: one class, :class:`Simulation`, steps B variants of a scenario (a
-single run is B = 1) through the stages of every control step, each written once over
-(batch, robots, 2) arrays:
+single run is B = 1) through one pipeline of stages (:mod:`fptfc_mj.sim.stages`, each
+written once over (batch, robots, 2) arrays; the protocol: :mod:`fptfc_mj.stage`):
 
-- ``sense``: the plant's position sensors (never its joint state), then the
-  ``sensor_chain`` (realism noise and bias, sensor spoofing: ``apply(k, w) -> w``).
-- ``observe``: the follower controllers take the sensed positions; only a controller with
-  ``needs_true_state`` (the full-state oracle) also gets the true state.
-- ``communicate``: each follower's broadcast (its observer state) passes the
-  ``channel_chain`` (delay, loss, corruption: ``apply(k, s0, s1) -> (s0, s1)``); an empty
-  chain delivers it unchanged.
-- ``control``: mu for the followers from their own observer states, the received
-  in-neighbours' states and the leader's broadcast; the leader robots' own tracking.
-- ``attack``: omega added to the acceleration channel; the actuator limit, if any.
-- ``actuate``: the input written to the plant.
-- ``step``: the physics (``control_divisor`` steps with the input held) and the
-  controllers' internal integration over the same interval.
-- ``log``: one row of the trajectory.
+    plant.sense -> sensor chain -> observe -> channel chain -> controller -> leaders
+    -> attacks -> limit -> log -> check -> plant.actuate -> plant.physics
+    -> observed input -> controller.advance -> leaders.advance
+
+Two drivers walk it. The staged driver calls each stage's numpy ``apply`` on the step's
+:class:`~fptfc_mj.stage.Bus`; the compiled driver (:mod:`fptfc_mj.sim.compiled`) runs
+the stages' kernels, composed into one compiled program, a chunk of steps per call. A
+pipeline runs compiled exactly when every stage offers a kernel; :attr:`Simulation.stepping`
+names the first stage that does not.
 
 A step runs in two phases: :meth:`Simulation.prepare` (sense to control) and
-:meth:`Simulation.commit` (attack to log), so that an environment can see the controller's
-command and replace it (``mu``) or the attack's signal (``omega``) in between;
-:meth:`Simulation.step` is both.
+:meth:`Simulation.commit` (attack to the integrators), so that an environment can see the
+controller's command and replace it (``mu``) or the attack's signal (``omega``) in between;
+both are staged.
 
-Divergence (one policy, per variant): before ``actuate``, a non-finite (or overflowing) true
-state, sensed position, follower estimate or network weight, or input; after ``step``, any
-plant warning (MuJoCo's, naming robot and joint). A diverging variant stops alone (its
-trajectory ends at that row, which is logged); the others run on; a single run stops.
+Divergence (one policy, per variant, the ``check`` stage): a non-finite (or overflowing)
+true state, sensed position, follower estimate or network weight, or input; after the
+physics, any plant warning (MuJoCo's, naming robot and joint). A diverging variant stops
+alone (its trajectory ends at that row, which is logged); the others run on; a single run
+stops.
 """
 
 from __future__ import annotations
@@ -43,15 +39,14 @@ import numpy as np
 
 from fptfc_mj import attacks as attack_lib
 from fptfc_mj import controllers, registry
-from fptfc_mj.controllers.base import Reference
 from fptfc_mj.controllers.leader import LeaderTracker
-from fptfc_mj.errors import DivergenceError
 from fptfc_mj.method import _compile
 from fptfc_mj.scenario import Scenario, signals, to_dict
 from fptfc_mj.scenario.derived import accel_limit, derived
 from fptfc_mj.scenario.signals import rho_table
-from fptfc_mj.sim import arguments, plants, realism
-from fptfc_mj.sim import fused as fused_lib
+from fptfc_mj.sim import arguments, plants, realism, stages
+from fptfc_mj.sim.compiled import Driver
+from fptfc_mj.stage import CHUNK, STOP, Tables, make_bus
 from fptfc_mj.trajectory import TrajectoryLog
 
 #: the plants ``plant=`` takes by default: the MuJoCo robots of ``robots.model``, or the ODE.
@@ -161,9 +156,9 @@ class Simulation:
             of the single run).
         scene: a scene built before for the same robots (e.g. by another Simulation), reused.
         threads: MuJoCo threads stepping a batch.
-        fused: step in the compiled fused step (:mod:`fptfc_mj.sim.fused`) where every
-            stage allows it (:attr:`stepping` says whether and why not); False: always
-            through the stage methods (the same numbers, bit for bit).
+        fused: step through the compiled driver where every stage offers a kernel
+            (:attr:`stepping` says whether, and which stage does not); False: always
+            through the stages' ``apply`` (the same numbers, bit for bit).
         compiled: True: the compiled kernels (numba) wherever numba is present; False:
             the numpy path (the same stage methods, equal to the compiled path to
             ~1e-10, not bit for bit); "auto": :func:`compiled_path`'s rule (a run of
@@ -198,6 +193,8 @@ class Simulation:
         self.use_fused = bool(fused)
         self.reset()
 
+    ESTIMATES = stages.ESTIMATES
+
     # ------------------------------------------------------------------ set-up
     def _build(self, variants, plant, scene, threads) -> None:
         """The plant, the time tables, the controllers and the leaders (what takes the
@@ -231,7 +228,11 @@ class Simulation:
         limits = np.array([accel_limit(v) or math.inf for v in variants])
         self.limit = limits[:, None, None] if np.isfinite(limits).any() else None
         self.sees_attack = np.array([v.observer.sees_attack for v in variants])[:, None, None]
-        self._all_see = bool(self.sees_attack.all())
+        self.all_see = bool(self.sees_attack.all())
+        self.tables = Tables(self.t, self.leader_ref, self._offset_tables,
+                             np.ascontiguousarray(self._offset_of, np.int64), self.rho,
+                             self.rho_dot, np.asarray(self.fi, np.int64),
+                             np.asarray(self.li, np.int64))
 
     def _make_groups(self) -> list[_Group]:
         keys = [controller_key(v) for v in self.variants]
@@ -281,41 +282,37 @@ class Simulation:
         for g in self.groups:
             g.controller.reset(g.variants.size)
         self.leaders.reset()
-        if self.compiled:  # compile (or load) the divergence check's kernel now
-            _sum_squares((_EMPTY,) * _SQUARES)
         self.plant.set_velocity_state(self.li, self.leaders.v_cmd)
         self.log = TrajectoryLog(self.K, self.R, self.scene.names, self.scene.roles,
                                  batch=self.B)
         # a plant's own arrays (the wheeled robots' joint positions, for the video)
-        self._plant_telemetry = getattr(self.plant, "telemetry", None)
-        if self._plant_telemetry is not None:
-            for key, value in self._plant_telemetry().items():
+        self.plant_telemetry = getattr(self.plant, "telemetry", None)
+        if self.plant_telemetry is not None:
+            for key, value in self.plant_telemetry().items():
                 self.log.arrays[key] = np.full((self.K,) + value.shape, np.nan, value.dtype)
         self.k = 0
         self.errors: list[str | None] = [None] * self.B
-        self.alive = np.ones(self.B, bool)
+        self.bus = make_bus(self.B, self.R, self.N)
+        self.alive = self.bus.alive
         self.loop_seconds = 0.0
         self._pending: Pending | None = None
-        self._sensor_truth = self._channel_truth = None
-        self._omega = np.zeros((self.B, self.R, 2))
-        self._actuator_active = np.zeros((self.B, self.R), bool)
-        self._fused = fused_lib.plan(self) if self.use_fused else None
-        if self._fused is not None:
-            self._fused.warm_up()
+        self.pipeline = stages.pipeline(self)
+        self._attacks = next(s for s in self.pipeline if isinstance(s, stages.Attacks))
+        self._split = next(i for i, s in enumerate(self.pipeline) if s.phase != "prepare")
+        self._driver = Driver(self) if self.compiled and self.use_fused else None
+        if self._driver is not None:
+            self._driver.warm_up()
 
     @property
     def stepping(self) -> str:
-        """"fused" where the run steps in the compiled fused step, else why it steps
-        through the stage methods."""
+        """"compiled" where the run steps through the compiled driver, else "staged: "
+        and why (the first stage without a kernel, and its reason)."""
+        if not self.compiled:
+            return "staged: " + self._numpy_why
         if not self.use_fused:
             return "staged: fused=False"
-        why = fused_lib.why_not(self) if self._fused is None else self._fused.why_not()
-        return "fused" if why is None else "staged: " + why
-
-    def _fusable(self) -> bool:
-        """Whether the next steps can be fused (checked at each call: a user may add a
-        stage to a chain after the reset)."""
-        return self._fused is not None and self._fused.why_not() is None
+        program, missing = self._driver.plan(self.k, self.k)
+        return "compiled" if program is not None else f"staged: {missing.name}: {missing.why}"
 
     @property
     def time(self) -> float:
@@ -371,201 +368,6 @@ class Simulation:
                           self.errors[b] is None and int(self.log.steps[b]) == self.K,
                           self.errors[b], b) for b in range(self.B)]
 
-    # ------------------------------------------------------------------ stages
-    def sense(self, k: int) -> np.ndarray:
-        """The plant's readings through the ``sensor_chain``. Every stage that is not a
-        realism effect (``realism = True`` on the stage) is an attack: what it adds is the
-        ``sensor_attack`` ground truth (its ``delta`` where it keeps one), and the robots it
-        changes (its ``active`` where it keeps one) are labelled."""
-        w = self.plant.sense()
-        self._sensor_truth = None
-        for stage in self.sensor_chain:
-            out = stage.apply(k, w)
-            if not getattr(stage, "realism", False):
-                delta = getattr(stage, "delta", None)
-                delta = out - w if delta is None else delta
-                active = getattr(stage, "active", None)
-                active = (delta != 0).any(axis=-1) if active is None else active
-                if self._sensor_truth is None:
-                    self._sensor_truth = (np.array(delta, float), np.array(active, bool))
-                else:
-                    self._sensor_truth[0][...] += delta
-                    self._sensor_truth[1][...] |= active
-            w = out
-        return w
-
-    def observe(self, w: np.ndarray, state, *, first: bool = False) -> None:
-        wf = w[:, self.fsel]
-        for g in self.groups:
-            c = g.controller
-            mine = wf[g.idx]
-            if first and g.start_at_sensed.any():
-                c.s0_hat = np.where(g.start_at_sensed[:, None, None], mine, c.s0_hat)
-            if c.needs_true_state:  # the full-state oracle baseline only
-                c.observe(mine, true_state=(state[0][:, self.fsel][g.idx],
-                                            state[1][:, self.fsel][g.idx]))
-            else:
-                c.observe(mine)
-
-    def communicate(self, k: int):
-        if not self.channel_chain:
-            return None
-        if len(self.groups) == 1:
-            s0, s1 = self.groups[0].controller.broadcast()
-        else:
-            s0, s1 = np.empty((self.B, self.N, 2)), np.empty((self.B, self.N, 2))
-            for g in self.groups:
-                s0[g.idx], s1[g.idx] = g.controller.broadcast()
-        self._channel_truth = None
-        for stage in self.channel_chain:
-            o0, o1 = stage.apply(k, s0, s1)
-            if not getattr(stage, "realism", False):      # an attack: its ground truth
-                error = getattr(stage, "error", None)
-                if error is None:
-                    error = np.stack([o0 - s0, o1 - s1], axis=-1)
-                active = getattr(stage, "active", None)
-                active = (error != 0).any(axis=(-2, -1)) if active is None else active
-                if self._channel_truth is None:
-                    self._channel_truth = (np.array(error, float), np.array(active, bool))
-                else:
-                    self._channel_truth[0][...] += error
-                    self._channel_truth[1][...] |= active
-            s0, s1 = o0, o1
-        return s0, s1
-
-    def control(self, k: int, w: np.ndarray, received) -> np.ndarray:
-        u = np.empty((self.B, self.R, 2))
-        offsets = self.offsets(k)
-        lead = self.leader_ref[k]
-        rho, rho_dot = self.rho[k][:, None, None], self.rho_dot[k][:, None, None]
-        off_f = offsets[:, self.fsel]
-        for g in self.groups:
-            ref = Reference(leader=lead[g.idx], offset=off_f[g.idx], rho=rho[g.idx],
-                            rho_dot=rho_dot[g.idx])
-            got = None if received is None else (received[0][g.idx], received[1][g.idx])
-            u[g.sel] = arguments.command(g.controller.command(ref, got),
-                                         (g.variants.size, self.N, 2), self.variants, g.variants)
-        target = lead[:, None] + offsets[:, self.lsel]
-        u[:, self.lsel] = self.leaders.command(target, w[:, self.lsel])
-        return u
-
-    def attack(self, k: int, u_cmd: np.ndarray, omega: np.ndarray | None = None) -> np.ndarray:
-        """u_cmd + omega (the scenario's actuator attacks, or ``omega`` given in its
-        place), within the actuator limit."""
-        if omega is None:
-            omega, self._actuator_active = self.actuator_attacks.omega(k, u_cmd)
-        else:
-            omega = np.asarray(omega, float)
-            self._actuator_active = (omega != 0).any(axis=-1)
-        self._omega = omega
-        u = u_cmd + omega
-        if self.limit is not None:
-            u = np.minimum(np.maximum(u, -self.limit), self.limit)
-        return u
-
-    def actuate(self, u_applied: np.ndarray) -> None:
-        self.plant.actuate(u_applied)
-
-    def advance(self, u_cmd: np.ndarray, u_applied: np.ndarray) -> list[list[str]]:
-        """The ``step`` stage: physics, then the controllers' and leaders' integration."""
-        warnings = self.plant.step(self.div)
-        u_obs = u_applied if self._all_see else np.where(self.sees_attack, u_applied, u_cmd)
-        u_obs = u_obs[:, self.fsel]
-        for g in self.groups:
-            g.controller.advance(u_obs[g.idx], self.dt)
-        self.leaders.advance(u_applied[:, self.lsel], self.dt)
-        return warnings
-
-    def write_log(self, k: int, state, u_cmd, u_applied) -> None:
-        """The ``log`` stage: row k of every variant."""
-        a = self.log.arrays
-        a["t"][k] = self.t[k]
-        a["pos"][k], a["s1"][k] = state
-        a["vel"][k] = self.plant.velocity()
-        a["u_cmd"][k] = u_cmd
-        a["attack"][k] = self._omega
-        a["u_applied"][k] = u_applied
-        active = self._actuator_active * np.uint8(attack_lib.ACTIVE_BITS["actuator"])
-        if self._sensor_truth is not None:
-            a["sensor_attack"][k] = self._sensor_truth[0]
-            active |= self._sensor_truth[1] * np.uint8(attack_lib.ACTIVE_BITS["sensor"])
-        error = a["broadcast_error"][k]
-        error[:, self.fsel] = 0.0
-        if self._channel_truth is not None:
-            error[:, self.fsel] = self._channel_truth[0]
-            active[:, self.fsel] |= (self._channel_truth[1]
-                                     * np.uint8(attack_lib.ACTIVE_BITS["broadcast"]))
-        a["attack_active"][k] = active
-        for g in self.groups:
-            c = g.controller
-            a["pos_hat"][k][g.sel] = c.s0_hat
-            a["vel_hat"][k][g.sel] = c.s1_hat
-            for key, value in c.telemetry().items():
-                a[key][k][g.sel] = value
-        a["rho"][k], a["rho_dot"][k] = self.rho[k], self.rho_dot[k]
-        a["offset"][k] = self.offsets(k)[:, :, 0]
-        a["leader"][k] = self.leader_ref[k]
-        if self._plant_telemetry is not None:
-            for key, value in self._plant_telemetry().items():
-                a[key][k] = value
-
-    ESTIMATES = (("position estimate", "s0_hat"), ("velocity estimate", "s1_hat"),
-                 ("NN weights beta_1", "beta1"), ("NN weights beta_2", "beta2"))
-    """Follower-controller arrays (B, N, ...) checked every step, where the controller
-    has them."""
-
-    def nonfinite(self, state, w: np.ndarray, u_applied: np.ndarray) -> list[str | None] | None:
-        """None when every value the step depends on is finite, else per variant what is
-        not and whose (None for the variants that are finite).
-
-        Checked at each control time t_k, before anything is actuated: the true state
-        (B, R, 2) x 2, the sensed positions, the followers' estimates and network weights
-        (as the controllers hold them for t_k) and the applied input. The fast test is one
-        sum of squares per array; values whose squares overflow a float (about 1e154)
-        count as divergence too.
-        """
-        estimates = [(what, g, getattr(g.controller, attr)) for g in self.groups
-                     for what, attr in self.ESTIMATES if hasattr(g.controller, attr)]
-        arrays = (state[0], state[1], w, u_applied, *(v for _, _, v in estimates))
-        if self.compiled and len(arrays) <= _SQUARES:
-            flat = [np.ravel(x) for x in arrays]
-            total = _sum_squares(tuple(flat + [_EMPTY] * (_SQUARES - len(flat))))
-        else:
-            total = 0.0
-            for x in arrays:
-                total += np.vdot(x, x)
-        if math.isfinite(total):
-            return None
-        out: list[str | None] = []
-        for b in range(self.B):
-            checks = [("true position", state[0][b], None),
-                      ("true velocity state", state[1][b], None),
-                      ("sensed position", w[b], None)]
-            for what, g, v in estimates:
-                row = np.where(g.variants == b)[0]
-                if row.size:
-                    checks.append((what, v[row[0]], self.fi))
-            checks.append(("control input", u_applied[b], None))
-            out.append(self._nonfinite_one(checks))
-        return out
-
-    def _nonfinite_one(self, checks) -> str | None:
-        names = self.scene.names
-        total = sum(float(np.vdot(v, v)) for _, v, _ in checks)
-        if math.isfinite(total):
-            return None
-        # causes before effects: states, then estimates, then the input computed from them
-        for what, values, rows in checks:
-            bad = np.where(~np.isfinite(values).reshape(len(values), -1).all(axis=1))[0]
-            if bad.size:
-                robots = bad if rows is None else rows[bad]
-                return f"non-finite {what} of " + ", ".join(str(names[i]) for i in robots)
-        what, values, rows = max(checks, key=lambda c: float(np.abs(c[1]).max()))
-        flat = np.abs(values).reshape(len(values), -1).max(axis=1)
-        i = int(flat.argmax())
-        robot = names[i if rows is None else rows[i]]
-        return f"{what} of {robot} reached {flat[i]:.3g} (its square overflows a float)"
-
     # ------------------------------------------------------------------ stepping
     def prepare(self) -> Pending:
         """Sense, observe, communicate and control for step k (once per step: a second
@@ -575,14 +377,14 @@ class Simulation:
         if self.done:
             raise RuntimeError("the simulation has reached its horizon (or diverged); reset() "
                                "starts it again")
-        k = self.k
+        k, bus = self.k, self.bus
         with self._quiet():
-            w = self.sense(k)
-            state = self.plant.state()
-            self.observe(w, state, first=k == 0)
-            received = self.communicate(k)
-            u_cmd = self.control(k, w, received)
-        self._pending = Pending(k, w, state, u_cmd, u_cmd[:, self.fsel], received)
+            for stage in self.pipeline[:self._split]:
+                stage.ready(k, k + 1)
+                stage.apply(k, bus)
+        received = (bus.recv0.copy(), bus.recv1.copy()) if self.channel_chain else None
+        self._pending = Pending(k, bus.w.copy(), (bus.s0.copy(), bus.s1.copy()),
+                                bus.u_cmd.copy(), bus.u_cmd[:, self.fsel].copy(), received)
         return self._pending
 
     def commit(self, mu: np.ndarray | None = None, omega: np.ndarray | None = None) -> None:
@@ -598,50 +400,51 @@ class Simulation:
             omega = arguments.array(omega, "omega", (self.B, self.R, 2), "batch, robots, 2")
         p = self.prepare()
         self._pending = None
-        k, state, w = p.k, p.state, p.w
-        u_cmd = p.u_cmd
         if mu is not None:
-            u_cmd = u_cmd.copy()
-            u_cmd[:, self.fsel] = mu
+            self.bus.u_cmd[:, self.fsel] = mu
+        self._attacks.override = omega
+        try:
+            self._walk(p.k, self.pipeline[self._split:])
+        finally:
+            self._attacks.override = None
+
+    def staged_step(self) -> None:
+        """Step k through every stage's ``apply``."""
+        self._walk(self.k, self.pipeline)
+
+    def _walk(self, k: int, walked) -> None:
+        bus = self.bus
         with self._quiet():
-            u_applied = self.attack(k, u_cmd, omega)
-            bad = self.nonfinite(state, w, u_applied)
-            self.write_log(k, state, u_cmd, u_applied)
-            self.log.steps[self.alive] = k + 1
-            if bad is not None:
-                for b, message in enumerate(bad):
-                    if message is not None and self.alive[b]:
-                        self._stop(b, DivergenceError(self.t[k], message))
-                if not self.alive.any():
-                    self.k = k + 1
-                    return
-                u_applied = np.where(self.alive[:, None, None], u_applied, 0.0)
-            self.actuate(u_applied)
-            warnings = self.advance(u_cmd, u_applied)
-        for b, found in enumerate(warnings):
-            if found and self.alive[b]:
-                self._stop(b, DivergenceError(self.t[k], "MuJoCo warning: " + "; ".join(found)))
+            for stage in walked:
+                stage.ready(k, k + 1)
+                if stage.apply(k, bus) is STOP:
+                    break
         self.k = k + 1
 
-    def _stop(self, b: int, error: Exception | str) -> None:
+    def stop(self, b: int, error: Exception | str) -> None:
         """Variant b stops with ``error`` (its RunResult's; the variant is its index)."""
         self.errors[b] = str(error)
         self.alive[b] = False
+
+    def _advance(self, k_end: int) -> None:
+        """Steps to ``k_end`` (fewer where every variant stops): compiled a chunk at a
+        time where every stage offers a kernel, else staged."""
+        while self.k < k_end and self.alive.any():
+            if self._pending is not None:   # a prepared step is committed as prepared
+                self.commit()
+                continue
+            k0 = self.k
+            k1 = min(k_end, (k0 // CHUNK + 1) * CHUNK)
+            if self._driver is None or not self._driver.advance(k0, k1):
+                while self.k < k1 and self.alive.any():
+                    self.staged_step()
 
     def step(self, n: int = 1) -> None:
         """``n`` control steps (fewer where the horizon or divergence comes first)."""
         start = time.perf_counter()
         n = arguments.integer(n, "n", low=0)
-        if n > 0 and not self.done and self._fusable():
-            if self._pending is not None:   # a prepared step is committed as prepared
-                self.commit()
-                n -= 1
-            self._fused.advance(min(self.K, self.k + n))
-        else:
-            for _ in range(n):
-                if self.done:
-                    break
-                self.commit()
+        if n > 0 and not self.done:
+            self._advance(min(self.K, self.k + n))
         self.loop_seconds += time.perf_counter() - start
 
     def run(self, *, progress=None, stop_flag=None):
@@ -649,38 +452,27 @@ class Simulation:
 
         ``progress`` is called with the number of steps done (every 500); ``stop_flag()``
         returning true ends the run there (interrupts), the running variants marked
-        interrupted. It is asked after every step through the stage methods; in a fused run
-        after the first step, then every ``fused.CHUNK`` (500) steps, a few ms apart (no
-        signal handler runs inside a compiled call anyway).
+        interrupted. It is asked after every step of a staged run; in a compiled run after
+        the first step, then every :data:`CHUNK` (500) steps, a few ms apart (no signal
+        handler runs inside a compiled call anyway).
         """
         if self.k:
             self.reset()
         start = time.perf_counter()
-        fused, chunk = self._fusable(), fused_lib.CHUNK
         while not self.done:
-            if fused:   # step 1 alone: a flag set before the run stops it there
-                self._fused.advance(1 if self.k == 0 else
-                                    min(self.K, (self.k // chunk + 1) * chunk))
-            else:
-                self.commit()
+            chunked = self._driver is not None and self.k > 0
+            self._advance(min(self.K, (self.k // CHUNK + 1) * CHUNK) if chunked else self.k + 1)
             if not self.alive.any():
                 break
             if progress is not None and self.k % 500 == 0:
                 progress(self.k)
             if stop_flag is not None and stop_flag():
                 for b in np.where(self.alive)[0]:
-                    self._stop(b, f"interrupted at t = {self.t[self.k - 1]:.4f} s")
+                    self.stop(b, f"interrupted at t = {self.t[self.k - 1]:.4f} s")
                 break
         self.loop_seconds += time.perf_counter() - start
         results = self.results()
         return results[0] if self.B == 1 else results
-
-
-_SQUARES = 8
-"""Arrays the compiled divergence check takes at once (padded with empty ones): the state,
-the sensed positions, the input and up to four controller arrays."""
-_EMPTY = np.zeros(0)
-_sum_squares = fused_lib._sum_squares
 
 
 def _quiet():

@@ -21,8 +21,11 @@ DOF a warning names.
 
 from __future__ import annotations
 
+import ctypes
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from typing import NamedTuple
 
 import mujoco
 import mujoco.batch
@@ -34,6 +37,7 @@ from fptfc_mj.method._compile import twins
 from fptfc_mj.method.dynamics import coefficients, drifts
 from fptfc_mj.sim import realism
 from fptfc_mj.sim.model import Scene
+from fptfc_mj.stage import RERUN, STOP, Kernel
 
 #: MuJoCo's warnings, in mjtWarning order, with what each means.
 WARNINGS = [mujoco.mjtWarning(i).name for i in range(mujoco.mjtWarning.mjNWARNING.value)]
@@ -295,8 +299,212 @@ class MujocoPlant:
                  for i in np.where(new[b])[0]] for b in range(self.batch)]
 
 
+    # ------------------------------------------------------------------ stage kernels
+    @property
+    def native_physics(self) -> bool:
+        """A batch steps in ``mujoco.batch.Batch``, MuJoCo's own C++ (called from Python
+        between the compiled parts of a step)."""
+        return self.sim is not None
+
+    def invalidate(self) -> None:
+        """The state changed outside the bindings (compiled steps): read it anew."""
+        self._state = None
+        if mjsetup.pending():
+            mjsetup.pop()
+
+    def new_warnings(self) -> list[list[str]]:
+        """Per variant, the MuJoCo warnings raised since the last look, one line each."""
+        mjsetup.pop()
+        return self._new_warnings()
+
+    def kernel(self, what: str, ctx):
+        """The stage kernels (:mod:`fptfc_mj.stage`) of ``"sense"``, ``"actuate"`` and
+        ``"physics"`` (a single run's: ``mj_step1``/``mj_step2`` through libmujoco's C
+        entry points), or why not."""
+        if not self.compiled:
+            return "the plant steps on its numpy path"
+        single = self.sim is None
+        if single and _C is None:
+            return "libmujoco's C entry points are not found next to the bindings"
+        step1, step2 = _C if _C is not None else (None, None)
+        model = self.model._address
+        data = self.data._address if single else 0
+        ix = self.ix
+        if what == "sense":
+            return Kernel(_sense_stage, SenseView(
+                step1, model, data, single, self._qpos, self._act, self._qvel,
+                self._sensordata, *(np.ascontiguousarray(i, np.int64) for i in (
+                    ix.sensor, ix.qpos, ix.act_cmd, ix.act_bias2, ix.dofs))))
+        inputs = InputsView(self._ctrl, self._qpos, self._act, *self._kernel_args)
+        if what == "actuate":
+            return Kernel(_actuate_stage, inputs)
+        if what == "physics" and single:
+            arena = _arena_use(self.data)
+            if arena is None:
+                return "mjData.maxuse_arena is not found in the struct"
+            return Kernel(_physics_stage, PhysicsView(
+                step1, step2, model, data, ctx.divisor, self.data.warning.number,
+                self._seen[0], self._no_u, inputs, arena,
+                int(ARENA_HEADROOM * self.model.narena)))
+        return None
+
+
 _NONE: list[list[str]] = [[]]
 """The step result of one variant without warnings (never modified)."""
+
+
+# --------------------------------------------------------------------------- C entry points
+
+def _libmujoco():
+    """(mj_step1, mj_step2) of the libmujoco the bindings loaded, as ctypes functions, or
+    None where the library is not found by name next to the bindings."""
+    folder = Path(mujoco.__file__).parent
+    names = sorted(folder.glob("libmujoco.so*")) + sorted(folder.glob("libmujoco*.dylib"))
+    if not names:
+        return None
+    try:
+        lib = ctypes.CDLL(str(names[0]))
+        step1, step2 = lib.mj_step1, lib.mj_step2
+    except (OSError, AttributeError):
+        return None
+    for f in (step1, step2):
+        f.argtypes = (ctypes.c_void_p, ctypes.c_void_p)
+        f.restype = None
+    return step1, step2
+
+
+#: MuJoCo's C entry points for the compiled physics (None: a single run steps staged)
+_C = _libmujoco()
+
+ARENA_HEADROOM = 0.5
+"""The share of MuJoCo's arena a compiled physics step may find used (``maxuse_arena``
+against ``narena``): past it (contacts pile up) the step runs through the bindings, where
+an arena outgrown is an exception rather than an abort inside compiled code."""
+
+
+def _arena_use(data: mujoco.MjData) -> np.ndarray | None:
+    """A one-entry view of ``data.maxuse_arena`` in the struct itself, or None. Its place
+    is found once per process on a scratch ``MjData``: the one word that takes a value
+    written through the bindings."""
+    global _ARENA_WORD
+    if _ARENA_WORD is None:
+        scratch = mujoco.MjData(data.model)
+        words = _words(scratch)
+        marks = []
+        for mark in (0x5EED_F00D_1234, 0x0BAD_CAFE_4321):
+            scratch.maxuse_arena = mark
+            marks.append(set(np.flatnonzero(words == mark).tolist()))
+        found = marks[0] & marks[1]
+        _ARENA_WORD = found.pop() if len(found) == 1 else -1
+    if _ARENA_WORD < 0:
+        return None
+    return _words(data)[_ARENA_WORD:_ARENA_WORD + 1]
+
+
+_ARENA_WORD: int | None = None
+
+
+def _words(data: mujoco.MjData) -> np.ndarray:
+    """The first 512 words of ``data``'s struct (a view)."""
+    return np.ctypeslib.as_array((ctypes.c_uint64 * 512).from_address(data._address))
+
+
+class SenseView(NamedTuple):
+    step1: object
+    model: int
+    data: int
+    single: bool
+    qpos: np.ndarray
+    act: np.ndarray
+    qvel: np.ndarray
+    sensordata: np.ndarray
+    sensor: np.ndarray
+    qadr: np.ndarray
+    acmd: np.ndarray
+    abias2: np.ndarray
+    dofs: np.ndarray
+
+
+class InputsView(NamedTuple):
+    """:func:`_write_inputs`'s arrays and numbers."""
+
+    ctrl: np.ndarray
+    qpos: np.ndarray
+    act: np.ndarray
+    cmd: np.ndarray
+    bias1: np.ndarray
+    bias2: np.ndarray
+    qadr: np.ndarray
+    acmd: np.ndarray
+    abias2: np.ndarray
+    ff: np.ndarray
+    c1: np.ndarray
+    c2: np.ndarray
+    fmask: np.ndarray
+    friction_force: np.ndarray
+    friction_velocity: float
+
+
+class PhysicsView(NamedTuple):
+    step1: object
+    step2: object
+    model: int
+    data: int
+    divisor: int
+    warnings: np.ndarray
+    seen: np.ndarray
+    no_u: np.ndarray
+    inputs: InputsView
+    arena: np.ndarray
+    arena_limit: int
+
+
+@_compile.kernel
+def _sense_stage(k, bus, view):
+    """:meth:`MujocoPlant.sense` (``mj_step1`` of a single run first), ``state`` and
+    ``velocity`` into the bus; the step's attack labels start at zero."""
+    if view.single:
+        view.step1(view.model, view.data)
+    B, R = bus.w.shape[0], view.sensor.shape[0]
+    for b in range(B):
+        for r in range(R):
+            for a in range(2):
+                bus.w[b, r, a] = view.sensordata[b, view.sensor[r, a]]
+                bus.s0[b, r, a] = view.qpos[b, view.qadr[r, a]]
+                bus.s1[b, r, a] = view.act[b, view.acmd[r, a]] + view.act[b, view.abias2[r, a]]
+                bus.vel[b, r, a] = view.qvel[b, view.dofs[r, a]]
+            bus.active[b, r] = 0
+    return 0
+
+
+@_compile.kernel
+def _actuate_stage(k, bus, view):
+    """:meth:`MujocoPlant.actuate` of ``bus.u``."""
+    _write_inputs(view.ctrl, view.qpos, view.act, bus.u, True, view.cmd, view.bias1,
+                  view.bias2, view.qadr, view.acmd, view.abias2, view.ff, view.c1, view.c2,
+                  view.fmask, view.friction_force, view.friction_velocity)
+    return 0
+
+
+@_compile.kernel
+def _physics_stage(k, bus, view):
+    """:meth:`MujocoPlant.step` of a single run: ``mj_step2``, then ``divisor - 1`` steps
+    with the biases rewritten before each; STOP where a warning counter grew. Past the
+    arena's headroom, RERUN: the step goes through the bindings."""
+    if view.arena[0] > view.arena_limit:
+        return RERUN
+    v = view.inputs
+    view.step2(view.model, view.data)
+    for _ in range(view.divisor - 1):
+        view.step1(view.model, view.data)
+        _write_inputs(v.ctrl, v.qpos, v.act, view.no_u, False, v.cmd, v.bias1, v.bias2,
+                      v.qadr, v.acmd, v.abias2, v.ff, v.c1, v.c2, v.fmask, v.friction_force,
+                      v.friction_velocity)
+        view.step2(view.model, view.data)
+    for i in range(view.seen.size):
+        if view.warnings[i] > view.seen[i]:
+            return STOP
+    return 0
 
 
 def make(variants: Sequence, scene: Scene | None = None, *, threads: int = 1) -> MujocoPlant:

@@ -1,0 +1,202 @@
+"""The stage protocol: one control step of :class:`fptfc_mj.sim.core.Simulation` is a
+pipeline of stages, each a named place with its parameters and state.
+
+A stage has
+
+- ``name``: what :attr:`~fptfc_mj.sim.core.Simulation.stepping` calls it;
+- ``phase``: ``"prepare"`` (sense to control: what an environment sees before it replaces
+  the command), ``"commit"`` (attack to actuate), ``"physics"`` or ``"after"`` (the
+  integrators, once the physics has stepped);
+- ``apply(k, bus)``: the stage in numpy, on the :class:`Bus` of the step (its arrays are
+  written in place). It returns None, or :data:`STOP` where nothing more of step k runs
+  (every variant has stopped);
+- ``kernel(ctx)``: its compiled form, a :class:`Kernel` (or a list of them, run in order)
+  whose ``fn(k, bus, view)`` does what ``apply`` does on the same arrays; or None, and
+  then ``why`` says why not. Optional: the base class offers none;
+- ``ready(k0, k1)``: called before steps k0 .. k1-1 by both drivers (a stage drawing its
+  random numbers a chunk at a time fills its table here);
+- ``sync()``: called after compiled steps (a cache of the plant's state is stale then);
+- ``stopped(k)``: called when its kernel returned :data:`STOP` after completing step k.
+
+A kernel's ``view`` is a ``NamedTuple`` of the stage's arrays and numbers (never a
+positional tuple): the kernel reads ``view.gain``, not ``view[3]``. A kernel returns 0, or
+:data:`RERUN` where step k must be stepped by the stages' ``apply`` (a non-finite value: the
+methods name it; nothing of the step that matters has happened — every ``prepare`` and
+``commit`` kernel is a function of k and the state, so running step k again gives the same
+values), or :data:`STOP` where the step completed and the run stops after it (a MuJoCo
+warning: ``stopped(k)`` names it).
+
+The drivers (:mod:`fptfc_mj.sim.core`, :mod:`fptfc_mj.sim.compiled`): the staged driver
+calls each stage's ``apply`` in order; the compiled driver is composed from the kernels and
+runs exactly when every stage offers one (or is ``native``: one call into MuJoCo's own C
+code, made from Python between compiled segments, e.g. ``mujoco.batch.Batch``'s step).
+Otherwise the run is staged and ``stepping`` names the first stage without a kernel.
+
+A subclass that overrides ``apply`` and not ``kernel`` offers no kernel (its kernel would
+not be the ``apply`` that runs): :meth:`Stage.kernel_for` checks it.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import numpy as np
+
+#: kernel and apply results
+GO, RERUN, STOP = 0, 1, 2
+
+#: control steps per compiled call, and per table of a stage's random numbers
+CHUNK = 500
+
+
+class Kernel(NamedTuple):
+    """A stage's compiled form: ``fn(k, bus, view) -> int`` on a named ``view``."""
+
+    fn: Callable
+    view: tuple
+
+
+class Bus(NamedTuple):
+    """The arrays one control step passes from stage to stage, (B, R, 2) unless said."""
+
+    w: np.ndarray
+    """positions the followers sense (the plant's sensors, then the sensor chain)"""
+    s0: np.ndarray
+    """true positions"""
+    s1: np.ndarray
+    """true velocity states"""
+    vel: np.ndarray
+    """the bodies' physical velocities"""
+    u_cmd: np.ndarray
+    """commands: the followers' mu, the leaders' own tracking"""
+    omega: np.ndarray
+    """actuator attack"""
+    u: np.ndarray
+    """the input applied: u_cmd + omega within the limit"""
+    active: np.ndarray
+    """(B, R) uint8 attack labels of the step (bits of ``attacks.ACTIVE_BITS``)"""
+    sensor_error: np.ndarray
+    """what the sensor attacks added to w"""
+    recv0: np.ndarray
+    """(B, N, 2) the followers' broadcast position estimates as delivered"""
+    recv1: np.ndarray
+    """(B, N, 2) ... and velocity estimates"""
+    u_obs: np.ndarray
+    """(B, N, 2) what each follower's observer integrates (u, or u_cmd where it does not
+    see the attack)"""
+    broadcast_error: np.ndarray
+    """(B, N, 2, 2) delivered minus sent (the broadcast attacks' ground truth)"""
+    alive: np.ndarray
+    """(B,) bool: variants still running"""
+
+
+def make_bus(B: int, R: int, N: int) -> Bus:
+    """A bus of zeros for B variants of R robots, N of them followers."""
+    z = np.zeros
+    return Bus(w=z((B, R, 2)), s0=z((B, R, 2)), s1=z((B, R, 2)), vel=z((B, R, 2)),
+               u_cmd=z((B, R, 2)), omega=z((B, R, 2)), u=z((B, R, 2)),
+               active=z((B, R), np.uint8), sensor_error=z((B, R, 2)), recv0=z((B, N, 2)),
+               recv1=z((B, N, 2)), u_obs=z((B, N, 2)),
+               broadcast_error=z((B, N, 2, 2)), alive=np.ones(B, bool))
+
+
+class Tables(NamedTuple):
+    """What the scenario gives every step, over the horizon (read-only)."""
+
+    t: np.ndarray
+    """(K,) control times"""
+    leader: np.ndarray
+    """(K, B, 3, 2) the leader's reference: position, velocity, acceleration"""
+    offsets: np.ndarray
+    """(U, K, R, 3, 2) the formation offsets of U distinct formations"""
+    offset_of: np.ndarray
+    """(B,) int64: each variant's formation"""
+    rho: np.ndarray
+    """(K, B) performance function"""
+    rho_dot: np.ndarray
+    """(K, B) its derivative"""
+    followers: np.ndarray
+    """(N,) int64 robot index of each follower"""
+    leaders: np.ndarray
+    """(L,) int64 robot index of each leader robot"""
+
+
+class Context(NamedTuple):
+    """What a stage's ``kernel(ctx)`` may build its view from besides its own state."""
+
+    bus: Bus
+    tables: Tables
+    log: dict
+    """the trajectory log's arrays by name, (K, B, ...)"""
+    steps: np.ndarray
+    """(B,) int64: the log's filled rows"""
+    dt: float
+    divisor: int
+    received: bool
+    """whether a channel chain delivers the broadcasts (else the law uses its own form)"""
+    k0: int
+    """the first step the kernels will run (a table's first row)"""
+    k1: int
+    """one past the last"""
+
+
+class Stage:
+    """Base of the stages: no kernel unless a subclass offers one (:meth:`kernel_for`)."""
+
+    name = "stage"
+    phase = "commit"
+    native = False
+    why = "it offers no compiled kernel"
+
+    def ready(self, k0: int, k1: int) -> None:
+        pass
+
+    def apply(self, k: int, bus: Bus):
+        raise NotImplementedError
+
+    def kernel(self, ctx: Context):
+        return None
+
+    def sync(self) -> None:
+        pass
+
+    def stopped(self, k: int) -> None:
+        pass
+
+    def kernel_for(self, ctx: Context):
+        """:meth:`kernel` as a list of kernels, or None (``why`` says why) — also where a
+        subclass (or the instance) replaced ``apply`` below the class that wrote
+        ``kernel``."""
+        if self.native:
+            return []
+        own = _owner(type(self), "kernel")
+        mover = "apply" in vars(self) or _owner(type(self), "apply") is not own and \
+            issubclass(_owner(type(self), "apply"), own)
+        if own is Stage:
+            return None
+        if mover:
+            self.why = f"{type(self).__name__}.apply replaces the apply its kernel mirrors"
+            return None
+        found = self.kernel(ctx)
+        if found is None:
+            return None
+        return list(found) if isinstance(found, list) else [found]
+
+
+def _owner(cls, name: str):
+    for base in cls.__mro__:
+        if name in vars(base):
+            return base
+    return object
+
+
+def first_without_kernel(stages, ctx: Context):
+    """(kernels per stage, None) where every stage offers one, else (None, the first stage
+    without)."""
+    found = []
+    for stage in stages:
+        kernels = stage.kernel_for(ctx)
+        if kernels is None:
+            return None, stage
+        found.append(kernels)
+    return found, None
