@@ -1,11 +1,11 @@
 """What the benchmarks need of the stepping core, in one place: build a scene, run one
 scenario or a batch of variants, and time each stage of the step.
 
-Stage times come from wrapping the core's stage methods (and the controller's and the
-plant's) with counters for one extra run; the wrappers cost ~0.3 µs per call, so the run
-that gives the loop's own cost is made without them. A fused run (``Simulation.stepping``
-"fused") calls no stage method: its profile is that of the same run through the stage
-methods (``fused=False``), beside that run's own loop time.
+Stage times of a staged run come from wrapping each pipeline stage's ``apply`` with a
+counter for one extra run; the wrappers cost ~0.3 µs per call, so the run that gives the
+loop's own cost is made without them. A compiled run (``Simulation.stepping`` "compiled")
+calls no ``apply``: each stage's kernels are timed alone instead, a program of that stage
+only run over the horizon's first steps (``kernels_us``), beside the staged twin's profile.
 """
 
 from __future__ import annotations
@@ -27,15 +27,6 @@ from fptfc_mj.sim.model import build_scene
 
 __all__ = ["build_scene", "physics_only", "run_arrays", "run_batched", "run_single"]
 
-#: stage methods of the core, and those of the objects it drives, timed by ``profile``
-STAGES = ("sense", "observe", "communicate", "control", "attack", "nonfinite", "write_log",
-          "actuate", "advance")
-PARTS = {"controller": ("observe", "command", "telemetry", "advance"),
-         "plant": ("sense", "state", "actuate", "step"),
-         "actuator_attacks": ("omega",),
-         "leaders": ("command", "advance")}
-
-
 class _Timer:
     """Seconds spent in each wrapped method, by label."""
 
@@ -43,9 +34,7 @@ class _Timer:
         self.seconds: dict[str, float] = defaultdict(float)
 
     def wrap(self, obj, name: str, label: str) -> None:
-        fn = getattr(obj, name, None)
-        if fn is None or not callable(fn):
-            return
+        fn = getattr(obj, name)
         seconds = self.seconds
 
         def timed(*args, **kwargs):
@@ -58,24 +47,42 @@ class _Timer:
         setattr(obj, name, timed)
 
 
-def _instrument(loop) -> _Timer:
-    timer = _Timer()
-    for name in STAGES:
-        timer.wrap(loop, name, f"stage {name}")
-    for part, names in PARTS.items():
-        obj = getattr(loop, part, None)
-        if obj is None:
-            continue
-        for name in names:
-            timer.wrap(obj, name, f"{part}.{name}")
-    return timer
-
-
 def _profile(sim: Simulation) -> dict[str, float]:
-    """µs per control step of each stage: a run of ``sim`` with every stage timed."""
-    timer = _instrument(sim)
+    """µs per control step of each stage's ``apply``: a staged run with every stage timed."""
+    timer = _Timer()
+    for stage in sim.pipeline:
+        timer.wrap(stage, "apply", stage.name)
     sim.run()
     return {k: 1e6 * v / sim.K for k, v in sorted(timer.seconds.items())}
+
+
+def kernel_profile(sim: Simulation, steps: int = 2000) -> dict[str, float]:
+    """µs per control step of each stage's kernels alone (a program of that stage only,
+    over steps 0 .. ``steps``-1 of a fresh reset; the states they reach mean nothing)."""
+    from fptfc_mj.sim.compiled import compose
+    from fptfc_mj.stage import first_without_kernel
+
+    steps = min(steps, sim.K)
+    sim.reset()
+    ctx = sim._driver.context(0, steps)
+    for stage in sim.pipeline:
+        stage.ready(0, steps)
+    kernels, missing = first_without_kernel(sim.pipeline, ctx)
+    if missing is not None:
+        return {}
+    out = {}
+    for i, stage in enumerate(sim.pipeline):
+        if stage.native or not kernels[i]:
+            continue
+        only = [kernels[j] if j == i else [] for j in range(len(kernels))]
+        program = compose(only, set())
+        views = program.views(only)[0]
+        program.functions[0](0, 1, sim.bus, *views)
+        start = time.perf_counter()
+        program.functions[0](1, steps, sim.bus, *views)
+        out[stage.name] = 1e6 * (time.perf_counter() - start) / max(steps - 1, 1)
+    sim.reset()
+    return out
 
 
 def run_single(sc, scene=None, *, profile: bool = False) -> dict:
@@ -95,13 +102,15 @@ def run_single(sc, scene=None, *, profile: bool = False) -> dict:
            "stepping": sim.stepping}
     if profile:
         out.update(_staged(sim.stepping, lambda: Simulation(sc, scene=scene, fused=False)))
+        if sim.stepping == "compiled":
+            out["kernels_us"] = kernel_profile(sim)
     return out
 
 
 def _staged(stepping: str, make) -> dict:
-    """A fused run's staged twin, timed (its loop, then per stage: what the fused step saves
-    and where the stage methods spend), or a staged run's stage profile."""
-    if stepping != "fused":
+    """A compiled run's staged twin, timed (its loop, then per stage: what the compiled
+    driver saves and where the stages' apply spend), or a staged run's stage profile."""
+    if stepping != "compiled":
         return {"stages_us": _profile(make())}
     sim = make()
     sim.run()

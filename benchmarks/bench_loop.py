@@ -1,6 +1,8 @@
 """Step-loop cost beside physics-only mj_step of the same model.xml, measured in one run, on
 the paper scenario and on paper_realistic (every realism effect on), and on the wheeled
-robots (paper_omni3, paper_diffdrive), with the cost of each stage of the step.
+robots (paper_omni3, paper_diffdrive), with the cost of each stage of the step; and the
+paper scenario with a plug-in controller (examples/custom_controller.py) with its compiled
+kernels and as plain Python (``pd_luenberger_numpy``, stepped staged).
 
 The ratio compares the loop with ``mj_step`` over the same number of physics steps
 (paper_realistic controls every 10th physics step). The wheeled rows add the same run with
@@ -44,7 +46,7 @@ def measure(name: str, horizon: float) -> dict:
            "control_steps": run["steps"], "physics_steps": run["physics_steps"],
            "mj_step_us": phys_us, "ratio": loop_s / (phys_us * run["physics_steps"]),
            "stepping": run["stepping"], "staged_us_per_step": run.get("staged_us_per_step"),
-           "stages_us": run["stages_us"]}
+           "stages_us": run["stages_us"], "kernels_us": run.get("kernels_us", {})}
     if name in WHEELED:
         row["numpy_firmware_us_per_step"] = numpy_firmware_us(sc)
     return row
@@ -63,7 +65,10 @@ def main() -> None:
               f"{r['mj_step_us']:.1f} µs x {r['physics_steps'] // r['control_steps']} per "
               f"control step: ratio {r['ratio']:.1f} x")
         if r["staged_us_per_step"] is not None:
-            print(f"    fused step; the same run through the stage methods "
+            print("    compiled; each stage's kernels alone, µs per control step:")
+            for stage, us in r["kernels_us"].items():
+                print(f"    {stage:<24}{us:8.2f}")
+            print(f"    the same run through the stages' apply "
                   f"{r['staged_us_per_step']:.1f} µs per control step, by stage:")
         else:
             print(f"    {r['stepping']}; by stage:")
@@ -73,9 +78,30 @@ def main() -> None:
             numpy_us = r["numpy_firmware_us_per_step"]
             print(f"    the firmware on its numpy path: loop {numpy_us:.1f} µs per control "
                   f"step, {numpy_us / r['loop_us_per_step']:.2f} x the compiled loop")
+    if not a.only:
+        rows["plugin"] = plugin(a.horizon)
+        r = rows["plugin"]
+        print(f"plug-in controller (examples/custom_controller.py) on paper: with its kernels "
+              f"{r['kernel_us']:.1f} µs per control step ({r['kernel_stepping']}), plain "
+              f"Python {r['python_us']:.1f} µs ({r['python_stepping']}): "
+              f"{r['python_us'] / r['kernel_us']:.1f} x")
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(rows, fh, indent=2)
+
+
+def plugin(horizon: float) -> dict:
+    """The example plug-in controller with its kernels and without (a warm-up run each)."""
+    import runpy
+
+    runpy.run_path(str(paths.ROOT / "examples" / "custom_controller.py"))
+    out = {}
+    for key, kind in (("kernel", "pd_luenberger"), ("python", "pd_luenberger_numpy")):
+        sc = load(paths.SCENARIOS / "paper.yaml", [f"horizon={horizon}",
+                                                   f"controller.kind={kind}"])
+        run = run_single(sc)
+        out[f"{key}_us"], out[f"{key}_stepping"] = run["us_per_step"], run["stepping"]
+    return out
 
 
 if __name__ == "__main__":

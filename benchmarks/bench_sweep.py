@@ -101,7 +101,7 @@ def main() -> None:
               f"{t['batched_variant_steps_per_s']:.0f} variant-steps/s, physics-only Batch "
               f"{t['batch_physics_sim_steps_per_s']:.0f} sim-steps/s: ratio {t['ratio']:.2f}")
         if t["staged_variant_steps_per_s"]:
-            print(f"    fused step; the same batch through the stage methods "
+            print(f"    compiled; the same batch through the stages' apply "
                   f"{t['staged_variant_steps_per_s']:.0f} variant-steps/s, by stage:")
         for stage, us in t["stages_us"].items():
             print(f"    {stage:<24}{us:10.1f} µs per batch step")

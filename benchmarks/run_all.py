@@ -31,50 +31,55 @@ def _run(script: str, *args: str) -> dict:
 
 def _top(stages: dict[str, float], n: int = 4) -> str:
     """The ``n`` costliest stages of a profile, physics excluded: where the time goes."""
-    rows = [(k, v) for k, v in stages.items()
-            if k.startswith("stage ") and k != "stage advance"]
-    rows += [("physics (plant.step)", stages.get("plant.step", 0.0)),
-             ("controller.advance", stages.get("controller.advance", 0.0))]
-    rows.sort(key=lambda kv: -kv[1])
-    return ", ".join(f"{k.removeprefix('stage ')} {v:.0f} µs" for k, v in rows[:n])
+    rows = sorted(((k, v) for k, v in stages.items() if k != "plant.physics"),
+                  key=lambda kv: -kv[1])
+    return ", ".join(f"{k} {v:.1f} µs" for k, v in rows[:n])
 
 
 def _where(run: dict, per: str, physics_us: float | None = None) -> str:
-    """What a run's time goes to: the fused step's physics and kernels (and what the stage
-    methods would take), or the costliest stages of a staged run."""
-    if run.get("stepping") != "fused":
+    """What a run's time goes to: a compiled run's physics and costliest kernels (and what
+    the stages' apply would take), or the costliest stages of a staged run."""
+    if run.get("stepping") != "compiled":
         return f"{run.get('stepping', 'staged')}; per {per}: " + _top(run["stages_us"])
-    text = "fused step"
+    text = "compiled"
     if physics_us is not None:
-        text += (f"; physics alone {physics_us:.0f} µs per {per}, the kernels and their "
-                 "calls the rest")
+        text += f"; physics alone {physics_us:.1f} µs per {per}"
+    if run.get("kernels_us"):
+        text += "; costliest kernels: " + _top(run["kernels_us"])
     staged = run.get("staged_us_per_step")
     if staged:
-        text += f" (through the stage methods: {staged:.0f} µs per {per})"
+        text += f" (through the stages' apply: {staged:.0f} µs per {per})"
     return text
 
 
 def targets(r: dict) -> list[tuple[str, str, str, bool, str]]:
     """(what, measured, target, met, what limits it) per target of the issue."""
     out = []
-    for name in ("paper", "paper_realistic"):
+    for name in ("paper", "paper_realistic", "paper_omni3", "paper_diffdrive"):
         loop = r["loop"][name]
         ratio = loop["ratio"]
         out.append((f"step loop / mj_step, {name}",
-                    f"{ratio:.1f} x ({loop['loop_us_per_step']:.0f} µs vs "
+                    f"{ratio:.2f} x ({loop['loop_us_per_step']:.1f} µs vs "
                     f"{loop['physics_steps'] // loop['control_steps']} x "
-                    f"{loop['mj_step_us']:.1f} µs)", "<= 3 x (stretch 2 x)", ratio <= 3.0,
+                    f"{loop['mj_step_us']:.1f} µs; {loop['stepping']})", "<= 2 x",
+                    ratio <= 2.0,
                     _where(loop, "control step", loop["mj_step_us"] * loop["physics_steps"]
                            / loop["control_steps"])))
+    plug = r["loop"].get("plugin")
+    if plug:
+        out.append(("plug-in controller (examples/custom_controller.py), plain Python / with "
+                    "its kernels", f"{plug['python_us'] / plug['kernel_us']:.1f} x "
+                    f"({plug['python_us']:.0f} µs vs {plug['kernel_us']:.1f} µs per step)",
+                    "reported", True, plug["python_stepping"]))
     sw = r["sweep"]["throughput"]
     per_step_phys = 1e6 * sw["batch"] / sw["batch_physics_sim_steps_per_s"]
     out.append((f"batched sweep {sw['batch']} variants / physics-only Batch",
-                f"{sw['ratio']:.2f}", ">= 0.7", sw["ratio"] >= 0.7,
+                f"{sw['ratio']:.2f}", ">= 0.8", sw["ratio"] >= 0.8,
                 _where(sw, "batch step", per_step_phys)))
     big = r["sweep"]["scaling"][-1]
     out.append((f"{big['robots']} robots at a 1 kHz step / real time",
                 f"{big['real_time_factor']:.2f} x ({big['loop_us_per_step']:.0f} µs per 1 ms "
-                f"step)", ">= 1 x", big["real_time_factor"] >= 1.0,
+                f"step)", ">= 1.2 x", big["real_time_factor"] >= 1.2,
                 f"mj_step of that model alone {big['mj_step_us_per_step']:.0f} µs; "
                 + _where(big, "step")))
     c = r["commands"]

@@ -13,7 +13,9 @@ The public API (docs/api.md), loaded on first use so that ``import fptfc_mj`` st
 - :func:`register_controller`, :func:`register_attack`, :func:`register_plant` — plug-ins
   (also found through the entry-point groups ``fptfc_mj.controllers``, ``fptfc_mj.attacks``
   and ``fptfc_mj.plants``);
-- the contracts :class:`Plant`, :class:`FollowerController`, and :class:`Reference`.
+- the contracts :class:`Plant`, :class:`FollowerController`, and :class:`Reference`;
+- :func:`kernel` and :class:`Kernel` — a plug-in's compiled stage kernel
+  (:mod:`fptfc_mj.stage`: the step as a pipeline of stages).
 """
 
 import os
@@ -34,10 +36,12 @@ _LAZY = {
     "register_attack": ("fptfc_mj.registry", "register_attack"),
     "register_plant": ("fptfc_mj.registry", "register_plant"),
     "ScenarioError": ("fptfc_mj.errors", "ScenarioError"),
+    "kernel": ("fptfc_mj.method._compile", "kernel"),
+    "Kernel": ("fptfc_mj.stage", "Kernel"),
 }
 
-__all__ = ["FollowerController", "Plant", "Reference", "RunResult", "Scenario",
-           "ScenarioError", "Simulation", "__version__", "load_scenario",
+__all__ = ["FollowerController", "Kernel", "Plant", "Reference", "RunResult", "Scenario",
+           "ScenarioError", "Simulation", "__version__", "kernel", "load_scenario",
            "register_attack", "register_controller", "register_plant", "run_scenario"]
 
 

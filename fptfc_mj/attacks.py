@@ -31,8 +31,8 @@ import numpy as np
 
 from fptfc_mj.method import _compile
 from fptfc_mj.scenario.derived import derived
-from fptfc_mj.stage import Kernel
 from fptfc_mj.scenario.schema import ATTACK_KINDS, AXES, Attack
+from fptfc_mj.stage import Kernel
 
 #: bits of the trajectory's ``attack_active`` labels
 ACTIVE_BITS = {"actuator": 1, "sensor": 2, "broadcast": 4}

@@ -38,7 +38,8 @@ not be the ``apply`` that runs): :meth:`Stage.kernel_for` checks it.
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 

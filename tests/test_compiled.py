@@ -78,9 +78,9 @@ def test_the_feature_twin_skips_only_exact_zeros():
 
 @needs_numba
 def test_numba_is_imported_on_first_use_only(tmp_path):
-    """Importing every equation, controller, the plant, the core and the fused step loads
-    no numba; the first call of a twin does, and then every stand-in among the package's
-    modules is numba's dispatcher (the kernels compile against those)."""
+    """Importing every equation, controller, the plant, the core, its stages and the
+    compiled driver loads no numba; the first call of a twin does, and then every stand-in
+    among the package's modules is numba's dispatcher (the kernels compile against those)."""
     import json
     import os
     import subprocess
@@ -90,7 +90,7 @@ def test_numba_is_imported_on_first_use_only(tmp_path):
 
     code = """if True:
         import json, sys
-        import fptfc_mj.sim.core, fptfc_mj.sim.fused, fptfc_mj.controllers.baselines
+        import fptfc_mj.sim.core, fptfc_mj.sim.compiled, fptfc_mj.controllers.baselines
         from fptfc_mj.method import _compile, control, rbf
         before = "numba" in sys.modules
         value = control.sliding_surface.jit(0.25, 0.5, 5.0)
@@ -98,8 +98,8 @@ def test_numba_is_imported_on_first_use_only(tmp_path):
                    if name.startswith("fptfc_mj") for key, v in vars(mod).items()
                    if isinstance(v, _compile.Pending)
                    or isinstance(getattr(v, "jit", None), _compile.Pending)]
-        kinds = {type(fptfc_mj.sim.fused._run).__name__, type(rbf.decay.jit).__name__,
-                 type(fptfc_mj.sim.core._sum_squares).__name__,
+        kinds = {type(fptfc_mj.sim.plant._physics_stage).__name__,
+                 type(rbf.decay.jit).__name__, type(fptfc_mj.sim.stages._check).__name__,
                  type(_compile.twins.transform).__name__}
         print(json.dumps([before, "numba" in sys.modules, value, pending, sorted(kinds)]))
     """

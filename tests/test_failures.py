@@ -24,8 +24,8 @@ UNSTABLE = "observer.y1=3000"      # y1 dt = 3: the Euler observer's error grows
 SLOW_DIVERGENCE = "observer.y1=2010"    # |1 - y1 dt| = 1.01: diverges at t = 0.825 s
 LONG = 120
 """Horizon (s) of the runs a signal interrupts: at least ~8 s of loop even on a quiet
-machine (with STAGED: ~80 µs a step; a fused run of the paper scenario takes ~12 µs a step,
-and asks its stop flag every 500 steps: ``test_stop_flag_ends_a_fused_run_after_that_chunk``).
+machine (with STAGED: ~80 µs a step; a compiled run of the paper scenario takes ~17 µs a step,
+and asks its stop flag every 500 steps: ``test_stop_flag_ends_a_compiled_run_after_that_chunk``).
 The signal is sent once the run's "simulate" bar shows (:func:`_cli_tty`), so however
 long the start-up takes on a loaded machine, it lands in the loop."""
 STAGED_SET = "realism.sensor={noise_std: 1.0e-9}"
@@ -125,17 +125,17 @@ def test_stop_flag_in_process_ends_the_loop_at_that_step():
     assert result.error == "interrupted at t = 0.0060 s"
 
 
-def test_stop_flag_ends_a_fused_run_after_that_chunk():
+def test_stop_flag_ends_a_compiled_run_after_that_chunk():
     """Asked after step 1 (a flag already set stops a run there, as through the stages),
     then at steps 500, 1000, ..."""
-    from fptfc_mj.sim import fused
+    from fptfc_mj.stage import CHUNK
 
     calls = []
     sim = Simulation(paper_with("horizon=2.0"))
     result = sim.run(stop_flag=lambda: calls.append(1) or len(calls) >= 3)
-    if sim.stepping != "fused":
+    if sim.stepping != "compiled":
         pytest.skip(sim.stepping)
-    steps = 2 * fused.CHUNK             # asked at steps 1, CHUNK and 2 CHUNK
+    steps = 2 * CHUNK                   # asked at steps 1, CHUNK and 2 CHUNK
     assert not result.complete and result.arrays["t"].size == steps
     assert result.error == f"interrupted at t = {(steps - 1) * 0.001:.4f} s"
 
@@ -303,17 +303,17 @@ def test_stop_during_render_keeps_the_frames_and_marks_incomplete(tmp_path, monk
     assert fake.arrays["t"].size == 500
 
 
-@pytest.mark.parametrize("sets", [(), (STAGED_SET,)], ids=["fused", "staged"])
+@pytest.mark.parametrize("sets", [(), (STAGED_SET,)], ids=["compiled", "staged"])
 def test_the_reference_and_T_phi_runs_equal_their_own_runs(sets, monkeypatch):
     """REPORT.md's attack-free reference, its run with the other observer model and Fig. 8's
     variants: after the run, one by one
-    (Fig. 8's over their window) where it steps fused, in one batch with it where it steps
+    (Fig. 8's over their window) where it steps compiled, in one batch with it where it steps
     through the stage methods; each equals its own separate run (batch 1, the horizon
     of Fig. 8's window)."""
     monkeypatch.setenv("FPTFC_MJ_JIT", "1")    # the run folder's 'auto': compiled, short too
     sc = paper_with("horizon=0.2", "attacks[0].start=0.05", *sets)   # report: a 2nd run
     main, others, sim = runner.simulate(sc, report=True, figures=True, progress=False)
-    fused = Simulation(sc).stepping == "fused"
+    fused = Simulation(sc).stepping == "compiled"
     assert sim.B == (1 if fused else 1 + 2 + len(companions.T_PHI_FACTORS) - 1)
     alone = Simulation(sc).run().arrays
     clean = Simulation(companions.attack_free(sc)).run().arrays
@@ -335,7 +335,7 @@ def test_the_reference_and_T_phi_runs_equal_their_own_runs(sets, monkeypatch):
 
 
 def test_a_stop_in_a_companion_run_leaves_the_run_incomplete(tmp_path, monkeypatch):
-    """A fused run complete, then a stop while its attack-free reference runs: the run is
+    """A compiled run complete, then a stop while its attack-free reference runs: the run is
     written whole but marked incomplete (its attack effect is missing), as README's exit
     codes promise for a signal."""
     monkeypatch.setenv("FPTFC_MJ_JIT", "1")    # the run folder's 'auto': compiled, short too
@@ -350,7 +350,7 @@ def test_a_stop_in_a_companion_run_leaves_the_run_incomplete(tmp_path, monkeypat
         return bool(fired)
 
     outcome = _quick(sc, tmp_path / "r", report=True, stop_flag=stop)
-    if Simulation(sc).stepping != "fused":
+    if Simulation(sc).stepping != "compiled":
         pytest.skip("staged: the reference steps in one batch with the run")
     assert not outcome.complete
     assert outcome.error.startswith("interrupted in the attack-free reference run")

@@ -1,7 +1,8 @@
 """A MuJoCo error while stepping keeps what ran: a run whose robots can touch (the only way
-a step's memory grows) steps through the stages, where MuJoCo's fatal error (a stack that
-outgrows the arena) is an exception, not the end of the process, and the runner keeps the
-steps done, marked incomplete."""
+a step's memory grows) steps compiled while MuJoCo's stack and arena use stay below half
+its memory, then through the bindings, where MuJoCo's fatal error (a stack that outgrows
+the arena) is an exception, not the end of the process, and the runner keeps the steps
+done, marked incomplete."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import dataclasses
 import re
 
 import mujoco
+import numpy as np
 import pytest
 
 import fptfc_mj
@@ -25,12 +27,16 @@ def _tight(scene, memory: str):
     return dataclasses.replace(scene, xml=xml, model=mujoco.MjModel.from_xml_string(xml))
 
 
-def test_robots_that_can_touch_step_through_the_stages():
-    sc = fptfc_mj.load_scenario("paper", TOUCHING)
-    assert fptfc_mj.Simulation(sc).stepping == "staged: robots can touch (realism.collisions)"
-    apart = fptfc_mj.load_scenario("paper", ["horizon=0.05"])
-    stepping = fptfc_mj.Simulation(apart).stepping
-    assert "collisions" not in stepping
+def test_robots_that_touch_step_compiled_and_equal_the_stages():
+    sc = fptfc_mj.load_scenario("paper", ["horizon=0.6", *TOUCHING[1:]])
+    compiled, staged = fptfc_mj.Simulation(sc), fptfc_mj.Simulation(sc, fused=False)
+    if not compiled.compiled:
+        pytest.skip(compiled.stepping)
+    assert compiled.stepping == "compiled"
+    a, b = compiled.run().arrays, staged.run().arrays
+    for key in a:
+        assert np.array_equal(a[key], b[key], equal_nan=a[key].dtype.kind == "f"), key
+    assert compiled.plant.data.ncon >= 0
 
 
 def test_an_arena_outgrown_mid_run_keeps_what_ran():

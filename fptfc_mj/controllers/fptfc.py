@@ -97,8 +97,9 @@ class FptfcController(FollowerController):
             self._graph = _graph_arrays(p.F, p.F_inv)
             if isinstance(p.F_inv, graph.SparseInverse):
                 self._lu = p.F_inv.factors()
-            self._params = np.array([p.y1, p.y2, p.width, p.xi, p.alpha1, p.alpha2, p.gamma,
-                                     p.chi1, p.chi2, p.varrho, p.clip, self.gain])
+            self._params = Gains(*(float(x) for x in (
+                p.y1, p.y2, p.width, p.xi, p.alpha1, p.alpha2, p.gamma, p.chi1, p.chi2,
+                p.varrho, p.clip, self.gain)))
             self._centers = np.ascontiguousarray(p.centers, dtype=float)
             self._cancel = p.nn_terms == "cancel"
 
@@ -232,7 +233,7 @@ class FptfcController(FollowerController):
             z((B, N, 2)), z((B, N, 2)), z((B, N, 2), bool), z((B, N, 2)), z((B, N, 2, J)),
             z((B, N, 2)), z((B, N, 2)),
             z((B, N, 2)), z((B, N, 3, 2)), z((B, 3, 2)), ctx.received,
-            a["pos_hat"], a["vel_hat"], a["sigma_hat"], a["sigma_bar"], a["clipped"],
+            a["sigma_hat"], a["sigma_bar"], a["clipped"],
             a["r_hat"], a["beta_norm"], ctx.tables, ctx.dt)
 
     def advance(self, u_observer: np.ndarray, dt: float) -> None:
@@ -259,6 +260,24 @@ class FptfcController(FollowerController):
 
 
 # --------------------------------------------------------------------------- compiled path
+
+class Gains(NamedTuple):
+    """The kernels' gains, by name (:class:`FptfcParams`' numbers and the weight law's
+    gain)."""
+
+    y1: float
+    y2: float
+    width: float
+    xi: float
+    alpha1: float
+    alpha2: float
+    gamma: float
+    chi1: float
+    chi2: float
+    varrho: float
+    clip: float
+    gain: float
+
 
 _EMPTY_INT = np.zeros(0, np.int64)
 
@@ -335,8 +354,8 @@ def _step_kernel(s0h, s1h, beta1, beta2, w, lead, off, rho, rho_dot, recv0, recv
     lacks the F^{-1} product when ``Gp`` is empty (then :func:`_finish_kernel` completes
     it)."""
     B, N, J = s0h.shape[0], s0h.shape[1], centers.size
-    y1, y2, width, gamma = P[0], P[1], P[2], P[6]
-    chi1, chi2, varrho, clip = P[7], P[8], P[9], P[10]
+    y1, y2, width, gamma = P.y1, P.y2, P.width, P.gamma
+    chi1, chi2, varrho, clip = P.chi1, P.chi2, P.varrho, P.clip
     nn = np.empty((B, N, 2))
     E = np.empty((3, N, 2))        # (e0, e1, h2) of one variant
     for b in range(B):
@@ -405,7 +424,7 @@ def _finish_kernel(nn, finv_feedback, innovation, lead, P):
     """mu = network term + the equivalent control (4.29) from the F^{-1} product taken
     outside :func:`_step_kernel`."""
     B, N = nn.shape[0], nn.shape[1]
-    gamma, y1, y2 = P[6], P[0], P[1]
+    gamma, y1, y2 = P.gamma, P.y1, P.y2
     mu = np.empty((B, N, 2))
     for b in range(B):
         for m in range(N):
@@ -423,7 +442,7 @@ def _advance_kernel(s0h, s1h, beta1, beta2, w, u, r_hat, feats, innovation, P, d
     still be held; the state itself in a stage kernel: each entry is read before it is
     written)."""
     B, N, J = s0h.shape[0], s0h.shape[1], feats.shape[3]
-    y1, y2, xi, alpha1, alpha2, gain = P[0], P[1], P[3], P[4], P[5], P[11]
+    y1, y2, xi, alpha1, alpha2, gain = P.y1, P.y2, P.xi, P.alpha1, P.alpha2, P.gain
     for b in range(B):
         for m in range(N):
             for a in range(2):
@@ -465,7 +484,7 @@ class FptfcView(NamedTuple):
     Gi: np.ndarray
     Gd: np.ndarray
     centers: np.ndarray
-    params: np.ndarray
+    params: Gains
     cancel: bool
     lu: tuple
     r_hat: np.ndarray
@@ -484,8 +503,6 @@ class FptfcView(NamedTuple):
     leader: np.ndarray
     """(B, 3, 2) the leader's broadcast at t_k"""
     has_recv: bool
-    log_pos_hat: np.ndarray
-    log_vel_hat: np.ndarray
     log_sigma_hat: np.ndarray
     log_sigma_bar: np.ndarray
     log_clipped: np.ndarray
@@ -506,8 +523,8 @@ def _broadcast_stage(k, bus, view):
 @_compile.kernel
 def _command_stage(k, bus, view):
     """Observe and command step k (:func:`_step_kernel`, :func:`_finish_kernel` after a
-    sparse LU solve), mu into ``bus.u_cmd`` at the followers, and row k of the estimates
-    and telemetry into the log."""
+    sparse LU solve), mu into ``bus.u_cmd`` at the followers, and row k of the telemetry
+    into the log."""
     T = view.tables
     fi = T.followers
     B, N = view.s0_hat.shape[0], fi.size
@@ -539,8 +556,6 @@ def _command_stage(k, bus, view):
             r = fi[m]
             for a in range(2):
                 bus.u_cmd[b, r, a] = mu[b, m, a]
-                view.log_pos_hat[k, b, r, a] = view.s0_hat[b, m, a]
-                view.log_vel_hat[k, b, r, a] = view.s1_hat[b, m, a]
                 view.log_sigma_hat[k, b, r, a] = sigma[b, m, a]
                 view.log_sigma_bar[k, b, r, a] = sigma_bar[b, m, a]
                 view.log_clipped[k, b, r, a] = clipped[b, m, a]

@@ -213,15 +213,14 @@ class Driver:
                     continue
                 status, _, who = program.functions[seg](k, k + 1, bus, *views[seg])
                 seg += 1
-                if status == RERUN:
-                    self._sync()
+                if status == RERUN:   # staged, then a new plan: the stages' apply may
+                    self._sync()      # have replaced the arrays the views hold
                     sim.k = k
                     sim.staged_step()
-                    break
+                    return True
                 if status == STOP:
                     stages[who].stopped(k)
-            else:
-                sim.k = k + 1
+            sim.k = k + 1
             if not sim.alive.any():
                 break
         self._sync()

@@ -339,13 +339,13 @@ class MujocoPlant:
         if what == "actuate":
             return Kernel(_actuate_stage, inputs)
         if what == "physics" and single:
-            arena = _arena_use(self.data)
-            if arena is None:
-                return "mjData.maxuse_arena is not found in the struct"
+            memory = _memory_use(self.data)
+            if memory is None:
+                return "mjData's maxuse_stack and maxuse_arena are not found in its struct"
             return Kernel(_physics_stage, PhysicsView(
                 step1, step2, model, data, ctx.divisor, self.data.warning.number,
-                self._seen[0], self._no_u, inputs, arena,
-                int(ARENA_HEADROOM * self.model.narena)))
+                self._seen[0], self._no_u, inputs, *memory,
+                int(ARENA_HEADROOM * self.data.narena)))
         return None
 
 
@@ -377,31 +377,36 @@ def _libmujoco():
 _C = _libmujoco()
 
 ARENA_HEADROOM = 0.5
-"""The share of MuJoCo's arena a compiled physics step may find used (``maxuse_arena``
-against ``narena``): past it (contacts pile up) the step runs through the bindings, where
-an arena outgrown is an exception rather than an abort inside compiled code."""
+"""The share of MuJoCo's arena (``narena``: its stack and arena together) a compiled physics
+step may find used (``maxuse_stack + maxuse_arena``): past it (contacts pile up) the step
+runs through the bindings, where an arena outgrown is an exception rather than an abort
+inside compiled code."""
+
+_USE_FIELDS = ("maxuse_stack", "maxuse_arena")
+_use_words: np.ndarray | None = None
 
 
-def _arena_use(data: mujoco.MjData) -> np.ndarray | None:
-    """A one-entry view of ``data.maxuse_arena`` in the struct itself, or None. Its place
-    is found once per process on a scratch ``MjData``: the one word that takes a value
-    written through the bindings."""
-    global _ARENA_WORD
-    if _ARENA_WORD is None:
+def _memory_use(data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray] | None:
+    """(a view of ``data``'s struct as words, the words of ``maxuse_stack`` and
+    ``maxuse_arena``), or None. Their places are found once per process on a scratch
+    ``MjData``: the one word each that takes two values written through the bindings."""
+    global _use_words
+    if _use_words is None:
         scratch = mujoco.MjData(data.model)
         words = _words(scratch)
-        marks = []
-        for mark in (0x5EED_F00D_1234, 0x0BAD_CAFE_4321):
-            scratch.maxuse_arena = mark
-            marks.append(set(np.flatnonzero(words == mark).tolist()))
-        found = marks[0] & marks[1]
-        _ARENA_WORD = found.pop() if len(found) == 1 else -1
-    if _ARENA_WORD < 0:
+        found = []
+        for field in _USE_FIELDS:
+            places = None
+            for mark in (0x5EED_F00D_1234, 0x0BAD_CAFE_4321):
+                setattr(scratch, field, mark)
+                here = set(np.flatnonzero(words == mark).tolist())
+                places = here if places is None else places & here
+            setattr(scratch, field, 0)
+            found.append(places.pop() if len(places) == 1 else -1)
+        _use_words = np.array(found, np.int64)
+    if (_use_words < 0).any():
         return None
-    return _words(data)[_ARENA_WORD:_ARENA_WORD + 1]
-
-
-_ARENA_WORD: int | None = None
+    return _words(data), _use_words
 
 
 def _words(data: mujoco.MjData) -> np.ndarray:
@@ -455,8 +460,11 @@ class PhysicsView(NamedTuple):
     seen: np.ndarray
     no_u: np.ndarray
     inputs: InputsView
-    arena: np.ndarray
-    arena_limit: int
+    memory: np.ndarray
+    """the words of mjData's struct"""
+    used: np.ndarray
+    """the places of maxuse_stack and maxuse_arena among them"""
+    memory_limit: int
 
 
 @_compile.kernel
@@ -491,7 +499,7 @@ def _physics_stage(k, bus, view):
     """:meth:`MujocoPlant.step` of a single run: ``mj_step2``, then ``divisor - 1`` steps
     with the biases rewritten before each; STOP where a warning counter grew. Past the
     arena's headroom, RERUN: the step goes through the bindings."""
-    if view.arena[0] > view.arena_limit:
+    if view.memory[view.used[0]] + view.memory[view.used[1]] > view.memory_limit:
         return RERUN
     v = view.inputs
     view.step2(view.model, view.data)

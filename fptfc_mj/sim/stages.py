@@ -54,15 +54,39 @@ class CoreStage(Stage):
         self.sim = sim
 
 
-def _offered(stage: Stage, owner, what: str, ctx):
+def _offered(stage: Stage, owner, what: str, ctx, calls: tuple[str, ...] = ()):
     """``owner.kernel(what, ctx)`` where the owner offers kernels, else None with ``why``
-    set (a string from the owner is its reason)."""
+    set (a string from the owner is its reason). ``calls``: the owner's methods the stage's
+    apply calls; one replaced on the instance, or in a subclass below the class that wrote
+    ``kernel``, leaves the kernel mirroring something else: none then."""
     offer = getattr(owner, "kernel", None)
+    replaced = _replaced(owner, calls) if offer is not None else None
+    if replaced is not None:
+        stage.why = replaced
+        return None
     found = None if offer is None else offer(what, ctx)
     if found is None or isinstance(found, str):
-        stage.why = found or f"{type(owner).__name__} offers no kernel for {what}"
+        stage.why = (f"{type(owner).__name__}: {found}" if found
+                     else f"{type(owner).__name__} offers no kernel for {what}")
         return None
     return found
+
+
+def _replaced(owner, names) -> str | None:
+    cls = type(owner)
+    kernel_home = _home(cls, "kernel")
+    for name in names:
+        if name in vars(owner):
+            return f"{cls.__name__}.{name} is replaced on the instance"
+        home = _home(cls, name)
+        if home is not None and kernel_home is not None and home is not kernel_home and \
+                issubclass(home, kernel_home):
+            return f"{cls.__name__}.{name} overrides the method its kernel mirrors"
+    return None
+
+
+def _home(cls, name):
+    return next((base for base in cls.__mro__ if name in vars(base)), None)
 
 
 # --------------------------------------------------------------------------- plant
@@ -80,7 +104,7 @@ class PlantSense(CoreStage):
         bus.active[...] = 0
 
     def kernel(self, ctx):
-        return _offered(self, self.sim.plant, "sense", ctx)
+        return _offered(self, self.sim.plant, "sense", ctx, ("sense", "state", "velocity"))
 
 
 class PlantActuate(CoreStage):
@@ -90,7 +114,7 @@ class PlantActuate(CoreStage):
         self.sim.plant.actuate(bus.u)
 
     def kernel(self, ctx):
-        return _offered(self, self.sim.plant, "actuate", ctx)
+        return _offered(self, self.sim.plant, "actuate", ctx, ("actuate",))
 
 
 class PlantPhysics(CoreStage):
@@ -110,7 +134,7 @@ class PlantPhysics(CoreStage):
                 sim.stop(b, DivergenceError(sim.t[k], "MuJoCo warning: " + "; ".join(found)))
 
     def kernel(self, ctx):
-        return _offered(self, self.sim.plant, "physics", ctx)
+        return _offered(self, self.sim.plant, "physics", ctx, ("step",))
 
     def sync(self):
         self.sim.plant.invalidate()
@@ -138,9 +162,8 @@ def _zero_truth(k, bus, view):
 def _chain_kernels(stage, chain, what, ctx, zero):
     kernels = [Kernel(_zero_truth, _TruthView(zero))] if zero is not None else []
     for element in chain:
-        found = _offered(stage, element, what, ctx)
+        found = _offered(stage, element, what, ctx, ("apply",))
         if found is None:
-            stage.why = f"{type(element).__name__}: {stage.why}"
             return None
         kernels.extend(found if isinstance(found, list) else [found])
     return kernels
@@ -233,7 +256,7 @@ class ChannelChain(CoreStage):
         if len(sim.groups) != 1:
             self.why = "the variants' controllers differ"
             return None
-        sent = _offered(self, sim.groups[0].controller, "broadcast", ctx)
+        sent = _offered(self, sim.groups[0].controller, "broadcast", ctx, ("broadcast",))
         if sent is None:
             return None
         rest = _chain_kernels(self, sim.channel_chain, "channel", ctx, ctx.bus.broadcast_error)
@@ -294,8 +317,7 @@ class Observe(CoreStage):
             self.why = "the variants' controllers differ"
             return None
         g = sim.groups[0]
-        if getattr(g.controller, "kernel", None) is None:
-            self.why = f"{type(g.controller).__name__} offers no kernel"
+        if _offered(self, g.controller, "command", ctx, ("observe",)) is None:  # arrays settled
             return None
         return Kernel(_start_at_sensed, _StartView(
             g.controller.s0_hat, np.ascontiguousarray(g.start_at_sensed),
@@ -305,8 +327,9 @@ class Observe(CoreStage):
 class Command(CoreStage):
     """mu of the followers from their own observer states, the received in-neighbours'
     states and the leader's broadcast. A controller's ``kernel("command", ctx)`` observes,
-    commands (writing ``bus.u_cmd`` at the followers) and logs its estimates and
-    telemetry at row k."""
+    commands (writing ``bus.u_cmd`` at the followers) and logs its telemetry at row k; its
+    estimates ``s0_hat``/``s1_hat`` are arrays its kernels change in place (the log stage
+    reads them)."""
 
     name, phase = "controller", "prepare"
 
@@ -324,13 +347,17 @@ class Command(CoreStage):
             bus.u_cmd[g.sel] = arguments.command(g.controller.command(ref, got),
                                                  (g.variants.size, sim.N, 2), sim.variants,
                                                  g.variants)
+            log = sim.log.arrays
+            for key, value in g.controller.telemetry().items():
+                log[key][k][g.sel] = value
 
     def kernel(self, ctx):
         sim = self.sim
         if len(sim.groups) != 1:
             self.why = "the variants' controllers differ"
             return None
-        return _offered(self, sim.groups[0].controller, "command", ctx)
+        return _offered(self, sim.groups[0].controller, "command", ctx,
+                        ("command", "telemetry"))
 
 
 class _ObservedView(NamedTuple):
@@ -382,7 +409,7 @@ class Advance(CoreStage):
         if len(sim.groups) != 1:
             self.why = "the variants' controllers differ"
             return None
-        return _offered(self, sim.groups[0].controller, "advance", ctx)
+        return _offered(self, sim.groups[0].controller, "advance", ctx, ("advance",))
 
 
 class Leaders(CoreStage):
@@ -396,7 +423,7 @@ class Leaders(CoreStage):
         bus.u_cmd[:, sim.lsel] = sim.leaders.command(target, bus.w[:, sim.lsel])
 
     def kernel(self, ctx):
-        return _offered(self, self.sim.leaders, "command", ctx)
+        return _offered(self, self.sim.leaders, "command", ctx, ("command",))
 
 
 class LeadersAdvance(CoreStage):
@@ -407,7 +434,7 @@ class LeadersAdvance(CoreStage):
         sim.leaders.advance(bus.u[:, sim.lsel], sim.dt)
 
     def kernel(self, ctx):
-        return _offered(self, self.sim.leaders, "advance", ctx)
+        return _offered(self, self.sim.leaders, "advance", ctx, ("advance",))
 
 
 # --------------------------------------------------------------------------- attack, limit
@@ -432,7 +459,7 @@ class Attacks(CoreStage):
         bus.active[...] |= np.asarray(active, bool) * _ACTUATOR
 
     def kernel(self, ctx):
-        return _offered(self, self.sim.actuator_attacks, "actuator", ctx)
+        return _offered(self, self.sim.actuator_attacks, "actuator", ctx, ("omega",))
 
 
 class _LimitView(NamedTuple):
@@ -489,14 +516,19 @@ class _LogView(NamedTuple):
     rho_dot: np.ndarray
     offset: np.ndarray
     leader: np.ndarray
+    pos_hat: np.ndarray
+    vel_hat: np.ndarray
+    s0_hat: np.ndarray
+    """(B, N, 2) the follower controller's estimates (its ``s0_hat``, ``s1_hat``)"""
+    s1_hat: np.ndarray
     steps: np.ndarray
     tables: tuple
 
 
 @_compile.kernel
 def _log(k, bus, view):
-    """Row k of the trajectory from the bus and the tables (the controller logs its own
-    estimates and telemetry with its command)."""
+    """Row k of the trajectory from the bus, the tables and the followers' estimates (a
+    controller logs its own telemetry with its command)."""
     T = view.tables
     B, R = bus.w.shape[0], bus.w.shape[1]
     fi = T.followers
@@ -525,6 +557,8 @@ def _log(k, bus, view):
         view.rho_dot[k, b] = T.rho_dot[k, b]
         for m in range(fi.size):
             for a in range(2):
+                view.pos_hat[k, b, fi[m], a] = view.s0_hat[b, m, a]
+                view.vel_hat[k, b, fi[m], a] = view.s1_hat[b, m, a]
                 for n in range(2):
                     view.broadcast_error[k, b, fi[m], a, n] = bus.broadcast_error[b, m, a, n]
         if bus.alive[b]:
@@ -548,11 +582,8 @@ class Log(CoreStage):
             a["sensor_attack"][k] = bus.sensor_error
         a["broadcast_error"][k][:, sim.fsel] = bus.broadcast_error
         for g in sim.groups:
-            c = g.controller
-            a["pos_hat"][k][g.sel] = c.s0_hat
-            a["vel_hat"][k][g.sel] = c.s1_hat
-            for key, value in c.telemetry().items():
-                a[key][k][g.sel] = value
+            a["pos_hat"][k][g.sel] = g.controller.s0_hat
+            a["vel_hat"][k][g.sel] = g.controller.s1_hat
         a["rho"][k], a["rho_dot"][k] = sim.rho[k], sim.rho_dot[k]
         a["offset"][k] = sim.offsets(k)[:, :, 0]
         a["leader"][k] = sim.leader_ref[k]
@@ -567,12 +598,15 @@ class Log(CoreStage):
                 getattr(sim.plant, "logs_telemetry", False) is not True:
             self.why = "the plant's telemetry has no kernel"
             return None
-        a = ctx.log
+        if len(sim.groups) != 1:
+            self.why = "the variants' controllers differ"
+            return None
+        a, c = ctx.log, sim.groups[0].controller
         return Kernel(_log, _LogView(
             a["t"], a["pos"], a["vel"], a["s1"], a["u_cmd"], a["attack"], a["u_applied"],
             a["attack_active"], a["sensor_attack"], attacked(sim.sensor_chain),
             a["broadcast_error"], a["rho"], a["rho_dot"], a["offset"], a["leader"],
-            ctx.steps, ctx.tables))
+            a["pos_hat"], a["vel_hat"], c.s0_hat, c.s1_hat, ctx.steps, ctx.tables))
 
 
 ESTIMATES = (("position estimate", "s0_hat"), ("velocity estimate", "s1_hat"),

@@ -72,7 +72,7 @@ def simulate(sc: Scenario, *, plant: str = "mujoco", report: bool = True,
     RunResult, the companions' arrays by name, or None where they did not complete, and
     the run's Simulation).
 
-    A run that steps fused (:attr:`Simulation.stepping`) runs alone, then each companion
+    A run that steps compiled (:attr:`Simulation.stepping`) runs alone, then each companion
     alone, Fig. 8's over their window only (the paper's scenario: 3.9 s for the five runs,
     against 12.3 s in one batch over the horizon, measured at a load of 5 on two cores); a
     run through the stage methods steps in one batch with them (paper_realistic: 14.6 s,
@@ -90,7 +90,7 @@ def simulate(sc: Scenario, *, plant: str = "mujoco", report: bool = True,
     extra = extra_runs.companions(sc, report=report, figures=figures)
     feedback.status("preparing the simulation (the scene, the compiled kernels)")
     sim = Simulation(sc, plant=plant, compiled="auto")
-    if extra and sim.stepping != "fused":
+    if extra and sim.stepping != "compiled":
         sim = Simulation([sc] + [v for _, v in extra], plant=plant, compiled="auto",
                          threads=min(2, os.cpu_count() or 1))
         results = _stepped(sim, feedback, stop_flag)    # loop_seconds: each one's share

@@ -40,9 +40,8 @@ from fptfc_mj import mjsetup
 from fptfc_mj.method import _compile
 from fptfc_mj.method.dynamics import coefficients
 from fptfc_mj.scenario.schema import Scenario
-from fptfc_mj.sim.plant import _C
 from fptfc_mj.sim.model import Scene
-from fptfc_mj.sim.plant import WARNINGS, describe_warning
+from fptfc_mj.sim.plant import _C, WARNINGS, describe_warning
 from fptfc_mj.sim.wheeled import firmware as fw
 from fptfc_mj.sim.wheeled import kinematics as kin
 from fptfc_mj.sim.wheeled import model as wmodel

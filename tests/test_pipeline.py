@@ -1,7 +1,8 @@
-"""The fused step (fptfc_mj/sim/fused.py) against the stage methods it fuses: the same
-arrays, bit for bit, for a single run (the compiled loop that calls MuJoCo itself, and the
-Python loop around the kernels), a batch of differing variants, divergence and MuJoCo
-warnings; and the runs that must not be fused are not."""
+"""The compiled driver (fptfc_mj/sim/compiled.py, composed from the stages' kernels)
+against the staged driver (every stage's numpy apply): the same arrays, bit for bit, for a
+single run (one compiled call per chunk, MuJoCo stepped through its C entry points), a batch
+of differing variants (a native MuJoCo batch step between compiled segments), divergence and
+MuJoCo warnings; and a stage without a kernel makes its run staged, named."""
 
 from __future__ import annotations
 
@@ -9,11 +10,13 @@ import numpy as np
 import pytest
 
 from fptfc_mj.method import _compile
-from fptfc_mj.sim import fused
+from fptfc_mj.sim import plant as plant_lib
+from fptfc_mj.sim import stages
 from fptfc_mj.sim.core import Simulation
+from fptfc_mj.stage import CHUNK
 from tests.conftest import paper_with
 
-pytestmark = pytest.mark.skipif(not _compile.enabled(), reason="the fused step is compiled")
+pytestmark = pytest.mark.skipif(not _compile.enabled(), reason="the kernels are compiled")
 
 # the paper's attack (two followers, both axes) and a second one, inside a short horizon
 ATTACKS = ("attacks=[{kind: sinusoid, robots: [4, 7], axes: [x, y], amplitude: 0.5, "
@@ -31,25 +34,19 @@ def _equal(a: dict, b: dict) -> None:
 
 def _pair(variants, **kw):
     f, s = Simulation(variants, **kw), Simulation(variants, fused=False, **kw)
-    assert f.stepping == "fused" and s.stepping == "staged: fused=False"
+    assert f.stepping == "compiled" and s.stepping == "staged: fused=False"
     return f, s
 
 
-@pytest.mark.parametrize("c_loop", [True, False], ids=["compiled-loop", "python-loop"])
-def test_a_single_run_fused_equals_the_stages(c_loop, monkeypatch):
-    if not c_loop:
-        monkeypatch.setattr(fused, "_C", None)
-    elif fused._C is None:
-        pytest.skip("libmujoco's C entry points are not found here")
+def test_a_single_run_compiled_equals_the_stages():
     sc = paper_with("horizon=0.7", ATTACKS, "controller.limit=30.0",
                     "physics.control_divisor=2")
     f, s = _pair(sc)
-    assert f._fused.single is c_loop
     a, b = f.run(), s.run()
     assert a.complete and b.complete
     _equal(a.arrays, b.arrays)
     assert np.abs(a.arrays["attack"]).max() > 0.5      # the attacks acted
-    # and the state left behind is the same: a step further by the stage methods
+    # and the state left behind is the same: a step further by each driver
     for sim in (f, s):
         sim.reset()
         sim.step(333)
@@ -57,7 +54,15 @@ def test_a_single_run_fused_equals_the_stages(c_loop, monkeypatch):
     np.testing.assert_array_equal(f.controller.beta1, s.controller.beta1)
 
 
-def test_step_n_and_prepare_commit_mix_with_fused_runs():
+def test_without_the_c_entry_points_a_single_run_is_staged_and_named(monkeypatch):
+    monkeypatch.setattr(plant_lib, "_C", None)
+    sim = Simulation(paper_with("horizon=0.05"))
+    assert sim.stepping == ("staged: plant.sense: MujocoPlant: libmujoco's C entry points are "
+                            "not found next to the bindings")
+    assert sim.run().complete
+
+
+def test_step_n_and_prepare_commit_mix_with_compiled_runs():
     sc = paper_with("horizon=0.3", ATTACKS)
     f, s = _pair(sc)
     f.step(7)
@@ -72,7 +77,7 @@ def test_step_n_and_prepare_commit_mix_with_fused_runs():
     _equal(f.arrays(), s.arrays())
 
 
-def test_a_batch_of_variants_fused_equals_the_stages():
+def test_a_batch_of_variants_compiled_equals_the_stages():
     variants = [paper_with("horizon=0.5", ATTACKS, "performance.T_phi=0.3"),
                 paper_with("horizon=0.5", "performance.T_phi=2.0", "controller.limit=20.0"),
                 paper_with("horizon=0.5", ATTACKS, "observer.sees_attack=false",
@@ -100,7 +105,7 @@ def test_a_diverging_variant_stops_alone_and_is_named_as_staged():
     _equal(a.arrays, b.arrays)
 
 
-def test_a_mujoco_warning_ends_a_fused_run_as_it_ends_a_staged_one():
+def test_a_mujoco_warning_ends_a_compiled_run_as_it_ends_a_staged_one():
     # a velocity command far beyond what the solver integrates: MuJoCo flags bad QACC/QVEL
     sc = paper_with("horizon=0.2", "attacks=[{kind: bias, robots: [6], amplitude: 1.0e150, "
                     "start: 0.05, stop: 0.2}]")
@@ -112,14 +117,11 @@ def test_a_mujoco_warning_ends_a_fused_run_as_it_ends_a_staged_one():
 
 
 @pytest.mark.parametrize("override, why", [
-    ("realism.sensor={noise_std: 0.01}", "a sensor or channel stage"),
-    ("attacks=[{kind: noise, robots: [4], amplitude: 0.1, start: 0.0, stop: 0.1}]",
-     "not a waveform"),
-    ("controller.kind=linear", "not the paper's"),
+    ("controller.kind=linear", "staged: observe: LinearController offers no kernel"),
 ])
-def test_what_the_kernels_do_not_know_steps_through_the_stages(override, why):
+def test_a_stage_without_a_kernel_names_itself_and_steps_staged(override, why):
     sim = Simulation(paper_with("horizon=0.05", override))
-    assert sim.stepping.startswith("staged: ") and why in sim.stepping
+    assert sim.stepping.startswith(why)
     assert sim.run().complete
 
 
@@ -135,26 +137,56 @@ def test_the_attack_table_equals_the_stage_step_by_step():
         np.testing.assert_array_equal(active[k - 50], act)
 
 
-def test_a_replaced_stage_or_the_numpy_path_keeps_a_run_staged(monkeypatch):
+def test_a_replaced_apply_or_a_planted_stage_keeps_a_run_staged(monkeypatch):
+    """A stage whose apply is replaced (on a subclass or the instance) has no kernel: its
+    kernel would not mirror what runs. A stage added without a kernel makes the run staged,
+    named, and it runs at every step."""
     sc = paper_with("horizon=0.05")
 
-    class Probed(Simulation):
-        def attack(self, k, u_cmd, omega=None):
-            return super().attack(k, u_cmd, omega)
+    class Probed(stages.Limit):
+        def apply(self, k, bus):
+            return super().apply(k, bus)
 
-    assert Probed(sc).stepping == "staged: the core's attack is replaced"
     sim = Simulation(sc)
-    steps = []
-    step = sim.plant.step
-    monkeypatch.setattr(sim.plant, "step", lambda n=1: steps.append(n) or step(n))
-    assert sim.stepping == "staged: plant.step is replaced on the instance"
-    assert sim.run().complete and len(steps) == sim.K       # the probe saw every step
+    sim.pipeline[sim.pipeline.index(next(s for s in sim.pipeline if s.name == "limit"))] = \
+        Probed(sim)
+    assert sim.stepping == "staged: limit: Probed.apply replaces the apply its kernel mirrors"
+
+    sim = Simulation(sc)
+    seen = []
+    original = sim.pipeline[-1].apply
+    monkeypatch.setattr(sim.pipeline[-1], "apply", lambda k, bus: seen.append(k) or
+                        original(k, bus))
+    assert sim.stepping.startswith("staged: leaders.advance: ")
+
+    class Planted(stages.CoreStage):
+        name, phase = "planted", "after"
+
+        def apply(self, k, bus):
+            seen.append(-k)
+
+    sim = Simulation(sc)
+    sim.pipeline.append(Planted(sim))
+    assert sim.stepping == "staged: planted: it offers no compiled kernel"
+    seen.clear()
+    assert sim.run().complete and seen == [-k for k in range(sim.K)]
     monkeypatch.setenv(_compile.ENV, "0")
     assert Simulation(sc).stepping == "staged: the compiled path is off"
 
 
-def test_a_sparse_swarm_fused_equals_the_stages():
-    """graph.edges: F^{-1} is the compiled LU solve inside the fused step."""
+def test_a_compiled_run_is_chunked_as_its_tables():
+    """The driver runs chunk-aligned calls: a run's first step alone, then to each
+    multiple of CHUNK."""
+    sim = Simulation(paper_with(f"horizon={(2 * CHUNK + 7) * 0.001:.3f}"))
+    calls = []
+    advance = sim._driver.advance
+    sim._driver.advance = lambda k0, k1: calls.append((k0, k1)) or advance(k0, k1)
+    assert sim.run().complete
+    assert calls == [(0, 1), (1, CHUNK), (CHUNK, 2 * CHUNK), (2 * CHUNK, 2 * CHUNK + 7)]
+
+
+def test_a_sparse_swarm_compiled_equals_the_stages():
+    """graph.edges: F^{-1} is the compiled LU solve inside the controller's kernel."""
     from fptfc_mj import paths
     from fptfc_mj.scenario import load
 

@@ -1,0 +1,158 @@
+"""The stage contract (fptfc_mj/stage.py): every stage's kernel does what its numpy apply
+does, bit for bit, and every shipped scenario steps compiled.
+
+Two simulations of a scenario step in lockstep, one stage at a time: before each stage both
+buses get the same random values (so each stage is held to its apply on inputs no run
+produces, not only on the ones the stages before it leave; the sensed positions hold from
+the observers' reading to their command, as within a step), then one runs the stage's
+``apply`` and the other its kernels alone (a program of that stage only, from
+:mod:`fptfc_mj.sim.compiled`); after it the buses, the logs, the controllers' and the
+leaders' states and the plant's MuJoCo state must be equal. A native stage (a batch's MuJoCo
+step) runs its apply in both.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from fptfc_mj import paths
+from fptfc_mj.method import _compile
+from fptfc_mj.scenario import load
+from fptfc_mj.sim import stages
+from fptfc_mj.sim.compiled import compose
+from fptfc_mj.sim.core import Simulation
+from tests.conftest import paper_with
+
+pytestmark = pytest.mark.skipif(not _compile.enabled(), reason="the kernels are compiled")
+
+ATTACKS = ("attacks=[{kind: sinusoid, robots: [4, 7], axes: [x, y], amplitude: 0.5, "
+           "frequency: 2.0, start: 0.0, stop: 0.4}, {kind: bias, robots: [5], axes: [x], "
+           "amplitude: 0.7, start: 0.0, stop: 0.5}]")
+
+SHIPPED = sorted(p.stem for p in paths.SCENARIOS.glob("*.yaml"))
+
+
+def _state(sim) -> dict[str, np.ndarray]:
+    """Everything a stage may change: the bus, the log, the controllers' and leaders'
+    states, the plant's MuJoCo state."""
+    out = {f"bus.{k}": v for k, v in sim.bus._asdict().items()}
+    out.update({f"log.{k}": v for k, v in sim.log.arrays.items()})
+    out["log.steps"] = np.asarray(sim.log.steps)
+    for i, g in enumerate(sim.groups):     # the controllers' state (not their scratch)
+        for _, name in stages.ESTIMATES:
+            if hasattr(g.controller, name):
+                out[f"controller{i}.{name}"] = getattr(g.controller, name)
+    out["leaders.v_cmd"] = sim.leaders.v_cmd
+    datas = getattr(sim.plant, "data", None)
+    datas = datas if isinstance(datas, list) else [datas]
+    for j, d in enumerate(x for x in datas if x is not None):
+        for field in ("qpos", "qvel", "act", "ctrl", "sensordata"):
+            out[f"mj{j}.{field}"] = getattr(d, field)
+    return out
+
+
+def _same(a: dict, b: dict, where: str) -> None:
+    assert a.keys() == b.keys(), where
+    for key in a:
+        x, y = np.asarray(a[key]), np.asarray(b[key])
+        assert x.shape == y.shape and np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), \
+            f"{where}: {key}"
+
+
+def _randomise(sim, rng: np.random.Generator, draw: dict, frozen) -> None:
+    for name, value in sim.bus._asdict().items():
+        if name == "alive" or name in frozen:
+            continue
+        if name not in draw:
+            draw[name] = (rng.integers(0, 8, value.shape).astype(value.dtype)
+                          if value.dtype == np.uint8 else rng.normal(0, 0.5, value.shape))
+        value[...] = draw[name]
+
+
+def _lockstep(sc, steps: int, seed: int = 7) -> None:
+    staged, compiled = Simulation(sc, fused=False), Simulation(sc)
+    assert compiled.stepping == "compiled", compiled.stepping
+    rng = np.random.default_rng(seed)
+    for k in range(steps):
+        ctx = compiled._driver.context(k, k + 1)
+        for a, b in zip(staged.pipeline, compiled.pipeline):
+            a.ready(k, k + 1)
+            b.ready(k, k + 1)
+        frozen = {"alive"}
+        for a, b in zip(staged.pipeline, compiled.pipeline):
+            draw: dict = {}
+            _randomise(staged, rng, draw, frozen)
+            _randomise(compiled, rng, draw, frozen)
+            if a.name == "observe":   # an observer's reading holds until it commands
+                frozen.add("w")
+            where = f"step {k}, stage {a.name}"
+            if b.native:
+                a.apply(k, staged.bus)
+                b.apply(k, compiled.bus)
+            else:
+                kernels = b.kernel_for(ctx)
+                assert kernels is not None, f"{where}: {b.why}"
+                only = [kernels if s is b else [] for s in compiled.pipeline]
+                program = compose(only, set())
+                if program.functions:
+                    status, _, _ = program.functions[0](k, k + 1, compiled.bus,
+                                                        *program.views(only)[0])
+                    b.sync()
+                else:
+                    status = 0
+                got = a.apply(k, staged.bus)
+                assert status in (0, 2) and (got is None) == (status == 0) or status == 2, \
+                    f"{where}: kernel status {status}, apply {got}"
+            _same(_state(staged), _state(compiled), where)
+
+
+@pytest.mark.parametrize("overrides", [
+    ["horizon=0.05", ATTACKS, "controller.limit=2.0"],
+    ["horizon=0.06", "physics.control_divisor=3", "observer.sees_attack=false", ATTACKS],
+    ["horizon=0.05", "observer.start_at_sensed=true"],
+], ids=["paper-attacked-limited", "divisor-blind-observer", "start-at-sensed"])
+def test_each_stage_kernel_equals_its_apply_on_random_inputs(overrides):
+    _lockstep(paper_with(*overrides), steps=4)
+
+
+def test_each_stage_of_a_batch_equals_its_apply():
+    variants = [paper_with("horizon=0.05", ATTACKS), paper_with("horizon=0.05",
+                                                               "controller.limit=3.0")]
+    _lockstep(variants, steps=3)
+
+
+def test_a_sparse_graph_stage_equals_its_apply():
+    sc = load(paths.SCENARIOS / "swarm_1000.yaml", [
+        "swarm.followers=30", "horizon=0.01", "physics.control_divisor=1",
+        "attacks=[{kind: sinusoid, robots: [12, 30], amplitude: 0.5, frequency: 2.0, "
+        "start: 0.0, stop: 0.06}]"])
+    _lockstep(sc, steps=2)
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_every_shipped_scenario_steps_compiled(name):
+    sc = load(paths.SCENARIOS / f"{name}.yaml", ["horizon=0.05"])
+    sim = Simulation(sc)
+    assert sim.stepping == "compiled"
+
+
+def test_the_stage_example_of_the_api_docs_runs_compiled(tmp_path):
+    """docs/api.md's stage and kernel example, saved as a script and run: a stage added
+    with its kernel keeps the run compiled."""
+    import re
+    import subprocess
+    import sys
+
+    text = (paths.ROOT / "docs" / "api.md").read_text()
+    block = next(b for b in re.findall(r"```python\n(.*?)```", text, re.S)
+                 if "class ScaleInput" in b)
+    script = tmp_path / "stage_example.py"
+    script.write_text(block)
+    proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=600, env=dict(os.environ,
+                                                           PYTHONPATH=str(paths.ROOT)))
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["compiled", "True"]
