@@ -241,3 +241,32 @@ def test_the_two_component_helpers_are_numpys_reductions_bit_for_bit():
     np.testing.assert_array_equal(metrics._either(flags), flags.any(axis=-1))
     assert metrics._followers(np.array([0, 0, 1, 1, 1])) == slice(2, 5)
     np.testing.assert_array_equal(metrics._followers(np.array([1, 0, 1])), [0, 2])
+
+
+def test_the_signal_tables_over_a_run_grid_outlive_tables_over_other_grids(monkeypatch):
+    """A run evaluates the formation and the reference over its grid (the cross-check,
+    the core, the metrics) with other grids between (the checks'): the run's tables are
+    kept, most recently used first, each equal to a fresh evaluation and read-only; the
+    cache holds at most its byte and entry limits."""
+    from fptfc_mj.scenario import load
+    from fptfc_mj.scenario.derived import derived
+
+    monkeypatch.setattr(signals, "_cache", {})
+    sc = load("paper", ["horizon=4"])
+    t = derived(sc).t
+    offs, lead = signals.formation_offsets(sc, t), signals.leader_reference(sc, t)
+    for n in range(1, 7):                                 # six other grids, two tables each
+        grid = np.linspace(0.0, 1.0, n)
+        signals.formation_offsets(sc, grid)
+        signals.leader_reference(sc, grid)
+    assert signals.formation_offsets(sc, t.copy()) is offs
+    assert signals.leader_reference(sc, t) is lead
+    np.testing.assert_array_equal(offs, signals.formation_offsets.__wrapped__(sc, t),
+                                  strict=True)
+    assert not offs.flags.writeable
+    monkeypatch.setattr(signals, "CACHE_TOTAL_BYTES", offs.nbytes + lead.nbytes)
+    for n in range(20, 40):
+        signals.formation_offsets(sc, np.linspace(0.0, 1.0, n))
+        held = list(signals._cache.values())
+        assert len(held) <= signals.CACHE_ENTRIES
+        assert sum(v.nbytes for v in held) <= signals.CACHE_TOTAL_BYTES

@@ -16,28 +16,35 @@ from fptfc_mj.scenario.schema import Scenario
 
 CACHE_BYTES = 64 * 2**20
 """Tables up to this size are kept (read-only) for the next caller over the same times: a
-run evaluates the formation over its whole grid in the core, the metrics, the checks and
-the cross-check."""
+run evaluates the formation and the reference over its whole grid in the scenario's
+cross-check, the checks, the core and the metrics, and over shorter grids in the checks
+between them."""
+CACHE_TOTAL_BYTES = 2 * CACHE_BYTES
+"""At most this much is kept in all; the least recently used tables go first."""
+CACHE_ENTRIES = 16
 
 _cache: dict = {}
 
 
 def _cached(fn):
     """``fn(sc, t)`` remembered per scenario and times (their bytes) while the result is at
-    most :data:`CACHE_BYTES`; the last 4 results, returned read-only."""
+    most :data:`CACHE_BYTES`, returned read-only; the most recently used results, up to
+    :data:`CACHE_ENTRIES` of them and :data:`CACHE_TOTAL_BYTES` in all."""
 
     def cached(sc: Scenario, t: np.ndarray) -> np.ndarray:
         t = np.ascontiguousarray(t, dtype=float)
         key = (fn.__name__, sc, t.shape, t.tobytes())
-        hit = _cache.get(key)
+        hit = _cache.pop(key, None)
         if hit is not None:
+            _cache[key] = hit                       # the most recent one now
             return hit
         out = fn(sc, t)
         if out.nbytes <= CACHE_BYTES:
             out.setflags(write=False)
-            while len(_cache) >= 4:
-                _cache.pop(next(iter(_cache)))
             _cache[key] = out
+            while (len(_cache) > CACHE_ENTRIES
+                   or sum(v.nbytes for v in _cache.values()) > CACHE_TOTAL_BYTES):
+                _cache.pop(next(iter(_cache)))      # the least recently used
         return out
 
     cached.__doc__, cached.__name__, cached.__wrapped__ = fn.__doc__, fn.__name__, fn
