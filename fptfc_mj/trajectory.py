@@ -43,6 +43,7 @@ A log holds ``batch`` variants that stepped together (a sweep's batch); the buff
 
 from __future__ import annotations
 
+import hashlib
 import io
 import zipfile
 import zlib
@@ -102,8 +103,46 @@ DEFLATE_BELOW = 1 / 3
 """An array is deflated when its probe shrinks below this fraction, else stored."""
 
 
-def save(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Write ``arrays`` as an npz that numpy.load reads.
+class _HashingSink:
+    """The file a zip is written into, seen by :mod:`zipfile` as a stream that cannot seek
+    back: zipfile then writes each entry's CRC and sizes after its data (a data
+    descriptor, which every zip reader and numpy.load read) instead of seeking back to
+    patch its header, so every byte goes out once, in order, and the SHA-256 taken on the
+    way is the finished file's."""
+
+    def __init__(self, fh):
+        self.fh, self.sha256, self.offset = fh, hashlib.sha256(), 0
+
+    def write(self, data) -> int:
+        n = memoryview(data).nbytes
+        self.sha256.update(data)
+        self.fh.write(data)
+        self.offset += n
+        return n
+
+    def tell(self) -> int:
+        return self.offset
+
+    def flush(self) -> None:
+        self.fh.flush()
+
+
+def _npy_header(array: np.ndarray) -> bytes:
+    """The ``.npy`` header of C-ordered ``array`` (format 1.0, 2.0 when it does not fit),
+    as numpy.save writes it."""
+    buf = io.BytesIO()
+    fields = np.lib.format.header_data_from_array_1_0(array)
+    try:
+        np.lib.format.write_array_header_1_0(buf, fields)
+    except ValueError:
+        buf = io.BytesIO()
+        np.lib.format.write_array_header_2_0(buf, fields)
+    return buf.getvalue()
+
+
+def save(path: Path, arrays: dict[str, np.ndarray]) -> str:
+    """Write ``arrays`` as an npz that numpy.load reads; returns the file's SHA-256 (hex),
+    taken while it is written.
 
     Each array is an uncompressed ``.npy`` entry of the zip unless deflating the first
     :data:`PROBE_BYTES` of it (zlib level 1) leaves less than :data:`DEFLATE_BELOW`: the
@@ -111,24 +150,36 @@ def save(path: Path, arrays: dict[str, np.ndarray]) -> None:
     of unattacked robots, ``clipped``) shrink 30-1000x at a few ms per MB, while the
     trajectories themselves shrink by 10-25% at ~50 ms per MB, several times the step
     loop's cost. (The paper's 20 s run: 36 MB written in ~0.1 s, against 27 MB in
-    ~1.1 s with every entry deflated.)
+    ~1.1 s with every entry deflated.) An array's bytes go from its own memory to the
+    file (no copy of the ``.npy`` in between), each entry's CRC-32 and the file's SHA-256
+    computed on the way (:class:`_HashingSink`).
 
     Unlike numpy.savez, every zip entry gets a fixed timestamp, so identical arrays give
     identical bytes (same scenario, same seed: bit-identical outputs).
     """
-    with zipfile.ZipFile(path, "w") as zf:
-        for name in sorted(arrays):
-            buf = io.BytesIO()
-            np.lib.format.write_array(buf, np.asanyarray(arrays[name]), allow_pickle=False)
-            data = buf.getbuffer()
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            probe = data[:PROBE_BYTES]
-            if len(zlib.compress(probe, 1)) < DEFLATE_BELOW * len(probe):
-                info.compress_type = zipfile.ZIP_DEFLATED
-                zf.writestr(info, data, compresslevel=1)
-            else:
-                info.compress_type = zipfile.ZIP_STORED
-                zf.writestr(info, data)
+    with open(path, "wb") as fh:
+        sink = _HashingSink(fh)
+        with zipfile.ZipFile(sink, "w") as zf:
+            for name in sorted(arrays):
+                array = np.asarray(arrays[name])
+                if not array.flags.c_contiguous:
+                    array = array.copy(order="C")
+                if array.dtype.hasobject:
+                    raise ValueError(f"{name}: object arrays are not written")
+                header = _npy_header(array)
+                data = memoryview(array.reshape(-1).view(np.uint8)) if array.nbytes else b""
+                info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+                info.file_size = len(header) + array.nbytes  # zip64 decided up front
+                probe = header + bytes(data[:max(0, PROBE_BYTES - len(header))])
+                if len(zlib.compress(probe, 1)) < DEFLATE_BELOW * len(probe):
+                    info.compress_type = zipfile.ZIP_DEFLATED
+                    info._compresslevel = 1  # what writestr(compresslevel=1) sets
+                else:
+                    info.compress_type = zipfile.ZIP_STORED
+                with zf.open(info, "w") as entry:
+                    entry.write(header)
+                    entry.write(data)
+    return sink.sha256.hexdigest()
 
 
 def load(path: str | Path) -> dict[str, np.ndarray]:

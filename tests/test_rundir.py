@@ -4,6 +4,7 @@ writes (a swarm's included) reads back."""
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import shutil
@@ -186,15 +187,24 @@ def test_generated_headers_never_allocate_or_crash(good, tmp_path_factory, key, 
 
 def test_the_trajectory_stores_what_does_not_compress_and_loads_with_numpy(tmp_path):
     """trajectory.npz: entries that deflate well (NaN, zeros, flags) are deflated, the
-    trajectories themselves stored; numpy.load reads every array back exactly; two saves
-    of the same arrays are the same bytes."""
+    trajectories themselves stored; numpy.load reads every array back exactly, each
+    entry the bytes numpy.save writes; two saves of the same arrays are the same bytes, and
+    the digest save returns is the file's SHA-256."""
     rng = np.random.default_rng(0)
     arrays = {"noisy": rng.normal(size=(4000, 9, 2)), "nan": np.full((4000, 9, 2), np.nan),
               "zeros": np.zeros((4000, 9, 2)), "flags": np.zeros((4000, 9), bool),
               "names": np.array(["leader_1", "follower_2"]), "steps": np.array(4000)}
-    log.save(tmp_path / "a.npz", arrays)
+    arrays["fortran"] = np.asfortranarray(rng.normal(size=(50, 3)))
+    arrays["strided"] = rng.normal(size=(100, 4))[::3]
+    digest = log.save(tmp_path / "a.npz", arrays)
     log.save(tmp_path / "b.npz", arrays)
     assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+    assert digest == hashlib.sha256((tmp_path / "a.npz").read_bytes()).hexdigest()
+    with zipfile.ZipFile(tmp_path / "a.npz") as zf:
+        for name, value in arrays.items():
+            npy = io.BytesIO()
+            np.save(npy, np.ascontiguousarray(value) if value.ndim else value)
+            assert zf.read(f"{name}.npy") == npy.getvalue(), name
     with zipfile.ZipFile(tmp_path / "a.npz") as zf:
         kinds = {i.filename[:-4]: i.compress_type for i in zf.infolist()}
     assert kinds["noisy"] == zipfile.ZIP_STORED

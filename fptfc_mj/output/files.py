@@ -425,15 +425,17 @@ def write_text(path: Path, text: str) -> None:
     write_via(path, lambda tmp: tmp.write_text(text))
 
 
-def write_via(path: Path, writer) -> None:
+def write_via(path: Path, writer):
     """``writer(tmp)`` writes the file at a temporary name beside ``path``, which is then
-    renamed to ``path`` (a reader never sees a half-written file); the temporary file is
-    removed if ``writer`` fails, and an OSError that names no file names ``path``."""
+    renamed to ``path`` (a reader never sees a half-written file); returns what ``writer``
+    returned. The temporary file is removed if ``writer`` fails, and an OSError that names
+    no file names ``path``."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(3)}.tmp")
     try:
-        writer(tmp)
+        result = writer(tmp)
         os.replace(tmp, path)
+        return result
     except OSError as exc:
         if exc.filename is None or os.fspath(exc.filename) == os.fspath(tmp):
             exc.filename = str(path)        # the file the user knows, not its temporary name

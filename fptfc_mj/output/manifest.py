@@ -167,13 +167,19 @@ def canonical_source(source: str | None) -> str | None:
 
 
 def build(sc: Scenario, folder: Path, *, source: str | None, overrides: list[str],
-          complete: bool, plant: str = "mujoco") -> dict:
-    """The manifest of the run in ``folder`` (hashes of every file already written)."""
+          complete: bool, plant: str = "mujoco", hashed: dict[str, str] | None = None
+          ) -> dict:
+    """The manifest of the run in ``folder`` (hashes of every file already written).
+
+    ``hashed``: SHA-256 digests (hex) of files of ``folder``, by name, that their writer
+    took of the very bytes it wrote (:func:`fptfc_mj.trajectory.save`), so that they are
+    not read back; every other file is read and hashed here.
+    """
     from fptfc_mj.output.files import MARKER
 
-    files = {p.name: sha256(p) for p in sorted(Path(folder).iterdir())
+    hashed = hashed or {}
+    files = {p.name: hashed.get(p.name) or sha256(p) for p in sorted(Path(folder).iterdir())
              if p.is_file() and p.name not in ("manifest.json", "metrics.json", MARKER)}
-    model = Path(folder) / "model.xml"
     return {
         "scenario": to_dict(sc),
         "scenario_file": canonical_source(source),
@@ -185,6 +191,6 @@ def build(sc: Scenario, folder: Path, *, source: str | None, overrides: list[str
         "platform": platform_info(),
         "lock": {"file": "fptfc_mj/lock.txt", "differences": lock_differences()},
         "git_revision": git_revision(),
-        "model_sha256": sha256(model) if model.exists() else None,
+        "model_sha256": files.get("model.xml"),
         "files_sha256": files,
     }
