@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -625,17 +626,54 @@ def test_a_file_size_limit_on_the_encoder_is_the_disks_error(tmp_path, monkeypat
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
 
 
+def test_a_full_disk_while_the_trajectory_is_written_beside_the_metrics_publishes_nothing(
+        tmp_path, monkeypatch, restore_signals, capsys):
+    """trajectory.npz is written in a thread beside the metrics: a full disk there (half a
+    file written, then ENOSPC) is the command's one-line error naming the file, exit 4,
+    after the metrics finished; nothing published, no staging folder left."""
+    import errno
+
+    out = tmp_path / "r"
+    argv = ["run", str(PAPER), "--horizon", "0.5", "--no-video", "--no-figures",
+            "--no-report", "--quiet", "--out", str(out)]
+    assert cli.main(argv) == 0
+    before = _files(out)
+    judged = []
+    real_compute = runner.metrics.compute
+
+    def compute(*args, **kwargs):
+        judged.append(1)
+        return real_compute(*args, **kwargs)
+
+    def full(path, arrays):
+        Path(path).write_bytes(b"PK" * 1000)
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+
+    monkeypatch.setattr(runner.metrics, "compute", compute)
+    monkeypatch.setattr(runner.log, "save", full)
+    capsys.readouterr()
+    assert cli.main(argv) == 4
+    assert error_lines(capsys.readouterr().err) == [
+        f"fptfc-mj: error: the disk is full writing {out}/trajectory.npz: No space left on "
+        "device; nothing was published (a previous run in the folder is kept)"]
+    assert judged == [1]
+    assert _files(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+
+
 # ------------------------------------------------------------ signals while the outputs are written
 
 @pytest.mark.parametrize("module,name,where", [
-    ("fptfc_mj.trajectory", "save", "while writing the trajectory"),
-    ("fptfc_mj.output.metrics", "compute", "while computing the metrics"),
+    ("fptfc_mj.trajectory", "save", "while writing the trajectory and computing the metrics"),
+    ("fptfc_mj.output.metrics", "compute",
+     "while writing the trajectory and computing the metrics"),
     ("fptfc_mj.output.manifest", "build", "while writing the outputs")])
 def test_a_signal_while_the_outputs_are_written_shows_in_the_exit_code(
         module, name, where, tmp_path, monkeypatch, restore_signals, capsys):
     """A real SIGTERM to the command while it writes trajectory.npz, computes the metrics
-    or writes the manifest: exit 143, the run published as incomplete beside the complete
-    one before it (README, "Checking a scenario, exit codes")."""
+    (the two beside each other) or writes the manifest: exit 143, the run published as
+    incomplete beside the complete one before it (README, "Checking a scenario, exit
+    codes")."""
     import importlib
 
     out = tmp_path / "r"

@@ -9,6 +9,7 @@ import os
 import re
 import shutil
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -163,7 +164,10 @@ class RunFolder:
 
     1. ``simulate``: the run and its companions, REPORT.md's attack-free reference and
        Fig. 8's T_phi variants (:func:`simulate`);
-    2. ``write``: ``trajectory.npz`` and ``model.xml``;
+    2. ``write``: ``trajectory.npz`` (its SHA-256 taken as it is written) and
+       ``model.xml``, in a thread beside ``judge`` (zlib, the hash and the file writes
+       release the GIL, as the metrics' array code does): the two overlap on a second
+       core, and their times in ``timing.phases`` overlap too;
     3. ``judge``: the metrics, and the attack's effect against the reference run;
     4. ``draw``: Figures 1-16 and their INDEX.md. With an MP4 to render and a second
        core, in a child process started by module path right after the simulation, so
@@ -200,6 +204,8 @@ class RunFolder:
         self.video_stats: dict | None = None
         self.complete, self.error = True, None
         self._late = None
+        self._writer: _Beside | None = None
+        self.sha256: dict[str, str] = {}
 
     # ------------------------------------------------------------------ the phases
     def run(self) -> RunOutcome:
@@ -212,6 +218,7 @@ class RunFolder:
                 self.draw(beside=True)
             self.write()
             self.judge()
+            self.finish_writing()
             if self.figures and not beside:
                 self.draw(beside=False)
             if self.video:
@@ -238,11 +245,23 @@ class RunFolder:
                   "figures", file=sys.stderr, flush=True)
 
     def write(self) -> None:
-        with self._phase("write", "writing trajectory.npz and model.xml"):
-            files.write_via(self.staging / "trajectory.npz",
-                            lambda tmp: log.save(tmp, self.result.arrays))
+        """Start writing trajectory.npz and model.xml in a thread (:meth:`finish_writing`
+        joins it)."""
+        self.feedback.status("writing trajectory.npz and model.xml (beside the metrics)")
+        self._writer = _Beside(self._write, "fptfc-mj: write")
+
+    def _write(self) -> None:
+        with self._phase("write"):
+            self.sha256["trajectory.npz"] = files.write_via(
+                self.staging / "trajectory.npz", lambda tmp: log.save(tmp, self.result.arrays))
             files.write_text(self.staging / "model.xml", self.result.scene.xml)
-        self._stopped("while writing the trajectory")
+
+    def finish_writing(self) -> None:
+        """Wait for the write phase; what it raised is raised here. A stop that came
+        during it or the judge phase beside it is seen here."""
+        writer, self._writer = self._writer, None
+        writer.join()
+        self._stopped("while writing the trajectory and computing the metrics")
 
     def judge(self) -> None:
         with self._phase("judge", "computing the metrics"):
@@ -256,7 +275,6 @@ class RunFolder:
                 if flipped is not None:
                     self.m["overall"].update(metrics.observer_models_effect(
                         r.arrays, flipped, clean, self.sc))
-        self._stopped("while computing the metrics")
 
     def draw(self, *, beside: bool) -> None:
         if self._stopped("before the figures") or self.result.arrays["t"].size == 0:
@@ -334,7 +352,7 @@ class RunFolder:
                       f"'{self.sc.name}' ({self.sc.controller.kind})")
         files.write_json(self.staging / "manifest.json", manifest.build(
             self.sc, self.staging, source=self.source, overrides=self.overrides,
-            complete=self.complete, plant=self.plant))
+            complete=self.complete, plant=self.plant, hashed=self.sha256))
         return judged
 
     # ------------------------------------------------------------------ helpers
@@ -342,6 +360,8 @@ class RunFolder:
         """The staging folder (and a figures process) go: nothing is published."""
         if self.drawing is not None:
             self.drawing.cancel()
+        if self._writer is not None:        # its files go with the folder, once written
+            self._writer.wait()
         shutil.rmtree(self.staging, ignore_errors=True)
 
     def _where(self, exc: OSError) -> OSError:
@@ -382,6 +402,30 @@ class RunFolder:
             self.complete, self.error = False, reason
         elif self.error is None:
             self.error = reason
+
+
+class _Beside:
+    """``fn()`` in a thread of its own, started at once; :meth:`join` waits for it and
+    raises what it raised."""
+
+    def __init__(self, fn, name: str):
+        self._fn, self._raised = fn, None
+        self._thread = threading.Thread(target=self._body, name=name, daemon=True)
+        self._thread.start()
+
+    def _body(self) -> None:
+        try:
+            self._fn()
+        except BaseException as exc:  # noqa: BLE001  (raised again by join)
+            self._raised = exc
+
+    def wait(self) -> None:
+        self._thread.join()
+
+    def join(self) -> None:
+        self.wait()
+        if self._raised is not None:
+            raise self._raised
 
 
 def _later(stop_flag):
