@@ -270,3 +270,34 @@ def test_the_signal_tables_over_a_run_grid_outlive_tables_over_other_grids(monke
         held = list(signals._cache.values())
         assert len(held) <= signals.CACHE_ENTRIES
         assert sum(v.nbytes for v in held) <= signals.CACHE_TOTAL_BYTES
+
+
+def test_formation_spacing_is_the_plain_loops_minimum_bit_for_bit_across_chunks(monkeypatch):
+    """The pairwise path, chunked (a chunk of a few samples), against a plain loop of
+    sqrt(dx^2 + dy^2) over every sample and pair of the offsets: the same float, exactly."""
+    rng = np.random.default_rng(5)
+    offsets = rng.normal(size=(37, 6, 2))
+    best = math.inf
+    for k in range(offsets.shape[0]):
+        for i in range(6):
+            for j in range(i + 1, 6):
+                dx = float(offsets[k, i, 0]) - float(offsets[k, j, 0])
+                dy = float(offsets[k, i, 1]) - float(offsets[k, j, 1])
+                best = min(best, math.sqrt(dx * dx + dy * dy))
+    for chunk in (2**22, 15 * 4, 15):            # every sample at once; 4 samples; 1 sample
+        monkeypatch.setattr(metrics, "SPACING_CHUNK", chunk)
+        assert metrics.formation_spacing(None, None, offsets) == best
+
+
+def test_a_phase_of_contiguous_samples_is_a_view_of_the_same_values():
+    """metrics' phase selection: a slice where the mask is one run of samples (the same
+    values, in the same order, as the mask selects), the mask itself otherwise."""
+    t = np.arange(100) * 0.1
+    x = np.random.default_rng(2).normal(size=(100, 7))
+    for mask in (t >= 2.0, (t >= 2.0) & (t < 5.0), t < 9.95, t >= 0.0):
+        sel = metrics._samples(mask)
+        assert isinstance(sel, slice)
+        np.testing.assert_array_equal(x[sel], x[mask], strict=True)
+    gaps = (t < 2.0) | (t >= 5.0)
+    assert metrics._samples(gaps) is gaps
+    assert metrics._samples(np.zeros(100, bool)).dtype == bool

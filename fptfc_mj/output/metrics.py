@@ -142,7 +142,7 @@ def errors(arrays: dict, sc: Scenario) -> dict[str, np.ndarray]:
         "zeta": np.stack([r1 - r_hat[..., 0], r2 - r_hat[..., 1]], axis=-1),  # (K, N, 2, 2)
         "r": np.stack([r1, r2], axis=-1),                                # (K, N, 2, 2)
         "u_norm": _norm(a["u_cmd"][:, fi]),
-        "clipped": a["clipped"][:, fi].any(axis=-1),
+        "clipped": _either(a["clipped"][:, fi]),
     }
 
 
@@ -177,14 +177,20 @@ def formation_spacing(sc: Scenario, t: np.ndarray, offsets: np.ndarray | None = 
     if R < 2 or K == 0:
         return float("inf")
     if R <= SPACING_PAIRWISE_ROBOTS:
-        i, j = np.triu_indices(R, 1)
-        rows = max(1, SPACING_CHUNK // i.size)
-        x, y = np.ascontiguousarray(offsets[..., 0]), np.ascontiguousarray(offsets[..., 1])
+        rows = max(1, SPACING_CHUNK // (R * (R - 1) // 2))
+        x, y = offsets[..., 0], offsets[..., 1]
         best = np.inf
         for a in range(0, K, rows):
-            dx = x[a:a + rows, i] - x[a:a + rows, j]                      # (rows, P)
-            dy = y[a:a + rows, i] - y[a:a + rows, j]
-            best = min(best, float(np.sqrt(np.min(dx * dx + dy * dy))))
+            xa, ya = x[a:a + rows], y[a:a + rows]
+            nearest = np.inf                  # over the chunk's pairs; NaN if one is NaN
+            for m in range(R - 1):            # robot m against every robot after it
+                dx = xa[:, m:m + 1] - xa[:, m + 1:]                          # (rows, R-m-1)
+                dy = ya[:, m:m + 1] - ya[:, m + 1:]
+                dx *= dx
+                dy *= dy
+                dx += dy
+                nearest = np.minimum(nearest, np.min(dx))
+            best = min(best, float(np.sqrt(nearest)))
         return best
     import scipy.spatial
 
@@ -357,14 +363,14 @@ def compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None = None,
                   "after_attack": t >= off}
 
     def per(values, reducer, mask):
-        return reducer(values[mask]) if mask.any() else np.nan
+        return reducer(values[_samples(mask)]) if mask.any() else np.nan
 
     def each(values, reducer, mask=None):
         """``reducer`` over the samples in ``mask`` (None: every sample) of each follower's
         column of ``values`` (K, N): (N,), NaN where there is no sample. Each follower's
         samples are one contiguous row, reduced as that column alone would be (the same
         pairwise sums, bit for bit)."""
-        rows = np.ascontiguousarray((values if mask is None else values[mask]).T)
+        rows = np.ascontiguousarray((values if mask is None else values[_samples(mask)]).T)
         if rows.shape[-1] == 0:
             return np.full(rows.shape[0], np.nan)
         return reducer(rows, axis=-1)
@@ -529,6 +535,17 @@ def null_reasons(overall: dict, followers: dict, t: np.ndarray, sc: Scenario, ph
             if value is None:
                 out[f"followers.{follower}.{name}"] = reason(name)
     return out
+
+
+def _samples(mask: np.ndarray) -> slice | np.ndarray:
+    """The samples of a (K,) ``mask``: a slice where they are one contiguous run (every
+    phase of a run is: after T_phi, before, during and after the attack), so that
+    selecting them is a view, not a copy, of the same values in the same order; the mask
+    itself otherwise."""
+    idx = np.flatnonzero(mask)
+    if idx.size and idx[-1] - idx[0] + 1 == idx.size:
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return mask
 
 
 def _rms_all(x: np.ndarray) -> float:
