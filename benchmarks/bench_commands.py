@@ -43,8 +43,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper.yaml"
 QUIET = ["--no-video", "--no-figures", "--no-report", "--quiet"]
-HORIZONS = (2.0, 20.0)
-"""The two horizons of the per-step figure, s."""
+HORIZONS = (2.0, 40.0)
+"""The two horizons of the per-step figure, s: 38 000 steps between them, so that the
+start-up noise of two processes (±0.2 s on a shared machine) moves it by ±5 µs."""
 WATCHED = ("matplotlib", "scipy.spatial", "optuna", "fptfc_mj.output.video", "imageio",
            "imageio_ffmpeg", "dm_control", "scipy", "numba", "llvmlite")
 """Packages whose import by the smallest run is reported."""
@@ -200,13 +201,14 @@ def main() -> None:
                            "steps": [steps[h] for h in HORIZONS],
                            "us_per_step_from_outside": per_step, "mj_step_us": mj,
                            "ratio": per_step / mj,
-                           "phases_20s": timing[HORIZONS[1]]["phases"],
+                           "phases_long": timing[HORIZONS[1]]["phases"],
                            "us_per_step_by_phase": parts}
         print(f"run --no-video --no-figures --no-report: {walls[HORIZONS[0]]:.2f} s at "
               f"{HORIZONS[0]:g} s, {walls[HORIZONS[1]]:.2f} s at {HORIZONS[1]:g} s: "
               f"{per_step:.1f} µs per simulated step from outside; mj_step {mj:.2f} µs: "
               f"{per_step / mj:.2f} x")
-        print("    per simulated step, by phase (20 s run less 2 s run): "
+        print(f"    per simulated step, by phase ({HORIZONS[1]:g} s run less "
+              f"{HORIZONS[0]:g} s run; write and judge overlap): "
               + ", ".join(f"{k} {v:.1f} µs" for k, v in parts.items()))
 
         # the compiled="auto" threshold: one physics step below it and at it
@@ -256,7 +258,7 @@ def main_job(tmp: Path, horizon: float | None) -> dict:
     cmd = _cli("run", str(PAPER), "--out", str(folder), "--quiet")
     if horizon is not None:
         cmd += ["--horizon", str(horizon)]
-    xml = tmp / "h20" / "model.xml"          # the paper's scene (the job writes the same)
+    xml = tmp / f"h{HORIZONS[1]:g}" / "model.xml"   # the paper's scene (the job writes it too)
     bare_cmd = [sys.executable, "-c", BARE, str(xml), str(sc.video.width),
                 str(sc.video.height), str(frames)]
     before = _time(bare_cmd)

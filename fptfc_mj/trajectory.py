@@ -97,8 +97,11 @@ class TrajectoryLog:
         return out
 
 
-PROBE_BYTES = 1 << 16
-"""How much of an array :func:`save` deflates to decide whether deflating it pays."""
+PROBE_BYTES = 1 << 14
+"""How much of an array :func:`save` deflates to decide whether deflating it pays: its
+``.npy`` header and :data:`PROBE_PIECES` pieces spread over its bytes (an array that is
+mostly NaN, zeros or flags is so over the whole run, not only at its start)."""
+PROBE_PIECES = 4
 DEFLATE_BELOW = 1 / 3
 """An array is deflated when its probe shrinks below this fraction, else stored."""
 
@@ -140,19 +143,31 @@ def _npy_header(array: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
+def _probe(header: bytes, data) -> bytes:
+    """What :func:`save` deflates to judge an entry: ``header`` and :data:`PROBE_PIECES`
+    evenly spaced pieces of ``data``, :data:`PROBE_BYTES` in all (all of it when shorter)."""
+    room = max(0, PROBE_BYTES - len(header))
+    if len(data) <= room:
+        return header + bytes(data)
+    piece = room // PROBE_PIECES
+    starts = [i * (len(data) - piece) // (PROBE_PIECES - 1) for i in range(PROBE_PIECES)]
+    return header + b"".join(bytes(data[s:s + piece]) for s in starts)
+
+
 def save(path: Path, arrays: dict[str, np.ndarray]) -> str:
     """Write ``arrays`` as an npz that numpy.load reads; returns the file's SHA-256 (hex),
     taken while it is written.
 
-    Each array is an uncompressed ``.npy`` entry of the zip unless deflating the first
-    :data:`PROBE_BYTES` of it (zlib level 1) leaves less than :data:`DEFLATE_BELOW`: the
-    arrays that are mostly NaN, zeros or flags (a leader's estimates, the attack signals
-    of unattacked robots, ``clipped``) shrink 30-1000x at a few ms per MB, while the
-    trajectories themselves shrink by 10-25% at ~50 ms per MB, several times the step
-    loop's cost. (The paper's 20 s run: 36 MB written in ~0.1 s, against 27 MB in
-    ~1.1 s with every entry deflated.) An array's bytes go from its own memory to the
-    file (no copy of the ``.npy`` in between), each entry's CRC-32 and the file's SHA-256
-    computed on the way (:class:`_HashingSink`).
+    Each array is an uncompressed ``.npy`` entry of the zip unless deflating
+    :data:`PROBE_BYTES` of it (:func:`_probe`, zlib level 1) leaves less than
+    :data:`DEFLATE_BELOW`: the arrays that are mostly NaN, zeros or flags (a leader's
+    estimates, the attack signals of unattacked robots, ``clipped``) shrink 30-1000x at
+    ~2 ms per MB, while the trajectories themselves shrink by 10-25% at ~30 ms per MB,
+    several times the step loop's cost. An array's bytes go from its own memory to the
+    file (no copy of the ``.npy`` in between); each entry's CRC-32 and the file's SHA-256
+    are computed on the way (:class:`_HashingSink`). The paper's 40 s run: 83 MB in
+    ~0.2 s, a third of it deflating the NaN and zero arrays, a quarter each the CRCs and
+    the hash.
 
     Unlike numpy.savez, every zip entry gets a fixed timestamp, so identical arrays give
     identical bytes (same scenario, same seed: bit-identical outputs).
@@ -170,7 +185,7 @@ def save(path: Path, arrays: dict[str, np.ndarray]) -> str:
                 data = memoryview(array.reshape(-1).view(np.uint8)) if array.nbytes else b""
                 info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
                 info.file_size = len(header) + array.nbytes  # zip64 decided up front
-                probe = header + bytes(data[:max(0, PROBE_BYTES - len(header))])
+                probe = _probe(header, data)
                 if len(zlib.compress(probe, 1)) < DEFLATE_BELOW * len(probe):
                     info.compress_type = zipfile.ZIP_DEFLATED
                     info._compresslevel = 1  # what writestr(compresslevel=1) sets
