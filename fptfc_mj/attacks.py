@@ -23,16 +23,16 @@ followers, 2) for broadcasts; ``batch`` indexes the variants of a sweep that ste
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
 
+from fptfc_mj.draws import Blocks
 from fptfc_mj.method import _compile
 from fptfc_mj.scenario.derived import derived
-from fptfc_mj.stage import Kernel
 from fptfc_mj.scenario.schema import ATTACK_KINDS, AXES, Attack
+from fptfc_mj.stage import GO, Kernel
 
 #: bits of the trajectory's ``attack_active`` labels
 ACTIVE_BITS = {"actuator": 1, "sensor": 2, "broadcast": 4}
@@ -50,8 +50,21 @@ from fptfc_mj.scenario.waveforms import (  # noqa: E402,F401  (their home: wavef
 # --------------------------------------------------------------------------- scheduling
 
 
+ADD, REPLAY, DELAY, DROP = 0, 1, 2, 3
+"""What an injection does to the signal (:attr:`Injection.code`): adds its table's value
+(the waveform kinds, noise, Bernoulli), plays back its recording (replay), delivers an
+earlier broadcast (delay), holds the last delivered one (drop)."""
+
+
 class Injection:
     """One scheduled attack of one variant: what it adds to the clean signal at step k.
+
+    Its numbers per control step (whether it is on, the waveform's or a random draw's
+    value, a drop's loss, a replay's slots) are drawn into tables of
+    :data:`~fptfc_mj.stage.CHUNK` steps (:class:`~fptfc_mj.draws.Blocks`, in step order:
+    the draws a per-step ``rng`` call gives), which the stages' ``apply`` and their kernels
+    both read. A replay records into :attr:`tape` (slot by step: a step run twice writes
+    the same slot).
 
     Args:
         spec: the scenario's attack entry.
@@ -59,9 +72,11 @@ class Injection:
             followers for broadcasts), one per attacked robot.
         dt: control step, s (t_k = k dt).
         seed: seed of the random kinds (a SeedSequence entropy).
+        records: whether its stage records the clean signal (a broadcast replay records
+            nothing and adds zero).
     """
 
-    def __init__(self, spec: Attack, rows: np.ndarray, dt: float, seed):
+    def __init__(self, spec: Attack, rows: np.ndarray, dt: float, seed, records: bool = True):
         self.spec = spec
         self.rows = np.asarray(rows, int)
         self.cols = np.array([AXES.index(a) for a in spec.axes], int)
@@ -75,23 +90,72 @@ class Injection:
             self.plugin = registry.attacks.make(spec.kind, spec, self.rows, dt, self.rng)
         self.period = max(1, int(round(spec.period / dt))) if spec.period > 0 else 1
         self.delay_steps = int(round(spec.delay / dt))
+        self.code = {"replay": REPLAY if records else ADD, "delay": DELAY,
+                     "drop": DROP}.get(spec.kind, ADD)
+        shape = (self.rows.size, self.cols.size)
+        self.tape = np.zeros((_taped_steps(spec, dt) if self.code == REPLAY else 0,) + shape)
         self.on = False
-        self.recorded: list[np.ndarray] = []
         self.k_start = None
+        self._taped = 0
         self.idx = (self.rows[:, None], self.cols[None, :])
+        self.table = None if self.plugin is not None else Blocks(
+            [(), shape, (), (), ()], [bool, float, bool, np.int64, np.int64], self._fill)
 
     def active(self, t: float) -> bool:
         return self.spec.start <= t < self.spec.stop
 
-    def record(self, t: float, clean: np.ndarray) -> None:
+    def ready(self, k0: int, k1: int) -> None:
+        if self.table is not None:
+            self.table.ready(k0, k1)
+
+    def on_at(self, k: int) -> bool:
+        """Whether the attack acts at step k (inside its window)."""
+        if self.table is None:
+            return self.active(k * self.dt)
+        return bool(self.table.row(k)[0])
+
+    def _fill(self, k0: int, k1: int):
+        """The table of steps k0 .. k1-1: (on, value, lost, replay's slot played or -1,
+        replay's slot recorded or -1)."""
+        s, n = self.spec, k1 - k0
+        t = np.arange(k0, k1) * self.dt
+        on = (s.start <= t) & (t < s.stop)
+        value = np.zeros((n, self.rows.size, self.cols.size))
+        lost = np.zeros(n, bool)
+        play, rec = np.full(n, -1, np.int64), np.full(n, -1, np.int64)
+        hit = np.flatnonzero(on)
+        if self.k_start is None and hit.size:
+            self.k_start = k0 + int(hit[0])
+        if self.wave is not None:
+            value[hit] = self.wave_values(t[hit])[:, None, None]
+        elif s.kind == "noise":
+            value[hit] = self.rng.normal(0.0, s.amplitude, size=(hit.size,) + value.shape[1:])
+        elif s.kind == "bernoulli":
+            for i in hit:
+                if (k0 + i - self.k_start) % self.period == 0:
+                    self.on = bool(self.rng.random() < s.probability)
+                value[i] = s.amplitude if self.on else 0.0
+        elif s.kind == "drop":
+            lost[hit] = self.rng.random(hit.size) < s.probability
+        elif self.code == REPLAY:
+            taping = (s.record_start <= t) & (t < s.record_stop)
+            count = self._taped + np.cumsum(taping)
+            rec[taping] = count[taping] - 1
+            self._taped = int(count[-1])
+            for i in hit:
+                if count[i]:
+                    play[i] = (k0 + i - self.k_start) % count[i]
+        return on, value, lost, play, rec
+
+    def record(self, k: int, clean: np.ndarray) -> None:
         """Replay: keep the clean signal (rows, axes) inside the recording window."""
-        s = self.spec
-        if s.kind == "replay" and s.record_start <= t < s.record_stop:
-            self.recorded.append(clean[self.idx].copy())
+        if self.code == REPLAY:
+            slot = self.table.row(k)[4]
+            if slot >= 0:
+                self.tape[slot] = clean[self.idx]
 
     def wave_values(self, t):
-        """A waveform kind's value at t (a time or an array of times): the one evaluation
-        that :meth:`delta` and :meth:`ActuatorStage.table` share."""
+        """A waveform kind's value at t (a time or an array of times)."""
         return self.wave.waveform(np.asarray(t, float))
 
     def delta(self, k: int, t: float, clean: np.ndarray) -> np.ndarray:
@@ -100,28 +164,26 @@ class Injection:
         ``clean``: (robots or followers, 2) the signal of this variant before this attack.
         """
         s, shape = self.spec, (self.rows.size, self.cols.size)
-        if self.k_start is None:
-            self.k_start = k
-        if self.wave is not None:
-            return np.full(shape, float(self.wave_values(t)))
         if self.plugin is not None:
             out = np.asarray(self.plugin.delta(k, t, clean), float)
             if out.shape != shape:
                 raise ValueError(f"attack kind {s.kind!r} returned shape {out.shape}; expected "
                                  f"{shape} (attacked rows x axes)")
             return out
-        if s.kind == "noise":
-            return self.rng.normal(0.0, s.amplitude, size=shape)
-        if s.kind == "bernoulli":
-            if (k - self.k_start) % self.period == 0:
-                self.on = bool(self.rng.random() < s.probability)
-            return np.full(shape, s.amplitude if self.on else 0.0)
-        if s.kind == "replay":
-            if not self.recorded:
-                return np.zeros(shape)
-            played = self.recorded[(k - self.k_start) % len(self.recorded)]
-            return played - clean[self.idx]
-        raise ValueError(f"attack kind {s.kind!r} is not an additive injection")
+        if self.code in (DELAY, DROP):
+            raise ValueError(f"attack kind {s.kind!r} is not an additive injection")
+        _, value, _, play, _ = self.table.row(k)
+        if self.code == REPLAY:
+            return np.zeros(shape) if play < 0 else self.tape[play] - clean[self.idx]
+        return value
+
+
+def _taped_steps(spec: Attack, dt: float) -> int:
+    """The control steps of a replay's recording window."""
+    if spec.record_start is None or spec.record_stop is None:
+        return 0
+    t = np.arange(int(np.ceil(spec.record_stop / dt)) + 2) * dt
+    return int(((spec.record_start <= t) & (t < spec.record_stop)).sum())
 
 
 def _seed(sc, index: int, attack: Attack):
@@ -141,7 +203,8 @@ def schedule(scenarios: Sequence, target: str, dt: float) -> list[list[Injection
                 rows = [followers.index(n) for n in attack.robots]
             else:
                 rows = [n - 1 for n in attack.robots]
-            inj.append(Injection(attack, np.array(rows), dt, _seed(sc, i, attack)))
+            inj.append(Injection(attack, np.array(rows), dt, _seed(sc, i, attack),
+                                 records=target != "broadcast"))
         out.append(inj)
     return out
 
@@ -150,12 +213,265 @@ def _flag(active: np.ndarray, b: int, rows: np.ndarray) -> None:
     active[b, rows] = True
 
 
-class ActuatorStage:
-    """The loop's ``attack`` stage: omega (batch, R, 2) for the commands mu of step k."""
+# --------------------------------------------------------------------------- kernels
+
+
+class InjectionView(NamedTuple):
+    """A stage's injections for its kernel, flattened in the order its ``apply`` walks
+    them (variant by variant, then the scenario's order): op i of variant ``variant[i]``."""
+
+    k0: int
+    """the first step of the tables' rows"""
+    variant: np.ndarray
+    code: np.ndarray
+    """(ops,) :data:`ADD`, :data:`REPLAY`, :data:`DELAY` or :data:`DROP`"""
+    rows: np.ndarray
+    """(ops, most rows) int64, the first ``nrows[i]`` used"""
+    nrows: np.ndarray
+    cols: np.ndarray
+    """(ops, 2) int64 axes, the first ``ncols[i]`` used"""
+    ncols: np.ndarray
+    which: np.ndarray
+    """(ops,) the broadcast state an additive op corrupts (0 position, 1 velocity)"""
+    back: np.ndarray
+    """(ops,) a delay's steps"""
+    on: np.ndarray
+    """(k1 - k0, ops) bool"""
+    value: np.ndarray
+    """(k1 - k0, ops, most rows, 2)"""
+    lost: np.ndarray
+    """(k1 - k0, ops) bool"""
+    play: np.ndarray
+    """(k1 - k0, ops) int64"""
+    rec: np.ndarray
+    """(k1 - k0, ops) int64"""
+    tape: np.ndarray
+    """(ops, longest recording, most rows, 2): the replays' recordings (shared with apply)"""
+    delta: np.ndarray
+    """(B, R, 2) scratch: what the sensor attacks add"""
+    active: np.ndarray
+    """(B, R or N) bool scratch"""
+    bit: np.uint8
+    followers: np.ndarray
+    """(N,) int64 robot of each follower"""
+    history: np.ndarray
+    """(slots, B, N, 2, 2) the broadcasts sent (slot k % slots; shared with apply)"""
+    held: np.ndarray
+    """(2, B, N, 2, 2) what was delivered at the last two steps (slot k % 2)"""
+    out: np.ndarray
+    """(B, N, 2, 2) scratch: the broadcasts delivered"""
+
+
+class _Packed:
+    """A stage's injections as the arrays of :class:`InjectionView`; each injection's
+    tape becomes a view of the packed one (apply and kernel record into the same)."""
+
+    def __init__(self, per_variant):
+        self.ops = [(b, inj) for b, v in enumerate(per_variant) for inj in v]
+        n = len(self.ops)
+        most = max([inj.rows.size for _, inj in self.ops], default=0)
+        longest = max([inj.tape.shape[0] for _, inj in self.ops], default=0)
+        self.most = most
+        i64 = np.int64
+        self.variant = np.array([b for b, _ in self.ops], i64)
+        self.code = np.array([inj.code for _, inj in self.ops], i64)
+        self.rows, self.cols = np.zeros((n, most), i64), np.zeros((n, 2), i64)
+        self.nrows = np.array([inj.rows.size for _, inj in self.ops], i64)
+        self.ncols = np.array([inj.cols.size for _, inj in self.ops], i64)
+        self.which = np.array([int(inj.spec.state == "velocity") for _, inj in self.ops], i64)
+        self.back = np.array([inj.delay_steps for _, inj in self.ops], i64)
+        self.tape = np.zeros((n, longest, most, 2))
+        for i, (_, inj) in enumerate(self.ops):
+            nr, nc = inj.rows.size, inj.cols.size
+            self.rows[i, :nr], self.cols[i, :nc] = inj.rows, inj.cols
+            taped = self.tape[i, :inj.tape.shape[0], :nr, :nc]
+            taped[...] = inj.tape
+            inj.tape = taped
+
+    def plugins(self) -> str | None:
+        kinds = sorted({inj.spec.kind for _, inj in self.ops if inj.plugin is not None})
+        return f"attack kind {', '.join(kinds)} is a registered kind: it offers no kernel" \
+            if kinds else None
+
+    def view(self, k0: int, k1: int, bit: int, followers, delta, active, history, held, out):
+        n, ops = max(0, k1 - k0), len(self.ops)
+        on, lost = np.zeros((n, ops), bool), np.zeros((n, ops), bool)
+        value = np.zeros((n, ops, self.most, 2))
+        play, rec = np.full((n, ops), -1, np.int64), np.full((n, ops), -1, np.int64)
+        for i, (_, inj) in enumerate(self.ops):
+            o, v, lo, p, r = inj.table.rows(k0, k1)
+            on[:, i], lost[:, i], play[:, i], rec[:, i] = o, lo, p, r
+            value[:, i, :v.shape[1], :v.shape[2]] = v
+        return InjectionView(int(k0), self.variant, self.code, self.rows, self.nrows, self.cols,
+                             self.ncols, self.which, self.back, on, value, lost, play, rec,
+                             self.tape, delta, active, np.uint8(bit),
+                             np.asarray(followers, np.int64), history, held, out)
+
+
+_NONE3, _NONE4, _NONE5 = np.zeros((0, 0, 2)), np.zeros((0, 0, 2, 2)), np.zeros((0, 0, 0, 2, 2))
+
+
+@_compile.helper
+def _record(view, row, clean):
+    """The replays' recordings of step ``row`` of the tables from ``clean`` (B, R, 2)."""
+    for op in range(view.code.size):
+        slot = view.rec[row, op]
+        if slot >= 0:
+            b = view.variant[op]
+            for i in range(view.nrows[op]):
+                for j in range(view.ncols[op]):
+                    view.tape[op, slot, i, j] = clean[b, view.rows[op, i], view.cols[op, j]]
+
+
+@_compile.helper
+def _injected(view, row, op, i, j, clean):
+    """What op adds at its (row i, axis j): its table's value, or a replay's recording less
+    ``clean`` (zero before anything is recorded)."""
+    if view.code[op] == REPLAY:
+        slot = view.play[row, op]
+        if slot < 0:
+            return 0.0
+        return view.tape[op, slot, i, j] - clean
+    return view.value[row, op, i, j]
+
+
+@_compile.kernel
+def _actuator_attacks(k, bus, view):
+    """:meth:`ActuatorStage.omega` into ``bus.omega`` and the actuator labels."""
+    row = k - view.k0
+    omega = bus.omega
+    omega[...] = 0.0
+    _record(view, row, bus.u_cmd)
+    for op in range(view.code.size):
+        if not view.on[row, op]:
+            continue
+        b = view.variant[op]
+        for i in range(view.nrows[op]):
+            r = view.rows[op, i]
+            for j in range(view.ncols[op]):
+                c = view.cols[op, j]
+                omega[b, r, c] += _injected(view, row, op, i, j, bus.u_cmd[b, r, c])
+            bus.active[b, r] |= view.bit
+    return GO
+
+
+@_compile.kernel
+def _sensor_attacks(k, bus, view):
+    """:meth:`SensorStage.apply` on ``bus.w``, its truth into ``bus.sensor_error`` and the
+    sensor labels."""
+    row = k - view.k0
+    w, d, act = bus.w, view.delta, view.active
+    d[...] = 0.0
+    act[...] = False
+    _record(view, row, w)
+    for op in range(view.code.size):
+        if not view.on[row, op]:
+            continue
+        b = view.variant[op]
+        for i in range(view.nrows[op]):
+            r = view.rows[op, i]
+            for j in range(view.ncols[op]):
+                c = view.cols[op, j]
+                d[b, r, c] += _injected(view, row, op, i, j, w[b, r, c] + d[b, r, c])
+            act[b, r] = True
+    for b in range(w.shape[0]):
+        for r in range(w.shape[1]):
+            for a in range(2):
+                w[b, r, a] = w[b, r, a] + d[b, r, a]
+                bus.sensor_error[b, r, a] += d[b, r, a]
+            if act[b, r]:
+                bus.active[b, r] |= view.bit
+    return GO
+
+
+@_compile.kernel
+def _channel_attacks(k, bus, view):
+    """:meth:`ChannelStage.apply` on ``bus.recv0``/``recv1``, its truth into
+    ``bus.broadcast_error`` and the broadcast labels."""
+    row = k - view.k0
+    r0, r1, out, hist, held, act = bus.recv0, bus.recv1, view.out, view.history, view.held, \
+        view.active
+    B, N = r0.shape[0], r0.shape[1]
+    slots = hist.shape[0]
+    for b in range(B):
+        for m in range(N):
+            act[b, m] = False
+            for a in range(2):
+                out[b, m, a, 0] = r0[b, m, a]
+                out[b, m, a, 1] = r1[b, m, a]
+                if slots > 0:
+                    hist[k % slots, b, m, a, 0] = r0[b, m, a]
+                    hist[k % slots, b, m, a, 1] = r1[b, m, a]
+    for op in range(view.code.size):
+        if not view.on[row, op]:
+            continue
+        b, code = view.variant[op], view.code[op]
+        for i in range(view.nrows[op]):
+            r = view.rows[op, i]
+            act[b, r] = True
+            for j in range(view.ncols[op]):
+                c = view.cols[op, j]
+                if code == DELAY:
+                    src = (k - min(view.back[op], k)) % slots
+                    for n in range(2):
+                        out[b, r, c, n] = hist[src, b, r, c, n]
+                elif code == DROP:
+                    if view.lost[row, op] and k > 0:
+                        for n in range(2):
+                            out[b, r, c, n] = held[(k - 1) % 2, b, r, c, n]
+                else:
+                    out[b, r, c, view.which[op]] += view.value[row, op, i, j]
+    for b in range(B):
+        for m in range(N):
+            for a in range(2):
+                for n in range(2):
+                    held[k % 2, b, m, a, n] = out[b, m, a, n]
+                bus.broadcast_error[b, m, a, 0] += out[b, m, a, 0] - r0[b, m, a]
+                bus.broadcast_error[b, m, a, 1] += out[b, m, a, 1] - r1[b, m, a]
+                r0[b, m, a] = out[b, m, a, 0]
+                r1[b, m, a] = out[b, m, a, 1]
+            if act[b, m]:
+                bus.active[b, view.followers[m]] |= view.bit
+    return GO
+
+
+# --------------------------------------------------------------------------- stages
+
+
+class _Injecting:
+    """What the three stages share: their injections per variant, packed for a kernel."""
+
+    kernel_fn = None
+    target = ""
 
     def __init__(self, scenarios: Sequence, dt: float):
-        self.per_variant = schedule(scenarios, "actuator", dt)
+        self.per_variant = schedule(scenarios, self.target, dt)
         self.dt = dt
+        self.packed = _Packed(self.per_variant)
+
+    def ready(self, k0: int, k1: int) -> None:
+        """Each injection's tables of steps k0 .. k1-1 (drawn once per block)."""
+        for v in self.per_variant:
+            for inj in v:
+                inj.ready(k0, k1)
+
+    def kernel(self, what: str, ctx):
+        """The stage's kernel (:mod:`fptfc_mj.stage`): its ``apply`` over the tables of steps
+        ``ctx.k0`` .. ``ctx.k1 - 1``; a reason where an injection is a registered kind."""
+        why = self.packed.plugins()
+        if why is not None:
+            return why
+        return Kernel(type(self).kernel_fn, self._view(ctx))
+
+
+class ActuatorStage(_Injecting):
+    """The loop's ``attack`` stage: omega (batch, R, 2) for the commands mu of step k."""
+
+    kernel_fn = _actuator_attacks
+    target = "actuator"
+
+    def __init__(self, scenarios: Sequence, dt: float):
+        super().__init__(scenarios, dt)
         self.any = any(self.per_variant)
 
     def omega(self, k: int, u_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -165,94 +481,59 @@ class ActuatorStage:
         active = np.zeros(u_cmd.shape[:2], bool)
         if not self.any:
             return omega, active
+        self.ready(k, k + 1)
         for b, injections in enumerate(self.per_variant):
             for inj in injections:
-                inj.record(t, u_cmd[b])
-                if inj.active(t):
+                inj.record(k, u_cmd[b])
+                if inj.on_at(k):
                     omega[b][inj.idx] += inj.delta(k, t, u_cmd[b])
                     _flag(active, b, inj.rows)
         return omega, active
 
     def tabled(self) -> bool:
-        """Whether every injection is a waveform kind (no random stream, no recording, no
-        registered kind): omega is then a function of time alone (:meth:`table`)."""
+        """Whether every injection is a waveform kind (omega a function of time alone)."""
         return all(inj.wave is not None for v in self.per_variant for inj in v)
 
     def table(self, k0: int, k1: int, robots: int) -> tuple[np.ndarray, np.ndarray]:
-        """(omega (k1 - k0, batch, R, 2), active (k1 - k0, batch, R)) of steps k0 .. k1-1 at
-        once, as :meth:`omega` gives them step by step (waveform kinds only: :meth:`tabled`);
-        the fused step reads its rows."""
-        t = np.arange(k0, k1) * self.dt
-        omega = np.zeros((t.size, len(self.per_variant), robots, 2))
-        active = np.zeros((t.size, len(self.per_variant), robots), bool)
-        for b, injections in enumerate(self.per_variant):
-            for inj in injections:
-                on = (inj.spec.start <= t) & (t < inj.spec.stop)
-                if not on.any():
-                    continue
-                mine = omega[:, b]
-                mine[:, inj.rows[:, None], inj.cols[None, :]] += np.where(
-                    on, inj.wave_values(t), 0.0)[:, None, None]
-                active[:, b, inj.rows] |= on[:, None]
-        return omega, active
+        """(omega (k1 - k0, batch, R, 2), active (k1 - k0, batch, R)) of steps k0 .. k1-1,
+        :meth:`omega` step by step (waveform kinds: :meth:`tabled`)."""
+        u = np.zeros((len(self.per_variant), robots, 2))
+        steps = [self.omega(k, u) for k in range(k0, k1)]
+        return np.stack([o for o, _ in steps]), np.stack([a for _, a in steps])
+
+    def _view(self, ctx):
+        return self.packed.view(ctx.k0, ctx.k1, ACTIVE_BITS["actuator"], ctx.tables.followers,
+                                _NONE3, np.zeros((0, 0), bool), _NONE5, _NONE5, _NONE4)
 
 
-    def kernel(self, what: str, ctx):
-        """The stage kernel (:mod:`fptfc_mj.stage`): the rows of :meth:`table` for the
-        steps ``ctx.k0`` .. ``ctx.k1 - 1``; a reason where an injection is not a
-        waveform."""
-        if not self.tabled():
-            kinds = sorted({inj.spec.kind for v in self.per_variant for inj in v
-                            if inj.wave is None})
-            return f"actuator attacks of kind {', '.join(kinds)} have no table"
-        omega, active = self.table(ctx.k0, ctx.k1, ctx.bus.u.shape[1])
-        return Kernel(_actuator_stage, TableView(omega, active, ctx.k0,
-                                                 np.uint8(ACTIVE_BITS["actuator"])))
-
-
-class TableView(NamedTuple):
-    omega: np.ndarray
-    """(k1 - k0, B, R, 2)"""
-    active: np.ndarray
-    """(k1 - k0, B, R) bool"""
-    k0: int
-    bit: np.uint8
-
-
-@_compile.kernel
-def _actuator_stage(k, bus, view):
-    """Row k of the attack table: ``bus.omega`` and the actuator label."""
-    row = k - view.k0
-    bus.omega[...] = view.omega[row]
-    for b in range(bus.active.shape[0]):
-        for r in range(bus.active.shape[1]):
-            if view.active[row, b, r]:
-                bus.active[b, r] |= view.bit
-    return 0
-
-
-class SensorStage:
+class SensorStage(_Injecting):
     """A ``sensor_chain`` stage: spoofed position readings. After :meth:`apply`, ``delta``
     (batch, R, 2) holds what was added and ``active`` (batch, R) where an attack was on."""
 
-    def __init__(self, scenarios: Sequence, dt: float):
-        self.per_variant = schedule(scenarios, "sensor", dt)
-        self.dt = dt
+    kernel_fn = _sensor_attacks
+    target = "sensor"
 
     def apply(self, k: int, w: np.ndarray) -> np.ndarray:
         t = k * self.dt
+        self.ready(k, k + 1)
         self.delta = np.zeros_like(w)
         self.active = np.zeros(w.shape[:2], bool)
         for b, injections in enumerate(self.per_variant):
             for inj in injections:
-                inj.record(t, w[b])
-                if inj.active(t):
+                inj.record(k, w[b])
+                if inj.on_at(k):
                     self.delta[b][inj.idx] += inj.delta(k, t, w[b] + self.delta[b])
                     _flag(self.active, b, inj.rows)
         return w + self.delta
 
+    def _view(self, ctx):
+        B, R = ctx.bus.w.shape[:2]
+        return self.packed.view(ctx.k0, ctx.k1, ACTIVE_BITS["sensor"], ctx.tables.followers,
+                                np.zeros((B, R, 2)), np.zeros((B, R), bool), _NONE5, _NONE5,
+                                _NONE4)
 
-class ChannelStage:
+
+class ChannelStage(_Injecting):
     """A ``channel_chain`` stage: what the network delivers of each follower's broadcast.
 
     Waveform kinds corrupt the chosen state (``state``: position or velocity); ``delay``
@@ -260,45 +541,55 @@ class ChannelStage:
     ``drop`` loses the broadcast with probability ``probability`` each step, and the
     neighbours hold the last state they received. After :meth:`apply`, ``error``
     (batch, N, 2, 2) is delivered minus sent ([..., 0] position, [..., 1] velocity state)
-    and ``active`` (batch, N) marks the attacked senders.
+    and ``active`` (batch, N) marks the attacked senders. The broadcasts sent and delivered
+    are kept by step (slot k of a ring), so a step run twice gives the same.
     """
 
+    kernel_fn = _channel_attacks
+    target = "broadcast"
+
     def __init__(self, scenarios: Sequence, dt: float):
-        self.per_variant = schedule(scenarios, "broadcast", dt)
-        self.dt = dt
+        super().__init__(scenarios, dt)
+        B, N = len(scenarios), derived(scenarios[0]).followers.size
         delays = [inj.delay_steps for v in self.per_variant for inj in v
                   if inj.spec.kind == "delay"]
-        self.history: deque | None = deque(maxlen=max(delays) + 1) if delays else None
-        self.held: np.ndarray | None = None
+        self.history = np.zeros((max(delays) + 1 if delays else 0, B, N, 2, 2))
+        self.held = np.zeros((2, B, N, 2, 2))
 
     def apply(self, k: int, s0: np.ndarray, s1: np.ndarray):
         t = k * self.dt
+        self.ready(k, k + 1)
         sent = np.stack([s0, s1], axis=-1)                       # (batch, N, 2, 2)
-        if self.history is not None:
-            self.history.append(sent.copy())
+        slots = self.history.shape[0]
+        if slots:
+            self.history[k % slots] = sent
         out = sent.copy()
         self.active = np.zeros(s0.shape[:2], bool)
         for b, injections in enumerate(self.per_variant):
             for inj in injections:
-                if not inj.active(t):
+                if not inj.on_at(k):
                     continue
                 _flag(self.active, b, inj.rows)
                 rows, cols = inj.rows[:, None], inj.cols[None, :]
-                kind = inj.spec.kind
-                if kind == "delay":
-                    back = min(inj.delay_steps, len(self.history) - 1)
-                    out[b, rows, cols] = self.history[-1 - back][b, rows, cols]
-                elif kind == "drop":
-                    lost = inj.rng.random() < inj.spec.probability
-                    if lost and self.held is not None:
-                        out[b, rows, cols] = self.held[b, rows, cols]
+                if inj.code == DELAY:
+                    src = (k - min(inj.delay_steps, k)) % slots
+                    out[b, rows, cols] = self.history[src][b, rows, cols]
+                elif inj.code == DROP:
+                    if k > 0 and inj.table.row(k)[2]:
+                        out[b, rows, cols] = self.held[(k - 1) % 2][b, rows, cols]
                 else:
                     which = 0 if inj.spec.state == "position" else 1
                     clean = out[b, :, :, which]
                     out[b, rows, cols, which] += inj.delta(k, t, clean)
-        self.held = out
+        self.held[k % 2] = out
         self.error = out - sent
         return out[..., 0], out[..., 1]
+
+    def _view(self, ctx):
+        B, N = ctx.bus.recv0.shape[:2]
+        return self.packed.view(ctx.k0, ctx.k1, ACTIVE_BITS["broadcast"],
+                                ctx.tables.followers, _NONE3, np.zeros((B, N), bool),
+                                self.history, self.held, np.zeros((B, N, 2, 2)))
 
 
 def stages(scenarios: Sequence, dt: float):

@@ -18,12 +18,17 @@ Every random stage draws from its own stream of the scenario's seed. See docs/re
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
+from fptfc_mj.draws import Blocks
 from fptfc_mj.errors import ScenarioError
+from fptfc_mj.method import _compile
 from fptfc_mj.scenario.derived import derived, plant_friction, plant_mass
 from fptfc_mj.scenario.schema import Scenario
 from fptfc_mj.sim.model import Contact
+from fptfc_mj.stage import CHUNK, GO, Kernel
 
 #: solref time constant of the floor contact, s (2.5 physics steps at 2 ms; a hard floor).
 FLOOR_TIMECONST = 0.005
@@ -97,27 +102,77 @@ def check_plant(sc: Scenario, plant: str) -> None:
 
 class SensorError:
     """Position-sensor error: w = s0 + bias + noise, noise ~ N(0, std^2) per robot and axis,
-    drawn once per control sample from each variant's stream.
+    drawn once per control sample from each variant's stream (a block of
+    :data:`~fptfc_mj.stage.CHUNK` samples at a time, :class:`~fptfc_mj.draws.Blocks`: the
+    numbers a per-sample draw gives).
 
     Args:
         std: (B,) noise standard deviations, m (0: no draw).
         bias: (B, 2) biases per axis, m.
         rngs: B generators (None where a variant has no sensor section).
+        robots: R, the robots sensed.
     """
 
     realism = True  # an effect of the world, not an attack: no ground truth logged
 
-    def __init__(self, std, bias, rngs):
+    def __init__(self, std, bias, rngs, robots: int):
         self.std = np.asarray(std, float)
         self.bias = np.asarray(bias, float)[:, None, :]
         self.rngs = list(rngs)
         self._noisy = [b for b, s in enumerate(self.std) if s]
+        B = self.std.size
+        self.noise = Blocks([(B, robots, 2)], [float], self._draw)
+
+    def _draw(self, k0, k1):
+        z = np.zeros((k1 - k0,) + self.noise.shapes[0])
+        for b in self._noisy:
+            z[:, b] = self.rngs[b].standard_normal((k1 - k0,) + z.shape[2:])
+        return (z,)
+
+    def ready(self, k0: int, k1: int) -> None:
+        self.noise.ready(k0, k1)
 
     def apply(self, k: int, w: np.ndarray) -> np.ndarray:
+        (z,) = self.noise.row(k)
         out = w + self.bias
         for b in self._noisy:
-            out[b] += self.std[b] * self.rngs[b].standard_normal(w.shape[1:])
+            out[b] += self.std[b] * z[b]
         return out
+
+    def kernel(self, what: str, ctx):
+        """The sensor chain's kernel (:mod:`fptfc_mj.stage`): :meth:`apply` on ``bus.w``."""
+        (z,) = self.noise.rows(ctx.k0, ctx.k1)
+        noisy = np.zeros(self.std.size, bool)
+        noisy[self._noisy] = True
+        return Kernel(_sensor_error, SensorErrorView(
+            z, ctx.k0, np.ascontiguousarray(self.bias[:, 0]), self.std, noisy))
+
+
+class SensorErrorView(NamedTuple):
+    noise: np.ndarray
+    """(k1 - k0, B, R, 2) standard normal draws of steps k0 .. k1-1"""
+    k0: int
+    bias: np.ndarray
+    """(B, 2)"""
+    std: np.ndarray
+    """(B,)"""
+    noisy: np.ndarray
+    """(B,) bool: the variants that draw"""
+
+
+@_compile.kernel
+def _sensor_error(k, bus, view):
+    """:meth:`SensorError.apply` on ``bus.w`` in place (the same operations)."""
+    z = view.noise[k - view.k0]
+    w = bus.w
+    for b in range(w.shape[0]):
+        for r in range(w.shape[1]):
+            for a in range(2):
+                x = w[b, r, a] + view.bias[b, a]
+                if view.noisy[b]:
+                    x = x + view.std[b] * z[b, r, a]
+                w[b, r, a] = x
+    return GO
 
 
 def sensor_chain(variants) -> list:
@@ -128,61 +183,161 @@ def sensor_chain(variants) -> list:
     std = [0.0 if s is None else s.noise_std for s in sections]
     bias = [(0.0, 0.0) if s is None else s.bias for s in sections]
     rngs = [None if s is None else stream(v, STREAM_SENSOR) for v, s in zip(variants, sections)]
-    return [SensorError(std, bias, rngs)]
+    return [SensorError(std, bias, rngs, derived(variants[0]).robots)]
 
 
 # --------------------------------------------------------------------------- channel chain
+# The channel stages keep their state keyed by the step (slot k of a ring written, slot
+# k - n read): a step run twice (a compiled attempt, then the stages' apply) reads and
+# writes the same slots.
 
 
 class ChannelDelay:
     """Deliver at control step k the states broadcast at step k - steps[b] (at k < steps,
-    the first broadcast: nothing older exists)."""
+    the first broadcast: nothing older exists).
+
+    Args:
+        steps: (B,) latencies in control steps.
+        followers: N, the followers broadcasting.
+    """
 
     realism = True  # an effect of the world, not an attack: no ground truth logged
 
-    def __init__(self, steps):
-        self.steps = np.asarray(steps, int)
-        self._history: list[tuple[np.ndarray, np.ndarray]] = []
-        self._rows = np.arange(self.steps.size)
+    def __init__(self, steps, followers: int):
+        self.steps = np.asarray(steps, np.int64)
+        slots, B = int(self.steps.max()) + 1, self.steps.size
+        self._ring = np.zeros((2, slots, B, followers, 2))   # [s0 or s1, slot k % slots]
+        self._rows = np.arange(B)
 
     def apply(self, k: int, s0: np.ndarray, s1: np.ndarray):
-        self._history.append((np.array(s0), np.array(s1)))
-        if len(self._history) > int(self.steps.max()) + 1:
-            self._history.pop(0)
-        back = np.minimum(self.steps, len(self._history) - 1)
-        if (back == back[0]).all():
-            return self._history[-1 - int(back[0])]
-        old = [self._history[-1 - int(n)] for n in back]
-        return (np.stack([h[0][b] for b, h in enumerate(old)]),
-                np.stack([h[1][b] for b, h in enumerate(old)]))
+        ring = self._ring
+        slots = ring.shape[1]
+        ring[0, k % slots], ring[1, k % slots] = s0, s1
+        src = (k - np.minimum(self.steps, k)) % slots
+        return ring[0, src, self._rows], ring[1, src, self._rows]
+
+    def kernel(self, what: str, ctx):
+        """The channel chain's kernel: :meth:`apply` on ``bus.recv0``/``recv1``."""
+        return Kernel(_channel_delay, ChannelDelayView(self.steps, self._ring))
+
+
+class ChannelDelayView(NamedTuple):
+    steps: np.ndarray
+    """(B,) int64"""
+    ring: np.ndarray
+    """(2, slots, B, N, 2) the broadcasts of the last ``slots`` steps"""
+
+
+@_compile.kernel
+def _channel_delay(k, bus, view):
+    ring = view.ring
+    slots = ring.shape[1]
+    now = k % slots
+    r0, r1 = bus.recv0, bus.recv1
+    for b in range(r0.shape[0]):
+        for m in range(r0.shape[1]):
+            for a in range(2):
+                ring[0, now, b, m, a] = r0[b, m, a]
+                ring[1, now, b, m, a] = r1[b, m, a]
+    for b in range(r0.shape[0]):
+        src = (k - min(view.steps[b], k)) % slots
+        for m in range(r0.shape[1]):
+            for a in range(2):
+                r0[b, m, a] = ring[0, src, b, m, a]
+                r1[b, m, a] = ring[1, src, b, m, a]
+    return GO
 
 
 class PacketLoss:
     """Each follower's broadcast is lost with probability ``p[b]`` per control step; its
     receivers keep the last state they got. Loss is per sender (one broadcast packet heard
     by every out-neighbour or by none): the law's ``received`` form takes one state per
-    sender. The first broadcast always arrives."""
+    sender. The first broadcast (k = 0) always arrives and draws nothing; every later step
+    draws one number per sender from the variant's stream (a block at a time).
+
+    Args:
+        p: (B,) loss probabilities.
+        rngs: B generators (None where a variant loses nothing).
+        followers: N, the followers broadcasting.
+    """
 
     realism = True  # an effect of the world, not an attack: no ground truth logged
 
-    def __init__(self, p, rngs):
+    def __init__(self, p, rngs, followers: int):
         self.p = np.asarray(p, float)
         self.rngs = list(rngs)
         self._lossy = [b for b, r in enumerate(self.rngs) if r is not None]
-        self._held: tuple[np.ndarray, np.ndarray] | None = None
-        self.lost = 0
+        B = self.p.size
+        self.losses = Blocks([(B, followers)], [bool], self._draw)
+        self._held = np.zeros((2, 2, B, followers, 2))   # [slot k % 2, s0 or s1]
+        self._counted = 0            # losses in the blocks no longer kept
+        self._upto = np.zeros(1, np.int64)               # one past the last step applied
+
+    def _draw(self, k0, k1):
+        lost = np.zeros((k1 - k0,) + self.losses.shapes[0], bool)
+        first = max(k0, 1)
+        for b in self._lossy:
+            lost[first - k0:, b] = self.rngs[b].random((k1 - first, lost.shape[2])) < self.p[b]
+        dropped = self.losses.blocks.get(k0 // CHUNK - Blocks.KEPT)
+        if dropped is not None:
+            self._counted += int(dropped[0].sum())
+        return (lost,)
+
+    @property
+    def lost(self) -> int:
+        """Broadcasts lost so far."""
+        upto = int(self._upto[0])
+        total = self._counted
+        for j, (lost,) in self.losses.blocks.items():
+            total += int(lost[:max(0, min(CHUNK, upto - j * CHUNK))].sum())
+        return total
+
+    def ready(self, k0: int, k1: int) -> None:
+        self.losses.ready(k0, k1)
 
     def apply(self, k: int, s0: np.ndarray, s1: np.ndarray):
-        if self._held is None:
-            self._held = (np.array(s0), np.array(s1))
-            return self._held
-        lost = np.zeros(s0.shape[:-1], bool)                       # (B, N)
-        for b in self._lossy:
-            lost[b] = self.rngs[b].random(s0.shape[1:-1]) < self.p[b]
-        self.lost += int(lost.sum())
-        keep = lost[..., None]
-        self._held = (np.where(keep, self._held[0], s0), np.where(keep, self._held[1], s1))
-        return self._held
+        self._upto[0] = max(self._upto[0], k + 1)
+        held = self._held
+        if k == 0:
+            held[0, 0], held[0, 1] = s0, s1
+            return np.array(s0), np.array(s1)
+        (lost,) = self.losses.row(k)
+        keep, prev = lost[..., None], held[(k - 1) % 2]
+        out = np.where(keep, prev[0], s0), np.where(keep, prev[1], s1)
+        held[k % 2, 0], held[k % 2, 1] = out
+        return out
+
+    def kernel(self, what: str, ctx):
+        """The channel chain's kernel: :meth:`apply` on ``bus.recv0``/``recv1``."""
+        (lost,) = self.losses.rows(ctx.k0, ctx.k1)
+        return Kernel(_packet_loss, PacketLossView(lost, ctx.k0, self._held, self._upto))
+
+
+class PacketLossView(NamedTuple):
+    lost: np.ndarray
+    """(k1 - k0, B, N) bool: the broadcasts lost at steps k0 .. k1-1"""
+    k0: int
+    held: np.ndarray
+    """(2, 2, B, N, 2) what was delivered at the last two steps (slot k % 2)"""
+    upto: np.ndarray
+    """(1,) int64: one past the last step applied"""
+
+
+@_compile.kernel
+def _packet_loss(k, bus, view):
+    view.upto[0] = max(view.upto[0], k + 1)
+    r0, r1 = bus.recv0, bus.recv1
+    now, prev = k % 2, (k - 1) % 2
+    for b in range(r0.shape[0]):
+        for m in range(r0.shape[1]):
+            lost = k > 0 and view.lost[k - view.k0, b, m]
+            for a in range(2):
+                if lost:
+                    r0[b, m, a] = view.held[prev, 0, b, m, a]
+                    r1[b, m, a] = view.held[prev, 1, b, m, a]
+                view.held[now, 0, b, m, a] = r0[b, m, a]
+                view.held[now, 1, b, m, a] = r1[b, m, a]
+    return GO
 
 
 def delay_steps(sc: Scenario) -> int:
@@ -196,13 +351,14 @@ def delay_steps(sc: Scenario) -> int:
 def channel_chain(variants) -> list:
     """The channel stages the variants ask for (possibly none): delay, then loss."""
     chain: list = []
+    followers = derived(variants[0]).followers.size
     if any(v.realism.delay is not None for v in variants):
-        chain.append(ChannelDelay([delay_steps(v) for v in variants]))
+        chain.append(ChannelDelay([delay_steps(v) for v in variants], followers))
     if any(v.realism.packet_loss is not None for v in variants):
         losses = [v.realism.packet_loss for v in variants]
         chain.append(PacketLoss([0.0 if x is None else x.probability for x in losses],
                                 [None if x is None else stream(v, STREAM_LOSS)
-                                 for v, x in zip(variants, losses)]))
+                                 for v, x in zip(variants, losses)], followers))
     return chain
 
 
