@@ -72,11 +72,9 @@ class Injection:
             followers for broadcasts), one per attacked robot.
         dt: control step, s (t_k = k dt).
         seed: seed of the random kinds (a SeedSequence entropy).
-        records: whether its stage records the clean signal (a broadcast replay records
-            nothing and adds zero).
     """
 
-    def __init__(self, spec: Attack, rows: np.ndarray, dt: float, seed, records: bool = True):
+    def __init__(self, spec: Attack, rows: np.ndarray, dt: float, seed):
         self.spec = spec
         self.rows = np.asarray(rows, int)
         self.cols = np.array([AXES.index(a) for a in spec.axes], int)
@@ -90,8 +88,7 @@ class Injection:
             self.plugin = registry.attacks.make(spec.kind, spec, self.rows, dt, self.rng)
         self.period = max(1, int(round(spec.period / dt))) if spec.period > 0 else 1
         self.delay_steps = int(round(spec.delay / dt))
-        self.code = {"replay": REPLAY if records else ADD, "delay": DELAY,
-                     "drop": DROP}.get(spec.kind, ADD)
+        self.code = {"replay": REPLAY, "delay": DELAY, "drop": DROP}.get(spec.kind, ADD)
         shape = (self.rows.size, self.cols.size)
         self.tape = np.zeros((_taped_steps(spec, dt) if self.code == REPLAY else 0,) + shape)
         self.on = False
@@ -203,8 +200,7 @@ def schedule(scenarios: Sequence, target: str, dt: float) -> list[list[Injection
                 rows = [followers.index(n) for n in attack.robots]
             else:
                 rows = [n - 1 for n in attack.robots]
-            inj.append(Injection(attack, np.array(rows), dt, _seed(sc, i, attack),
-                                 records=target != "broadcast"))
+            inj.append(Injection(attack, np.array(rows), dt, _seed(sc, i, attack)))
         out.append(inj)
     return out
 

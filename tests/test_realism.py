@@ -61,7 +61,7 @@ def test_acceleration_limit_bounds_u_applied():
 def test_speed_and_force_limits_bound_the_drive():
     sc = paper_with("horizon=0.2",
                     "realism.actuator_limits={acceleration: null, speed: 2.0, force: 3.0}")
-    loop = Simulation(sc)
+    loop = Simulation(sc, fused=False)   # the probe wraps the plant's Python step
     m = loop.scene.model
     cmd = [m.actuator(f"{n}/cmd_{ax}").actadr[0] for n in loop.scene.names for ax in "xy"]
     dofs = [m.joint(f"{n}/{ax}").dofadr[0] for n in loop.scene.names for ax in "xy"]
