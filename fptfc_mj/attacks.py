@@ -437,7 +437,8 @@ def _channel_attacks(k, bus, view):
 class _Injecting:
     """What the three stages share: their injections per variant, packed for a kernel."""
 
-    kernel_fn = None
+    kernel_name = ""
+    """the module's kernel of the stage (looked up when called: the compiled one)"""
     target = ""
 
     def __init__(self, scenarios: Sequence, dt: float):
@@ -457,13 +458,13 @@ class _Injecting:
         why = self.packed.plugins()
         if why is not None:
             return why
-        return Kernel(type(self).kernel_fn, self._view(ctx))
+        return Kernel(globals()[self.kernel_name], self._view(ctx))
 
 
 class ActuatorStage(_Injecting):
     """The loop's ``attack`` stage: omega (batch, R, 2) for the commands mu of step k."""
 
-    kernel_fn = _actuator_attacks
+    kernel_name = "_actuator_attacks"
     target = "actuator"
 
     def __init__(self, scenarios: Sequence, dt: float):
@@ -506,7 +507,7 @@ class SensorStage(_Injecting):
     """A ``sensor_chain`` stage: spoofed position readings. After :meth:`apply`, ``delta``
     (batch, R, 2) holds what was added and ``active`` (batch, R) where an attack was on."""
 
-    kernel_fn = _sensor_attacks
+    kernel_name = "_sensor_attacks"
     target = "sensor"
 
     def apply(self, k: int, w: np.ndarray) -> np.ndarray:
@@ -541,7 +542,7 @@ class ChannelStage(_Injecting):
     are kept by step (slot k of a ring), so a step run twice gives the same.
     """
 
-    kernel_fn = _channel_attacks
+    kernel_name = "_channel_attacks"
     target = "broadcast"
 
     def __init__(self, scenarios: Sequence, dt: float):
