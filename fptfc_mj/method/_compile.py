@@ -61,10 +61,11 @@ _numpy_only = contextvars.ContextVar("fptfc_mj_numpy_only", default=False)
 @functools.cache
 def _digest() -> str:
     """Of the sources holding scalar-form equations and kernels (method/, controllers/,
-    sim/: the plant's, the core's and the fused step's kernels call the others)."""
+    sim/, attacks.py: the plant's, the core's and the attacks' kernels call the others)."""
     h = hashlib.sha256()
     for path in sorted([*_PACKAGE.glob("method/*.py"), *_PACKAGE.glob("controllers/*.py"),
-                        *_PACKAGE.glob("sim/*.py"), *_PACKAGE.glob("sim/wheeled/*.py")]):
+                        *_PACKAGE.glob("sim/*.py"), *_PACKAGE.glob("sim/wheeled/*.py"),
+                        _PACKAGE / "attacks.py"]):
         h.update(path.name.encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:16]
