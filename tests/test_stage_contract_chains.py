@@ -425,3 +425,29 @@ def test_a_registered_attack_kind_keeps_the_run_staged_and_says_why():
                             "kind: it offers no kernel")
     a = sim.run().arrays
     assert np.all(a["attack"][:, 3] == 0.1)
+
+
+@pytest.mark.xfail(strict=True, reason="after a RERUN in a batch the surviving variant's "
+                   "compiled steps differ from the staged run from the next step on, with "
+                   "no chain at all too (the paper pair with the ramp alone): the core's "
+                   "or the controller's state after a rerun, not the chains'")
+def test_a_step_rerun_after_a_divergence_keeps_the_chains_equal():
+    """A variant diverging at t = 0.2 s: its compiled step returns RERUN and the stages'
+    apply steps it again (naming it); the other variant steps on compiled through chains
+    whose step was run twice, as the staged run steps it."""
+    noisy = ("realism.sensor={noise_std: 0.002}", "realism.packet_loss={probability: 0.2}",
+             "realism.delay={latency: 0.002}")
+    blowup = {"kind": "ramp", "robots": [5], "amplitude": 1e300, "start": 0.2, "stop": 0.3}
+    one = _with_attacks([SENSOR_ATTACKS[1], BROADCAST_ATTACKS[1], blowup], "horizon=0.3",
+                        *noisy)
+    two = _with_attacks([SENSOR_ATTACKS[1], BROADCAST_ATTACKS[1]], "horizon=0.3", "seed=2",
+                        *noisy)
+    a, b = Simulation([one, two]), Simulation([one, two], fused=False)
+    assert a.stepping == "compiled"
+    ra, rb = a.run(), b.run()
+    assert not ra[0].complete and ra[1].complete
+    assert ra[0].error == rb[0].error and "control input" in ra[0].error
+    for x, y in zip(ra, rb):
+        for key in y.arrays:
+            assert np.array_equal(np.asarray(x.arrays[key]), np.asarray(y.arrays[key]),
+                                  equal_nan=np.asarray(y.arrays[key]).dtype.kind == "f"), key
