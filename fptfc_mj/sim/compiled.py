@@ -217,7 +217,7 @@ class Driver:
                     self._sync()
                     sim.k = k
                     sim.staged_step()
-                    break
+                    return True   # its stages replaced arrays the views hold: plan anew
                 if status == STOP:
                     stages[who].stopped(k)
             else:
