@@ -427,10 +427,6 @@ def test_a_registered_attack_kind_keeps_the_run_staged_and_says_why():
     assert np.all(a["attack"][:, 3] == 0.1)
 
 
-@pytest.mark.xfail(strict=True, reason="after a RERUN in a batch the surviving variant's "
-                   "compiled steps differ from the staged run from the next step on, with "
-                   "no chain at all too (the paper pair with the ramp alone): the core's "
-                   "or the controller's state after a rerun, not the chains'")
 def test_a_step_rerun_after_a_divergence_keeps_the_chains_equal():
     """A variant diverging at t = 0.2 s: its compiled step returns RERUN and the stages'
     apply steps it again (naming it); the other variant steps on compiled through chains
