@@ -154,6 +154,8 @@ def main() -> None:
     p.add_argument("--job-horizon", type=float, default=None,
                    help="horizon of the main job, s (default the scenario's 20 s)")
     p.add_argument("--no-job", action="store_true", help="skip the main job")
+    p.add_argument("--wheeled-job", action="store_true",
+                   help="also scenarios/paper_omni3.yaml's run folder against a bare renderer")
     p.add_argument("--json")
     a = p.parse_args()
     out: dict = {}
@@ -244,21 +246,31 @@ def main() -> None:
 
         if not a.no_job:
             out["job"] = main_job(tmp, a.job_horizon)
+        if a.wheeled_job:
+            out["wheeled_job"] = main_job(tmp, a.job_horizon,
+                                          ROOT / "scenarios" / "paper_omni3.yaml")
     if a.json:
         Path(a.json).write_text(json.dumps(out, indent=2))
 
 
-def main_job(tmp: Path, horizon: float | None) -> dict:
-    """The README's first command beside a bare renderer's process before and after it."""
+def main_job(tmp: Path, horizon: float | None, scenario: Path = PAPER) -> dict:
+    """The README's first command (or ``scenario``'s run folder) beside a bare renderer's
+    process before and after it."""
     from fptfc_mj.scenario import load
 
-    sc = load(PAPER, [] if horizon is None else [f"horizon={horizon}"])
+    sc = load(scenario, [] if horizon is None else [f"horizon={horizon}"])
     frames = int(round(sc.horizon * sc.video.fps))
-    folder = tmp / "job"
-    cmd = _cli("run", str(PAPER), "--out", str(folder), "--quiet")
+    folder = tmp / f"job-{scenario.stem}"
+    cmd = _cli("run", str(scenario), "--out", str(folder), "--quiet")
     if horizon is not None:
         cmd += ["--horizon", str(horizon)]
-    xml = tmp / f"h{HORIZONS[1]:g}" / "model.xml"   # the paper's scene (the job writes it too)
+    if scenario == PAPER:
+        xml = tmp / f"h{HORIZONS[1]:g}" / "model.xml"   # the paper's scene (the job writes it)
+    else:   # the scene of a one-step run of the scenario, written before the job
+        xml = tmp / f"scene-{scenario.stem}" / "model.xml"
+        subprocess.run(_cli("run", str(scenario), "--horizon", str(sc.physics.timestep
+                                                                    * sc.physics.control_divisor),
+                            *QUIET, "--out", str(xml.parent)), check=True, env=_env())
     bare_cmd = [sys.executable, "-c", BARE, str(xml), str(sc.video.width),
                 str(sc.video.height), str(frames)]
     before = _time(bare_cmd)
@@ -273,7 +285,8 @@ def main_job(tmp: Path, horizon: float | None) -> dict:
            "bare_before_s": before, "bare_after_s": after, "ratio": job / bare,
            "bare_renderer_no_msaa_s": plain, "ratio_no_msaa": job / plain,
            "phases": timing.get("phases", {}), "video": timing.get("video", {})}
-    print(f"main job ({sc.horizon:g} s, {frames} frames): {job:.1f} s; a bare Renderer's process "
+    print(f"{scenario.stem} job ({sc.horizon:g} s, {frames} frames): {job:.1f} s; a bare "
+          f"Renderer's process "
           f"drawing the same frames {bare:.1f} s ({before:.1f} before, {after:.1f} after): "
           f"{job / bare:.2f} x")
     print(f"    the same bare renderer without the model's 4x multisampling (the video draws "

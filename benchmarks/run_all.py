@@ -110,6 +110,13 @@ def targets(r: dict) -> list[tuple[str, str, str, bool, str]]:
                 f"{job['bare_renderer_s']:.0f} s, {job['frames']} frames)",
                 "<= 1.3 (stretch 1.0)", job["ratio"] <= 1.3,
                 "phases: " + ", ".join(f"{k} {v:.1f} s" for k, v in job["phases"].items())))
+    wj = c.get("wheeled_job")
+    if wj:
+        out.append(("wheeled run folder `fptfc-mj run scenarios/paper_omni3.yaml` / a bare "
+                    "Renderer's process, same frames", f"{wj['ratio']:.2f} ({wj['job_s']:.0f} s "
+                    f"vs {wj['bare_renderer_s']:.0f} s, {wj['frames']} frames)", "<= 1.5",
+                    wj["ratio"] <= 1.5,
+                    "phases: " + ", ".join(f"{k} {v:.1f} s" for k, v in wj["phases"].items())))
     v = r["video"]["1280x720"]
     out.append(("video 1280x720 / bare Renderer", f"{v['ratio']:.2f} ({v['video_fps']:.1f} vs "
                 f"{v['bare_renderer_fps']:.1f} fps)", ">= 0.8", v["ratio"] >= 0.8,
@@ -138,8 +145,8 @@ def main() -> None:
         "sweep": _run("bench_sweep.py", "--batch", "64" if q else "256",
                       "--steps", "300" if q else "1000", "--swarm-steps", "100" if q else "300"),
         "video": _run("bench_video.py", "--seconds", "2" if q else "4"),
-        "commands": _run("bench_commands.py", *(["--repeat", "3", "--job-horizon", "4"]
-                                                if q else [])),
+        "commands": _run("bench_commands.py", "--wheeled-job",
+                         *(["--repeat", "3", "--job-horizon", "4"] if q else [])),
         "envs": _run("bench_envs.py", "--steps", "300" if q else "1000", "--batch", "64"),
     }
     results["seconds"] = time.perf_counter() - start

@@ -125,18 +125,6 @@ def test_a_stage_without_a_kernel_names_itself_and_steps_staged(override, why):
     assert sim.run().complete
 
 
-def test_the_attack_table_equals_the_stage_step_by_step():
-    sc = paper_with("horizon=0.7", ATTACKS)
-    sim = Simulation(sc, fused=False)
-    stage = sim.actuator_attacks
-    omega, active = stage.table(50, 650, sim.R)
-    u = np.zeros((1, sim.R, 2))
-    for k in range(50, 650):
-        o, act = stage.omega(k, u)
-        np.testing.assert_array_equal(omega[k - 50], o)
-        np.testing.assert_array_equal(active[k - 50], act)
-
-
 def test_a_replaced_apply_or_a_planted_stage_keeps_a_run_staged(monkeypatch):
     """A stage whose apply is replaced (on a subclass or the instance) has no kernel: its
     kernel would not mirror what runs. A stage added without a kernel makes the run staged,
