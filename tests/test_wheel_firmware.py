@@ -137,21 +137,31 @@ def test_run_through_the_core_is_bit_identical_either_way(kind):
 def test_past_the_arena_headroom_a_variant_steps_through_the_bindings(monkeypatch):
     """A variant that has used more than ARENA_HEADROOM of MuJoCo's arena leaves the compiled
     substep loop (where MuJoCo's fatal error would end the process) for the bindings' steps,
-    with the same numbers."""
+    with the same numbers: staged, the plant's step takes the bindings' loop; compiled, the
+    physics kernel sends every such step to the stages (RERUN)."""
+    from fptfc_mj.sim.core import Simulation
     from fptfc_mj.sim.wheeled import plant as wplant
 
-    calls = []
-    real = fw._substeps
+    calls, staged = [], []
+    real, real_step = fw._substeps, Simulation.staged_step
     monkeypatch.setattr(fw, "_substeps", lambda *a: calls.append(1) or real(*a))
+    monkeypatch.setattr(Simulation, "staged_step",
+                        lambda self: staged.append(self.k) or real_step(self))
     out = []
-    for headroom in (wplant.ARENA_HEADROOM, 0.0):
-        monkeypatch.setattr(wplant, "ARENA_HEADROOM", headroom)
-        sim = fptfc_mj.Simulation(paper("omni3", "horizon=0.05"))
-        calls.clear()                       # the plant's warm-up call at construction
-        result = sim.run()
-        assert result.complete, result.error
-        assert bool(calls) == (headroom > 0.0)
-        out.append(result.arrays)
-    for key in out[0]:
-        x, y = out[0][key], out[1][key]
-        assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), key
+    for fused in (False, True):
+        for headroom in (wplant.ARENA_HEADROOM, 0.0):
+            monkeypatch.setattr(wplant, "ARENA_HEADROOM", headroom)
+            sim = Simulation(paper("omni3", "horizon=0.05"), fused=fused)
+            assert sim.stepping == ("compiled" if fused else "staged: fused=False")
+            calls.clear()                       # the plant's warm-up call at construction
+            staged.clear()
+            result = sim.run()
+            assert result.complete, result.error
+            assert bool(calls) == (headroom > 0.0 and not fused)
+            if fused:
+                assert staged == (list(range(sim.K)) if headroom == 0.0 else [])
+            out.append(result.arrays)
+    for other in out[1:]:
+        for key in out[0]:
+            x, y = out[0][key], other[key]
+            assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), key

@@ -30,7 +30,7 @@ Per physics step, after ``mj_step1`` (sensors at the current state):
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -158,9 +158,9 @@ def drift_force(follower, mass, r2, damping, r1):
 
 # --------------------------------------------------------------------------- constants
 
-@dataclass(frozen=True)
-class Constants:
-    """The firmware's numbers for one scene (every robot equal)."""
+class Constants(NamedTuple):
+    """The firmware's numbers for one scene (every robot equal); the compiled loop reads
+    them by name."""
 
     omni: bool
     dt: float
@@ -185,15 +185,46 @@ class Constants:
     fy: np.ndarray
     side: np.ndarray          # (W,) diffdrive: -1 left, +1 right
 
-    def scalars(self) -> tuple:
-        """The floats in the order :func:`_firmware` unpacks them."""
-        return (self.dt, self.heading_gain, self.radius, self.mass, self.wheel_inertia,
-                self.distance, self.offset, self.inertia_c, self.k_wheel, self.ki,
-                self.friction, self.stall, self.free_speed, self.deadband, self.top_speed,
-                self.damping)
 
-    def wheels(self) -> tuple:
-        return self.tx, self.ty, self.fx, self.fy, self.side
+class Layout(NamedTuple):
+    """Where the firmware reads and writes in every variant's MjData (one model), and what
+    it adds: the drift forces (``drifts_on``) on the followers (``follower`` (R,) 1.0)."""
+
+    s_heading: np.ndarray     # (R,) sensordata: heading
+    s_encoder: np.ndarray     # (R, W) sensordata: wheel speeds
+    s_pos: np.ndarray         # (R, 2) sensordata: the tracked point's position
+    q_xy: np.ndarray          # (R, 2) qpos of the x, y slides
+    v_xy: np.ndarray          # (R, 2) their dofs
+    v_yaw: np.ndarray         # (R,) the yaw dofs
+    act: np.ndarray           # (R, W) the motor actuators
+    drifts_on: bool
+    follower: np.ndarray
+
+
+class Variant(NamedTuple):
+    """One variant: its MjData (address and arrays) and the firmware's state, views of the
+    plant's (B, ...) arrays at row ``b``."""
+
+    data: int
+    sensordata: np.ndarray
+    qpos: np.ndarray
+    qvel: np.ndarray
+    ctrl: np.ndarray
+    qfrc_applied: np.ndarray
+    actuator_force: np.ndarray
+    warnings: np.ndarray      # mjData.warning's counters (the struct's own)
+    seen: np.ndarray          # the counters already reported
+    arena: np.ndarray         # one entry: mjData.maxuse_arena (the struct's own)
+    u: np.ndarray             # (R, 2) the command held
+    ref: np.ndarray           # (R, 2) velocity setpoints
+    integral: np.ndarray      # (R, W) the PI integrals
+    yaw_rate: np.ndarray      # (R,)
+    c1: np.ndarray            # (6,) r_{m,1}, r_{m,2} coefficients
+    c2: np.ndarray
+    peak_torque: np.ndarray   # (B,) running peaks (all variants')
+    peak_slip: np.ndarray
+    fresh: np.ndarray         # (B,) bool: mj_step1 ran at the current state
+    b: int
 
 
 def constants(kind: str, geo, p, dt: float, assumed_mass: float | None = None) -> Constants:
@@ -219,7 +250,7 @@ def constants(kind: str, geo, p, dt: float, assumed_mass: float | None = None) -
         side = np.array([-1.0, 1.0])
         k_wheel = geo.mass * kv * geo.wheel_radius**2 / 2.0
         heading_gain = 0.0
-    return Constants(
+    c = Constants(
         omni=omni, dt=dt, heading_gain=heading_gain, radius=geo.wheel_radius, mass=geo.mass,
         wheel_inertia=geo.wheel_inertia, distance=geo.distance, offset=geo.offset,
         inertia_c=max(geo.yaw_inertia - geo.mass * geo.offset**2, 0.0), k_wheel=k_wheel,
@@ -227,6 +258,10 @@ def constants(kind: str, geo, p, dt: float, assumed_mass: float | None = None) -
         free_speed=motor.free_speed, deadband=motor.deadband,
         top_speed=motor.free_speed * geo.wheel_radius, damping=geo.mass * kv,
         tx=tx, ty=ty, fx=fx, fy=fy, side=side)
+    # plain floats and float arrays: one compiled specialisation for every scene
+    return c._replace(**{f: float(getattr(c, f)) for f in Constants._fields[1:17]},
+                      **{f: np.ascontiguousarray(getattr(c, f), float)
+                         for f in Constants._fields[17:]})
 
 
 # --------------------------------------------------------------------------- numpy path
@@ -293,81 +328,80 @@ def _peak(peak, x, i):
 
 
 @kernel
-def _firmware(omni, scalars, wheels, index, mj, state, drift, peaks):
-    """:func:`low_level`, :func:`drift_forces` and the peaks of one variant, compiled:
-    reads the sensors and writes ``ctrl`` and ``qfrc_applied`` of its MjData (``mj``),
-    advances ``state`` = (u, ref, integral, yaw_rate) in place and the running peaks
-    ``peaks`` = (peak torque, peak slip, variant)."""
-    (dt, heading_gain, radius, mass, wheel_inertia, distance, offset, inertia_c, k_wheel,
-     ki, friction, stall, free_speed, deadband, top_speed, damping) = scalars
-    tx, ty, fx, fy, side = wheels
-    s_heading, s_encoder, q_xy, v_xy, v_yaw, act = index
-    sensordata, qpos, qvel, ctrl, qfrc_applied, actuator_force = mj
-    u, ref, integral, yaw_rate = state
-    drifts_on, follower, c1, c2 = drift
-    peak_torque, peak_slip, b = peaks
-    R, W = s_encoder.shape
+def _firmware(c, ix, v):
+    """:func:`low_level`, :func:`drift_forces` and the peaks of one variant ``v``
+    (:class:`Variant`), compiled: reads its sensors and writes ``ctrl`` and
+    ``qfrc_applied``, advances its setpoints and integrals in place and the running peaks
+    (``c``: :class:`Constants`, ``ix``: :class:`Layout`)."""
+    sensordata, qvel, u, ref = v.sensordata, v.qvel, v.u, v.ref
+    R, W = ix.s_encoder.shape
     torque = np.empty((R, W))
     slips = np.empty((R, W))
     for r in range(R):
-        psi = sensordata[s_heading[r]]
+        psi = sensordata[ix.s_heading[r]]
         ux, uy = u[r, 0], u[r, 1]
-        vx, vy, yaw = qvel[v_xy[r, 0]], qvel[v_xy[r, 1]], qvel[v_yaw[r]]
-        if omni:
+        vx, vy, yaw = qvel[ix.v_xy[r, 0]], qvel[ix.v_xy[r, 1]], qvel[ix.v_yaw[r]]
+        if c.omni:
             bvx, bvy, bax, bay, omega = twins.omni_setpoint(ux, uy, psi, ref[r, 0], ref[r, 1],
-                                                            yaw_rate[r], heading_gain)
+                                                            v.yaw_rate[r], c.heading_gain)
             bx, by = twins.to_body(vx, vy, psi)
-            v = w = vdot = wdot = forward = 0.0
+            fv = fw = vdot = wdot = forward = 0.0
         else:
-            v, w = ref[r, 0], ref[r, 1]
-            vdot, wdot = twins.offset_accel(ux, uy, psi, v, w, offset)
+            fv, fw = ref[r, 0], ref[r, 1]
+            vdot, wdot = twins.offset_accel(ux, uy, psi, fv, fw, c.offset)
             forward = np.cos(psi) * vx + np.sin(psi) * vy
             bvx = bvy = bax = bay = omega = bx = by = 0.0
         for i in range(W):
-            speed = sensordata[s_encoder[r, i]]
-            if omni:
-                wheel_ref, tau_ff = twins.omni_wheel(bvx, bvy, omega, bax, bay, tx[i], ty[i],
-                                                     fx[i], fy[i], distance, radius, mass,
-                                                     wheel_inertia)
-                slips[r, i] = twins.omni_slip(speed, bx, by, yaw, tx[i], ty[i], distance,
-                                              radius)
+            speed = sensordata[ix.s_encoder[r, i]]
+            if c.omni:
+                wheel_ref, tau_ff = twins.omni_wheel(bvx, bvy, omega, bax, bay, c.tx[i],
+                                                     c.ty[i], c.fx[i], c.fy[i], c.distance,
+                                                     c.radius, c.mass, c.wheel_inertia)
+                slips[r, i] = twins.omni_slip(speed, bx, by, yaw, c.tx[i], c.ty[i],
+                                              c.distance, c.radius)
             else:
-                wheel_ref, tau_ff = twins.diff_wheel(v, w, vdot, wdot, side[i], distance,
-                                                     radius, mass, inertia_c, wheel_inertia)
-                slips[r, i] = twins.diff_slip(speed, forward, yaw, side[i], distance, radius)
-            duty, integral[r, i] = twins.wheel_duty(wheel_ref, speed, tau_ff, integral[r, i],
-                                                    k_wheel, ki, friction, stall, free_speed,
-                                                    deadband, dt)
-            ctrl[act[r, i]] = duty
-            torque[r, i] = actuator_force[act[r, i]]
-        if omni:
-            ref[r, 0], ref[r, 1] = twins.omni_advance(ref[r, 0], ref[r, 1], ux, uy, dt,
-                                                      top_speed)
+                wheel_ref, tau_ff = twins.diff_wheel(fv, fw, vdot, wdot, c.side[i], c.distance,
+                                                     c.radius, c.mass, c.inertia_c,
+                                                     c.wheel_inertia)
+                slips[r, i] = twins.diff_slip(speed, forward, yaw, c.side[i], c.distance,
+                                              c.radius)
+            duty, v.integral[r, i] = twins.wheel_duty(
+                wheel_ref, speed, tau_ff, v.integral[r, i], c.k_wheel, c.ki, c.friction,
+                c.stall, c.free_speed, c.deadband, c.dt)
+            v.ctrl[ix.act[r, i]] = duty
+            torque[r, i] = v.actuator_force[ix.act[r, i]]
+        if c.omni:
+            ref[r, 0], ref[r, 1] = twins.omni_advance(ref[r, 0], ref[r, 1], ux, uy, c.dt,
+                                                      c.top_speed)
         else:
-            ref[r, 0], ref[r, 1] = twins.diff_advance(v, w, vdot, wdot, dt, top_speed,
-                                                      distance)
-        if drifts_on:
+            ref[r, 0], ref[r, 1] = twins.diff_advance(fv, fw, vdot, wdot, c.dt, c.top_speed,
+                                                      c.distance)
+        if ix.drifts_on:
             for a in range(2):
-                terms = twins.terms(qpos[q_xy[r, a]], qvel[v_xy[r, a]])
-                qfrc_applied[v_xy[r, a]] = twins.drift_force(
-                    follower[r], mass, _combine(terms, c2), damping, _combine(terms, c1))
-    _peak(peak_torque, torque, b)
-    _peak(peak_slip, slips, b)
+                terms = twins.terms(v.qpos[ix.q_xy[r, a]], qvel[ix.v_xy[r, a]])
+                v.qfrc_applied[ix.v_xy[r, a]] = twins.drift_force(
+                    ix.follower[r], c.mass, _combine(terms, v.c2), c.damping,
+                    _combine(terms, v.c1))
+    _peak(v.peak_torque, torque, v.b)
+    _peak(v.peak_slip, slips, v.b)
 
 
 @kernel
-def _substeps(step1, step2, model, data, n, fresh, warnings, seen, omni, scalars, wheels,
-              index, mj, state, drift, peaks):
-    """``n`` physics steps of one variant with the firmware before each (``step1``,
-    ``step2``: MuJoCo's C entry points; ``model``, ``data``: their addresses; ``fresh``:
-    mj_step1 already ran for the first). Stops after the step in which a warning counter
-    grew past ``seen``; returns whether one did."""
+def _substeps(step1, step2, model, n, c, ix, v):
+    """``n`` physics steps of variant ``v`` with the firmware before each (``step1``,
+    ``step2``: MuJoCo's C entry points, ``model`` the model's address; mj_step1 is skipped
+    for the first where it ran at this state). Stops after the step in which a warning
+    counter grew past the ones seen; returns whether one did."""
+    warned = False
     for k in range(n):
-        if k > 0 or not fresh:
-            step1(model, data)
-        _firmware(omni, scalars, wheels, index, mj, state, drift, peaks)
-        step2(model, data)
-        for i in range(seen.size):
-            if warnings[i] > seen[i]:
-                return True
-    return False
+        if k > 0 or not v.fresh[v.b]:
+            step1(model, v.data)
+        _firmware(c, ix, v)
+        step2(model, v.data)
+        v.fresh[v.b] = False
+        for i in range(v.seen.size):
+            if v.warnings[i] > v.seen[i]:
+                warned = True
+        if warned:
+            break
+    return warned

@@ -24,14 +24,21 @@ Variants are MjData instances stepped one after another (B = 1 is the single run
 firmware's equations live in :mod:`fptfc_mj.sim.wheeled.firmware`; on the compiled path
 (numba, ``FPTFC_MJ_JIT`` not 0) each variant's substeps of a control step are one kernel
 call that runs MuJoCo's ``mj_step1``/``mj_step2`` through libmujoco's C entry points (as
-:mod:`fptfc_mj.sim.fused` does), the firmware between them and the warning counters after
-each; otherwise a Python loop calls the bindings and the firmware's numpy path. Both give
-the same bits (``tests/test_wheel_firmware.py``).
+the slide plant's single run does), the firmware between them and the warning counters
+after each; otherwise a Python loop calls the bindings and the firmware's numpy path. Both
+give the same bits (``tests/test_wheel_firmware.py``).
+
+The plant's stage kernels (:mod:`fptfc_mj.stage`, :meth:`WheeledPlant.kernel`) are that
+loop for every variant (``physics``), the sensors and state into the bus, with the joint
+positions logged (``sense``; :attr:`WheeledPlant.logs_telemetry`), and the command held
+(``actuate``): with them a wheeled run steps on the compiled driver, the same C calls in
+the same order as the staged one.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -40,12 +47,12 @@ from fptfc_mj import mjsetup
 from fptfc_mj.method import _compile
 from fptfc_mj.method.dynamics import coefficients
 from fptfc_mj.scenario.schema import Scenario
-from fptfc_mj.sim.plant import _C
 from fptfc_mj.sim.model import Scene
-from fptfc_mj.sim.plant import WARNINGS, describe_warning
+from fptfc_mj.sim.plant import _C, WARNINGS, _arena_use, describe_warning
 from fptfc_mj.sim.wheeled import firmware as fw
 from fptfc_mj.sim.wheeled import kinematics as kin
 from fptfc_mj.sim.wheeled import model as wmodel
+from fptfc_mj.stage import GO, RERUN, STOP, Kernel
 
 ARENA_HEADROOM = 0.5
 """The compiled substep loop runs while a variant has used less than this share of MuJoCo's
@@ -62,6 +69,9 @@ class WheeledPlant:
         variants: the B scenarios (sharing robots and physics; per-variant nonlinearities).
         scene: the compiled scene (None: built from the first variant).
     """
+
+    #: the ``sense`` kernel logs :meth:`telemetry` (the core's log stage has a kernel then)
+    logs_telemetry = True
 
     def __init__(self, variants: Sequence[Scenario], scene: Scene | None = None, *,
                  threads: int = 1):
@@ -110,10 +120,10 @@ class WheeledPlant:
         #: the firmware runs as its kernel (numba present, ``FPTFC_MJ_JIT`` not 0)
         self.compiled = _compile.enabled()
         ints = lambda a: np.ascontiguousarray(a, np.int64)  # noqa: E731
-        self._scalars, self._wheels = self.fw.scalars(), self.fw.wheels()
-        self._index = (ints(self.s_heading), ints(self.s_encoder), ints(self.q_xy),
-                       ints(self.v_xy), ints(self.v_yaw), ints(self.act))
-        self._follower = self.followers[:, 0].astype(float)
+        self._layout = fw.Layout(ints(self.s_heading), ints(self.s_encoder), ints(self.s_pos),
+                                 ints(self.q_xy), ints(self.v_xy), ints(self.v_yaw),
+                                 ints(self.act), bool(self.drifts_on),
+                                 self.followers[:, 0].astype(float))
         self._mj = [(d.sensordata, d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.actuator_force)
                     for d in self.data]
         #: MuJoCo's C entry points and the model's address: with them, the compiled path
@@ -129,6 +139,16 @@ class WheeledPlant:
         self.peak_slip = np.zeros(self.batch)
         self._fresh = np.zeros(self.batch, bool)
         self._seen = np.zeros((self.batch, len(WARNINGS)), np.int64)
+        #: each variant's arrays for the compiled loop (views: the state is written in place)
+        arenas = [_arena_use(d) if self.compiled else None for d in self.data]
+        self._has_arena = all(a is not None for a in arenas)
+        self._variants = [fw.Variant(
+            d._address, *self._mj[b], d.warning.number, self._seen[b],
+            arenas[b] if self._has_arena else np.zeros(1, np.uint64), self.u[b],
+            self.v_ref[b], self.integral[b], self.yaw_rate[b], self.c1[b], self.c2[b],
+            self.peak_torque, self.peak_slip, self._fresh, b)
+            for b, d in enumerate(self.data)]
+        self._listed = None
         if self.compiled and self._c is not None:
             _compile.announce("wheeled")
             self._substeps(0, 0)  # compile (or load) it now, outside the step loop
@@ -233,10 +253,7 @@ class WheeledPlant:
     def _substeps(self, b: int, substeps: int) -> bool:
         """``substeps`` physics steps of variant ``b`` in one kernel call; whether a
         warning counter grew (the variant stopped after that step)."""
-        d = self.data[b]
-        return fw._substeps(*self._c, d._address, substeps, bool(self._fresh[b]),
-                            d.warning.number, self._seen[b], self.fw.omni,
-                            *self._kernel_args(b))
+        return fw._substeps(*self._c, substeps, self.fw, self._layout, self._variants[b])
 
     def _warned(self, b: int, d) -> list[str]:
         """The warnings whose counters grew since the last look, one line each; the
@@ -253,19 +270,12 @@ class WheeledPlant:
             mujoco.mj_step1(self.model, d)
             self._fresh[b] = True
 
-    def _kernel_args(self, b: int) -> tuple:
-        """The arguments of :func:`firmware._firmware` for variant ``b``, after ``omni``."""
-        state = (self.u[b], self.v_ref[b], self.integral[b], self.yaw_rate[b])
-        return (self._scalars, self._wheels, self._index, self._mj[b], state,
-                (self.drifts_on, self._follower, self.c1[b], self.c2[b]),
-                (self.peak_torque, self.peak_slip, b))
-
     def _low_level(self, b: int, d) -> None:
         """Duty cycles (ctrl) and drift forces (qfrc_applied) for variant ``b`` from its
         sensors (after mj_step1), advancing the velocity setpoints by one physics step
         (:mod:`fptfc_mj.sim.wheeled.firmware`: its kernel, or its numpy path)."""
         if self.compiled:
-            fw._firmware(self.fw.omni, *self._kernel_args(b))
+            fw._firmware(self.fw, self._layout, self._variants[b])
             return
         psi = d.sensordata[self.s_heading]                     # (R,)
         speed = d.sensordata[self.s_encoder]                   # (R, W) wheel speeds
@@ -305,6 +315,119 @@ class WheeledPlant:
         for b, views in enumerate(self._mj):
             out[b] = views[1]
         return {"joint_pos": out}
+
+
+    # ------------------------------------------------------------------ stage kernels
+    def invalidate(self) -> None:
+        """After compiled steps: MuJoCo's messages of them are dropped (its warnings are
+        read from the counters, :meth:`new_warnings`)."""
+        if mjsetup.pending():
+            mjsetup.pop()
+
+    def new_warnings(self) -> list[list[str]]:
+        """Per variant, the MuJoCo warnings raised since the last look, one line each."""
+        mjsetup.pop()
+        return [self._warned(b, d) if (d.warning.number > self._seen[b]).any() else []
+                for b, d in enumerate(self.data)]
+
+    def kernel(self, what: str, ctx):
+        """The stage kernels (:mod:`fptfc_mj.stage`) of ``"sense"`` (mj_step1 where it has
+        not run at this state, the sensors and state into the bus, row k of ``joint_pos``
+        logged), ``"actuate"`` (the command held) and ``"physics"`` (every variant's
+        :func:`firmware._substeps`: RERUN where a variant has used its arena's headroom,
+        STOP where a running variant's warning counter grew), sharing one view; or why
+        not."""
+        if not self.compiled:
+            return "the plant steps on its numpy path"
+        if self._c is None:
+            return "libmujoco's C entry points are not found next to the bindings"
+        if what == "physics" and not self._has_arena:
+            return "mjData.maxuse_arena is not found in the struct"
+        fn = _STAGES.get(what)
+        if fn is None:
+            return None
+        if self._listed is None:   # one typed list for every batch size: one compilation
+            self._listed = _compile.numba.typed.List(self._variants)
+        step1, step2, model = self._c
+        return Kernel(fn, WheeledView(step1, step2, model, self.fw, self._layout, self._listed,
+                                      ctx.divisor, ARENA_HEADROOM * self.model.narena,
+                                      ctx.log["joint_pos"]))
+
+
+class WheeledView(NamedTuple):
+    """The wheeled plant's stage kernels' view (:meth:`WheeledPlant.kernel`)."""
+
+    step1: object
+    step2: object
+    model: int
+    firmware: fw.Constants
+    layout: fw.Layout
+    variants: object
+    """a typed list of each variant's :class:`firmware.Variant`"""
+    divisor: int
+    arena_limit: float
+    """the arena use (bytes) from which a step goes through the bindings"""
+    joint_pos: np.ndarray
+    """(K, B, nq) float32: the log's joint positions"""
+
+
+@_compile.kernel
+def _sense_stage(k, bus, view):
+    """:meth:`WheeledPlant.sense`, ``state`` and ``velocity`` into the bus (the step's
+    attack labels start at zero) and :meth:`WheeledPlant.telemetry` into row k."""
+    ix = view.layout
+    for b in range(len(view.variants)):
+        v = view.variants[b]
+        if not v.fresh[v.b]:
+            view.step1(view.model, v.data)
+            v.fresh[v.b] = True
+        for r in range(ix.s_pos.shape[0]):
+            for a in range(2):
+                bus.w[b, r, a] = v.sensordata[ix.s_pos[r, a]]
+                bus.s0[b, r, a] = v.qpos[ix.q_xy[r, a]]
+                x = v.qvel[ix.v_xy[r, a]]
+                bus.s1[b, r, a] = x
+                bus.vel[b, r, a] = x
+            bus.active[b, r] = 0
+        for i in range(v.qpos.size):
+            view.joint_pos[k, b, i] = v.qpos[i]
+    return GO
+
+
+@_compile.kernel
+def _actuate_stage(k, bus, view):
+    """:meth:`WheeledPlant.actuate` of ``bus.u``."""
+    for b in range(len(view.variants)):
+        u = view.variants[b].u
+        for r in range(u.shape[0]):
+            for a in range(2):
+                u[r, a] = bus.u[b, r, a]
+    return GO
+
+
+@_compile.kernel
+def _physics_stage(k, bus, view):
+    """:meth:`WheeledPlant.step` of every variant: RERUN before anything moves where one
+    has used its arena's headroom (the step then goes through the bindings); STOP after
+    the step where a running variant's warning counter grew (a stopped variant's warnings
+    are seen and dropped, as the core drops them)."""
+    for b in range(len(view.variants)):
+        if not view.variants[b].arena[0] < view.arena_limit:
+            return RERUN
+    status = GO
+    for b in range(len(view.variants)):
+        v = view.variants[b]
+        if fw._substeps(view.step1, view.step2, view.model, view.divisor, view.firmware,
+                        view.layout, v):
+            if bus.alive[b]:
+                status = STOP
+            else:
+                for i in range(v.seen.size):
+                    v.seen[i] = v.warnings[i]
+    return status
+
+
+_STAGES = {"sense": _sense_stage, "actuate": _actuate_stage, "physics": _physics_stage}
 
 
 def make(variants: Sequence[Scenario], scene: Scene | None = None, *,
