@@ -62,3 +62,47 @@ def test_a_wheeled_scenario_compiled_equals_its_stages_bit_for_bit(name):
     staged, compiled = staged_and_compiled(sc)
     same(staged, compiled)
     assert np.isfinite(compiled["joint_pos"]).all()
+
+
+def test_a_wheeled_batch_with_a_warning_stops_that_variant_alone_either_way():
+    """Two omni3 variants, one with a wheel of robot 5 spun to 1e30 rad/s (a MuJoCo warning
+    at its first step, naming the wheel's joint): staged and compiled, that variant stops with the same error naming the
+    joint, the other runs to the end, every array bit-identical."""
+    sc = scenario("paper_omni3", "horizon=0.1")
+    out, errors = [], []
+    for fused in (False, True):
+        sim = Simulation(sc, batch=2, fused=fused)
+        p = sim.plant
+        p.data[1].qvel[p.v_wheel[4, 0]] = 1e30
+        results = sim.run()
+        errors.append([r.error for r in results])
+        assert results[0].complete and not results[1].complete
+        out.append(sim.arrays())
+    assert errors[0] == errors[1]
+    assert "MuJoCo warning: mjWARN_BADQ" in errors[0][1], errors
+    assert "(joint follower_5/wheel_0)" in errors[0][1], errors
+    same(*out)
+
+
+# --------------------------------------------------------------------------- ODE plant
+
+@pytest.mark.parametrize("overrides", [
+    (), ("physics.control_divisor=5",),
+    ("nonlinearity.r1={pos: 0.2, sin_vel: -0.4}", "nonlinearity.r2={}")])
+def test_the_ode_plant_compiled_equals_its_stages_bit_for_bit(overrides):
+    """The paper on the ODE plant (with a control divisor, with other drifts): its kernels
+    against the numpy Euler steps, every logged array bit-identical."""
+    sc = scenario("paper", "horizon=0.5", *overrides)
+    staged, compiled = staged_and_compiled(sc, plant="ode")
+    same(staged, compiled)
+
+
+def test_an_ode_batch_of_different_drifts_compiled_equals_its_stages():
+    """Variants whose nonlinearities differ (a term zero in one and not the other: the sum
+    takes it in both, as the numpy path's combine does)."""
+    a = scenario("paper", "horizon=0.3")
+    b = scenario("paper", "horizon=0.3", "nonlinearity.r1={pos: 0.5}",
+                 "nonlinearity.r2={sin_vel: 0.7, pos: -1.0}")
+    staged, compiled = staged_and_compiled([a, b], plant="ode")
+    same(staged, compiled)
+    assert not np.array_equal(compiled["pos"][0], compiled["pos"][1])
