@@ -12,7 +12,7 @@ import fptfc_mj
 from fptfc_mj import paths
 from fptfc_mj.method import _compile
 from fptfc_mj.sim.core import Simulation
-from fptfc_mj.stage import GO, RERUN, STOP
+from fptfc_mj.stage import GO, RERUN, STOP, Context
 
 pytestmark = pytest.mark.skipif(not _compile.enabled(), reason="the compiled path is off")
 
@@ -66,8 +66,8 @@ def test_a_wheeled_scenario_compiled_equals_its_stages_bit_for_bit(name):
 
 def test_a_wheeled_batch_with_a_warning_stops_that_variant_alone_either_way():
     """Two omni3 variants, one with a wheel of robot 5 spun to 1e30 rad/s (a MuJoCo warning
-    at its first step, naming the wheel's joint): staged and compiled, that variant stops with the same error naming the
-    joint, the other runs to the end, every array bit-identical."""
+    at its first step): staged and compiled, that variant stops with the same error naming
+    the wheel's joint, the other runs to the end, every array bit-identical."""
     sc = scenario("paper_omni3", "horizon=0.1")
     out, errors = [], []
     for fused in (False, True):
@@ -106,3 +106,108 @@ def test_an_ode_batch_of_different_drifts_compiled_equals_its_stages():
     staged, compiled = staged_and_compiled([a, b], plant="ode")
     same(staged, compiled)
     assert not np.array_equal(compiled["pos"][0], compiled["pos"][1])
+
+
+# --------------------------------------------------------------------------- kernels vs apply
+
+def context(sim, k: int):
+    """The context the compiled driver gives the kernels of step k (one step)."""
+    return Context(sim.bus, sim.tables, sim.log.arrays, sim.log.steps, float(sim.dt),
+                   int(sim.div), bool(sim.channel_chain), k, k + 1)
+
+
+def stage(sim, name: str):
+    return next(s for s in sim.pipeline if s.name == name)
+
+
+def run_kernels(kernels, k, bus) -> list[int]:
+    kernels = kernels if isinstance(kernels, list) else [kernels]
+    return [int(kern.fn(k, bus, kern.view)) for kern in kernels]
+
+
+def plant_state(plant) -> dict:
+    if hasattr(plant, "data"):
+        out = {f"{f}{b}": np.array(getattr(d, f)) for b, d in enumerate(plant.data)
+               for f in ("qpos", "qvel", "act", "ctrl", "qfrc_applied", "sensordata",
+                         "actuator_force")}
+        out.update({f: np.array(getattr(plant, f)) for f in ("u", "v_ref", "integral",
+                                                             "peak_torque", "peak_slip")})
+        return out
+    return {"s0": plant.s0.copy(), "s1": plant.s1.copy(), "u": plant.u.copy(),
+            "time": np.array(plant.time)}
+
+
+def randomize(plant, rng) -> None:
+    """A random state near the plant's own (the same draws for two plants of one
+    scenario)."""
+    if hasattr(plant, "data"):
+        for d in plant.data:
+            d.qpos[:] += rng.normal(0.0, 0.01, d.qpos.shape)
+            d.qvel[:] = rng.normal(0.0, 0.5, d.qvel.shape)
+        for field in ("u", "v_ref", "integral"):
+            getattr(plant, field)[...] = rng.normal(0.0, 0.5, getattr(plant, field).shape)
+        plant._fresh[:] = False
+    else:
+        plant.s0[...] = rng.normal(0.0, 2.0, plant.s0.shape)
+        plant.s1[...] = rng.normal(0.0, 2.0, plant.s1.shape)
+
+
+PLANT_CASES = [("paper_omni3", "mujoco", ()), ("paper_diffdrive", "mujoco", ()),
+               ("paper", "ode", ("physics.control_divisor=5",))]
+
+
+@pytest.mark.parametrize("name, plant, overrides", PLANT_CASES)
+def test_plant_kernels_equal_their_stages_on_random_states(name, plant, overrides):
+    """From random states, two variants with different drifts, 30 steps of random
+    commands: the plant's sense kernel writes the bus (and the wheeled robots' joint
+    positions row) the sense stage writes, and its actuate and physics kernels leave the
+    state its stages leave, bit for bit."""
+    a = scenario(name, "horizon=0.1", *overrides)
+    b = scenario(name, "horizon=0.1", "nonlinearity.r2={pos: -2.0, cos_vel: 0.4}", *overrides)
+    sims = [Simulation([a, b], plant=plant) for _ in range(2)]
+    kernel_sim, stage_sim = sims
+    for sim in sims:
+        randomize(sim.plant, np.random.default_rng(3))
+    rng = np.random.default_rng(4)
+    for k in range(30):
+        ctx = context(kernel_sim, k)
+        assert run_kernels(kernel_sim.plant.kernel("sense", ctx), k, kernel_sim.bus) == [GO]
+        stage(stage_sim, "plant.sense").apply(k, stage_sim.bus)
+        for field in ("w", "s0", "s1", "vel", "active"):
+            assert np.array_equal(getattr(kernel_sim.bus, field),
+                                  getattr(stage_sim.bus, field)), (k, field)
+        telemetry = getattr(stage_sim.plant, "telemetry", None)
+        if telemetry is not None:
+            assert np.array_equal(kernel_sim.log.arrays["joint_pos"][k],
+                                  telemetry()["joint_pos"])
+        u = rng.normal(0.0, 3.0, kernel_sim.bus.u.shape)
+        for sim in sims:
+            sim.bus.u[...] = u
+        assert run_kernels([kernel_sim.plant.kernel(w, ctx) for w in ("actuate", "physics")],
+                           k, kernel_sim.bus) == [GO, GO]
+        for what in ("plant.actuate", "plant.physics"):
+            stage(stage_sim, what).apply(k, stage_sim.bus)
+        same(plant_state(kernel_sim.plant), plant_state(stage_sim.plant))
+        assert stage_sim.alive.all()
+
+
+def test_the_wheeled_physics_kernel_reruns_past_the_arena_headroom(monkeypatch):
+    """A variant past the arena's headroom: the physics kernel returns RERUN before any
+    variant moves (the step then goes through the stages)."""
+    from fptfc_mj.sim.wheeled import plant as wplant
+
+    sim = Simulation(scenario("paper_omni3", "horizon=0.1"), batch=2)
+    ctx = context(sim, 0)
+    run_kernels(sim.plant.kernel("sense", ctx), 0, sim.bus)
+    before = plant_state(sim.plant)
+    monkeypatch.setattr(wplant, "ARENA_HEADROOM", 0.0)
+    assert run_kernels(sim.plant.kernel("physics", ctx), 0, sim.bus) == [RERUN]
+    same(before, plant_state(sim.plant))
+    monkeypatch.undo()
+    assert run_kernels(sim.plant.kernel("physics", ctx), 0, sim.bus) == [GO]
+    p = sim.plant
+    p.data[1].qvel[p.v_wheel[4, 0]] = 1e30
+    run_kernels(sim.plant.kernel("sense", ctx), 1, sim.bus)
+    assert run_kernels(sim.plant.kernel("physics", ctx), 1, sim.bus) == [STOP]
+    warned = p.new_warnings()
+    assert not warned[0] and "(joint follower_5/wheel_0)" in warned[1][0], warned

@@ -18,6 +18,14 @@ damping form, compiled where numba is present) with one piece changed by an equa
 
 docs/method.md, "Departures from the paper", says why; docs/robots.md has the measurements.
 
+Their stage kernels (:mod:`fptfc_mj.stage`, ``kernel(what, ctx)``) are the paper
+controller's (:meth:`FptfcController.kernel`) with each departure's own kernel before them,
+calling the same equations' twins: the prediction writes the carried-forward broadcasts
+where the law reads the received ones; the odometry is drawn a chunk of steps ahead (each
+variant's stream in step order, the draws the stage methods take) and corrects the velocity
+estimate from the state the last Euler step left (so that running a step again gives the
+same estimate), the last step's input and measured velocity kept by the advance kernel.
+
 A batched controller is built from the first variant of its group (the core groups variants
 by :func:`fptfc_mj.sim.core.controller_key`); these controllers' factories add the seed and
 ``realism.delay``'s latency to that key (``batch_key`` in controllers/builtin.py), so
@@ -26,16 +34,21 @@ variants differing there get a controller each, with their own latency and odome
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
+from fptfc_mj.controllers import fptfc
 from fptfc_mj.controllers.base import Reference
 from fptfc_mj.controllers.fptfc import FptfcController, params_from_scenario
-from fptfc_mj.method import control
+from fptfc_mj.method import _compile, control
+from fptfc_mj.method._compile import twins
 from fptfc_mj.method.variants import (
     measured_motion_velocity,
     predicted_broadcast,
     saturation_auxiliary_rate,
 )
+from fptfc_mj.stage import GO, Kernel
 
 ODOMETRY_NOISE = 0.02
 """Standard deviation of the measured velocity, m/s per axis and control sample: wheel
@@ -76,6 +89,20 @@ class PredictedBroadcast(FptfcController):
     def command(self, ref: Reference, received=None) -> np.ndarray:
         return super().command(ref, self.predicted(ref, received))
 
+    def kernel(self, what: str, ctx):
+        """The paper controller's stage kernels; ``"command"`` with the received broadcasts
+        carried forward first (where a channel delivers them and the latency is positive):
+        the law then reads the predicted states where it reads the received ones."""
+        found = super().kernel(what, ctx)
+        if what != "command" or not isinstance(found, Kernel) or not ctx.received \
+                or self.delay <= 0.0:
+            return found
+        bus = ctx.bus
+        shape = bus.recv0.shape
+        p0, p1 = np.zeros(shape), np.zeros(shape)
+        return Kernel(_predicted_command, PredictView(
+            self.delay, p0, p1, bus._replace(recv0=p0, recv1=p1), found.view, ctx.tables))
+
 
 class MeasuredMotionObserver(PredictedBroadcast):
     """The paper's controller whose observer integrates the robot's measured acceleration
@@ -96,30 +123,73 @@ class MeasuredMotionObserver(PredictedBroadcast):
         self.seed = sc.seed
 
     def reset(self, batch: int) -> None:
-        super().reset(batch)
+        self._measured_state(batch)
+        super().reset(batch)       # (the compiled path's warm-up steps once: anew after it)
+        self._measured_state(batch)
+
+    def _measured_state(self, batch: int) -> None:
         # one stream per variant, each the scenario's: a variant of a batch draws what its
         # single run draws (as the realism stages do)
         self.rngs = [np.random.default_rng([self.seed, STREAM_ODOMETRY]) for _ in range(batch)]
-        self.v_prev = None
-        self.u_prev = None
+        shape = (batch, self.n, 2)
+        #: the steps observed so far (the row of the next one's odometry noise)
+        self.steps = np.zeros(1, np.int64)
+        #: the measured velocity of this step and the last, the last step's input, and the
+        #: velocity estimate its Euler step left (before this step's correction)
+        self.v_now, self.v_prev, self.u_prev, self.s1_free = (np.zeros(shape)
+                                                              for _ in range(4))
+        self._table = np.zeros((0, *shape))   # noise rows _base .. _base + len - 1
+        self._base = 0
+        self._mm_views = None
 
-    def odometry(self, v: np.ndarray) -> np.ndarray:
-        """The measured velocity: ``v`` (batch, N, 2) plus each variant's noise draw."""
-        noise = np.stack([g.standard_normal(v.shape[1:]) for g in self.rngs])
-        return v + self.noise * noise
+    def noise_rows(self, k0: int, k1: int) -> np.ndarray:
+        """(rows, B, N, 2) the odometry noise of steps k0 .. (at least) k1 - 1 (row 0 is step
+        k0): each variant's stream drawn in step order, once, a chunk at a time."""
+        drawn = self._base + len(self._table)
+        if k1 > drawn:
+            new = np.stack([g.standard_normal((k1 - drawn, self.n, 2)) for g in self.rngs],
+                           axis=1)
+            self._table = np.concatenate([self._table[k0 - self._base:], new])
+            self._base = k0
+        return self._table[k0 - self._base:]
+
+    def odometry(self, v: np.ndarray, k: int) -> np.ndarray:
+        """The measured velocity of step k: ``v`` (batch, N, 2) plus each variant's noise."""
+        return v + self.noise * self.noise_rows(k, k + 1)[0]
 
     def observe(self, w: np.ndarray, true_state=None) -> None:
         if true_state is not None:
-            v = self.odometry(true_state[1])
-            if self.v_prev is not None:   # the last Euler step of (4.7) on the measured motion
-                self.s1_hat = measured_motion_velocity(self.s1_hat, v, self.v_prev,
+            k = int(self.steps[0])
+            self.v_now[...] = self.odometry(true_state[1], k)
+            if k > 0:   # the last Euler step of (4.7) on the measured motion
+                self.s1_hat = measured_motion_velocity(self.s1_free, self.v_now, self.v_prev,
                                                        self.u_prev, self.dt)
-            self.v_prev = v
         super().observe(w)
 
     def advance(self, u_observer: np.ndarray, dt: float) -> None:
-        self.u_prev, self.dt = np.array(u_observer, float), dt
+        self.dt = dt
         super().advance(u_observer, dt)
+        self.u_prev[...] = u_observer
+        self.s1_free[...] = self.s1_hat
+        self.v_prev[...] = self.v_now
+        self.steps[0] += 1
+
+    def kernel(self, what: str, ctx):
+        """The kernels of :class:`PredictedBroadcast`; ``"command"`` with the odometry and
+        the velocity estimate's correction first, ``"advance"`` with what the next step's
+        correction needs after."""
+        found = super().kernel(what, ctx)
+        if what not in ("command", "advance") or not isinstance(found, Kernel):
+            return found
+        if self._mm_views is None or self._mm_views[0] is not ctx:
+            self._mm_views = (ctx, MeasuredView(
+                self.noise, self.noise_rows(ctx.k0, ctx.k1), ctx.k0, self.v_now, self.v_prev,
+                self.u_prev, self.s1_free, self.s1_hat, self.steps, ctx.dt,
+                ctx.tables.followers))
+        view = self._mm_views[1]
+        if what == "command":
+            return [Kernel(_odometry_stage, view), found]
+        return [found, Kernel(_measured_advance_stage, view)]
 
 
 class SaturationAware(MeasuredMotionObserver):
@@ -180,3 +250,84 @@ def make(kind: str, sc, followers: int) -> FptfcController:
 
 KINDS = ("fptfc_predict", "fptfc_odometry", "fptfc_odometry_predict", "fptfc_saturation")
 """The variants' ``controller.kind`` names."""
+
+
+# --------------------------------------------------------------------------- stage kernels
+
+class PredictView(NamedTuple):
+    """:class:`PredictedBroadcast`'s command kernel's view."""
+
+    delay: float
+    p0: np.ndarray
+    """(B, N, 2) the received position estimates carried forward"""
+    p1: np.ndarray
+    bus: tuple
+    """the step's bus with ``p0``, ``p1`` where the received states are"""
+    law: tuple
+    """the paper controller's view (:class:`fptfc_mj.controllers.fptfc.FptfcView`)"""
+    tables: tuple
+
+
+@_compile.kernel
+def _predicted_command(k, bus, view):
+    """:meth:`PredictedBroadcast.predicted` of the received broadcasts (each neighbour's
+    desired acceleration: the leader's broadcast plus its slot's), then the paper's command
+    on them."""
+    T = view.tables
+    fi = T.followers
+    for b in range(bus.recv0.shape[0]):
+        off = T.offsets[T.offset_of[b], k]
+        for m in range(fi.size):
+            for a in range(2):
+                acc = T.leader[k, b, 2, a] + off[fi[m], 2, a]
+                view.p0[b, m, a], view.p1[b, m, a] = twins.predicted_broadcast(
+                    bus.recv0[b, m, a], bus.recv1[b, m, a], acc, view.delay)
+    return fptfc._command_stage(k, view.bus, view.law)
+
+
+class MeasuredView(NamedTuple):
+    """:class:`MeasuredMotionObserver`'s kernels' view."""
+
+    noise: float
+    table: np.ndarray
+    """(rows, B, N, 2) odometry noise from step ``base`` on"""
+    base: int
+    v_now: np.ndarray
+    v_prev: np.ndarray
+    u_prev: np.ndarray
+    s1_free: np.ndarray
+    s1_hat: np.ndarray
+    steps: np.ndarray
+    dt: float
+    followers: np.ndarray
+
+
+@_compile.kernel
+def _odometry_stage(k, bus, view):
+    """:meth:`MeasuredMotionObserver.observe`'s part: the measured velocity of step k (the
+    followers' true velocity state plus the noise) and, after the first step, the velocity
+    estimate from the one the last Euler step left (:func:`measured_motion_velocity`)."""
+    fi = view.followers
+    row = view.table[k - view.base]
+    for b in range(row.shape[0]):
+        for m in range(fi.size):
+            for a in range(2):
+                v = bus.s1[b, fi[m], a] + view.noise * row[b, m, a]
+                view.v_now[b, m, a] = v
+                if view.steps[0] > 0:
+                    view.s1_hat[b, m, a] = twins.measured_motion_velocity(
+                        view.s1_free[b, m, a], v, view.v_prev[b, m, a], view.u_prev[b, m, a],
+                        view.dt)
+    return GO
+
+
+@_compile.kernel
+def _measured_advance_stage(k, bus, view):
+    """:meth:`MeasuredMotionObserver.advance`'s part after the paper's Euler step: what the
+    next step's correction reads (this step's input, the estimate its Euler step left, its
+    measured velocity); one more step observed."""
+    view.u_prev[...] = bus.u_obs
+    view.s1_free[...] = view.s1_hat
+    view.v_prev[...] = view.v_now
+    view.steps[0] += 1
+    return GO
