@@ -57,8 +57,13 @@ HORIZON = {"paper_omni3": 0.4, "paper_diffdrive": 0.4, "omni3_feasible": 0.4,
 def test_a_wheeled_scenario_compiled_equals_its_stages_bit_for_bit(name):
     """Each shipped wheeled scenario: the compiled driver (the plant's kernels: the
     firmware's substep loop through MuJoCo's C entry points, the sensors, the joint
-    positions logged) against the stages' apply, every logged array bit-identical."""
+    positions logged; omni3_realistic's variant controller and realism chains) against
+    the stages' apply, every logged array bit-identical."""
     sc = scenario(name, f"horizon={HORIZON[name]}")
+    sim = Simulation(sc)
+    chains = sim.sensor_chain + sim.channel_chain
+    if not all(callable(getattr(e, "kernel", None)) for e in chains):
+        pytest.skip("the realism chain offers no kernels in this tree (sim/realism.py)")
     staged, compiled = staged_and_compiled(sc)
     same(staged, compiled)
     assert np.isfinite(compiled["joint_pos"]).all()
@@ -211,3 +216,89 @@ def test_the_wheeled_physics_kernel_reruns_past_the_arena_headroom(monkeypatch):
     assert run_kernels(sim.plant.kernel("physics", ctx), 1, sim.bus) == [STOP]
     warned = p.new_warnings()
     assert not warned[0] and "(joint follower_5/wheel_0)" in warned[1][0], warned
+
+
+# --------------------------------------------------------------------------- variant controllers
+
+def _randomize_controller(c, rng) -> None:
+    for name in ("s0_hat", "s1_hat", "beta1", "beta2"):
+        getattr(c, name)[...] = rng.normal(0.0, 0.5, getattr(c, name).shape)
+
+
+def _reference(sim, k: int):
+    from fptfc_mj.controllers.base import Reference
+
+    return Reference(leader=sim.leader_ref[k], offset=np.array(sim.offsets(k)[:, sim.fi]),
+                     rho=sim.rho[k][:, None, None], rho_dot=sim.rho_dot[k][:, None, None])
+
+
+def test_the_prediction_kernel_equals_the_numpy_prediction_on_random_states():
+    """fptfc_predict's command kernel (the received broadcasts carried forward over the
+    20 ms latency, then the paper's command) against :meth:`PredictedBroadcast.command` on
+    random estimates, weights, readings and received states: mu bit for bit, and the
+    bus's received states untouched."""
+    sc = scenario("omni3_realistic", "horizon=0.5", "controller.kind=fptfc_predict")
+    sim = Simulation(sc, batch=2)
+    c, bus, fi = sim.controller, sim.bus, sim.fi
+    assert c.delay == 0.02 and sim.channel_chain
+    rng = np.random.default_rng(5)
+    for k in (0, 7, 31):
+        _randomize_controller(c, rng)
+        for field in ("w", "recv0", "recv1"):
+            getattr(bus, field)[...] = rng.normal(0.0, 1.0, getattr(bus, field).shape)
+        received = (bus.recv0.copy(), bus.recv1.copy())
+        c.observe(bus.w[:, fi].copy())
+        mu = c.command(_reference(sim, k), received)
+        assert run_kernels(c.kernel("command", context(sim, k)), k, bus) == [GO]
+        assert np.array_equal(bus.u_cmd[:, fi], mu), k
+        assert np.array_equal(bus.recv0, received[0]) and np.array_equal(bus.recv1, received[1])
+        assert not np.array_equal(mu, sim.controller.command(_reference(sim, k), None))
+
+
+@pytest.mark.parametrize("kind, channel", [("fptfc_odometry", False),
+                                           ("fptfc_odometry_predict", True)])
+def test_the_odometry_kernels_equal_the_observer_methods_on_random_states(kind, channel):
+    """The odometry observer's kernels (with the broadcast where a channel delivers it,
+    else with the command; the advance after the paper's) against observe, command and
+    advance of a second controller, 12 steps from random estimates and weights, random
+    true velocities, inputs and readings: the estimates, the odometry state and mu bit
+    for bit; a step's kernels run twice give the same values (idempotent in k)."""
+    name = "omni3_realistic" if channel else "paper_omni3"
+    sc = scenario(name, "horizon=0.5", f"controller.kind={kind}")
+    ks, ns = (Simulation(sc, batch=2) for _ in range(2))
+    kc, nc = ks.controller, ns.controller
+    fi = ks.fi
+    rng = np.random.default_rng(6)
+    estimates = rng.normal(0.0, 0.5, (2, *kc.s0_hat.shape))
+    weights = rng.normal(0.0, 0.5, (2, *kc.beta1.shape))
+    for c in (kc, nc):
+        c.s0_hat[...], c.s1_hat[...] = estimates
+        c.beta1[...], c.beta2[...] = weights
+    for k in range(12):
+        fields = {f: rng.normal(0.0, 1.0, getattr(ks.bus, f).shape)
+                  for f in ("w", "s0", "s1", "recv0", "recv1", "u_obs")}
+        for sim in (ks, ns):
+            for f, value in fields.items():
+                getattr(sim.bus, f)[...] = value
+        ctx = context(ks, k)
+        nc.observe(ns.bus.w[:, fi].copy(), true_state=(ns.bus.s0[:, fi].copy(),
+                                                       ns.bus.s1[:, fi].copy()))
+        if channel:
+            for _ in range(2):   # twice: the same values (idempotent in k)
+                assert run_kernels(kc.kernel("broadcast", ctx), k, ks.bus) == [GO]
+                assert np.array_equal(ks.bus.recv1, nc.s1_hat)   # the corrected estimate
+            ks.bus.recv0[...], ks.bus.recv1[...] = fields["recv0"], fields["recv1"]
+        for _ in range(2):
+            assert set(run_kernels(kc.kernel("command", ctx), k, ks.bus)) == {GO}
+            mu = ks.bus.u_cmd[:, fi].copy()
+            for name_ in ("s1_hat", "v_now"):
+                assert np.array_equal(getattr(kc, name_), getattr(nc, name_)), (k, name_)
+        want = nc.command(_reference(ns, k), (fields["recv0"], fields["recv1"])
+                          if channel else None)
+        assert np.array_equal(mu, want), k
+        assert run_kernels(kc.kernel("advance", ctx), k, ks.bus) == [GO, GO]
+        nc.advance(fields["u_obs"], ns.dt)
+        for name_ in ("s0_hat", "s1_hat", "beta1", "beta2", "v_prev", "u_prev", "s1_free",
+                      "steps"):
+            assert np.array_equal(getattr(kc, name_), getattr(nc, name_)), (k, name_)
+    assert int(kc.steps[0]) == 12

@@ -175,11 +175,13 @@ class MeasuredMotionObserver(PredictedBroadcast):
         self.steps[0] += 1
 
     def kernel(self, what: str, ctx):
-        """The kernels of :class:`PredictedBroadcast`; ``"command"`` with the odometry and
-        the velocity estimate's correction first, ``"advance"`` with what the next step's
-        correction needs after."""
+        """The kernels of :class:`PredictedBroadcast`, with the odometry and the velocity
+        estimate's correction first in the step's first of them (``"broadcast"`` where a
+        channel delivers the broadcasts: they send the corrected estimate, as
+        :meth:`observe` precedes them; else ``"command"``), and ``"advance"`` with what the
+        next step's correction needs after."""
         found = super().kernel(what, ctx)
-        if what not in ("command", "advance") or not isinstance(found, Kernel):
+        if what not in ("broadcast", "command", "advance") or not isinstance(found, Kernel):
             return found
         if self._mm_views is None or self._mm_views[0] is not ctx:
             self._mm_views = (ctx, MeasuredView(
@@ -187,8 +189,10 @@ class MeasuredMotionObserver(PredictedBroadcast):
                 self.u_prev, self.s1_free, self.s1_hat, self.steps, ctx.dt,
                 ctx.tables.followers))
         view = self._mm_views[1]
+        if what == "broadcast":
+            return Kernel(_observed_broadcast, ObservedBroadcast(view, found.view))
         if what == "command":
-            return [Kernel(_odometry_stage, view), found]
+            return found if ctx.received else [Kernel(_odometry_stage, view), found]
         return [found, Kernel(_measured_advance_stage, view)]
 
 
@@ -319,6 +323,21 @@ def _odometry_stage(k, bus, view):
                         view.s1_free[b, m, a], v, view.v_prev[b, m, a], view.u_prev[b, m, a],
                         view.dt)
     return GO
+
+
+class ObservedBroadcast(NamedTuple):
+    """:class:`MeasuredMotionObserver`'s broadcast kernel's view."""
+
+    measured: MeasuredView
+    law: tuple
+    """the paper controller's view"""
+
+
+@_compile.kernel
+def _observed_broadcast(k, bus, view):
+    """:func:`_odometry_stage`, then the broadcast of the corrected estimates."""
+    _odometry_stage(k, bus, view.measured)
+    return fptfc._broadcast_stage(k, bus, view.law)
 
 
 @_compile.kernel
