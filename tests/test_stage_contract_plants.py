@@ -77,6 +77,7 @@ def test_a_wheeled_batch_with_a_warning_stops_that_variant_alone_either_way():
     out, errors = [], []
     for fused in (False, True):
         sim = Simulation(sc, batch=2, fused=fused)
+        assert sim.stepping == ("compiled" if fused else "staged: fused=False")
         p = sim.plant
         p.data[1].qvel[p.v_wheel[4, 0]] = 1e30
         results = sim.run()
