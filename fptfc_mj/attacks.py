@@ -465,6 +465,7 @@ class ActuatorStage(_Injecting):
     """The loop's ``attack`` stage: omega (batch, R, 2) for the commands mu of step k."""
 
     kernel_name = "_actuator_attacks"
+    kernel = _Injecting.kernel   # the kernel of this class's own apply
     target = "actuator"
 
     def __init__(self, scenarios: Sequence, dt: float):
@@ -497,6 +498,7 @@ class SensorStage(_Injecting):
     (batch, R, 2) holds what was added and ``active`` (batch, R) where an attack was on."""
 
     kernel_name = "_sensor_attacks"
+    kernel = _Injecting.kernel   # the kernel of this class's own apply
     target = "sensor"
 
     def apply(self, k: int, w: np.ndarray) -> np.ndarray:
@@ -532,6 +534,7 @@ class ChannelStage(_Injecting):
     """
 
     kernel_name = "_channel_attacks"
+    kernel = _Injecting.kernel   # the kernel of this class's own apply
     target = "broadcast"
 
     def __init__(self, scenarios: Sequence, dt: float):

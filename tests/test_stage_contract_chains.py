@@ -421,8 +421,8 @@ def test_a_registered_attack_kind_keeps_the_run_staged_and_says_why():
     sc = _with_attacks([{"kind": "contract_constant", "robots": [4], "start": 0.0,
                          "stop": 0.05}], "horizon=0.05")
     sim = Simulation(sc)
-    assert sim.stepping == ("staged: attacks: attack kind contract_constant is a registered "
-                            "kind: it offers no kernel")
+    assert sim.stepping == ("staged: attacks: ActuatorStage: attack kind contract_constant is "
+                            "a registered kind: it offers no kernel")
     a = sim.run().arrays
     assert np.all(a["attack"][:, 3] == 0.1)
 

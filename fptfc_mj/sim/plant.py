@@ -409,6 +409,16 @@ def _memory_use(data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray] | None:
     return _words(data), _use_words
 
 
+def _arena_use(data: mujoco.MjData) -> np.ndarray | None:
+    """A one-entry view of ``data.maxuse_arena`` in its struct (:func:`_memory_use`), or
+    None."""
+    found = _memory_use(data)
+    if found is None:
+        return None
+    words, used = found
+    return words[used[1]:used[1] + 1]
+
+
 def _words(data: mujoco.MjData) -> np.ndarray:
     """The first 512 words of ``data``'s struct (a view)."""
     return np.ctypeslib.as_array((ctypes.c_uint64 * 512).from_address(data._address))
