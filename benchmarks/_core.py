@@ -92,16 +92,17 @@ def run_single(sc, scene=None, *, profile: bool = False) -> dict:
     kernels (the cache load stays out of the figures, as the reset's compile does)."""
     short = dataclasses.replace(sc, horizon=10 * sc.physics.timestep
                                 * sc.physics.control_divisor)
-    warm = Simulation(short, scene=scene)
+    warm = Simulation(short, scene=scene, compiled=True)
     warm.run()
     scene = warm.scene
-    sim = Simulation(sc, scene=scene)
+    sim = Simulation(sc, scene=scene, compiled=True)
     result = sim.run()
     out = {"us_per_step": 1e6 * result.loop_seconds / sim.K, "xml": result.scene.xml,
            "steps": sim.K, "physics_steps": sim.K * sim.div, "complete": result.complete,
            "stepping": sim.stepping}
     if profile:
-        out.update(_staged(sim.stepping, lambda: Simulation(sc, scene=scene, fused=False)))
+        out.update(_staged(sim.stepping, lambda: Simulation(sc, scene=scene, fused=False,
+                                                                   compiled=True)))
         if sim.stepping == "compiled":
             out["kernels_us"] = kernel_profile(sim)
     return out
@@ -122,19 +123,19 @@ def run_batched(variants, scene, *, profile: bool = False) -> dict:
     batch step of each stage (a second, instrumented run); warmed as :func:`run_single`."""
     short = [dataclasses.replace(v, horizon=10 * v.physics.timestep
                                  * v.physics.control_divisor) for v in variants]
-    Simulation(short, scene=scene).run()
-    sim = Simulation(variants, scene=scene)
+    Simulation(short, scene=scene, compiled=True).run()
+    sim = Simulation(variants, scene=scene, compiled=True)
     sim.run()
     out = {"seconds": sim.loop_seconds, "steps": sim.K, "stepping": sim.stepping}
     if profile:
         out.update(_staged(sim.stepping, lambda: Simulation(variants, scene=scene,
-                                                            fused=False)))
+                                                            fused=False, compiled=True)))
     return out
 
 
 def run_arrays(sc) -> tuple[dict, str]:
     """(trajectory arrays, model.xml) of one run of ``sc``."""
-    result = Simulation(sc).run()
+    result = Simulation(sc, compiled=True).run()
     return result.arrays, result.scene.xml
 
 

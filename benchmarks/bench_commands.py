@@ -90,11 +90,12 @@ from fptfc_mj.scenario import load
 from fptfc_mj.sim.core import Simulation
 sc = load(sys.argv[1], ["horizon=0.1"])
 imported = time.perf_counter()
-Simulation(sc)
+Simulation(sc, compiled=True)._warm_up()
 print(time.perf_counter() - imported)
 """
-"""Seconds of ``Simulation(paper, horizon 0.1)`` in a fresh process (after the imports; on
-the compiled path numba's import and the kernels' cache load)."""
+"""Seconds of ``Simulation(paper, horizon 0.1, compiled=True)`` and its pipeline's warm-up in
+a fresh process (after the imports; on the compiled path numba's import and the kernels'
+and the composed program's cache load)."""
 
 
 def _env(**extra: str) -> dict:

@@ -50,3 +50,13 @@ def error_lines(err: str) -> list[str]:
 
     return [x for x in err.strip().splitlines()
             if not x.startswith((LOCK_NOTE, "fptfc-mj: compiling the "))]
+
+
+def compiled_simulation(*args, **kwargs):
+    """:class:`fptfc_mj.sim.core.Simulation` on the compiled path (``compiled=True`` unless
+    given): the tests that hold the compiled driver to the staged one, whatever the
+    horizon (the library's default, "auto", steps a short run on the numpy path)."""
+    from fptfc_mj.sim.core import Simulation
+
+    kwargs.setdefault("compiled", True)
+    return Simulation(*args, **kwargs)

@@ -29,7 +29,8 @@ def _tight(scene, memory: str):
 
 def test_robots_that_touch_step_compiled_and_equal_the_stages():
     sc = fptfc_mj.load_scenario("paper", ["horizon=0.6", *TOUCHING[1:]])
-    compiled, staged = fptfc_mj.Simulation(sc), fptfc_mj.Simulation(sc, fused=False)
+    compiled = fptfc_mj.Simulation(sc, compiled=True)
+    staged = fptfc_mj.Simulation(sc, fused=False, compiled=True)
     if not compiled.compiled:
         pytest.skip(compiled.stepping)
     assert compiled.stepping == "compiled"
@@ -41,7 +42,7 @@ def test_robots_that_touch_step_compiled_and_equal_the_stages():
 
 def test_an_arena_outgrown_mid_run_keeps_what_ran():
     sc = fptfc_mj.load_scenario("paper", TOUCHING)
-    sim = fptfc_mj.Simulation(sc, scene=_tight(build_scene(sc), "20K"))
+    sim = fptfc_mj.Simulation(sc, scene=_tight(build_scene(sc), "20K"), compiled=True)
     with pytest.raises(mujoco.FatalError, match="stack overflow"):
         sim.run()
     (result,) = runner.failed_results(sim, RuntimeError("mj_stackAlloc: out of memory"), 1.0)

@@ -12,8 +12,8 @@ import pytest
 from fptfc_mj.method import _compile
 from fptfc_mj.sim import plant as plant_lib
 from fptfc_mj.sim import stages
-from fptfc_mj.sim.core import Simulation
 from fptfc_mj.stage import CHUNK
+from tests.conftest import compiled_simulation as Simulation
 from tests.conftest import paper_with
 
 pytestmark = pytest.mark.skipif(not _compile.enabled(), reason="the kernels are compiled")

@@ -56,8 +56,8 @@ def run_arrays(sc) -> dict[str, np.ndarray]:
     """The trajectory arrays of one run of ``sc`` through the package's stepping core."""
     import fptfc_mj
 
-    if hasattr(fptfc_mj, "Simulation"):
-        return fptfc_mj.Simulation(sc).run().arrays
+    if hasattr(fptfc_mj, "Simulation"):   # the compiled path, as the arrays were made
+        return fptfc_mj.Simulation(sc, compiled=True).run().arrays
     from fptfc_mj.sim.loop import StepLoop
 
     return StepLoop(sc).run().arrays

@@ -23,7 +23,7 @@ from fptfc_mj.method import _compile
 from fptfc_mj.scenario import load
 from fptfc_mj.sim import stages
 from fptfc_mj.sim.compiled import compose
-from fptfc_mj.sim.core import Simulation
+from tests.conftest import compiled_simulation as Simulation
 from tests.conftest import paper_with
 
 pytestmark = pytest.mark.skipif(not _compile.enabled(), reason="the kernels are compiled")
@@ -32,7 +32,10 @@ ATTACKS = ("attacks=[{kind: sinusoid, robots: [4, 7], axes: [x, y], amplitude: 0
            "frequency: 2.0, start: 0.0, stop: 0.4}, {kind: bias, robots: [5], axes: [x], "
            "amplitude: 0.7, start: 0.0, stop: 0.5}]")
 
-SHIPPED = sorted(p.stem for p in paths.SCENARIOS.glob("*.yaml"))
+SHIPPED = [pytest.param(n, marks=pytest.mark.slow) if n == "swarm_1000" else n
+           for n in sorted(p.stem for p in paths.SCENARIOS.glob("*.yaml"))]
+"""(swarm_1000's scene takes ~40 s to build: its pipeline is swarm_100's, in the default
+run)"""
 
 
 def _state(sim) -> dict[str, np.ndarray]:
@@ -139,6 +142,7 @@ def test_every_shipped_scenario_steps_compiled(name):
     assert sim.stepping == "compiled"
 
 
+@pytest.mark.slow
 def test_the_stage_example_of_the_api_docs_runs_compiled(tmp_path):
     """docs/api.md's stage and kernel example, saved as a script and run: a stage added
     with its kernel keeps the run compiled."""

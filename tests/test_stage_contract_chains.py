@@ -13,9 +13,9 @@ from fptfc_mj import attacks
 from fptfc_mj.method import _compile
 from fptfc_mj.scenario import load
 from fptfc_mj.sim import realism
-from fptfc_mj.sim.core import Simulation
 from fptfc_mj.stage import CHUNK, Context, Tables, make_bus
 from tests.conftest import REALISTIC, paper_with
+from tests.conftest import compiled_simulation as Simulation
 
 pytestmark = pytest.mark.skipif(not _compile.installed(), reason="numba is not installed")
 
@@ -379,8 +379,10 @@ def test_paper_realistic_compiled_equals_staged():
     assert a["t"].size == 510
 
 
-@pytest.mark.parametrize("entries", [ACTUATOR_ATTACKS, SENSOR_ATTACKS, BROADCAST_ATTACKS],
-                         ids=["actuator", "sensor", "broadcast"])
+@pytest.mark.parametrize("entries", [
+    ACTUATOR_ATTACKS, pytest.param(SENSOR_ATTACKS, marks=pytest.mark.slow),
+    pytest.param(BROADCAST_ATTACKS, marks=pytest.mark.slow)],
+    ids=["actuator", "sensor", "broadcast"])
 def test_attack_kinds_compiled_equal_staged(entries):
     """Every built-in kind on its target, 0.6 s (600 steps, across a block's edge)."""
     a = _compiled_equals_staged(_with_attacks(entries, "horizon=0.6"))
@@ -389,6 +391,7 @@ def test_attack_kinds_compiled_equal_staged(entries):
     assert np.count_nonzero(np.nan_to_num(a[key])) > 100
 
 
+@pytest.mark.slow
 def test_a_batch_of_attacked_noisy_variants_compiled_equals_staged():
     """Variants with their own seeds, effects and attacks stepping together."""
     one = _with_attacks(SENSOR_ATTACKS[:2] + BROADCAST_ATTACKS[:2] + ACTUATOR_ATTACKS[:2],

@@ -121,7 +121,7 @@ def test_the_odometry_observer_follows_the_measured_velocity():
     errs = {}
     for kind in ("fptfc", "fptfc_odometry"):
         sc = load(REALISTIC, ["horizon=3.0", f"controller.kind={kind}"])
-        res = Simulation(sc).run()
+        res = Simulation(sc, compiled=False).run()   # (the compiled path: the contract tests)
         assert res.complete, res.error
         a = res.arrays
         f = a["roles"] == 1    # the followers

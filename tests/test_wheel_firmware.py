@@ -122,7 +122,7 @@ def test_run_through_the_core_is_bit_identical_either_way(kind):
     and off (the controller compiled in both): every logged array bit-identical."""
     out = []
     for compiled in (True, False):
-        sim = fptfc_mj.Simulation(paper(kind, "horizon=0.3"))
+        sim = fptfc_mj.Simulation(paper(kind, "horizon=0.3"), compiled=True)
         sim.plant.compiled = compiled
         result = sim.run()
         assert result.complete, result.error
@@ -151,7 +151,7 @@ def test_past_the_arena_headroom_a_variant_steps_through_the_bindings(monkeypatc
     for fused in (False, True):
         for headroom in (wplant.ARENA_HEADROOM, 0.0):
             monkeypatch.setattr(wplant, "ARENA_HEADROOM", headroom)
-            sim = Simulation(paper("omni3", "horizon=0.05"), fused=fused)
+            sim = Simulation(paper("omni3", "horizon=0.05"), fused=fused, compiled=True)
             assert sim.stepping == ("compiled" if fused else "staged: fused=False")
             calls.clear()                       # the plant's warm-up call at construction
             staged.clear()

@@ -160,16 +160,17 @@ class Simulation:
             (:attr:`stepping` says whether, and which stage does not); False: always
             through the stages' ``apply`` (the same numbers, bit for bit).
         compiled: True: the compiled kernels (numba) wherever numba is present; False:
-            the numpy path (the same stage methods, equal to the compiled path to
-            ~1e-10, not bit for bit); "auto": :func:`compiled_path`'s rule (a run of
-            fewer than :data:`AUTO_COMPILED_STEPS` physics steps steps on the numpy path
-            and never imports numba). ``FPTFC_MJ_JIT=0`` in the environment makes every
+            the numpy path (the same stages, equal to the compiled path to ~1e-10, not bit
+            for bit); "auto" (the default, as the run folder): :func:`compiled_path`'s rule
+            (a run of fewer than :data:`AUTO_COMPILED_STEPS` physics steps steps on the
+            numpy path and never imports numba: it would cost more to compile a pipeline
+            than to step it). ``FPTFC_MJ_JIT=0`` in the environment makes every
             choice the numpy path, ``FPTFC_MJ_JIT=1`` makes "auto" the compiled one.
     """
 
     def __init__(self, scenarios: Scenario | Sequence[Scenario], *, plant: str = "mujoco",
                  batch: int = 1, scene=None, threads: int = 1, fused: bool = True,
-                 compiled: bool | str = True):
+                 compiled: bool | str = "auto"):
         variants = arguments.scenarios(scenarios, batch)
         threads = arguments.integer(threads, "threads", low=1, high=arguments.THREADS_MAX)
         fused = arguments.flag(fused, "fused")
@@ -300,7 +301,14 @@ class Simulation:
         self._attacks = next(s for s in self.pipeline if isinstance(s, stages.Attacks))
         self._split = next(i for i, s in enumerate(self.pipeline) if s.phase != "prepare")
         self._driver = Driver(self) if self.compiled and self.use_fused else None
-        if self._driver is not None:
+        self._warm = self._driver is None
+
+    def _warm_up(self) -> None:
+        """Compile (or load) the pipeline's program before the first compiled steps, outside
+        the loop's timing (not at construction: a simulation that is only inspected, or
+        stepped through prepare/commit, never pays for it)."""
+        if not self._warm:
+            self._warm = True
             self._driver.warm_up()
 
     @property
@@ -441,8 +449,9 @@ class Simulation:
 
     def step(self, n: int = 1) -> None:
         """``n`` control steps (fewer where the horizon or divergence comes first)."""
-        start = time.perf_counter()
         n = arguments.integer(n, "n", low=0)
+        self._warm_up()
+        start = time.perf_counter()
         if n > 0 and not self.done:
             self._advance(min(self.K, self.k + n))
         self.loop_seconds += time.perf_counter() - start
@@ -458,6 +467,7 @@ class Simulation:
         """
         if self.k:
             self.reset()
+        self._warm_up()
         start = time.perf_counter()
         while not self.done:
             chunked = self._driver is not None and self.k > 0

@@ -74,7 +74,7 @@ def reference(name: str) -> dict[str, np.ndarray]:
 
     overrides, stride = CASES[name]
     sc = load(ROOT / "scenarios" / f"{name}.yaml", overrides)
-    arrays = Simulation(sc).run().arrays
+    arrays = Simulation(sc, compiled=True).run().arrays
     return {k: state(arrays, k)[::stride] for k in KEYS}
 
 
