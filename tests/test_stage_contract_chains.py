@@ -430,6 +430,7 @@ def test_a_registered_attack_kind_keeps_the_run_staged_and_says_why():
     assert np.all(a["attack"][:, 3] == 0.1)
 
 
+@pytest.mark.slow
 def test_a_step_rerun_after_a_divergence_keeps_the_chains_equal():
     """A variant diverging at t = 0.2 s: its compiled step returns RERUN and the stages'
     apply steps it again (naming it); the other variant steps on compiled through chains

@@ -94,7 +94,8 @@ def test_a_wheeled_batch_with_a_warning_stops_that_variant_alone_either_way():
 # --------------------------------------------------------------------------- ODE plant
 
 @pytest.mark.parametrize("overrides", [
-    (), pytest.param(("physics.control_divisor=5",), marks=pytest.mark.slow),
+    pytest.param((), marks=pytest.mark.slow),
+    pytest.param(("physics.control_divisor=5",), marks=pytest.mark.slow),
     pytest.param(("nonlinearity.r1={pos: 0.2, sin_vel: -0.4}", "nonlinearity.r2={}"),
                  marks=pytest.mark.slow)])
 def test_the_ode_plant_compiled_equals_its_stages_bit_for_bit(overrides):

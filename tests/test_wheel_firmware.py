@@ -121,8 +121,8 @@ def test_run_through_the_core_is_bit_identical_either_way(kind):
     """A short paper scenario through the stepping core with the plant's compiled path on
     and off (the controller compiled in both): every logged array bit-identical."""
     out = []
-    for compiled in (True, False):
-        sim = fptfc_mj.Simulation(paper(kind, "horizon=0.3"), compiled=True)
+    for compiled in (True, False):   # the staged driver: the plant's own paths compared
+        sim = fptfc_mj.Simulation(paper(kind, "horizon=0.3"), compiled=True, fused=False)
         sim.plant.compiled = compiled
         result = sim.run()
         assert result.complete, result.error
