@@ -372,6 +372,7 @@ def _compiled_equals_staged(sc):
     return ra.arrays
 
 
+@pytest.mark.slow
 def test_paper_realistic_compiled_equals_staged():
     """Sensor noise and bias, delay and packet loss with contacts, across a block's edge
     (5.1 s: 510 control steps): the same C calls in both drivers, so bit for bit."""
