@@ -58,31 +58,37 @@ def _profile(sim: Simulation) -> dict[str, float]:
 
 def kernel_profile(sim: Simulation, steps: int = 2000) -> dict[str, float]:
     """µs per control step of each stage's kernels alone (a program of that stage only,
-    over steps 0 .. ``steps``-1 of a fresh reset; the states they reach mean nothing)."""
+    chunk by chunk over steps 0 .. ``steps``-1 of a fresh reset, the first step of each
+    stage untimed; the states they reach mean nothing)."""
     from fptfc_mj.sim.compiled import compose
-    from fptfc_mj.stage import first_without_kernel
+    from fptfc_mj.stage import CHUNK, first_without_kernel
 
     steps = min(steps, sim.K)
+    times: dict[str, float] = defaultdict(float)
+    for i in range(len(sim.pipeline)):
+        sim.reset()
+        for c0 in range(0, steps, CHUNK):
+            c1 = min(c0 + CHUNK, steps)
+            ctx = sim._driver.context(c0, c1)
+            for stage in sim.pipeline:
+                stage.ready(c0, c1)
+            kernels, missing = first_without_kernel(sim.pipeline, ctx)
+            stage = sim.pipeline[i]
+            if missing is not None:
+                return {}
+            if stage.native or not kernels[i]:
+                break
+            only = [kernels[j] if j == i else [] for j in range(len(kernels))]
+            program = compose(only, set())
+            segment = program.bind(sim.bus, program.views(only))[0]
+            if c0 == 0:
+                segment(0, 1)
+                c0 = 1
+            start = time.perf_counter()
+            segment(c0, c1)
+            times[stage.name] += time.perf_counter() - start
     sim.reset()
-    ctx = sim._driver.context(0, steps)
-    for stage in sim.pipeline:
-        stage.ready(0, steps)
-    kernels, missing = first_without_kernel(sim.pipeline, ctx)
-    if missing is not None:
-        return {}
-    out = {}
-    for i, stage in enumerate(sim.pipeline):
-        if stage.native or not kernels[i]:
-            continue
-        only = [kernels[j] if j == i else [] for j in range(len(kernels))]
-        program = compose(only, set())
-        views = program.views(only)[0]
-        program.functions[0](0, 1, sim.bus, *views)
-        start = time.perf_counter()
-        program.functions[0](1, steps, sim.bus, *views)
-        out[stage.name] = 1e6 * (time.perf_counter() - start) / max(steps - 1, 1)
-    sim.reset()
-    return out
+    return {name: 1e6 * t / max(steps - 1, 1) for name, t in times.items()}
 
 
 def run_single(sc, scene=None, *, profile: bool = False) -> dict:

@@ -27,9 +27,10 @@ values), or :data:`STOP` where the step completed and the run stops after it (a 
 warning: ``stopped(k)`` names it).
 
 The drivers (:mod:`fptfc_mj.sim.core`, :mod:`fptfc_mj.sim.compiled`): the staged driver
-calls each stage's ``apply`` in order; the compiled driver is composed from the kernels and
-runs exactly when every stage offers one (or is ``native``: one call into MuJoCo's own C
-code, made from Python between compiled segments, e.g. ``mujoco.batch.Batch``'s step).
+calls each stage's ``apply`` in order; the compiled driver runs the kernels in order in one
+compiled loop, through their addresses, exactly when every stage offers one (or is
+``native``: one call into MuJoCo's own C code, made from Python between compiled segments,
+e.g. ``mujoco.batch.Batch``'s step).
 Otherwise the run is staged and ``stepping`` names the first stage without a kernel.
 
 A subclass that overrides ``apply`` and not ``kernel`` offers no kernel (its kernel would

@@ -6,13 +6,16 @@ MuJoCo warnings; and a stage without a kernel makes its run staged, named."""
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 import pytest
 
+import fptfc_mj
 from fptfc_mj.method import _compile
 from fptfc_mj.sim import plant as plant_lib
 from fptfc_mj.sim import stages
-from fptfc_mj.stage import CHUNK
+from fptfc_mj.stage import CHUNK, GO, Kernel
 from tests.conftest import compiled_simulation as Simulation
 from tests.conftest import paper_with
 
@@ -160,6 +163,71 @@ def test_a_replaced_apply_or_a_planted_stage_keeps_a_run_staged(monkeypatch):
     assert sim.run().complete and seen == [-k for k in range(sim.K)]
     monkeypatch.setenv(_compile.ENV, "0")
     assert Simulation(sc).stepping == "staged: the compiled path is off"
+
+
+class _Counts(NamedTuple):
+    seen: np.ndarray
+    scale: float
+    rows: tuple
+
+
+@fptfc_mj.kernel
+def _count(k, bus, view):
+    view.seen[k] = view.scale * k + view.rows[1][0] + bus.alive.shape[0] - 1
+    return GO
+
+
+@fptfc_mj.kernel
+def _half(k, bus, view):
+    return 0.5
+
+
+@fptfc_mj.kernel
+def _raise_at_3(k, bus, view):
+    if k == 3:
+        raise ValueError("planted kernel: step 3")
+    return GO
+
+
+class _Planted(stages.CoreStage):
+    name, phase = "planted", "after"
+
+    def __init__(self, sim, fn):
+        super().__init__(sim)
+        self.fn = fn
+        self.view = _Counts(np.full(sim.K, -1.0), 2.5, (np.zeros(1), np.array([0.25])))
+
+    def apply(self, k, bus):
+        self.view.seen[k] = self.view.scale * k + 0.25
+
+    def kernel(self, ctx):
+        return Kernel(self.fn, self.view)
+
+
+def test_a_planted_stage_with_a_kernel_runs_compiled_through_its_address():
+    """A stage added with a kernel (a view of arrays, a float and a nested tuple) runs
+    compiled, its kernel called at every step through its by-reference entry; a kernel that
+    returns a float is refused by name, and one that raises stops the run with its
+    exception."""
+    sc = paper_with("horizon=0.05")
+    sim = Simulation(sc)
+    planted = _Planted(sim, _count)
+    sim.pipeline.append(planted)
+    assert sim.stepping == "compiled"
+    assert sim.run().complete
+    assert np.array_equal(planted.view.seen, 2.5 * np.arange(sim.K) + 0.25)
+
+    sim = Simulation(sc)
+    sim.pipeline.append(_Planted(sim, _half))
+    with pytest.raises(TypeError, match=r"kernel tests\.test_pipeline\._half returns "
+                                        r"float64: a kernel returns an int"):
+        sim.run()
+
+    sim = Simulation(sc)
+    planted = _Planted(sim, _raise_at_3)
+    sim.pipeline.append(planted)
+    with pytest.raises(ValueError, match="planted kernel: step 3"):
+        sim.run()
 
 
 def test_a_compiled_run_is_chunked_as_its_tables():

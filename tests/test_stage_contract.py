@@ -100,9 +100,9 @@ def _lockstep(sc, steps: int, seed: int = 7) -> None:
                 assert kernels is not None, f"{where}: {b.why}"
                 only = [kernels if s is b else [] for s in compiled.pipeline]
                 program = compose(only, set())
-                if program.functions:
-                    status, _, _ = program.functions[0](k, k + 1, compiled.bus,
-                                                        *program.views(only)[0])
+                if program.segments:
+                    status, _, _ = program.call(0, k, k + 1, compiled.bus,
+                                                program.views(only))
                     b.sync()
                 else:
                     status = 0

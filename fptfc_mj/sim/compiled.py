@@ -1,26 +1,20 @@
-"""The compiled driver: a pipeline's stage kernels (:mod:`fptfc_mj.stage`) composed into
-compiled code, for whole chunks of control steps.
+"""The compiled driver: a pipeline's stage kernels (:mod:`fptfc_mj.stage`) run by compiled
+code, for whole chunks of control steps.
 
 The pipeline splits at its native stages (a batch's ``mujoco.batch.Batch`` step) into
-segments of kernels. For each segment this module writes a small function,
+segments of kernels. Each segment is run by one loop compiled once for every pipeline,
+:func:`fptfc_mj.sim.kernel_call.run_segment`: over the steps, each kernel in order through
+its address, its status handled (RERUN: step k goes through the stages' apply; STOP: the
+run ends after the step). A kernel's address is that of its by-reference entry, a small
+function written here once per kernel (under the kernel cache, named by a digest of the
+kernel and the package's sources) that reads the bus and the kernel's view from pointers
+and calls the kernel; the bus and the views are packed into buffers once per chunk
+(:func:`~fptfc_mj.sim.kernel_call.pack`). Composing a new pipeline therefore compiles
+nothing but the kernels it has not met, each once per machine.
 
-.. code-block:: python
-
-    def seg0(k0, k1, bus, v0, v1, ...):
-        for k in range(k0, k1):
-            stop = -1
-            s = K0(k, bus, v0)          # the first stage's kernel on its view
-            if s == 1: return 1, k, 0   # RERUN: step k goes through the stages' apply
-            if s == 2: stop = 0         # STOP after this step
-            ...
-            if stop >= 0: return 2, k + 1, stop
-        return 0, k1, -1
-
-compiled with numba and cached on disk beside the kernels (the source is written under the
-kernel cache, named by a digest of itself, the kernels it calls and the package's
-sources). A pipeline without native stages is one segment that runs a whole chunk in one
-call (a single run, MuJoCo stepped through its C entry points); otherwise the driver loops
-over the steps in Python, each step the segments and the native stages in order.
+A pipeline without native stages is one segment that runs a whole chunk in one call (a
+single run, MuJoCo stepped through its C entry points); otherwise the driver loops over the
+steps in Python, each step the segments and the native stages in order.
 
 The kernels are the ones the stages offer; nothing here knows what a stage does.
 """
@@ -35,32 +29,146 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from fptfc_mj.method import _compile
 from fptfc_mj.stage import CHUNK, GO, RERUN, STOP, Context, first_without_kernel
 
-_programs: dict[str, object] = {}
+_addresses: dict[tuple, int] = {}
 
 
 class Program:
     """A pipeline's composition: ``parts`` in order, each ``("native", stage index)`` or
-    ``("segment", j)``; segment j is ``functions[j]`` over the kernels ``segments[j]``
-    ((stage index, kernel index) pairs)."""
+    ``("segment", j)``; segment j runs the kernels ``segments[j]`` ((stage index, kernel
+    index) pairs), whose functions are ``kernels[j]``."""
 
-    def __init__(self, parts, functions, segments):
+    def __init__(self, parts, segments, kernels):
         self.parts = parts
-        self.functions = functions
         self.segments = segments
+        self.kernels = kernels
+        self.stages = [np.array([stage for stage, _ in seg], np.int64) for seg in segments]
+        self._addresses: dict = {}
 
     def views(self, kernels) -> list[tuple]:
         """Each segment's views, in its kernels' order."""
         return [tuple(kernels[s][i].view for s, i in seg) for seg in self.segments]
 
+    def bind(self, bus, views) -> list[Segment]:
+        """Each segment ready to run on ``bus`` and ``views`` (packed now: bind again
+        where an array they hold was replaced)."""
+        from fptfc_mj.sim.kernel_call import pack
+
+        flat = (bus, *(v for seg in views for v in seg))
+        try:
+            key = _fingerprint(flat)
+        except Exception:   # a value numba fingerprints not: its types name the build
+            key = tuple(_numba().typeof(v) for v in flat)
+        at = self._addresses.get(key)
+        if at is None:
+            at = self._addresses[key] = self._entries(bus, views)
+        bus_buffer = pack(bus)
+        out = []
+        for at_j, stages, vs in zip(at, self.stages, views):
+            buffers = [bus_buffer, *(pack(v) for v in vs)]
+            refs = np.array([b.__array_interface__["data"][0] for b in buffers], np.int64)
+            out.append(Segment(at_j, refs, stages, (buffers, vs, bus)))
+        return out
+
+    def _entries(self, bus, views) -> list[np.ndarray]:
+        typeof = _numba().typeof
+        bus_t = typeof(bus)
+        return [np.array([address(fn, bus_t, typeof(v)) for fn, v in zip(fns, vs)],
+                         dtype=np.int64) for fns, vs in zip(self.kernels, views)]
+
+    def call(self, j: int, k0: int, k1: int, bus, views) -> tuple:
+        """Segment j over steps k0 .. k1-1 (``views`` of every segment)."""
+        return self.bind(bus, views)[j](k0, k1)
+
+
+class Segment:
+    """One segment bound to its bus and views: ``segment(k0, k1)`` -> (status, the step to
+    go on from, a stage index), as :func:`~fptfc_mj.sim.kernel_call.run_segment`."""
+
+    __slots__ = ("at", "refs", "stages", "keep")
+
+    def __init__(self, at, refs, stages, keep):
+        self.at, self.refs, self.stages = at, refs, stages
+        self.keep = keep     # the buffers and the objects whose arrays they point into
+
+    def __call__(self, k0: int, k1: int) -> tuple:
+        from fptfc_mj.sim.kernel_call import run_segment
+
+        return run_segment(k0, k1, self.at, self.refs, self.stages)
+
+
+def _numba():
+    return _compile._load()
+
+
+def _fingerprint(values) -> bytes:
+    from numba._dispatcher import compute_fingerprint
+
+    return compute_fingerprint(values)
+
+
+def address(fn, bus_t, view_t) -> int:
+    """The address of kernel ``fn``'s by-reference entry for a bus of type ``bus_t`` and a
+    view of type ``view_t`` (compiled, or loaded from the cache, the first time), for
+    :func:`~fptfc_mj.sim.kernel_call.call_ref`."""
+    key = (fn, bus_t, view_t)
+    found = _addresses.get(key)
+    if found is None:
+        from fptfc_mj.sim.kernel_call import entry_types
+
+        entry = _entry(fn)
+        sig = entry_types(bus_t, view_t)
+        entry.compile(sig)
+        result = entry.overloads[sig]
+        returned = result.signature.return_type
+        if not (isinstance(returned, _numba().types.Integer) and returned.bitwidth == 64):
+            raise TypeError(f"stage kernel {_name(fn)} returns {returned}: a kernel "
+                            f"returns an int (GO, RERUN or STOP)")
+        found = _addresses[key] = result.library.get_pointer_to_function(
+            result.fndesc.llvm_func_name)
+    return found
+
+
+_entries: dict[int, tuple] = {}
+
+_ENTRY = '''"""The by-reference entry of the stage kernel {name} (generated by
+fptfc_mj.sim.compiled)."""
+
+import numba
+
+from fptfc_mj.sim.kernel_call import from_ref
+
+
+@numba.njit(cache=True)
+def ref(k, bus_p, view_p, bus_t, view_t):
+    return K(k, from_ref(bus_p, bus_t), from_ref(view_p, view_t))
+'''
+
+
+def _entry(fn):
+    """Kernel ``fn``'s by-reference entry (a dispatcher, its module written once)."""
+    found = _entries.get(id(fn))
+    if found is None or found[0] is not fn:
+        source = _ENTRY.format(name=_name(fn))
+        tag = _tag(source, _identity(fn))
+        found = _entries[id(fn)] = (fn, _load(f"kernel_{tag}", source, {"K": fn}).ref)
+    return found[1]
+
+
+def _name(fn) -> str:
+    py = getattr(fn, "py_func", fn)
+    return f"{py.__module__}.{py.__qualname__}"
+
 
 def _identity(fn) -> str:
-    """What names a kernel in the composition's digest: its module and name, and its
-    source where it lies outside the package (a plug-in's)."""
+    """What names a kernel in its entry's digest: its module and name, and its source where
+    it lies outside the package (a plug-in's)."""
     py = getattr(fn, "py_func", fn)
-    name = f"{py.__module__}.{py.__qualname__}"
+    name = _name(fn)
     if not py.__module__.startswith("fptfc_mj"):
         try:
             name += hashlib.sha256(inspect.getsource(py).encode()).hexdigest()[:16]
@@ -69,27 +177,17 @@ def _identity(fn) -> str:
     return name
 
 
-def _source(segments) -> str:
-    lines = ['"""A pipeline composed by fptfc_mj.sim.compiled (generated)."""', "",
-             "import numba", ""]
-    for j, seg in enumerate(segments):
-        views = "".join(f", v{i}" for i in range(len(seg)))
-        lines += ["", "@numba.njit(cache=True)", f"def seg{j}(k0, k1, bus{views}):",
-                  "    for k in range(k0, k1):", "        stop = -1"]
-        for i, (name, stage) in enumerate(seg):
-            lines += [f"        s = {name}(k, bus, v{i})",
-                      f"        if s == {RERUN}:", f"            return {RERUN}, k, {stage}",
-                      f"        if s == {STOP}:", f"            stop = {stage}"]
-        lines += ["        if stop >= 0:", f"            return {STOP}, k + 1, stop",
-                  f"    return {GO}, k1, -1", ""]
-    return "\n".join(lines)
+def _tag(*parts: str) -> str:
+    """A digest of ``parts`` and the package's sources (the kernel cache's name)."""
+    return hashlib.sha256("\n".join([_compile.cache_dir().name, *parts]).encode()
+                          ).hexdigest()[:20]
 
 
 def _folder() -> Path:
     numba = _compile.numba
     base = Path(numba.config.CACHE_DIR) if numba is not None and numba.config.CACHE_DIR \
         else Path(tempfile.gettempdir())
-    return base / "pipelines"
+    return base / "entries"
 
 
 def compose(kernels, natives) -> Program:
@@ -106,38 +204,28 @@ _composed: dict[tuple, Program] = {}
 
 
 def _compose(kernels, natives) -> Program:
-    segments, parts, names, fns = [[]], [], {}, []
+    segments, parts = [[]], []
     for index, found in enumerate(kernels):
         if index in natives:
             parts += [("segment", len(segments) - 1), ("native", index)]
             segments.append([])
             continue
         for i, kernel in enumerate(found):
-            fn = _compile._real(kernel.fn)
-            key = _identity(fn)
-            if key not in names:
-                names[key] = f"K{len(names)}"
-                fns.append(fn)
-            segments[-1].append((names[key], index, i))
+            segments[-1].append((_compile._real(kernel.fn), index, i))
     parts.append(("segment", len(segments) - 1))
     used = [j for j, seg in enumerate(segments) if seg]        # empty segments dropped
     parts = [p if p[0] == "native" else ("segment", used.index(p[1])) for p in parts
              if p[0] == "native" or p[1] in used]
     segments = [segments[j] for j in used]
-    source = _source([[(name, stage) for name, stage, _ in seg] for seg in segments])
-    digest = hashlib.sha256("\n".join([_compile.cache_dir().name, source, *names]).encode())
-    tag = digest.hexdigest()[:20]
-    module = _programs.get(tag)
-    if module is None:
-        module = _programs[tag] = _load(tag, source, dict(zip(names.values(), fns)))
-    return Program(parts, [getattr(module, f"seg{j}") for j in range(len(segments))],
-                   [[(stage, i) for _, stage, i in seg] for seg in segments])
+    return Program(parts, [[(stage, i) for _, stage, i in seg] for seg in segments],
+                   [[fn for fn, _, _ in seg] for seg in segments])
 
 
-def _load(tag: str, source: str, globals_: dict):
-    """The generated module ``fptfc_mj._pipeline_<tag>`` from its file (written once)."""
+def _load(stem: str, source: str, globals_: dict):
+    """The generated module ``fptfc_mj._<stem>`` from its file ``<stem>.py`` (written once),
+    with ``globals_`` among its globals."""
     folder = _folder()
-    path = folder / f"pipeline_{tag}.py"
+    path = folder / f"{stem}.py"
     try:
         if not path.exists() or path.read_text() != source:
             folder.mkdir(parents=True, exist_ok=True)
@@ -147,9 +235,9 @@ def _load(tag: str, source: str, globals_: dict):
             os.replace(tmp, path)
     except OSError:   # an unwritable cache: a folder of this process (compiled uncached)
         folder = Path(tempfile.mkdtemp(prefix="fptfc-mj-pipelines-"))
-        path = folder / f"pipeline_{tag}.py"
+        path = folder / f"{stem}.py"
         path.write_text(source)
-    name = f"fptfc_mj._pipeline_{tag}"
+    name = f"fptfc_mj._{stem}"
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     module.__dict__.update(globals_)
@@ -187,9 +275,8 @@ class Driver:
         if program is None:
             return False
         _compile.announce("pipeline")
-        bus = self.sim.bus
-        for fn, v in zip(program.functions, views):
-            fn(0, 0, bus, *v)
+        for segment in program.bind(self.sim.bus, views):
+            segment(0, 0)
         return True
 
     def advance(self, k0: int, k1: int) -> bool:
@@ -200,8 +287,9 @@ class Driver:
         if program is None:
             return False
         stages, bus = sim.pipeline, sim.bus
+        bound = program.bind(bus, views)
         if len(program.parts) == 1:
-            status, k, who = program.functions[0](k0, k1, bus, *views[0])
+            status, k, who = bound[0](k0, k1)
             self._sync()
             self._after(status, k, who, k0, k1)
             return True
@@ -211,7 +299,7 @@ class Driver:
                 if part[0] == "native":
                     stages[part[1]].apply(k, bus)
                     continue
-                status, _, who = program.functions[seg](k, k + 1, bus, *views[seg])
+                status, _, who = bound[seg](k, k + 1)
                 seg += 1
                 if status == RERUN:   # staged, then a new plan: the stages' apply may
                     self._sync()      # have replaced the arrays the views hold
@@ -242,4 +330,4 @@ class Driver:
             stage.sync()
 
 
-__all__ = ["CHUNK", "Driver", "Program", "compose"]
+__all__ = ["CHUNK", "Driver", "Program", "Segment", "compose"]

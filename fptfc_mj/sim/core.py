@@ -8,7 +8,7 @@ written once over (batch, robots, 2) arrays; the protocol: :mod:`fptfc_mj.stage`
 
 Two drivers walk it. The staged driver calls each stage's numpy ``apply`` on the step's
 :class:`~fptfc_mj.stage.Bus`; the compiled driver (:mod:`fptfc_mj.sim.compiled`) runs
-the stages' kernels, composed into one compiled program, a chunk of steps per call. A
+the stages' kernels in one compiled loop, a chunk of steps per call. A
 pipeline runs compiled exactly when every stage offers a kernel; :attr:`Simulation.stepping`
 names the first stage that does not.
 
