@@ -24,7 +24,7 @@ import numpy as np
 from fptfc_mj.method import _compile
 from fptfc_mj.method._compile import twins
 from fptfc_mj.method.dynamics import drift, euler_step
-from fptfc_mj.sim.plant import drift_coefficients
+from fptfc_mj.sim.plant import _combine, drift_coefficients
 from fptfc_mj.stage import GO, Kernel
 
 _NO_DRIFT = np.zeros(6)
@@ -152,22 +152,6 @@ class OdeView(NamedTuple):
     divisor: int
 
 
-@_compile.helper
-def _drift(values, coeffs, used):
-    """:func:`fptfc_mj.method.dynamics.combine` of one variant: sum_i coeffs[i] values[i]
-    over the terms ``used``, in order (0.0 where none is)."""
-    out = 0.0
-    first = True
-    for i in range(6):
-        if used[i]:
-            if first:
-                out = coeffs[i] * values[i]
-                first = False
-            else:
-                out = out + coeffs[i] * values[i]
-    return out
-
-
 @_compile.kernel
 def _sense_stage(k, bus, view):
     """:meth:`OdePlant.sense`, ``state`` and ``velocity`` into the bus (the step's attack
@@ -181,7 +165,7 @@ def _sense_stage(k, bus, view):
                 bus.s0[b, r, a] = s0
                 bus.s1[b, r, a] = s1
                 if view.follower[r]:
-                    bus.vel[b, r, a] = s1 + _drift(twins.terms(s0, s1), view.c1[b],
+                    bus.vel[b, r, a] = s1 + _combine(twins.terms(s0, s1), view.c1[b],
                                                    view.used1)
                 else:
                     bus.vel[b, r, a] = s1
@@ -210,8 +194,8 @@ def _physics_stage(k, bus, view):
                 for a in range(2):
                     s0, s1, u = view.s0[b, r, a], view.s1[b, r, a], view.u[b, r, a]
                     if view.follower[r]:
-                        d0 = s1 + _drift(twins.terms(s0, s1), view.c1[b], view.used1)
-                        d1 = _drift(twins.terms(s0, s1), view.c2[b], view.used2) + u
+                        d0 = s1 + _combine(twins.terms(s0, s1), view.c1[b], view.used1)
+                        d1 = _combine(twins.terms(s0, s1), view.c2[b], view.used2) + u
                     else:
                         d0 = s1 + 0.0
                         d1 = 0.0 + u

@@ -549,8 +549,8 @@ def _write_inputs(ctrl, qpos, act, u, has_u, cmd, bias1, bias2, qadr, acmd, abia
                 if has_u:
                     ctrl[b, cmd[r, a]] = u[b, r, a]
                 v = twins.terms(s0, s1)
-                r1 = _combine(v, c1[b])
-                r2 = _combine(v, c2[b])
+                r1 = _combine(v, c1[b], c1[b])
+                r2 = _combine(v, c2[b], c2[b])
                 r1 = fmask[r] * r1
                 ctrl[b, bias1[r, a]] = r1
                 ctrl[b, bias2[r, a]] = fmask[r] * r2
@@ -560,13 +560,16 @@ def _write_inputs(ctrl, qpos, act, u, has_u, cmd, bias1, bias2, qadr, acmd, abia
 
 
 @_compile.helper
-def _combine(values, coeffs):
-    """sum_i coeffs[i] values[i] over the non-zero coefficients, in order (as
-    :func:`fptfc_mj.method.dynamics.combine` sums)."""
+def _combine(values, coeffs, used):
+    """:func:`fptfc_mj.method.dynamics.combine` for one variant: sum_i coeffs[i] values[i]
+    over the terms where ``used[i]`` is non-zero, in order (0.0 where none is). ``used`` is
+    the variant's own coefficients where a run skips its zero terms (the slide plant, the
+    wheeled firmware), or a mask of the terms any variant of a batch uses (the ODE plant,
+    as ``combine`` sums a batch)."""
     out = 0.0
     first = True
     for i in range(6):
-        if coeffs[i] != 0.0:
+        if used[i] != 0:
             if first:
                 out = coeffs[i] * values[i]
                 first = False

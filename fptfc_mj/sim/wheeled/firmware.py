@@ -380,8 +380,8 @@ def _firmware(c, ix, v):
             for a in range(2):
                 terms = twins.terms(v.qpos[ix.q_xy[r, a]], qvel[ix.v_xy[r, a]])
                 v.qfrc_applied[ix.v_xy[r, a]] = twins.drift_force(
-                    ix.follower[r], c.mass, _combine(terms, v.c2), c.damping,
-                    _combine(terms, v.c1))
+                    ix.follower[r], c.mass, _combine(terms, v.c2, v.c2), c.damping,
+                    _combine(terms, v.c1, v.c1))
     _peak(v.peak_torque, torque, v.b)
     _peak(v.peak_slip, slips, v.b)
 
