@@ -82,10 +82,7 @@ def first_rows(name: str) -> float:
 #: (scenario, path): every scenario on the numpy and on the compiled path
 CASES_RUN = [
     ("paper", "numpy"), ("paper_realistic", "numpy"), ("swarm_100", "numpy"),
-    ("paper", "compiled"), ("swarm_100", "compiled"),
-    # its pipeline's first compile is ~1 min; its kernels are held to their apply in the
-    # default run (tests/test_stage_contract_chains.py) and the scenario to its record here
-    pytest.param("paper_realistic", "compiled", marks=pytest.mark.slow),
+    ("paper", "compiled"), ("swarm_100", "compiled"), ("paper_realistic", "compiled"),
     pytest.param("swarm_1000", "numpy", marks=pytest.mark.slow),   # ~30 s to build
     pytest.param("swarm_1000", "compiled", marks=pytest.mark.slow),
 ]

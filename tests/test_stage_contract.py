@@ -142,7 +142,6 @@ def test_every_shipped_scenario_steps_compiled(name):
     assert sim.stepping == "compiled"
 
 
-@pytest.mark.slow
 def test_the_stage_example_of_the_api_docs_runs_compiled(tmp_path):
     """docs/api.md's stage and kernel example, saved as a script and run: a stage added
     with its kernel keeps the run compiled."""

@@ -372,7 +372,6 @@ def _compiled_equals_staged(sc):
     return ra.arrays
 
 
-@pytest.mark.slow
 def test_paper_realistic_compiled_equals_staged():
     """Sensor noise and bias, delay and packet loss with contacts, across a block's edge
     (5.1 s: 510 control steps): the same C calls in both drivers, so bit for bit."""
@@ -381,8 +380,7 @@ def test_paper_realistic_compiled_equals_staged():
 
 
 @pytest.mark.parametrize("entries", [
-    ACTUATOR_ATTACKS, pytest.param(SENSOR_ATTACKS, marks=pytest.mark.slow),
-    pytest.param(BROADCAST_ATTACKS, marks=pytest.mark.slow)],
+    ACTUATOR_ATTACKS, SENSOR_ATTACKS, BROADCAST_ATTACKS],
     ids=["actuator", "sensor", "broadcast"])
 def test_attack_kinds_compiled_equal_staged(entries):
     """Every built-in kind on its target, 0.6 s (600 steps, across a block's edge)."""
@@ -392,7 +390,6 @@ def test_attack_kinds_compiled_equal_staged(entries):
     assert np.count_nonzero(np.nan_to_num(a[key])) > 100
 
 
-@pytest.mark.slow
 def test_a_batch_of_attacked_noisy_variants_compiled_equals_staged():
     """Variants with their own seeds, effects and attacks stepping together."""
     one = _with_attacks(SENSOR_ATTACKS[:2] + BROADCAST_ATTACKS[:2] + ACTUATOR_ATTACKS[:2],
@@ -431,7 +428,6 @@ def test_a_registered_attack_kind_keeps_the_run_staged_and_says_why():
     assert np.all(a["attack"][:, 3] == 0.1)
 
 
-@pytest.mark.slow
 def test_a_step_rerun_after_a_divergence_keeps_the_chains_equal():
     """A variant diverging at t = 0.2 s: its compiled step returns RERUN and the stages'
     apply steps it again (naming it); the other variant steps on compiled through chains

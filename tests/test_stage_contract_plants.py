@@ -53,8 +53,7 @@ HORIZON = {"paper_omni3": 0.4, "paper_diffdrive": 0.4, "omni3_feasible": 0.4,
            "diffdrive_feasible": 0.4, "omni3_realistic": 0.6}
 
 
-@pytest.mark.parametrize("name", [WHEELED[0]] + [pytest.param(n, marks=pytest.mark.slow)
-                                                 for n in WHEELED[1:]])
+@pytest.mark.parametrize("name", WHEELED)
 def test_a_wheeled_scenario_compiled_equals_its_stages_bit_for_bit(name):
     """Each shipped wheeled scenario: the compiled driver (the plant's kernels: the
     firmware's substep loop through MuJoCo's C entry points, the sensors, the joint
@@ -94,10 +93,8 @@ def test_a_wheeled_batch_with_a_warning_stops_that_variant_alone_either_way():
 # --------------------------------------------------------------------------- ODE plant
 
 @pytest.mark.parametrize("overrides", [
-    pytest.param((), marks=pytest.mark.slow),
-    pytest.param(("physics.control_divisor=5",), marks=pytest.mark.slow),
-    pytest.param(("nonlinearity.r1={pos: 0.2, sin_vel: -0.4}", "nonlinearity.r2={}"),
-                 marks=pytest.mark.slow)])
+    (), ("physics.control_divisor=5",),
+    ("nonlinearity.r1={pos: 0.2, sin_vel: -0.4}", "nonlinearity.r2={}")])
 def test_the_ode_plant_compiled_equals_its_stages_bit_for_bit(overrides):
     """The paper on the ODE plant (with a control divisor, with other drifts): its kernels
     against the numpy Euler steps, every logged array bit-identical."""
