@@ -159,3 +159,72 @@ def test_the_stage_example_of_the_api_docs_runs_compiled(tmp_path):
                                                            PYTHONPATH=str(paths.ROOT)))
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["compiled", "True"]
+
+
+PLUGIN = '''
+from typing import NamedTuple
+import numpy as np
+import fptfc_mj
+from fptfc_mj.sim import stages
+
+GAIN = {gain}
+
+
+@fptfc_mj.kernel
+def gain():
+    return GAIN
+
+
+@fptfc_mj.kernel
+def _mark(k, bus, view):
+    view.out[k] = gain() * k
+    return 0
+
+
+class Out(NamedTuple):
+    out: np.ndarray
+
+
+class Mark(stages.CoreStage):
+    name, phase = "mark", "after"
+
+    def __init__(self, sim):
+        super().__init__(sim)
+        self.view = Out(np.zeros(sim.K))
+
+    def apply(self, k, bus):
+        self.view.out[k] = GAIN * k
+
+    def kernel(self, ctx):
+        return fptfc_mj.Kernel(_mark, self.view)
+'''
+
+MAIN = '''
+import fptfc_mj
+from plugin_stage import Mark
+
+sim = fptfc_mj.Simulation(fptfc_mj.load_scenario("paper", ["horizon=0.01"]), compiled=True)
+mark = Mark(sim)
+sim.pipeline.append(mark)
+sim.run()
+print(sim.stepping, mark.view.out[-1])
+'''
+
+
+def test_a_plugin_kernel_follows_an_edit_of_a_helper_beside_it(tmp_path):
+    """A plug-in module's kernel (its compiled entry cached across processes) calls a
+    helper of its file: an edit of that helper alone, not of the kernel, is seen by the
+    next process."""
+    import subprocess
+    import sys
+
+    (tmp_path / "main.py").write_text(MAIN)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(paths.ROOT), str(tmp_path)]))
+    seen = []
+    for value in (2.0, 3.0):
+        (tmp_path / "plugin_stage.py").write_text(PLUGIN.format(gain=value))
+        proc = subprocess.run([sys.executable, "main.py"], cwd=tmp_path, env=env,
+                              capture_output=True, text=True, timeout=600)
+        assert proc.returncode == 0, proc.stderr
+        seen.append(proc.stdout.split())
+    assert seen == [["compiled", "18.0"], ["compiled", "27.0"]]

@@ -154,7 +154,7 @@ def numpy_path():
 class Pending:
     """A dispatcher to be: called, it imports numba (making every pending dispatcher) and
     calls its own. Once made it stands in nowhere: :func:`_load` puts the dispatcher in its
-    place in the package's modules."""
+    place in the package's modules and in the modules of the pending functions."""
 
     def __init__(self, fn, kind: str, options: dict):
         self.fn, self.kind, self.options = fn, kind, options
@@ -188,8 +188,12 @@ def _make_pending(mod) -> None:
 
 
 def _replace_in_modules() -> None:
+    """Each made dispatcher in its stand-in's place, in the package's modules and in the
+    module of every pending function (a plug-in's kernel that calls another of its file)."""
+    owners = {p.fn.__module__ for p in _pending}
     for name, module in list(sys.modules.items()):
-        if not (name == "fptfc_mj" or name.startswith("fptfc_mj.")) or module is None:
+        if module is None or not (name == "fptfc_mj" or name.startswith("fptfc_mj.")
+                                  or name in owners):
             continue
         space = vars(module)
         for key, value in list(space.items()):

@@ -165,15 +165,21 @@ def _name(fn) -> str:
 
 
 def _identity(fn) -> str:
-    """What names a kernel in its entry's digest: its module and name, and its source where
-    it lies outside the package (a plug-in's)."""
+    """What names a kernel in its entry's digest: its module and name, and, where it lies
+    outside the package (a plug-in's), the source of its whole file (the entry inlines the
+    kernel and what it calls there: an edit of a helper beside it is a new entry), else of
+    the function alone, else the process's identity of it."""
     py = getattr(fn, "py_func", fn)
     name = _name(fn)
     if not py.__module__.startswith("fptfc_mj"):
         try:
-            name += hashlib.sha256(inspect.getsource(py).encode()).hexdigest()[:16]
+            source = Path(inspect.getsourcefile(py)).read_bytes()
         except (OSError, TypeError):
-            name += str(id(py))
+            try:
+                source = inspect.getsource(py).encode()
+            except (OSError, TypeError):
+                return name + str(id(py))
+        name += hashlib.sha256(source).hexdigest()[:16]
     return name
 
 
