@@ -15,6 +15,7 @@ import pytest
 from fptfc_mj import cli, trajectory
 from fptfc_mj.controllers.base import FollowerController
 from fptfc_mj.errors import OutputError
+from fptfc_mj.output import files
 from fptfc_mj.paths import ROOT
 from fptfc_mj.sim.core import Simulation
 from fptfc_mj.studies import companions, render, runner
@@ -513,8 +514,8 @@ def test_divergent_run_with_figures_and_report_keeps_them(tmp_path):
                      report=True)
     assert not outcome.complete and "diverged" in outcome.error
     names = sorted(p.name for p in outcome.folder.iterdir())
-    assert names == ["REPORT.md", "figures", "manifest.json", "metrics.json", "model.xml",
-                     "trajectory.npz"]
+    assert names == sorted([files.MARKER, "REPORT.md", "figures", "manifest.json",
+                            "metrics.json", "model.xml", "trajectory.npz"])
     assert len(list((outcome.folder / "figures").glob("*.png"))) >= 10
 
 

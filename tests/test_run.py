@@ -86,7 +86,10 @@ def test_paper_scenario_full_horizon(tmp_path):
     out = tmp_path / "paper"
     proc = _cli("run", str(PAPER), "--out", str(out), "--quiet", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    assert iio.improps(out / "paper.mp4").shape[0] == 600
+    # decoded whole: the container's frame count may be unknown to imageio (improps: inf)
+    import imageio_ffmpeg
+
+    assert imageio_ffmpeg.count_frames_and_secs(str(out / "paper.mp4"))[0] == 600
 
 
 # ------------------------------------------------------------ the Python API as a user runs it
