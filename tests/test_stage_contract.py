@@ -214,7 +214,7 @@ print(sim.stepping, mark.view.out[-1])
 def test_a_plugin_kernel_follows_an_edit_of_a_helper_beside_it(tmp_path):
     """A plug-in module's kernel (its compiled entry cached across processes) calls a
     helper of its file: an edit of that helper alone, not of the kernel, is seen by the
-    next process."""
+    next process; a process without the plug-in finds the cache whole."""
     import subprocess
     import sys
 
@@ -228,3 +228,14 @@ def test_a_plugin_kernel_follows_an_edit_of_a_helper_beside_it(tmp_path):
         assert proc.returncode == 0, proc.stderr
         seen.append(proc.stdout.split())
     assert seen == [["compiled", "18.0"], ["compiled", "27.0"]]
+    # the plug-in's view class lives in its own kernel's cache index: a process that cannot
+    # import it loads every other build undamaged
+    other = tmp_path / "elsewhere"
+    other.mkdir()
+    proc = subprocess.run(
+        [sys.executable, "-c", "import fptfc_mj; s = fptfc_mj.Simulation(fptfc_mj."
+         "load_scenario('paper', ['horizon=0.01']), compiled=True); s.run(); "
+         "print(s.stepping)"], cwd=other, capture_output=True, text=True, timeout=600,
+        env=dict(os.environ, PYTHONPATH=str(paths.ROOT)))
+    assert proc.returncode == 0 and proc.stdout.split() == ["compiled"], proc.stderr
+    assert "damaged" not in proc.stderr, proc.stderr

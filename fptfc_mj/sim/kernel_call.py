@@ -7,14 +7,15 @@ pipeline: over steps k0 .. k1-1, each kernel in order,
 the step). ``at[i]`` is the address of kernel i's *by-reference entry* — ``ref(k, bus_p,
 view_p, bus_t, view_t)``, written by the compiled driver once per kernel, which reads the
 bus and its view from the two pointers (:func:`from_ref`) and calls the kernel, inlined —
-and ``refs`` holds the pointers to the bus and to each view as :func:`pack` wrote them
-(a buffer per value, once per chunk). A kernel call passes three words, not the hundreds of
-array fields of the bus and its view.
+and ``refs`` holds the pointers to the bus and to each view in their native form, a buffer
+per value once per chunk (the bus's written by :func:`pack`, each view's by the ``pack``
+generated beside its kernel's entry, both with :func:`size_of` and :func:`store`). A
+kernel call passes three words, not the hundreds of array fields of the bus and its view.
 
 Nothing of a kernel is linked into the loop, and no Python object of a composition is
 unboxed by it: a new pipeline composes without compiling anything but the kernels it has
-not met (each compiled once per machine for the types it is called with, and a packer per
-view type). The addresses are data, never constants in code, so every build stays valid in
+not met (each compiled once per machine for the types it is called with, with a packer
+for its views). The addresses are data, never constants in code, so every build stays valid in
 the disk cache across processes.
 
 The compiled driver (:func:`fptfc_mj.sim.compiled.address`) guarantees the match of
@@ -80,7 +81,7 @@ def entry_types(bus_t, view_t) -> tuple:
 
 
 @intrinsic
-def _size_of(typingctx, value):
+def size_of(typingctx, value):
     """The bytes of ``value``'s native form."""
     sig = types.intp(value)
 
@@ -92,7 +93,7 @@ def _size_of(typingctx, value):
 
 
 @intrinsic
-def _store(typingctx, value, buffer):
+def store(typingctx, value, buffer):
     """``value``'s native form (its arrays unowned) written at ``buffer``'s data."""
     sig = types.none(value, buffer)
 
@@ -107,11 +108,13 @@ def _store(typingctx, value, buffer):
 
 
 @njit(cache=True)
-def pack(value):
-    """A buffer holding ``value`` in its native form, for :func:`from_ref` (the arrays in
-    it stay valid while the objects they came from live)."""
-    buffer = np.empty(_size_of(value), np.uint8)
-    _store(value, buffer)
+def pack(bus):
+    """A buffer holding ``bus`` (a :class:`fptfc_mj.stage.Bus`) in its native form, for
+    :func:`from_ref` (the arrays in it stay valid while the objects they came from live).
+    Each kernel's views are packed by its own generated ``pack``, so that this build's
+    cache index holds the package's types only."""
+    buffer = np.empty(size_of(bus), np.uint8)
+    store(bus, buffer)
     return buffer
 
 
@@ -158,4 +161,4 @@ def run_segment(k0, k1, at, refs, stages):
     return GO, k1, -1
 
 
-__all__ = ["call_ref", "entry_types", "from_ref", "pack", "run_segment"]
+__all__ = ["call_ref", "entry_types", "from_ref", "pack", "run_segment", "size_of", "store"]
