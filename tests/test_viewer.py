@@ -7,7 +7,6 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -25,19 +24,21 @@ ROOT = Path(__file__).resolve().parents[1]
 # ----------------------------------------------------------------------------- helpers
 @pytest.fixture(scope="module")
 def xvfb():
-    """DISPLAY of a private Xvfb server (1280x800), skipped where Xvfb is not installed."""
+    """DISPLAY of a private Xvfb server (1280x800), skipped where Xvfb is not installed. The
+    server picks a free display itself (``-displayfd``), so that test workers running side
+    by side never pick the same one."""
     if shutil.which("Xvfb") is None:
         pytest.skip("Xvfb is not installed (apt-get install -y xvfb)")
-    for number in range(150, 200):
-        if not Path(f"/tmp/.X11-unix/X{number}").exists() and not Path(
-                f"/tmp/.X{number}-lock").exists():
-            break
-    proc = subprocess.Popen(["Xvfb", f":{number}", "-screen", "0", "1280x800x24", "-nolisten",
-                             "tcp"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    for _ in range(100):
-        if Path(f"/tmp/.X11-unix/X{number}").exists():
-            break
-        time.sleep(0.05)
+    read, write = os.pipe()
+    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", "1280x800x24",
+                             "-nolisten", "tcp"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, pass_fds=(write,))
+    os.close(write)
+    with os.fdopen(read) as told:
+        number = told.readline().strip()
+    if not number:
+        proc.kill()
+        pytest.fail(f"Xvfb exited ({proc.wait()}) without naming its display")
     yield f":{number}"
     proc.terminate()
     proc.wait(timeout=10)
