@@ -4,7 +4,8 @@ measured in one run and printed as ratios.
 1. Throughput: ``batch`` variants of the paper scenario (T_phi spread, as in
    scenarios/sweeps/tphi.yaml) stepped together by the batched core, in variant-steps per
    second, beside physics alone: ``mujoco.batch.Batch`` of the same model stepping ``batch``
-   simulations with ctrl held (one thread, as the sweep runs here).
+   simulations with ctrl held (one thread, as the sweep runs here); the two in turn
+   ``--repeats`` times, the fastest of each.
 2. 1000 robots: the generated swarm (scenarios/swarm_1000.yaml, knn graph), control every
    1 ms physics step: the loop's cost per step against the 1 ms of simulated time it
    covers, beside mj_step of the same model alone; with 9 and 100 robots for the scaling.
@@ -42,18 +43,22 @@ def batch_physics(model: mujoco.MjModel, nsim: int, steps: int) -> float:
     return nsim * steps / (time.perf_counter() - start)
 
 
-def throughput(batch: int, steps: int) -> dict:
+def throughput(batch: int, steps: int, repeats: int = 3) -> dict:
     horizon = steps * 0.001
     values = np.linspace(0.5, 4.0, batch)
     variants = [load(paths.SCENARIOS / "paper.yaml",
                      [f"horizon={horizon!r}", f"performance.T_phi={float(v)!r}"])
                 for v in values]
     scene = build_scene(variants[0])
-    run = run_batched(variants, scene, profile=True)
-    batched = batch * run["steps"] / run["seconds"]
-    physics = batch_physics(scene.model, batch, run["steps"])
+    runs, physics = [], []
+    for i in range(repeats):   # in turn, the fastest of each (a shared machine)
+        run = run_batched(variants, scene, profile=i == repeats - 1)
+        runs.append(batch * run["steps"] / run["seconds"])
+        physics.append(batch_physics(scene.model, batch, run["steps"]))
+    batched, physics_best = max(runs), max(physics)
     return {"batch": batch, "steps": run["steps"], "batched_variant_steps_per_s": batched,
-            "batch_physics_sim_steps_per_s": physics, "ratio": batched / physics,
+            "batch_physics_sim_steps_per_s": physics_best, "ratio": batched / physics_best,
+            "batched_runs": runs, "batch_physics_runs": physics,
             "stepping": run["stepping"], "stages_us": run["stages_us"],
             "staged_us_per_step": run.get("staged_us_per_step"),
             "staged_variant_steps_per_s": (batch * 1e6 / run["staged_us_per_step"]
@@ -96,7 +101,7 @@ def main() -> None:
     a = p.parse_args()
     t = None
     if not a.swarm_only:
-        t = throughput(a.batch, a.steps)
+        t = throughput(a.batch, a.steps, a.repeats)
         print(f"sweep, paper scenario, {a.batch} variants x {t['steps']} steps: batched core "
               f"{t['batched_variant_steps_per_s']:.0f} variant-steps/s, physics-only Batch "
               f"{t['batch_physics_sim_steps_per_s']:.0f} sim-steps/s: ratio {t['ratio']:.2f}")

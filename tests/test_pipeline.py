@@ -119,6 +119,21 @@ def test_a_mujoco_warning_ends_a_compiled_run_as_it_ends_a_staged_one():
     _equal(a.arrays, b.arrays)
 
 
+def test_a_mujoco_warning_in_a_batch_stops_that_variant_alone():
+    """The batch's native step: the variant whose counters grew stops, named as staged;
+    the others run on."""
+    fine = paper_with("horizon=0.2")
+    bad = paper_with("horizon=0.2", "attacks=[{kind: bias, robots: [6], amplitude: 1.0e150, "
+                     "start: 0.05, stop: 0.2}]")
+    f, s = _pair([fine, bad, fine])
+    assert f.stepping == "compiled"
+    got, want = f.run(), s.run()
+    assert "MuJoCo warning" in want[1].error and got[1].error == want[1].error
+    assert got[0].complete and got[2].complete
+    for a, b in zip(got, want):
+        _equal(a.arrays, b.arrays)
+
+
 @pytest.mark.parametrize("override, why", [
     ("controller.kind=linear", "staged: observe: LinearController offers no kernel"),
 ])

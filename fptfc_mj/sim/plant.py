@@ -151,6 +151,10 @@ class MujocoPlant:
             self._qpos, self._qvel, self._act = bind("qpos"), bind("qvel"), bind("act")
             self._ctrl, self._sensordata = bind("ctrl"), bind("sensordata")
         self._seen = np.zeros((B, len(WARNINGS)), np.int64)
+        #: the warning counters, live (a batch's own array, updated by its every call)
+        self._live = self.data.warning.number[None] if B == 1 else self.sim.warning[:, :, 1]
+        #: the step result of B variants without warnings (never modified)
+        self._none = _NONE if B == 1 else [[] for _ in range(B)]
         self.friction_force = np.array([realism.friction_force(v) for v in variants],
                                        float)[:, None, None]
         self._ff = None
@@ -279,9 +283,7 @@ class MujocoPlant:
 
     def _counts(self) -> np.ndarray:
         """(B, nwarning) warning counters."""
-        if self.sim is None:
-            return self.data.warning.number[None].astype(np.int64)
-        return np.asarray(self.sim.warning[:, :, 1], np.int64)
+        return self._live.astype(np.int64)
 
     def _infos(self) -> np.ndarray:
         if self.sim is None:
@@ -289,11 +291,10 @@ class MujocoPlant:
         return np.asarray(self.sim.warning[:, :, 0])
 
     def _new_warnings(self) -> list[list[str]]:
-        counts = self._counts()
-        new = counts > self._seen
+        new = self._live > self._seen
         if not new.any():
-            return _NONE if self.batch == 1 else [[] for _ in range(self.batch)]
-        self._seen[:] = counts
+            return self._none
+        self._seen[:] = self._counts()
         infos = self._infos()
         return [[describe_warning(self.model, WARNINGS[i], int(infos[b, i]))
                  for i in np.where(new[b])[0]] for b in range(self.batch)]

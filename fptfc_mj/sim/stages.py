@@ -129,7 +129,10 @@ class PlantPhysics(CoreStage):
 
     def apply(self, k, bus):
         sim = self.sim
-        for b, found in enumerate(sim.plant.step(sim.div)):
+        warned = sim.plant.step(sim.div)
+        if not any(warned):
+            return
+        for b, found in enumerate(warned):
             if found and sim.alive[b]:
                 sim.stop(b, DivergenceError(sim.t[k], "MuJoCo warning: " + "; ".join(found)))
 
