@@ -331,13 +331,12 @@ def _injected(view, row, op, i, j, clean):
     return view.value[row, op, i, j]
 
 
-@_compile.kernel
-def _actuator_attacks(k, bus, view):
-    """:meth:`ActuatorStage.omega` into ``bus.omega`` and the actuator labels."""
-    row = k - view.k0
-    omega = bus.omega
-    omega[...] = 0.0
-    _record(view, row, bus.u_cmd)
+@_compile.helper
+def _inject(view, row, base, into, stacked, labels, mark):
+    """What every op live at step ``row`` injects, added to ``into`` (B, R, 2) at its rows
+    and axes (:func:`_injected` of ``base`` there, plus what ``into`` already holds where
+    ``stacked``: sensor attacks see the reading as the ops before them left it); each robot
+    it touches marked in ``labels`` (``|= mark``)."""
     for op in range(view.code.size):
         if not view.on[row, op]:
             continue
@@ -346,8 +345,18 @@ def _actuator_attacks(k, bus, view):
             r = view.rows[op, i]
             for j in range(view.ncols[op]):
                 c = view.cols[op, j]
-                omega[b, r, c] += _injected(view, row, op, i, j, bus.u_cmd[b, r, c])
-            bus.active[b, r] |= view.bit
+                clean = base[b, r, c] + into[b, r, c] if stacked else base[b, r, c]
+                into[b, r, c] += _injected(view, row, op, i, j, clean)
+            labels[b, r] |= mark
+
+
+@_compile.kernel
+def _actuator_attacks(k, bus, view):
+    """:meth:`ActuatorStage.omega` into ``bus.omega`` and the actuator labels."""
+    row = k - view.k0
+    bus.omega[...] = 0.0
+    _record(view, row, bus.u_cmd)
+    _inject(view, row, bus.u_cmd, bus.omega, False, bus.active, view.bit)
     return GO
 
 
@@ -360,16 +369,7 @@ def _sensor_attacks(k, bus, view):
     d[...] = 0.0
     act[...] = False
     _record(view, row, w)
-    for op in range(view.code.size):
-        if not view.on[row, op]:
-            continue
-        b = view.variant[op]
-        for i in range(view.nrows[op]):
-            r = view.rows[op, i]
-            for j in range(view.ncols[op]):
-                c = view.cols[op, j]
-                d[b, r, c] += _injected(view, row, op, i, j, w[b, r, c] + d[b, r, c])
-            act[b, r] = True
+    _inject(view, row, w, d, True, act, True)
     for b in range(w.shape[0]):
         for r in range(w.shape[1]):
             for a in range(2):
