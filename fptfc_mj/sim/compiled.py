@@ -89,16 +89,17 @@ class Segment:
     """One segment bound to its bus and views: ``segment(k0, k1)`` -> (status, the step to
     go on from, a stage index), as :func:`~fptfc_mj.sim.kernel_call.run_segment`."""
 
-    __slots__ = ("at", "refs", "stages", "keep")
+    __slots__ = ("at", "refs", "stages", "keep", "run")
 
     def __init__(self, at, refs, stages, keep):
-        self.at, self.refs, self.stages = at, refs, stages
-        self.keep = keep     # the buffers and the objects whose arrays they point into
-
-    def __call__(self, k0: int, k1: int) -> tuple:
         from fptfc_mj.sim.kernel_call import run_segment
 
-        return run_segment(k0, k1, self.at, self.refs, self.stages)
+        self.at, self.refs, self.stages = at, refs, stages
+        self.keep = keep     # the buffers and the objects whose arrays they point into
+        self.run = run_segment
+
+    def __call__(self, k0: int, k1: int) -> tuple:
+        return self.run(k0, k1, self.at, self.refs, self.stages)
 
 
 def _numba():

@@ -128,13 +128,7 @@ class PlantPhysics(CoreStage):
         self.native = bool(getattr(sim.plant, "native_physics", False))
 
     def apply(self, k, bus):
-        sim = self.sim
-        warned = sim.plant.step(sim.div)
-        if not any(warned):
-            return
-        for b, found in enumerate(warned):
-            if found and sim.alive[b]:
-                sim.stop(b, DivergenceError(sim.t[k], "MuJoCo warning: " + "; ".join(found)))
+        self._stop_warned(k, self.sim.plant.step(self.sim.div))
 
     def kernel(self, ctx):
         return _offered(self, self.sim.plant, "physics", ctx, ("step",))
@@ -143,8 +137,15 @@ class PlantPhysics(CoreStage):
         self.sim.plant.invalidate()
 
     def stopped(self, k):
+        self._stop_warned(k, self.sim.plant.new_warnings())
+
+    def _stop_warned(self, k, warned):
+        """Each running variant with MuJoCo warnings in ``warned`` (per variant) stops at
+        step k, naming them."""
+        if not any(warned):
+            return
         sim = self.sim
-        for b, found in enumerate(sim.plant.new_warnings()):
+        for b, found in enumerate(warned):
             if found and sim.alive[b]:
                 sim.stop(b, DivergenceError(sim.t[k], "MuJoCo warning: " + "; ".join(found)))
 
