@@ -5,6 +5,11 @@
   Robots are attached to this model by the scene builder (fptfc_mj/sim/model.py).
 -->
 <mujoco model="arena">
+  <!-- fusestatic: the body dm_control.mjcf makes for each attached robot (a frame at the
+       origin without joints) is merged into the world, so that MuJoCo's kinematics visits
+       each robot's moving bodies only: mj_step of the 1000-robot swarm 13% cheaper, the
+       paper's nine robots 7% (docs/benchmarks.md), with every state bit-identical. -->
+  <compiler fusestatic="true"/>
   <option timestep="0.001" integrator="implicitfast"/>
 
   <visual>
