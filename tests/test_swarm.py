@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
-from fptfc_mj import paths
+from fptfc_mj import controllers, paths
 from fptfc_mj.errors import ScenarioError
 from fptfc_mj.method import control, graph
 from fptfc_mj.scenario import from_dict, load, to_dict
@@ -93,8 +93,13 @@ def _tiny(**swarm):
     return raw
 
 
-def test_edges_and_the_equal_dense_adjacency_give_the_same_run():
-    sc = from_dict(_tiny(topology="tree", shape="v"))
+@pytest.mark.parametrize("kind", controllers.KINDS)
+def test_edges_and_the_equal_dense_adjacency_give_the_same_run(kind):
+    """Every controller on a generated swarm's sparse graph against the same graph given as
+    a dense adjacency (the baselines' local gains 1 / (d_m + c_m) read a sparse F too)."""
+    data = _tiny(topology="tree", shape="v")
+    data["controller"] = {**data.get("controller", {}), "kind": kind}
+    sc = from_dict(data)
     g = graph_matrices(sc)
     assert isinstance(g.F, graph.SparseOperator)
     dense = to_dict(sc)

@@ -18,8 +18,9 @@ from fptfc_mj.method._compile import scalar
 
 
 def local_gain(F: np.ndarray) -> np.ndarray:
-    """(N,) 1 / (d_m + c_m), the local normalisation; d_m + c_m is the diagonal of F = L + C."""
-    return 1.0 / np.diag(F)
+    """(N,) 1 / (d_m + c_m), the local normalisation; d_m + c_m is the diagonal of F = L + C
+    (a dense array or a :class:`fptfc_mj.method.graph.SparseOperator`, a swarm's)."""
+    return 1.0 / F.diagonal()
 
 
 def linear_law(e0, e1, *, s0_acc, offset_acc, inv_degree, k1: float, k2: float):
