@@ -22,6 +22,7 @@ from fptfc_mj.controllers.observed import (
     LAW_LINEAR,
     LAW_PPC,
     FormationController,
+    LawParams,
     LinearObserver,
     ObserverFormationController,
     luenberger,
@@ -55,9 +56,9 @@ class FtsmcController(_ObservedBaseline):
         self.k1, self.k2 = c.smc_gains
         self.a = c.smc_power
 
-    def law_params(self) -> np.ndarray:
-        return np.array([self.gamma, self.clip, self.obs.y1, self.obs.y2, self.k1, self.k2,
-                         self.a, 0.0, 1.0])
+    def law_params(self) -> LawParams:
+        return LawParams(self.gamma, self.clip, y1=self.obs.y1, y2=self.obs.y2, k1=self.k1,
+                         k2=self.k2, apow=self.a, observed=1.0)
 
     def law(self, ref: Reference, e0, e1, h2) -> np.ndarray:
         reaching = sliding_mode.reaching_law(self.sigma, k1=self.k1, k2=self.k2, a=self.a)
@@ -77,8 +78,8 @@ class LinearController(_ObservedBaseline):
         self.k1, self.k2 = sc.controller.linear_gains
         self.inv_degree = consensus.local_gain(self.F)
 
-    def law_params(self) -> np.ndarray:
-        return np.array([self.gamma, self.clip, 0.0, 0.0, self.k1, self.k2, 0.0, 0.0, 0.0])
+    def law_params(self) -> LawParams:
+        return LawParams(self.gamma, self.clip, k1=self.k1, k2=self.k2)
 
     def law(self, ref: Reference, e0, e1, h2) -> np.ndarray:
         return consensus.linear_law(e0, e1, s0_acc=ref.leader[:, None, 2],
@@ -101,11 +102,11 @@ class PpcController(_ObservedBaseline):
         self.varrho = sc.controller.varrho
         self._s = None
 
-    def law_params(self) -> np.ndarray:
+    def law_params(self) -> LawParams:
         if self.obs is None:  # the oracle: no innovation term
-            return np.array([self.gamma, self.clip, 0.0, 0.0, 0.0, 0.0, 0.0, self.varrho, 0.0])
-        return np.array([self.gamma, self.clip, self.obs.y1, self.obs.y2, 0.0, 0.0, 0.0,
-                         self.varrho, 1.0])
+            return LawParams(self.gamma, self.clip, varrho=self.varrho)
+        return LawParams(self.gamma, self.clip, y1=self.obs.y1, y2=self.obs.y2,
+                         varrho=self.varrho, observed=1.0)
 
     def law_inputs(self) -> tuple[np.ndarray, np.ndarray]:
         return (self.s0_hat, self.s0_hat) if self.obs is None else super().law_inputs()
@@ -184,8 +185,8 @@ class AdrcController(FormationController):
         self.inv_degree = consensus.local_gain(self.F)
         self.init = (o.initial_position, o.initial_velocity)
 
-    def law_params(self) -> np.ndarray:
-        return np.array([self.gamma, self.clip, 0.0, 0.0, self.k1, self.k2, 0.0, 0.0, 0.0])
+    def law_params(self) -> LawParams:
+        return LawParams(self.gamma, self.clip, k1=self.k1, k2=self.k2)
 
     def law_inputs(self) -> tuple[np.ndarray, np.ndarray]:
         return self.s0_hat, self.z2

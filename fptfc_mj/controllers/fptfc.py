@@ -298,49 +298,65 @@ def _graph_arrays(F, F_inv):
 
 
 @_compile.helper
-def _consensus_errors(b, m, a, s0h, s1h, lead, off, recv0, recv1, has_recv, Fp, Fi, Fd,
-                      diag, pin):
-    """(e0, e1, h2) of (4.17)/(4.18) for variant b, follower m, axis a: the row m of the
-    graph products, F in CSR arrays (:func:`_graph_arrays`), as
-    :func:`fptfc_mj.method.control.consensus_error` and ``formation_term`` take them; from
-    the received states where ``has_recv``."""
+def _differences(b, s0h, s1h, lead, off, recv0, recv1, has_recv, D):
+    """What F multiplies in (4.17)/(4.18) for variant b, per follower n and axis, into
+    ``D`` (3, N, 2): x_{n,tau} - s_{0,tau} - l_{n,tau} for tau = 0, 1 (from the received
+    states where ``has_recv``: x_recv,n - l_{n,tau}, :func:`_received_errors` adds the
+    rest) and l_{n,2}. Taken once per variant, not once per row of F that uses it (the
+    same numbers: each is the same expression as before)."""
+    N = D.shape[1]
     if has_recv:
-        return _received_errors(b, m, a, s0h, s1h, lead, off, recv0, recv1, Fp, Fi, Fd,
-                                diag, pin)
-    return _own_errors(b, m, a, s0h, s1h, lead, off, Fp, Fi, Fd)
+        for n in range(N):
+            for a in range(2):
+                D[0, n, a] = recv0[b, n, a] - off[b, n, 0, a]
+                D[1, n, a] = recv1[b, n, a] - off[b, n, 1, a]
+                D[2, n, a] = off[b, n, 2, a]
+    else:
+        for n in range(N):
+            for a in range(2):
+                D[0, n, a] = s0h[b, n, a] - lead[b, 0, a] - off[b, n, 0, a]
+                D[1, n, a] = s1h[b, n, a] - lead[b, 1, a] - off[b, n, 1, a]
+                D[2, n, a] = off[b, n, 2, a]
 
 
 @_compile.helper
-def _own_errors(b, m, a, s0h, s1h, lead, off, Fp, Fi, Fd):
-    """:func:`_consensus_errors` from the followers' own estimates."""
+def _consensus_errors(b, m, a, D, s0h, s1h, lead, recv0, recv1, has_recv, Fp, Fi, Fd,
+                      diag, pin):
+    """(e0, e1, h2) of (4.17)/(4.18) for variant b, follower m, axis a: the row m of the
+    graph products over :func:`_differences`, F in CSR arrays (:func:`_graph_arrays`), as
+    :func:`fptfc_mj.method.control.consensus_error` and ``formation_term`` take them; from
+    the received states where ``has_recv``."""
+    if has_recv:
+        return _received_errors(b, m, a, D, s0h, s1h, lead, recv0, recv1, Fp, Fi, Fd, diag,
+                                pin)
+    return _own_errors(m, a, D, Fp, Fi, Fd)
+
+
+@_compile.helper
+def _own_errors(m, a, D, Fp, Fi, Fd):
+    """:func:`_consensus_errors` from the followers' own estimates: row m of F times
+    :func:`_differences`."""
     e0 = 0.0
     e1 = 0.0
     h2 = 0.0
     for i in range(Fp[m], Fp[m + 1]):
         n = Fi[i]
-        e0 += Fd[i] * (s0h[b, n, a] - lead[b, 0, a] - off[b, n, 0, a])
-        e1 += Fd[i] * (s1h[b, n, a] - lead[b, 1, a] - off[b, n, 1, a])
-        h2 += Fd[i] * off[b, n, 2, a]
+        e0 += Fd[i] * D[0, n, a]
+        e1 += Fd[i] * D[1, n, a]
+        h2 += Fd[i] * D[2, n, a]
     return e0, e1, -h2
 
 
 @_compile.helper
-def _received_errors(b, m, a, s0h, s1h, lead, off, recv0, recv1, Fp, Fi, Fd, diag, pin):
+def _received_errors(b, m, a, D, s0h, s1h, lead, recv0, recv1, Fp, Fi, Fd, diag, pin):
     """:func:`_consensus_errors` from the states received from the neighbours
     (:func:`fptfc_mj.method.control.received_error`). One row loop per case, in helpers of
     their own: compiled, one helper with the branch inside its row loop cost ~6x as much
     at 1000 followers (measured)."""
-    e0 = 0.0
-    e1 = 0.0
-    h2 = 0.0
-    for i in range(Fp[m], Fp[m + 1]):
-        n = Fi[i]
-        e0 += Fd[i] * (recv0[b, n, a] - off[b, n, 0, a])
-        e1 += Fd[i] * (recv1[b, n, a] - off[b, n, 1, a])
-        h2 += Fd[i] * off[b, n, 2, a]
+    e0, e1, h2 = _own_errors(m, a, D, Fp, Fi, Fd)
     e0 = twins.received_error(e0, diag[m], s0h[b, m, a], recv0[b, m, a], pin[m], lead[b, 0, a])
     e1 = twins.received_error(e1, diag[m], s1h[b, m, a], recv1[b, m, a], pin[m], lead[b, 1, a])
-    return e0, e1, -h2
+    return e0, e1, h2
 
 
 @_compile.kernel
@@ -357,22 +373,23 @@ def _step_kernel(s0h, s1h, beta1, beta2, w, lead, off, rho, rho_dot, recv0, recv
     y1, y2, width, gamma = P.y1, P.y2, P.width, P.gamma
     chi1, chi2, varrho, clip = P.chi1, P.chi2, P.varrho, P.clip
     nn = np.empty((B, N, 2))
+    D = np.empty((3, N, 2))        # what F multiplies, of one variant
     E = np.empty((3, N, 2))        # (e0, e1, h2) of one variant
     for b in range(B):
         rb = rho[b if rho.size > 1 else 0]
         K = twins.envelope_rate(rb, rho_dot[b if rho_dot.size > 1 else 0])
         # the graph products first, in a loop of their own per case (a branch per follower
         # costs ~10% of this kernel at 1000 followers, measured)
+        _differences(b, s0h, s1h, lead, off, recv0, recv1, has_recv, D)
         if has_recv:
             for m in range(N):
                 for a in range(2):
                     E[0, m, a], E[1, m, a], E[2, m, a] = _received_errors(
-                        b, m, a, s0h, s1h, lead, off, recv0, recv1, Fp, Fi, Fd, diag, pin)
+                        b, m, a, D, s0h, s1h, lead, recv0, recv1, Fp, Fi, Fd, diag, pin)
         else:
             for m in range(N):
                 for a in range(2):
-                    E[0, m, a], E[1, m, a], E[2, m, a] = _own_errors(
-                        b, m, a, s0h, s1h, lead, off, Fp, Fi, Fd)
+                    E[0, m, a], E[1, m, a], E[2, m, a] = _own_errors(m, a, D, Fp, Fi, Fd)
         for m in range(N):
             for a in range(2):
                 innovation[b, m, a] = w[b, m, a] - s0h[b, m, a]

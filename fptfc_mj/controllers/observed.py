@@ -14,12 +14,31 @@ integrates the plain observer.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from fptfc_mj.controllers.base import FollowerController, Reference
-from fptfc_mj.controllers.fptfc import _consensus_errors, _graph_arrays, f_matrices
+from fptfc_mj.controllers.fptfc import (_consensus_errors, _differences, _graph_arrays,
+                                        f_matrices)
 from fptfc_mj.method import _compile, control, observer
 from fptfc_mj.method._compile import twins
+
+
+class LawParams(NamedTuple):
+    """The gains of :func:`_formation_kernel`'s laws, by name (a law leaves the ones it does
+    not use at 0)."""
+
+    gamma: float
+    clip: float
+    y1: float = 0.0
+    y2: float = 0.0
+    k1: float = 0.0
+    k2: float = 0.0
+    apow: float = 0.0
+    varrho: float = 0.0
+    observed: float = 0.0
+    """1.0 where the law has the innovation term (an observer), else 0.0"""
 
 
 class LinearObserver:
@@ -70,9 +89,8 @@ class FormationController(FollowerController):
             self._graph = _graph_arrays(self.F, self.F_inv)
             self._inv_degree = 1.0 / self._graph[3]
 
-    def law_params(self) -> np.ndarray:
-        """[gamma, clip, y1, y2, k1, k2, a, varrho, observed] for :func:`_formation_kernel`
-        (entries the law does not use are 0)."""
+    def law_params(self) -> LawParams:
+        """The :class:`LawParams` of :func:`_formation_kernel`."""
         raise NotImplementedError
 
     def law_inputs(self) -> tuple[np.ndarray, np.ndarray]:
@@ -131,7 +149,7 @@ class FormationController(FollowerController):
         has_recv = received is not None
         r0, r1 = received if has_recv else (self.s0_hat, self.s1_hat)
         w, z2 = self.law_inputs()
-        P = self.law_params()
+        P = LawParams(*(float(x) for x in self.law_params()))  # one specialisation: floats
         Fp, Fi, Fd, diag, pin, Gp, Gi, Gd = self._graph
         c = np.ascontiguousarray   # one compiled specialisation: C-ordered arrays
         (mu, self.sigma, self.sigma_bar, self.eps, self.clipped, innovation,
@@ -141,7 +159,7 @@ class FormationController(FollowerController):
                                        self._inv_degree, P)
         if Gp.size == 0 and self.LAW in (LAW_FTSMC, LAW_PPC):  # F^{-1} a sparse LU
             mu = control.equivalent_rest(self.F_inv @ feedback, innovation,
-                                         ref.leader[:, None, 2], P[0], P[2], P[3])
+                                         ref.leader[:, None, 2], P.gamma, P.y1, P.y2)
         return mu
 
     def broadcast(self) -> tuple[np.ndarray, np.ndarray]:
@@ -207,8 +225,9 @@ def _formation_kernel(law, s0h, s1h, w, z2, lead, off, rho, rho_dot, recv0, recv
     F^{-1} and ``Gp`` is empty (a sparse LU), ``mu`` is left for the caller to complete
     from ``feedback``."""
     B, N = s0h.shape[0], s0h.shape[1]
-    gamma, clip, y1, y2, k1, k2, apow, varrho = P[0], P[1], P[2], P[3], P[4], P[5], P[6], P[7]
-    observed = P[8] != 0.0
+    gamma, clip, y1, y2, k1, k2, apow, varrho = (P.gamma, P.clip, P.y1, P.y2, P.k1, P.k2,
+                                                 P.apow, P.varrho)
+    observed = P.observed != 0.0
     mu = np.zeros((B, N, 2))
     sigma = np.empty((B, N, 2))
     sigma_bar = np.empty((B, N, 2))
@@ -216,14 +235,16 @@ def _formation_kernel(law, s0h, s1h, w, z2, lead, off, rho, rho_dot, recv0, recv
     clipped = np.empty((B, N, 2), np.bool_)
     innovation = np.zeros((B, N, 2))
     feedback = np.zeros((B, N, 2))
+    D = np.empty((3, N, 2))
     for b in range(B):
         rb = rho[b if rho.size > 1 else 0]
         K = twins.envelope_rate(rb, rho_dot[b if rho_dot.size > 1 else 0])
+        _differences(b, s0h, s1h, lead, off, recv0, recv1, has_recv, D)
         for m in range(N):
             for a in range(2):
                 if observed:
                     innovation[b, m, a] = w[b, m, a] - s0h[b, m, a]
-                e0, e1, h2 = _consensus_errors(b, m, a, s0h, s1h, lead, off, recv0, recv1,
+                e0, e1, h2 = _consensus_errors(b, m, a, D, s0h, s1h, lead, recv0, recv1,
                                                has_recv, Fp, Fi, Fd, diag, pin)
                 sg = twins.sliding_surface(e0, e1, gamma)
                 sb, eps, cl = twins.transform(sg, rb, clip)
