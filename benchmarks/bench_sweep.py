@@ -8,7 +8,8 @@ measured in one run and printed as ratios.
    ``--repeats`` times, the fastest of each.
 2. 1000 robots: the generated swarm (scenarios/swarm_1000.yaml, knn graph), control every
    1 ms physics step: the loop's cost per step against the 1 ms of simulated time it
-   covers, beside mj_step of the same model alone; with 9 and 100 robots for the scaling.
+   covers, beside mj_step of the same model alone; with 9 and 100 robots for the scaling;
+   and the 1000 robots again at the scenario's own control rate (every second step).
    Each row is the fastest of ``--repeats`` runs, loop and mj_step alike, taken in turn on
    one scene, and each stage's cost the smallest of as many instrumented runs (the machine
    is shared: a single run moves by 10-30% with the load).
@@ -65,21 +66,26 @@ def throughput(batch: int, steps: int, repeats: int = 3) -> dict:
                                            if run.get("staged_us_per_step") else None)}
 
 
-def swarm(followers: int, steps: int, *, profile: bool = False, repeats: int = 1) -> dict:
+def swarm(followers: int, steps: int, *, profile: bool = False, repeats: int = 1,
+          shipped_rate: bool = False) -> dict:
+    """The loop's cost per 1 ms physics step of the generated swarm; control every physics
+    step, or with ``shipped_rate`` at the scenario's own rate (every second step)."""
+    rate = [] if shipped_rate else ["physics.control_divisor=1"]
     sc = load(paths.SCENARIOS / "swarm_1000.yaml",
-              [f"swarm.followers={followers}", f"horizon={steps * 0.001!r}",
-               "physics.control_divisor=1", "attacks=[]"])
+              [f"swarm.followers={followers}", f"horizon={steps * 0.001!r}", *rate,
+               "attacks=[]"])
     start = time.perf_counter()
     scene = build_scene(sc)
     build = time.perf_counter() - start
     loops, physics, profiles = [], [], []
     for _ in range(repeats):
         run = run_single(sc, scene, profile=profile)
-        loops.append(run["us_per_step"])
+        loops.append(run["us_per_step"] * run["steps"] / run["physics_steps"])
         physics.append(physics_only(scene.xml, steps))
         profiles.append(run.get("stages_us"))
     loop_us, mj_us = min(loops), min(physics)
-    out = {"robots": followers + 1, "loop_us_per_step": loop_us, "mj_step_us_per_step": mj_us,
+    out = {"robots": followers + 1, "loop_us_per_step": loop_us,
+           "control_divisor": sc.physics.control_divisor, "mj_step_us_per_step": mj_us,
            "build_s": build, "real_time_factor": 1000.0 / loop_us, "loop_runs_us": loops,
            "mj_step_runs_us": physics, "rest_us_per_step": loop_us - mj_us,
            "stepping": run["stepping"]}
@@ -118,9 +124,15 @@ def main() -> None:
               f"{r['real_time_factor']:.2f} x real time (build {r['build_s']:.1f} s)")
     for stage, us in rows[-1]["stages_us"].items():
         print(f"    {stage:<24}{us:10.1f} µs/step")
+    shipped = swarm(999, a.swarm_steps, repeats=a.repeats, shipped_rate=True)
+    print(f"  1000 robots at swarm_1000.yaml's own control rate (every "
+          f"{shipped['control_divisor']} physics steps): {shipped['loop_us_per_step']:.0f} µs "
+          f"per 1 ms step, mj_step {shipped['mj_step_us_per_step']:.0f} µs, "
+          f"{shipped['real_time_factor']:.2f} x real time")
     if a.json:
         with open(a.json, "w") as fh:
-            json.dump({"throughput": t, "scaling": rows}, fh, indent=2)
+            json.dump({"throughput": t, "scaling": rows, "swarm_as_shipped": shipped}, fh,
+                      indent=2)
 
 
 if __name__ == "__main__":

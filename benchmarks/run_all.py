@@ -82,6 +82,13 @@ def targets(r: dict) -> list[tuple[str, str, str, bool, str]]:
                 f"step)", ">= 1.2 x", big["real_time_factor"] >= 1.2,
                 f"mj_step of that model alone {big['mj_step_us_per_step']:.0f} µs; "
                 + _where(big, "step")))
+    shipped = r["sweep"].get("swarm_as_shipped")
+    if shipped:
+        out.append((f"{shipped['robots']} robots, swarm_1000.yaml's own control rate (every "
+                    f"{shipped['control_divisor']} physics steps) / real time",
+                    f"{shipped['real_time_factor']:.2f} x ({shipped['loop_us_per_step']:.0f} "
+                    "µs per 1 ms step)", "reported", True,
+                    f"mj_step of that model alone {shipped['mj_step_us_per_step']:.0f} µs"))
     c = r["commands"]
     step = c["per_step"]
     out.append(("`run --no-video --no-figures --no-report` per simulated step from outside / "
