@@ -15,7 +15,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from fptfc_mj.stage import CHUNK
+from fptfc_mj.stage import CHUNK, LONG_CHUNK
 
 
 class Blocks:
@@ -29,8 +29,9 @@ class Blocks:
             ``(k1 - k0,) + shape``); called once per block, in block order.
     """
 
-    KEPT = 2
-    """Blocks kept (the current one and the one before: nothing reads older rows)."""
+    KEPT = LONG_CHUNK // CHUNK + 1
+    """Blocks kept: those a compiled call spans and the one before (nothing reads older
+    rows)."""
 
     def __init__(self, shapes, dtypes, fill: Callable):
         self.shapes = [tuple(s) for s in shapes]

@@ -47,8 +47,25 @@ import numpy as np
 #: kernel and apply results
 GO, RERUN, STOP = 0, 1, 2
 
-#: control steps per compiled call, and per table of a stage's random numbers
+#: control steps per table of a stage's random numbers, and per compiled call of a run
+#: whose steps are not cheap (:func:`chunk_for`)
 CHUNK = 500
+
+#: control steps per compiled call of a run whose steps are cheap (:func:`chunk_for`)
+LONG_CHUNK = 4 * CHUNK
+
+
+def chunk_for(batch: int, robots: int, divisor: int) -> int:
+    """Control steps per compiled call of a run: :data:`LONG_CHUNK` where one control step
+    moves at most 100 robot-steps of physics (``batch * robots * divisor``: the paper's
+    nine robots, alone, also at ten physics steps a control step), else :data:`CHUNK`.
+
+    Each call first prepares the stages' tables and views (~0.7 ms). At ~20 µs a step that
+    is ~7% of a 500-step chunk, and under 2% of a long one. A bigger run keeps 500 steps, so
+    that a stop flag is still asked within a second or so (1000 robots take ~1 ms a step).
+    The outputs do not depend on the chunks: every chunk ends on a table boundary, and a
+    kernel reads step k's row wherever its call starts."""
+    return LONG_CHUNK if batch * robots * divisor <= 100 else CHUNK
 
 
 class Kernel(NamedTuple):

@@ -129,15 +129,13 @@ def test_stop_flag_in_process_ends_the_loop_at_that_step():
 
 def test_stop_flag_ends_a_compiled_run_after_that_chunk():
     """Asked after step 1 (a flag already set stops a run there, as through the stages),
-    then at steps 500, 1000, ..."""
-    from fptfc_mj.stage import CHUNK
-
+    then at the end of each chunk (2000 steps for the paper: fptfc_mj.stage.chunk_for)."""
     calls = []
-    sim = Simulation(paper_with("horizon=2.0"))
+    sim = Simulation(paper_with("horizon=4.5"))
     result = sim.run(stop_flag=lambda: calls.append(1) or len(calls) >= 3)
     if sim.stepping != "compiled":
         pytest.skip(sim.stepping)
-    steps = 2 * CHUNK                   # asked at steps 1, CHUNK and 2 CHUNK
+    steps = 2 * sim.chunk               # asked at steps 1, chunk and 2 chunk
     assert not result.complete and result.arrays["t"].size == steps
     assert result.error == f"interrupted at t = {(steps - 1) * 0.001:.4f} s"
 

@@ -15,7 +15,7 @@ import fptfc_mj
 from fptfc_mj.method import _compile
 from fptfc_mj.sim import plant as plant_lib
 from fptfc_mj.sim import stages
-from fptfc_mj.stage import CHUNK, GO, Kernel
+from fptfc_mj.stage import CHUNK, GO, LONG_CHUNK, Kernel, chunk_for
 from tests.conftest import compiled_simulation as Simulation
 from tests.conftest import paper_with
 
@@ -247,13 +247,18 @@ def test_a_planted_stage_with_a_kernel_runs_compiled_through_its_address():
 
 def test_a_compiled_run_is_chunked_as_its_tables():
     """The driver runs chunk-aligned calls: a run's first step alone, then to each
-    multiple of CHUNK."""
-    sim = Simulation(paper_with(f"horizon={(2 * CHUNK + 7) * 0.001:.3f}"))
+    multiple of its chunk, a whole number of the tables' blocks (the paper's nine robots:
+    LONG_CHUNK; 100 robot-steps of physics a control step and more: CHUNK)."""
+    chunk = LONG_CHUNK
+    sim = Simulation(paper_with(f"horizon={(2 * chunk + 7) * 0.001:.3f}"))
+    assert sim.chunk == chunk and chunk % CHUNK == 0
     calls = []
     advance = sim._driver.advance
     sim._driver.advance = lambda k0, k1: calls.append((k0, k1)) or advance(k0, k1)
     assert sim.run().complete
-    assert calls == [(0, 1), (1, CHUNK), (CHUNK, 2 * CHUNK), (2 * CHUNK, 2 * CHUNK + 7)]
+    assert calls == [(0, 1), (1, chunk), (chunk, 2 * chunk), (2 * chunk, 2 * chunk + 7)]
+    assert [chunk_for(1, 9, 1), chunk_for(1, 9, 10), chunk_for(1, 101, 1),
+            chunk_for(256, 9, 1), chunk_for(1, 1001, 2)] == [chunk, chunk, CHUNK, CHUNK, CHUNK]
 
 
 def test_a_sparse_swarm_compiled_equals_the_stages():

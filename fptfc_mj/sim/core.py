@@ -46,7 +46,7 @@ from fptfc_mj.scenario.derived import accel_limit, derived
 from fptfc_mj.scenario.signals import rho_table
 from fptfc_mj.sim import arguments, plants, realism, stages
 from fptfc_mj.sim.compiled import Driver
-from fptfc_mj.stage import CHUNK, STOP, Tables, make_bus
+from fptfc_mj.stage import STOP, Tables, chunk_for, make_bus
 from fptfc_mj.trajectory import TrajectoryLog
 
 #: the plants ``plant=`` takes by default: the MuJoCo robots of ``robots.model``, or the ODE.
@@ -212,6 +212,7 @@ class Simulation:
         self.lsel, self.fsel = _selector(self.li), _selector(self.fi)
         self.R, self.N = facts.robots, facts.followers.size
         self.div = sc0.physics.control_divisor
+        self.chunk = chunk_for(len(variants), facts.robots, self.div)
         self.dt, self.t, self.K = facts.dt, facts.t, facts.K
         self.leader_ref = np.stack([signals.leader_reference(v, self.t) for v in variants],
                                    axis=1)                                # (K, B, 3, 2)
@@ -442,7 +443,7 @@ class Simulation:
                 self.commit()
                 continue
             k0 = self.k
-            k1 = min(k_end, (k0 // CHUNK + 1) * CHUNK)
+            k1 = min(k_end, (k0 // self.chunk + 1) * self.chunk)
             if self._driver is None or not self._driver.advance(k0, k1):
                 while self.k < k1 and self.alive.any():
                     self.staged_step()
@@ -459,10 +460,12 @@ class Simulation:
     def run(self, *, progress=None, stop_flag=None):
         """From t = 0 to the horizon: a :class:`RunResult` at B = 1, a list otherwise.
 
-        ``progress`` is called with the number of steps done (every 500); ``stop_flag()``
+        ``progress`` is called with the number of steps done (every 500; a compiled run's
+        at the end of each chunk that ends on a multiple of 500); ``stop_flag()``
         returning true ends the run there (interrupts), the running variants marked
         interrupted. It is asked after every step of a staged run; in a compiled run after
-        the first step, then every :data:`CHUNK` (500) steps, a few ms apart (no signal
+        the first step, then every :attr:`chunk` steps (2000 for a small run, 500 for a
+        big one: :func:`fptfc_mj.stage.chunk_for`), well under a second apart (no signal
         handler runs inside a compiled call anyway).
         """
         if self.k:
@@ -471,7 +474,8 @@ class Simulation:
         start = time.perf_counter()
         while not self.done:
             chunked = self._driver is not None and self.k > 0
-            self._advance(min(self.K, (self.k // CHUNK + 1) * CHUNK) if chunked else self.k + 1)
+            self._advance(min(self.K, (self.k // self.chunk + 1) * self.chunk) if chunked
+                          else self.k + 1)
             if not self.alive.any():
                 break
             if progress is not None and self.k % 500 == 0:
