@@ -302,8 +302,9 @@ def _differences(b, s0h, s1h, lead, off, recv0, recv1, has_recv, D):
     """What F multiplies in (4.17)/(4.18) for variant b, per follower n and axis, into
     ``D`` (3, N, 2): x_{n,tau} - s_{0,tau} - l_{n,tau} for tau = 0, 1 (from the received
     states where ``has_recv``: x_recv,n - l_{n,tau}, :func:`_received_errors` adds the
-    rest) and l_{n,2}. Taken once per variant, not once per row of F that uses it (the
-    same numbers: each is the same expression as before)."""
+    rest) and l_{n,2}. Taken once per variant, not once per row of F that uses it; each
+    entry is the expression a row sum would otherwise take in place, so the sums are the
+    same numbers."""
     N = D.shape[1]
     if has_recv:
         for n in range(N):

@@ -19,8 +19,7 @@ from typing import NamedTuple
 import numpy as np
 
 from fptfc_mj.controllers.base import FollowerController, Reference
-from fptfc_mj.controllers.fptfc import (_consensus_errors, _differences, _graph_arrays,
-                                        f_matrices)
+from fptfc_mj.controllers.fptfc import _consensus_errors, _differences, _graph_arrays, f_matrices
 from fptfc_mj.method import _compile, control, observer
 from fptfc_mj.method._compile import twins
 

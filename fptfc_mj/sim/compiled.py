@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from fptfc_mj.method import _compile
-from fptfc_mj.stage import CHUNK, GO, RERUN, STOP, Context, first_without_kernel
+from fptfc_mj.stage import GO, RERUN, STOP, Context, first_without_kernel
 
 _addresses: dict[tuple, int] = {}
 
@@ -347,4 +347,4 @@ class Driver:
             stage.sync()
 
 
-__all__ = ["CHUNK", "Driver", "Program", "Segment", "compose"]
+__all__ = ["Driver", "Program", "Segment", "compose"]
