@@ -23,6 +23,7 @@ from fptfc_mj.method import _compile
 from fptfc_mj.scenario import load
 from fptfc_mj.sim import stages
 from fptfc_mj.sim.compiled import compose
+from fptfc_mj.stage import GO, RERUN
 from tests.conftest import compiled_simulation as Simulation
 from tests.conftest import paper_with
 
@@ -133,6 +134,44 @@ def test_a_sparse_graph_stage_equals_its_apply():
         "attacks=[{kind: sinusoid, robots: [12, 30], amplitude: 0.5, frequency: 2.0, "
         "start: 0.0, stop: 0.06}]"])
     _lockstep(sc, steps=2)
+
+
+@pytest.mark.parametrize("overrides", [["horizon=0.01"], ["horizon=0.01", "controller.kind=adrc"]],
+                         ids=["fptfc", "adrc"])
+def test_the_compiled_check_stops_wherever_one_value_is_not_finite(overrides):
+    """The check kernel's four partial sums against the stage's own test
+    (``Check.nonfinite``): one value at a time in every array the check reads made NaN,
+    infinite or too large to square, and both must stop; every value finite, neither."""
+    sim = Simulation(paper_with(*overrides))
+    check = next(s for s in sim.pipeline if s.name == "check")
+    kernels = check.kernel_for(sim._driver.context(0, 1))
+    only = [kernels if s is check else [] for s in sim.pipeline]
+    program = compose(only, set())
+    views = program.views(only)
+    c = sim.groups[0].controller
+    read = [getattr(sim.bus, n) for n in ("s0", "s1", "w", "u")]
+    read += [getattr(c, a) for _, a in stages.ESTIMATES if hasattr(c, a)]
+    rng = np.random.default_rng(3)
+    for x in read:
+        x[...] = rng.normal(0, 1e3, x.shape)
+
+    def both():
+        return program.call(0, 0, 1, sim.bus, views)[0], check.nonfinite(sim.bus)
+
+    assert both() == (GO, None)
+    poisoned = 0
+    for x in read:
+        flat = x.reshape(-1)
+        assert np.shares_memory(flat, x)
+        for i in range(flat.size):
+            for bad in (np.nan, -np.inf, 1.0e155):
+                keep, flat[i] = flat[i], bad
+                status, named = both()
+                flat[i] = keep
+                assert status == RERUN and named is not None, (i, bad)
+                poisoned += 1
+    assert poisoned == 3 * sum(x.size for x in read) and poisoned > 3 * 4 * 18
+    assert both() == (GO, None)
 
 
 @pytest.mark.parametrize("name", SHIPPED)
