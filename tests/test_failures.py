@@ -526,6 +526,24 @@ def test_divergence_on_the_ode_plant_is_caught_before_inf():
     assert np.isfinite(result.arrays["u_applied"]).all()
 
 
+def test_the_metrics_of_a_run_that_overflowed_are_null_without_numpys_warnings():
+    """A diverged run's last inputs are finite but their squares are not: its metrics say
+    null there, and numpy says nothing on the terminal (warnings made errors here)."""
+    import warnings
+
+    from fptfc_mj.output import metrics
+
+    sc = paper_with("horizon=1", UNSTABLE)
+    result = Simulation(sc, plant="ode").run()
+    u = result.arrays["u_norm"] if "u_norm" in result.arrays else result.arrays["u_applied"]
+    with np.errstate(over="ignore"):
+        assert np.isfinite(u).all() and not np.isfinite(np.mean(u.astype(float) ** 2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        m = metrics.compute(result.arrays, sc, complete=False, error=result.error)
+    assert m["overall"]["rms_control"] is None and m["complete"] is False
+
+
 def test_second_sigint_skips_the_render_and_keeps_the_rest(tmp_path):
     pytest.importorskip("fptfc_mj.output.video")
     out = tmp_path / "run"

@@ -335,7 +335,16 @@ def attack_window(sc: Scenario) -> tuple[float, float] | None:
 
 def compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None = None,
             complete: bool = True, error: str | None = None) -> dict:
-    """metrics.json content: per follower and overall."""
+    """metrics.json content: per follower and overall. A diverged run's figures may
+    overflow (its squares do, near where it stopped): they are null in the JSON, as every
+    non-finite figure is, without numpy's warnings on the terminal."""
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        return _compute(arrays, sc, loop_seconds=loop_seconds, complete=complete,
+                        error=error)
+
+
+def _compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None, complete: bool,
+             error: str | None) -> dict:
     a = arrays
     t = a["t"]
     e = errors(a, sc)
