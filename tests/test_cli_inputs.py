@@ -63,3 +63,17 @@ def test_an_out_name_that_is_not_utf8_is_checked_as_bytes(tmp_path):
     assert files.check_destination(tmp_path / name) == tmp_path / name
     with pytest.raises(files.OutputError, match="bytes; the limit is"):
         files.check_destination(tmp_path / (name * 60))
+
+
+@pytest.mark.parametrize("parts,why", [
+    (["d" * 200] * 25, "as an absolute path; the limit is 3800"),
+    (["a", "d" * 300, "b"], "the folder name 'dddd"),
+], ids=["path-too-long", "folder-name-too-long"])
+def test_an_out_path_the_file_system_cannot_hold_is_refused_before_running(tmp_path, capsys,
+                                                                        parts, why):
+    """Refused before anything runs (exit 2, one line), and no folder of it is made."""
+    out = os.path.join(str(tmp_path), *parts)
+    assert _main(["run", "paper", "--horizon", "0.01", "--no-video", "--no-figures",
+                  "--no-report", "--out", out]) == 2
+    assert why in _one_line(capsys)
+    assert list(tmp_path.iterdir()) == []

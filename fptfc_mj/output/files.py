@@ -44,6 +44,8 @@ MARKER = ".fptfc-mj.json"
 MAX_NAME_BYTES = 200
 """Longest folder name accepted (the staging name adds about 30 bytes to it; 255 is the
 usual file-system limit)."""
+MAX_COMPONENT_BYTES = 255
+"""Longest name of a folder above the destination (the usual file-system limit)."""
 MAX_PATH_BYTES = 3800
 """Longest destination path accepted (PATH_MAX is 4096; files inside add their names)."""
 MAX_MARKER_BYTES = 16 * 2**20
@@ -70,13 +72,22 @@ def canonical(destination: Path | str) -> Path:
     path = Path(os.path.abspath(text))
     if path.name in ("", ".", ".."):
         raise OutputError(f"output {text!r} is a file-system root; give a folder inside it")
-    for ancestor in (path.parent, *path.parent.parents):
-        if ancestor.is_symlink() and not ancestor.exists():   # resolving would hide it
-            raise OutputError(f"output {text!r}: {str(ancestor)!r} is a broken link")
+    if len(os.fsencode(path)) > MAX_PATH_BYTES:
+        raise OutputError(f"output path {text[:60]!r}... is {len(os.fsencode(path))} bytes "
+                          f"as an absolute path; the limit is {MAX_PATH_BYTES}")
+    for part in path.parent.parts:   # before any folder of it is made
+        if len(os.fsencode(part)) > MAX_COMPONENT_BYTES:
+            raise OutputError(f"output {text[:60]!r}...: the folder name {part[:40]!r}... "
+                              f"is {len(os.fsencode(part))} bytes; the limit is "
+                              f"{MAX_COMPONENT_BYTES}")
     try:
+        for ancestor in (path.parent, *path.parent.parents):
+            if ancestor.is_symlink() and not ancestor.exists():   # resolving would hide it
+                raise OutputError(f"output {text!r}: {str(ancestor)!r} is a broken link")
         parent = path.parent.resolve()
     except (OSError, RuntimeError) as exc:
-        raise OutputError(f"cannot resolve output folder {text!r}: {exc}") from None
+        why = getattr(exc, "strerror", None) or exc
+        raise OutputError(f"cannot resolve output folder {text[:80]!r}: {why}") from None
     return parent / path.name
 
 
