@@ -21,6 +21,7 @@ from fptfc_mj import cli
 from fptfc_mj import trajectory as log
 from fptfc_mj.errors import ScenarioError
 from fptfc_mj.output import rundir
+from fptfc_mj.output.manifest import sha256
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "scenarios" / "paper.yaml"
@@ -145,10 +146,25 @@ def cases(good):
     return _mutations(log.load(good / "trajectory.npz"))
 
 
-def _damaged(good: Path, tmp: Path, mutate) -> Path:
+def _rehash(folder: Path) -> None:
+    """The manifest's digest of trajectory.npz made that of the file there now: a hostile
+    folder can forge it, so the reader's own checks of the arrays must hold without it."""
+    path, npz = folder / "manifest.json", folder / "trajectory.npz"
+    try:
+        m = json.loads(path.read_text())
+    except (OSError, ValueError, RecursionError):
+        return
+    if isinstance(m, dict) and isinstance(m.get("files_sha256"), dict) and npz.is_file():
+        m["files_sha256"]["trajectory.npz"] = sha256(npz)
+        path.write_text(json.dumps(m))
+
+
+def _damaged(good: Path, tmp: Path, mutate, rehash: bool = True) -> Path:
     folder = tmp / "damaged"
     shutil.copytree(good, folder)
     mutate(folder)
+    if rehash:
+        _rehash(folder)
     return folder
 
 
@@ -161,7 +177,36 @@ def test_every_damage_is_one_line_naming_file_and_array(good, cases, tmp_path, c
         assert rc == 2, (name, err)
         assert err.count("\n") == 1 and "Traceback" not in err, (name, err)
         assert "trajectory.npz" in err or "manifest.json" in err, (name, err)
+        assert "SHA-256" not in err, (name, err)   # the arrays' own checks, not the digest
         assert not (tmp_path / "figs").exists(), name
+
+
+@pytest.mark.parametrize("damage,why", [
+    ("edited", "its SHA-256 differs from the one manifest.json records"),
+    ("symlink", "trajectory.npz: a symbolic link"),
+    ("manifest symlink", "manifest.json: a symbolic link"),
+])
+def test_a_trajectory_that_is_not_the_one_its_run_wrote_is_refused(good, tmp_path, capsys,
+                                                                  damage, why):
+    """An array changed after the run (a NaN written into pos, every header still right),
+    or a file that is a link to elsewhere: one line, exit 2, nothing drawn."""
+    def mutate(folder):
+        npz = folder / "trajectory.npz"
+        if damage == "edited":
+            a = log.load(npz)
+            a["pos"][1, 2, 0] = np.nan
+            _write_npz(npz, a)
+        else:
+            name = "trajectory.npz" if damage == "symlink" else "manifest.json"
+            (folder / name).rename(tmp_path / name)
+            (folder / name).symlink_to(tmp_path / name)
+
+    folder = _damaged(good, tmp_path, mutate, rehash=False)
+    rc = cli.main(["figures", str(folder), "--no-variants", "--only", "1", "--out",
+                   str(tmp_path / "figs")])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and why in err, err
+    assert not (tmp_path / "figs").exists()
 
 
 KEYS = st.sampled_from(sorted(rundir.ARRAYS))
@@ -180,6 +225,7 @@ def test_generated_headers_never_allocate_or_crash(good, tmp_path_factory, key, 
     a = log.load(good / "trajectory.npz")
     a.pop(key)
     _write_npz(folder / "trajectory.npz", a, {key: _header_claiming(shape, dtype)})
+    _rehash(folder)
     with pytest.raises(ScenarioError) as info:
         rundir.read(folder)
     assert "trajectory.npz" in str(info.value) and "\n" not in str(info.value)

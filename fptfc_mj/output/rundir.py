@@ -144,10 +144,36 @@ def read(folder: Path | str) -> RunFolder:
     folder = Path(folder)
     if not folder.is_dir():
         _fail(str(folder), "not a folder (give a run folder: fptfc-mj run's --out)")
+    for name in ("manifest.json", "trajectory.npz"):
+        if (folder / name).is_symlink():
+            _fail(f"{folder}/{name}", "a symbolic link; a run folder holds the files its run "
+                  "wrote")
     manifest = read_json(folder / "manifest.json", f"{folder}/manifest.json")
     sc = scenario_of(manifest, f"{folder}/manifest.json")
+    _check_hash(folder, "trajectory.npz", manifest)
     arrays = read_npz(folder / "trajectory.npz", sc, f"{folder}/trajectory.npz")
     return RunFolder(folder, arrays, sc, manifest)
+
+
+def _check_hash(folder: Path, name: str, manifest: dict) -> None:
+    """``name`` must be the file the run wrote: the SHA-256 digest its manifest's
+    ``files_sha256`` records (a manifest without one, an older run's, is taken as it is)."""
+    from fptfc_mj.output.manifest import sha256
+
+    recorded = manifest.get("files_sha256")
+    want = recorded.get(name) if isinstance(recorded, dict) else None
+    if not isinstance(want, str):
+        return
+    shown = f"{folder}/{name}"
+    try:
+        got = sha256(folder / name)
+    except FileNotFoundError:
+        _fail(shown, "missing (not a run folder?)")
+    except OSError as exc:
+        _fail(shown, f"cannot read it: {exc.strerror}")
+    if got != want:
+        _fail(shown, "is not the file its run wrote: its SHA-256 differs from the one "
+              "manifest.json records (changed after the run)")
 
 
 def _expected(shape: tuple, K: int, R: int) -> tuple:
