@@ -1,5 +1,6 @@
-"""`fptfc-mj view` where no window can open: exit 2 with exactly one line (GLFW's own
-warning folded into it), before anything is simulated."""
+"""`fptfc-mj view` where no window can open, or with an option out of its range: exit 2
+with exactly one line (GLFW's own warning folded into it), before anything is simulated.
+The options are checked before the display, so their errors show without one."""
 
 from __future__ import annotations
 
@@ -24,3 +25,64 @@ def test_a_display_that_does_not_answer_is_one_line_exit_2(tmp_path, display):
     (line,) = done.stderr.strip().splitlines()
     assert line.startswith("fptfc-mj: error: no display: ")
     assert list(tmp_path.iterdir()) == []
+
+
+# ----------------------------------------------------------------------------- bad options
+def view(*args, cwd: Path) -> subprocess.CompletedProcess:
+    """``fptfc-mj view ARGS`` with no display at all: an option's error must come first."""
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env.update(PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, "-m", "fptfc_mj.cli", "view", *map(str, args)],
+                          cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture(scope="module")
+def run_folder(tmp_path_factory):
+    """A 0.1 s run: 100 samples of 1 ms."""
+    from fptfc_mj.cli import main as cli_main
+
+    run = tmp_path_factory.mktemp("view_errors") / "run"
+    assert cli_main(["run", str(ROOT / "scenarios" / "paper.yaml"), "--out", str(run),
+                     "--horizon", "0.1", "--no-video", "--no-figures", "--no-report",
+                     "--quiet", "--plant", "ode"]) == 0
+    return run
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--speed", "nan"], "--speed: expected a finite number > 0, got nan"),
+    (["--speed", "inf"], "--speed: expected a finite number > 0, got inf"),
+    (["--speed", "0"], "--speed: expected a finite number > 0, got 0"),
+    (["--trail", "nan"], "--trail: expected a finite number >= 0, got nan"),
+    (["--trail", "inf"], "--trail: expected a finite number >= 0, got inf"),
+    (["--trail", "-1"], "--trail: expected a finite number >= 0, got -1"),
+    (["--start", "nan"], "--start: expected a finite number >= 0, got nan"),
+    (["--start", "inf"], "--start: expected a finite number >= 0, got inf"),
+    (["--start", "-5"], "--start: expected a finite number >= 0, got -5"),
+    (["--start", "1e9"], "--start: 1e+09 s is past the end of the run (0.1 s)"),
+    (["--start", "0.1001"], "--start: 0.1001 s is past the end of the run (0.1 s)"),
+    (["--web", "--speed", "nan"], "--speed: expected a finite number > 0, got nan"),
+])
+def test_a_bad_number_for_a_replay_is_one_line_exit_2(run_folder, tmp_path, args, message):
+    out = view(run_folder, "--frames", "3", *args, cwd=tmp_path)
+    assert (out.returncode, out.stderr) == (2, f"fptfc-mj: error: {message}\n")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--trail", "nan"], "--trail: expected a finite number >= 0, got nan"),
+    (["--speed=-inf"], "--speed: expected a finite number > 0, got -inf"),
+    (["--horizon", "nan"], "--horizon: expected a finite number > 0, got nan"),
+    (["--horizon", "inf"], "--horizon: expected a finite number > 0, got inf"),
+])
+def test_a_bad_number_for_a_live_view_is_one_line_exit_2(tmp_path, args, message):
+    out = view("paper", "--frames", "3", *args, cwd=tmp_path)
+    assert (out.returncode, out.stderr) == (2, f"fptfc-mj: error: {message}\n")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_start_at_the_end_of_the_run_is_accepted(run_folder, tmp_path):
+    """The run's last moment passes the option checks: the next refusal is the display's."""
+    pytest.importorskip("glfw")
+    out = view(run_folder, "--frames", "3", "--start", "0.1", cwd=tmp_path)
+    assert out.returncode == 2 and out.stderr.startswith("fptfc-mj: error: no display: ")
+

@@ -168,6 +168,27 @@ def test_playback_follows_wall_time_times_speed(replay):
     assert p.k == 1234 or p.k == 1235
 
 
+def test_the_largest_speed_and_trail_do_not_overflow(replay):
+    """The largest floats --speed and --trail accept: the cursor stops at the horizon
+    (replay and live), and a trail takes its most points (the MP4's trails too)."""
+    from fptfc_mj.output.video.decorations import trail_index
+
+    big = 1.7976931348623157e308
+    p = app.Player(replay, speed=big, trail=big)
+    p.tick(0.5)
+    assert p.k == replay.K - 1 and p.paused
+    # its points lie a huge time apart: none before the first sample, as for any trail
+    # much longer than the run
+    assert trail_index(np.asarray(replay.arrays()["t"]), replay.K - 1, big, 30.0, 60) is None
+    src = app.LiveSource(scenario_mod.load(PAPER, ["horizon=0.02"]), plant="ode")
+    p = app.Player(src, speed=big, trail=big)
+    for _ in range(100):                      # each tick steps up to 0.35 s of wall time
+        p.tick(0.5)
+        if src.sim.done:
+            break
+    assert src.sim.done and p.k == src.K - 1
+
+
 def test_live_source_steps_the_core_as_the_run_does():
     sc = scenario_mod.load(PAPER, ["horizon=0.05", "attacks[0].start=0.0"])
     src = app.LiveSource(sc)

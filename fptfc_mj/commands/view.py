@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -44,8 +45,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args) -> int:
     target = Path(args.target)
-    if args.speed <= 0:
-        return _usage(f"--speed: must be positive, got {args.speed:g}")
+    for flag, value, bound in (("--speed", args.speed, "> 0"), ("--trail", args.trail, ">= 0"),
+                               ("--start", args.start, ">= 0"),
+                               ("--horizon", args.horizon, "> 0")):
+        problem = _number_problem(flag, value, bound)
+        if problem is not None:
+            return _usage(problem)
     if args.frames is not None and args.frames < 1:
         return _usage(f"--frames: must be at least 1, got {args.frames}")
     if args.screenshot is not None and args.frames is None:
@@ -54,8 +59,6 @@ def main(args) -> int:
         return _usage(f"--screenshot: {args.screenshot} is not a .png path")
     if args.screenshot is not None and args.screenshot.exists():
         return _usage(f"--screenshot: {args.screenshot} exists (give a new path)")
-    if args.start < 0:
-        return _usage(f"--start: must be at least 0, got {args.start:g}")
     if not args.web and (args.host != "127.0.0.1" or args.port):
         return _usage("--host/--port: only with --web")
     if args.web:
@@ -75,6 +78,9 @@ def main(args) -> int:
         if args.overrides or args.horizon is not None:
             return _usage("--set/--horizon: a run folder replays as it was run")
         source = app.ReplaySource(target)            # checked as input: exit 2 if not a run
+        if args.start > source.duration + 1e-9:
+            return _usage(f"--start: {args.start:g} s is past the end of the run "
+                          f"({source.duration:g} s)")
         trail = source.scenario.video.trail if args.trail is None else args.trail
     elif args.start:
         return _usage("--start: only a run folder can start later (live runs from t = 0)")
@@ -115,6 +121,15 @@ def _serve(player, host: str, port: int) -> int:
         return _usage(f"--port: {exc}" if "in use" in str(exc) else str(exc))
     print("fptfc-mj view: stopped", flush=True)
     return 128 + int(stopped if stopped is not None else signal.SIGINT)
+
+
+def _number_problem(flag: str, value: float | None, bound: str) -> str | None:
+    """Why ``value`` of ``flag`` is refused (None: it is not, or was not given): a number
+    option is finite and ``> 0`` or ``>= 0`` as ``bound`` says, as a scenario's numbers are
+    (``--trail`` as ``video.trail``, ``--horizon`` as ``horizon``)."""
+    if value is None or (math.isfinite(value) and (value > 0 if bound == "> 0" else value >= 0)):
+        return None
+    return f"{flag}: expected a finite number {bound}, got {value:g}"
 
 
 def _usage(message: str) -> int:

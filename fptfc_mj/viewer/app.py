@@ -56,6 +56,12 @@ class ReplaySource:
         self.capacity = None
 
     @property
+    def duration(self) -> float:
+        """The time the run covers, s: its K samples of dt each (the horizon, unless the run
+        was stopped early)."""
+        return self.K * self.dt
+
+    @property
     def available(self) -> int:
         return self.K
 
@@ -177,7 +183,9 @@ class Player:
             self.handle(self.keys.get())
         src = self.src
         if not self.paused:
-            self.cursor += wall_dt * self.speed
+            # never past the horizon, which nothing exists beyond: a huge finite speed
+            # would otherwise overflow the cursor to inf
+            self.cursor = min(self.cursor + wall_dt * self.speed, src.K * src.dt)
             want = int(self.cursor / src.dt) + 1
             if src.live:      # stepping may take most of a frame's time
                 src.advance(want, budget_s=0.7 * max(FRAME_S, min(wall_dt, 0.5)))

@@ -188,8 +188,10 @@ def trail_index(t: np.ndarray, k: int, trail: float, fps: float,
     if trail <= 0:
         return None
     dt = float(t[1] - t[0])
-    n = int(min(most, max(2, math.ceil(trail * fps))))
-    tt = t[k] - np.arange(n + 1) * (trail / n)
+    points = trail * fps          # a trail near the float limit: inf points, capped to most
+    n = int(min(most, max(2, math.ceil(points)))) if points < most else most
+    with np.errstate(over="ignore"):               # there, the oldest point is at -inf
+        tt = t[k] - np.arange(n + 1) * (trail / n)
     tt = tt[tt >= t[0] - 0.5 * dt]
     if tt.size < 2:
         return None
