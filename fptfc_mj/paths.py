@@ -94,5 +94,7 @@ def scenario_file(arg: str | Path) -> Path:
     shipped = builtin_scenarios()
     if text in shipped:
         return shipped[text]
+    if path.is_dir():
+        return path   # a folder of that name and no such scenario: the reader says so
     raise ScenarioError("", f"no scenario file {text!r} and no shipped scenario of that name; "
                         f"shipped: {', '.join(shipped)} (fptfc-mj scenarios lists them)")

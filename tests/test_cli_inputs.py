@@ -77,3 +77,34 @@ def test_an_out_path_the_file_system_cannot_hold_is_refused_before_running(tmp_p
                   "--no-report", "--out", out]) == 2
     assert why in _one_line(capsys)
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("command", [
+    ["check", "paper"], ["run", "paper", "--no-video"], ["compare", "paper"],
+    ["validate", "paper"], ["sweep", "scenarios/sweeps/tphi.yaml"],
+], ids=lambda c: c[0])
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
+def test_a_horizon_option_that_is_not_finite_is_named_as_the_option(tmp_path, capsys,
+                                                                   monkeypatch, command,
+                                                                   value):
+    from fptfc_mj.paths import ROOT
+
+    monkeypatch.chdir(tmp_path)
+    command = [str(ROOT / c) if c.endswith(".yaml") else c for c in command]
+    out = [] if command[0] == "check" else ["--out", str(tmp_path / "o")]
+    assert _main([*command, f"--horizon={value}", *out]) == 2
+    assert _one_line(capsys) == f"fptfc-mj: error: --horizon: expected a finite number > 0, " \
+                                f"got {float(value):g}"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_folder_given_as_the_scenario_is_named_a_folder(tmp_path, capsys, monkeypatch):
+    """A folder without a suffix is said to be one (not "no shipped scenario of that
+    name"); a folder named like a shipped scenario does not hide that scenario."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "adir").mkdir()
+    for arg in ("adir", "adir/"):
+        assert _main(["check", arg]) == 2
+        assert _one_line(capsys) == "fptfc-mj: error: 'adir' is a directory, not a scenario file"
+    (tmp_path / "paper").mkdir()
+    assert _main(["check", "paper", "--horizon", "0.01"]) == 0

@@ -165,6 +165,7 @@ def test_path_problems(tmp_path, capsys):
     ("robots.leaders[-1]=1", "--set: bad key path"),
     ("horizon=[1, 2", "horizon: cannot read the value"),
     ("horizon={a: 1, a: 2}", "horizon.a: cannot read the value: duplicate key"),
+    ("attacks=[[{a: 1, a: 2}]]", "attacks[0][0].a: cannot read the value: duplicate key"),
     ("horizon=.nan", "horizon: expected a finite number"),
     ("horizon=-1", "horizon: expected a value > 0"),
     ("physics.timestep=0", "physics.timestep: expected a value > 0"),

@@ -136,10 +136,23 @@ def load_scenario(args):
     from fptfc_mj.scenario import load
 
     args.scenario = paths.scenario_file(args.scenario)
-    overrides = list(getattr(args, "overrides", []) or [])
-    if getattr(args, "horizon", None) is not None:
-        overrides.append(f"horizon={args.horizon!r}")
+    overrides = [*(getattr(args, "overrides", []) or []), *horizon_override(args)]
     return load(args.scenario, overrides), overrides
+
+
+def horizon_override(args) -> list[str]:
+    """``--horizon`` as the override ``horizon=...`` (none without it); ScenarioError naming
+    the option when it is not a finite number (the scenario's own checks judge the rest)."""
+    import math
+
+    from fptfc_mj.errors import ScenarioError
+
+    h = getattr(args, "horizon", None)
+    if h is None:
+        return []
+    if not math.isfinite(h):
+        raise ScenarioError("--horizon", f"expected a finite number > 0, got {h:g}")
+    return [f"horizon={h!r}"]
 
 
 def note_lock() -> None:

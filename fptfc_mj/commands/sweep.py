@@ -31,9 +31,7 @@ def main(args) -> int:
     from fptfc_mj.studies import expect
     from fptfc_mj.studies.sweep import engine, folder, report, spec
 
-    overrides = list(args.overrides or [])
-    if args.horizon is not None:
-        overrides.append(f"horizon={args.horizon!r}")
+    overrides = [*(args.overrides or []), *common.horizon_override(args)]
     sweep = spec.load(args.sweep, overrides)
     workers = common.executor_options(args)
     expectations = common.expectations(args, None)

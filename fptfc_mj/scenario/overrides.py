@@ -29,7 +29,8 @@ def apply_override(data: Any, item: str) -> Any:
     try:
         value = read_yaml(raw, f"--set {key.strip()}=")
     except ScenarioError as exc:
-        inner = f"{key.strip()}.{exc.path}" if exc.path else key.strip()
+        sep = "" if exc.path.startswith("[") else "."      # attacks[4][3], video.width
+        inner = f"{key.strip()}{sep}{exc.path}" if exc.path else key.strip()
         raise ScenarioError(inner, f"cannot read the value: {exc.message}") from None
     return set_path(data, key.strip(), value)
 
