@@ -16,6 +16,7 @@ from fptfc_mj import cli, trajectory
 from fptfc_mj.controllers.base import FollowerController
 from fptfc_mj.errors import OutputError
 from fptfc_mj.output import files
+from fptfc_mj.output.manifest import sha256
 from fptfc_mj.paths import ROOT
 from fptfc_mj.sim.core import Simulation
 from fptfc_mj.studies import companions, render, runner
@@ -789,6 +790,9 @@ def test_figures_of_an_empty_log_is_one_line_exit_2(tmp_path, restore_signals, c
                  ("roles", "names") else v) for k, v in arrays.items()}
     empty["steps"] = np.array(0)
     trajectory.save(out / "trajectory.npz", empty)
+    m = _json(out / "manifest.json")        # the digest made that of the emptied log
+    m["files_sha256"]["trajectory.npz"] = sha256(out / "trajectory.npz")
+    (out / "manifest.json").write_text(json.dumps(m))
     capsys.readouterr()
     assert cli.main(["figures", str(out)]) == 2
     assert capsys.readouterr().err.strip().splitlines() == [
