@@ -220,3 +220,30 @@ def test_render_failure_in_process_keeps_every_other_output(tmp_path, monkeypatc
     m = json.loads((out / "metrics.json").read_text())
     assert "EGL_NOT_INITIALIZED" in m["timing"]["video"]["failed"]
     assert "MP4 not written" in capsys.readouterr().err
+
+
+def test_only_a_gl_context_failure_blames_egl(tmp_path, monkeypatch):
+    """The offscreen view wraps what the GL backend raises as GLUnavailable; metrics.json's
+    reason then says what EGL needs. Any other rendering error (a bug in the drawing,
+    ffmpeg) is reported as itself, with no word of EGL."""
+    import mujoco
+
+    from fptfc_mj.output.video import gl
+    from fptfc_mj.studies import render
+
+    class NoDisplay:
+        def __init__(self, *a, **k):
+            raise RuntimeError("eglInitialize failed: EGL_NOT_INITIALIZED")
+
+    monkeypatch.setattr(gl, "_owned_context", lambda: NoDisplay)
+    with pytest.raises(gl.GLUnavailable) as caught:
+        gl.Offscreen(mujoco.MjModel.from_xml_string("<mujoco/>"), 16, 16, max_geom=8)
+    assert isinstance(caught.value.__cause__, RuntimeError)
+    said = render._failed(tmp_path / "run.mp4", caught.value)["failed"]
+    assert said.startswith("rendering failed (RuntimeError: eglInitialize failed: "
+                           "EGL_NOT_INITIALIZED) with MUJOCO_GL="), said
+    assert said.endswith("; EGL needs a GPU driver or Mesa's EGL"), said
+    said = render._failed(tmp_path / "run.mp4", ValueError("x1 must be greater than or "
+                                                           "equal to x0"))["failed"]
+    assert said.startswith("rendering failed (ValueError: x1 must be"), said
+    assert "EGL" not in said.split("MUJOCO_GL=")[1], said

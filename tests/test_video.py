@@ -205,6 +205,35 @@ def test_every_view_renders(gl, run):
         video.render_still(xml, arrays, 0.5, width=VW, height=VH, camera="nope")
 
 
+def test_the_smallest_frames_the_schema_allows_render(gl, run, tmp_path):
+    """video.width and video.height go down to 16 px: every view writes an MP4 of that
+    size, a scale bar too short for its white half is drawn plain, the picture-in-picture
+    and a scale bar that would not fit are left out, and a frame far taller than wide
+    still fits the robots into its width."""
+    arrays, xml = run
+    for w, h, cam in [(16, 16, "follow"), (16, 16, "both"), (17, 31, "overhead"),
+                      (1920, 16, "both"), (16, 1080, "follow")]:
+        path = tmp_path / f"{w}x{h}_{cam}.mp4"
+        stats = video.write_video(path, xml, arrays, width=w, height=h, fps=5, horizon=1.0,
+                                  camera=cam)
+        frames = iio.imread(path)
+        # odd sizes are padded by one pixel for yuv420p
+        assert frames.shape == (stats["frames"], h + h % 2, w + w % 2, 3), (w, h, cam)
+        assert stats["frames"] == 5
+    # the robots in the middle rows of the 16 x 1080 frame (below the clock and legend)
+    assert _saturated(frames[:, 300:800]).sum(axis=(1, 2)).min() > 10
+    painter = video.painter.Painter(xml, arrays, width=16, height=16, fps=5, camera="both",
+                                    trail=2.0, horizon=1.0)
+    try:
+        assert painter.pip is None and painter.scale is None
+    finally:
+        painter.close()
+    bar = video.overlay.ScaleBar(video.overlay.font(9), 2)
+    for px in (2, 3, 4):
+        patch = bar.patch(0.1, px)
+        assert patch.shape == bar.shape(0.1, px)
+
+
 def test_role_colours_come_from_the_models_materials(gl, run):
     arrays, xml = run
     model = mujoco.MjModel.from_xml_string(xml)

@@ -92,10 +92,16 @@ def _failed(path: Path, exc: BaseException) -> dict:
     gc.collect()
     if path.exists():
         path.unlink()
-    first = (str(exc).strip().splitlines() or [""])[0][:300]
+    from fptfc_mj.output.video.gl import GLUnavailable
+
+    # only a GL context that could not be made is the backend's fault: say what it needs
+    gl = isinstance(exc, GLUnavailable)
+    cause = exc.__cause__ if gl and exc.__cause__ is not None else exc
+    first = (str(cause).strip().splitlines() or [""])[0][:300]
+    hint = "; EGL needs a GPU driver or Mesa's EGL" if gl else ""
     return {"frames": 0, "file": None,
-            "failed": f"rendering failed ({type(exc).__name__}: {first}) with MUJOCO_GL="
-                      f"{os.environ.get('MUJOCO_GL')}; EGL needs a GPU driver or Mesa's EGL"}
+            "failed": f"rendering failed ({type(cause).__name__}: {first}) with MUJOCO_GL="
+                      f"{os.environ.get('MUJOCO_GL')}{hint}"}
 
 
 def _decodes(path: Path) -> bool:

@@ -122,6 +122,8 @@ def write_video(
             over quota or over a file-size limit while the file is written (nothing is
             left at ``path``).
         RuntimeError: when ffmpeg fails otherwise (its last message).
+        GLUnavailable: (a RuntimeError, :mod:`.gl`) when no offscreen GL context can be
+            made.
     """
     path = Path(path)
     start = time.perf_counter()

@@ -26,6 +26,11 @@ def _owned_context():
 _OWNED = None
 
 
+class GLUnavailable(RuntimeError):
+    """No offscreen GL context could be made: the ``MUJOCO_GL`` backend did not load or
+    start, or MuJoCo's render context failed on it. ``__cause__`` is the error raised."""
+
+
 class Offscreen:
     """A scene, a GL context and a MuJoCo render context of ``width`` x ``height`` px.
 
@@ -40,14 +45,19 @@ class Offscreen:
         self._ctx = None
         self.scene = mujoco.MjvScene(model, maxgeom=max_geom)
         self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
-        self._gl = _owned_context()(self.width, self.height)
+        try:
+            self._gl = _owned_context()(self.width, self.height)
+        except Exception as exc:
+            raise GLUnavailable(f"{type(exc).__name__}: {exc}") from exc
         try:
             self._gl.make_current()
             self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
             mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._ctx)
             self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
-        except BaseException:
+        except BaseException as exc:
             self._gl.free()
+            if isinstance(exc, Exception):
+                raise GLUnavailable(f"{type(exc).__name__}: {exc}") from exc
             raise
         self._rgb = np.empty((self.height, self.width, 3), np.uint8)
         self._depth = np.empty((self.height, self.width), np.float32)

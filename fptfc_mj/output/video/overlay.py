@@ -30,6 +30,8 @@ LEGEND_MIN_HEIGHT = 400
 """Lower frames have no legend (it would cover the robots)."""
 PANEL_ALPHA = 0.86
 """Opacity of the legend and clock panels."""
+USABLE_MIN = 0.25
+"""Least fraction of the frame's width (and height) the robots are fitted into."""
 
 
 def font(size: int) -> ImageFont.ImageFont:
@@ -90,6 +92,11 @@ def blend(frame: np.ndarray, patch: Patch, y: int, x: int) -> None:
     frame[y0:y1, x0:x1] = (out * 255.0 + 0.5).astype(np.uint8)
 
 
+def overlap(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> bool:
+    """Whether the (x0, y0, x1, y1) boxes ``a`` and ``b`` share pixels."""
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
 @dataclass(frozen=True)
 class Layout:
     """Where the overlays go in a W x H frame.
@@ -111,7 +118,10 @@ class Layout:
     def of(width: int, height: int) -> Layout:
         pad = max(4, int(round(height / 72)))
         side = int(round(SIDE * width)) if width >= max(SIDE_MIN_WIDTH, 1.2 * height) else 0
-        usable = ((width - 2 * side - 2 * pad) / width, (height - 2 * pad) / height)
+        # the robots keep USABLE_MIN of each side (the margins grow with the height: a
+        # frame far taller than wide would have no width left for the robots)
+        usable = (max(USABLE_MIN, (width - 2 * side - 2 * pad) / width),
+                  max(USABLE_MIN, (height - 2 * pad) / height))
         return Layout(width, height, pad, side, usable)
 
     @property
@@ -186,25 +196,38 @@ class ScaleBar:
         self.font, self.target_px = fnt, target_px
         self._cache: dict[tuple[float, int], Patch] = {}
 
+    def _geometry(self, length_m: float, px: int) -> tuple[str, int, int, int, int]:
+        """The label, the patch's margin, the width its bar and label share, and the
+        patch's width and height, px."""
+        s = getattr(self.font, "size", 12)
+        text = f"{length_m:g} m" if length_m >= 0.1 else f"{1000 * length_m:g} mm"
+        pad = max(3, s // 3)
+        inner = max(px, int(self.font.getlength(text)))
+        return text, pad, inner, inner + 2 * pad, s + 3 * pad + max(4, s // 3)
+
+    def shape(self, length_m: float, px: int) -> tuple[int, int]:
+        """(height, width) of :meth:`patch`, px."""
+        _, _, _, w, h = self._geometry(length_m, px)
+        return h, w
+
     def patch(self, length_m: float, px: int) -> Patch:
         key = (length_m, px)
         if key not in self._cache:
             s = getattr(self.font, "size", 12)
-            text = f"{length_m:g} m" if length_m >= 0.1 else f"{1000 * length_m:g} mm"
-            tw = int(self.font.getlength(text))
-            pad = max(3, s // 3)
-            w = max(px, tw) + 2 * pad
-            h = s + 3 * pad + max(4, s // 3)
+            text, pad, inner, w, h = self._geometry(length_m, px)
             img = Image.new("RGBA", (w, h), (255, 255, 255, int(255 * PANEL_ALPHA)))
             d = ImageDraw.Draw(img)
-            d.text((pad + px / 2, pad), text, fill=(20, 20, 20, 255), font=self.font,
+            # bar and label centred on each other (a label wider than its bar is not cut)
+            x = pad + (inner - px) // 2
+            d.text((pad + inner / 2, pad), text, fill=(20, 20, 20, 255), font=self.font,
                    anchor="mt")
             y = h - pad - max(4, s // 3)
             bar_h = max(4, s // 3)
-            d.rectangle([pad, y, pad + px - 1, y + bar_h - 1], fill=(20, 20, 20, 255))
+            d.rectangle([x, y, x + px - 1, y + bar_h - 1], fill=(20, 20, 20, 255))
             half = px // 2
-            d.rectangle([pad + 1, y + 1, pad + half - 1, y + bar_h - 2],
-                        fill=(255, 255, 255, 255))
+            if half >= 2:                # the white half has room inside the black outline
+                d.rectangle([x + 1, y + 1, x + half - 1, y + bar_h - 2],
+                            fill=(255, 255, 255, 255))
             self._cache[key] = Patch.of(img)
             if len(self._cache) > 64:
                 self._cache.pop(next(iter(self._cache)))
@@ -251,8 +274,7 @@ class Labels:
             box = (x, y, x + w, y + h)
             if x < 0 or y < 0 or x + w > W or y + h > H:
                 continue
-            if any(box[0] < b[2] and b[0] < box[2] and box[1] < b[3] and b[1] < box[3]
-                   for b in taken):
+            if any(overlap(box, b) for b in taken):
                 continue
             blend(frame, g, y, x)
             taken.append(box)

@@ -199,6 +199,7 @@ class Painter:
             self.follow = (centre, depth, cams.focal_px(fovy, self.height))
 
         self._grow_floor()
+        self._far_plane()
         self.view: Offscreen | None = None          # GL: made by the thread that draws
         self.option = mujoco.MjvOption()
         self.option.sitegroup[:] = 0
@@ -218,7 +219,8 @@ class Painter:
         if self.mode == "both":
             pw = max(16, (lay.side or self.width // 4) - 2 * pad)
             ph = max(16, int(round(pw * self.height / self.width)))
-            self.pip = (pw, ph, pad, self.height - pad - ph)
+            if pw + 2 * pad <= self.width and ph + 2 * pad <= self.height:  # else left out
+                self.pip = (pw, ph, pad, self.height - pad - ph)
         self._pip_view: Offscreen | None = None
         self.labels = ov.Labels(self.small, [r.name for r in self.robots])
 
@@ -246,6 +248,21 @@ class Painter:
             mat = int(m.geom_matid[gid])
             if mat >= 0 and not m.mat_texuniform[mat]:
                 m.mat_texrepeat[mat] *= grow.astype(np.float32)
+
+    def _far_plane(self) -> None:
+        """Move the far clipping plane (``zfar`` x the model's extent) past the floor of
+        every straight-down view: fitting the robots into a frame far narrower than tall
+        raises the camera beyond it (16 x 200 px: 170 m, 16 x 1080 px: 2 km, where the far
+        plane of the arena is 120 m away), and the frame would show nothing."""
+        m = self.model
+        height = 0.0
+        if self.follow is not None:
+            height = float(np.max(self.follow[1])) + self.top_z
+        if self.mode in ("overhead", "both"):
+            height = max(height, float(m.cam_pos[self.cam_id, 2]))
+        need = 1.25 * height / float(m.stat.extent)
+        if need > m.vis.map.zfar:
+            m.vis.map.zfar = need
 
     # ----------------------------------------------------------------- panels
     def _build_panels(self, arrays, inset: bool, scale_bar: bool) -> None:
@@ -307,8 +324,27 @@ class Painter:
         if self.mode == "overhead":
             axis = self.model.cam_mat0[self.cam_id].reshape(3, 3)[:, 2]
             straight = axis[2] >= 0.999
-        self.scale = ov.ScaleBar(self.small, int(0.16 * self.width)) \
-            if scale_bar and straight else None
+        self.scale = None
+        if scale_bar and straight:
+            bar = ov.ScaleBar(self.small, int(0.16 * self.width))
+            bars = {self._bar_length(bar, ppm) for i in range(self.times.size)
+                    if (ppm := self.px_per_m(i)) is not None}
+            shapes = [bar.shape(*b) for b in bars]
+            if shapes:
+                # bottom left, as wide as it gets in any frame; left out where it would run
+                # off the frame or over another panel (small frames)
+                h, w = max(h for h, _ in shapes), max(w for _, w in shapes)
+                x0 = (lay.side + pad) if lay.side else pad
+                box = (x0, self.height - pad - h, x0 + w, self.height - pad)
+                if box[1] >= pad and box[2] <= self.width - pad and \
+                        not any(ov.overlap(box, b) for b in self.boxes):
+                    self.scale = bar
+
+    @staticmethod
+    def _bar_length(bar: ov.ScaleBar, ppm: float) -> tuple[float, int]:
+        """The scale bar's length at ``ppm`` px per metre: m, and px on screen."""
+        length = cams.nice_length(ppm, bar.target_px)
+        return length, max(2, int(round(length * ppm)))
 
     def _ends_text(self) -> str:
         of = f" of {self.horizon:g} s" if self.horizon is not None else ""
@@ -441,8 +477,7 @@ class Painter:
                                                        int(self.pairs[frame])), (150, 20, 130)))
         ov.blend(img, self.clock.patch(texts), pad, pad)
         if self.scale is not None and ppm is not None:
-            length = cams.nice_length(ppm, self.scale.target_px)
-            patch = self.scale.patch(length, max(2, int(round(length * ppm))))
+            patch = self.scale.patch(*self._bar_length(self.scale, ppm))
             x0 = (self.layout.side + pad) if self.layout.side else pad
             ov.blend(img, patch, self.height - pad - patch.shape[0], x0)
         if uv is not None:
