@@ -210,3 +210,18 @@ def test_the_memory_bound_covers_a_log(scenario):
     per = sum(a.nbytes for k, a in result.arrays.items() if k not in ("names", "roles"))
     assert steps == derived(sc).K > 0
     assert 3 * per / (steps * derived(sc).robots) <= engine.PEAK_BYTES_PER_ROBOT_STEP
+
+
+def test_a_plotted_metric_that_no_variant_has_is_said_with_the_nearest_names():
+    from fptfc_mj.commands.sweep import unknown_plots
+
+    records = [{"status": "ok", "metrics": {"overall.rms_control": 1.0, "overall.peak_control":
+                                             2.0}},
+               {"status": "failed", "error": "x"}]
+    assert unknown_plots(("overall.rms_control",), records) == []
+    assert unknown_plots(("overall.peak_control", "overall.rms_contrl"), records) == [
+        "plot[1]: no variant has a metric 'overall.rms_contrl', so its column and plot are "
+        "empty; did you mean overall.rms_control, overall.peak_control?"]
+    assert unknown_plots(("overall.zzz",), records) == [
+        "plot[0]: no variant has a metric 'overall.zzz', so its column and plot are empty"]
+    assert unknown_plots(("overall.zzz",), records[1:]) == []   # nothing ran to tell

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from fptfc_mj.commands import common
@@ -63,6 +64,8 @@ def main(args) -> int:
                    f"{rate:.0f} variant-steps/s ({args.executor}, {workers} workers).")
         report.write_all(out, sweep, outcome.records, summary)
     print(f"wrote {out}/results.csv — {summary}")
+    for line in unknown_plots(sweep.plot, outcome.records):
+        print(f"fptfc-mj: warning: {line}", file=sys.stderr)
     judged = []
     by_id = {r["id"]: r for r in outcome.records}
     for v, sc in zip(sweep.variants, scenarios):
@@ -75,6 +78,24 @@ def main(args) -> int:
     if counts["failed"]:
         return common.EXIT_FAILED
     return common.EXIT_OK if passed else common.EXIT_EXPECTATION
+
+
+def unknown_plots(plot, records: list[dict]) -> list[str]:
+    """One line for each ``plot`` metric that no variant that ran has (a misspelt name: its
+    column and plot are empty), with the nearest names."""
+    import difflib
+
+    ran = [r.get("metrics", {}) for r in records if r.get("metrics")]
+    if not ran:
+        return []
+    known = sorted(set().union(*ran))
+    out = []
+    for i, name in enumerate(plot):
+        if not any(name in m for m in ran):
+            near = difflib.get_close_matches(name, known, n=3)
+            out.append(f"plot[{i}]: no variant has a metric {name!r}, so its column and plot "
+                       "are empty" + (f"; did you mean {', '.join(near)}?" if near else ""))
+    return out
 
 
 def unflatten(rec: dict) -> dict:
