@@ -240,6 +240,33 @@ def test_output_folder_that_is_not_a_run_is_refused_before_running(tmp_path, cap
     assert rc == 2 and "is not a folder" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("edit", ["metrics.json", "figures/INDEX.md", "trajectory.npz"])
+def test_a_rerun_never_replaces_a_file_changed_since_the_project_wrote_it(
+        tmp_path, capsys, restore_signals, edit):
+    """A run folder's marker records each file's size and time as written: a rerun into it
+    replaces it while nothing changed, and is refused (exit 2, one line, the folder as it
+    was) once one of its files was edited, in the folder or in its figures/."""
+    out = tmp_path / "r"
+    figs = ["--dpi", "20"] if edit.startswith("figures/") else ["--no-figures"]
+    args = ["run", str(PAPER), "--horizon", "0.05", "--out", str(out), "--quiet",
+            "--no-video", "--no-report", *figs]
+    assert cli.main(args) == 0
+    if figs == ["--no-figures"]:
+        assert cli.main(args) == 0                      # unchanged: replaced
+    capsys.readouterr()
+    target = out / edit
+    target.write_bytes(target.read_bytes() + b" ")      # a user's edit
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert cli.main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"fptfc-mj: error: output folder '{out}' holds '{edit}', changed since "
+                   "fptfc-mj wrote it; a command replaces its output folder's contents, so "
+                   "choose another --out (or move it)"]
+    assert {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()} == \
+        before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+
+
 def test_bad_scenario_writes_nothing(tmp_path, capsys, restore_signals):
     out = tmp_path / "o"
     rc = cli.main(["run", str(PAPER), "--out", str(out), "--quiet", "--no-video", "--set",

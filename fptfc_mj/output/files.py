@@ -130,9 +130,9 @@ def check_destination(destination: Path | str, *, kind: str | None = None) -> Pa
             old = (" (a run folder of an fptfc-mj without markers looks like this: remove it "
                    "yourself if it is one)" if not look.marker and
                    (folder / "manifest.json").is_file() else "")
-            raise OutputError(f"output folder {str(folder)!r} holds {look.foreign!r}, which "
-                              "fptfc-mj did not write; a command replaces its output "
-                              f"folder's contents, so choose another --out (or move it){old}")
+            raise OutputError(f"output folder {str(folder)!r} {_holds(look.foreign)}; a "
+                              "command replaces its output folder's contents, so choose "
+                              f"another --out (or move it){old}")
         if kind is not None and not look.empty and look.marker.get("kind") != kind:
             raise OutputError(f"output folder {str(folder)!r} holds a "
                               f"{look.marker.get('kind')} folder, not a {kind} folder; "
@@ -177,16 +177,25 @@ def foreign_entry(folder: Path) -> str | None:
         above = read_marker(folder.parent)
         if above and folder.name + "/" in above["files"]:
             inner = _foreign_under(folder.parent, folder.name + "/",
-                                   {str(x) for x in above["files"]})
+                                   {str(x) for x in above["files"]}, _stamps(above))
             return None if inner is None else inner.removeprefix(folder.name + "/")
         return entries[0]
     if marker.get("staging"):
         return None  # a staging folder: only the project writes into one (random name)
     listed = {str(x) for x in marker["files"]}
-    return _foreign_under(folder, "", listed)
+    return _foreign_under(folder, "", listed, _stamps(marker))
 
 
-def _foreign_under(root: Path, rel: str, listed: set[str]) -> str | None:
+CHANGED = " (changed since fptfc-mj wrote it)"
+"""The end of a :func:`foreign_entry` that the project wrote and something changed since."""
+
+
+def _stamps(marker: dict) -> dict:
+    stamps = marker.get("stamps")
+    return stamps if isinstance(stamps, dict) else {}
+
+
+def _foreign_under(root: Path, rel: str, listed: set[str], stamps: dict) -> str | None:
     here = root / rel if rel else root
     for name in sorted(os.listdir(here)):
         sub = f"{rel}{name}"
@@ -198,14 +207,23 @@ def _foreign_under(root: Path, rel: str, listed: set[str]) -> str | None:
                 inner = foreign_entry(full)
                 inner = None if inner is None else f"{sub}/{inner}"
             elif sub + "/" in listed:
-                inner = _foreign_under(root, sub + "/", listed)
+                inner = _foreign_under(root, sub + "/", listed, stamps)
             else:
                 return sub + "/"
             if inner is not None:
                 return inner
         elif sub not in listed:
             return sub
+        elif sub in stamps and _stamp(full) != stamps[sub]:
+            return sub + CHANGED
     return None
+
+
+def _holds(foreign: str) -> str:
+    """``holds 'x', which fptfc-mj did not write`` or ``holds 'x', changed since ...``."""
+    if foreign.endswith(CHANGED):
+        return f"holds {foreign.removesuffix(CHANGED)!r}, changed since fptfc-mj wrote it"
+    return f"holds {foreign!r}, which fptfc-mj did not write"
 
 
 @dataclass(frozen=True)
@@ -261,11 +279,23 @@ def listing(folder: Path) -> list[str]:
     return sorted(out)
 
 
-def write_marker(folder: Path, kind: str, entries: list[str] | None = None) -> None:
-    """Mark ``folder`` as the project's: ``entries`` (default: everything in it now)."""
+def write_marker(folder: Path, kind: str, entries: list[str] | None = None, *,
+                 stamps: bool = False) -> None:
+    """Mark ``folder`` as the project's: ``entries`` (default: everything in it now). With
+    ``stamps``, each file's size and modification time too (a folder whose files are all
+    written: a published one), so that a file changed since is not taken as the
+    project's (:func:`foreign_entry`)."""
+    folder = Path(folder)
     entries = listing(folder) if entries is None else sorted(set(entries))
-    write_json(Path(folder) / MARKER, {"written_by": "fptfc-mj", "kind": kind,
-                                       "files": entries})
+    data = {"written_by": "fptfc-mj", "kind": kind, "files": entries}
+    if stamps:
+        data["stamps"] = {e: _stamp(folder / e) for e in entries if not e.endswith("/")}
+    write_json(folder / MARKER, data)
+
+
+def _stamp(path: Path) -> list[int]:
+    st = os.lstat(path)
+    return [st.st_size, st.st_mtime_ns]
 
 
 def staging_dir(destination: Path, *, kind: str = "run") -> Path:
@@ -312,7 +342,7 @@ def publish(staging: Path, destination: Path, *, complete: bool, kind: str | Non
     """
     staging, destination = Path(staging), canonical(destination)
     kind = kind or read_marker(staging).get("kind") or "run"
-    write_marker(staging, kind)
+    write_marker(staging, kind, stamps=True)
     _chmod_tree(staging)
     if not complete and holds_complete_run(destination):
         destination = destination.with_name(destination.name + ".incomplete")
@@ -323,9 +353,9 @@ def publish(staging: Path, destination: Path, *, complete: bool, kind: str | Non
         look = _look(destination)
         if look is not None:
             if look.foreign is not None:
-                raise OutputError(f"output folder {str(destination)!r} now holds "
-                                  f"{look.foreign!r}, which fptfc-mj did not write; outputs "
-                                  f"left in {str(staging)!r}")
+                raise OutputError(f"output folder {str(destination)!r} now "
+                                  f"{_holds(look.foreign)}; outputs left in "
+                                  f"{str(staging)!r}")
             try:
                 if os.stat(destination, follow_symlinks=False).st_ino != look.inode:
                     continue    # another writer swapped it since: look again
