@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from fptfc_mj import cli
 from fptfc_mj.output import figures
@@ -51,6 +52,20 @@ def test_figures_rejects_a_folder_that_is_not_a_run(tmp_path, capsys):
     assert cli.main(["figures", str(tmp_path)]) == 2
     assert "not a run folder" in capsys.readouterr().err
     assert cli.main(["figures", str(tmp_path), "--only", "17"]) == 2
+
+
+@pytest.mark.parametrize("args,says", [
+    (["--only", ""], "--only: figure numbers are 1-16, got ''"),
+    (["--only", "1,,2"], "--only: figure numbers are 1-16, got '1,,2'"),
+    (["--figure-format", "png,,pdf"], "--figure-format: '' is not one of png, pdf, svg"),
+    (["--figure-format", ","], "--figure-format: '' is not one of png, pdf, svg"),
+])
+def test_an_empty_entry_in_a_figure_list_is_refused(tmp_path, capsys, args, says):
+    """An empty --only is not "every figure", an empty format entry not skipped: refused
+    before the folder is read (it is not a run folder here)."""
+    assert cli.main(["figures", str(tmp_path), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and says in err[0], err
 
 
 def test_every_figure_in_every_format_with_its_csv(tmp_path):

@@ -37,9 +37,9 @@ def main(args) -> int:
     from fptfc_mj.studies import companions
 
     only = None
-    if args.only:
+    if args.only is not None:   # given: an empty list is refused, not taken as "all"
         try:
-            only = [int(x) for x in args.only.split(",") if x.strip()]
+            only = [int(x) for x in args.only.split(",")]
         except ValueError:
             only = [0]
         if not only or any(n not in figures.NAMES for n in only):
