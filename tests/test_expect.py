@@ -3,6 +3,7 @@ check --strict, failed preconditions warned before simulating, --version."""
 
 from __future__ import annotations
 
+import json
 import operator
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -119,6 +120,44 @@ def test_scenario_expect_list_is_validated_and_used(tmp_path, restore_signals, c
     bad.write_text(PAPER.read_text() + "\nexpect:\n  - overall.peak_control ~ 1\n")
     assert cli.main(["check", str(bad)]) == 2
     assert "expect[0]" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["run", "compare"])
+@pytest.mark.parametrize("given,where,says", [
+    (["--expect", "overall.peak_contrl < 1"], "--expect",
+     "no metric 'overall.peak_contrl' in a run of this scenario; did you mean "
+     "overall.peak_control, overall.rms_control?"),
+    (["--expect", "followers.follower_3.rms_contro < 1"], "--expect",
+     "no metric 'followers.follower_3.rms_contro' in a run of this scenario; did you mean "
+     "followers.follower_3.rms_control, followers.follower_3.peak_control?"),
+    (["--set", "expect=[overall.zzz_nothing == 0]"], "expect[0]",
+     "no metric 'overall.zzz_nothing' in a run of this scenario"),
+])
+def test_a_metric_no_run_can_have_is_refused_before_running(tmp_path, restore_signals, capsys,
+                                                           command, given, where, says):
+    """Refused before anything runs (exit 2, one line, nothing written), with the nearest
+    names; every name a run with its report has (the attack companions' too) is known."""
+    out = tmp_path / "o"
+    assert cli.main([command, str(PAPER), "--horizon", "0.05", "--out", str(out), "--quiet",
+                     *given]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [f"fptfc-mj: error: {where}: {says}"]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_metric_names_known_before_a_run_are_those_of_a_run_with_its_report(
+        tmp_path, restore_signals):
+    """metrics.names against a real run's metrics.json: the attack window and the attack
+    companions' metrics included (a run of 6 s, the attack starting at 5 s)."""
+    from fptfc_mj.output import metrics
+    from fptfc_mj.scenario import load
+
+    out = tmp_path / "r"
+    assert cli.main(["run", str(PAPER), "--horizon", "6", "--out", str(out), "--quiet",
+                     "--no-video", "--no-figures"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    overall, each = metrics.names(load(PAPER, ["horizon=6"]))
+    assert "attack_gain" in m["overall"] and set(m["overall"]) == overall
+    assert all(set(f) == each for f in m["followers"].values())
 
 
 def test_compare_and_sweep_judge_every_controller_and_variant(tmp_path, restore_signals,

@@ -82,7 +82,11 @@ def expectations(args, sc=None) -> list:
     from fptfc_mj.studies import expect
 
     out = expect.parse_all(list(sc.expect) if sc is not None else [], "expect")
+    wheres = [f"expect[{i}]" for i in range(len(out))]
     out += [expect.parse(t, "--expect") for t in getattr(args, "expect", []) or []]
+    wheres += ["--expect"] * (len(out) - len(wheres))
+    if sc is not None and out:
+        expect.check_names(out, wheres, sc)
     expect.check_junit_path(getattr(args, "junit", None))
     return out
 

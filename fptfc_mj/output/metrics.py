@@ -495,6 +495,37 @@ def _compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None, complete
             "timing": timing, "null_reasons": reasons}
 
 
+def names(sc: Scenario) -> tuple[set[str], set[str]] | None:
+    """(overall names, per-follower names) that a run of ``sc`` can have in metrics.json: its
+    :func:`compute` keys (which depend on the scenario, not on the values: taken from a log
+    of three samples of zeros), with the attack companions' names whether or not a run takes
+    them. A superset, so a name outside it is never there; None where it cannot be made."""
+    from fptfc_mj.scenario.derived import derived
+    from fptfc_mj.sim.model import robot_name
+    from fptfc_mj.trajectory import TrajectoryLog
+
+    d = derived(sc)
+    lead = set(d.leaders.tolist())
+    log = TrajectoryLog(3, d.robots, [robot_name(i + 1, i in lead) for i in range(d.robots)],
+                        d.roles)
+    for v in log.arrays.values():   # the values do not matter, only that they are finite
+        v[...] = 0
+    log.arrays["t"][:] = np.arange(3) * d.dt
+    log.steps = 3
+    a = log.finished()
+    try:
+        with np.errstate(all="ignore"):
+            m = compute(a, sc, complete=True)
+            overall = set(m["overall"])
+            if sc.attacks:
+                overall |= set(attack_effect(a, a, sc)) | set(observer_models_effect(a, a, a,
+                                                                                     sc))
+    except Exception:   # the check is only a help: without it, the run judges as before
+        return None
+    each = set().union(*(set(v) for v in m["followers"].values())) if m["followers"] else set()
+    return overall, each
+
+
 def null_reasons(overall: dict, followers: dict, t: np.ndarray, sc: Scenario, phases: dict,
                  simulated: float, complete: bool, error: str | None) -> dict[str, str]:
     """Why each null metric is null, keyed ``overall.NAME`` / ``followers.F.NAME``: a

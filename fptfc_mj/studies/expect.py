@@ -5,8 +5,10 @@ An expectation is one string ``KEY OP VALUE``: KEY a metrics.json key, ``overall
 ``true``, ``false`` or ``null``. They come from a scenario's ``expect:`` list and from
 ``--expect`` (run, compare, sweep). A run completes and writes everything whatever they say;
 each is then printed as pass or fail, and a failed one makes the command exit
-:data:`EXIT_EXPECTATION`. A metric that is null (the horizon cannot support it, or the run
-diverged) fails every comparison but ``== null``, with the metric's reason.
+:data:`EXIT_EXPECTATION`. A KEY that no run of the scenario can have is refused before
+anything runs (:func:`check_names`; ``run`` and ``compare``). A metric that is null (the
+horizon cannot support it, or the run diverged) fails every comparison but ``== null``,
+with the metric's reason.
 """
 
 from __future__ import annotations
@@ -74,6 +76,34 @@ def parse(text: str, where: str = "--expect") -> Expectation:
 def parse_all(texts, where: str) -> list[Expectation]:
     return [parse(t, f"{where}[{i}]" if where != "--expect" else where)
             for i, t in enumerate(texts)]
+
+
+def check_names(expectations: list[Expectation], wheres: list[str], sc) -> None:
+    """ScenarioError naming the first expectation (``wheres``: where each came from) whose
+    metric no run of ``sc`` can have (:func:`fptfc_mj.output.metrics.names`), with the
+    nearest names: a misspelt key is refused before anything runs, not judged missing
+    after. A follower's metric is checked by its name only (the follower by the run)."""
+    import difflib
+
+    from fptfc_mj.output import metrics
+
+    known = metrics.names(sc)
+    if known is None:
+        return
+    overall, each = known
+    for e, where in zip(expectations, wheres):
+        head, _, rest = e.key.partition(".")
+        if head == "overall":
+            name, pool, prefix = rest, overall, "overall."
+        elif head == "followers":
+            name, pool, prefix = rest.rpartition(".")[2], each, f"{rest.rpartition('.')[0]}."
+            prefix = f"followers.{prefix}"
+        else:
+            continue
+        if name not in pool:
+            near = [prefix + n for n in difflib.get_close_matches(name, sorted(pool), n=3)]
+            hint = f"; did you mean {', '.join(near)}?" if near else ""
+            raise ScenarioError(where, f"no metric {e.key!r} in a run of this scenario{hint}")
 
 
 def lookup(metrics: dict, key: str) -> tuple[bool, object]:
