@@ -501,13 +501,10 @@ def names(sc: Scenario) -> tuple[set[str], set[str]] | None:
     of three samples of zeros), with the attack companions' names whether or not a run takes
     them. A superset, so a name outside it is never there; None where it cannot be made."""
     from fptfc_mj.scenario.derived import derived
-    from fptfc_mj.sim.model import robot_name
     from fptfc_mj.trajectory import TrajectoryLog
 
-    d = derived(sc)
-    lead = set(d.leaders.tolist())
-    log = TrajectoryLog(3, d.robots, [robot_name(i + 1, i in lead) for i in range(d.robots)],
-                        d.roles)
+    d = derived(sc)   # the robots' names do not matter: only the metrics' are wanted
+    log = TrajectoryLog(3, d.robots, [f"robot_{i + 1}" for i in range(d.robots)], d.roles)
     for v in log.arrays.values():   # the values do not matter, only that they are finite
         v[...] = 0
     log.arrays["t"][:] = np.arange(3) * d.dt
