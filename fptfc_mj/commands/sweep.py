@@ -83,19 +83,15 @@ def main(args) -> int:
 def unknown_plots(plot, records: list[dict]) -> list[str]:
     """One line for each ``plot`` metric that no variant that ran has (a misspelt name: its
     column and plot are empty), with the nearest names."""
-    import difflib
+    from fptfc_mj.studies.expect import did_you_mean
 
     ran = [r.get("metrics", {}) for r in records if r.get("metrics")]
     if not ran:
         return []
-    known = sorted(set().union(*ran))
-    out = []
-    for i, name in enumerate(plot):
-        if not any(name in m for m in ran):
-            near = difflib.get_close_matches(name, known, n=3)
-            out.append(f"plot[{i}]: no variant has a metric {name!r}, so its column and plot "
-                       "are empty" + (f"; did you mean {', '.join(near)}?" if near else ""))
-    return out
+    known = set().union(*ran)
+    return [f"plot[{i}]: no variant has a metric {name!r}, so its column and plot are empty"
+            f"{did_you_mean(name, known)}"
+            for i, name in enumerate(plot) if name not in known]
 
 
 def unflatten(rec: dict) -> dict:

@@ -78,13 +78,20 @@ def parse_all(texts, where: str) -> list[Expectation]:
             for i, t in enumerate(texts)]
 
 
+def did_you_mean(name: str, names, prefix: str = "") -> str:
+    """``"; did you mean a, b?"`` with the (at most three) of ``names`` nearest ``name``,
+    each shown after ``prefix``; "" when none is near."""
+    import difflib
+
+    near = difflib.get_close_matches(name, sorted(names), n=3)
+    return f"; did you mean {', '.join(prefix + n for n in near)}?" if near else ""
+
+
 def check_names(expectations: list[Expectation], wheres: list[str], sc) -> None:
     """ScenarioError naming the first expectation (``wheres``: where each came from) whose
     metric no run of ``sc`` can have (:func:`fptfc_mj.output.metrics.names`), with the
     nearest names: a misspelt key is refused before anything runs, not judged missing
     after. A follower's metric is checked by its name only (the follower by the run)."""
-    import difflib
-
     from fptfc_mj.output import metrics
 
     known = metrics.names(sc)
@@ -92,18 +99,16 @@ def check_names(expectations: list[Expectation], wheres: list[str], sc) -> None:
         return
     overall, each = known
     for e, where in zip(expectations, wheres):
-        head, _, rest = e.key.partition(".")
-        if head == "overall":
-            name, pool, prefix = rest, overall, "overall."
-        elif head == "followers":
-            name, pool, prefix = rest.rpartition(".")[2], each, f"{rest.rpartition('.')[0]}."
-            prefix = f"followers.{prefix}"
+        if e.key.startswith("overall."):
+            prefix, pool = "overall.", overall
+        elif e.key.startswith("followers."):
+            prefix, pool = e.key.rpartition(".")[0] + ".", each
         else:
             continue
+        name = e.key.removeprefix(prefix)
         if name not in pool:
-            near = [prefix + n for n in difflib.get_close_matches(name, sorted(pool), n=3)]
-            hint = f"; did you mean {', '.join(near)}?" if near else ""
-            raise ScenarioError(where, f"no metric {e.key!r} in a run of this scenario{hint}")
+            raise ScenarioError(where, f"no metric {e.key!r} in a run of this scenario"
+                                f"{did_you_mean(name, pool, prefix)}")
 
 
 def lookup(metrics: dict, key: str) -> tuple[bool, object]:
@@ -124,14 +129,10 @@ def lookup(metrics: dict, key: str) -> tuple[bool, object]:
 def judge(e: Expectation, metrics: dict, subject: str) -> Result:
     found, actual = lookup(metrics, e.key)
     if not found:
-        import difflib
-
         head, _, rest = e.key.partition(".")
-        names = (list(metrics.get("overall", {})) if head == "overall" else
-                 [f"followers.{f}" for f in metrics.get("followers", {})])
-        near = difflib.get_close_matches(rest if head == "overall" else e.key, names, n=3)
-        return Result(e, subject, False, None, f"no metric {e.key!r}"
-                      + (f"; did you mean {', '.join(near)}?" if near else ""))
+        hint = (did_you_mean(rest, metrics.get("overall", {})) if head == "overall" else
+                did_you_mean(e.key, [f"followers.{f}" for f in metrics.get("followers", {})]))
+        return Result(e, subject, False, None, f"no metric {e.key!r}{hint}")
     if e.value is None or actual is None:
         ok = e.value is None and (actual is None) == (e.op == "==")
         reason = (metrics.get("null_reasons", {}).get(e.key) or "null") if actual is None \

@@ -29,8 +29,7 @@ CSV_ROWS = 2000
 
 def parse_formats(text: str) -> tuple[str, ...]:
     """``"png,pdf"`` -> ("png", "pdf"); ValueError naming the unknown format."""
-    given = [f.strip().lower() for f in text.split(",")]
-    out = tuple(dict.fromkeys(given))
+    out = tuple(dict.fromkeys(f.strip().lower() for f in text.split(",")))
     bad = [repr(f) if not f else f for f in out if f not in FORMATS]   # '' : an empty entry
     if not out or bad:
         raise ValueError(f"--figure-format: {', '.join(bad) or repr(text)} is not one of "
