@@ -144,6 +144,44 @@ def test_a_metric_no_run_can_have_is_refused_before_running(tmp_path, restore_si
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("given,plot,where,says", [
+    (["--expect", "overall.peak_contrl < 1"], "overall.rms_control", "--expect",
+     "no metric 'overall.peak_contrl' in a run of this sweep; did you mean "
+     "overall.peak_control, overall.rms_control?"),
+    (["--set", "expect=[followers.follower_3.zzz < 1]"], "overall.rms_control", "expect[0]",
+     "no metric 'followers.follower_3.zzz' in a run of this sweep"),
+    ([], "overall.rms_contro", "plot[0]",
+     "no metric 'overall.rms_contro' in a run of this sweep; did you mean "
+     "overall.rms_control, overall.peak_control?"),
+])
+def test_a_sweep_refuses_a_metric_no_variant_can_have_before_running(
+        tmp_path, restore_signals, capsys, given, plot, where, says):
+    """--expect, the variants' expect lists and the plot list, refused before any variant
+    runs (exit 2, one line, no folder)."""
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text(f"name: s\nbase: {PAPER}\ngrid: {{controller.gamma: [1.0, 2.0]}}\n"
+                     f"plot: [{plot}]\n")
+    out = tmp_path / "sw"
+    assert cli.main(["sweep", str(sweep), "--horizon", "0.01", "--workers", "1", "--quiet",
+                     "--out", str(out), *given]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [f"fptfc-mj: error: {where}: {says}"]
+    assert not out.exists()
+
+
+def test_a_sweep_takes_a_metric_that_only_some_variants_have():
+    """A name is refused only where no variant can have it: the attack companions' metrics
+    exist in a variant with attacks, not in one without."""
+    from fptfc_mj.scenario import load
+
+    calm, attacked = load(PAPER, ["attacks=[]"]), load(PAPER)
+    expect.check_names(["overall.attack_gain"], ["--expect"], [calm, attacked])
+    with pytest.raises(ScenarioError, match=r"^--expect: no metric 'overall.attack_gain' in a "
+                                            r"run of this sweep"):
+        expect.check_names(["overall.attack_gain"], ["--expect"], [calm, calm])
+    with pytest.raises(ScenarioError, match="in a run of this scenario"):
+        expect.check_names(["overall.attack_gain"], ["--expect"], calm)
+
+
 def test_the_metric_names_known_before_a_run_are_those_of_a_run_with_its_report(
         tmp_path, restore_signals):
     """metrics.names against a real run's metrics.json: the attack window and the attack

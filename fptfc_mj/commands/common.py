@@ -86,7 +86,7 @@ def expectations(args, sc=None) -> list:
     out += [expect.parse(t, "--expect") for t in getattr(args, "expect", []) or []]
     wheres += ["--expect"] * (len(out) - len(wheres))
     if sc is not None and out:
-        expect.check_names(out, wheres, sc)
+        expect.check_names([e.key for e in out], wheres, sc)
     expect.check_junit_path(getattr(args, "junit", None))
     return out
 

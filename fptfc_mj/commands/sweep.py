@@ -38,9 +38,16 @@ def main(args) -> int:
     expectations = common.expectations(args, None)
     out = common.destination(args.out, Path("renders") / "sweeps" / sweep.name, kind="sweep")
     scenarios = spec.resolve(sweep)   # every variant valid before the first runs
+    keys = [e.key for e in expectations] + list(sweep.plot)
+    wheres = ["--expect"] * len(expectations) + [f"plot[{i}]" for i in range(len(sweep.plot))]
+    seen = set()
     for sc in scenarios:
         for i, text in enumerate(sc.expect):
-            expect.parse(text, f"expect[{i}]")
+            if (i, text) not in seen:   # the variants' lists, each entry once
+                seen.add((i, text))
+                keys.append(expect.parse(text, f"expect[{i}]").key)
+                wheres.append(f"expect[{i}]")
+    expect.check_names(keys, wheres, scenarios)   # a misspelt metric before any variant runs
     common.check_cluster(args)           # a bounded wait, before anything is written
     # one sweep at a time in a folder, and no link among its files: refused before any write
     writer = folder.Writer(out, "sweep")

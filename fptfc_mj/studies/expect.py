@@ -6,7 +6,8 @@ An expectation is one string ``KEY OP VALUE``: KEY a metrics.json key, ``overall
 ``--expect`` (run, compare, sweep). A run completes and writes everything whatever they say;
 each is then printed as pass or fail, and a failed one makes the command exit
 :data:`EXIT_EXPECTATION`. A KEY that no run of the scenario can have is refused before
-anything runs (:func:`check_names`; ``run`` and ``compare``). A metric that is null (the
+anything runs (:func:`check_names`; ``run``, ``compare``, and ``sweep``, where no variant
+can have it). A metric that is null (the
 horizon cannot support it, or the run diverged) fails every comparison but ``== null``,
 with the metric's reason.
 """
@@ -87,28 +88,38 @@ def did_you_mean(name: str, names, prefix: str = "") -> str:
     return f"; did you mean {', '.join(prefix + n for n in near)}?" if near else ""
 
 
-def check_names(expectations: list[Expectation], wheres: list[str], sc) -> None:
-    """ScenarioError naming the first expectation (``wheres``: where each came from) whose
-    metric no run of ``sc`` can have (:func:`fptfc_mj.output.metrics.names`), with the
-    nearest names: a misspelt key is refused before anything runs, not judged missing
-    after. A follower's metric is checked by its name only (the follower by the run)."""
+def check_names(keys: list[str], wheres: list[str], scenarios) -> None:
+    """ScenarioError naming the first of the metric ``keys`` (``wheres``: where each came
+    from) that no run of ``scenarios`` can have (:func:`fptfc_mj.output.metrics.names`), with
+    the nearest names: a misspelt key is refused before anything runs, not judged missing
+    after. ``scenarios`` is one scenario, or a sweep's variants: a key is refused when no
+    variant can have it (the names are made variant by variant, only until every key is
+    found). A follower's metric is checked by its name only (the follower by the run); keys
+    outside ``overall.`` and ``followers.`` are left to the run."""
     from fptfc_mj.output import metrics
 
-    known = metrics.names(sc)
-    if known is None:
-        return
-    overall, each = known
-    for e, where in zip(expectations, wheres):
-        if e.key.startswith("overall."):
-            prefix, pool = "overall.", overall
-        elif e.key.startswith("followers."):
-            prefix, pool = e.key.rpartition(".")[0] + ".", each
-        else:
-            continue
-        name = e.key.removeprefix(prefix)
-        if name not in pool:
-            raise ScenarioError(where, f"no metric {e.key!r} in a run of this scenario"
-                                f"{did_you_mean(name, pool, prefix)}")
+    if not isinstance(scenarios, (list, tuple)):
+        scenarios = [scenarios]
+    wanted = []
+    for key, where in zip(keys, wheres):
+        if key.startswith("overall."):
+            wanted.append((key, where, "overall.", 0))
+        elif key.startswith("followers."):
+            wanted.append((key, where, key.rpartition(".")[0] + ".", 1))
+    pools: tuple[set, set] = (set(), set())
+    for sc in scenarios:
+        if not wanted:
+            return
+        known = metrics.names(sc)
+        if known is None:
+            return
+        pools[0].update(known[0])
+        pools[1].update(known[1])
+        wanted = [w for w in wanted if w[0].removeprefix(w[2]) not in pools[w[3]]]
+    for key, where, prefix, pool in wanted:
+        raise ScenarioError(where, f"no metric {key!r} in a run of this "
+                            f"{'scenario' if len(scenarios) == 1 else 'sweep'}"
+                            f"{did_you_mean(key.removeprefix(prefix), pools[pool], prefix)}")
 
 
 def lookup(metrics: dict, key: str) -> tuple[bool, object]:
