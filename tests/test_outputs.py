@@ -177,6 +177,68 @@ def test_a_folder_holding_a_run_and_a_user_file_is_refused(tmp_path, restore_sig
     assert (out / "my_analysis.py").read_text() == "print(1)"
 
 
+KINDS = {"run": "run", "compare": "compare", "sweep": "sweep", "validate": "validation",
+         "figures": "figures"}
+
+
+@pytest.fixture(scope="module")
+def folders_of_each_kind(tmp_path_factory, run_folder):
+    """An output folder written by each command."""
+    tmp = tmp_path_factory.mktemp("kinds")
+    out = {}
+    for name in COMMANDS:
+        out[name] = tmp / name
+        assert cli.main(command(name, out[name], tmp, run_folder)) == 0
+    return out
+
+
+@pytest.mark.parametrize("name", COMMANDS)
+def test_a_command_refuses_the_folder_of_another_command(name, folders_of_each_kind,
+                                                         run_folder, tmp_path, capsys,
+                                                         restore_signals):
+    """`figures RUN --out RUN` would replace the run with its figures, `run --out SWEEP` a
+    sweep with a run: each command replaces only a folder of its own kind (exit 2, one
+    line, nothing changed)."""
+    for other, folder in folders_of_each_kind.items():
+        if other == name:
+            continue
+        before = snapshot(folder)
+        assert cli.main(command(name, folder, tmp_path, run_folder)) == 2, other
+        assert capsys.readouterr().err.strip().splitlines() == [
+            f"fptfc-mj: error: output folder {str(folder)!r} holds a {KINDS[other]} folder, "
+            f"not a {KINDS[name]} folder; choose another --out"]
+        assert snapshot(folder) == before
+
+
+def test_another_commands_output_nested_in_a_folder_outlives_its_replacement(
+        tmp_path, run_folder, restore_signals, capsys):
+    """`validate` writes renders/<name>/validation/ inside the run folder renders/<name>/:
+    a rerun of the run keeps it (moved into the new folder, its bytes unchanged), before
+    or after the first run; figures drawn from the replaced run go with it; a nested output
+    where the command writes a file of its own is never removed."""
+    run = ["run", str(PAPER), "--horizon", "0.01", "--no-video", "--no-figures",
+           "--quiet"]
+    out = tmp_path / "paper"
+    validation = command("validate", out / "validation", tmp_path, run_folder)
+    assert cli.main(validation) == 0                       # before any run
+    kept = snapshot(out / "validation")
+    assert cli.main(run + ["--out", str(out)]) == 0
+    assert snapshot(out / "validation") == kept
+    assert files.foreign_entry(out) is None
+    assert cli.main(["figures", str(out), "--no-variants", "--only", "1", "--out",
+                     str(out / "drawn")]) == 0
+    assert cli.main(run + ["--out", str(out), "--set", "seed=1"]) == 0   # a rerun
+    assert snapshot(out / "validation") == kept
+    assert not (out / "drawn").exists()   # drawn from the run replaced
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
+    other = tmp_path / "other"
+    assert cli.main(command("validate", other / "REPORT.md", tmp_path, run_folder)) == 0
+    kept = snapshot(other)
+    assert cli.main(run + ["--out", str(other)]) == 2
+    assert "holds 'REPORT.md', another fptfc-mj output" in capsys.readouterr().err
+    assert snapshot(other) == kept
+
+
 def _publisher(args):
     dest, tag, rounds = args
     for i in range(rounds):

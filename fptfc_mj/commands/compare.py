@@ -41,7 +41,7 @@ def main(args) -> int:
         raise ScenarioError("--controllers", "no controller given; registered controllers "
                             f"are: {', '.join(registry.controllers.names())}")
     expectations = common.expectations(args, sc)
-    out = common.destination(args.out, Path("renders") / f"{sc.name}_compare")
+    out = common.destination(args.out, Path("renders") / f"{sc.name}_compare", kind="compare")
     stop = common.StopFlag()
     stop.install()
     result = comparison.compare(sc, kinds, out, progress=not args.quiet, stop_flag=stop,

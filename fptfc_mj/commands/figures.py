@@ -48,7 +48,7 @@ def main(args) -> int:
             return common.EXIT_USAGE
     formats, dpi = common.figure_options(args)
     folder = args.run_dir
-    out = common.destination(args.out, Path(folder) / "figures")
+    out = common.destination(args.out, Path(folder) / "figures", kind="figures")
     run = rundir.read(folder)
     arrays, sc = run.arrays, run.scenario
     if arrays["t"].size < MIN_SAMPLES:

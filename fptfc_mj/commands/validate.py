@@ -39,7 +39,8 @@ def main(args) -> int:
         if value is not None and not 0 < value <= sc.horizon:
             raise ScenarioError(f"--{key.replace('_', '-')}", f"expected 0 < value <= horizon "
                                 f"({sc.horizon} s), got {value}")
-    out = common.destination(args.out, Path("renders") / sc.name / "validation")
+    out = common.destination(args.out, Path("renders") / sc.name / "validation",
+                             kind="validation")
     start = time.perf_counter()
 
     def say(msg: str) -> None:

@@ -96,8 +96,9 @@ def check_destination(destination: Path | str, *, kind: str | None = None) -> Pa
     be written: OutputError (one line, the CLI's exit 2) unless its name and path are short
     enough, it is not the working folder or one above it, its parent is (or can be made) a
     writable folder, and it and its ``.incomplete`` sibling are each absent, empty or owned
-    by the project (:func:`foreign_entry`). ``kind`` (e.g. ``"sweep"``) also requires an
-    owned folder to have been written by that kind of command. Creates nothing."""
+    by the project (:func:`foreign_entry`). ``kind`` (``"run"``, ``"sweep"``, ...) also
+    refuses a folder whose marker names another kind of command (``figures RUN --out RUN``
+    would replace the run with its figures). Creates nothing."""
     path = canonical(destination)
     shown = repr(os.fspath(destination))
     if len(os.fsencode(path.name)) > MAX_NAME_BYTES:
@@ -133,7 +134,7 @@ def check_destination(destination: Path | str, *, kind: str | None = None) -> Pa
             raise OutputError(f"output folder {str(folder)!r} {_holds(look.foreign)}; a "
                               "command replaces its output folder's contents, so choose "
                               f"another --out (or move it){old}")
-        if kind is not None and not look.empty and look.marker.get("kind") != kind:
+        if kind is not None and look.marker.get("kind") not in (None, kind):
             raise OutputError(f"output folder {str(folder)!r} holds a "
                               f"{look.marker.get('kind')} folder, not a {kind} folder; "
                               "choose another --out")
@@ -179,7 +180,16 @@ def foreign_entry(folder: Path) -> str | None:
             inner = _foreign_under(folder.parent, folder.name + "/",
                                    {str(x) for x in above["files"]}, _stamps(above))
             return None if inner is None else inner.removeprefix(folder.name + "/")
-        return entries[0]
+        # a folder of the project's outputs only (renders/<name>/ holding what `validate`
+        # wrote before any run): each entry a folder with a marker of its own that vouches
+        for name in entries:
+            full = folder / name
+            if full.is_symlink() or not full.is_dir() or not read_marker(full):
+                return name
+            inner = foreign_entry(full)
+            if inner is not None:
+                return f"{name}/{inner}"
+        return None
     if marker.get("staging"):
         return None  # a staging folder: only the project writes into one (random name)
     listed = {str(x) for x in marker["files"]}
@@ -302,7 +312,7 @@ def staging_dir(destination: Path, *, kind: str = "run") -> Path:
     """A new folder next to ``destination`` (same file system, so renames are atomic),
     marked as the project's. Raises OutputError (see :func:`check_destination`) when
     ``destination`` cannot be used: every writer of an output folder starts here."""
-    destination = check_destination(destination)
+    destination = check_destination(destination, kind=kind)
     try:
         destination.parent.mkdir(parents=True, exist_ok=True)
         path = destination.parent / (f".{destination.name}.{os.getpid()}."
@@ -339,6 +349,8 @@ def publish(staging: Path, destination: Path, *, complete: bool, kind: str | Non
     """Move ``staging`` into place; returns the folder the outputs now live in.
 
     ``kind`` names the folder in its marker (default: the kind ``staging_dir`` gave it).
+    Other commands' outputs nested in the folder being replaced (:func:`nested_outputs`)
+    are moved into the new one, not removed with the old.
     """
     staging, destination = Path(staging), canonical(destination)
     kind = kind or read_marker(staging).get("kind") or "run"
@@ -349,13 +361,18 @@ def publish(staging: Path, destination: Path, *, complete: bool, kind: str | Non
     for _ in range(PUBLISH_TRIES):
         old = destination.with_name(f".{destination.name}.old-{os.getpid()}-"
                                     f"{secrets.token_hex(4)}")
-        moved = False
+        moved, nested = False, []
         look = _look(destination)
         if look is not None:
             if look.foreign is not None:
                 raise OutputError(f"output folder {str(destination)!r} now "
-                                  f"{_holds(look.foreign)}; outputs left in "
-                                  f"{str(staging)!r}")
+                                  f"{_holds(look.foreign)}; nothing was published")
+            nested = nested_outputs(destination)
+            for name in nested:
+                if os.path.lexists(staging / name):
+                    raise OutputError(f"output folder {str(destination)!r} holds {name!r}, "
+                                      "another fptfc-mj output, where this command writes its "
+                                      "own; nothing was published: move it and run again")
             try:
                 if os.stat(destination, follow_symlinks=False).st_ino != look.inode:
                     continue    # another writer swapped it since: look again
@@ -365,19 +382,50 @@ def publish(staging: Path, destination: Path, *, complete: bool, kind: str | Non
                 pass  # another writer moved it first
         try:
             os.replace(staging, destination)
-            break
         except OSError as exc:
-            if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST):
-                raise
-            # another writer renamed its folder in between: move that aside and retry
-        finally:
             if moved:
                 shutil.rmtree(old, ignore_errors=True)
+            if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST):
+                raise
+            continue    # another writer renamed its folder in between: move it aside, retry
+        if moved:
+            _carry(old, destination, nested)
+            shutil.rmtree(old, ignore_errors=True)
+        break
     else:
         raise OutputError(f"could not publish {str(destination)!r}: other writers kept "
                           "replacing it")
     remove_leftovers(destination)
     return destination
+
+
+def nested_outputs(folder: Path) -> list[str]:
+    """The sub-folders of ``folder`` that are other commands' outputs nested in it: a marker
+    of their own, and not listed by ``folder``'s marker (``validate``'s default
+    renders/<name>/validation/ inside the run folder renders/<name>/). A figures folder is
+    not one: it was drawn from the outputs being replaced, and goes with them."""
+    own = {str(x) for x in read_marker(folder).get("files", [])}
+    out = []
+    for name in sorted(os.listdir(folder)):
+        full = folder / name
+        if name + "/" in own or full.is_symlink() or not full.is_dir():
+            continue
+        marker = read_marker(full)
+        if marker and not marker.get("staging") and marker.get("kind") != "figures":
+            out.append(name)
+    return out
+
+
+def _carry(old: Path, destination: Path, names: list[str]) -> None:
+    """Move the nested outputs ``names`` from the replaced folder (moved aside to ``old``)
+    into its replacement; OutputError, with ``old`` kept, if one cannot be moved."""
+    for name in names:
+        try:
+            os.replace(old / name, destination / name)
+        except OSError as exc:
+            raise OutputError(f"could not keep {name!r} in {str(destination)!r} "
+                              f"({exc.strerror or exc}); the replaced folder, with it, is "
+                              f"{str(old)!r}") from None
 
 
 def remove_leftovers(destination: Path) -> list[Path]:

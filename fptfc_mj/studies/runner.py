@@ -190,7 +190,7 @@ class RunFolder:
                  stop_flag=None, source: str | None = None, overrides=(), expectations=(),
                  figure_formats: tuple[str, ...] = ("png",), dpi: int | None = None):
         check_horizon(sc)
-        self.out = files.check_destination(out)
+        self.out = files.check_destination(out, kind="run")
         self.sc, self.plant, self.stop_flag = sc, plant, stop_flag
         self.video, self.figures, self.report = video, figures, report
         self.source, self.overrides = source, list(overrides)
