@@ -239,10 +239,15 @@ def test_only_a_gl_context_failure_blames_egl(tmp_path, monkeypatch):
     with pytest.raises(gl.GLUnavailable) as caught:
         gl.Offscreen(mujoco.MjModel.from_xml_string("<mujoco/>"), 16, 16, max_geom=8)
     assert isinstance(caught.value.__cause__, RuntimeError)
+    monkeypatch.setenv("MUJOCO_GL", "egl")
     said = render._failed(tmp_path / "run.mp4", caught.value)["failed"]
     assert said.startswith("rendering failed (RuntimeError: eglInitialize failed: "
-                           "EGL_NOT_INITIALIZED) with MUJOCO_GL="), said
-    assert said.endswith("; EGL needs a GPU driver or Mesa's EGL"), said
+                           "EGL_NOT_INITIALIZED) with MUJOCO_GL=egl; "), said
+    assert said.endswith("; EGL needs a GPU driver or Mesa's EGL (libegl1, libegl-mesa0)"), said
+    monkeypatch.setenv("MUJOCO_GL", "osmesa")   # the backend's own needs, not EGL's
+    said = render._failed(tmp_path / "run.mp4", caught.value)["failed"]
+    assert said.endswith("with MUJOCO_GL=osmesa; OSMesa needs Mesa's off-screen library "
+                         "(libosmesa6)"), said
     said = render._failed(tmp_path / "run.mp4", ValueError("x1 must be greater than or "
                                                            "equal to x0"))["failed"]
     assert said.startswith("rendering failed (ValueError: x1 must be"), said

@@ -86,6 +86,12 @@ def render(sc: Scenario, dt: float, xml: str, arrays: dict, folder: Path, *,
             "frames": frames[0], "file": path.name if playable else None}
 
 
+HINTS = {"egl": "; EGL needs a GPU driver or Mesa's EGL (libegl1, libegl-mesa0)",
+         "osmesa": "; OSMesa needs Mesa's off-screen library (libosmesa6)",
+         "glfw": "; GLFW needs a display (DISPLAY or WAYLAND_DISPLAY)"}
+"""What a ``MUJOCO_GL`` backend that made no GL context needs."""
+
+
 def _failed(path: Path, exc: BaseException) -> dict:
     """The MP4 could not be made: the partial file goes, the run keeps every other output,
     and metrics.json's timing.video.failed says why."""
@@ -98,7 +104,7 @@ def _failed(path: Path, exc: BaseException) -> dict:
     gl = isinstance(exc, GLUnavailable)
     cause = exc.__cause__ if gl and exc.__cause__ is not None else exc
     first = (str(cause).strip().splitlines() or [""])[0][:300]
-    hint = "; EGL needs a GPU driver or Mesa's EGL" if gl else ""
+    hint = HINTS.get(os.environ.get("MUJOCO_GL", ""), "") if gl else ""
     return {"frames": 0, "file": None,
             "failed": f"rendering failed ({type(cause).__name__}: {first}) with MUJOCO_GL="
                       f"{os.environ.get('MUJOCO_GL')}{hint}"}
