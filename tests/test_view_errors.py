@@ -24,6 +24,7 @@ def test_a_display_that_does_not_answer_is_one_line_exit_2(tmp_path, display):
     assert done.returncode == 2
     (line,) = done.stderr.strip().splitlines()
     assert line.startswith("fptfc-mj: error: no display: ")
+    assert line.endswith("; or add --web to watch it in a browser")
     assert list(tmp_path.iterdir()) == []
 
 

@@ -92,8 +92,8 @@ def main(args) -> int:
     from fptfc_mj import viewer
 
     problem = None if args.web else viewer.display_problem()
-    if problem is not None:
-        return _usage(problem)
+    if problem is not None:   # a headless machine has the browser view
+        return _usage(f"{problem}; or add --web to watch it in a browser")
     if source is None:
         source = app.LiveSource(sc, plant=args.plant)
     player = app.Player(source, trail=trail, speed=args.speed, paused=args.paused)
