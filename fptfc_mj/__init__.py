@@ -2,7 +2,7 @@
 
 Importing the package selects EGL for offscreen rendering before anything can import
 mujoco or dm_control (MuJoCo reads ``MUJOCO_GL`` once, at import). A user who has set
-``MUJOCO_GL`` keeps their choice.
+``MUJOCO_GL`` to a backend keeps their choice (an empty value chooses none: EGL).
 
 The public API (docs/api.md), loaded on first use so that ``import fptfc_mj`` stays cheap:
 
@@ -20,7 +20,8 @@ The public API (docs/api.md), loaded on first use so that ``import fptfc_mj`` st
 
 import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+if not os.environ.get("MUJOCO_GL", "").strip():   # unset or empty: no backend chosen
+    os.environ["MUJOCO_GL"] = "egl"
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
 __version__ = "0.2.0"

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import errno
 import importlib
+import os
 import pkgutil
 import sys
 
@@ -65,9 +66,25 @@ class _Version(argparse.Action):
         parser.exit()
 
 
+def _gl_problem() -> str | None:
+    """Why MuJoCo would refuse ``MUJOCO_GL`` at import (its own check, as one line), or
+    None."""
+    value = os.environ.get("MUJOCO_GL", "")
+    known = ("egl", "osmesa", "glfw", "glx", "enable", "enabled", "on", "true", "1",
+             "disable", "disabled", "off", "false", "0")
+    if sys.platform != "linux" or value.lower().strip() in known:
+        return None
+    return (f"MUJOCO_GL: {value[:40]!r} is not a rendering backend MuJoCo knows (egl, "
+            "osmesa, glfw, glx, or disable); unset it to render with EGL")
+
+
 def main(argv: list[str] | None = None) -> int:
     found = _commands()
     args = _parser(found).parse_args(argv)
+    problem = _gl_problem()   # the environment is input too: before mujoco is imported
+    if problem is not None:
+        print(f"fptfc-mj: error: {problem}", file=sys.stderr)
+        return EXIT_USAGE
     try:
         return found[args.command].main(args)
     except (ScenarioError, OutputError) as exc:

@@ -202,6 +202,31 @@ def test_no_working_renderer_loses_only_the_mp4(tmp_path):
     assert "MUJOCO_GL=osmesa" in m["timing"]["video"]["failed"]
 
 
+@pytest.mark.parametrize("value", ["foo", "eg l", "vulkan"])
+def test_a_mujoco_gl_that_mujoco_refuses_is_one_line_exit_2(tmp_path, value, monkeypatch,
+                                                            capsys):
+    """MuJoCo raises at import for a MUJOCO_GL it does not know: the command says so in
+    one line before anything imports it (the environment is input too), exit 2."""
+    monkeypatch.setenv("MUJOCO_GL", value)
+    assert cli.main(["check", str(PAPER)]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"fptfc-mj: error: MUJOCO_GL: {value!r} is not a rendering backend MuJoCo knows "
+        "(egl, osmesa, glfw, glx, or disable); unset it to render with EGL"]
+    monkeypatch.setenv("MUJOCO_GL", " EGL ")   # MuJoCo's own reading: case and spaces
+    assert cli.main(["check", str(PAPER)]) == 0
+
+
+def test_an_empty_mujoco_gl_chooses_egl(tmp_path):
+    """MUJOCO_GL set but empty is no choice: the package selects EGL, as when it is unset
+    (MuJoCo would take GLFW, which needs a display)."""
+    env = dict(os.environ, MUJOCO_GL="")
+    env.pop("PYOPENGL_PLATFORM", None)
+    done = subprocess.run([sys.executable, "-c", "import os, fptfc_mj; "
+                           "print(os.environ['MUJOCO_GL'], os.environ['PYOPENGL_PLATFORM'])"],
+                          env=env, capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert done.stdout.split() == ["egl", "egl"], done.stderr
+
+
 def test_render_failure_in_process_keeps_every_other_output(tmp_path, monkeypatch, capsys,
                                                             restore_signals):
     from fptfc_mj.output import video

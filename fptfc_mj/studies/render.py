@@ -88,7 +88,10 @@ def render(sc: Scenario, dt: float, xml: str, arrays: dict, folder: Path, *,
 
 HINTS = {"egl": "; EGL needs a GPU driver or Mesa's EGL (libegl1, libegl-mesa0)",
          "osmesa": "; OSMesa needs Mesa's off-screen library (libosmesa6)",
-         "glfw": "; GLFW needs a display (DISPLAY or WAYLAND_DISPLAY)"}
+         "glfw": "; GLFW needs a display (DISPLAY or WAYLAND_DISPLAY)",
+         **dict.fromkeys(("disable", "disabled", "off", "false", "0"),
+                         "; that value turns MuJoCo's rendering off (--no-video skips the "
+                         "MP4)")}
 """What a ``MUJOCO_GL`` backend that made no GL context needs."""
 
 
@@ -104,7 +107,7 @@ def _failed(path: Path, exc: BaseException) -> dict:
     gl = isinstance(exc, GLUnavailable)
     cause = exc.__cause__ if gl and exc.__cause__ is not None else exc
     first = (str(cause).strip().splitlines() or [""])[0][:300]
-    hint = HINTS.get(os.environ.get("MUJOCO_GL", ""), "") if gl else ""
+    hint = HINTS.get(os.environ.get("MUJOCO_GL", "").lower().strip(), "") if gl else ""
     return {"frames": 0, "file": None,
             "failed": f"rendering failed ({type(cause).__name__}: {first}) with MUJOCO_GL="
                       f"{os.environ.get('MUJOCO_GL')}{hint}"}
