@@ -63,19 +63,31 @@ def load_scenario(source, overrides=()):
 def run_scenario(scenario, out, *, video: bool = True, figures: bool = True,
                  report: bool = True, plant: str = "mujoco", progress: bool = False,
                  source: str | None = None, overrides=()):
-    """Simulate ``scenario`` (a :class:`Scenario`, a path or a dict) and write the run folder
-    ``out`` exactly as ``fptfc-mj run`` does (trajectory.npz, model.xml, metrics.json,
-    manifest.json, the MP4, figures/, REPORT.md). Returns the runner's outcome (``folder``,
-    ``complete``, ``error``, ``metrics``, ``video``)."""
+    """Simulate ``scenario`` (a :class:`Scenario`, a path or a dict, with ``overrides``
+    applied to any of them) and write the run folder ``out`` (a path) exactly as ``fptfc-mj
+    run`` does (trajectory.npz, model.xml, metrics.json, manifest.json, the MP4, figures/,
+    REPORT.md). Returns the runner's outcome (``folder``, ``complete``, ``error``,
+    ``metrics``, ``video``). A wrong argument is a TypeError naming it, before anything
+    runs."""
     from pathlib import Path
 
+    from fptfc_mj.scenario import from_dict, to_dict
     from fptfc_mj.scenario.load import override_list
+    from fptfc_mj.sim import arguments
     from fptfc_mj.studies import runner
 
     overrides = override_list(overrides)
+    if not isinstance(out, (str, os.PathLike)):
+        raise TypeError(f"out must be a path (a str or os.PathLike), got "
+                        f"{type(out).__name__} {out!r}")
+    for name, value in (("video", video), ("figures", figures), ("report", report),
+                        ("progress", progress)):
+        arguments.flag(value, name)
     if not hasattr(scenario, "horizon"):
         source = source or (str(scenario) if not isinstance(scenario, dict) else None)
         scenario = load_scenario(scenario, overrides)
+    elif overrides:                     # recorded in the manifest: so applied here too
+        scenario = from_dict(to_dict(scenario), overrides)
     return runner.run(scenario, Path(out), video=video, figures=figures, report=report,
                       progress=progress, source=source, overrides=list(overrides), plant=plant)
 

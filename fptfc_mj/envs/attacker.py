@@ -58,6 +58,13 @@ class AttackerGame:
         self.sim = None
         self._frames = None
 
+    def k(self, what: str = "step") -> int:
+        """The index of the next control step; RuntimeError naming ``what`` before the first
+        reset."""
+        if self.sim is None:
+            raise RuntimeError(f"{what} before reset: call reset() first")
+        return self.sim.k
+
     def scenario_actions(self) -> np.ndarray:
         """(K, C) the scenario's own deterministic actuator attacks (sinusoid, bias, ramp)
         as channel actions, m/s^2: played back, they reproduce the scenario's run."""
@@ -99,9 +106,7 @@ class AttackerGame:
             RuntimeError: before the first :meth:`reset`.
             ValueError: a wrong action (:meth:`omega`), nothing stepped.
         """
-        if self.sim is None:
-            raise RuntimeError("step before reset: call reset() first")
-        k = self.sim.k
+        k = self.k()
         omega = self.omega(action, name=name)
         self.sim.prepare()
         self.sim.commit(omega=omega)
@@ -177,13 +182,13 @@ class AttackerEnv(gymnasium.Env):
         self._window = None
 
     def reset(self, *, seed: int | None = None, options=None):
+        if seed is None and not self._seeded:
+            seed = self.game.scenario.seed      # the first episode, and the generator's seed
         if seed is not None:
-            sp.seed(seed, "seed")
+            seed = sp.seed(seed, "seed")        # a Python int (Gymnasium refuses numpy's)
         super().reset(seed=seed)
         if seed is not None:
-            stage_seed, self._seeded = int(seed), True
-        elif not self._seeded:
-            stage_seed = self.game.scenario.seed
+            stage_seed, self._seeded = seed, True
         else:
             stage_seed = int(self.np_random.integers(SEED_MAX))
         obs = self.game.reset([stage_seed])
@@ -224,7 +229,8 @@ class AttackerEnv(gymnasium.Env):
     def scenario_action(self) -> np.ndarray:
         """(C,) the scenario's own attack at this step (the paper's sinusoid on paper.yaml),
         in the action space's units (normalised with ``normalize_actions``)."""
-        a = self.game.scenario_actions()[min(self.game.sim.k, self.game.K - 1)]
+        a = self.game.scenario_actions()[min(self.game.k("scenario_action"),
+                                                self.game.K - 1)]
         return a / np.where(self.channels.bound > 0, self.channels.bound, 1.0) \
             if self.game.normalize else a
 

@@ -30,9 +30,14 @@ def spec_of(space: spaces.Space, name: str = ""):
 
 
 def to_dm_env(env) -> dm_env.Environment:
-    """``env`` as a ``dm_env.Environment``: Gymnasium envs and PettingZoo parallel envs."""
+    """``env`` as a ``dm_env.Environment``: Gymnasium envs and PettingZoo parallel envs
+    (TypeError naming ``env`` for anything else)."""
     if hasattr(env, "possible_agents"):
         return _ParallelAdapter(env)
+    if not all(hasattr(env, a) for a in ("observation_space", "action_space", "reset",
+                                         "step")):
+        raise TypeError(f"env: expected a Gymnasium Env or a PettingZoo ParallelEnv, got "
+                        f"{type(env).__name__}")
     return _GymAdapter(env)
 
 

@@ -108,7 +108,9 @@ class FormationEnv(ParallelEnv):
 
     def reference_action(self, agent: str) -> np.ndarray:
         """The scenario controller's mu (2,) for ``agent`` at this step, m/s^2 (normalised
-        and clipped to [-1, 1] with ``normalize_actions``)."""
+        and clipped to [-1, 1] with ``normalize_actions``); RuntimeError where no step is
+        to come (before the first reset, after the episode ended)."""
+        self._check_running("reference_action")
         mu = self._prepared.mu[0, self._agent(agent, "agent")].copy()
         if self.normalize:
             return np.clip(mu / self.bound, -1.0, 1.0).astype(np.float32)
@@ -122,11 +124,14 @@ class FormationEnv(ParallelEnv):
         space = self.state_space
         return np.clip(np.nan_to_num(s, nan=0.0), space.low, space.high)
 
-    def step(self, actions):
+    def _check_running(self, what: str) -> None:
         if self._ended is not None:
-            raise RuntimeError("step before reset: call reset() first" if self._ended ==
-                               "reset" else f"step after the episode ended ({self._ended}): "
+            raise RuntimeError(f"{what} before reset: call reset() first" if self._ended ==
+                               "reset" else f"{what} after the episode ended ({self._ended}): "
                                "call reset()")
+
+    def step(self, actions):
+        self._check_running("step")
         if not isinstance(actions, dict):
             raise ValueError(f"actions: expected a mapping of agent names to actions, got "
                              f"{type(actions).__name__}")

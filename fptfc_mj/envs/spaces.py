@@ -32,7 +32,7 @@ from gymnasium import spaces
 from fptfc_mj.errors import ScenarioError
 from fptfc_mj.scenario import robot_numbers, signals
 from fptfc_mj.scenario.derived import derived
-from fptfc_mj.scenario.load import time_grid
+from fptfc_mj.scenario.load import override_list, time_grid
 from fptfc_mj.scenario.schema import AXES, Scenario
 
 STATE_BOUND = math.sqrt(np.finfo(np.float64).max)
@@ -216,13 +216,14 @@ def load(scenario, overrides=()) -> Scenario:
     """A scenario from a path, a mapping or a :class:`Scenario` (with ``overrides``)."""
     from fptfc_mj import scenario as sc_mod
 
+    overrides = override_list(overrides)              # one string is refused, not split
     if isinstance(scenario, Scenario):
         if overrides:
-            return sc_mod.from_dict(sc_mod.to_dict(scenario), list(overrides))
+            return sc_mod.from_dict(sc_mod.to_dict(scenario), overrides)
         return scenario
     if isinstance(scenario, (str, Path)):
-        return sc_mod.load(scenario, list(overrides))
-    return sc_mod.from_dict(scenario, list(overrides))
+        return sc_mod.load(scenario, overrides)
+    return sc_mod.from_dict(scenario, overrides)
 
 
 @dataclass(frozen=True)

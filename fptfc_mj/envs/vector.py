@@ -50,6 +50,8 @@ class AttackerVectorEnv(VectorEnv):
         self._last = None
 
     def reset(self, *, seed: int | list[int] | None = None, options=None):
+        if seed is None and not self._seeded:
+            seed = self.game.scenario.seed      # the first episode, and the generator's seed
         if isinstance(seed, (list, tuple)):
             if len(seed) != self.num_envs:
                 raise ValueError(f"seed: expected {self.num_envs} seeds (one per "
@@ -58,11 +60,11 @@ class AttackerVectorEnv(VectorEnv):
         elif seed is not None:
             seeds = [sp.seed(seed, "seed") + b for b in range(self.num_envs)]
             sp.seed(seeds[-1], f"seed + {self.num_envs - 1}")
-        super().reset(seed=seed if isinstance(seed, int) else None)
+        super().reset(seed=seeds[0] if seed is not None else None)   # a Python int
+        if isinstance(seed, (list, tuple)):
+            self.np_random = np.random.default_rng(seeds)     # later episodes: from all
         if seed is not None:
             self._seeded = True
-        elif not self._seeded:
-            seeds = [self.game.scenario.seed + b for b in range(self.num_envs)]
         else:
             seeds = [int(s) for s in self.np_random.integers(SEED_MAX, size=self.num_envs)]
         obs = self.game.reset(seeds)
@@ -73,7 +75,7 @@ class AttackerVectorEnv(VectorEnv):
 
     def scenario_action(self) -> np.ndarray:
         """(B, C) the scenario's own attack at this step, for every variant."""
-        k = min(self.game.sim.k, self.game.K - 1)
+        k = min(self.game.k("scenario_action"), self.game.K - 1)
         a = self.game.scenario_actions()[k]
         if self.game.normalize:
             bound = self.channels.bound
@@ -96,8 +98,7 @@ class AttackerVectorEnv(VectorEnv):
 
     def step(self, actions):
         B = self.num_envs
-        if self.game.sim is None:
-            raise RuntimeError("step before reset: call reset() first")
+        self.game.k()                           # RuntimeError before the first reset
         if self._reset_next:
             obs, info = self.reset()
             zeros = np.zeros(B, bool)

@@ -39,6 +39,14 @@ def flag(value, name: str) -> bool:
     return bool(value)
 
 
+def callback(value, name: str):
+    """``value`` if it is None or callable (a ``progress`` or ``stop_flag``)."""
+    if value is not None and not callable(value):
+        raise TypeError(f"{name} must be a function or None, got {type(value).__name__} "
+                        f"{value!r}")
+    return value
+
+
 def seed(value) -> int | None:
     """A ``reset(seed=...)``: None, or an integer the scenario's ``seed`` key takes."""
     return None if value is None else integer(value, "seed", low=0, high=SEED_MAX)
@@ -70,12 +78,17 @@ def scenarios(value, batch) -> list[Scenario]:
 
 
 def array(value, name: str, shape: tuple[int, ...], axes: str) -> np.ndarray:
-    """``value`` as a float array of exactly ``shape`` (``axes`` names them)."""
+    """``value`` as a float array of exactly ``shape`` (``axes`` names them): real numbers
+    only (booleans, complex numbers, strings and None are refused, not converted)."""
     try:
-        out = np.asarray(value, float)
+        raw = np.asarray(value)
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name} must be a float array of shape {shape} ({axes}): {exc}") \
             from None
+    if raw.dtype.kind not in "iuf":
+        raise TypeError(f"{name} must be a float array of shape {shape} ({axes}), got an "
+                        f"array of {raw.dtype} ({type(value).__name__})")
+    out = raw.astype(float)
     if out.shape != shape:
         raise ValueError(f"{name} must have shape {shape} ({axes}), got {out.shape}")
     return out

@@ -468,6 +468,8 @@ class Simulation:
         big one: :func:`fptfc_mj.stage.chunk_for`), well under a second apart (no signal
         handler runs inside a compiled call anyway).
         """
+        progress = arguments.callback(progress, "progress")
+        stop_flag = arguments.callback(stop_flag, "stop_flag")
         if self.k:
             self.reset()
         self._warm_up()
