@@ -33,6 +33,20 @@ def _flat(obs) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- overrides
+def test_a_dict_may_hold_numpy_numbers(paper):
+    # "seed: expected an integer, got int64 np.int64(3)"; float32 was "not a number" too
+    from fptfc_mj.scenario import to_dict
+
+    data = to_dict(paper)
+    data.update(seed=np.int64(3), horizon=np.float32(0.5))
+    sc = fptfc_mj.load_scenario(data)
+    assert (type(sc.seed), sc.seed, type(sc.horizon), sc.horizon) == (int, 3, float, 0.5)
+    for key, bad in (("seed", np.bool_(True)), ("seed", np.float64(3.0)),
+                     ("horizon", np.complex128(1)), ("horizon", np.float32("nan"))):
+        with pytest.raises(fptfc_mj.ScenarioError, match=rf"^{key}: expected an? "):
+            fptfc_mj.load_scenario({**data, key: bad})
+
+
 @pytest.mark.parametrize("make", [envs.AttackerEnv, envs.FormationEnv,
                                   lambda s, overrides: envs.AttackerVectorEnv(
                                       s, overrides=overrides, num_envs=2)])
@@ -118,6 +132,17 @@ def test_what_needs_a_step_to_come_says_reset_first():
     with pytest.raises(RuntimeError, match=r"^reference_action after the episode ended "
                                            r"\(truncated at the horizon\): call reset\(\)$"):
         formation.reference_action("follower_4")
+
+
+def test_a_formation_that_diverges_says_why_in_every_agents_info():
+    # terminations were True with empty infos: the message was only in env.sim.errors
+    env = envs.FormationEnv(PAPER, overrides=SHORT)
+    env.reset(seed=0)
+    _, rewards, terms, truncs, infos = env.step({"follower_4": np.full(2, 1e200)})
+    assert all(terms.values()) and not any(truncs.values()) and not env.agents
+    assert set(infos) == set(env.possible_agents)
+    assert all(i["error"].startswith("diverged at t = 0.0000 s: control input of follower_4")
+               for i in infos.values())
 
 
 def test_to_dm_env_names_what_is_not_an_env():

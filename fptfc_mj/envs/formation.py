@@ -39,7 +39,8 @@ class FormationEnv(ParallelEnv):
     (m/s^2; default the scenario's ``controller.limit``), values beyond it clipped.
     ``state()``: every robot's true position and velocity state and t, flattened
     (``state_space``). The scenario's attacks apply as written.
-    The episode ends at the horizon (truncations) or on divergence (terminations); the last
+    The episode ends at the horizon (truncations) or on divergence (terminations, each
+    agent's info ``error`` saying what diverged); the last
     observation then repeats the one of the last step (nothing is sensed past it); a step
     after that, or before the first reset, is a RuntimeError.
     """
@@ -154,7 +155,7 @@ class FormationEnv(ParallelEnv):
         terminations = {a: diverged for a in self.agents}
         truncations = {a: end and not diverged for a in self.agents}
         obs = self._obs
-        infos = {a: {} for a in self.agents}
+        infos = {a: ({"error": self.sim.errors[0]} if diverged else {}) for a in self.agents}
         if diverged or end:
             self.agents = []
             self._ended = "terminated: diverged" if diverged else "truncated at the horizon"

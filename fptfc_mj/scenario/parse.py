@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import re
 import types
 import typing
@@ -79,15 +80,16 @@ def convert(tp: Any, value: Any, path: str, meta: dict | None = None) -> Any:
         if not isinstance(value, bool):
             raise ScenarioError(path, f"expected true or false, got {_kind(value)}")
         return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
+    if tp is int:  # numbers.Integral: numpy's integers too (a dict built in Python)
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
             raise ScenarioError(path, f"expected an integer, got {_kind(value)}")
+        value = int(value)
         _check_range(value, path, meta)
         return value
     if tp is float:
         if isinstance(value, str) and _YAML11_FLOAT.match(value.strip()):
             value = float(value)  # PyYAML reads 1.0e4 (no exponent sign) as a string
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
             raise ScenarioError(path, f"expected a number, got {_kind(value)}")
         try:
             value = float(value)
