@@ -88,7 +88,7 @@ def array(value, name: str, shape: tuple[int, ...], axes: str) -> np.ndarray:
     if raw.dtype.kind not in "iuf":
         raise TypeError(f"{name} must be a float array of shape {shape} ({axes}), got an "
                         f"array of {raw.dtype} ({type(value).__name__})")
-    out = raw.astype(float)
+    out = raw.astype(float, copy=False)
     if out.shape != shape:
         raise ValueError(f"{name} must have shape {shape} ({axes}), got {out.shape}")
     return out
