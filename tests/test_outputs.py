@@ -239,6 +239,22 @@ def test_another_commands_output_nested_in_a_folder_outlives_its_replacement(
     assert snapshot(other) == kept
 
 
+def test_a_nested_output_that_cannot_be_carried_is_kept_and_named(tmp_path):
+    """Where the new folder already has the nested output's name (a race), the replaced
+    folder is kept under a name no clean-up removes, and the error names it."""
+    old, dest = tmp_path / ".out.old-1-ab", tmp_path / "out"
+    for folder in (old / "validation", dest / "validation"):
+        folder.mkdir(parents=True)
+        files.write_marker(folder, "validation")
+    (old / "validation" / "ladder.csv").write_text("kept")
+    with pytest.raises(OutputError, match=r"could not keep 'validation' in .*the replaced "
+                                          r"folder, with it, is '.*/out\.replaced-[0-9a-f]{8}'"):
+        files._carry(old, dest, ["validation"])
+    (kept,) = tmp_path.glob("out.replaced-*")
+    assert (kept / "validation" / "ladder.csv").read_text() == "kept" and not old.exists()
+    assert files.remove_leftovers(dest) == [] and kept.exists()
+
+
 def _publisher(args):
     dest, tag, rounds = args
     for i in range(rounds):

@@ -244,14 +244,21 @@ class _Look:
     foreign: str | None
     marker: dict
     empty: bool
-    inode: int
+    identity: tuple[int, int, int]
+
+
+def _identity(st: os.stat_result) -> tuple[int, int, int]:
+    """A folder's identity: its inode, and its change time, since a folder removed and
+    another made in its place may get the same inode (renaming one into place sets its
+    change time)."""
+    return st.st_dev, st.st_ino, st.st_ctime_ns
 
 
 def _look(folder: Path) -> _Look | None:
     """What ``folder`` holds (None when it does not exist), read again whenever another
     writer moved it aside or swapped its own folder in while it was being read (a
-    published folder never changes in place, so an unchanged inode before and after the
-    reading means one folder was read)."""
+    published folder never changes in place, so an unchanged :func:`_identity` before and
+    after the reading means one folder was read)."""
     folder = Path(folder)
     for _ in range(PUBLISH_TRIES):
         try:
@@ -259,7 +266,7 @@ def _look(folder: Path) -> _Look | None:
         except FileNotFoundError:
             return None
         if stat.S_ISLNK(before.st_mode) or not stat.S_ISDIR(before.st_mode):
-            return _Look(False, folder.name, {}, False, before.st_ino)
+            return _Look(False, folder.name, {}, False, _identity(before))
         try:
             empty = not os.listdir(folder)
             foreign = foreign_entry(folder)
@@ -267,8 +274,8 @@ def _look(folder: Path) -> _Look | None:
             after = os.stat(folder, follow_symlinks=False)
         except FileNotFoundError:
             continue        # moved aside while being read: look again
-        if after.st_ino == before.st_ino:
-            return _Look(True, foreign, marker, empty, before.st_ino)
+        if _identity(after) == _identity(before):
+            return _Look(True, foreign, marker, empty, _identity(before))
     raise OutputError(f"output folder {str(folder)!r} kept changing while it was read "
                       "(other writers replacing it); try again")
 
@@ -361,20 +368,19 @@ def publish(staging: Path, destination: Path, *, complete: bool, kind: str | Non
     for _ in range(PUBLISH_TRIES):
         old = destination.with_name(f".{destination.name}.old-{os.getpid()}-"
                                     f"{secrets.token_hex(4)}")
-        moved, nested = False, []
+        moved = False
         look = _look(destination)
         if look is not None:
             if look.foreign is not None:
                 raise OutputError(f"output folder {str(destination)!r} now "
                                   f"{_holds(look.foreign)}; nothing was published")
-            nested = nested_outputs(destination)
-            for name in nested:
+            for name in nested_outputs(destination):   # a first look: refused before
                 if os.path.lexists(staging / name):
                     raise OutputError(f"output folder {str(destination)!r} holds {name!r}, "
                                       "another fptfc-mj output, where this command writes its "
                                       "own; nothing was published: move it and run again")
             try:
-                if os.stat(destination, follow_symlinks=False).st_ino != look.inode:
+                if _identity(os.stat(destination, follow_symlinks=False)) != look.identity:
                     continue    # another writer swapped it since: look again
                 os.replace(destination, old)
                 moved = True
@@ -388,8 +394,8 @@ def publish(staging: Path, destination: Path, *, complete: bool, kind: str | Non
             if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST):
                 raise
             continue    # another writer renamed its folder in between: move it aside, retry
-        if moved:
-            _carry(old, destination, nested)
+        if moved:   # the folder replaced is this writer's alone now: read it exactly
+            _carry(old, destination, nested_outputs(old))
             shutil.rmtree(old, ignore_errors=True)
         break
     else:
@@ -406,7 +412,11 @@ def nested_outputs(folder: Path) -> list[str]:
     not one: it was drawn from the outputs being replaced, and goes with them."""
     own = {str(x) for x in read_marker(folder).get("files", [])}
     out = []
-    for name in sorted(os.listdir(folder)):
+    try:
+        names = sorted(os.listdir(folder))
+    except FileNotFoundError:   # moved aside by another writer meanwhile
+        return out
+    for name in names:
         full = folder / name
         if name + "/" in own or full.is_symlink() or not full.is_dir():
             continue
@@ -418,14 +428,23 @@ def nested_outputs(folder: Path) -> list[str]:
 
 def _carry(old: Path, destination: Path, names: list[str]) -> None:
     """Move the nested outputs ``names`` from the replaced folder (moved aside to ``old``)
-    into its replacement; OutputError, with ``old`` kept, if one cannot be moved."""
+    into its replacement; OutputError if one cannot be moved, the replaced folder kept
+    under a name no clean-up removes (:func:`remove_leftovers` takes ``old``'s)."""
     for name in names:
         try:
+            if os.path.lexists(destination / name):   # written meanwhile: never replaced
+                raise FileExistsError(errno.EEXIST, "the new folder has one")
             os.replace(old / name, destination / name)
         except OSError as exc:
+            kept = destination.with_name(f"{destination.name}.replaced-"
+                                         f"{secrets.token_hex(4)}")
+            try:
+                os.replace(old, kept)
+            except OSError:
+                kept = old
             raise OutputError(f"could not keep {name!r} in {str(destination)!r} "
                               f"({exc.strerror or exc}); the replaced folder, with it, is "
-                              f"{str(old)!r}") from None
+                              f"{str(kept)!r}") from None
 
 
 def remove_leftovers(destination: Path) -> list[Path]:
