@@ -173,7 +173,7 @@ def read_study(path, what: str, top: tuple[str, ...], folder: str) -> tuple[dict
     mapping of the ``top`` keys, ``name`` is not one folder name (it names a folder under
     ``folder``), ``base`` (relative to the file, or a shipped scenario's name such as
     ``paper``, as ``fptfc-mj run`` takes them: :func:`fptfc_mj.paths.scenario_file`) is
-    not a scenario file."""
+    not a scenario file (a sweep or tune file is not one)."""
     from pathlib import Path
 
     from fptfc_mj import paths
@@ -198,8 +198,12 @@ def read_study(path, what: str, top: tuple[str, ...], folder: str) -> tuple[dict
         if not base_path.exists() and paths.NAME.fullmatch(given):
             base_path = paths.scenario_file(given)      # a shipped scenario, by name
         base = read_file(base_path, "scenario")
-    except ScenarioError as exc:
-        raise ScenarioError("base", exc.message) from None
+    except ScenarioError as exc:       # the key inside the base, and which file it is
+        raise ScenarioError("base", f"{exc.message} ({exc.path} in {str(base_path)!r})"
+                            if exc.path else exc.message) from None
     if not isinstance(base, dict):
         raise ScenarioError("base", f"{str(base_path)!r} is not a scenario (a mapping of keys)")
+    if "base" in base:                  # no scenario key: a sweep's or a tune's file
+        raise ScenarioError("base", f"{str(base_path)!r} is a sweep or tune file (it has a "
+                            "base), not a scenario; give the scenario it names")
     return raw, name, base_path, base

@@ -12,7 +12,7 @@ import numpy as np
 
 from fptfc_mj.output import files
 from fptfc_mj.scenario.yamlio import read_yaml
-from fptfc_mj.studies.tune.search import best
+from fptfc_mj.studies.tune.search import best, rank
 from fptfc_mj.studies.tune.spec import Tune
 from fptfc_mj.studies.tune.study import completed, kind
 
@@ -152,8 +152,11 @@ def summary_text(tune: Tune, trials: list, imp: dict | None, note: str) -> str:
     lines = [f"# Tune `{tune.name}`", "",
              f"Base scenario `{tune.base_path.name}`"
              + (f" with {', '.join(f'`{s}`' for s in tune.fixed)}" if tune.fixed else "")
-             + f"; sampler {kind(tune)}, seed {tune.seed}, {len(trials)} of {tune.trials} "
-             f"trials in batches of {tune.batch}. {note}", "", "## Space", "",
+             + f"; sampler {kind(tune)}, seed {tune.seed}, "
+             + (f"{len(trials)} of {tune.trials} trials" if len(trials) <= tune.trials else
+                f"{len(trials)} trials (the file asks for {tune.trials}: a lowered `trials` "
+                "keeps every trial the study has)")
+             + f" in batches of {tune.batch}. {note}", "", "## Space", "",
              "| key | distribution |", "|---|---|"]
     for k in tune.space:
         if k.choices is not None:
@@ -172,9 +175,12 @@ def summary_text(tune: Tune, trials: list, imp: dict | None, note: str) -> str:
     feasible = [t for t in trials if t.user_attrs.get("feasible")]
     status = ("feasible" if u.get("feasible") else
               "no trial is feasible; this one has the smallest searched value")
+    if not ran(top):
+        status = f"every trial failed; this one: {u.get('error')}"
     lines += ["## Best trial", "",
               f"Trial {u['index']} ({status}): `{tune.objective}` = "
-              f"{_num(u.get('objective'))}. Written as `best.yaml`.", "",
+              f"{_num(u.get('objective'))}."
+              + (" Written as `best.yaml`." if ran(top) else " No `best.yaml`."), "",
               "| key | value |", "|---|---|"]
     lines += [f"| `{k}` | `{_text(u['params'].get(k))}` |" for k in tune.keys]
     lines += ["", "| constraint | best trial | trials meeting it | closest any trial came |",
@@ -204,8 +210,7 @@ def summary_text(tune: Tune, trials: list, imp: dict | None, note: str) -> str:
                   "| key | importance |", "|---|---|"]
         lines += [f"| `{k}` | {v:.3f} |" for k, v in imp.items()]
         lines.append("")
-    ranked = sorted(trials, key=lambda t: (not t.user_attrs.get("feasible"), t.value,
-                                           t.user_attrs["index"]))[:10]
+    ranked = sorted(trials, key=rank)[:10]
     head = ["trial", "feasible", "objective"] + list(tune.keys)
     lines += ["## Ten best trials", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for t in ranked:
@@ -218,13 +223,22 @@ def summary_text(tune: Tune, trials: list, imp: dict | None, note: str) -> str:
     return "\n".join(lines)
 
 
+def ran(trial) -> bool:
+    """Whether a trial was simulated (ok or diverged): one that failed may be an invalid
+    scenario (a searched horizon that is no whole number of steps), with no best.yaml."""
+    return trial is not None and trial.user_attrs["status"] != "failed"
+
+
 def write_all(out: Path, tune: Tune, study, trials: list, note: str) -> None:
-    """Every file of :data:`FILES` (best.yaml only once a trial has finished)."""
+    """Every file of :data:`FILES` (best.yaml only once a trial has run; an earlier one is
+    removed until then: a study rebuilt from fewer trials or started again)."""
     out = Path(out)
     write_csv(out / "trials.csv", tune, trials)
     top = best(trials)
-    if top is not None:
+    if ran(top):
         files.write_text(out / "best.yaml", best_scenario_text(tune, top))
+    else:
+        (out / "best.yaml").unlink(missing_ok=True)
     imp = importances(study, tune)
     write_plots(out, tune, trials, imp)
     files.write_text(out / "tune.md", summary_text(tune, trials, imp, note))

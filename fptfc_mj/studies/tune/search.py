@@ -126,10 +126,17 @@ def _plain(x):
 
 
 def best(trials: list):
-    """The feasible trial with the smallest value, else the trial with the smallest value
-    (ties: the earlier trial)."""
+    """The feasible trial with the smallest value, else the one of those that ran to the end
+    (status ok), else of those that ran (diverged), else of all (failed: an invalid scenario,
+    an error); ties: the earlier trial. A failed trial's value can be below an ok one's (an
+    objective beyond ``penalty``), and it is best only where no trial ran."""
     if not trials:
         return None
-    feasible = [t for t in trials if t.user_attrs.get("feasible")]
-    pool = feasible or trials
-    return min(pool, key=lambda t: (t.value, t.user_attrs["index"]))
+    return min(trials, key=rank)
+
+
+def rank(trial) -> tuple:
+    """The order of :func:`best`: feasible, ok, diverged, failed; then the value and index."""
+    u = trial.user_attrs
+    return (not u.get("feasible"), u.get("status") != "ok", u.get("status") == "failed",
+            trial.value, u["index"])

@@ -157,10 +157,18 @@ class Tune:
 
     def fingerprint(self) -> str:
         """What a resumed study must share with the tune file (not ``trials``)."""
-        return _hash({"base": self.base, "set": self.fixed, "space": [vars(k) for k in
-                      self.space], "objective": [self.objective, self.sign],
-                      "constraints": [vars(c) for c in self.constraints], "batch": self.batch,
-                      "seed": self.seed, "sampler": self.sampler, "penalty": self.penalty})
+        return _hash(self._shared())
+
+    def fingerprints(self) -> dict[str, str]:
+        """:meth:`fingerprint` part by part (a top-level key of the tune file, ``base``: the
+        base scenario's content): a refused resume names the parts that changed."""
+        return {key: _hash(value) for key, value in self._shared().items()}
+
+    def _shared(self) -> dict[str, Any]:
+        return {"base": self.base, "set": self.fixed, "space": [vars(k) for k in self.space],
+                "objective": [self.objective, self.sign],
+                "constraints": [vars(c) for c in self.constraints], "batch": self.batch,
+                "seed": self.seed, "sampler": self.sampler, "penalty": self.penalty}
 
 
 def load(path: str | Path) -> Tune:

@@ -101,10 +101,7 @@ def open_study(tune: Tune, out: Path, say=None):
         raise ScenarioError("", f"{out} holds the study {names[0]!r}, not {tune.name!r}; give "
                             "another --out")
     if loaded.studies:
-        mark = loaded.studies[0].user_attrs.get("fingerprint")
-        if mark is not None and mark != tune.fingerprint():
-            raise ScenarioError("", f"{out} holds the study of a different tune file (only "
-                                "'trials' may change between runs); give another --out")
+        _check_same(tune, out, loaded.studies[0].user_attrs)
     keep = whole_batches(loaded.trials, tune)
     note = ""
     if loaded.damaged or len(keep) != len(loaded.trials):
@@ -115,9 +112,29 @@ def open_study(tune: Tune, out: Path, say=None):
         (say or (lambda text: print(text, file=sys.stderr)))(note)
     study = optuna.create_study(study_name=tune.name, storage=journal.storage(path),
                                 direction="minimize", load_if_exists=True)
-    if study.user_attrs.get("fingerprint") is None:
-        study.set_user_attr("fingerprint", tune.fingerprint())
+    for key, value in (("fingerprint", tune.fingerprint()),
+                       ("fingerprints", tune.fingerprints())):
+        if study.user_attrs.get(key) is None:
+            study.set_user_attr(key, value)
     return study, note
+
+
+def _check_same(tune: Tune, out: Path, attrs: dict) -> None:
+    """ScenarioError, naming the keys that changed, when the study (its user attributes
+    ``attrs``) was made from a tune file that differs from ``tune`` in more than ``trials``
+    (a study of an earlier version holds the whole fingerprint only: no key named)."""
+    mark = attrs.get("fingerprint")
+    if mark is None or mark == tune.fingerprint():
+        return
+    parts = attrs.get("fingerprints")
+    changed = [k for k, v in tune.fingerprints().items()
+               if parts.get(k) != v] if isinstance(parts, dict) else []
+    what = ", ".join("base (the base scenario's content)" if k == "base" else k
+                     for k in changed)
+    raise ScenarioError(changed[0] if changed else "",
+                        (f"{out} holds this tune's study made with another {what}" if changed
+                         else f"{out} holds the study of a different tune file")
+                        + " (only 'trials' may change between runs); give another --out")
 
 
 def _note(tune: Tune, loaded: journal.Loaded, keep: list) -> str:
