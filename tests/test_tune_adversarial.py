@@ -136,3 +136,26 @@ def test_a_study_file_as_the_base_is_named_as_one(tmp_path, capsys, restore_sign
     assert len(err.splitlines()) == 1, err
     assert "error: base: " in err and "is a sweep or tune file" in err, err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("damage", ["deleted", "emptied"])
+def test_a_lost_study_beside_its_trials_csv_is_refused(tmp_path, capsys, restore_signals,
+                                                       damage):
+    # it started the search again, silently, and replaced trials.csv (a Ctrl-C on the way:
+    # with fewer trials than it held)
+    path = _file(tmp_path)
+    out = tmp_path / "out"
+    assert _tune(path, out) == 0
+    journal = out / tuning.journal.JOURNAL
+    if damage == "deleted":
+        journal.unlink()
+    else:
+        journal.write_bytes(b"")
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    capsys.readouterr()
+    assert _tune(path, out) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "holds trials.csv (2 rows) but not their study" in err
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+    (out / "trials.csv").unlink()                     # moved away: the search starts again
+    assert _tune(path, out) == 0 and len((out / "trials.csv").read_text().splitlines()) == 3

@@ -37,6 +37,7 @@ def main(args) -> int:
     writer = folder.Writer(out, "tune")
     writer.check()
     folder.refuse_links(out, [f for f in tuning.OUTPUT_FILES if f != tuning.journal.OPTUNA_LOCK])
+    tuning.report.check_study_kept(out)
     tuning.check_metrics(tune, tuning.probe(tune))      # a three-step run of the base
     common.check_cluster(args)           # a bounded wait, before anything is written
     # absent, empty or a tune folder the project wrote (OutputError, exit 2, otherwise);

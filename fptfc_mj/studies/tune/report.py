@@ -32,6 +32,30 @@ def _num(value) -> str:
     return f"{value:.4g}" if isinstance(value, float) else _text(value)
 
 
+def check_study_kept(out: Path) -> None:
+    """OutputError when ``out`` holds trials.csv with trials but no study (``study.journal``
+    missing or empty): the search would start again and replace the only record of them."""
+    from fptfc_mj.errors import OutputError
+    from fptfc_mj.studies.tune.journal import JOURNAL
+
+    out = Path(out)
+    try:
+        if (out / JOURNAL).stat().st_size > 0:
+            return
+    except FileNotFoundError:
+        pass
+    try:
+        with open(out / "trials.csv", encoding="utf-8", errors="replace") as f:
+            rows = sum(1 for _ in f) - 1
+    except (FileNotFoundError, IsADirectoryError):
+        return
+    if rows > 0:
+        raise OutputError(f"{str(out)!r} holds trials.csv ({rows} rows) but not their study "
+                          f"({JOURNAL} is missing or empty), which a rerun resumes: the search "
+                          "would start again and replace trials.csv; move it away to start "
+                          "again, or give another --out")
+
+
 def write_csv(path: Path, tune: Tune, trials: list) -> None:
     """One row per complete trial: index, status, value, feasibility, the objective, the
     parameters, each constraint's violation, then every metric (sorted)."""
