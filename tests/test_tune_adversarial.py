@@ -9,6 +9,7 @@ import optuna
 import pytest
 
 from fptfc_mj import cli, paths
+from fptfc_mj.errors import ScenarioError
 from fptfc_mj.studies import tune as tuning
 
 TEXT = """name: adv
@@ -159,3 +160,12 @@ def test_a_lost_study_beside_its_trials_csv_is_refused(tmp_path, capsys, restore
     assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
     (out / "trials.csv").unlink()                     # moved away: the search starts again
     assert _tune(path, out) == 0 and len((out / "trials.csv").read_text().splitlines()) == 3
+
+
+@pytest.mark.parametrize("item", ["horizon", "a..b=1"])
+def test_a_malformed_set_item_names_set_not_the_option(tmp_path, item):
+    path = _file(tmp_path)
+    path.write_text(path.read_text().replace("set: [horizon=0.05, ", f"set: [{item}, "))
+    with pytest.raises(ScenarioError) as exc:
+        tuning.load(path)
+    assert exc.value.path == "set", exc.value

@@ -202,8 +202,9 @@ def load(path: str | Path) -> Tune:
                 sampler=sampler, penalty=float(penalty))
     try:
         from_dict(tune.scenario_data({}))
-    except ScenarioError as exc:
-        raise ScenarioError(exc.path, f"{exc.message} (the base scenario with set)") from None
+    except ScenarioError as exc:          # a malformed item names the file's set, not --set
+        raise ScenarioError("set" if exc.path == "--set" else exc.path,
+                            f"{exc.message} (the base scenario with set)") from None
     for k in space:                          # each range end and each choice must be valid
         points = ([k.low, k.high] if k.choices is None else list(k.choices))
         for p in points:
