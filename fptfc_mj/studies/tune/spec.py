@@ -157,10 +157,18 @@ class Tune:
 
     def fingerprint(self) -> str:
         """What a resumed study must share with the tune file (not ``trials``)."""
-        return _hash({"base": self.base, "set": self.fixed, "space": [vars(k) for k in
-                      self.space], "objective": [self.objective, self.sign],
-                      "constraints": [vars(c) for c in self.constraints], "batch": self.batch,
-                      "seed": self.seed, "sampler": self.sampler, "penalty": self.penalty})
+        return _hash(self._shared())
+
+    def fingerprints(self) -> dict[str, str]:
+        """:meth:`fingerprint` part by part (a top-level key of the tune file, ``base``: the
+        base scenario's content): a refused resume names the parts that changed."""
+        return {key: _hash(value) for key, value in self._shared().items()}
+
+    def _shared(self) -> dict[str, Any]:
+        return {"base": self.base, "set": self.fixed, "space": [vars(k) for k in self.space],
+                "objective": [self.objective, self.sign],
+                "constraints": [vars(c) for c in self.constraints], "batch": self.batch,
+                "seed": self.seed, "sampler": self.sampler, "penalty": self.penalty}
 
 
 def load(path: str | Path) -> Tune:
@@ -194,8 +202,9 @@ def load(path: str | Path) -> Tune:
                 sampler=sampler, penalty=float(penalty))
     try:
         from_dict(tune.scenario_data({}))
-    except ScenarioError as exc:
-        raise ScenarioError(exc.path, f"{exc.message} (the base scenario with set)") from None
+    except ScenarioError as exc:          # a malformed item names the file's set, not --set
+        raise ScenarioError("set" if exc.path == "--set" else exc.path,
+                            f"{exc.message} (the base scenario with set)") from None
     for k in space:                          # each range end and each choice must be valid
         points = ([k.low, k.high] if k.choices is None else list(k.choices))
         for p in points:
