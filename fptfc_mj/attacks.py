@@ -72,9 +72,12 @@ class Injection:
             followers for broadcasts), one per attacked robot.
         dt: control step, s (t_k = k dt).
         seed: seed of the random kinds (a SeedSequence entropy).
+        steps: the run's control steps: a bernoulli period, a delay or a replay's recording
+            longer than the run is counted as the run's length (the same draws, states and
+            slots within it; nothing is buffered for steps that never come).
     """
 
-    def __init__(self, spec: Attack, rows: np.ndarray, dt: float, seed):
+    def __init__(self, spec: Attack, rows: np.ndarray, dt: float, seed, *, steps: int):
         self.spec = spec
         self.rows = np.asarray(rows, int)
         self.cols = np.array([AXES.index(a) for a in spec.axes], int)
@@ -86,11 +89,12 @@ class Injection:
             from fptfc_mj import registry
 
             self.plugin = registry.attacks.make(spec.kind, spec, self.rows, dt, self.rng)
-        self.period = max(1, int(round(spec.period / dt))) if spec.period > 0 else 1
-        self.delay_steps = int(round(spec.delay / dt))
+        self.period = max(1, int(round(min(spec.period / dt, steps))))
+        self.delay_steps = int(round(min(spec.delay / dt, steps)))
         self.code = {"replay": REPLAY, "delay": DELAY, "drop": DROP}.get(spec.kind, ADD)
         shape = (self.rows.size, self.cols.size)
-        self.tape = np.zeros((_taped_steps(spec, dt) if self.code == REPLAY else 0,) + shape)
+        self.tape = np.zeros((_taped_steps(spec, dt, steps) if self.code == REPLAY else 0,)
+                             + shape)
         self.on = False
         self.k_start = None
         self._taped = 0
@@ -175,11 +179,11 @@ class Injection:
         return value
 
 
-def _taped_steps(spec: Attack, dt: float) -> int:
-    """The control steps of a replay's recording window."""
+def _taped_steps(spec: Attack, dt: float, steps: int) -> int:
+    """The control steps of a replay's recording window (of the run's ``steps``)."""
     if spec.record_start is None or spec.record_stop is None:
         return 0
-    t = np.arange(int(np.ceil(spec.record_stop / dt)) + 2) * dt
+    t = np.arange(int(min(np.ceil(spec.record_stop / dt) + 2, steps))) * dt
     return int(((spec.record_start <= t) & (t < spec.record_stop)).sum())
 
 
@@ -200,7 +204,8 @@ def schedule(scenarios: Sequence, target: str, dt: float) -> list[list[Injection
                 rows = [followers.index(n) for n in attack.robots]
             else:
                 rows = [n - 1 for n in attack.robots]
-            inj.append(Injection(attack, np.array(rows), dt, _seed(sc, i, attack)))
+            inj.append(Injection(attack, np.array(rows), dt, _seed(sc, i, attack),
+                                 steps=derived(sc).K))
         out.append(inj)
     return out
 

@@ -341,11 +341,14 @@ def _packet_loss(k, bus, view):
 
 
 def delay_steps(sc: Scenario) -> int:
-    """realism.delay.latency in control steps (cross_check made it a whole number)."""
+    """realism.delay.latency in control steps (cross_check made it a whole number), at most
+    the run's: a longer delay delivers the first broadcast throughout, as that many does, and
+    the states are buffered per step."""
     d = sc.realism.delay
     if d is None:
         return 0
-    return int(round(d.latency / derived(sc).dt))
+    facts = derived(sc)
+    return min(int(round(d.latency / facts.dt)), facts.K)
 
 
 def channel_chain(variants) -> list:

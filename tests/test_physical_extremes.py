@@ -1,0 +1,47 @@
+"""Physically extreme and degenerate scenario values: refused naming the key, stopped as a
+divergence naming what diverged, or run with ``check`` warning about the precondition that
+fails; never a traceback, a MuJoCo crash or a hang."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fptfc_mj import paths
+from fptfc_mj.sim.core import Simulation
+from tests.conftest import paper_with
+
+SWARM = paths.SCENARIOS / "swarm_100.yaml"
+
+
+def test_a_bernoulli_period_beyond_the_run_draws_once():
+    """period 1e300 s is in range (>= 0): one draw for the whole window (was an OverflowError
+    from an integer too large for the step arithmetic, and a traceback from run)."""
+    base = ("horizon=0.05", "attacks[0].start=0", "attacks[0].kind=bernoulli",
+            "attacks[0].probability=1")
+    huge = Simulation(paper_with(*base, "attacks[0].period=1e300")).run()
+    hour = Simulation(paper_with(*base, "attacks[0].period=3600")).run()
+    assert huge.complete
+    assert np.array_equal(huge.arrays["attack"], hour.arrays["attack"])
+    assert np.abs(huge.arrays["attack"]).max() == 0.5
+
+
+def test_a_replay_recording_far_beyond_the_horizon_is_not_buffered():
+    """A recording window of 1e7 s (the replay starting after the horizon) was a 75 GiB
+    array and a MemoryError traceback."""
+    sc = paper_with("horizon=0.05", "attacks[0].kind=replay", "attacks[0].record_start=0",
+                    "attacks[0].record_stop=1e7", "attacks[0].start=1e7",
+                    "attacks[0].stop=2e7")
+    assert Simulation(sc).run().complete
+
+
+@pytest.mark.parametrize("delay", [
+    ("attacks[0].start=0", "attacks[0].kind=delay", "attacks[0].target=broadcast",
+     "attacks[0].delay=3600"),
+    ("realism.delay.latency=3600",)])
+def test_an_hour_of_delay_at_a_microsecond_step_buffers_only_the_run(delay):
+    """3600 s is in range; at 1 us control steps it was 3.6e9 buffered states (751 GiB) and
+    a MemoryError traceback. A delay longer than the run delivers the first broadcast."""
+    sc = paper_with("horizon=0.0005", "physics.timestep=1e-6", *delay)
+    sim = Simulation(sc)
+    assert sim.run().complete
