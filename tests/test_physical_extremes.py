@@ -4,14 +4,34 @@ fails; never a traceback, a MuJoCo crash or a hang."""
 
 from __future__ import annotations
 
+import contextlib
+import signal
+
 import numpy as np
 import pytest
 
 from fptfc_mj import paths
+from fptfc_mj.scenario import load
 from fptfc_mj.sim.core import Simulation
+from fptfc_mj.studies import budget, checks
 from tests.conftest import paper_with
 
 SWARM = paths.SCENARIOS / "swarm_100.yaml"
+
+
+@contextlib.contextmanager
+def within(seconds: int):
+    """Fails the test (instead of hanging it) when the block takes longer than ``seconds``."""
+    def late(*_):
+        raise TimeoutError(f"took more than {seconds} s")
+
+    saved = signal.signal(signal.SIGALRM, late)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, saved)
 
 
 def test_a_bernoulli_period_beyond_the_run_draws_once():
@@ -45,3 +65,18 @@ def test_an_hour_of_delay_at_a_microsecond_step_buffers_only_the_run(delay):
     sc = paper_with("horizon=0.0005", "physics.timestep=1e-6", *delay)
     sim = Simulation(sc)
     assert sim.run().complete
+
+
+def test_a_tiny_diffdrive_offset_does_not_hang_the_budget():
+    """offset 1e-300 m: the heading's midpoint steps were T / (d / 20 v), ~1e301 of them
+    (check and run's pre-run warnings never returned). The heading settles on the desired
+    velocity's direction."""
+    sc = load(paths.SCENARIOS / "paper_diffdrive.yaml",
+              ["horizon=0.1", "robots.diffdrive.offset=1e-300"])
+    t = budget.sample_times(sc)
+    with within(20):
+        psi = budget.path_heading(sc, t, np.zeros(9))
+        checks.analyse(sc)
+    _, v, _ = budget._reference(sc, t)
+    moving = np.hypot(v[..., 0], v[..., 1]) > 0
+    assert np.allclose(psi[moving], np.arctan2(v[..., 1], v[..., 0])[moving])

@@ -63,6 +63,10 @@ often; never fewer than :data:`MIN_SAMPLES` times)."""
 
 MIN_SAMPLES = 101
 
+HEADING_STEPS = 200_000
+"""At most this many midpoint steps integrate a differential drive's heading; an offset so
+short that more are needed (time constant d / speed far below the samples) takes the
+heading the dynamics settles on, facing the desired velocity (:func:`path_heading`)."""
 GRAVITY = 9.81
 """m/s^2, as the wheeled scenes set it."""
 
@@ -248,12 +252,17 @@ def path_heading(sc: Scenario, t_out: np.ndarray, psi0: np.ndarray) -> np.ndarra
     exactly: the point-offset transform's internal dynamics d psi/dt = h_perp(psi) . pdot / d
     (docs/robots.md), from ``psi0`` (R,) at t = 0, sampled at ``t_out`` (K,). Midpoint steps
     of at most d / (20 max speed) (the dynamics' time constant is d / speed); the reference
-    is evaluated in chunks, so memory stays O(R x chunk)."""
+    is evaluated in chunks, so memory stays O(R x chunk). Where that takes more than
+    :data:`HEADING_STEPS` steps, the heading is the stable equilibrium psi = the direction
+    of pdot (held where pdot = 0, ``psi0`` until the robot first moves)."""
     d = sc.robots.diffdrive.offset
     _, v_probe, _ = _reference(sc, t_out)
     speed = float(np.hypot(v_probe[..., 0], v_probe[..., 1]).max()) or 1.0
     T = float(t_out[-1]) if t_out.size else 0.0
-    n = max(1, int(np.ceil(T / min(1e-3, d / (20.0 * speed)))))
+    n = T / min(1e-3, d / (20.0 * speed))
+    if n > HEADING_STEPS:
+        return _facing(v_probe, psi0)
+    n = max(1, int(np.ceil(n)))
     h = T / n if n else 0.0
     psi = np.array(psi0, float)
     out = np.empty((t_out.size, psi.size))
@@ -277,6 +286,18 @@ def path_heading(sc: Scenario, t_out: np.ndarray, psi0: np.ndarray) -> np.ndarra
             mid = psi + 0.5 * h * rate(psi, v[i])
             psi = psi + h * rate(mid, v[steps.size + i])
     out[k_out:] = psi
+    return out
+
+
+def _facing(v: np.ndarray, psi0: np.ndarray) -> np.ndarray:
+    """(K, R) the direction of ``v`` (K, R, 2), the last one (``psi0`` at first) where it
+    is 0."""
+    psi = np.array(psi0, float)
+    out = np.empty(v.shape[:2])
+    for k in range(v.shape[0]):
+        moving = np.hypot(v[k, :, 0], v[k, :, 1]) > 0
+        psi = np.where(moving, np.arctan2(v[k, :, 1], v[k, :, 0]), psi)
+        out[k] = psi
     return out
 
 
