@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from fptfc_mj import paths
+from fptfc_mj.errors import ScenarioError
 from fptfc_mj.scenario import load
 from fptfc_mj.sim.core import Simulation
 from fptfc_mj.studies import budget, checks
@@ -80,3 +81,26 @@ def test_a_tiny_diffdrive_offset_does_not_hang_the_budget():
     _, v, _ = budget._reference(sc, t)
     moving = np.hypot(v[..., 0], v[..., 1]) > 0
     assert np.allclose(psi[moving], np.arctan2(v[..., 1], v[..., 0])[moving])
+
+
+def test_a_swarm_of_one_follower_loads():
+    """followers >= 1 is the range; one follower (no edges) was refused naming
+    graph.adjacency."""
+    sc = load(SWARM, ["swarm.followers=1", "attacks=[]", "horizon=0.05"])
+    assert len(sc.robots.initial_position) == 2 and sc.graph.adjacency == ((0.0,),)
+
+
+@pytest.mark.parametrize("key, value", [("swarm.rate", "1e300"), ("swarm.spacing", "1e307")])
+def test_a_swarm_number_that_overflows_names_its_key(key, value):
+    """was formation.acceleration[0]: unknown name 'inf' in the generated expression."""
+    with pytest.raises(ScenarioError) as e:
+        load(SWARM, [f"{key}={value}"])
+    assert e.value.path == key
+
+
+def test_robots_starting_on_one_point_with_collisions_name_the_start():
+    """was 'use a radius below 0 m' (no positive radius fixes it)."""
+    with pytest.raises(ScenarioError) as e:
+        paper_with("realism.collisions={}", "robots.initial_position[5]=[-2.3, 0.0]")
+    assert e.value.path == "robots.initial_position[5]"
+    assert "robot 6 starts where robot 2 does" in str(e.value)

@@ -245,6 +245,11 @@ def _check_realism(sc: Scenario) -> None:
         x = np.array(sc.robots.initial_position, float)
         gap = np.linalg.norm(x[:, None] - x[None], axis=-1) + np.diag(np.full(len(x), np.inf))
         i, j = np.unravel_index(np.argmin(gap), gap.shape)
+        if gap[i, j] == 0:   # no radius separates them
+            raise ScenarioError(f"robots.initial_position[{j}]", f"robot {j + 1} starts where "
+                                f"robot {i + 1} does, at {tuple(x[i].tolist())}: with "
+                                "realism.collisions their bumpers would start inside each "
+                                "other; give them separate starts")
         if gap[i, j] < 2 * sc.robots.radius:
             raise ScenarioError("robots.radius", f"robots {i + 1} and {j + 1} start "
                                 f"{gap[i, j]:.3g} m apart, closer than two radii "

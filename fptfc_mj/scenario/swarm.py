@@ -61,8 +61,11 @@ def expand(data: Any) -> Any:
     data = dict(data)
     data["robots"] = {**(data.get("robots") or {}), "initial_position": positions,
                       "leaders": [1]}
+    pairs = edges(sw, slots)
+    # a lone follower hears no follower: the dense form says so (an empty edge list is none)
     data["graph"] = {**(data.get("graph") or {}),
-                     "edges": [[int(m) + 1, int(n) + 1, 1.0] for m, n in edges(sw, slots)]}
+                     **({"edges": [[int(m) + 1, int(n) + 1, 1.0] for m, n in pairs]}
+                        if len(pairs) else {"adjacency": [[0.0]]})}
     data["formation"] = {**(data.get("formation") or {}), "offset": list(offset),
                          "velocity": list(velocity), "acceleration": list(acceleration),
                          "zero_offset": [1]}
@@ -78,7 +81,11 @@ def _leader_start(data: dict) -> np.ndarray:
         return np.zeros(2)  # the parser reports the missing leader section
 
 
-def _num(x: float) -> str:
+def _num(x: float, path: str) -> str:
+    """``x`` as an expression's number; ScenarioError naming ``path`` if it overflows."""
+    if not math.isfinite(x):
+        raise ScenarioError(path, f"makes a formation number of {float(x)!r} (it overflows a "
+                            "float); use a smaller value")
     return repr(float(x))
 
 
@@ -87,24 +94,26 @@ def shape_expressions(sw: Swarm) -> tuple[tuple[str, str], ...]:
     N, s = sw.followers, sw.spacing
     j = "(m - 2)"
     if sw.shape in ("circle", "rotating_ring"):
-        r = _num(sw.radius if sw.radius is not None else s * N / (2.0 * math.pi))
+        r = (_num(sw.radius, "swarm.radius") if sw.radius is not None
+             else _num(s * N / (2.0 * math.pi), "swarm.spacing"))
         w = sw.rate if sw.shape == "rotating_ring" else 0.0
-        th = f"({_num(w)}*t + 2*pi*{j}/{N})"
+        th = f"({_num(w, 'swarm.rate')}*t + 2*pi*{j}/{N})"
         if w == 0.0:
             return ((f"{r}*cos({th})", f"{r}*sin({th})"), ("0", "0"), ("0", "0"))
-        rw, rw2 = _num(float(r) * w), _num(float(r) * w * w)
+        rw, rw2 = _num(float(r) * w, "swarm.rate"), _num(float(r) * w * w, "swarm.rate")
         return ((f"{r}*cos({th})", f"{r}*sin({th})"),
                 (f"-{rw}*sin({th})", f"{rw}*cos({th})"),
                 (f"-{rw2}*cos({th})", f"-{rw2}*sin({th})"))
     if sw.shape == "grid":
         cols = math.ceil(math.sqrt(N))
-        return ((f"{_num(s)}*({j} % {cols} - {_num((cols - 1) / 2)})",
-                 f"-{_num(s)}*(floor({j}/{cols}) + 1)"), ("0", "0"), ("0", "0"))
+        sp = _num(s, "swarm.spacing")
+        return ((f"{sp}*({j} % {cols} - {_num((cols - 1) / 2, 'swarm.followers')})",
+                 f"-{sp}*(floor({j}/{cols}) + 1)"), ("0", "0"), ("0", "0"))
     a = math.radians(sw.angle)
     rank = f"(floor({j}/2) + 1)"
     side = f"(1 - 2*({j} % 2))"
-    return ((f"{side}*{_num(s * math.sin(a))}*{rank}", f"-{_num(s * math.cos(a))}*{rank}"),
-            ("0", "0"), ("0", "0"))
+    return ((f"{side}*{_num(s * math.sin(a), 'swarm.spacing')}*{rank}",
+             f"-{_num(s * math.cos(a), 'swarm.spacing')}*{rank}"), ("0", "0"), ("0", "0"))
 
 
 def slot_positions(sw: Swarm, offset: tuple[str, str]) -> np.ndarray:
