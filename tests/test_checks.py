@@ -90,7 +90,7 @@ def test_check_works_on_sparse_graphs_and_agrees_with_the_run():
 def test_check_exit_codes_and_marks(capsys):
     assert cli.main(["check", str(PAPER)]) == 0
     out = capsys.readouterr().out
-    assert out.count("[ok  ]") == 7 and "FAIL" not in out and "eigenvalues of F" in out
+    assert out.count("[ok  ]") == 8 and "FAIL" not in out and "eigenvalues of F" in out
     assert cli.main(["check", str(PAPER), "--set", "network.alpha=[0.3, 2.8]", "--set",
                      "observer.initial_position=5"]) == 0
     out = capsys.readouterr().out
@@ -165,7 +165,7 @@ def test_generated_valid_scenarios_load_and_check(data):
     sc = from_dict(data)
     assert from_dict(to_dict(sc)) == sc
     report = checks.analyse(sc)
-    assert len(report.conditions) == 7
+    assert len(report.conditions) == 8
     text = checks.format_report(sc, report, "generated")
     assert "nan" not in text.replace(repr(sc.name), "").lower()
 

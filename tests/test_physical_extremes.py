@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import warnings
 
 import numpy as np
 import pytest
@@ -81,6 +82,31 @@ def test_a_tiny_diffdrive_offset_does_not_hang_the_budget():
     _, v, _ = budget._reference(sc, t)
     moving = np.hypot(v[..., 0], v[..., 1]) > 0
     assert np.allclose(psi[moving], np.arctan2(v[..., 1], v[..., 0])[moving])
+
+
+def test_check_flags_an_exponential_rho_that_dips_and_rises():
+    """theta0 < 1: rho(t) falls below theta_T before T_phi and rises back (negative for
+    theta_T under the dip); sigma(0) inside rho(0), nothing else flagged it."""
+    sc = paper_with("horizon=0.1", "performance.theta0=0.5", "performance.theta_T=10")
+    report = checks.analyse(sc)
+    failed = [c.name for c in report.conditions if not c.satisfied]
+    assert failed == ["rho(t) positive and non-increasing"]
+    negative = paper_with("horizon=0.1", "performance.theta0=1e-3", "performance.theta_T=0.1")
+    cond = checks.performance_condition(negative)
+    assert not cond.satisfied and "min rho = -0.1" in cond.detail
+    assert checks.performance_condition(paper_with("horizon=0.1")).satisfied
+
+
+def test_check_of_a_marginal_observer_says_no_nan_and_warns_nothing_through_numpy():
+    """y2 = 1e-300: a pole at 0 (as computed). The Euler bound was '0 / 0 = nan s' with a
+    RuntimeWarning, the decay 'exp(--0 t)'."""
+    sc = paper_with("horizon=0.1", "observer.y2=1e-300")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        report = checks.analyse(sc)
+    text = checks.format_report(sc, report, "y2")
+    assert "nan" not in text and "--0" not in text
+    assert "stable for no dt" in text
 
 
 def test_a_swarm_of_one_follower_loads():

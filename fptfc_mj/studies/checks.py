@@ -58,6 +58,9 @@ initial weights over most of the run: a warning (zeta ~ r)."""
 DIAGNOSTIC_SAMPLES = 2001
 """The expected states are sampled at most this many times over the horizon."""
 
+RHO_SAMPLES = 10001
+"""rho(t) is sampled this many times over [0, T_phi) to find its smallest value."""
+
 
 @dataclass(frozen=True)
 class Condition:
@@ -118,7 +121,13 @@ MAX_EIGENVALUES = 300
 
 
 def analyse(sc: Scenario) -> Report:
-    """The summary and preconditions of a (valid) scenario."""
+    """The summary and preconditions of a (valid) scenario (numpy quiet: an extreme
+    scenario's overflows are reported as the numbers they give)."""
+    with np.errstate(all="ignore"):
+        return _analyse(sc)
+
+
+def _analyse(sc: Scenario) -> Report:
     leaders, followers = robot_numbers(sc)
     pos = sc.robots.initial_position
     robots = [f"{len(pos)} robots: leaders {_numbers(leaders)}, followers "
@@ -199,6 +208,7 @@ def analyse(sc: Scenario) -> Report:
     report.conditions.append(Condition(
         "|sigma_hat(0)| < rho(0) per follower and axis", "Theorem 4.7", outside.size == 0,
         detail))
+    report.conditions.append(performance_condition(sc))
     report.conditions.append(derivatives_condition(sc))
     _notes(sc, report)
     report.observer = observer_diagnostics(sc)
@@ -322,14 +332,18 @@ def _observer_warnings(sc: Scenario, d: ObserverDiagnostics) -> None:
     T_phi, theta_T = sc.performance.T_phi, sc.performance.theta_T
     net = sc.network
     if d.step_radius >= 1.0:
-        need = float(np.min(2.0 * -d.poles.real / np.abs(d.poles) ** 2))
+        if d.decay_rate > 0:
+            need = float(np.min(2.0 * -d.poles.real / np.abs(d.poles) ** 2))
+            bound = f"stable for dt < 2 Re(-pole) / |pole|^2 = {need:.3g} s"
+        else:
+            bound = "a pole of A_m at Re >= 0: stable for no dt"
         d.warnings.append(
             f"the observer, advanced by forward Euler every control step "
             f"{d.control_step:g} s, is unstable: max |1 + dt pole| = {d.step_radius:.4g} >= 1 "
-            f"(stable for dt < 2 Re(-pole) / |pole|^2 = {need:.3g} s); the estimates diverge")
+            f"({bound}); the estimates diverge")
     if d.settling_time > T_phi and d.error_at_T_phi > d.half_spacing:
         d.warnings.append(
-            f"the estimate error decays as exp(-{d.decay_rate:.3g} t) (2% settling "
+            f"the estimate error {_decays(d.decay_rate, '.3g')} (2% settling "
             f"{d.settling_time:.3g} s > T_phi = {T_phi:g} s): starting {d.initial_error:.3g} m "
             f"off, it can still be {d.error_at_T_phi:.3g} m at T_phi (> half the slot spacing "
             f"{d.half_spacing:.3g} m); sigma_hat meets its bound before the robots do "
@@ -383,6 +397,25 @@ def derivative_mismatch(sc: Scenario) -> dict[str, float]:
             scale = max(1.0, float(np.abs(given).max()))
             out[f"{section}.{names[section][d]}"] = float(np.abs(numeric - given).max() / scale)
     return out
+
+
+def performance_condition(sc: Scenario) -> Condition:
+    """rho(t) is a performance function (Definition 2.1): positive and non-increasing. The
+    power form always is; the exponential form (theta0 - t/T) b^(1 - T/(T - t)) + theta_T
+    is non-increasing only for theta0 >= 1 (below, its first factor turns negative before
+    T_phi: rho dips under theta_T and rises back), and positive only while that dip stays
+    under theta_T."""
+    p = sc.performance
+    t = np.linspace(0.0, p.T_phi, RHO_SAMPLES, endpoint=False)
+    rho, _ = signals.rho_table(sc, t)
+    low = int(np.argmin(rho))
+    falling = p.form != "exponential" or p.theta0 >= 1.0
+    detail = f"min rho = {rho[low]:.4g} at t = {t[low]:.4g} s (theta_T = {p.theta_T:g})"
+    if not falling:
+        detail += (f"; theta0 = {p.theta0:g} < 1: the exponential form falls below theta_T "
+                   "before T_phi and rises back (raise theta0 to 1 or more)")
+    return Condition("rho(t) positive and non-increasing", "Definition 2.1",
+                     bool(falling and rho[low] > 0), detail)
 
 
 def derivatives_condition(sc: Scenario) -> Condition:
@@ -448,7 +481,7 @@ def observer_lines(sc: Scenario, d: ObserverDiagnostics) -> list[str]:
         "error system (4.4), x and y axes (same gains): poles "
         + ", ".join(_complex(z) for z in d.poles)
         + f"; natural frequency {d.natural_frequency:.4g} rad/s, damping ratio {d.damping:.3g}",
-        f"estimate error decays as exp(-{d.decay_rate:.4g} t): 2% settling time "
+        f"estimate error {_decays(d.decay_rate, '.4g')}: 2% settling time "
         f"{d.settling_time:.3g} s vs T_phi = {T_phi:g} s; advanced every {d.control_step:g} s, "
         f"max |1 + dt pole| = {d.step_radius:.6g}; initial estimate error "
         f"{d.initial_error:.3g} m, envelope at T_phi {d.error_at_T_phi:.3g} m (half the slot "
@@ -461,6 +494,11 @@ def observer_lines(sc: Scenario, d: ObserverDiagnostics) -> list[str]:
         f"(robot {d.sigma_shift_at[0]}, {d.sigma_shift_at[1]} axis) vs theta_T = "
         f"{sc.performance.theta_T:g}",
     ]
+
+
+def _decays(rate: float, spec: str) -> str:
+    return (f"decays as exp(-{rate:{spec}} t)" if rate > 0
+            else "does not decay (a pole of A_m at Re >= 0)")
 
 
 def _range(values) -> str:
