@@ -5,7 +5,11 @@ fails; never a traceback, a MuJoCo crash or a hang."""
 from __future__ import annotations
 
 import contextlib
+import json
+import os
 import signal
+import subprocess
+import sys
 import warnings
 
 import numpy as np
@@ -16,7 +20,7 @@ from fptfc_mj.errors import ScenarioError
 from fptfc_mj.scenario import load
 from fptfc_mj.sim.core import Simulation
 from fptfc_mj.studies import budget, checks
-from tests.conftest import paper_with
+from tests.conftest import PAPER, error_lines, paper_with
 
 SWARM = paths.SCENARIOS / "swarm_100.yaml"
 
@@ -34,6 +38,31 @@ def within(seconds: int):
     finally:
         signal.alarm(0)
         signal.signal(signal.SIGALRM, saved)
+
+
+def test_a_diverging_run_is_one_line_naming_it_and_no_numpy_warnings(tmp_path):
+    """network.width 1e-300: the features divide 0 by 0 at t = 0. The run stops, says so in
+    one line, leaves complete: false, and numpy's RuntimeWarnings stay off the terminal."""
+    env = dict(os.environ, PYTHONPATH=str(paths.ROOT), MUJOCO_GL="egl")
+    p = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", "run", str(PAPER), "--no-video",
+                        "--no-figures", "--no-report", "--quiet", "--out", str(tmp_path / "o"),
+                        "--horizon", "0.05", "--set", "network.width=1e-300"],
+                       capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
+    assert p.returncode == 1, p.stderr
+    lines = error_lines(p.stderr)
+    assert len(lines) == 1 and "diverged at t = 0.0000 s: non-finite control input" in lines[0]
+    assert "RuntimeWarning" not in p.stderr and "Traceback" not in p.stderr
+    manifest = json.loads((tmp_path / "o" / "manifest.json").read_text())
+    assert manifest["complete"] is False
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_a_single_run_diverging_warns_nothing_through_numpy():
+    sc = paper_with("horizon=0.05", "network.width=1e-300")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        result = Simulation(sc).run()
+    assert not result.complete and "non-finite control input" in result.error
 
 
 def test_a_bernoulli_period_beyond_the_run_draws_once():

@@ -185,12 +185,13 @@ class Simulation:
                                  "horizon or MJCF-side realism; those must be shared")
         self.variants = variants
         self.sc = sc0 = variants[0]
-        self.B = B = len(variants)
+        self.B = len(variants)
         self.compiled, self._numpy_why = compiled_path(sc0, compiled)
         with contextlib.nullcontext() if self.compiled else _compile.numpy_path():
             self._build(variants, plant, scene, threads)
-        # a batch keeps stepping the variants that diverged: quiet their floating warnings
-        self._quiet = _quiet if B > 1 else contextlib.nullcontext
+        # floating warnings are quiet: the check stage names what turned non-finite (numpy's
+        # lines would only precede its message), and a batch keeps stepping diverged variants
+        self._quiet = _quiet
         self.use_fused = bool(fused)
         self.reset()
 
