@@ -40,13 +40,15 @@ def within(seconds: int):
         signal.signal(signal.SIGALRM, saved)
 
 
-def test_a_diverging_run_is_one_line_naming_it_and_no_numpy_warnings(tmp_path):
-    """network.width 1e-300: the features divide 0 by 0 at t = 0. The run stops, says so in
-    one line, leaves complete: false, and numpy's RuntimeWarnings stay off the terminal."""
+@pytest.mark.parametrize("value", ["network.width=1e-300", "performance.T_phi=1e-300"])
+def test_a_diverging_run_is_one_line_naming_it_and_no_numpy_warnings(tmp_path, value):
+    """network.width 1e-300: the features divide 0 by 0 at t = 0; T_phi 1e-300 s: rho_dot
+    overflows. The run stops, says so in one line, leaves complete: false, and numpy's
+    RuntimeWarnings stay off the terminal."""
     env = dict(os.environ, PYTHONPATH=str(paths.ROOT), MUJOCO_GL="egl")
     p = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", "run", str(PAPER), "--no-video",
                         "--no-figures", "--no-report", "--quiet", "--out", str(tmp_path / "o"),
-                        "--horizon", "0.05", "--set", "network.width=1e-300"],
+                        "--horizon", "0.05", "--set", value],
                        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
     assert p.returncode == 1, p.stderr
     lines = error_lines(p.stderr)

@@ -80,9 +80,12 @@ def formation_offsets(sc: Scenario, t: np.ndarray) -> np.ndarray:
 
 
 def rho_table(sc: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """rho(t), rho_dot(t) of the scenario's performance function over ``t``."""
+    """rho(t), rho_dot(t) of the scenario's performance function over ``t`` (numpy quiet:
+    a T_phi so short that rho_dot overflows gives an infinite rate, which the run's
+    divergence check reports)."""
     p = sc.performance
-    if p.form == "exponential":
-        return performance.exponential(t, theta0=p.theta0, theta_T=p.theta_T, T=p.T_phi,
-                                       base=p.base)
-    return performance.power(t, span=p.theta0, rho_inf=p.theta_T, T=p.T_phi, k=p.power)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        if p.form == "exponential":
+            return performance.exponential(t, theta0=p.theta0, theta_T=p.theta_T, T=p.T_phi,
+                                           base=p.base)
+        return performance.power(t, span=p.theta0, rho_inf=p.theta_T, T=p.T_phi, k=p.power)
