@@ -161,3 +161,21 @@ def test_robots_starting_on_one_point_with_collisions_name_the_start():
         paper_with("realism.collisions={}", "robots.initial_position[5]=[-2.3, 0.0]")
     assert e.value.path == "robots.initial_position[5]"
     assert "robot 6 starts where robot 2 does" in str(e.value)
+
+
+def test_a_run_that_fails_before_its_first_sample_still_writes_its_metrics(tmp_path,
+                                                                           monkeypatch):
+    """An exception in the first step (a plant's, a plug-in's) leaves no sample: the
+    formation spacing of no samples was inf, and metrics.json failed to write (a traceback
+    from run). It is the slots' spacing at t = 0 now."""
+    import fptfc_mj
+
+    def fails(self, k_end):
+        raise RuntimeError("the plant failed")
+
+    monkeypatch.setattr(Simulation, "_advance", fails)
+    out = fptfc_mj.run_scenario(paper_with("horizon=0.05"), tmp_path / "o", video=False,
+                                figures=False, report=False)
+    assert not out.complete and "RuntimeError: the plant failed" in out.error
+    m = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert m["complete"] is False and m["overall"]["formation_spacing"] > 0

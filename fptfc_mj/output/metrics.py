@@ -464,7 +464,9 @@ def _compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None, complete
         "rms_observer_rate_error_after_T_phi": _f(per(e["obs_rate_err"], _rms_all, after)),
         "max_observer_pos_error_after_T_phi": _f(per(e["obs_pos_err"], np.max, after)),
         "max_observer_vel_error_after_T_phi": _f(per(e["obs_vel_err"], np.max, after)),
-        "formation_spacing": formation_spacing(sc, t, a["offset"]),
+        # a run that failed before its first sample: the slots' spacing at t = 0
+        "formation_spacing": (formation_spacing(sc, t, a["offset"]) if t.size
+                              else formation_spacing(sc, np.zeros(1))),
     }
     for n in (0, 1):
         overall[f"rms_nn_error_zeta{n + 1}_after_T_phi"] = _f(
