@@ -19,7 +19,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="a scenario YAML file (stepped live) or a run folder of `fptfc-mj run` "
                    "(its trajectory.npz replayed over its model.xml)")
     p.add_argument("--horizon", type=float, help="simulated time, s (live; overrides horizon)")
-    p.add_argument("--plant", choices=("mujoco", "ode"), default="mujoco",
+    p.add_argument("--plant", choices=("mujoco", "ode"), default=None,
                    help="live: the plant stepped (default mujoco)")
     p.add_argument("--speed", type=float, default=1.0,
                    help="playback speed over real time (default 1; keys = and - change it)")
@@ -75,8 +75,8 @@ def main(args) -> int:
     from fptfc_mj.viewer import app
 
     if target.is_dir():
-        if args.overrides or args.horizon is not None:
-            return _usage("--set/--horizon: a run folder replays as it was run")
+        if args.overrides or args.horizon is not None or args.plant is not None:
+            return _usage("--set/--horizon/--plant: a run folder replays as it was run")
         source = app.ReplaySource(target)            # checked as input: exit 2 if not a run
         if args.start > source.duration + 1e-9:
             return _usage(f"--start: {args.start:g} s is past the end of the run "
@@ -95,7 +95,7 @@ def main(args) -> int:
     if problem is not None:   # a headless machine has the browser view
         return _usage(f"{problem}; or add --web to watch it in a browser")
     if source is None:
-        source = app.LiveSource(sc, plant=args.plant)
+        source = app.LiveSource(sc, plant=args.plant or "mujoco")
     player = app.Player(source, trail=trail, speed=args.speed, paused=args.paused)
     if args.start:
         player.seek(args.start)
@@ -111,12 +111,15 @@ def _serve(player, host: str, port: int) -> int:
 
     from fptfc_mj.viewer import web
 
-    if host not in web.LOOPBACK:
-        print(f"fptfc-mj: warning: --host {host}: the viewer is open to every interface, "
-              "without authentication", file=sys.stderr)
+    def announce(line: str) -> None:
+        # warned once it listens: a port refused is one line, the error
+        if host not in web.LOOPBACK:
+            print(f"fptfc-mj: warning: --host {host}: the viewer is open to every interface, "
+                  "without authentication", file=sys.stderr, flush=True)
+        print(line, flush=True)
+
     try:
-        stopped = web.serve(player, host=host, port=port,
-                            announce=lambda line: print(line, flush=True))
+        stopped = web.serve(player, host=host, port=port, announce=announce)
     except RuntimeError as exc:
         return _usage(f"--port: {exc}" if "in use" in str(exc) else str(exc))
     print("fptfc-mj view: stopped", flush=True)

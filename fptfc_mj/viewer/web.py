@@ -12,8 +12,9 @@ What the desktop viewer shows, carried the way the client allows:
   drives time, pause, step, scrub and speed), in their role colours (the model's materials);
 - the decorations of :class:`fptfc_mj.viewer.draw.Overlay` (slots, halos, contact outlines,
   trails) as extra geoms. The client draws ``mjGEOM_LINE`` without its colour, so every line
-  is sent as a thin capsule over the same two points; above the client's geom cap the trail
-  segments are thinned evenly and the panel says so;
+  is sent as a thin capsule over the same two points; above the client's geom cap the slot
+  and contact outline segments are thinned evenly (every robot keeps part of its ring), the
+  trail segments thinned evenly into the room left or hidden, and the panel says which;
 - a robot under attack drawn red: the client keeps the model it loaded (its geom colours
   cannot change per frame without reloading the page), so a red cylinder of the chassis'
   size, slightly larger, covers the robot instead;
@@ -133,7 +134,7 @@ class Geoms:
         self.cover_size = np.column_stack([m.geom_size[ov.chassis, 0] * ATTACKED_SCALE,
                                            m.geom_size[ov.chassis, 1] * ATTACKED_SCALE])
         self.cover_rgba = ov.attacked_rgba
-        self.thinned = False
+        self.thinned: dict[str, str] = {}      # what the cap thinned or hid, for the panel
 
     def frame(self, arrays, k: int, attacked: np.ndarray) -> tuple:
         """The extra geoms of sample ``k`` (robots already placed in the player's data)."""
@@ -155,12 +156,16 @@ class Geoms:
                                 self.cover_rgba)
             g.category = int(mujoco.mjtCatBit.mjCAT_DECOR)
             solid.append(g)
-        room = max(0, self.cap - len(solid) - len(lines))
-        stride = int(np.ceil(len(trail) / room)) if room else 0
-        self.thinned = bool(trail) and stride != 1
-        kept = trail[::stride] if stride else []
-        out = solid + [self._capsule(g) for g in lines[:self.cap - len(solid)]]
-        return tuple(out + [self._capsule(g) for g in kept])[:self.cap]
+        room = max(0, self.cap - len(solid))
+        self.thinned = {}
+        kept = []
+        for name, group in (("slots, outlines", lines), ("trails", trail)):
+            n = min(room, len(group))
+            if n < len(group):
+                self.thinned[name] = "thinned" if n else "hidden"
+            kept += [group[i] for i in np.linspace(0, len(group) - 1, n).astype(int)]
+            room -= n
+        return tuple(solid + [self._capsule(g) for g in kept])[:self.cap]
 
     def _capsule(self, line: mujoco.MjvGeom) -> mujoco.MjvGeom:
         """A capsule over the two ends of an ``mjGEOM_LINE`` connector, its colour kept (the
@@ -344,8 +349,8 @@ def _publish(player: app.Player, geoms: Geoms, handle, Frame, last: dict) -> Non
         player.overlay.place(player.data, a, k, attacked)
         last["key"], last["geoms"] = key, geoms.frame(a, k, attacked)
     rows = player.panel(a, k, attacked)
-    if geoms.thinned:
-        rows.append(("trails", "thinned (the client's geom cap)"))
+    for name, how in geoms.thinned.items():
+        rows.append((name, f"{how} (the client's geom cap)"))
     src = player.src
     end = max(src.available - 1, 0) * src.dt
     frame = dict(rows=tuple(rows), cursor=float(k * src.dt), end=float(end),

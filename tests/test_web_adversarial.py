@@ -1,0 +1,128 @@
+"""`fptfc-mj view --web` against what a user or a client gets wrong: options a run folder
+cannot take, a taken port with every interface asked for, the client's geom cap over a
+formation's rings, and clients that send garbage."""
+
+from __future__ import annotations
+
+import asyncio
+import http.client
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import mujoco
+import pytest
+
+from fptfc_mj.cli import main as cli_main
+from fptfc_mj.viewer import app, web
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = "scenarios/paper.yaml"
+URL = re.compile(r"^fptfc-mj view: http://(?P<host>[^ ]+):(?P<port>\d+)/ ")
+_CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
+needs_studio = pytest.mark.skipif(web.problem() is not None, reason="MuJoCo Studio's web "
+                                  "client (mujoco>=4.1)")
+
+
+@pytest.fixture(scope="module")
+def run_folder(tmp_path_factory):
+    """0.5 s of the paper's run."""
+    run = tmp_path_factory.mktemp("webadv") / "run"
+    assert cli_main(["run", str(ROOT / PAPER), "--out", str(run), "--horizon", "0.5", "--no-video",
+                     "--no-figures", "--no-report", "--quiet"]) == 0
+    return run
+
+
+def test_plant_with_a_run_folder_is_refused(run_folder, capsys):
+    # a run folder replays what it ran: --plant ode was silently ignored
+    assert cli_main(["view", str(run_folder), "--plant", "ode"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--plant" in err and "replays as it was run" in err, err
+
+
+def test_geom_cap_thins_every_robots_ring_and_says_so(run_folder):
+    player = app.Player(app.ReplaySource(run_folder), trail=0.0)
+    player.seek(0.3)
+    a, k, attacked = player.frame()
+    player.overlay.place(player.data, a, k, attacked)
+    full = web.Geoms(player, 10**6).frame(a, k, attacked)
+    rings = [g for g in full if g.type == _CAPSULE]
+    cap = len(full) - len(rings) + len(rings) // 2
+    geoms = web.Geoms(player, cap)
+    shown = geoms.frame(a, k, attacked)
+    kept = {tuple(g.pos.round(9)) for g in shown if g.type == _CAPSULE}
+    assert len(shown) == cap
+    # thinned over all the rings: the last robot's keeps its last segment (cut at the cap,
+    # the robots last in order lost their rings)
+    assert tuple(rings[-1].pos.round(9)) in kept
+
+    class Handle:
+        def send_to_viewer(self, frame):
+            self.frame = frame
+
+    handle = Handle()
+    web._publish(player, geoms, handle, lambda **kw: kw, {})
+    assert ("slots, outlines", "thinned (the client's geom cap)") in handle.frame["rows"]
+
+
+@needs_studio
+def test_taken_port_on_every_interface_is_one_line():
+    # the warning about every interface came before the bind that failed: two lines
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        out = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", "view", "--web", PAPER,
+                              "--horizon", "1", "--host", "0.0.0.0", "--port", str(port)],
+                             cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and out.stdout == "", out
+    assert out.stderr.count("\n") == 1 and f"Port {port} is already in use" in out.stderr
+
+
+@needs_studio
+def test_garbage_clients_leave_it_serving_and_ctrl_c_ends_it(run_folder):
+    websockets = pytest.importorskip("websockets")
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    proc = subprocess.Popen([sys.executable, "-m", "fptfc_mj.cli", "view", "--web",
+                             str(run_folder)], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    first = proc.stdout.readline()
+    try:
+        m = URL.match(first)
+        assert m, first
+        port = int(m["port"])
+        for method, path in (("GET", "/../../etc/passwd"), ("GET", "/" + "a" * 10000),
+                             ("HEAD", "/"), ("POST", "/ui"), ("GET", "/model?crc32=x")):
+            c = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+            c.request(method, path)
+            assert c.getresponse().status in (400, 403, 404, 414, 426, 200), path
+            c.close()
+
+        async def clients():
+            url = f"ws://127.0.0.1:{port}"
+            for handshake in (b"\x00" * 8, "text"):         # not a Studio UI Hello
+                async with websockets.connect(url + "/ui") as c:
+                    await c.send(handshake)
+                    with pytest.raises(websockets.ConnectionClosed):
+                        await asyncio.wait_for(c.recv(), 10)
+            async with websockets.connect(url + "/state") as c:
+                for garbage in ("garbage", b"\xff" * 4096, "max_spectators=x"):
+                    await c.send(garbage)
+            for _ in range(50):                            # connect and drop at once
+                await (await websockets.connect(url + "/state")).close()
+            async with websockets.connect(url + "/state?sid=after", max_size=2**24) as c:
+                while not isinstance(await asyncio.wait_for(c.recv(), 10), bytes):
+                    pass                                   # a state payload still comes
+
+        asyncio.run(clients())
+        assert proc.poll() is None
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    code = proc.returncode
+    assert code == 128 + signal.SIGINT and out.rstrip().endswith("fptfc-mj view: stopped")
+    assert "Traceback" not in out + err, (out, err)
