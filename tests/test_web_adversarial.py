@@ -10,6 +10,7 @@ import os
 import re
 import signal
 import socket
+import struct
 import subprocess
 import sys
 from pathlib import Path
@@ -26,6 +27,21 @@ URL = re.compile(r"^fptfc-mj view: http://(?P<host>[^ ]+):(?P<port>\d+)/ ")
 _CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
 needs_studio = pytest.mark.skipif(web.problem() is not None, reason="MuJoCo Studio's web "
                                   "client (mujoco>=4.1)")
+
+
+def _serve(run_folder) -> tuple[subprocess.Popen, str]:
+    """``view --web RUN_FOLDER`` without a display; (process, its first stdout line)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    proc = subprocess.Popen([sys.executable, "-m", "fptfc_mj.cli", "view", "--web",
+                             str(run_folder)], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    return proc, proc.stdout.readline()
+
+
+def _stop(proc: subprocess.Popen) -> tuple[str, str]:
+    """Ctrl-C; its stdout and stderr."""
+    proc.send_signal(signal.SIGINT)
+    return proc.communicate(timeout=60)
 
 
 @pytest.fixture(scope="module")
@@ -86,11 +102,7 @@ def test_taken_port_on_every_interface_is_one_line():
 @needs_studio
 def test_garbage_clients_leave_it_serving_and_ctrl_c_ends_it(run_folder):
     websockets = pytest.importorskip("websockets")
-    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    proc = subprocess.Popen([sys.executable, "-m", "fptfc_mj.cli", "view", "--web",
-                             str(run_folder)], cwd=ROOT, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    first = proc.stdout.readline()
+    proc, first = _serve(run_folder)
     try:
         m = URL.match(first)
         assert m, first
@@ -121,8 +133,45 @@ def test_garbage_clients_leave_it_serving_and_ctrl_c_ends_it(run_folder):
         asyncio.run(clients())
         assert proc.poll() is None
     finally:
-        proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=60)
+        out, err = _stop(proc)
     code = proc.returncode
     assert code == 128 + signal.SIGINT and out.rstrip().endswith("fptfc-mj view: stopped")
     assert "Traceback" not in out + err, (out, err)
+
+
+@needs_studio
+def test_dropped_files_are_not_kept(run_folder):
+    # the viewer loop never takes a drop: each stayed queued in memory for good
+    websockets = pytest.importorskip("websockets")
+    proc, first = _serve(run_folder)
+
+    def rss_mb() -> float:
+        status = Path(f"/proc/{proc.pid}/status").read_text()
+        return int(re.search(r"VmRSS:\s+(\d+)", status)[1]) / 1024
+
+    try:
+        url = f"ws://127.0.0.1:{URL.match(first)['port']}"
+
+        async def drops() -> list[float]:
+            async with websockets.connect(url + "/ui?sid=me") as ui:   # hold control
+                await ui.send(b"\x08\x00\x00\x00\x00\x00\x01\x01")     # Studio UI Hello v1
+                try:
+                    await asyncio.wait_for(ui.recv(), 10)
+                except websockets.ConnectionClosed:
+                    pytest.skip("this Studio's UI handshake is not version 1")
+                sizes = []
+                for i in range(4):
+                    async with websockets.connect(url + "/drop?sid=me",
+                                                  write_limit=2**25) as drop:
+                        await drop.send(struct.pack("<I", 5) + f"m{i}.xm".encode()
+                                        + b"x" * 16 * 2**20)
+                        await drop.send(b"")                    # the end of the drop
+                        await asyncio.wait_for(drop.wait_closed(), 10)
+                    sizes.append(rss_mb())
+                return sizes
+
+        sizes = asyncio.run(drops())
+    finally:
+        out, err = _stop(proc)
+    assert proc.returncode == 128 + signal.SIGINT and "Traceback" not in out + err, err
+    assert sizes[-1] - sizes[0] < 16, sizes          # 3 x 16 MB kept before

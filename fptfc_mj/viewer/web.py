@@ -23,7 +23,8 @@ What the desktop viewer shows, carried the way the client allows:
   as an ImGui window; the desktop viewer's keys work while the 3-D view has the focus.
 
 The server listens on 127.0.0.1 unless told otherwise; Studio binds either loopback or all
-interfaces (``::``), nothing in between, and has no authentication.
+interfaces (``::``), nothing in between, and has no authentication. Files dropped on the
+page are discarded.
 """
 
 # No ``from __future__ import annotations``: Studio reads each handler's message type from
@@ -207,6 +208,13 @@ def _plugins(player: app.Player):
         @messages.handler(priority=0)          # after the web viewer's own (INTERNAL = 1)
         def on_model(self, event: messages.PostModelEvent) -> None:
             self.port = int(self.viewer.port)
+            # A file dropped on the page would load as the model in Studio's own app; this
+            # viewer's loop never takes it, so each drop (up to 64 MB, from any client that
+            # holds control) stayed queued in memory for good. Without a queue the server
+            # discards it.
+            server = getattr(self.viewer, "_web_server", None)
+            if server is not None:
+                server.drop_queue = None
             self.ready.set()
 
         @messages.handler
