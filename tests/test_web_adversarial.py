@@ -175,3 +175,18 @@ def test_dropped_files_are_not_kept(run_folder):
         out, err = _stop(proc)
     assert proc.returncode == 128 + signal.SIGINT and "Traceback" not in out + err, err
     assert sizes[-1] - sizes[0] < 16, sizes          # 3 x 16 MB kept before
+
+
+@needs_studio
+def test_a_seek_to_a_non_finite_time_is_ignored(run_folder):
+    # a number typed into the slider (Ctrl+click) that ImGui parses as inf or nan raised
+    # OverflowError / ValueError in the serving loop
+    player = app.Player(app.ReplaySource(run_folder))
+    _, bridge = web._plugins(player)
+    _, Command = web._messages()
+    player.seek(0.2)
+    for t in (float("inf"), float("-inf"), float("nan")):
+        bridge.on_command(Command(seek=t))
+        assert player.k == 200
+    bridge.on_command(Command(seek=1e30))              # finite: the end of the run
+    assert player.k == player.src.available - 1

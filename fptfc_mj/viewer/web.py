@@ -33,6 +33,7 @@ import contextlib
 import copy
 import dataclasses
 import io
+import math
 import signal
 import threading
 import time
@@ -268,7 +269,9 @@ def _plugins(player: app.Player):
         def on_command(self, event: Command) -> None:
             if event.key is not None:
                 player.on_key(event.key)
-            elif event.seek is not None:
+            elif event.seek is not None and math.isfinite(event.seek):
+                # the slider's Ctrl+click entry takes any number ImGui parses ("1e39" is
+                # inf in its float): an infinite one raised out of the serving loop
                 player.paused = True
                 player.seek(event.seek)
 
