@@ -174,7 +174,9 @@ def test_dropped_files_are_not_kept(run_folder):
     finally:
         out, err = _stop(proc)
     assert proc.returncode == 128 + signal.SIGINT and "Traceback" not in out + err, err
-    assert sizes[-1] - sizes[0] < 16, sizes          # 3 x 16 MB kept before
+    # from the first drop on (its receive buffers may stay with the allocator, 16-26 MB
+    # here): two more drops kept, as before, would add 32 MB
+    assert sizes[-1] - sizes[1] < 16, sizes
 
 
 @needs_studio
@@ -190,3 +192,43 @@ def test_a_seek_to_a_non_finite_time_is_ignored(run_folder):
         assert player.k == 200
     bridge.on_command(Command(seek=1e30))              # finite: the end of the run
     assert player.k == player.src.available - 1
+
+
+def test_a_client_that_leaves_mid_send_prints_no_traceback(caplog):
+    """A browser closing while Studio's server sends to it ends that send task with
+    ConnectionClosed, which asyncio reports at collection as "Task exception was never
+    retrieved" with a traceback (once in a full suite's garbage-client test); the server's
+    filter drops that report, and only it."""
+    import gc
+    import logging
+
+    exceptions = pytest.importorskip("websockets.exceptions")
+    from websockets.frames import Close
+
+    def orphaned(error: Exception) -> str:
+        async def send():
+            raise error
+
+        async def main():
+            task = asyncio.ensure_future(send())
+            await asyncio.sleep(0)
+            del task
+            gc.collect()
+
+        caplog.clear()
+        with caplog.at_level(logging.ERROR, logger="asyncio"):
+            asyncio.run(main())
+            gc.collect()
+        return caplog.text
+
+    closed_ok = exceptions.ConnectionClosedOK(Close(1000, ""), Close(1000, ""), True)
+    assert "never retrieved" in orphaned(closed_ok)          # what the filter is for
+    logger = logging.getLogger("asyncio")
+    kept = web._ClosedConnections()
+    logger.addFilter(kept)
+    try:
+        assert "never retrieved" not in orphaned(
+            exceptions.ConnectionClosedOK(Close(1000, ""), Close(1000, ""), True))
+        assert "never retrieved" in orphaned(ValueError("a real fault"))   # still said
+    finally:
+        logger.removeFilter(kept)

@@ -33,6 +33,7 @@ import contextlib
 import copy
 import dataclasses
 import io
+import logging
 import math
 import signal
 import threading
@@ -312,6 +313,8 @@ def serve(player: app.Player, *, host: str = "127.0.0.1", port: int = 0,
     previous = signal.signal(signal.SIGTERM, _raise_stop)
     stopped = signal.SIGINT
     handle = None
+    closed = _ClosedConnections()
+    logging.getLogger("asyncio").addFilter(closed)
     try:
         # Studio prints its own banner from the viewer thread: kept off the terminal, so
         # that the first line printed is ours, with the port.
@@ -344,7 +347,23 @@ def serve(player: app.Player, *, host: str = "127.0.0.1", port: int = 0,
         if handle is not None:
             with contextlib.redirect_stdout(io.StringIO()):
                 handle.close()
+        logging.getLogger("asyncio").removeFilter(closed)
     return stopped
+
+
+class _ClosedConnections(logging.Filter):
+    """Drops asyncio's "Task exception was never retrieved" report of a WebSocket that the
+    browser closed while Studio's server was sending to it (a client leaving mid-frame:
+    its send task ends with ``ConnectionClosed`` as its receive task is already done, and
+    the report is a traceback on the terminal); every other record passes."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info[1] if record.exc_info else None
+        try:
+            from websockets.exceptions import ConnectionClosed
+        except ImportError:   # no websockets: no such report
+            return True
+        return not isinstance(exc, ConnectionClosed)
 
 
 def _publish(player: app.Player, geoms: Geoms, handle, Frame, last: dict) -> None:
