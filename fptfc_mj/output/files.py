@@ -182,14 +182,7 @@ def foreign_entry(folder: Path) -> str | None:
             return None if inner is None else inner.removeprefix(folder.name + "/")
         # a folder of the project's outputs only (renders/<name>/ holding what `validate`
         # wrote before any run): each entry a folder with a marker of its own that vouches
-        for name in entries:
-            full = folder / name
-            if full.is_symlink() or not full.is_dir() or not read_marker(full):
-                return name
-            inner = foreign_entry(full)
-            if inner is not None:
-                return f"{name}/{inner}"
-        return None
+        return _foreign_under(folder, "", set(), {})
     if marker.get("staging"):
         return None  # a staging folder: only the project writes into one (random name)
     listed = {str(x) for x in marker["files"]}
