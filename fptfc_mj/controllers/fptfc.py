@@ -321,43 +321,58 @@ def _differences(b, s0h, s1h, lead, off, recv0, recv1, has_recv, D):
 
 
 @_compile.helper
-def _consensus_errors(b, m, a, D, s0h, s1h, lead, recv0, recv1, has_recv, Fp, Fi, Fd,
-                      diag, pin):
-    """(e0, e1, h2) of (4.17)/(4.18) for variant b, follower m, axis a: the row m of the
-    graph products over :func:`_differences`, F in CSR arrays (:func:`_graph_arrays`), as
-    :func:`fptfc_mj.method.control.consensus_error` and ``formation_term`` take them; from
-    the received states where ``has_recv``."""
+def _consensus_errors(b, m, D, s0h, s1h, lead, recv0, recv1, has_recv, Fp, Fi, Fd, diag,
+                      pin, E):
+    """(e0, e1, h2) of (4.17)/(4.18) for variant b, follower m, both axes, into E[:, m, :]:
+    the row m of the graph products over :func:`_differences`, F in CSR arrays
+    (:func:`_graph_arrays`), as :func:`fptfc_mj.method.control.consensus_error` and
+    ``formation_term`` take them; from the received states where ``has_recv``."""
     if has_recv:
-        return _received_errors(b, m, a, D, s0h, s1h, lead, recv0, recv1, Fp, Fi, Fd, diag,
-                                pin)
-    return _own_errors(m, a, D, Fp, Fi, Fd)
+        _received_errors(b, m, D, s0h, s1h, lead, recv0, recv1, Fp, Fi, Fd, diag, pin, E)
+    else:
+        _own_errors(m, D, Fp, Fi, Fd, E)
 
 
 @_compile.helper
-def _own_errors(m, a, D, Fp, Fi, Fd):
+def _own_errors(m, D, Fp, Fi, Fd, E):
     """:func:`_consensus_errors` from the followers' own estimates: row m of F times
-    :func:`_differences`."""
-    e0 = 0.0
-    e1 = 0.0
-    h2 = 0.0
+    :func:`_differences`. Both axes in one row loop: six independent sums, each in the order
+    of the row (the same numbers as one loop per axis, in about half the time)."""
+    e00 = 0.0
+    e01 = 0.0
+    e10 = 0.0
+    e11 = 0.0
+    h20 = 0.0
+    h21 = 0.0
     for i in range(Fp[m], Fp[m + 1]):
         n = Fi[i]
-        e0 += Fd[i] * D[0, n, a]
-        e1 += Fd[i] * D[1, n, a]
-        h2 += Fd[i] * D[2, n, a]
-    return e0, e1, -h2
+        f = Fd[i]
+        e00 += f * D[0, n, 0]
+        e01 += f * D[0, n, 1]
+        e10 += f * D[1, n, 0]
+        e11 += f * D[1, n, 1]
+        h20 += f * D[2, n, 0]
+        h21 += f * D[2, n, 1]
+    E[0, m, 0] = e00
+    E[0, m, 1] = e01
+    E[1, m, 0] = e10
+    E[1, m, 1] = e11
+    E[2, m, 0] = -h20
+    E[2, m, 1] = -h21
 
 
 @_compile.helper
-def _received_errors(b, m, a, D, s0h, s1h, lead, recv0, recv1, Fp, Fi, Fd, diag, pin):
+def _received_errors(b, m, D, s0h, s1h, lead, recv0, recv1, Fp, Fi, Fd, diag, pin, E):
     """:func:`_consensus_errors` from the states received from the neighbours
     (:func:`fptfc_mj.method.control.received_error`). One row loop per case, in helpers of
     their own: compiled, one helper with the branch inside its row loop cost ~6x as much
     at 1000 followers (measured)."""
-    e0, e1, h2 = _own_errors(m, a, D, Fp, Fi, Fd)
-    e0 = twins.received_error(e0, diag[m], s0h[b, m, a], recv0[b, m, a], pin[m], lead[b, 0, a])
-    e1 = twins.received_error(e1, diag[m], s1h[b, m, a], recv1[b, m, a], pin[m], lead[b, 1, a])
-    return e0, e1, h2
+    _own_errors(m, D, Fp, Fi, Fd, E)
+    for a in range(2):
+        E[0, m, a] = twins.received_error(E[0, m, a], diag[m], s0h[b, m, a], recv0[b, m, a],
+                                          pin[m], lead[b, 0, a])
+        E[1, m, a] = twins.received_error(E[1, m, a], diag[m], s1h[b, m, a], recv1[b, m, a],
+                                          pin[m], lead[b, 1, a])
 
 
 @_compile.kernel
@@ -384,13 +399,11 @@ def _step_kernel(s0h, s1h, beta1, beta2, w, lead, off, rho, rho_dot, recv0, recv
         _differences(b, s0h, s1h, lead, off, recv0, recv1, has_recv, D)
         if has_recv:
             for m in range(N):
-                for a in range(2):
-                    E[0, m, a], E[1, m, a], E[2, m, a] = _received_errors(
-                        b, m, a, D, s0h, s1h, lead, recv0, recv1, Fp, Fi, Fd, diag, pin)
+                _received_errors(b, m, D, s0h, s1h, lead, recv0, recv1, Fp, Fi, Fd, diag,
+                                 pin, E)
         else:
             for m in range(N):
-                for a in range(2):
-                    E[0, m, a], E[1, m, a], E[2, m, a] = _own_errors(m, a, D, Fp, Fi, Fd)
+                _own_errors(m, D, Fp, Fi, Fd, E)
         for m in range(N):
             for a in range(2):
                 innovation[b, m, a] = w[b, m, a] - s0h[b, m, a]
@@ -424,13 +437,18 @@ def _step_kernel(s0h, s1h, beta1, beta2, w, lead, off, rho, rho_dot, recv0, recv
                 else:
                     nn[b, m, a] = twins.damping_term(eps, q1, q2, f2, gamma, chi1, chi2)
         for m in range(N):
+            if Gp.size == 0:
+                mu[b, m, 0] = nn[b, m, 0]
+                mu[b, m, 1] = nn[b, m, 1]
+                continue
+            fv0 = 0.0   # both axes in one row loop, each sum in the row's order
+            fv1 = 0.0
+            for i in range(Gp[m], Gp[m + 1]):
+                n = Gi[i]
+                fv0 += Gd[i] * feedback[b, n, 0]
+                fv1 += Gd[i] * feedback[b, n, 1]
             for a in range(2):
-                if Gp.size == 0:
-                    mu[b, m, a] = nn[b, m, a]
-                    continue
-                fv = 0.0
-                for i in range(Gp[m], Gp[m + 1]):
-                    fv += Gd[i] * feedback[b, Gi[i], a]
+                fv = fv0 if a == 0 else fv1
                 mu[b, m, a] = nn[b, m, a] + twins.equivalent_rest(fv, innovation[b, m, a],
                                                                   lead[b, 2, a], gamma, y1,
                                                                   y2)

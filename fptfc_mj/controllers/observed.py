@@ -235,16 +235,18 @@ def _formation_kernel(law, s0h, s1h, w, z2, lead, off, rho, rho_dot, recv0, recv
     innovation = np.zeros((B, N, 2))
     feedback = np.zeros((B, N, 2))
     D = np.empty((3, N, 2))
+    E = np.empty((3, N, 2))
     for b in range(B):
         rb = rho[b if rho.size > 1 else 0]
         K = twins.envelope_rate(rb, rho_dot[b if rho_dot.size > 1 else 0])
         _differences(b, s0h, s1h, lead, off, recv0, recv1, has_recv, D)
         for m in range(N):
+            _consensus_errors(b, m, D, s0h, s1h, lead, recv0, recv1, has_recv, Fp, Fi, Fd,
+                              diag, pin, E)
             for a in range(2):
                 if observed:
                     innovation[b, m, a] = w[b, m, a] - s0h[b, m, a]
-                e0, e1, h2 = _consensus_errors(b, m, a, D, s0h, s1h, lead, recv0, recv1,
-                                               has_recv, Fp, Fi, Fd, diag, pin)
+                e0, e1, h2 = E[0, m, a], E[1, m, a], E[2, m, a]
                 sg = twins.sliding_surface(e0, e1, gamma)
                 sb, eps, cl = twins.transform(sg, rb, clip)
                 sigma[b, m, a] = sg
