@@ -275,9 +275,10 @@ class MujocoPlant:
         s0, s1 = self.state()
         ctrl, ix = self._ctrl, self.ix
         r1, r2 = drifts(s0, s1, self._c1, self._c2)
-        r1 = self._fmask * r1
+        follower = self._fmask != 0   # a leader's biases are 0.0 (its kernel skips them)
+        r1 = np.where(follower, r1, 0.0)
         ctrl[:, ix.bias1] = r1
-        ctrl[:, ix.bias2] = self._fmask * r2
+        ctrl[:, ix.bias2] = np.where(follower, r2, 0.0)
         if self._ff is not None:
             ctrl[:, self._ff] = self.friction_force * np.tanh((s1 + r1) / self.FRICTION_VELOCITY)
 
@@ -539,8 +540,9 @@ def _write_inputs(ctrl, qpos, act, u, has_u, cmd, bias1, bias2, qadr, acmd, abia
                   fmask, friction_force, friction_velocity):
     """:meth:`MujocoPlant.actuate` (with ``has_u``) or the biases alone, for every variant,
     robot and axis: ``cmd`` <- u, ``bias1``/``bias2`` <- r_1, r_2 of (4.1) at the current
-    state (followers only; :func:`fptfc_mj.method.dynamics.terms`, zero terms skipped as
-    :func:`fptfc_mj.method.dynamics.combine` skips them), and the friction feed-forward."""
+    state (followers only, 0.0 at a leader; :func:`fptfc_mj.method.dynamics.terms`, zero
+    terms skipped as :func:`fptfc_mj.method.dynamics.combine` skips them), and the friction
+    feed-forward."""
     B, R = ctrl.shape[0], cmd.shape[0]
     for b in range(B):
         for r in range(R):
@@ -549,12 +551,14 @@ def _write_inputs(ctrl, qpos, act, u, has_u, cmd, bias1, bias2, qadr, acmd, abia
                 s1 = act[b, acmd[r, a]] + act[b, abias2[r, a]]
                 if has_u:
                     ctrl[b, cmd[r, a]] = u[b, r, a]
-                v = twins.terms(s0, s1)
-                r1 = _combine(v, c1[b], c1[b])
-                r2 = _combine(v, c2[b], c2[b])
-                r1 = fmask[r] * r1
+                r1 = 0.0
+                r2 = 0.0
+                if fmask[r] != 0.0:   # a leader's drifts are not evaluated
+                    v = twins.terms(s0, s1)
+                    r1 = _combine(v, c1[b], c1[b])
+                    r2 = _combine(v, c2[b], c2[b])
                 ctrl[b, bias1[r, a]] = r1
-                ctrl[b, bias2[r, a]] = fmask[r] * r2
+                ctrl[b, bias2[r, a]] = r2
                 if ff.shape[0] > 0:
                     ctrl[b, ff[r, a]] = friction_force[b] * np.tanh((s1 + r1)
                                                                     / friction_velocity)
