@@ -272,6 +272,14 @@ def kernel(fn):
     return _dispatcher(fn, "kernel", {"cache": True})
 
 
+def reassociating_kernel(fn):
+    """:func:`kernel` whose floating-point sums may be reordered (numba's ``reassoc``
+    flag alone: no assumption of finite values), so that they vectorise: only for a kernel
+    whose result does not depend on the order of its additions (a test of whether a sum is
+    finite)."""
+    return _dispatcher(fn, "kernel", {"cache": True, "fastmath": {"reassoc"}})
+
+
 _announced: set[str] = set()
 
 

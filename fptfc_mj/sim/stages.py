@@ -626,38 +626,31 @@ class _CheckView(NamedTuple):
     estimates: tuple
 
 
-@_compile.kernel
+@_compile.reassociating_kernel
 def _check(k, bus, view):
     """:meth:`Check.apply`'s fast test: a sum of squares per alive variant over its state,
     readings, input and estimates; a non-finite one (or one whose squares overflow) sends
     step k to the stage methods, which name it. A stopped variant steps on with no input.
-    The squares are summed in four independent partial sums (what is tested is only
-    whether the total is finite: the order of its additions does not matter)."""
+    What is tested is only whether the total is finite, so the order of its additions does
+    not matter: the kernel lets them be reordered, and the sums over the estimates
+    vectorise."""
     B = bus.u.shape[0]
     for b in range(B):
         if not bus.alive[b]:
             bus.u[b] = 0.0
             continue
-        t0 = t1 = t2 = t3 = 0.0
+        t0 = t1 = t2 = t3 = 0.0      # four chains: this loop does not vectorise
         for r in range(bus.u.shape[1]):
             for a in range(2):
                 t0 += bus.s0[b, r, a] * bus.s0[b, r, a]
                 t1 += bus.s1[b, r, a] * bus.s1[b, r, a]
                 t2 += bus.w[b, r, a] * bus.w[b, r, a]
                 t3 += bus.u[b, r, a] * bus.u[b, r, a]
+        t = (t0 + t1) + (t2 + t3)
         for e in view.estimates:
-            n = e.shape[1]
-            i = 0
-            while i + 4 <= n:
-                t0 += e[b, i] * e[b, i]
-                t1 += e[b, i + 1] * e[b, i + 1]
-                t2 += e[b, i + 2] * e[b, i + 2]
-                t3 += e[b, i + 3] * e[b, i + 3]
-                i += 4
-            while i < n:
-                t0 += e[b, i] * e[b, i]
-                i += 1
-        if not np.isfinite((t0 + t1) + (t2 + t3)):
+            for i in range(e.shape[1]):
+                t += e[b, i] * e[b, i]
+        if not np.isfinite(t):
             return RERUN
     return GO
 
