@@ -65,11 +65,22 @@ def test_the_feature_twin_skips_only_exact_zeros():
     differs from the scalar one by an ulp at most)."""
     q = np.concatenate([np.linspace(0.0, 800.0, 4001), rbf.EXP_ZERO + np.array([-1e-9, 0.0,
                         1e-9]), np.geomspace(800.0, 1e12, 50)])
-    plain = _compile.numba.njit(lambda v: np.exp(-v))
-    expected = np.array([plain(float(v)) for v in q])
+    plain = _compile.numba.njit(lambda n, d: np.exp(-(n / d)))
+    expected = np.array([plain(float(v), 1.0) for v in q])
     assert expected[q > rbf.EXP_ZERO].max() == 0.0 and expected[q < 740].min() > 0.0
-    np.testing.assert_array_equal([rbf.decay.jit(float(v)) for v in q], expected)
-    np.testing.assert_allclose(expected, rbf.decay(q), rtol=1e-15, atol=0)
+    np.testing.assert_array_equal([rbf.decay.jit(float(v), 1.0) for v in q], expected)
+    np.testing.assert_allclose(expected, rbf.decay(q, 1.0), rtol=1e-15, atol=0)
+    # the division skipped too: numerators within a few ulps of CUT * den on either side,
+    # for denominators of every scale (the paper's 2 c^2 = 8e-4 among them), and the ones
+    # where the shortcut is off (subnormal, infinite, NaN; a zero width is refused)
+    for den in (8e-4, 1.0, 3.7e5, 1e-290, 1e290, 1e-310, np.inf):
+        cut = rbf.CUT * den if np.isfinite(rbf.CUT * den) else 1e300
+        nums = [cut, rbf.EXP_ZERO * den, 0.5 * den, 0.0, np.inf, np.nan]
+        nums += [cut * (1.0 + s * 2.0**-52) for s in range(-8, 9)]
+        nums += [rbf.EXP_ZERO * den * (1.0 + s * 2.0**-52) for s in range(-8, 9)]
+        for n in nums:
+            got, want = rbf.decay.jit(float(n), float(den)), plain(float(n), float(den))
+            assert got == want or (np.isnan(got) and np.isnan(want)), (n, den, got, want)
     s0 = np.array([0.0, 0.01, 0.05, 0.5, 3.0, -8.0, 24.0])
     for c in (0.0, 8.0, -24.0):
         got = [rbf.feature.jit(float(a), float(a) * 0.5, c, 0.02) for a in s0]

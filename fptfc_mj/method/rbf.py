@@ -12,14 +12,24 @@ from fptfc_mj.method._compile import scalar
 EXP_ZERO = 746.0
 
 
-def decay(q):
-    """exp(-q). Its compiled twin skips the exp call where the result rounds to 0.0
-    (q > :data:`EXP_ZERO`, where np.exp gives 0.0 too): with the paper's width c = 0.02 ~92%
-    of the features of a swarm are such zeros."""
-    return np.exp(-q)
+#: a quotient num / den rounds above EXP_ZERO wherever num > CUT * den (den a normal
+#: positive number): CUT's margin of 2^-40 covers the rounding of the product and of the
+#: quotient (2^-53 each)
+CUT = EXP_ZERO * (1.0 + 2.0**-40)
 
 
-def _decay_twin(q):
+def decay(num, den):
+    """exp(-num / den). Its compiled twin skips the exp call where the result rounds to 0.0
+    (num / den > :data:`EXP_ZERO`, where np.exp gives 0.0 too), and the division too where
+    num > :data:`CUT` den shows that without it: with the paper's width c = 0.02 ~92% of the
+    features of a swarm are such zeros."""
+    return np.exp(-(num / den))
+
+
+def _decay_twin(num, den):
+    if num > CUT * den and den > 1e-300:
+        return 0.0
+    q = num / den
     if q > EXP_ZERO:
         return 0.0
     return np.exp(-q)
@@ -34,7 +44,7 @@ def feature(s0, s1, center, width):
     point (s0, s1), centre (N_j, N_j), width c (scalar form: any broadcasting shapes)."""
     d0 = s0 - center
     d1 = s1 - center
-    return decay((d0 * d0 + d1 * d1) / (2.0 * width * width))
+    return decay(d0 * d0 + d1 * d1, 2.0 * width * width)
 
 
 def features(s0: np.ndarray, s1: np.ndarray, centers: np.ndarray, width: float) -> np.ndarray:
