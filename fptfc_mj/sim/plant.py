@@ -292,9 +292,10 @@ class MujocoPlant:
         return np.asarray(self.sim.warning[:, :, 0])
 
     def _new_warnings(self) -> list[list[str]]:
-        new = self._live > self._seen
-        if not new.any():
+        if not (_counters_grew(self._live, self._seen) if self.compiled
+                else (self._live > self._seen).any()):
             return self._none
+        new = self._live > self._seen
         self._seen[:] = self._counts()
         infos = self._infos()
         return [[describe_warning(self.model, WARNINGS[i], int(infos[b, i]))
@@ -533,6 +534,19 @@ def make(variants: Sequence, scene: Scene | None = None, *, threads: int = 1) ->
 
     return MujocoPlant(variants, scene if scene is not None else build_scene(variants[0]),
                        threads=threads)
+
+
+@_compile.kernel
+def _counters_grew(live, seen):
+    """Whether any warning counter in ``live`` (B, nwarning) exceeds ``seen``: what a batch
+    asks after each ``Batch.step``, compiled. Right after a step through 256 simulations'
+    data, numpy's compare and ``any`` took ~75 us a step (their code and buffers out of
+    the caches); this loop ~2 us."""
+    for b in range(live.shape[0]):
+        for i in range(live.shape[1]):
+            if live[b, i] > seen[b, i]:
+                return True
+    return False
 
 
 @_compile.kernel
