@@ -69,10 +69,10 @@ class _Version(argparse.Action):
 def _gl_problem() -> str | None:
     """Why MuJoCo would refuse ``MUJOCO_GL`` at import (its own check, as one line), or
     None."""
+    from fptfc_mj.studies.render import GL_VALUES  # imports no mujoco
+
     value = os.environ.get("MUJOCO_GL", "")
-    known = ("egl", "osmesa", "glfw", "glx", "enable", "enabled", "on", "true", "1",
-             "disable", "disabled", "off", "false", "0")
-    if sys.platform != "linux" or value.lower().strip() in known:
+    if sys.platform != "linux" or value.lower().strip() in GL_VALUES:
         return None
     return (f"MUJOCO_GL: {value[:40]!r} is not a rendering backend MuJoCo knows (egl, "
             "osmesa, glfw, glx, or disable); unset it to render with EGL")

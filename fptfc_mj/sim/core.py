@@ -189,9 +189,6 @@ class Simulation:
         self.compiled, self._numpy_why = compiled_path(sc0, compiled)
         with contextlib.nullcontext() if self.compiled else _compile.numpy_path():
             self._build(variants, plant, scene, threads)
-        # floating warnings are quiet: the check stage names what turned non-finite (numpy's
-        # lines would only precede its message), and a batch keeps stepping diverged variants
-        self._quiet = _quiet
         self.use_fused = bool(fused)
         self.reset()
 
@@ -388,7 +385,7 @@ class Simulation:
             raise RuntimeError("the simulation has reached its horizon (or diverged); reset() "
                                "starts it again")
         k, bus = self.k, self.bus
-        with self._quiet():
+        with _quiet():
             for stage in self.pipeline[:self._split]:
                 stage.ready(k, k + 1)
                 stage.apply(k, bus)
@@ -424,7 +421,7 @@ class Simulation:
 
     def _walk(self, k: int, walked) -> None:
         bus = self.bus
-        with self._quiet():
+        with _quiet():
             for stage in walked:
                 stage.ready(k, k + 1)
                 if stage.apply(k, bus) is STOP:
@@ -493,6 +490,9 @@ class Simulation:
 
 
 def _quiet():
+    """numpy's floating warnings off while stepping: the check stage names what turned
+    non-finite (numpy's lines would only precede its message), and a batch keeps stepping
+    the variants that diverged."""
     return np.errstate(invalid="ignore", over="ignore", divide="ignore")
 
 

@@ -137,7 +137,8 @@ class MujocoPlant:
         self.timestep = float(m.opt.timestep)
         self.ix = Indices.of(scene)
         self._c1, self._c2 = drift_coefficients(variants)
-        self._fmask = (scene.roles == 1)[:, None].astype(float)            # (R, 1)
+        self._follower = (scene.roles == 1)[:, None]                          # (R, 1)
+        self._fmask = self._follower.astype(float)
         if B == 1:
             self.data = mujoco.MjData(m)
             d = self.data
@@ -275,10 +276,9 @@ class MujocoPlant:
         s0, s1 = self.state()
         ctrl, ix = self._ctrl, self.ix
         r1, r2 = drifts(s0, s1, self._c1, self._c2)
-        follower = self._fmask != 0   # a leader's biases are 0.0 (its kernel skips them)
-        r1 = np.where(follower, r1, 0.0)
+        r1 = np.where(self._follower, r1, 0.0)   # a leader's biases are 0.0 (as in the kernel)
         ctrl[:, ix.bias1] = r1
-        ctrl[:, ix.bias2] = np.where(follower, r2, 0.0)
+        ctrl[:, ix.bias2] = np.where(self._follower, r2, 0.0)
         if self._ff is not None:
             ctrl[:, self._ff] = self.friction_force * np.tanh((s1 + r1) / self.FRICTION_VELOCITY)
 

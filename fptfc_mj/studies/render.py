@@ -86,12 +86,17 @@ def render(sc: Scenario, dt: float, xml: str, arrays: dict, folder: Path, *,
             "frames": frames[0], "file": path.name if playable else None}
 
 
+GL_OFF = ("disable", "disabled", "off", "false", "0")
+"""The ``MUJOCO_GL`` values that turn MuJoCo's rendering off (MuJoCo 4.1's
+``gl_context.py``)."""
+GL_VALUES = ("egl", "osmesa", "glfw", "glx", "enable", "enabled", "on", "true", "1", *GL_OFF)
+"""Every ``MUJOCO_GL`` value MuJoCo accepts on Linux (case and spaces aside)."""
+
 HINTS = {"egl": "; EGL needs a GPU driver or Mesa's EGL (libegl1, libegl-mesa0)",
          "osmesa": "; OSMesa needs Mesa's off-screen library (libosmesa6)",
          "glfw": "; GLFW needs a display (DISPLAY or WAYLAND_DISPLAY)",
-         **dict.fromkeys(("disable", "disabled", "off", "false", "0"),
-                         "; that value turns MuJoCo's rendering off (--no-video skips the "
-                         "MP4)")}
+         **dict.fromkeys(GL_OFF, "; that value turns MuJoCo's rendering off (--no-video "
+                         "skips the MP4)")}
 """What a ``MUJOCO_GL`` backend that made no GL context needs."""
 
 
