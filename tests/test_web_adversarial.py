@@ -160,7 +160,7 @@ def test_dropped_files_are_not_kept(run_folder):
                 except websockets.ConnectionClosed:
                     pytest.skip("this Studio's UI handshake is not version 1")
                 sizes = []
-                for i in range(4):
+                for i in range(8):
                     async with websockets.connect(url + "/drop?sid=me",
                                                   write_limit=2**25) as drop:
                         await drop.send(struct.pack("<I", 5) + f"m{i}.xm".encode()
@@ -174,9 +174,9 @@ def test_dropped_files_are_not_kept(run_folder):
     finally:
         out, err = _stop(proc)
     assert proc.returncode == 128 + signal.SIGINT and "Traceback" not in out + err, err
-    # from the first drop on (its receive buffers may stay with the allocator, 16-26 MB
-    # here): two more drops kept, as before, would add 32 MB
-    assert sizes[-1] - sizes[1] < 16, sizes
+    # from the first drop on: its receive buffers may stay with the allocator and move it
+    # by 16-32 MB either way (measured); six more drops kept, as before, would add 96 MB
+    assert sizes[-1] - sizes[1] < 48, sizes
 
 
 @needs_studio
