@@ -166,7 +166,9 @@ class Injection:
         """
         s, shape = self.spec, (self.rows.size, self.cols.size)
         if self.plugin is not None:
-            out = np.asarray(self.plugin.delta(k, t, clean), float)
+            view = clean.view()              # the plug-in reads the signal, never writes it
+            view.flags.writeable = False
+            out = np.asarray(self.plugin.delta(k, t, view), float)
             if out.shape != shape:
                 raise ValueError(f"attack kind {s.kind!r} returned shape {out.shape}; expected "
                                  f"{shape} (attacked rows x axes)")

@@ -8,8 +8,9 @@ A stage has
   the command), ``"commit"`` (attack to actuate), ``"physics"`` or ``"after"`` (the
   integrators, once the physics has stepped);
 - ``apply(k, bus)``: the stage in numpy, on the :class:`Bus` of the step (its arrays are
-  written in place). It returns None, or :data:`STOP` where nothing more of step k runs
-  (every variant has stopped);
+  written in place). It returns None, or :data:`STOP`: the run ends after step k (the step
+  completes where a variant is still running, each then stopped, named by the stage;
+  nothing more of it runs where none is);
 - ``kernel(ctx)``: its compiled form, a :class:`Kernel` (or a list of them, run in order)
   whose ``fn(k, bus, view)`` does what ``apply`` does on the same arrays; or None, and
   then ``why`` says why not. Optional: the base class offers none;
@@ -24,7 +25,9 @@ positional tuple): the kernel reads ``view.gain``, not ``view[3]``. A kernel ret
 methods name it; nothing of the step that matters has happened — every ``prepare`` and
 ``commit`` kernel is a function of k and the state, so running step k again gives the same
 values), or :data:`STOP` where the step completed and the run stops after it (a MuJoCo
-warning: ``stopped(k)`` names it).
+warning: ``stopped(k)`` names it; a variant still running after ``stopped(k)`` is stopped,
+named by the stage, as after ``apply``'s STOP). Any other value is refused, naming the
+stage.
 
 The drivers (:mod:`fptfc_mj.sim.core`, :mod:`fptfc_mj.sim.compiled`): the staged driver
 calls each stage's ``apply`` in order; the compiled driver runs the kernels in order in one
@@ -199,7 +202,13 @@ class Stage:
         found = self.kernel(ctx)
         if found is None:
             return None
-        return list(found) if isinstance(found, list) else [found]
+        found = list(found) if isinstance(found, list) else [found]
+        for k in found:
+            if not isinstance(k, Kernel) or not callable(k.fn):
+                raise TypeError(f"stage {self.name!r}: kernel() returned {k!r:.80}; a stage "
+                                "offers Kernel(fn, view) with fn a @fptfc_mj.kernel function, "
+                                "a list of them, or None")
+        return found
 
 
 def _owner(cls, name: str):

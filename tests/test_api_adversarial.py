@@ -116,6 +116,44 @@ def test_run_refuses_a_callback_that_cannot_be_called(sim, name):
     assert sim.k == 2
 
 
+@pytest.mark.parametrize("how", ["pickle", "deepcopy", "copy"])
+def test_a_simulation_is_not_copied_or_pickled(sim, how):
+    # a copy ran to the horizon, "complete", 0.9 m off the original: its plant wrote
+    # controls into arrays that were no longer MuJoCo's
+    import copy
+    import pickle
+
+    do = {"pickle": pickle.dumps, "deepcopy": copy.deepcopy, "copy": copy.copy}[how]
+    with pytest.raises(TypeError, match=r"^a Simulation is not copied or pickled: its plant "
+                                        r"holds views into MuJoCo's data"):
+        do(sim)
+    if how == "copy":
+        return                   # a shallow copy of an env shares its Simulation
+    env = envs.AttackerEnv(PAPER, overrides=SHORT)
+    env.reset(seed=0)
+    with pytest.raises(TypeError, match=r"^a Simulation is not copied or pickled"):
+        do(env)
+
+
+def test_a_horizon_without_a_control_step_is_refused_by_the_api_as_by_the_cli():
+    # Simulation: IndexError; AttackerEnv: "need at least one array to stack"
+    from fptfc_mj.errors import ScenarioError
+
+    sc = fptfc_mj.load_scenario(PAPER, ["horizon=1e-9"])
+    for make in (fptfc_mj.Simulation, envs.AttackerEnv, envs.FormationEnv):
+        with pytest.raises(ScenarioError, match=r"^horizon: 1e-09 s holds no control step"):
+            make(sc)
+
+
+def test_a_bad_ctrl_warning_names_the_actuator():
+    sim = fptfc_mj.Simulation(fptfc_mj.load_scenario(PAPER, SHORT), compiled=False)
+    mu = np.zeros((1, sim.N, 2))
+    mu[0, 1, 0] = 1e100          # follower_4's x command
+    sim.commit(mu=mu)
+    assert sim.errors[0].endswith("mjWARN_BADCTRL: NaN, Inf or huge value in CTRL at actuator "
+                                  "18 (follower_4/cmd_x)")
+
+
 # ----------------------------------------------------------------------------- envs
 def test_what_needs_a_step_to_come_says_reset_first():
     # AttributeError: 'NoneType' object has no attribute 'k' / 'mu'
@@ -132,6 +170,27 @@ def test_what_needs_a_step_to_come_says_reset_first():
     with pytest.raises(RuntimeError, match=r"^reference_action after the episode ended "
                                            r"\(truncated at the horizon\): call reset\(\)$"):
         formation.reference_action("follower_4")
+    attacker.reset(seed=0)           # it returned the last step's action
+    while not attacker.step(np.zeros(attacker.action_space.shape))[3]:
+        pass
+    with pytest.raises(RuntimeError, match=r"^scenario_action after the episode ended "
+                                           r"\(truncated at the horizon\): call reset\(\)$"):
+        attacker.scenario_action()
+
+
+def test_a_speed_limit_does_not_clamp_the_observed_velocity_state():
+    # the space bounded vel by the speed limit, which bounds the cmd activation only (s1
+    # adds the integrated r2): 971 of 1000 steps observed a clamped state, no divergence
+    e = envs.AttackerEnv(PAPER, overrides=["horizon=0.3", "realism.actuator_limits.speed=0.3"])
+    e.reset(seed=0)
+    ended = False
+    while not ended:
+        obs, _, terminated, truncated, info = e.step(np.zeros(e.action_space.shape))
+        pos, vel = e.simulation.state()
+        np.testing.assert_array_equal(obs["vel"], vel[0])
+        np.testing.assert_array_equal(obs["pos"], pos[0])
+        ended = terminated or truncated
+    assert info["error"] is None and np.abs(vel).max() > 0.3
 
 
 def test_a_formation_that_diverges_says_why_in_every_agents_info():

@@ -161,6 +161,63 @@ def test_a_controller_whose_command_has_the_wrong_shape_is_named(sc):
         sim.step(1)
 
 
+def _wrapped(name, **replace):
+    """A registered fptfc controller with some of its methods replaced (each given the
+    controller's own method as ``right``)."""
+    from fptfc_mj.controllers import builtin
+
+    def factory(scenario, followers):
+        controller = builtin.BUILTIN["fptfc"](scenario, followers)
+        for method, make in replace.items():
+            setattr(controller, method, make(getattr(controller, method)))
+        return controller
+
+    fptfc_mj.register_controller(name, factory)
+    return fptfc_mj.load_scenario("paper", ["horizon=0.05", f"controller.kind={name}"])
+
+
+@pytest.mark.parametrize("dtype", [complex, object])
+def test_a_controller_whose_command_is_not_real_numbers_is_named(dtype):
+    # a complex command lost its imaginary part with a warning; an object array was taken
+    bad = _wrapped(f"returns_{dtype.__name__}", command=lambda right: (
+        lambda ref, received=None: right(ref, received).astype(dtype)))
+    with pytest.raises(ValueError, match=rf"'returns_{dtype.__name__}' returned a command "
+                                         rf"of dtype {np.dtype(dtype)}, expected real"):
+        fptfc_mj.Simulation(bad, fused=False).step(1)
+
+
+def test_a_controller_reporting_telemetry_the_log_lacks_is_named():
+    # it was a bare KeyError: 'my_gain'
+    bad = _wrapped("reports_my_gain", telemetry=lambda right: (
+        lambda: {**right(), "my_gain": np.zeros(3)}))
+    with pytest.raises(ValueError, match=r"'reports_my_gain' reported telemetry 'my_gain', "
+                                         r"which the trajectory log has no array for"):
+        fptfc_mj.Simulation(bad, fused=False).step(1)
+
+
+def test_a_controller_cannot_write_into_the_runs_tables_through_its_reference():
+    # a write into ref.leader changed the leaders' reference, the log and every later run
+    seen = []
+
+    def command(right):
+        def writes(ref, received=None):
+            for name in ("leader", "offset", "rho", "rho_dot"):
+                try:
+                    getattr(ref, name)[...] += 1.0
+                except ValueError as e:
+                    seen.append((name, str(e)))
+            return right(ref, received)
+        return writes
+
+    sim = fptfc_mj.Simulation(_wrapped("writes_its_reference", command=command), fused=False)
+    before = sim.leader_ref.copy(), sim.rho.copy(), sim.rho_dot.copy(), sim.offsets(0).copy()
+    sim.step(2)
+    assert seen == [(n, "output array is read-only") for n in ("leader", "offset", "rho",
+                                                               "rho_dot")] * 2
+    for was, now in zip(before, (sim.leader_ref, sim.rho, sim.rho_dot, sim.offsets(0))):
+        np.testing.assert_array_equal(was, now)
+
+
 @pytest.mark.parametrize("made", [None, object(), 3])
 def test_factories_returning_a_wrong_object_name_the_plugin(sc, made):
     fptfc_mj.register_plant("makes_wrong", lambda *args, **kwargs: made)

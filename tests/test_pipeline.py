@@ -15,7 +15,7 @@ import fptfc_mj
 from fptfc_mj.method import _compile
 from fptfc_mj.sim import plant as plant_lib
 from fptfc_mj.sim import stages
-from fptfc_mj.stage import CHUNK, GO, LONG_CHUNK, Kernel, chunk_for
+from fptfc_mj.stage import CHUNK, GO, LONG_CHUNK, STOP, Kernel, chunk_for
 from tests.conftest import compiled_simulation as Simulation
 from tests.conftest import paper_with
 
@@ -243,6 +243,115 @@ def test_a_planted_stage_with_a_kernel_runs_compiled_through_its_address():
     sim.pipeline.append(planted)
     with pytest.raises(ValueError, match="planted kernel: step 3"):
         sim.run()
+
+
+class _At(NamedTuple):
+    at: int
+    status: int
+
+
+@fptfc_mj.kernel
+def _status_at(k, bus, view):
+    if k == view.at:
+        return view.status
+    return GO
+
+
+class _Stopper(stages.CoreStage):
+    """STOP (or another status) at step ``at``, from its apply and its kernel alike."""
+
+    name, phase = "stopper", "commit"
+
+    def __init__(self, sim, at, status=STOP):
+        super().__init__(sim)
+        self.view = _At(at, status)
+
+    def apply(self, k, bus):
+        return STOP if k == self.view.at else None
+
+    def kernel(self, ctx):
+        return Kernel(_status_at, self.view)
+
+
+def _insert(sim, stage, before="plant.actuate"):
+    sim.pipeline.insert([s.name for s in sim.pipeline].index(before), stage)
+    return stage
+
+
+@pytest.mark.parametrize("batch", [1, 2])
+def test_a_stage_that_returns_stop_ends_the_run_after_that_step_on_both_drivers(batch):
+    """STOP at step 20 from a stage inside the step: the step completes and the run ends
+    there, every variant named as stopped by the stage, the two drivers bit for bit (a
+    single run's one compiled segment, and a batch's segments around the native physics)."""
+    sc = paper_with("horizon=0.1")
+    runs = []
+    for fused in (True, False):
+        sim = Simulation(sc, batch=batch, fused=fused)
+        _insert(sim, _Stopper(sim, 20))
+        assert sim.stepping == ("compiled" if fused else "staged: fused=False")
+        sim.run()
+        assert sim.k == 21 and not sim.alive.any()
+        assert sim.errors == ["stage 'stopper' stopped the run after t = 0.0200 s"] * batch
+        runs.append(sim.arrays())
+    _equal(*runs)
+    assert np.isfinite(runs[0]["pos"]).all()       # step 20 was logged and stepped
+
+
+def test_a_kernel_status_no_driver_knows_is_refused_by_its_stage():
+    sim = Simulation(paper_with("horizon=0.1"))
+    _insert(sim, _Stopper(sim, 7, status=7))
+    with pytest.raises(ValueError, match=r"^stage 'stopper': its kernel returned 7 at step 7; "
+                                         r"a kernel returns GO \(0\), RERUN \(1\) or STOP"):
+        sim.run()
+    assert not sim.alive.any() and "returned 7" in sim.errors[0]
+
+
+@fptfc_mj.kernel
+def _two_arguments(k, bus):
+    return GO
+
+
+@fptfc_mj.kernel
+def _unknown_field(k, bus, view):
+    return view.nothing
+
+
+def _plain(k, bus, view):
+    return GO
+
+
+@pytest.mark.parametrize("fn, said", [
+    (_two_arguments, r"_two_arguments does not compile as fn\(k, bus, view\) -> int on its "
+                     r"stage's view: \"TypeError: too many positional arguments\""),
+    (_unknown_field, r"_unknown_field does not compile .*: Unknown attribute 'nothing'"),
+    (_plain, r"_plain is a plain function: a kernel is compiled, decorated with "
+             r"@fptfc_mj.kernel"),
+    (42, r"^stage 'stopper': kernel\(\) returned Kernel\(fn=42"),
+])
+def test_a_malformed_kernel_is_refused_in_one_line_naming_it(fn, said):
+    sim = Simulation(paper_with("horizon=0.05"))
+    stage = _insert(sim, _Stopper(sim, 3))
+    stage.kernel = lambda ctx: Kernel(fn, stage.view)
+    with pytest.raises(TypeError, match=said) as got:
+        sim.run()
+    assert "\n" not in str(got.value)
+
+
+def test_stages_a_user_added_or_removed_stay_so_across_reset():
+    """reset() (and run() after steps) rebuilds the pipeline's own stages; a stage the user
+    inserted stays in its place (the same object), one they removed stays out."""
+    sim = Simulation(paper_with("horizon=0.05"))
+    stopper = _insert(sim, _Stopper(sim, 30))
+    sim.pipeline.remove(next(s for s in sim.pipeline if s.name == "leaders.advance"))
+    names = [s.name for s in sim.pipeline]
+    old = list(sim.pipeline)
+    sim.step(5)
+    sim.reset()
+    assert [s.name for s in sim.pipeline] == names
+    assert sim.pipeline[names.index("stopper")] is stopper
+    assert all(new is not was for new, was in zip(sim.pipeline, old) if was is not stopper)
+    sim.run()
+    assert sim.k == 31 and "stopper" in sim.errors[0]
 
 
 def test_a_compiled_run_is_chunked_as_its_tables():

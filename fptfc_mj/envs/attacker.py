@@ -229,6 +229,9 @@ class AttackerEnv(gymnasium.Env):
     def scenario_action(self) -> np.ndarray:
         """(C,) the scenario's own attack at this step (the paper's sinusoid on paper.yaml),
         in the action space's units (normalised with ``normalize_actions``)."""
+        if self._ended not in (None, "reset"):
+            raise RuntimeError(f"scenario_action after the episode ended ({self._ended}): "
+                               "call reset()")
         a = self.game.scenario_actions()[min(self.game.k("scenario_action"),
                                                 self.game.K - 1)]
         return a / np.where(self.channels.bound > 0, self.channels.bound, 1.0) \

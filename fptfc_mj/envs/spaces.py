@@ -12,9 +12,7 @@ Bounds (all finite):
 - quantities the scenario fixes in advance over its time grid: the time, the leader's
   broadcast, the formation offsets and rho(t), rho_dot(t): their least and greatest values
   over the grid (:func:`grid_bounds`);
-- the velocity state of a slide robot with ``realism.actuator_limits.speed`` set: +-speed
-  (the actuator's activation range);
-- every other state, estimate and error: +-:data:`STATE_BOUND`, the largest magnitude the
+- every state, estimate and error: +-:data:`STATE_BOUND`, the largest magnitude the
   core lets a step have: it stops a variant as diverged once the sum of the squares of its
   states, estimates and inputs overflows a float. After a divergence the last observation
   is clamped into the space (NaN as 0).
@@ -79,13 +77,14 @@ def box(shape, low=-STATE_BOUND, high=STATE_BOUND) -> spaces.Box:
 class GridBounds:
     """Least and greatest values over the scenario's control times of what it fixes in
     advance: ``leader`` (3, 2) pairs, ``offset`` (R, 3, 2) pairs, ``rho`` (2,) pairs (rho,
-    rho_dot), ``time`` (lo, hi), and ``speed`` the bound of a velocity state (or None)."""
+    rho_dot) and ``time`` (lo, hi). A slide robot's velocity state has no bound of the
+    scenario's: ``realism.actuator_limits.speed`` bounds the ``cmd`` activation, and s1 adds
+    the integrated r_2 to it (the leaders start at their reference's speed)."""
 
     leader: tuple[np.ndarray, np.ndarray]
     offset: tuple[np.ndarray, np.ndarray]
     rho: tuple[np.ndarray, np.ndarray]
     time: tuple[float, float]
-    speed: float | None
 
 
 def grid_bounds(sc: Scenario) -> GridBounds:
@@ -98,11 +97,8 @@ def grid_bounds(sc: Scenario) -> GridBounds:
     rho, rho_dot = signals.rho_table(sc, grid)
     both = np.stack([np.broadcast_to(rho, grid.shape), np.broadcast_to(rho_dot, grid.shape)],
                     axis=-1)
-    limits = sc.realism.actuator_limits
-    speed = limits.speed if (limits is not None and sc.robots.model == "slide") else None
     return GridBounds(leader=_widen(lead), offset=_widen(offs), rho=_widen(both),
-                      time=(0.0, float(grid[-1]) * (1 + GRID_MARGIN)),
-                      speed=None if speed is None else speed * (1 + GRID_MARGIN))
+                      time=(0.0, float(grid[-1]) * (1 + GRID_MARGIN)))
 
 
 GRID_MARGIN = 1e-9
@@ -213,17 +209,21 @@ def normalized(space: spaces.Box) -> spaces.Box:
 
 
 def load(scenario, overrides=()) -> Scenario:
-    """A scenario from a path, a mapping or a :class:`Scenario` (with ``overrides``)."""
+    """A scenario from a path, a mapping or a :class:`Scenario` (with ``overrides``), with
+    at least one control step in its horizon (a ScenarioError naming ``horizon``)."""
     from fptfc_mj import scenario as sc_mod
+    from fptfc_mj.scenario.derived import check_horizon
 
     overrides = override_list(overrides)              # one string is refused, not split
     if isinstance(scenario, Scenario):
-        if overrides:
-            return sc_mod.from_dict(sc_mod.to_dict(scenario), overrides)
-        return scenario
-    if isinstance(scenario, (str, Path)):
-        return sc_mod.load(scenario, overrides)
-    return sc_mod.from_dict(scenario, overrides)
+        found = (sc_mod.from_dict(sc_mod.to_dict(scenario), overrides) if overrides
+                 else scenario)
+    elif isinstance(scenario, (str, Path)):
+        found = sc_mod.load(scenario, overrides)
+    else:
+        found = sc_mod.from_dict(scenario, overrides)
+    check_horizon(found)
+    return found
 
 
 @dataclass(frozen=True)
@@ -288,8 +288,7 @@ def attacker_spaces(sc: Scenario, channels: AttackChannels):
     R = derived(sc).robots
     N = R - len(sc.robots.leaders)
     g = grid_bounds(sc)
-    vel = (box((R, 2)) if g.speed is None else box((R, 2), -g.speed, g.speed))
-    obs = spaces.Dict({"pos": box((R, 2)), "vel": vel,
+    obs = spaces.Dict({"pos": box((R, 2)), "vel": box((R, 2)),
                        "formation_error": box((N, 2)),
                        "time": box((1,), *g.time)})
     return obs, spaces.Box(-channels.bound, channels.bound, dtype=np.float64)
@@ -301,9 +300,8 @@ def state_space(sc: Scenario) -> spaces.Box:
     (4 R + 1,)."""
     R = derived(sc).robots
     g = grid_bounds(sc)
-    v = STATE_BOUND if g.speed is None else g.speed
-    low = np.concatenate([np.full(2 * R, -STATE_BOUND), np.full(2 * R, -v), [g.time[0]]])
-    high = np.concatenate([np.full(2 * R, STATE_BOUND), np.full(2 * R, v), [g.time[1]]])
+    low = np.concatenate([np.full(4 * R, -STATE_BOUND), [g.time[0]]])
+    high = np.concatenate([np.full(4 * R, STATE_BOUND), [g.time[1]]])
     return box(low.shape, low, high)
 
 

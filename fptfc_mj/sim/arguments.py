@@ -103,7 +103,23 @@ def command(mu, shape: tuple[int, ...], variants, members):
         raise ValueError(f"controller.kind: the controller {kind!r} returned a command of "
                          f"{'shape ' + str(got) if got is not None else type(mu).__name__}"
                          f", expected an array of shape {shape} (batch, followers, 2)")
+    if mu.dtype.kind not in "biuf":     # complex, object, text: not a real force
+        kind = variants[members[0]].controller.kind
+        raise ValueError(f"controller.kind: the controller {kind!r} returned a command of "
+                         f"dtype {mu.dtype}, expected real numbers")
     return mu
+
+
+def telemetry(log: dict, key: str, variants, members) -> np.ndarray:
+    """The log's array of a follower controller's ``telemetry`` key; a ValueError naming the
+    controller and the key where the log has none."""
+    found = log.get(key)
+    if found is None:
+        kind = variants[members[0]].controller.kind
+        raise ValueError(f"controller.kind: the controller {kind!r} reported telemetry "
+                         f"{key!r}, which the trajectory log has no array for (the keys a "
+                         f"controller logs: FollowerController.telemetry)")
+    return found
 
 
 #: the key (:func:`built_for`) of the scenarios each scene a Simulation built was built for

@@ -119,11 +119,20 @@ def address(fn, bus_t, view_t) -> int:
     key = (fn, bus_t, view_t)
     found = _addresses.get(key)
     if found is None:
+        from numba.core.errors import NumbaError
+
         from fptfc_mj.sim.kernel_call import entry_types
 
+        if not hasattr(fn, "py_func"):
+            raise TypeError(f"stage kernel {_name(fn)} is a plain function: a kernel is "
+                            f"compiled, decorated with @fptfc_mj.kernel")
         entry = _entry(fn).ref
         sig = entry_types(bus_t, view_t)
-        entry.compile(sig)
+        try:
+            entry.compile(sig)
+        except NumbaError as e:   # numba's own report: many lines, about a generated file
+            raise TypeError(f"stage kernel {_name(fn)} does not compile as fn(k, bus, view) "
+                            f"-> int on its stage's view: {_first_cause(e)}") from None
         result = entry.overloads[sig]
         returned = result.signature.return_type
         if not (isinstance(returned, _numba().types.Integer) and returned.bitwidth == 64):
@@ -168,6 +177,16 @@ def _entry(fn):
         tag = _tag(source, _identity(fn))
         found = _entries[id(fn)] = (fn, _load(f"kernel_{tag}", source, {"K": fn}))
     return found[1]
+
+
+def _first_cause(error: Exception) -> str:
+    """The line of a numba error that says what is wrong (not where numba was)."""
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()
+             and not line.startswith(("Failed in ", "During: ", "File ", " "))]
+    said = lines[0] if lines else type(error).__name__
+    if said.startswith("Cannot bind") and " due to " in said:   # the signature's mismatch
+        said = said[said.index(" due to ") + len(" due to "):]
+    return said[:200]
 
 
 def _name(fn) -> str:
@@ -310,6 +329,7 @@ class Driver:
             self._sync()
             self._after(status, k, who, k0, k1)
             return True
+        stopped = None
         for k in range(k0, k1):
             seg = 0
             for part in program.parts:
@@ -324,8 +344,15 @@ class Driver:
                     sim.staged_step()
                     return True
                 if status == STOP:
-                    stages[who].stopped(k)
+                    stopped = stages[who]
+                    stopped.stopped(k)
+                elif status != GO:
+                    self._sync()
+                    self._refuse(status, k, stages[who])
             sim.k = k + 1
+            if stopped is not None:
+                sim.end_run(k, stopped)
+                stopped = None
             if not sim.alive.any():
                 break
         self._sync()
@@ -338,9 +365,23 @@ class Driver:
         elif status == RERUN:   # the stages' apply step it (naming what diverged)
             sim.k = k
             sim.staged_step()
-        else:
+        elif status == STOP:
             sim.k = k
             sim.pipeline[who].stopped(k - 1)
+            sim.end_run(k - 1, sim.pipeline[who])
+        else:
+            self._refuse(status, k, sim.pipeline[who])
+
+    def _refuse(self, status: int, k: int, stage) -> None:
+        """A kernel returned what no driver knows: every running variant stops at step k,
+        and the run raises, naming the stage."""
+        sim = self.sim
+        sim.k = k
+        message = (f"stage {stage.name!r}: its kernel returned {status} at step {k}; a "
+                   f"kernel returns GO (0), RERUN (1) or STOP (2)")
+        for b in np.where(sim.alive)[0]:
+            sim.stop(b, message)
+        raise ValueError(message)
 
     def _sync(self) -> None:
         for stage in self.sim.pipeline:

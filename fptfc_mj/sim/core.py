@@ -42,7 +42,7 @@ from fptfc_mj import controllers, registry
 from fptfc_mj.controllers.leader import LeaderTracker
 from fptfc_mj.method import _compile
 from fptfc_mj.scenario import Scenario, signals, to_dict
-from fptfc_mj.scenario.derived import accel_limit, derived
+from fptfc_mj.scenario.derived import accel_limit, check_horizon, derived
 from fptfc_mj.scenario.signals import rho_table
 from fptfc_mj.sim import arguments, plants, realism, stages
 from fptfc_mj.sim.compiled import Driver
@@ -185,6 +185,7 @@ class Simulation:
                                  "horizon or MJCF-side realism; those must be shared")
         self.variants = variants
         self.sc = sc0 = variants[0]
+        check_horizon(sc0)     # the variants share it
         self.B = len(variants)
         self.compiled, self._numpy_why = compiled_path(sc0, compiled)
         with contextlib.nullcontext() if self.compiled else _compile.numpy_path():
@@ -193,6 +194,11 @@ class Simulation:
         self.reset()
 
     ESTIMATES = stages.ESTIMATES
+
+    def __reduce_ex__(self, protocol):
+        raise TypeError("a Simulation is not copied or pickled: its plant holds views into "
+                        "MuJoCo's data that a copy would not share; build another from the "
+                        "same scenarios (Simulation(sim.variants)), or pickle those")
 
     # ------------------------------------------------------------------ set-up
     def _build(self, variants, plant, scene, threads) -> None:
@@ -296,11 +302,25 @@ class Simulation:
         self.alive = self.bus.alive
         self.loop_seconds = 0.0
         self._pending: Pending | None = None
-        self.pipeline = stages.pipeline(self)
-        self._attacks = next(s for s in self.pipeline if isinstance(s, stages.Attacks))
+        self._stopped = None
+        self.pipeline = self._rebuilt(stages.pipeline(self))
+        self._attacks = next((s for s in self.pipeline if isinstance(s, stages.Attacks)), None)
         self._split = next(i for i, s in enumerate(self.pipeline) if s.phase != "prepare")
         self._driver = Driver(self) if self.compiled and self.use_fused else None
         self._warm = self._driver is None
+
+    def _rebuilt(self, built: list) -> list:
+        """The new pipeline of a reset: ``built``'s fresh stages in the places of the ones
+        they replace, and every stage the user inserted into (or put in place of a stage
+        of) the last pipeline kept where it was; a stage the user removed stays out. The
+        stages kept are the same objects (one that keeps state of its own starts it anew
+        in ``ready(0, ...)``)."""
+        old, old_built = getattr(self, "pipeline", None), getattr(self, "_built", None)
+        self._built = list(built)
+        if old is None or old_built is None or len(old_built) != len(built):
+            return list(built)
+        fresh = {id(s): new for s, new in zip(old_built, built)}
+        return [fresh.get(id(s), s) for s in old]
 
     def _warm_up(self) -> None:
         """Compile (or load) the pipeline's program before the first compiled steps, outside
@@ -385,10 +405,12 @@ class Simulation:
             raise RuntimeError("the simulation has reached its horizon (or diverged); reset() "
                                "starts it again")
         k, bus = self.k, self.bus
+        self._stopped = None
         with _quiet():
             for stage in self.pipeline[:self._split]:
                 stage.ready(k, k + 1)
-                stage.apply(k, bus)
+                if stage.apply(k, bus) is STOP and self._stopped is None:
+                    self._stopped = stage     # the run ends once this step is committed
         received = (bus.recv0.copy(), bus.recv1.copy()) if self.channel_chain else None
         self._pending = Pending(k, bus.w.copy(), (bus.s0.copy(), bus.s1.copy()),
                                 bus.u_cmd.copy(), bus.u_cmd[:, self.fsel].copy(), received)
@@ -409,24 +431,42 @@ class Simulation:
         self._pending = None
         if mu is not None:
             self.bus.u_cmd[:, self.fsel] = mu
-        self._attacks.override = omega
+        attacks = self._attacks
+        if omega is not None and attacks is None:
+            raise ValueError("omega: the pipeline has no attacks stage to replace")
+        if attacks is not None:
+            attacks.override = omega
         try:
-            self._walk(p.k, self.pipeline[self._split:])
+            self._walk(p.k, self.pipeline[self._split:], self._stopped)
         finally:
-            self._attacks.override = None
+            if attacks is not None:
+                attacks.override = None
 
     def staged_step(self) -> None:
         """Step k through every stage's ``apply``."""
         self._walk(self.k, self.pipeline)
 
-    def _walk(self, k: int, walked) -> None:
+    def _walk(self, k: int, walked, stopped=None) -> None:
+        """Step k through ``walked``'s ``apply``. A stage returning STOP ends the run after
+        step k: the step completes where a variant is still running (as after a kernel's
+        STOP), and nothing more of it runs where none is."""
         bus = self.bus
         with _quiet():
             for stage in walked:
                 stage.ready(k, k + 1)
                 if stage.apply(k, bus) is STOP:
-                    break
+                    if not self.alive.any():
+                        break
+                    stopped = stopped or stage
         self.k = k + 1
+        if stopped is not None:
+            self.end_run(k, stopped)
+
+    def end_run(self, k: int, stage) -> None:
+        """Every variant still running stops after step k, named as stopped by ``stage``
+        (which returned STOP)."""
+        for b in np.where(self.alive)[0]:
+            self.stop(b, f"stage {stage.name!r} stopped the run after t = {self.t[k]:.4f} s")
 
     def stop(self, b: int, error: Exception | str) -> None:
         """Variant b stops with ``error`` (its RunResult's; the variant is its index)."""

@@ -36,7 +36,7 @@ from numba.core import cgutils
 from numba.core.imputils import impl_ret_borrowed
 from numba.extending import intrinsic
 
-from fptfc_mj.stage import GO, RERUN, STOP
+from fptfc_mj.stage import GO, STOP
 
 
 @intrinsic
@@ -146,15 +146,16 @@ def run_segment(k0, k1, at, refs, stages):
     """Steps k0 .. k1-1 of a segment: its kernels (entries ``at``, views at ``refs[1:]``,
     the bus at ``refs[0]``) in order -> (status, the step to go on from, a stage index):
     (RERUN, k, the stage) at once; (STOP, k + 1, the last stage that stopped) after the
-    step; (GO, k1, -1) at the end."""
+    step; (GO, k1, -1) at the end. Any other status comes back at once, as RERUN does (the
+    driver refuses it, naming the stage)."""
     bus_p = refs[0]
     for k in range(k0, k1):
         stop = -1
         for i in range(at.size):
             s = call_ref(at[i], k, bus_p, refs[i + 1])
-            if s == RERUN:
-                return RERUN, k, stages[i]
-            if s == STOP:
+            if s != GO:
+                if s != STOP:
+                    return s, k, stages[i]
                 stop = stages[i]
         if stop >= 0:
             return STOP, k + 1, stop

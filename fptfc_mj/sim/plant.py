@@ -52,6 +52,7 @@ _MEANING = {
     "mjWARN_BADCTRL": "NaN, Inf or huge value in CTRL at actuator {info}",
 }
 _DOF_WARNINGS = {"mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC"}
+_ACTUATOR_WARNINGS = {"mjWARN_BADCTRL"}
 
 
 @dataclass(frozen=True)
@@ -109,10 +110,13 @@ def drift_coefficients(variants: Sequence) -> tuple[np.ndarray, np.ndarray]:
 
 
 def describe_warning(model: mujoco.MjModel, name: str, info: int) -> str:
-    """A MuJoCo warning as one line, naming the joint (and robot) of the DOF it names."""
+    """A MuJoCo warning as one line, naming the joint (and robot) of the DOF it names, or
+    the actuator (and so the robot, and the axis or wheel) of a bad ctrl."""
     text = _MEANING.get(name, name).format(info=info)
     if name in _DOF_WARNINGS and 0 <= info < model.nv:
         text += f" (joint {model.joint(int(model.dof_jntid[info])).name})"
+    elif name in _ACTUATOR_WARNINGS and 0 <= info < model.nu:
+        text += f" ({model.actuator(info).name})"
     return f"{name}: {text}"
 
 

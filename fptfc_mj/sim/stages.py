@@ -344,16 +344,16 @@ class Command(CoreStage):
         rho, rho_dot = sim.rho[k][:, None, None], sim.rho_dot[k][:, None, None]
         off_f = offsets[:, sim.fsel]
         received = (bus.recv0, bus.recv1) if sim.channel_chain else None
-        for g in sim.groups:
-            ref = Reference(leader=lead[g.idx], offset=off_f[g.idx], rho=rho[g.idx],
-                            rho_dot=rho_dot[g.idx])
+        for g in sim.groups:   # read-only views: the tables serve every step and reset
+            ref = Reference(leader=readonly(lead[g.idx]), offset=readonly(off_f[g.idx]),
+                            rho=readonly(rho[g.idx]), rho_dot=readonly(rho_dot[g.idx]))
             got = None if received is None else (received[0][g.idx], received[1][g.idx])
             bus.u_cmd[g.sel] = arguments.command(g.controller.command(ref, got),
                                                  (g.variants.size, sim.N, 2), sim.variants,
                                                  g.variants)
             log = sim.log.arrays
             for key, value in g.controller.telemetry().items():
-                log[key][k][g.sel] = value
+                arguments.telemetry(log, key, sim.variants, g.variants)[k][g.sel] = value
 
     def kernel(self, ctx):
         sim = self.sim
@@ -362,6 +362,13 @@ class Command(CoreStage):
             return None
         return _offered(self, sim.groups[0].controller, "command", ctx,
                         ("command", "telemetry"))
+
+
+def readonly(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a`` (what a plug-in is handed of the run's own arrays)."""
+    view = a.view()
+    view.flags.writeable = False
+    return view
 
 
 class _ObservedView(NamedTuple):

@@ -303,10 +303,7 @@ class WheeledPlant:
     def describe_warning(self, name: str, info: int) -> str:
         """One line for warning ``name`` with its ``info``: the joint of the DOF it names,
         or the actuator (and so the robot and wheel) of a bad ctrl."""
-        text = describe_warning(self.model, name, info)
-        if name == "mjWARN_BADCTRL" and 0 <= info < self.model.nu:
-            text += f" ({self.model.actuator(info).name})"
-        return text
+        return describe_warning(self.model, name, info)
 
     def telemetry(self) -> dict[str, np.ndarray]:
         """Arrays the core logs every control step: ``joint_pos`` (B, nq) float32, every
