@@ -17,7 +17,8 @@ A stage has
 - ``ready(k0, k1)``: called before steps k0 .. k1-1 by both drivers (a stage drawing its
   random numbers a chunk at a time fills its table here);
 - ``sync()``: called after compiled steps (a cache of the plant's state is stale then);
-- ``stopped(k)``: called when its kernel returned :data:`STOP` after completing step k.
+- ``stopped(k)``: called when its kernel returned :data:`STOP` after completing step k; True
+  (the default) ends the run, None leaves the variants the stage did not stop running.
 
 A kernel's ``view`` is a ``NamedTuple`` of the stage's arrays and numbers (never a
 positional tuple): the kernel reads ``view.gain``, not ``view[3]``. A kernel returns 0, or
@@ -25,9 +26,9 @@ positional tuple): the kernel reads ``view.gain``, not ``view[3]``. A kernel ret
 methods name it; nothing of the step that matters has happened — every ``prepare`` and
 ``commit`` kernel is a function of k and the state, so running step k again gives the same
 values), or :data:`STOP` where the step completed and the run stops after it (a MuJoCo
-warning: ``stopped(k)`` names it; a variant still running after ``stopped(k)`` is stopped,
-named by the stage, as after ``apply``'s STOP). Any other value is refused, naming the
-stage.
+warning: ``stopped(k)`` names it; where ``stopped(k)`` returns True, as by default, every
+variant still running stops, named by the stage, as after ``apply``'s STOP). Any other
+value is refused, naming the stage.
 
 The drivers (:mod:`fptfc_mj.sim.core`, :mod:`fptfc_mj.sim.compiled`): the staged driver
 calls each stage's ``apply`` in order; the compiled driver runs the kernels in order in one
@@ -182,8 +183,12 @@ class Stage:
     def sync(self) -> None:
         pass
 
-    def stopped(self, k: int) -> None:
-        pass
+    def stopped(self, k: int) -> bool | None:
+        """Its kernel returned STOP at step k (the step has completed). True (this default):
+        the run ends, every variant still running stopped, named by the stage; a stage that
+        stops some variants itself (a MuJoCo warning in one variant of a batch) returns
+        None."""
+        return True
 
     def kernel_for(self, ctx: Context):
         """:meth:`kernel` as a list of kernels, or None (``why`` says why) — also where a

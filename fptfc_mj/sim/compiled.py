@@ -344,8 +344,8 @@ class Driver:
                     sim.staged_step()
                     return True
                 if status == STOP:
-                    stopped = stages[who]
-                    stopped.stopped(k)
+                    if stages[who].stopped(k):
+                        stopped = stages[who]
                 elif status != GO:
                     self._sync()
                     self._refuse(status, k, stages[who])
@@ -367,8 +367,8 @@ class Driver:
             sim.staged_step()
         elif status == STOP:
             sim.k = k
-            sim.pipeline[who].stopped(k - 1)
-            sim.end_run(k - 1, sim.pipeline[who])
+            if sim.pipeline[who].stopped(k - 1):
+                sim.end_run(k - 1, sim.pipeline[who])
         else:
             self._refuse(status, k, sim.pipeline[who])
 
