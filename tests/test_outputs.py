@@ -58,8 +58,9 @@ def command(name: str, out: Path, tmp: Path, run_folder: Path) -> list[str]:
                     "--quiet", "--out", str(out)],
         "sweep": ["sweep", str(sweep_file(tmp)), "--workers", "1", "--quiet", "--out",
                   str(out)],
-        "validate": ["validate", str(PAPER), "--horizon", "0.02", "--open-loop-horizon",
-                     "0.01", "--ladder-horizon", "0.01", "--quiet", "--out", str(out)],
+        # the open-loop study's default: 1 s, or the horizon where that is shorter
+        "validate": ["validate", str(PAPER), "--horizon", "0.02", "--ladder-horizon",
+                     "0.01", "--quiet", "--out", str(out)],
         "figures": ["figures", str(run_folder), "--no-variants", "--only", "1,15", "--out",
                     str(out)],
     }[name]
@@ -208,6 +209,36 @@ def test_a_command_refuses_the_folder_of_another_command(name, folders_of_each_k
             f"fptfc-mj: error: output folder {str(folder)!r} holds a {KINDS[other]} folder, "
             f"not a {KINDS[name]} folder; choose another --out"]
         assert snapshot(folder) == before
+
+
+@pytest.mark.parametrize("name", COMMANDS)
+def test_a_command_refuses_a_sub_folder_that_is_part_of_another_commands_folder(
+        name, folders_of_each_kind, run_folder, tmp_path, capsys, restore_signals):
+    """A sweep's variants/ (its records, no marker of their own) was replaced by figures, a
+    run or a second sweep, exit 0: the sub-folder's kind is its parent's; only `figures`
+    redraws a run's figures/."""
+    sweep = folders_of_each_kind["sweep"]
+    records = sweep / "variants"
+    before = snapshot(sweep)
+    assert cli.main(command(name, records, tmp_path, run_folder)) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"fptfc-mj: error: output folder {str(records)!r} is part of a sweep folder "
+        f"({str(sweep)!r}), not a {KINDS[name]} folder; choose another --out"]
+    assert snapshot(sweep) == before
+    assert cli.main(["run", str(PAPER), "--horizon", "0.02", "--no-video", "--quiet",
+                     "--out", str(tmp_path / "drawn")]) == 0
+    drawn = tmp_path / "drawn" / "figures"
+    assert cli.main(command(name, drawn, tmp_path, tmp_path / "drawn")) == (
+        0 if name == "figures" else 2)
+
+
+def test_an_output_path_nested_past_the_limit_is_refused_before_any_work(tmp_path, capsys):
+    # a RecursionError from pathlib (1.2 MB of traceback), after the simulation
+    deep = tmp_path.joinpath(*["d"] * files.MAX_DEPTH)
+    assert cli.main(command("run", deep, tmp_path, tmp_path)) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"folders; the limit is {files.MAX_DEPTH}" in err
+    assert not (tmp_path / "d").exists()
 
 
 def test_another_commands_output_nested_in_a_folder_outlives_its_replacement(

@@ -119,6 +119,13 @@ def _mutations(a: dict) -> dict:
         "structured dtype": npz(rho=np.zeros(K, dtype=[("a", "f8")])),
         "steps lie": npz(steps=np.array(K + 5)),
         "roles lie": npz(roles=np.ones(R, dtype=np.int8)),
+        # the figures' axes and the viewer's clock come from these (tracebacks before)
+        "t reversed": npz(t=a["t"][::-1].copy()),
+        "t not a number": npz(t=np.full(K, np.nan)),
+        "pos infinite inside": npz(pos=np.where(np.arange(K)[:, None, None] == K // 2,
+                                                np.inf, a["pos"])),
+        "leader infinite inside": npz(leader=np.where(
+            np.arange(K)[:, None, None] == 1, np.inf, a["leader"])),
         "not a zip": text("trajectory.npz", b"PK\x03\x04garbage"),
         "empty npz": text("trajectory.npz", b""),
         "npz is a folder": lambda folder: ((folder / "trajectory.npz").unlink(),

@@ -68,6 +68,24 @@ def test_each_ladder_row_switches_on_what_it_names():
     assert last.physics.control_divisor > 1
 
 
+@pytest.mark.parametrize("option, value, said", [
+    ("--open-loop-horizon", "0.0004", "0.0004 s is not a whole number (at least one) of "
+                                      "physics steps of 0.001 s"),     # an IndexError
+    ("--open-loop-horizon", "0.0015", "0.0015 s is not a whole number (at least one) of "
+                                      "physics steps of 0.001 s"),     # was rounded
+    ("--ladder-horizon", "0.0005", "0.0005 s is not a whole number (at least one) of "
+                                   "control steps of 0.001 s"),        # named `horizon`
+    ("--ladder-horizon", "0.2", "expected 0 < value <= horizon (0.1 s), got 0.2"),
+])
+def test_validate_names_an_option_that_is_no_whole_number_of_steps(tmp_path, capsys, option,
+                                                                   value, said):
+    rc = cli_main(["validate", str(PAPER), "--horizon", "0.1", option, value, "--quiet",
+                   "--out", str(tmp_path / "v")])
+    assert rc == 2
+    assert capsys.readouterr().err == f"fptfc-mj: error: {option}: {said}\n"
+    assert not (tmp_path / "v").exists()
+
+
 def test_validate_command_writes_report(tmp_path):
     out = tmp_path / "v"
     rc = cli_main(["validate", str(PAPER), "--horizon", "0.1", "--open-loop-horizon", "0.02",

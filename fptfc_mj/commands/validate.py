@@ -11,6 +11,9 @@ from fptfc_mj.commands import common
 
 HELP = "open-loop fidelity, closed-loop pairing and realism ladder of a scenario"
 
+DEFAULT_OPEN_LOOP = 1.0
+"""The open-loop study's simulated time, s, where the horizon is not shorter."""
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help=common.SCENARIO_HELP)
@@ -19,8 +22,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--horizon", type=float, help="simulated time, s (overrides horizon)")
     p.add_argument("--ladder-horizon", type=float,
                    help="simulated time of each ladder row, s (default: the horizon)")
-    p.add_argument("--open-loop-horizon", type=float, default=1.0,
-                   help="simulated time of the open-loop study, s (default 1)")
+    p.add_argument("--open-loop-horizon", type=float,
+                   help="simulated time of the open-loop study, s (default 1, or the "
+                        "horizon where that is shorter)")
     common.add_figure_arguments(p)
     common.add_set_argument(p)
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -30,15 +34,27 @@ def main(args) -> int:
     from fptfc_mj.errors import ScenarioError
     from fptfc_mj.output import files
     from fptfc_mj.output import validation_report as report_lib
+    from fptfc_mj.scenario.derived import derived
     from fptfc_mj.studies import validation
 
     sc, _ = common.load_scenario(args)
     formats, dpi = common.figure_options(args)
-    for key in ("ladder_horizon", "open_loop_horizon"):
+    if args.open_loop_horizon is None:
+        args.open_loop_horizon = min(DEFAULT_OPEN_LOOP, sc.horizon)
+    steps = {"ladder_horizon": (derived(sc).dt, "control"),
+             "open_loop_horizon": (sc.physics.timestep, "physics")}
+    for key, (every, what) in steps.items():
         value = getattr(args, key)
-        if value is not None and not 0 < value <= sc.horizon:
-            raise ScenarioError(f"--{key.replace('_', '-')}", f"expected 0 < value <= horizon "
-                                f"({sc.horizon} s), got {value}")
+        if value is None:
+            continue
+        option = f"--{key.replace('_', '-')}"
+        if not 0 < value <= sc.horizon:
+            raise ScenarioError(option, f"expected 0 < value <= horizon ({sc.horizon} s), got "
+                                f"{value}")
+        n = value / every
+        if round(n) < 1 or abs(n - round(n)) > 1e-6 * max(1.0, n):
+            raise ScenarioError(option, f"{value} s is not a whole number (at least one) of "
+                                f"{what} steps of {every:g} s")
     out = common.destination(args.out, Path("renders") / sc.name / "validation",
                              kind="validation")
     start = time.perf_counter()

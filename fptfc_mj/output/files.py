@@ -48,6 +48,9 @@ MAX_COMPONENT_BYTES = 255
 """Longest name of a folder above the destination (the usual file-system limit)."""
 MAX_PATH_BYTES = 3800
 """Longest destination path accepted (PATH_MAX is 4096; files inside add their names)."""
+MAX_DEPTH = 128
+"""Most folders a destination path may nest (pathlib makes missing parents recursively, one
+Python frame each)."""
 MAX_MARKER_BYTES = 16 * 2**20
 STALE_SECONDS = 24 * 3600
 """Age past which a leftover staging or moved-aside folder is removed even if its process
@@ -106,6 +109,9 @@ def check_destination(destination: Path | str, *, kind: str | None = None) -> Pa
                           f"{len(os.fsencode(path.name))} bytes; the limit is {MAX_NAME_BYTES}")
     if len(os.fsencode(path)) > MAX_PATH_BYTES:
         raise OutputError(f"output path {shown[:60]}... is longer than {MAX_PATH_BYTES} bytes")
+    if len(path.parts) > MAX_DEPTH:
+        raise OutputError(f"output path {shown[:60]}... nests {len(path.parts)} folders; the "
+                          f"limit is {MAX_DEPTH}")
     cwd = Path.cwd().resolve()
     if path == cwd or path in cwd.parents:
         raise OutputError(f"output {shown} is the working folder or one above it; a command "
@@ -134,11 +140,28 @@ def check_destination(destination: Path | str, *, kind: str | None = None) -> Pa
             raise OutputError(f"output folder {str(folder)!r} {_holds(look.foreign)}; a "
                               "command replaces its output folder's contents, so choose "
                               f"another --out (or move it){old}")
-        if kind is not None and look.marker.get("kind") not in (None, kind):
+        if kind is None:
+            continue
+        part = _part_of(folder) if not look.marker else None
+        if part is not None and part[1] != kind:
+            raise OutputError(f"output folder {str(folder)!r} is part of a {part[0]} folder "
+                              f"({str(folder.parent)!r}), not a {kind} folder; choose another "
+                              "--out")
+        if look.marker.get("kind") not in (None, kind):
             raise OutputError(f"output folder {str(folder)!r} holds a "
                               f"{look.marker.get('kind')} folder, not a {kind} folder; "
                               "choose another --out")
     return path
+
+
+def _part_of(folder: Path) -> tuple[str, str | None] | None:
+    """(the parent's kind, the command that may replace it) of a marker-less sub-folder its
+    parent's marker vouches for (a run's ``figures/``, which ``figures RUN`` redraws; a
+    sweep's ``variants/`` records, which no command replaces), or None."""
+    above = read_marker(folder.parent)
+    if not above or folder.name + "/" not in above["files"]:
+        return None
+    return str(above.get("kind")), "figures" if folder.name == "figures" else None
 
 
 def read_marker(folder: Path) -> dict:

@@ -259,7 +259,18 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
     want_roles[np.array(sc.robots.leaders, int) - 1] = 0
     if not np.array_equal(arrays["roles"].astype(int), want_roles):
         _fail(f"{shown}: roles", "do not match the manifest's robots.leaders")
+    grid = time_grid(sc)[:K]
+    if not np.allclose(arrays["t"], grid, rtol=1e-12, atol=1e-12 * (sc.horizon + 1.0)):
+        _fail(f"{shown}: t", "not the scenario's control times t_k = k dt")
+    for key in FINITE:     # a diverged run's last sample may hold what diverged
+        if not np.isfinite(arrays[key][:-1]).all():
+            _fail(f"{shown}: {key}", "non-finite values before the last sample")
     return arrays
+
+
+FINITE = ("pos", "leader")
+"""Arrays finite in every sample of a run but a diverged one's last (what the figures and
+the viewer scale their axes by)."""
 
 
 def _nbytes(shape: tuple, dtype: np.dtype) -> int:
