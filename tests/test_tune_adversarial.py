@@ -35,18 +35,21 @@ def _tune(path, out) -> int:
     return cli.main(["tune", str(path), "--out", str(out), "--workers", "1", "--quiet"])
 
 
-def test_every_trial_an_invalid_scenario_is_a_report_not_exit_2(tmp_path, capsys,
-                                                               restore_signals):
+def test_every_trial_an_invalid_scenario_is_a_report_and_exit_1(tmp_path, capsys,
+                                                              restore_signals):
     # the range's ends are whole numbers of 1 ms steps, the values between them are not:
     # each trial fails as an invalid scenario; best.yaml of one used to end the command in
-    # exit 2 after the search, with no tune.md
+    # exit 2 after the search, with no tune.md; then it exited 0, though nothing ran
     path = _file(tmp_path, space="  horizon: {range: [0.02, 0.05]}\n")
     out = tmp_path / "out"
-    assert _tune(path, out) == 0, capsys.readouterr().err
+    assert _tune(path, out) == 1, capsys.readouterr().err
     assert not (out / "best.yaml").exists()
     text = (out / "tune.md").read_text()
     assert "every trial failed" in text and "not a whole number of physics steps" in text
     assert "No `best.yaml`" in text
+    # the file has no constraints: tune.md claims none was met, and has no table of them
+    assert "Constraints: none." in text and "| constraint |" not in text
+    assert "Each constraint" not in text and "No trial ran to the end" in text
 
 
 def test_a_study_started_again_leaves_no_best_yaml_of_the_old_one(tmp_path, restore_signals):

@@ -23,7 +23,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args) -> int:
-    """0 when every trial ran; 130/143 when stopped (a rerun resumes)."""
+    """0 when a trial ran; 1 when every trial failed (no best.yaml: as a sweep with a failed
+    variant); 130/143 when stopped (a rerun resumes)."""
     import time
 
     from fptfc_mj.output import files
@@ -82,4 +83,5 @@ def _search(args, tune, out: Path, workers: int, tuning, start: float) -> int:
     print(f"wrote {out}/tune.md — {len(trials)} trials; {best_text}; {note}")
     if stopped:
         return stop.exit_code() or 130
-    return common.EXIT_OK
+    # every trial an invalid scenario or an error: the search found nothing to use
+    return common.EXIT_OK if tuning.report.ran(top) else common.EXIT_FAILED

@@ -207,8 +207,9 @@ def summary_text(tune: Tune, trials: list, imp: dict | None, note: str) -> str:
               + (" Written as `best.yaml`." if ran(top) else " No `best.yaml`."), "",
               "| key | value |", "|---|---|"]
     lines += [f"| `{k}` | `{_text(u['params'].get(k))}` |" for k in tune.keys]
-    lines += ["", "| constraint | best trial | trials meeting it | closest any trial came |",
-              "|---|---|---|---|"]
+    if tune.constraints:
+        lines += ["", "| constraint | best trial | trials meeting it | closest any trial came |",
+                  "|---|---|---|---|"]
     binding = []
     for c in tune.constraints:
         ok = [t for t in trials if t.user_attrs["status"] == "ok"
@@ -223,7 +224,9 @@ def summary_text(tune: Tune, trials: list, imp: dict | None, note: str) -> str:
         if not ok:
             binding.append(c)
     lines.append("")
-    if not feasible:
+    if not feasible and not tune.constraints:   # feasible is then: ran to the end
+        lines += ["No trial ran to the end (status ok), so none is feasible.", ""]
+    elif not feasible:
         lines += ["No trial met every constraint. "
                   + ("Never met by any trial (the binding claims): "
                      + ", ".join(f"`{c.text()}`" for c in binding) + "."
