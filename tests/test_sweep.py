@@ -78,6 +78,23 @@ def test_bad_sweep_files_name_the_key(tmp_path, text, where):
     assert err.value.path == where
 
 
+@pytest.mark.parametrize("args, text, where", [
+    (["--horizon", "1e-9"], TINY, "set"),
+    ([], TINY.replace("horizon=0.05", "horizon=1.0e-9"), "set"),
+    ([], TINY.replace("performance.T_phi: [1.0, 3.0]", "horizon: [0.05, 1.0e-9]"),
+     "grid.horizon"),
+])
+def test_a_horizon_with_no_control_step_is_refused_before_anything_is_written(
+        tmp_path, capsys, args, text, where):
+    # run and check refuse it (exit 2); the sweep ran every variant to a failed record
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(_write(tmp_path, text)), "--out", str(out), "--quiet",
+                     "--workers", "1", *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"error: {where}: " in err, err
+    assert "1e-09 s holds no control step" in err and not out.exists()
+
+
 def test_sweep_rows_equal_single_runs_resume_and_record_failures(tmp_path):
     text = TINY.replace("[1.0, 3.0]", "[1.0, -3.0]")        # T_phi = -3 is invalid
     s = spec.load(_write(tmp_path, text))

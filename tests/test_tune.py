@@ -140,6 +140,10 @@ BAD = [  # (the lines that replace GOOD's, None: drop that key), the message
     ({"objective": "objective: {minimize: overall.no_such_metric}\n"},
      "no metric 'overall.no_such_metric'"),
     ({"set": "set: [horizon=-1]\n"}, "horizon"),
+    # a horizon with no control step in it: run refuses it, so every trial failed
+    ({"set": "set: [horizon=1.0e-9]\n"}, "horizon: 1e-09 s holds no control step"),
+    ({"space": "space:\n  horizon: {choice: [0.01, 1.0e-9]}\n"},
+     "space.horizon: 1e-09 makes an invalid scenario: horizon: 1e-09 s holds no control step"),
     # sizes and weights that made the search hang (every value NaN, asked again for ever;
     # a batch of 10**9 asks): refused at the key
     ({"penalty": "penalty: .nan\n"}, "penalty: expected a finite number in (0, 1e+12], got nan"),

@@ -28,7 +28,7 @@ import itertools
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -160,8 +160,12 @@ def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Sweep
 
 def resolve(sweep: Sweep) -> list:
     """Every variant's validated Scenario, in order; ScenarioError naming the sweep key
-    (``set``, ``grid.KEY``, ``sample.keys.KEY``) and the variant when one is invalid."""
+    (``set``, ``grid.KEY``, ``sample.keys.KEY``) and the variant when one is invalid.
+
+    Valid means what ``run`` accepts: a horizon that holds no control step is refused here
+    too (``check_horizon``), or the sweep would write a folder of failed variants."""
     from fptfc_mj.scenario import from_dict
+    from fptfc_mj.scenario.derived import check_horizon
 
     try:
         base = from_dict(sweep.base, list(sweep.fixed))
@@ -172,14 +176,38 @@ def resolve(sweep: Sweep) -> list:
     out = []
     for v in sweep.variants:
         try:
-            out.append(from_dict(sweep.scenario_data(v.params)))
+            sc = from_dict(sweep.scenario_data(v.params))
         except ScenarioError as exc:
-            key = _culprit(exc.path, v.params)
-            where = (f"grid.{key}" if key in sweep.grid_keys else f"sample.keys.{key}") \
-                if key else "grid"
-            text = ", ".join(f"{k}={shown(p)}" for k, p in v.params.items())
-            raise ScenarioError(where, f"variant {text} is invalid: {exc}") from None
+            _refuse(sweep, v, exc, _culprit(exc.path, v.params))
+        try:
+            check_horizon(sc)
+        except ScenarioError as exc:
+            key = step_key(v.params)
+            if key is None:          # the horizon of the base with set: every variant's
+                raise ScenarioError("set" if sweep.fixed else "base", f"the base scenario "
+                                    f"with the fixed overrides is invalid: {exc}") from None
+            _refuse(sweep, v, exc, key)
+        out.append(sc)
     return out
+
+
+def _refuse(sweep: Sweep, v: Variant, exc: ScenarioError, key: str | None) -> NoReturn:
+    """ScenarioError naming the swept ``key`` (``grid`` when none is to blame) and the
+    variant ``v``."""
+    where = (f"grid.{key}" if key in sweep.grid_keys else f"sample.keys.{key}") \
+        if key else "grid"
+    text = ", ".join(f"{k}={shown(p)}" for k, p in v.params.items())
+    raise ScenarioError(where, f"variant {text} is invalid: {exc}") from None
+
+
+def step_key(keys) -> str | None:
+    """The first of the key paths ``keys`` that sets the horizon or the control step (what
+    ``check_horizon`` judges), if any: else the horizon is the base's with ``set``."""
+    for key in keys:
+        for part in ("horizon", "physics.timestep", "physics.control_divisor"):
+            if part == key or part.startswith(key + "."):
+                return key
+    return None
 
 
 def _culprit(path: str, params: dict) -> str | None:

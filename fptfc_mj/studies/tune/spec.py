@@ -174,6 +174,8 @@ class Tune:
 def load(path: str | Path) -> Tune:
     """Read and validate a tune file; ScenarioError naming the key path."""
     from fptfc_mj.scenario import from_dict
+    from fptfc_mj.scenario.derived import check_horizon
+    from fptfc_mj.studies.sweep.spec import step_key
 
     path = Path(path)
     raw, name, base_path, base = read_study(path, "tune", _TOP, "renders/tune")
@@ -201,16 +203,18 @@ def load(path: str | Path) -> Tune:
                 constraints=constraints, trials=trials, batch=batch, seed=seed,
                 sampler=sampler, penalty=float(penalty))
     try:
-        from_dict(tune.scenario_data({}))
+        base_sc = from_dict(tune.scenario_data({}))
+        if step_key(tune.keys) is None:       # a searched horizon or step: judged below
+            check_horizon(base_sc)
     except ScenarioError as exc:          # a malformed item names the file's set, not --set
         raise ScenarioError("set" if exc.path == "--set" else exc.path,
                             f"{exc.message} (the base scenario with set)") from None
     for k in space:                          # each range end and each choice must be valid
         points = ([k.low, k.high] if k.choices is None else list(k.choices))
         for p in points:
-            try:
-                from_dict(tune.scenario_data({k.path: k.value(p) if k.choices is None
-                                              else copy.deepcopy(p)}))
+            try:             # valid as run takes it: a horizon with a control step in it
+                check_horizon(from_dict(tune.scenario_data(
+                    {k.path: k.value(p) if k.choices is None else copy.deepcopy(p)})))
             except ScenarioError as exc:
                 raise ScenarioError(f"space.{k.path}", f"{shown(p)} makes an invalid "
                                     f"scenario: {exc}") from None
