@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import signal
 
 import numpy as np
 import pytest
@@ -180,6 +182,36 @@ def test_a_damaged_record_is_not_trusted_and_its_variant_runs_again(tmp_path, ca
     for vid in ids:            # rerun: the same numbers as the first run
         rec, why = records.read_record(out, vid)
         assert why is None and _stable_record(rec) == _stable_record(before[vid])
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupted_sweep_keeps_its_records_says_so_and_a_rerun_resumes(
+        tmp_path, capsys, monkeypatch, restore_signals, signum):
+    # the line said "nothing written" while the records stayed; a SIGTERM said nothing
+    path = _write(tmp_path, TINY + "batch: 1\n")
+    out = tmp_path / "out"
+    write = records.write_record
+    written = []
+
+    def write_then_signal(*args, **kwargs):
+        write(*args, **kwargs)
+        written.append(args[1]["id"])
+        if len(written) == 2:               # the signal arrives after the second record
+            os.kill(os.getpid(), signum)
+
+    monkeypatch.setattr(records, "write_record", write_then_signal)
+    cmd = ["sweep", str(path), "--workers", "1", "--out", str(out), "--quiet"]
+    before = signal.getsignal(signal.SIGTERM)
+    assert cli.main(cmd) == 128 + signum
+    assert signal.getsignal(signal.SIGTERM) == before      # the command's handler is gone
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["fptfc-mj: interrupted; the variants recorded so far are kept in the "
+                   "folder; rerun the same command to run the rest"]
+    assert sorted(p.stem for p in (out / "variants").iterdir()) == sorted(written)
+    assert all(records.read_record(out, vid)[1] is None for vid in written)
+    monkeypatch.setattr(records, "write_record", write)
+    assert cli.main(cmd) == 0
+    assert "this run: 2 ran, 2 skipped (already recorded)" in capsys.readouterr().out
 
 
 def test_a_record_that_is_a_link_is_refused(tmp_path, capsys):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -12,6 +13,9 @@ HELP = "run a sweep (grid or seeded sample over scenario keys); results.csv, res
 #: what the CLI's exit-4 line says is left when an output cannot be written
 KEPT_ON_OUTPUT_ERROR = ("the variants recorded before it are kept in the folder; rerun the "
                         "same command to run the rest")
+#: what the line of a SIGINT / SIGTERM once the folder is being written says is left
+KEPT_ON_INTERRUPT = ("the variants recorded so far are kept in the folder; rerun the same "
+                     "command to run the rest")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -56,20 +60,29 @@ def main(args) -> int:
                                                           "variants/*"])
     owned = files.OwnedFolder(out, "sweep")
     owned.claim(folder.LOCK_FILE, *report.output_names(sweep))
-    with writer:
-        outcome = engine.run(sweep, owned, executor=args.executor, workers=workers,
-                             address=args.address, retry_failed=args.retry_failed,
-                             progress=not args.quiet)
-        counts = {s: sum(r["status"] == s for r in outcome.records)
-                  for s in ("ok", "diverged", "failed")}
-        rate = (outcome.variant_steps / outcome.seconds
-                if outcome.seconds > 0 and outcome.ran else 0)
-        again = f", {outcome.damaged} of them over a damaged record" if outcome.damaged else ""
-        summary = (f"{len(outcome.records)} variants: {counts['ok']} ok, {counts['diverged']} "
-                   f"diverged, {counts['failed']} failed; this run: {outcome.ran} ran{again}, "
-                   f"{outcome.skipped} skipped (already recorded), {outcome.seconds:.1f} s, "
-                   f"{rate:.0f} variant-steps/s ({args.executor}, {workers} workers).")
-        report.write_all(out, sweep, outcome.records, summary)
+    interrupt = _Interrupt()
+    try:
+        with writer, interrupt:
+            outcome = engine.run(sweep, owned, executor=args.executor, workers=workers,
+                                 address=args.address, retry_failed=args.retry_failed,
+                                 progress=not args.quiet)
+            counts = {s: sum(r["status"] == s for r in outcome.records)
+                      for s in ("ok", "diverged", "failed")}
+            rate = (outcome.variant_steps / outcome.seconds
+                    if outcome.seconds > 0 and outcome.ran else 0)
+            again = (f", {outcome.damaged} of them over a damaged record"
+                     if outcome.damaged else "")
+            summary = (f"{len(outcome.records)} variants: {counts['ok']} ok, "
+                       f"{counts['diverged']} diverged, {counts['failed']} failed; this run: "
+                       f"{outcome.ran} ran{again}, {outcome.skipped} skipped (already "
+                       f"recorded), {outcome.seconds:.1f} s, {rate:.0f} variant-steps/s "
+                       f"({args.executor}, {workers} workers).")
+            report.write_all(out, sweep, outcome.records, summary)
+    except KeyboardInterrupt:
+        # each record is written whole as its batch returns, so what ran is kept (the
+        # generic "nothing written" was false) and a rerun skips it
+        print(f"fptfc-mj: interrupted; {KEPT_ON_INTERRUPT}", file=sys.stderr)
+        return 128 + (interrupt.signum or signal.SIGINT)
     print(f"wrote {out}/results.csv — {summary}")
     for line in unknown_plots(sweep.plot, outcome.records):
         print(f"fptfc-mj: warning: {line}", file=sys.stderr)
@@ -85,6 +98,36 @@ def main(args) -> int:
     if counts["failed"]:
         return common.EXIT_FAILED
     return common.EXIT_OK if passed else common.EXIT_EXPECTATION
+
+
+class _Interrupt:
+    """While the folder is written, SIGTERM ends the sweep as SIGINT does (a
+    KeyboardInterrupt: the records written so far stay), and ``signum`` is the first
+    signal, for the exit code (130 / 143). Without it a SIGTERM ended the process with no
+    line at all."""
+
+    def __init__(self):
+        self.signum: int | None = None
+        self.saved: dict = {}
+
+    def __enter__(self):
+        for s in (signal.SIGINT, signal.SIGTERM):
+            previous = signal.getsignal(s)
+            if s == signal.SIGINT and previous == signal.SIG_IGN:
+                continue            # a background job's ignored SIGINT stays ignored
+            self.saved[s] = previous
+            signal.signal(s, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        if self.signum is None:
+            self.signum = signum
+        raise KeyboardInterrupt
+
+    def __exit__(self, *exc):
+        for s, handler in self.saved.items():
+            signal.signal(s, handler)
+        return False
 
 
 def unknown_plots(plot, records: list[dict]) -> list[str]:

@@ -212,8 +212,12 @@ def _run_local(tasks: list[Task], workers: int, on_done: Callable) -> None:
 
     with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
         futures = [pool.submit(run_batch, task) for task in tasks]
-        for future in as_completed(futures):
-            on_done(future.result())
+        try:
+            for future in as_completed(futures):
+                on_done(future.result())
+        except BaseException:       # an interrupt: the batches not started never start
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
 
 
 RAY_CONNECT_SECONDS = 10.0
