@@ -184,6 +184,32 @@ def test_a_damaged_record_is_not_trusted_and_its_variant_runs_again(tmp_path, ca
         assert why is None and _stable_record(rec) == _stable_record(before[vid])
 
 
+@pytest.mark.parametrize("params", [{"performance.T_phi": "garbage"},
+                                    {"performance.T_phi": 3.0, "attacks[0].kind": "ramp"},
+                                    {"performance.T_phi": 1, "attacks[0].kind": "sinusoid"}])
+def test_a_record_with_another_variants_params_is_not_trusted(tmp_path, capsys, params):
+    # the digest is unkeyed: an edit of params that recomputes it passed, the variant was
+    # skipped and results.csv showed the edited params beside the numbers of the real ones
+    s = spec.load(_write(tmp_path, TINY))
+    out = tmp_path / "out"
+    engine.run(s, out, workers=1, progress=False)
+    first = s.variants[0]
+    assert first.params == {"performance.T_phi": 1.0, "attacks[0].kind": "sinusoid"}
+    path = records.record_path(out, first.id)
+    rec = json.loads(path.read_text())
+    before = _stable_record(rec)
+    rec["params"] = params
+    rec["digest"] = records.digest(rec)
+    path.write_text(json.dumps(rec))
+    capsys.readouterr()
+    again = engine.run(s, out, workers=1, progress=False)
+    assert (again.ran, again.skipped, again.damaged) == (1, 3, 1)
+    err = capsys.readouterr().err.strip()
+    assert f"variants/{first.id}.json (its params are not those of its variant)" in err
+    got, why = records.read_record(out, first.id, first.params)
+    assert why is None and got["params"] == first.params and _stable_record(got) == before
+
+
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_an_interrupted_sweep_keeps_its_records_says_so_and_a_rerun_resumes(
         tmp_path, capsys, monkeypatch, restore_signals, signum):

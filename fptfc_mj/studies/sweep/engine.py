@@ -368,7 +368,7 @@ def run(sweep: Sweep, out: Path, *, executor: str = "local", workers: int = 1,
     folder.refuse_links(out, ["variants", "variants/*"])
     todo, skipped, damaged = [], 0, []
     for v in sweep.variants:
-        rec, why = records.read_record(out, v.id)
+        rec, why = records.read_record(out, v.id, v.params)
         if why is not None:
             damaged.append(f"{records.relative(v.id)} ({why})")
         if rec is not None and not (retry_failed and rec.get("status") == "failed"):
@@ -399,7 +399,7 @@ def run(sweep: Sweep, out: Path, *, executor: str = "local", workers: int = 1,
         if bar is not None:
             bar.close()
     seconds = time.perf_counter() - start
-    found = [records.read_record(out, v.id)[0] for v in sweep.variants]
+    found = [records.read_record(out, v.id, v.params)[0] for v in sweep.variants]
     return Outcome([r for r in found if r is not None], len(todo), skipped, seconds, steps[0],
                    len(damaged))
 

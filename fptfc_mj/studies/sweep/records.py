@@ -4,9 +4,11 @@ A record holds the variant's ``id``, ``params``, ``status`` (ok / diverged / fai
 ``error``, ``metrics`` (flat metrics.json columns) and ``steps``, and a ``digest``: the
 SHA-256 of the rest in canonical JSON. A rerun trusts a record only when it reads back
 whole: a file that is not JSON, has another shape, another id, or content that no longer
-matches its digest (a cut write, a flipped byte, an edit) is *damaged*, and its variant runs
-again (the variant's numbers are a function of its scenario, so rerunning restores exactly
-what was lost; the record is the project's own file). A record that is a symbolic link is
+matches its digest (a cut write, a flipped byte, an edit), or whose ``params`` are not those
+of the variant its id names (the digest is unkeyed: an edit can recompute it), is
+*damaged*, and its variant runs again (the variant's numbers are a function of its
+scenario, so rerunning restores exactly what was lost; the record is the project's own
+file). A record that is a symbolic link is
 refused (:func:`fptfc_mj.studies.sweep.folder.refuse_links`): the project never reads or
 writes through a link it did not make.
 """
@@ -38,13 +40,17 @@ def digest(rec: dict) -> str:
     """SHA-256 of ``rec`` (without its ``digest``) in canonical JSON (sorted keys, no
     whitespace, no NaN)."""
     body = {k: v for k, v in rec.items() if k != "digest"}
-    text = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False)
-    return hashlib.sha256(text.encode()).hexdigest()
+    return hashlib.sha256(_canonical(body).encode()).hexdigest()
 
 
-def read_record(out: Path, vid: str) -> tuple[dict | None, str | None]:
+def read_record(out: Path, vid: str, params: dict | None = None
+                ) -> tuple[dict | None, str | None]:
     """(record, None) for a whole record of variant ``vid``; (None, None) when there is
-    none; (None, why) when the file is damaged (the variant then runs again)."""
+    none; (None, why) when the file is damaged (the variant then runs again).
+
+    With ``params`` (the variant's), a record whose params differ is damaged too: the
+    digest is unkeyed, so an edit that recomputes it passes, and results.csv would show
+    params that the record's numbers are not of."""
     path = record_path(out, vid)
     try:
         if not path.exists() and not path.is_symlink():
@@ -70,7 +76,14 @@ def read_record(out: Path, vid: str) -> tuple[dict | None, str | None]:
         whole = False
     if not whole:
         return None, "content does not match its digest"
+    if params is not None and _canonical(rec["params"]) != _canonical(_clean(params)):
+        return None, "its params are not those of its variant"
     return rec, None
+
+
+def _canonical(x) -> str:
+    """``x`` as canonical JSON text: what the digest hashes (1, 1.0 and true differ)."""
+    return json.dumps(x, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
 def write_record(out: Path, rec: dict, owned: files.OwnedFolder | None = None) -> None:
