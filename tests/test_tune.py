@@ -331,9 +331,8 @@ JOURNAL_DAMAGE = {"a cut last line": lambda d: d[:-40], "a cut line appended to"
                   "damage from the first line": lambda d: b"\x00" + d[1:]}
 
 
-@pytest.mark.parametrize("damage", JOURNAL_DAMAGE)
-def test_a_damaged_journal_is_recovered_and_the_rerun_equals_an_uninterrupted_run(
-        tmp_path, capsys, floats_run, damage, restore_signals):
+def _copy_of(floats_run, tmp_path):
+    """(tune file, the uninterrupted folder, a copy of it, the copy's journal)."""
     import shutil
 
     from fptfc_mj.studies.tune import journal
@@ -341,7 +340,13 @@ def test_a_damaged_journal_is_recovered_and_the_rerun_equals_an_uninterrupted_ru
     path, whole = floats_run
     out = tmp_path / "b"
     shutil.copytree(whole, out)
-    j = out / journal.JOURNAL
+    return path, whole, out, out / journal.JOURNAL
+
+
+@pytest.mark.parametrize("damage", JOURNAL_DAMAGE)
+def test_a_damaged_journal_is_recovered_and_the_rerun_equals_an_uninterrupted_run(
+        tmp_path, capsys, floats_run, damage, restore_signals):
+    path, whole, out, j = _copy_of(floats_run, tmp_path)
     j.write_bytes(JOURNAL_DAMAGE[damage](j.read_bytes()))
     capsys.readouterr()
     assert cli.main(["tune", str(path), "--out", str(out), "--workers", "1", "--quiet"]) == 0
@@ -351,9 +356,68 @@ def test_a_damaged_journal_is_recovered_and_the_rerun_equals_an_uninterrupted_ru
     assert [_stable(r) for r in _rows(out / "trials.csv")] == \
         [_stable(r) for r in _rows(whole / "trials.csv")]
     assert (out / "best.yaml").read_text() == (whole / "best.yaml").read_text()
-    loaded = journal.load(j)                     # whole again, numbered as asked
+    loaded = tuning.journal.load(j)                     # whole again, numbered as asked
     assert not loaded.damaged and [t.number for t in loaded.trials] == list(range(6))
     assert [t.user_attrs["index"] for t in loaded.trials] == list(range(6))
     capsys.readouterr()
     assert cli.main(["tune", str(path), "--out", str(out), "--workers", "1", "--quiet"]) == 0
     assert capsys.readouterr().err == ""         # nothing left to recover
+
+
+def _edit_trial(data: bytes, pattern: str, new: str, trial: int = 2) -> bytes:
+    """The journal with ``pattern`` replaced by ``new`` in the first line of trial
+    ``trial`` that has it (an edit that leaves every line whole JSON)."""
+    lines = data.decode().splitlines(keepends=True)
+    for i, line in enumerate(lines):
+        if f'"trial_id":{trial},' in line and re.search(pattern, line):
+            lines[i] = re.sub(pattern, new, line, count=1)
+            return "".join(lines).encode()
+    raise AssertionError(f"no line of trial {trial} has {pattern}")
+
+
+JOURNAL_EDITS = {  # an edit each, and what the line says of trial 2
+    "a told value made NaN": (r'"values":\[[^\]]*\]', '"values":[NaN]',
+                              "has a told value that is not finite (nan)"),
+    "a told value made another number": (r'"values":\[[^\]]*\]', '"values":[1e-9]',
+                                         "has a told result that does not match its digest"),
+    "a parameter outside its range": (r'"param_value_internal":[^,]*,',
+                                      '"param_value_internal":1e308,',
+                                      "has space.observer.y2 = 1e+308, outside the space"),
+    "params unlike the parameters": (r'"controller.gamma":[0-9.e+-]+\}',
+                                     '"controller.gamma":7.5}',
+                                     "has params that are not those of its parameters"),
+}
+
+
+@pytest.mark.parametrize("edit", JOURNAL_EDITS)
+def test_an_edited_told_result_is_not_trusted_and_the_rerun_equals_an_uninterrupted_run(
+        tmp_path, capsys, floats_run, edit, restore_signals):
+    # each edit left the journal whole JSON: it was taken, and changed the best trial
+    # and best.yaml without a word (a NaN, a smaller value, a parameter of 1e308)
+    path, whole, out, j = _copy_of(floats_run, tmp_path)
+    pattern, new, said = JOURNAL_EDITS[edit]
+    j.write_bytes(_edit_trial(j.read_bytes(), pattern, new))
+    assert not tuning.journal.load(j).damaged                  # the replay alone cannot see it
+    capsys.readouterr()
+    assert cli.main(["tune", str(path), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"study.journal: trial 2 {said}, not trusted from its batch " \
+        "on; recovered 2 complete trials" in err[0], err
+    assert [_stable(r) for r in _rows(out / "trials.csv")] == \
+        [_stable(r) for r in _rows(whole / "trials.csv")]
+    assert (out / "best.yaml").read_text() == (whole / "best.yaml").read_text()
+
+
+def test_a_study_of_an_earlier_version_without_digests_resumes_as_it_is(
+        tmp_path, capsys, floats_run, restore_signals):
+    path, whole, out, j = _copy_of(floats_run, tmp_path)
+    lines = j.read_bytes().splitlines(keepends=True)
+    kept = [x for x in lines if b'"user_attr":{"digest":' not in x]
+    assert len(kept) == len(lines) - 6                  # one digest per trial
+    j.write_bytes(b"".join(kept))
+    capsys.readouterr()
+    assert cli.main(["tune", str(path), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    assert capsys.readouterr().err == ""                # nothing recovered, nothing rerun
+    assert j.read_bytes().startswith(b"".join(kept))     # not rebuilt: appended to only
+    assert [_stable(r) for r in _rows(out / "trials.csv")] == \
+        [_stable(r) for r in _rows(whole / "trials.csv")]

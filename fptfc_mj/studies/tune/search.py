@@ -20,7 +20,13 @@ import numpy as np
 
 from fptfc_mj.studies.tune.objective import evaluate
 from fptfc_mj.studies.tune.spec import Tune
-from fptfc_mj.studies.tune.study import completed, next_batch, open_study, sampler
+from fptfc_mj.studies.tune.study import (
+    completed,
+    next_batch,
+    open_study,
+    result_digest,
+    sampler,
+)
 
 
 @dataclass
@@ -98,6 +104,9 @@ def run(tune: Tune, out: Path, *, executor: str = "local", workers: int = 1,
                                ("feasible", ev.feasible),
                                ("metrics", _plain(ev.record.get("metrics", {})))):
                 trial.set_user_attr(key, value)
+            # the told result as the journal will hold it, so that a resume sees an edit
+            trial.set_user_attr("digest", result_digest(ev.value, trial.params,
+                                                        trial.user_attrs))
             told = study.tell(trial, ev.value)
             if told.state != optuna.trial.TrialState.COMPLETE:   # cannot be: the value is
                 raise RuntimeError(f"trial {told.number} was not told its value "  # finite

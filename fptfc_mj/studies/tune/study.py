@@ -102,10 +102,11 @@ def open_study(tune: Tune, out: Path, say=None):
                             "another --out")
     if loaded.studies:
         _check_same(tune, out, loaded.studies[0].user_attrs)
-    keep = whole_batches(loaded.trials, tune)
+    whole = whole_batches(loaded.trials, tune)
+    keep, untrusted = trusted(whole, tune)
     note = ""
     if loaded.damaged or len(keep) != len(loaded.trials):
-        note = _note(tune, loaded, keep)
+        note = _note(tune, loaded, keep, len(loaded.trials) - len(whole), untrusted)
         # (with no whole study, not even its first line, the study starts again)
         journal.rebuild(path, tune.name, keep,
                         study=loaded.studies[0] if loaded.studies else None)
@@ -137,9 +138,68 @@ def _check_same(tune: Tune, out: Path, attrs: dict) -> None:
                         + " (only 'trials' may change between runs); give another --out")
 
 
-def _note(tune: Tune, loaded: journal.Loaded, keep: list) -> str:
+def result_digest(value: float, params: dict, attrs: dict) -> str:
+    """SHA-256 of a trial's told ``value``, the optimiser's ``params`` (their external
+    values) and its user attributes but ``digest``, in canonical JSON: set as the trial's
+    ``digest`` before it is told, so an edited told result in the journal is seen."""
+    import hashlib
+    import json
+
+    body = {"value": value, "params": params,
+            "attrs": {k: v for k, v in attrs.items() if k != "digest"}}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def trusted(trials: list, tune: Tune) -> tuple[list, str]:
+    """(the trials of the batches before the first trial the journal cannot vouch for,
+    why that one is not trusted: '' when every trial is).
+
+    A replayed trial is trusted when its told value is finite, each parameter is inside
+    its range or choice, its ``params`` are the scenario values of those parameters, and
+    its ``digest`` matches (a trial of an earlier version has none: the other checks
+    only). Anything else is an edit or damage the JSON replay cannot see, and is treated as
+    damage is (:func:`open_study`): the study is rebuilt from the batches before it, so
+    the trials from there on run again and come out as an uninterrupted run's."""
+    for t in trials:
+        why = _doubt(t, tune)
+        if why:
+            b = batch_of(t, tune)
+            return ([u for u in trials if batch_of(u, tune) < b],
+                    f"trial {t.user_attrs.get('index', t.number)} {why}")
+    return trials, ""
+
+
+def _doubt(trial, tune: Tune) -> str:
+    """Why ``trial`` is not trusted ('' when it is); see :func:`trusted`."""
+    import math
+
+    from fptfc_mj.studies.tune.search import _plain
+
+    value = trial.value
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+            not math.isfinite(value):
+        return f"has a told value that is not finite ({value!r})"
+    for k in tune.space:
+        raw = trial.params.get(k.path)
+        inside = (isinstance(raw, int) and 0 <= raw < len(k.choices)
+                  if k.choices is not None else
+                  isinstance(raw, (int, float)) and k.low <= raw <= k.high
+                  and (not k.integer or float(raw).is_integer()))
+        if isinstance(raw, bool) or not inside:
+            return f"has space.{k.path} = {raw!r}, outside the space"
+    asked = _plain({k.path: k.value(trial.params[k.path]) for k in tune.space})
+    if trial.user_attrs.get("params") != asked:
+        return "has params that are not those of its parameters"
+    mark = trial.user_attrs.get("digest")
+    if mark is not None and mark != result_digest(value, trial.params, trial.user_attrs):
+        return "has a told result that does not match its digest"
+    return ""
+
+
+def _note(tune: Tune, loaded: journal.Loaded, keep: list, dropped: int,
+          untrusted: str) -> str:
     """One line: what the journal held and what is kept."""
-    dropped = len(loaded.trials) - len(keep)
     parts = []
     if loaded.damaged:
         parts.append(f"{journal.JOURNAL} was cut or damaged at line {loaded.bad_line} "
@@ -147,5 +207,7 @@ def _note(tune: Tune, loaded: journal.Loaded, keep: list) -> str:
     if dropped:
         parts.append(f"{dropped} trial{'s' if dropped != 1 else ''} of a batch cut short "
                      "dropped")
+    if untrusted:
+        parts.append(f"{journal.JOURNAL}: {untrusted}, not trusted from its batch on")
     return (f"tune {tune.name}: {'; '.join(parts)}; recovered {len(keep)} complete trials "
             "(the study rebuilt from them); the rest runs again")
