@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fptfc_mj import cli
-from fptfc_mj.errors import ScenarioError
+from fptfc_mj.errors import OutputError, ScenarioError
 from fptfc_mj.studies import expect
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -109,6 +109,49 @@ def test_run_expectations_exit_3_write_everything_and_junit(tmp_path, restore_si
     assert cli.main(["run", str(PAPER), "--out", str(tmp_path / "other"), "--horizon", "0.05",
                      "--junit", str(mine)] + QUICK) == 2
     assert mine.read_text() == "<my/>" and not (tmp_path / "other").exists()
+
+
+def test_a_junit_report_inside_an_output_folder_is_refused_up_front(tmp_path, capsys):
+    # the report is a file the folder's marker does not list: every later command into the
+    # folder was refused ("holds 'junit.xml', which fptfc-mj did not write")
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text(f"name: j\nbase: {PAPER}\nset: [horizon=0.02]\n"
+                     "grid: {performance.T_phi: [0.01]}\nplot: [overall.peak_control]\n")
+    out = tmp_path / "out"
+    cmd = ["sweep", str(sweep), "--out", str(out), "--quiet", "--workers", "1",
+           "--expect", "overall.peak_control > 0"]
+    assert cli.main(cmd + ["--junit", str(out / "junit.xml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("fptfc-mj: error: --junit ") and \
+        f"is inside the output folder '{out}'" in err[0], err
+    assert not out.exists()
+    assert cli.main(cmd + ["--junit", str(tmp_path / "ci" / "junit.xml")]) == 0
+    capsys.readouterr()
+    # any folder the project wrote (its marker), here the sweep's, from another command
+    for inside in (out / "junit.xml", out / "variants" / "new" / "junit.xml"):
+        with pytest.raises(OutputError, match=f"is inside '{out}', a folder fptfc-mj wrote"):
+            expect.check_junit_path(inside)
+    assert not (out / "junit.xml").exists() and not (out / "variants" / "new").exists()
+    assert cli.main(cmd) == 0                     # the folder still takes a rerun
+
+
+def test_the_junit_check_makes_a_file_there_and_leaves_nothing(tmp_path):
+    where = tmp_path / "a" / "b" / "junit.xml"
+    assert expect.check_junit_path(where) == where
+    assert list(tmp_path.iterdir()) == []          # the folders and the probe it made: gone
+    blocked = tmp_path / "file"
+    blocked.write_text("x")
+    with pytest.raises(OutputError, match="--junit: cannot write into .*not a folder"):
+        expect.check_junit_path(blocked / "junit.xml")
+    assert blocked.read_text() == "x" and list(tmp_path.iterdir()) == [blocked]
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux's /proc")
+@pytest.mark.parametrize("where", ["/proc/x.xml", "/proc/no/such/x.xml"])
+def test_a_junit_path_no_file_can_be_made_in_is_refused_even_as_root(where):
+    # os.access says yes to root anywhere: /proc/x.xml passed and failed after publishing
+    with pytest.raises(OutputError, match=r"--junit '/proc/.*': cannot write into '/proc'"):
+        expect.check_junit_path(Path(where))
 
 
 def test_scenario_expect_list_is_validated_and_used(tmp_path, restore_signals, capsys):

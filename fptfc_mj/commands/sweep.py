@@ -41,6 +41,7 @@ def main(args) -> int:
     workers = common.executor_options(args)
     expectations = common.expectations(args, None)
     out = common.destination(args.out, Path("renders") / "sweeps" / sweep.name, kind="sweep")
+    expect.check_junit_path(args.junit, out)     # not into the folder: it would be foreign
     scenarios = spec.resolve(sweep)   # every variant valid before the first runs
     keys = [e.key for e in expectations] + list(sweep.plot)
     wheres = ["--expect"] * len(expectations) + [f"plot[{i}]" for i in range(len(sweep.plot))]
