@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import signal
 
 import numpy as np
 import pytest
@@ -76,6 +78,23 @@ def test_bad_sweep_files_name_the_key(tmp_path, text, where):
     with pytest.raises(ScenarioError) as err:
         spec.load(_write(tmp_path, text))
     assert err.value.path == where
+
+
+@pytest.mark.parametrize("args, text, where", [
+    (["--horizon", "1e-9"], TINY, "set"),
+    ([], TINY.replace("horizon=0.05", "horizon=1.0e-9"), "set"),
+    ([], TINY.replace("performance.T_phi: [1.0, 3.0]", "horizon: [0.05, 1.0e-9]"),
+     "grid.horizon"),
+])
+def test_a_horizon_with_no_control_step_is_refused_before_anything_is_written(
+        tmp_path, capsys, args, text, where):
+    # run and check refuse it (exit 2); the sweep ran every variant to a failed record
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(_write(tmp_path, text)), "--out", str(out), "--quiet",
+                     "--workers", "1", *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"error: {where}: " in err, err
+    assert "1e-09 s holds no control step" in err and not out.exists()
 
 
 def test_sweep_rows_equal_single_runs_resume_and_record_failures(tmp_path):
@@ -163,6 +182,62 @@ def test_a_damaged_record_is_not_trusted_and_its_variant_runs_again(tmp_path, ca
     for vid in ids:            # rerun: the same numbers as the first run
         rec, why = records.read_record(out, vid)
         assert why is None and _stable_record(rec) == _stable_record(before[vid])
+
+
+@pytest.mark.parametrize("params", [{"performance.T_phi": "garbage"},
+                                    {"performance.T_phi": 3.0, "attacks[0].kind": "ramp"},
+                                    {"performance.T_phi": 1, "attacks[0].kind": "sinusoid"}])
+def test_a_record_with_another_variants_params_is_not_trusted(tmp_path, capsys, params):
+    # the digest is unkeyed: an edit of params that recomputes it passed, the variant was
+    # skipped and results.csv showed the edited params beside the numbers of the real ones
+    s = spec.load(_write(tmp_path, TINY))
+    out = tmp_path / "out"
+    engine.run(s, out, workers=1, progress=False)
+    first = s.variants[0]
+    assert first.params == {"performance.T_phi": 1.0, "attacks[0].kind": "sinusoid"}
+    path = records.record_path(out, first.id)
+    rec = json.loads(path.read_text())
+    before = _stable_record(rec)
+    rec["params"] = params
+    rec["digest"] = records.digest(rec)
+    path.write_text(json.dumps(rec))
+    capsys.readouterr()
+    again = engine.run(s, out, workers=1, progress=False)
+    assert (again.ran, again.skipped, again.damaged) == (1, 3, 1)
+    err = capsys.readouterr().err.strip()
+    assert f"variants/{first.id}.json (its params are not those of its variant)" in err
+    got, why = records.read_record(out, first.id, first.params)
+    assert why is None and got["params"] == first.params and _stable_record(got) == before
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupted_sweep_keeps_its_records_says_so_and_a_rerun_resumes(
+        tmp_path, capsys, monkeypatch, restore_signals, signum):
+    # the line said "nothing written" while the records stayed; a SIGTERM said nothing
+    path = _write(tmp_path, TINY + "batch: 1\n")
+    out = tmp_path / "out"
+    write = records.write_record
+    written = []
+
+    def write_then_signal(*args, **kwargs):
+        write(*args, **kwargs)
+        written.append(args[1]["id"])
+        if len(written) == 2:               # the signal arrives after the second record
+            os.kill(os.getpid(), signum)
+
+    monkeypatch.setattr(records, "write_record", write_then_signal)
+    cmd = ["sweep", str(path), "--workers", "1", "--out", str(out), "--quiet"]
+    before = signal.getsignal(signal.SIGTERM)
+    assert cli.main(cmd) == 128 + signum
+    assert signal.getsignal(signal.SIGTERM) == before      # the command's handler is gone
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["fptfc-mj: interrupted; the variants recorded so far are kept in the "
+                   "folder; rerun the same command to run the rest"]
+    assert sorted(p.stem for p in (out / "variants").iterdir()) == sorted(written)
+    assert all(records.read_record(out, vid)[1] is None for vid in written)
+    monkeypatch.setattr(records, "write_record", write)
+    assert cli.main(cmd) == 0
+    assert "this run: 2 ran, 2 skipped (already recorded)" in capsys.readouterr().out
 
 
 def test_a_record_that_is_a_link_is_refused(tmp_path, capsys):
