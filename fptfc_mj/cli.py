@@ -10,6 +10,7 @@ import errno
 import importlib
 import os
 import pkgutil
+import signal
 import sys
 
 import fptfc_mj  # noqa: F401  (MUJOCO_GL before anything imports mujoco)
@@ -104,9 +105,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fptfc-mj: error: {what}{where}: {exc.strerror or exc}; {kept}",
               file=sys.stderr)
         return EXIT_OUTPUT
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         print("fptfc-mj: interrupted; nothing written", file=sys.stderr)
-        return 130
+        return 128 + getattr(exc, "signum", signal.SIGINT)   # SIGTERM in a build: 143
 
 
 if __name__ == "__main__":

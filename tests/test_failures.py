@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -451,6 +452,37 @@ def test_every_command_taking_a_scenario_rejects_a_broken_one(tmp_path, capsys,
         assert not (tmp_path / f"out-{name}").exists()
         covered.append(name)
     assert {"check", "run"} <= set(covered)
+
+
+def test_a_signal_before_the_loop_asks_ends_a_run_at_once_writing_nothing(tmp_path,
+                                                                          monkeypatch):
+    """`run` polls its stop flag in the step loop only: a SIGTERM while a swarm's scene was
+    built (a minute for 1500 robots) took effect 73 s later. Before the first poll a signal
+    now raises at once, exit 128 + its number, nothing written."""
+    from fptfc_mj.commands import common
+
+    flag = common.StopFlag(until_polled=True)
+    with pytest.raises(common.Interrupted) as got:
+        flag._handle(signal.SIGTERM, None)
+    assert got.value.signum == signal.SIGTERM
+    flag = common.StopFlag(until_polled=True)
+    assert not flag() and flag.polled           # asked once: a signal only sets the flag
+    flag._handle(signal.SIGINT, None)
+    assert flag() and flag.exit_code() == 130
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))   # nothing built before
+    out = tmp_path / "swarm"
+    run = Tty("run", "swarm_1000", "--set", "swarm.followers=400", "--set", "attacks=[]",
+              "--horizon", "0.5", "--no-video", "--no-figures", "--no-report", "--out",
+              str(out), cwd=tmp_path)
+    run.wait_for("fptfc-mj: simulating")
+    run.p.send_signal(signal.SIGTERM)
+    start = time.monotonic()
+    rc, err = run.finish()
+    assert rc == 143, err
+    assert time.monotonic() - start < 30, err
+    assert err.rstrip().endswith("fptfc-mj: interrupted; nothing written"), err
+    assert not out.exists() and not (tmp_path / "swarm.incomplete").exists()
 
 
 def test_signals_counted_first_stops_second_skips_third_abandons(monkeypatch, capsys):

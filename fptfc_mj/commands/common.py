@@ -171,6 +171,15 @@ def note_lock() -> None:
         print(note, file=sys.stderr)
 
 
+class Interrupted(KeyboardInterrupt):
+    """A signal that stopped a command before it had anything to write (``signum``: which;
+    the command exits 128 + it)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
 class StopFlag:
     """SIGINT / SIGTERM set a flag the step loop polls, so a run ends cleanly.
 
@@ -179,13 +188,19 @@ class StopFlag:
     exits 128 + that signal's number (130 for SIGINT, 143 for SIGTERM). A second signal
     ends the output stage at hand (the MP4, the figures' and report's extra runs) and keeps
     the rest. A third raises KeyboardInterrupt: the run stops at once and writes nothing.
+
+    With ``until_polled``, a signal before the step loop first asks (while the scene is
+    built: a swarm's MJCF takes a minute) raises :class:`Interrupted` at once, as nothing
+    would be written anyway.
     """
 
-    def __init__(self):
+    def __init__(self, *, until_polled: bool = False):
         self.signum: int | None = None
         self.count = 0
+        self.polled = not until_polled
 
     def __call__(self) -> bool:
+        self.polled = True
         return self.count > 0
 
     def install(self) -> StopFlag:
@@ -195,10 +210,12 @@ class StopFlag:
 
     def _handle(self, signum, frame) -> None:
         self.count += 1
-        if self.count >= 3:
-            raise KeyboardInterrupt
         if self.signum is None:
             self.signum = signum
+        if not self.polled:
+            raise Interrupted(signum)
+        if self.count >= 3:
+            raise KeyboardInterrupt
 
     def exit_code(self) -> int | None:
         """128 + the first signal's number, or None when no signal came."""

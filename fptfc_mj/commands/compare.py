@@ -28,7 +28,7 @@ def main(args) -> int:
     from fptfc_mj import registry
     from fptfc_mj.controllers import KINDS
     from fptfc_mj.errors import ScenarioError
-    from fptfc_mj.studies import comparison, runner
+    from fptfc_mj.studies import comparison, expect, runner
 
     sc, overrides = common.load_scenario(args)
     runner.check_horizon(sc)
@@ -42,13 +42,12 @@ def main(args) -> int:
                             f"are: {', '.join(registry.controllers.names())}")
     expectations = common.expectations(args, sc)
     out = common.destination(args.out, Path("renders") / f"{sc.name}_compare", kind="compare")
+    expect.check_junit_path(getattr(args, "junit", None), out)   # a report inside: foreign
     stop = common.StopFlag()
     stop.install()
     result = comparison.compare(sc, kinds, out, progress=not args.quiet, stop_flag=stop,
                                 source=str(args.scenario), overrides=overrides,
                                 figure_formats=formats, dpi=dpi)
-    from fptfc_mj.studies import expect
-
     judged = [r for kind, m in result.results for r in expect.judge_all(expectations, m, kind)]
     passed = common.report_expectations(args, judged, f"compare.{sc.name}")
     if result.complete:

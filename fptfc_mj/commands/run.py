@@ -49,9 +49,9 @@ def main(args) -> int:
     from fptfc_mj.studies.feedback import Feedback
 
     Feedback(not args.quiet).status("loading the simulator and the scenario")
-    from fptfc_mj.studies import runner
+    from fptfc_mj.studies import expect, runner
 
-    stop = common.StopFlag().install()
+    stop = common.StopFlag(until_polled=True).install()
     sc, overrides = common.load_scenario(args)
     from fptfc_mj.sim import plants
 
@@ -60,6 +60,7 @@ def main(args) -> int:
     expectations = common.expectations(args, sc)
     formats, dpi = common.figure_options(args)
     out = common.destination(args.out, Path("renders") / sc.name)
+    expect.check_junit_path(getattr(args, "junit", None), out)   # a report inside: foreign
     warn_preconditions(sc)
     common.note_lock()
     if not args.quiet:

@@ -313,16 +313,18 @@ def listing(folder: Path) -> list[str]:
 
 
 def write_marker(folder: Path, kind: str, entries: list[str] | None = None, *,
-                 stamps: bool = False) -> None:
+                 stamps: bool | list[str] = False) -> None:
     """Mark ``folder`` as the project's: ``entries`` (default: everything in it now). With
     ``stamps``, each file's size and modification time too (a folder whose files are all
     written: a published one), so that a file changed since is not taken as the
-    project's (:func:`foreign_entry`)."""
+    project's (:func:`foreign_entry`); a list stamps those entries alone."""
     folder = Path(folder)
     entries = listing(folder) if entries is None else sorted(set(entries))
     data = {"written_by": "fptfc-mj", "kind": kind, "files": entries}
     if stamps:
-        data["stamps"] = {e: _stamp(folder / e) for e in entries if not e.endswith("/")}
+        stamped = entries if stamps is True else sorted(set(stamps) & set(entries))
+        data["stamps"] = {e: _stamp(folder / e) for e in stamped
+                          if not e.endswith("/") and (folder / e).is_file()}
     write_json(folder / MARKER, data)
 
 
@@ -517,7 +519,10 @@ def _chmod_tree(folder: Path) -> None:
 
 class OwnedFolder:
     """A folder written in place over several runs (a sweep's): its marker lists each
-    entry before the entry is written, so a crash never leaves an unlisted file."""
+    entry before the entry is written, so a crash never leaves an unlisted file. A command
+    that has written its summaries seals them (:meth:`seal`): the next command refuses the
+    folder if one was changed since, as a published run folder is refused; opening the
+    folder drops the seals (a command that dies midway leaves none to trip over)."""
 
     def __init__(self, path: Path, kind: str):
         self.path = check_destination(path, kind=kind)
@@ -542,6 +547,11 @@ class OwnedFolder:
         if not new <= self.entries:
             self.entries |= new
             write_marker(self.path, self.kind, sorted(self.entries))
+
+    def seal(self, *relative: str) -> None:
+        """Stamp the files ``relative`` (listed, written) in the marker: a change to one
+        after this makes the folder another's (:func:`foreign_entry`)."""
+        write_marker(self.path, self.kind, sorted(self.entries), stamps=list(relative))
 
 
 def write_text(path: Path, text: str) -> None:
