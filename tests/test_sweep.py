@@ -129,6 +129,13 @@ def test_cli_writes_csv_markdown_and_plots(tmp_path):
     assert "| performance.T_phi | attacks[0].kind | status |" in (out / "results.md").read_text()
     assert (out / "plot_performance.T_phi.png").stat().st_size > 1000
     assert (out / "plot_attacks_0_.kind.png").exists()
+    # a rerun rewrites its summaries; one edited since is the user's: refused, kept
+    assert cli.main(["sweep", str(path), "--workers", "1", "--out", str(out), "--quiet"]) == 0
+    with (out / "results.md").open("a") as f:
+        f.write("my notes\n")
+    kept = (out / "results.md").read_text()
+    assert cli.main(["sweep", str(path), "--workers", "1", "--out", str(out), "--quiet"]) == 2
+    assert (out / "results.md").read_text() == kept
 
 
 def _metric_rows(out):
@@ -253,7 +260,7 @@ def test_a_record_that_is_a_link_is_refused(tmp_path, capsys):
         assert cli.main(["sweep", str(path), "--workers", "1", "--out", str(out),
                          "--quiet"]) == 2
         err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and "is a symbolic link" in err[0] and name in err[0], err
+        assert len(err) == 1 and "a symbolic link" in err[0] and name in err[0], err
         assert target.read_bytes() == kept and (out / name).is_symlink()
         (out / name).unlink()
         target.rename(out / name)

@@ -86,6 +86,12 @@ def test_three_trials_resume_and_determinism(tmp_path, restore_signals):
                      "t4.yaml")
     assert cli.main(["tune", str(renamed), "--out", str(b), "--workers", "1", "--quiet"]) == 2
     assert [_stable(r) for r in _rows(b / "trials.csv")] == [_stable(r) for r in rows]
+    # best.yaml edited since the tune wrote it is the user's: a rerun refuses, keeps it
+    with (b / "best.yaml").open("a") as f:
+        f.write("# my note\n")
+    kept = (b / "best.yaml").read_text()
+    assert cli.main(["tune", str(whole), "--out", str(b), "--workers", "1", "--quiet"]) == 2
+    assert (b / "best.yaml").read_text() == kept
 
 
 def test_searched_value_by_hand():

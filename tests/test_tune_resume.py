@@ -167,7 +167,10 @@ def test_a_file_of_the_folder_that_is_a_link_is_refused(tmp_path, capsys, tune_f
     capsys.readouterr()
     assert _in_process(path, out) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and f"{str(out / name)!r} is a symbolic link" in err[0], err
+    # the journal's link is refused by the tune, a sealed summary's by the folder's marker
+    assert len(err) == 1 and (f"{str(out / name)!r} is a symbolic link" in err[0] or
+                              f"holds {name!r}, a symbolic link where fptfc-mj wrote a file"
+                              in err[0]), err
     assert outside.read_bytes() == kept and (out / name).is_symlink()
 
 

@@ -78,7 +78,9 @@ def main(args) -> int:
                        f"{outcome.ran} ran{again}, {outcome.skipped} skipped (already "
                        f"recorded), {outcome.seconds:.1f} s, {rate:.0f} variant-steps/s "
                        f"({args.executor}, {workers} workers).")
+            owned.unseal(*report.output_names(sweep))
             report.write_all(out, sweep, outcome.records, summary)
+            owned.seal(*report.output_names(sweep))   # an edited summary: not overwritten
     except KeyboardInterrupt:
         # each record is written whole as its batch returns, so what ran is kept (the
         # generic "nothing written" was false) and a rerun skips it

@@ -46,11 +46,13 @@ def main(args) -> int:
     owned = files.OwnedFolder(out, "tune")
     owned.claim(*tuning.OUTPUT_FILES)
     with writer:
-        return _search(args, tune, owned.path, workers, tuning, time.perf_counter())
+        return _search(args, tune, owned, workers, tuning, time.perf_counter())
 
 
-def _search(args, tune, out: Path, workers: int, tuning, start: float) -> int:
+def _search(args, tune, owned, workers: int, tuning, start: float) -> int:
     import time
+
+    out = owned.path
 
     stop = common.StopFlag().install()
 
@@ -74,7 +76,9 @@ def _search(args, tune, out: Path, workers: int, tuning, start: float) -> int:
         stopped = True
     if stopped:
         note += f" Stopped with {len(trials)} of {tune.trials} trials: rerun to resume."
+    owned.unseal(*tuning.report.FILES)
     tuning.write_all(out, tune, study, trials, note)
+    owned.seal(*tuning.report.FILES)    # a summary edited since is not overwritten by a rerun
     top = tuning.best(trials)
     best_text = ("no trial finished" if top is None else
                  f"best trial {top.user_attrs['index']}: {tune.objective} = "

@@ -214,6 +214,8 @@ def foreign_entry(folder: Path) -> str | None:
 
 CHANGED = " (changed since fptfc-mj wrote it)"
 """The end of a :func:`foreign_entry` that the project wrote and something changed since."""
+LINKED = " (now a symbolic link)"
+"""The end of a :func:`foreign_entry` the project wrote as a file, a link now."""
 
 
 def _stamps(marker: dict) -> dict:
@@ -240,6 +242,8 @@ def _foreign_under(root: Path, rel: str, listed: set[str], stamps: dict) -> str 
                 return inner
         elif sub not in listed:
             return sub
+        elif sub in stamps and full.is_symlink():
+            return sub + LINKED
         elif sub in stamps and _stamp(full) != stamps[sub]:
             return sub + CHANGED
     return None
@@ -249,6 +253,9 @@ def _holds(foreign: str) -> str:
     """``holds 'x', which fptfc-mj did not write`` or ``holds 'x', changed since ...``."""
     if foreign.endswith(CHANGED):
         return f"holds {foreign.removesuffix(CHANGED)!r}, changed since fptfc-mj wrote it"
+    if foreign.endswith(LINKED):
+        return (f"holds {foreign.removesuffix(LINKED)!r}, a symbolic link where fptfc-mj "
+                "wrote a file")
     return f"holds {foreign!r}, which fptfc-mj did not write"
 
 
@@ -313,18 +320,16 @@ def listing(folder: Path) -> list[str]:
 
 
 def write_marker(folder: Path, kind: str, entries: list[str] | None = None, *,
-                 stamps: bool | list[str] = False) -> None:
+                 stamps: bool = False) -> None:
     """Mark ``folder`` as the project's: ``entries`` (default: everything in it now). With
     ``stamps``, each file's size and modification time too (a folder whose files are all
     written: a published one), so that a file changed since is not taken as the
-    project's (:func:`foreign_entry`); a list stamps those entries alone."""
+    project's (:func:`foreign_entry`)."""
     folder = Path(folder)
     entries = listing(folder) if entries is None else sorted(set(entries))
     data = {"written_by": "fptfc-mj", "kind": kind, "files": entries}
     if stamps:
-        stamped = entries if stamps is True else sorted(set(stamps) & set(entries))
-        data["stamps"] = {e: _stamp(folder / e) for e in stamped
-                          if not e.endswith("/") and (folder / e).is_file()}
+        data["stamps"] = {e: _stamp(folder / e) for e in entries if not e.endswith("/")}
     write_json(folder / MARKER, data)
 
 
@@ -520,9 +525,9 @@ def _chmod_tree(folder: Path) -> None:
 class OwnedFolder:
     """A folder written in place over several runs (a sweep's): its marker lists each
     entry before the entry is written, so a crash never leaves an unlisted file. A command
-    that has written its summaries seals them (:meth:`seal`): the next command refuses the
-    folder if one was changed since, as a published run folder is refused; opening the
-    folder drops the seals (a command that dies midway leaves none to trip over)."""
+    seals the summaries it has written (:meth:`seal`): a later command refuses the folder
+    if one was changed since, as a published run folder is refused. A command unseals them
+    just before it rewrites them (one that dies midway leaves no stale seal)."""
 
     def __init__(self, path: Path, kind: str):
         self.path = check_destination(path, kind=kind)
@@ -532,9 +537,17 @@ class OwnedFolder:
         except OSError as exc:
             raise OutputError(f"cannot create output folder {str(self.path)!r}: "
                               f"{exc.strerror or exc}") from None
-        self.entries = set(read_marker(self.path).get("files", []))
-        write_marker(self.path, kind, sorted(self.entries))
+        marker = read_marker(self.path)
+        self.entries = set(marker.get("files", []))
+        self.stamps = {e: v for e, v in _stamps(marker).items() if e in self.entries}
+        self._write()
         remove_leftovers(self.path)
+
+    def _write(self) -> None:
+        data = {"written_by": "fptfc-mj", "kind": self.kind, "files": sorted(self.entries)}
+        if self.stamps:
+            data["stamps"] = dict(sorted(self.stamps.items()))
+        write_json(self.path / MARKER, data)
 
     def claim(self, *relative: str) -> None:
         """List ``relative`` paths (``a/b``; folders ``a/``) before writing them."""
@@ -546,12 +559,22 @@ class OwnedFolder:
             new.add(rel)
         if not new <= self.entries:
             self.entries |= new
-            write_marker(self.path, self.kind, sorted(self.entries))
+            self._write()
 
     def seal(self, *relative: str) -> None:
         """Stamp the files ``relative`` (listed, written) in the marker: a change to one
         after this makes the folder another's (:func:`foreign_entry`)."""
-        write_marker(self.path, self.kind, sorted(self.entries), stamps=list(relative))
+        for rel in relative:
+            if rel in self.entries and (self.path / rel).is_file():
+                self.stamps[rel] = _stamp(self.path / rel)
+        self._write()
+
+    def unseal(self, *relative: str) -> None:
+        """Drop the stamps of ``relative``: they are about to be rewritten."""
+        if any(rel in self.stamps for rel in relative):
+            for rel in relative:
+                self.stamps.pop(rel, None)
+            self._write()
 
 
 def write_text(path: Path, text: str) -> None:
