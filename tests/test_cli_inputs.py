@@ -108,3 +108,34 @@ def test_a_folder_given_as_the_scenario_is_named_a_folder(tmp_path, capsys, monk
         assert _one_line(capsys) == "fptfc-mj: error: 'adir' is a directory, not a scenario file"
     (tmp_path / "paper").mkdir()
     assert _main(["check", "paper", "--horizon", "0.01"]) == 0
+
+
+def test_shipped_scenarios_are_described_by_their_own_first_comment_line(capsys):
+    """Each shipped scenario opens with the YAML language server's schema directive: the
+    listing skips it and describes the scenario by its first comment line for the reader."""
+    from fptfc_mj import paths
+    from fptfc_mj.commands import scenarios
+
+    shipped = paths.builtin_scenarios()
+    assert shipped
+    for name, path in shipped.items():
+        said = scenarios.describe(path)
+        lines = path.read_text(encoding="utf-8").splitlines()
+        own = next(line[1:].strip() for line in lines if "$schema" not in line)
+        assert "yaml-language-server" not in said and "$schema" not in said, name
+        assert said.split()[:3] == own.split()[:3], (name, said)
+    assert _main(["scenarios"]) == 0
+    listed = dict(line.split(None, 1) for line in capsys.readouterr().out.splitlines())
+    assert listed["paper"] == ("The paper's Sec. 5 example: nine planar robots, FDI on the "
+                               "actuator channel.")
+
+
+def test_editor_directives_are_no_part_of_a_description(tmp_path):
+    from fptfc_mj.commands import scenarios
+
+    path = tmp_path / "mine.yaml"
+    path.write_text("# yaml-language-server: $schema=x.json\n# -*- mode: yaml -*-\n"
+                    "# My swarm: a test. Second sentence.\n\nname: mine\n", encoding="utf-8")
+    assert scenarios.describe(path) == "My swarm: a test."
+    path.write_text("# yaml-language-server: $schema=x.json\n\nname: mine\n", encoding="utf-8")
+    assert scenarios.describe(path) == "mine"

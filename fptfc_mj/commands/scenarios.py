@@ -12,6 +12,10 @@ HELP = ("list the shipped scenarios (each runs by name: fptfc-mj run paper); wit
 WIDTH = 110
 """Descriptions are cut to fit this many characters per line."""
 
+DIRECTIVE = re.compile(r"(yaml-language-server|\$schema|vim?)\s*:|-\*-.*-\*-")
+"""A comment line meant for an editor (the schema the YAML language server checks the file
+against, an Emacs or Vim mode line), not for the reader: no part of the description."""
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("name", nargs="?", help="a shipped scenario's name: print its file")
@@ -19,12 +23,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def describe(path: Path) -> str:
     """A scenario file's one-line description: the first sentence of its leading comment
-    (the comment lines before the first blank one), or its ``name`` when it has none."""
+    (the comment lines before the first blank one, editor directives skipped), or its
+    ``name`` when it has none."""
     words: list[str] = []
     for line in path.read_text(encoding="utf-8").splitlines():
         if not line.startswith("#"):
             break
         text = line.lstrip("#").strip()
+        if DIRECTIVE.match(text):
+            continue
         if not text:
             break
         words.append(text)
