@@ -213,6 +213,28 @@ def test_check_and_run_agree(tmp_path_factory, change, kind, restore_signals):
     assert run_rc in (0, 1, 2)
 
 
+@pytest.mark.parametrize("text", ["overall.nope < 1", "followers.robot_99.x < 1",
+                                  "overall.peak_contrl < 1"])
+def test_check_refuses_an_expected_metric_run_refuses(tmp_path, capsys, text):
+    """A metric no run can have: ``check`` refuses it in the very line ``run`` does."""
+    import json
+
+    sets = ["--set", f"expect={json.dumps([text])}"]
+    assert cli.main(["run", str(PAPER), "--horizon", "0.01", "--out", str(tmp_path / "o"),
+                     "--quiet", *sets]) == 2
+    said = one_line_error(capsys)
+    assert said.startswith(f"fptfc-mj: error: expect[0]: no metric {text.split()[0]!r}")
+    assert cli.main(["check", str(PAPER), *sets]) == 2
+    assert one_line_error(capsys) == said
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_check_accepts_an_expected_metric_a_run_has(capsys):
+    assert cli.main(["check", str(PAPER), "--set",
+                     'expect=["overall.peak_control > 0", "followers.follower_3.rms_control '
+                     '< 1"]']) == 0
+
+
 def untimed(rec: dict) -> dict:
     """A record less what differs between runs of one variant: timing, so the digest."""
     return {k: v for k, v in rec.items() if k != "digest"} | {"metrics": {

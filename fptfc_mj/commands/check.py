@@ -23,11 +23,11 @@ def main(args) -> int:
     the robot's limits is a warning; with --strict it exits 3); an invalid one raises
     ScenarioError, which the CLI turns into one line and exit 2."""
     from fptfc_mj.scenario.derived import check_horizon
-    from fptfc_mj.studies import checks, expect
+    from fptfc_mj.studies import checks
 
     sc, _ = common.load_scenario(args)
     check_horizon(sc)                      # what run refuses, check refuses
-    expect.parse_all(sc.expect, "expect")
+    common.expectations(args, sc)          # parsed, and each metric named one a run has
     report = checks.analyse(sc)
     print(checks.format_report(sc, report, str(args.scenario)))
     if args.strict and not (report.all_satisfied and report.within_budget):
