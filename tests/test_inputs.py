@@ -129,6 +129,34 @@ def test_sweep_name_cannot_escape_renders(tmp_path, capsys, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.yaml"]
 
 
+@pytest.mark.parametrize("body, says", [
+    ("seed: " + "1" * 4301, "seed: an integer of more than 4300 digits"),
+    ("seed: -" + "1" * 4301, "seed: an integer of more than 4300 digits"),
+    ("seed: 0x" + "f" * 3600, "seed: an integer of more than 4300 digits"),
+    ("robots:\n  initial_position: [[0, " + "9" * 5000 + "]]",
+     "robots.initial_position[0][1]: an integer of more than 4300 digits"),
+    ("1" * 4301, "(line 1): an integer of more than 4300 digits"),
+    ("name: 2001-02-30", "name: '2001-02-30' is not a date: day is out of range"),
+], ids=["decimal", "negative", "hex", "nested", "document", "date"])
+def test_a_literal_python_cannot_build_is_refused_at_its_key(tmp_path, capsys, body, says):
+    """The limit is Python's own (an int of over 4300 decimal digits has no text form):
+    refused in one line at the key, not in a traceback from the YAML constructor."""
+    path = tmp_path / "big.yaml"
+    path.write_text(body + "\n")
+    assert cli.main(["check", str(path)]) == 2
+    assert one_line_error(capsys).removeprefix("fptfc-mj: error: ").startswith(
+        says if "(line" not in says else f"{path} {says}")
+
+
+def test_a_long_integer_in_set_is_refused_at_its_key(capsys):
+    assert cli.main(["check", str(PAPER), "--set", "horizon=" + "7" * 4400]) == 2
+    assert one_line_error(capsys) == (
+        "fptfc-mj: error: horizon: cannot read the value: --set horizon= (line 1): an integer "
+        "of more than 4300 digits; no scenario value is that large\n")
+    assert cli.main(["check", str(PAPER), "--set", "seed=" + "1" * 4300]) == 2
+    assert "seed: expected a value <=" in one_line_error(capsys)   # read, then out of range
+
+
 # --------------------------------------------------------------------------- size limits
 
 

@@ -9,6 +9,7 @@ size and UTF-8 (:func:`read_file`).
 from __future__ import annotations
 
 import stat
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,16 @@ MAX_NODES = 200_000
 
 MAX_DEPTH = 32
 """Nesting depth of a YAML document (the schema's deepest key is 4 levels down)."""
+
+
+MAX_INT_DIGITS = getattr(sys, "get_int_max_str_digits", lambda: 4300)() or 4300
+"""Decimal digits of an integer: Python refuses to convert a longer one to or from text
+(sys.get_int_max_str_digits), so a longer literal is refused at its key, not in a traceback
+from the constructor or from the first message that prints it."""
+
+
+_SCALARS = yaml.constructor.SafeConstructor()
+"""Builds single scalars that a constructor can fail on (:func:`_check_scalar`)."""
 
 
 class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
@@ -91,6 +102,31 @@ def _check_nodes(root: yaml.Node, source: str) -> None:
         elif isinstance(node, yaml.SequenceNode):
             for i, item in enumerate(node.value):
                 stack.append((item, f"{path}[{i}]", depth + 1, inner))
+        else:
+            _check_scalar(node, path, source)
+
+
+def _check_scalar(node: yaml.Node, path: str, source: str) -> None:
+    """An integer too long for Python's text conversion, or a date that is no date (30
+    February): ScenarioError at its key (at its line when it is the whole document)."""
+    problem = None
+    if node.tag == "tag:yaml.org,2002:int":
+        try:      # a hex literal is read past the limit, its decimal text is not
+            long = (sum(c.isalnum() for c in node.value) > 4 * MAX_INT_DIGITS
+                    or abs(_SCALARS.construct_yaml_int(node)) >= 10 ** MAX_INT_DIGITS)
+        except ValueError:
+            long = True
+        if long:
+            problem = (f"an integer of more than {MAX_INT_DIGITS} digits; no scenario value "
+                       "is that large")
+    elif node.tag == "tag:yaml.org,2002:timestamp":
+        try:
+            _SCALARS.construct_yaml_timestamp(node)
+        except ValueError as exc:
+            problem = f"{node.value!r} is not a date: {exc}"
+    if problem is not None:
+        raise ScenarioError(path, problem) if path else ScenarioError(
+            "", f"{source} (line {node.start_mark.line + 1}): {problem}")
 
 
 def read_file(path: str | Path, what: str = "scenario") -> Any:
