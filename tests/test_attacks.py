@@ -171,6 +171,34 @@ def test_bad_attack_entries_name_their_key(kw, where):
     assert err.value.path == where
 
 
+@pytest.mark.parametrize("divisor, delay, whole", [
+    (1, 0.0004, False), (1, 0.0015, False), (1, 0.003, True),
+    (2, 0.003, False), (2, 0.004, True), (3, 0.009, True),
+])
+def test_a_delay_between_control_steps_is_refused_as_a_latency_is(divisor, delay, whole):
+    """A delay attack is buffered per control step (period = timestep x divisor): one of
+    0.4 steps would run as no delay while the robots are marked attacked. Refused at its
+    key with the words realism.delay.latency gets for the same seconds."""
+    period = [f"physics.control_divisor={divisor}", "horizon=0.054"]
+    attack = _attack(kind="delay", target="broadcast", delay=delay)[1:]
+    latency = [f"realism.delay.latency={delay}", "attacks=[]"]
+    if whole:
+        sc = paper_with(*period, *attack)
+        assert attacks.Injection(sc.attacks[0], [2], 0.001 * divisor, 0,
+                                 steps=54).delay_steps == round(delay / 0.001 / divisor)
+        paper_with(*period, *latency)
+        return
+    got = {}
+    for name, sets in (("attack", attack), ("latency", latency)):
+        with pytest.raises(ScenarioError) as err:
+            paper_with(*period, *sets)
+        got[name] = err.value
+    assert got["attack"].path == "attacks[0].delay"
+    assert got["latency"].path == "realism.delay.latency"
+    assert got["attack"].message == got["latency"].message == (
+        f"{delay} s is not a whole number of control periods of {0.001 * divisor} s")
+
+
 # ----------------------------------------------------------------- registered attack kinds
 
 

@@ -74,7 +74,7 @@ def cross_check(sc: Scenario) -> None:
                                 f"deviation, >= 0; got {attack.amplitude}")
         if attack.stop <= attack.start:
             raise ScenarioError(f"attacks[{a}].stop", f"must be after start ({attack.start})")
-        _check_attack(attack, f"attacks[{a}]")
+        _check_attack(attack, f"attacks[{a}]", _control_period(sc))
     _check_horizon(sc, count)
     _check_bodies(sc)
     _check_realism(sc)
@@ -139,8 +139,22 @@ def _check_edges(sc: Scenario, followers: int) -> None:
                             "leader (Sec. 2.1), so F = L + C is singular")
 
 
-def _check_attack(attack, where: str) -> None:
-    """The keys each attack kind needs, and which targets it may act on."""
+def _control_period(sc: Scenario) -> float:
+    return sc.physics.timestep * sc.physics.control_divisor
+
+
+def _whole_periods(seconds: float, period: float, where: str) -> None:
+    """A delay is buffered per control step: one between steps would be rounded (to none,
+    below half a step), so it is refused at ``where``."""
+    steps = seconds / period
+    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        raise ScenarioError(where, f"{seconds} s is not a whole number of control periods of "
+                            f"{period} s")
+
+
+def _check_attack(attack, where: str, period: float) -> None:
+    """The keys each attack kind needs, which targets it may act on, and a delay of whole
+    control periods (``period``, s)."""
     if attack.kind not in ATTACK_KINDS:
         from fptfc_mj import registry  # plug-in kinds: the registry imports no upper layer
 
@@ -152,6 +166,8 @@ def _check_attack(attack, where: str) -> None:
                             "target: broadcast")
     if attack.kind == "delay" and attack.delay <= 0:
         raise ScenarioError(f"{where}.delay", "kind delay needs a delay > 0 s")
+    if attack.kind == "delay":
+        _whole_periods(attack.delay, period, f"{where}.delay")
     if attack.kind == "replay":
         if attack.target == "broadcast":
             raise ScenarioError(f"{where}.target", "replay acts on actuator or sensor")
@@ -232,11 +248,7 @@ def _check_realism(sc: Scenario) -> None:
     """Checks of the realism section that span several keys."""
     r = sc.realism
     if r.delay is not None:
-        period = sc.physics.timestep * sc.physics.control_divisor
-        steps = r.delay.latency / period
-        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
-            raise ScenarioError("realism.delay.latency", f"{r.delay.latency} s is not a whole "
-                                f"number of control periods of {period} s")
+        _whole_periods(r.delay.latency, _control_period(sc), "realism.delay.latency")
     if r.collisions is not None and r.collisions.timeconst < 2 * sc.physics.timestep - 1e-15:
         raise ScenarioError("realism.collisions.timeconst", f"expected at least 2 physics "
                             f"steps ({2 * sc.physics.timestep} s), got {r.collisions.timeconst}"

@@ -397,8 +397,9 @@ class Attack:
                               ge=0.0, le=1.0)
     period: float = spec(0.0, doc="hold time of each bernoulli draw; 0 draws every control "
                          "step", unit="s", ge=0.0)
-    delay: float = spec(0.0, doc="delay of the broadcast (delay); at most an hour (the "
-                        "delayed states are buffered per control step)", unit="s", ge=0.0,
+    delay: float = spec(0.0, doc="delay of the broadcast (delay): a whole number of control "
+                        "periods, at most an hour (the delayed states are buffered per control "
+                        "step)", unit="s", ge=0.0,
                         le=MAX_DELAY)
     record_start: float | None = spec(None, doc="replay: start of the recorded window",
                                       unit="s", ge=0.0)
