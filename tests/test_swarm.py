@@ -126,6 +126,37 @@ def test_swarm_generates_robots_and_refuses_given_ones():
     assert err.value.path == "robots.initial_position"
 
 
+@pytest.mark.parametrize("override", [
+    "robots=7", 'graph="x"', "formation=[1]", "graph=[]", "robots=[]", "graph=false",
+    "robots=null", "leader.position=[t]", "leader.position=[t, 0, 0]", 'leader.position="t"',
+    'leader.position=["1/t", "0"]', 'leader.position=["0", "sqrt(-1)"]',
+    'leader.position=["9**9**9", "0"]',
+])
+def test_a_bad_section_beside_a_swarm_is_refused_as_without_one(override):
+    """The swarm writes into robots, graph and formation and places its start around the
+    leader at t = 0: a section that is no mapping, or a leader position that is no pair
+    or not finite at t = 0, gets the error the parser gives a scenario without a swarm
+    (the paper's), at the key the user wrote."""
+    errors = []
+    for path in (paths.SCENARIOS / "paper.yaml", SWARM_100):
+        with pytest.raises(ScenarioError) as err:
+            load(path, [override])
+        errors.append((err.value.path, err.value.message))
+    assert errors[1] == errors[0]
+    assert errors[1][0].split(".")[0].split("[")[0] == override.split(".")[0].split("=")[0]
+
+
+def test_a_bad_section_in_a_swarm_file_is_one_line_exit_2(tmp_path, capsys):
+    from fptfc_mj import cli
+
+    raw = yaml.safe_load(SWARM_100.read_text())
+    raw["robots"] = 7
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    assert cli.main(["check", str(path)]) == 2
+    assert capsys.readouterr().err == "fptfc-mj: error: robots: expected a mapping, got int 7\n"
+
+
 def test_shipped_swarm_scenarios_load():
     for name, count in (("swarm_100.yaml", 101), ("swarm_1000.yaml", 1001)):
         sc = load(paths.SCENARIOS / name)
