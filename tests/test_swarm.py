@@ -87,7 +87,7 @@ def test_sparse_graph_operations_equal_the_dense_ones():
 
 def _tiny(**swarm):
     raw = yaml.safe_load(SWARM_100.read_text())
-    raw["swarm"].update(followers=6, **swarm)
+    raw["swarm"].update({"followers": 6, **swarm})
     raw["horizon"] = 0.05
     raw["attacks"] = []
     return raw
@@ -155,6 +155,34 @@ def test_a_bad_section_in_a_swarm_file_is_one_line_exit_2(tmp_path, capsys):
     path.write_text(yaml.safe_dump(raw))
     assert cli.main(["check", str(path)]) == 2
     assert capsys.readouterr().err == "fptfc-mj: error: robots: expected a mapping, got int 7\n"
+
+
+@pytest.mark.parametrize("swarm, key", [
+    ({"shape": "v", "spacing": 1.0e308}, "swarm.spacing"),
+    ({"shape": "grid", "spacing": 1.0e300}, "swarm.spacing"),
+    ({"shape": "grid", "spacing": 1.0e155}, "swarm.spacing"),
+    ({"shape": "circle", "radius": 1.0e300}, "swarm.radius"),
+    ({"shape": "rotating_ring", "radius": 1.0e300}, "swarm.radius"),
+    ({"shape": "circle", "spacing": 1.0e300}, "swarm.spacing"),
+])
+@pytest.mark.parametrize("topology", ["knn", "ring"])
+def test_slots_too_far_apart_for_a_float_are_refused_at_the_size_key(swarm, key, topology):
+    """A squared distance overflows past ~1e154 m (the k-d tree then answers with an index
+    past the last follower): refused at the key that sets the size, not at a generated
+    graph.edges entry or in a scipy traceback."""
+    with pytest.raises(ScenarioError) as err:
+        from_dict(_tiny(topology=topology, followers=30, **swarm))
+    assert err.value.path == key
+    assert err.value.message.startswith(f"{swarm[key.split('.')[1]]!r} m spreads the "
+                                        "formation's slots over")
+
+
+def test_a_huge_but_computable_swarm_keeps_the_neighbours_of_a_small_one():
+    """Below the overflow the knn graph is that of the same grid at unit spacing (k-nearest
+    is scale-free; 2**500 scales every coordinate exactly)."""
+    graphs = [from_dict(_tiny(topology="knn", shape="grid", followers=30, spacing=s,
+                              spread=0.0)).graph.edges for s in (1.0, 2.0**500)]
+    assert graphs[0] == graphs[1] and len(graphs[0]) >= 29
 
 
 def test_shipped_swarm_scenarios_load():

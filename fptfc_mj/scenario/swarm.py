@@ -55,6 +55,7 @@ def expand(data: Any) -> Any:
     N = sw.followers
     offset, velocity, acceleration = shape_expressions(sw)
     slots = slot_positions(sw, offset)
+    _check_extent(sw, slots)
     lead0 = _leader_start(data)
     rng = np.random.default_rng([sw.seed, 1])
     radius = sw.spread * np.sqrt(rng.uniform(size=N))
@@ -91,6 +92,22 @@ def _leader_start(data: dict) -> np.ndarray:
         if not math.isfinite(start[i]):
             raise ScenarioError(where, f"not finite at t = 0 s (value {start[i]})")
     return start
+
+
+def _check_extent(sw: Swarm, slots: np.ndarray) -> None:
+    """Slots whose distances a float holds: beyond ~1e154 m apart a squared distance
+    overflows, and the k-d tree (knn) would answer "no neighbour" with an index past the
+    last follower. Named at the key that sets the size (radius or spacing)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        span = float(np.max(np.ptp(slots, axis=0))) if np.isfinite(slots).all() else math.inf
+        ok = math.isfinite(span * span * 2.0)
+    if not ok:
+        key = ("swarm.radius" if sw.radius is not None and sw.shape in ("circle", "rotating_ring")
+               else "swarm.spacing")
+        value = sw.radius if key == "swarm.radius" else sw.spacing
+        raise ScenarioError(key, f"{value!r} m spreads the formation's slots over {span:.3g} m: "
+                            "too far apart for their distances to be computed in floating "
+                            "point; use a smaller value")
 
 
 def _num(x: float, path: str) -> str:
