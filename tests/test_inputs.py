@@ -176,6 +176,38 @@ def test_generated_swarm_sizes_are_refused_fast(followers):
         load(SWARM, [f"swarm.followers={followers}"])
 
 
+@pytest.mark.parametrize("followers, k, says", [
+    (10_000, 9999, "expected a value <= 64, got 9999"),
+    (1000, 999, "expected a value <= 64, got 999"),
+    (10_000, 64, "64 neighbours for each of 10000 followers is 640000 edges; the limit is "
+                 "50000 (about what a hand-written graph.edges can hold): lower swarm.k to 5 or "
+                 "less"),
+    (1000, 51, "51 neighbours for each of 1000 followers is 51000 edges; the limit is 50000 "
+               "(about what a hand-written graph.edges can hold): lower swarm.k to 50 or less"),
+])
+def test_a_knn_graph_too_large_is_refused_before_anything_is_built(followers, k, says, capsys,
+                                                                    monkeypatch):
+    """No k-d tree is made (a million generated edges took 37 s and 500 MB in check)."""
+    import scipy.spatial
+
+    def refuse(*_):
+        raise AssertionError("a k-d tree was built")
+
+    monkeypatch.setattr(scipy.spatial, "cKDTree", refuse)
+    rc = cli.main(["check", str(SWARM), "--set", f"swarm.followers={followers}",
+                   "--set", "swarm.topology=knn", "--set", f"swarm.k={k}"])
+    assert rc == 2 and one_line_error(capsys) == f"fptfc-mj: error: swarm.k: {says}\n"
+
+
+def test_a_knn_graph_at_the_edge_limit_is_generated():
+    from fptfc_mj.scenario import load
+    from fptfc_mj.scenario.schema import MAX_SWARM_EDGES
+
+    sc = load(SWARM, ["swarm.followers=1000", "swarm.topology=knn", "swarm.k=50", "horizon=1"])
+    assert 1000 * 50 == MAX_SWARM_EDGES
+    assert MAX_SWARM_EDGES - 1000 <= len(sc.graph.edges) <= MAX_SWARM_EDGES + 1000
+
+
 def test_device_pipe_and_huge_files_are_refused(tmp_path, capsys):
     fifo = tmp_path / "fifo"
     os.mkfifo(fifo)

@@ -39,6 +39,9 @@ def spec(default: Any = dataclasses.MISSING, *, doc: str = "", unit: str = "", g
 AXES = ("x", "y")
 MAX_DELAY = 3600.0
 """Longest broadcast delay, s: the states in flight are buffered per control step."""
+MAX_SWARM_EDGES = 50_000
+"""Edges of a generated knn graph: about those a hand-written ``graph.edges`` holds within
+the YAML node limit (four nodes an edge: :data:`fptfc_mj.scenario.yamlio.MAX_NODES` / 4)."""
 EXPECT_PATTERN = (r"\s*(complete|overall\.[A-Za-z0-9_]+|followers\.[A-Za-z0-9._-]+\.[A-Za-z0-9_]+)"
                   r"\s*(<=|>=|==|!=|<|>)\s*(\S+)\s*")
 """``KEY OP VALUE`` of an expectation (fptfc_mj/studies/expect.py)."""
@@ -242,7 +245,9 @@ class Swarm:
         "(it hears no follower); line: m hears m - 1; tree: m hears a parent drawn uniformly "
         "from 1..m-1 (seeded); knn: m hears its k nearest formation slots, made rooted at "
         "follower 1 by linking nearest unreached followers")
-    k: int = spec(3, doc="neighbours of the knn topology", ge=1)
+    k: int = spec(3, doc="neighbours of the knn topology (at most 64, and followers x k at "
+                  f"most {MAX_SWARM_EDGES} edges: a generated graph.edges is held to the size a "
+                  "hand-written one can have; checked before anything is built)", ge=1, le=64)
     shape: Literal["circle", "grid", "v", "rotating_ring"] = spec(
         "grid", doc="circle: a fixed ring around the leader; grid: rows behind the leader; v: "
         "two arms behind the leader; rotating_ring: the paper's ring turning at `rate`")

@@ -33,7 +33,7 @@ from fptfc_mj.errors import ScenarioError
 from fptfc_mj.method import graph
 from fptfc_mj.scenario import expr
 from fptfc_mj.scenario.parse import _kind, convert
-from fptfc_mj.scenario.schema import Leader, Swarm, parse_section
+from fptfc_mj.scenario.schema import MAX_SWARM_EDGES, Leader, Swarm, parse_section
 
 GENERATED = {"robots": ("initial_position", "leaders"), "graph": ("adjacency", "edges"),
              "formation": ("offset", "velocity", "acceleration", "zero_offset")}
@@ -44,6 +44,7 @@ def expand(data: Any) -> Any:
     if not isinstance(data, dict) or data.get("swarm") is None:
         return data
     sw = parse_section(Swarm, data["swarm"], "swarm")
+    _check_edge_count(sw)
     for section, keys in GENERATED.items():
         given = data.get(section, {})
         if not isinstance(given, dict):  # null, [] or false too: the parser refuses them
@@ -92,6 +93,18 @@ def _leader_start(data: dict) -> np.ndarray:
         if not math.isfinite(start[i]):
             raise ScenarioError(where, f"not finite at t = 0 s (value {start[i]})")
     return start
+
+
+def _check_edge_count(sw: Swarm) -> None:
+    """A knn graph of more edges than :data:`~fptfc_mj.scenario.schema.MAX_SWARM_EDGES`
+    is refused at ``swarm.k`` before the k-d tree is queried (its pairs are a Python list
+    and every check walks them: a million took 37 s and 500 MB)."""
+    count = sw.followers * min(sw.k, sw.followers - 1)
+    if sw.topology == "knn" and count > MAX_SWARM_EDGES:
+        raise ScenarioError("swarm.k", f"{sw.k} neighbours for each of {sw.followers} "
+                            f"followers is {count} edges; the limit is {MAX_SWARM_EDGES} (about "
+                            "what a hand-written graph.edges can hold): lower swarm.k to "
+                            f"{MAX_SWARM_EDGES // sw.followers} or less")
 
 
 def _check_extent(sw: Swarm, slots: np.ndarray) -> None:
