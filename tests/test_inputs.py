@@ -160,14 +160,17 @@ def test_a_long_integer_in_set_is_refused_at_its_key(capsys):
 # --------------------------------------------------------------------------- size limits
 
 
-@pytest.mark.parametrize("followers", [10_001, 10_000_000, 2**62])
+@pytest.mark.parametrize("followers", [3001, 10_000, 10_000_000, 2**62])
 def test_swarm_size_is_refused_before_anything_is_built(followers, capsys):
+    """At most 3000 followers: a run of 10000 spent over 14 minutes and 6 GB composing its
+    scene before it was stopped."""
     rc = cli.main(["check", str(SWARM), "--set", f"swarm.followers={followers}"])
-    assert rc == 2 and "swarm.followers" in one_line_error(capsys)
+    assert rc == 2 and one_line_error(capsys) == (
+        f"fptfc-mj: error: swarm.followers: expected a value <= 3000, got {followers}\n")
 
 
 @settings(max_examples=10, deadline=2000)
-@given(followers=st.integers(10_001, 10**12))
+@given(followers=st.integers(3001, 10**12))
 def test_generated_swarm_sizes_are_refused_fast(followers):
     """The deadline (2 s per example) is the point: nothing of that size is allocated."""
     with pytest.raises(ScenarioError, match="swarm.followers"):
@@ -177,11 +180,11 @@ def test_generated_swarm_sizes_are_refused_fast(followers):
 
 
 @pytest.mark.parametrize("followers, k, says", [
-    (10_000, 9999, "expected a value <= 64, got 9999"),
+    (3000, 9999, "expected a value <= 64, got 9999"),
     (1000, 999, "expected a value <= 64, got 999"),
-    (10_000, 64, "64 neighbours for each of 10000 followers is 640000 edges; the limit is "
-                 "50000 (about what a hand-written graph.edges can hold): lower swarm.k to 5 or "
-                 "less"),
+    (3000, 64, "64 neighbours for each of 3000 followers is 192000 edges; the limit is "
+               "50000 (about what a hand-written graph.edges can hold): lower swarm.k to 16 or "
+               "less"),
     (1000, 51, "51 neighbours for each of 1000 followers is 51000 edges; the limit is 50000 "
                "(about what a hand-written graph.edges can hold): lower swarm.k to 50 or less"),
 ])

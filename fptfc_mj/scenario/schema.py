@@ -39,6 +39,9 @@ def spec(default: Any = dataclasses.MISSING, *, doc: str = "", unit: str = "", g
 AXES = ("x", "y")
 MAX_DELAY = 3600.0
 """Longest broadcast delay, s: the states in flight are buffered per control step."""
+MAX_SWARM_FOLLOWERS = 3000
+"""Followers of a generated swarm: the scene's composition (a MuJoCo body per robot, named
+through dm_control) grows with them in time and memory; 3000 build in under 3 minutes."""
 MAX_SWARM_EDGES = 50_000
 """Edges of a generated knn graph: about those a hand-written ``graph.edges`` holds within
 the YAML node limit (four nodes an edge: :data:`fptfc_mj.scenario.yamlio.MAX_NODES` / 4)."""
@@ -237,9 +240,10 @@ class Swarm:
     ``followers`` followers; generates ``robots.initial_position``, ``robots.leaders``,
     ``graph.edges`` and the ``formation`` expressions (see fptfc_mj/scenario/swarm.py)."""
 
-    followers: int = spec(doc="number of followers (at most 10000: generating and checking "
-                          "the graph and formation is checked before anything is built)",
-                          ge=1, le=10_000)
+    followers: int = spec(doc=f"number of followers (at most {MAX_SWARM_FOLLOWERS}: composing "
+                          "the MuJoCo scene of a run took 109 s and 2.3 GB for 2000 followers, 147 "
+                          "s and 3.3 GB for 3000, 313 s and 4.3 GB for 4000 on 2 cores; checked "
+                          "before anything is built)", ge=1, le=MAX_SWARM_FOLLOWERS)
     topology: Literal["ring", "line", "tree", "knn"] = spec(
         "ring", doc="ring: follower m hears m - 1 and m + 1, follower 1 pinned to the leader "
         "(it hears no follower); line: m hears m - 1; tree: m hears a parent drawn uniformly "
