@@ -129,23 +129,86 @@ def test_sweep_name_cannot_escape_renders(tmp_path, capsys, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.yaml"]
 
 
+@pytest.mark.parametrize("body, says", [
+    ("seed: " + "1" * 4301, "seed: an integer of more than 4300 digits"),
+    ("seed: -" + "1" * 4301, "seed: an integer of more than 4300 digits"),
+    ("seed: 0x" + "f" * 3600, "seed: an integer of more than 4300 digits"),
+    ("robots:\n  initial_position: [[0, " + "9" * 5000 + "]]",
+     "robots.initial_position[0][1]: an integer of more than 4300 digits"),
+    ("1" * 4301, "(line 1): an integer of more than 4300 digits"),
+    ("name: 2001-02-30", "name: '2001-02-30' is not a date: day is out of range"),
+], ids=["decimal", "negative", "hex", "nested", "document", "date"])
+def test_a_literal_python_cannot_build_is_refused_at_its_key(tmp_path, capsys, body, says):
+    """The limit is Python's own (an int of over 4300 decimal digits has no text form):
+    refused in one line at the key, not in a traceback from the YAML constructor."""
+    path = tmp_path / "big.yaml"
+    path.write_text(body + "\n")
+    assert cli.main(["check", str(path)]) == 2
+    assert one_line_error(capsys).removeprefix("fptfc-mj: error: ").startswith(
+        says if "(line" not in says else f"{path} {says}")
+
+
+def test_a_long_integer_in_set_is_refused_at_its_key(capsys):
+    assert cli.main(["check", str(PAPER), "--set", "horizon=" + "7" * 4400]) == 2
+    assert one_line_error(capsys) == (
+        "fptfc-mj: error: horizon: cannot read the value: --set horizon= (line 1): an integer "
+        "of more than 4300 digits; no scenario value is that large\n")
+    assert cli.main(["check", str(PAPER), "--set", "seed=" + "1" * 4300]) == 2
+    assert "seed: expected a value <=" in one_line_error(capsys)   # read, then out of range
+
+
 # --------------------------------------------------------------------------- size limits
 
 
-@pytest.mark.parametrize("followers", [10_001, 10_000_000, 2**62])
+@pytest.mark.parametrize("followers", [3001, 10_000, 10_000_000, 2**62])
 def test_swarm_size_is_refused_before_anything_is_built(followers, capsys):
+    """At most 3000 followers: a run of 10000 spent over 14 minutes and 6 GB composing its
+    scene before it was stopped."""
     rc = cli.main(["check", str(SWARM), "--set", f"swarm.followers={followers}"])
-    assert rc == 2 and "swarm.followers" in one_line_error(capsys)
+    assert rc == 2 and one_line_error(capsys) == (
+        f"fptfc-mj: error: swarm.followers: expected a value <= 3000, got {followers}\n")
 
 
 @settings(max_examples=10, deadline=2000)
-@given(followers=st.integers(10_001, 10**12))
+@given(followers=st.integers(3001, 10**12))
 def test_generated_swarm_sizes_are_refused_fast(followers):
     """The deadline (2 s per example) is the point: nothing of that size is allocated."""
     with pytest.raises(ScenarioError, match="swarm.followers"):
         from fptfc_mj.scenario import load
 
         load(SWARM, [f"swarm.followers={followers}"])
+
+
+@pytest.mark.parametrize("followers, k, says", [
+    (3000, 9999, "expected a value <= 64, got 9999"),
+    (1000, 999, "expected a value <= 64, got 999"),
+    (3000, 64, "64 neighbours for each of 3000 followers is 192000 edges; the limit is "
+               "50000 (about what a hand-written graph.edges can hold): lower swarm.k to 16 or "
+               "less"),
+    (1000, 51, "51 neighbours for each of 1000 followers is 51000 edges; the limit is 50000 "
+               "(about what a hand-written graph.edges can hold): lower swarm.k to 50 or less"),
+])
+def test_a_knn_graph_too_large_is_refused_before_anything_is_built(followers, k, says, capsys,
+                                                                    monkeypatch):
+    """No k-d tree is made (a million generated edges took 37 s and 500 MB in check)."""
+    import scipy.spatial
+
+    def refuse(*_):
+        raise AssertionError("a k-d tree was built")
+
+    monkeypatch.setattr(scipy.spatial, "cKDTree", refuse)
+    rc = cli.main(["check", str(SWARM), "--set", f"swarm.followers={followers}",
+                   "--set", "swarm.topology=knn", "--set", f"swarm.k={k}"])
+    assert rc == 2 and one_line_error(capsys) == f"fptfc-mj: error: swarm.k: {says}\n"
+
+
+def test_a_knn_graph_at_the_edge_limit_is_generated():
+    from fptfc_mj.scenario import load
+    from fptfc_mj.scenario.schema import MAX_SWARM_EDGES
+
+    sc = load(SWARM, ["swarm.followers=1000", "swarm.topology=knn", "swarm.k=50", "horizon=1"])
+    assert 1000 * 50 == MAX_SWARM_EDGES
+    assert MAX_SWARM_EDGES - 1000 <= len(sc.graph.edges) <= MAX_SWARM_EDGES + 1000
 
 
 def test_device_pipe_and_huge_files_are_refused(tmp_path, capsys):
@@ -211,6 +274,28 @@ def test_check_and_run_agree(tmp_path_factory, change, kind, restore_signals):
     check_rc, run_rc = codes
     assert (check_rc == 2) == (run_rc == 2), (change, kind, codes)
     assert run_rc in (0, 1, 2)
+
+
+@pytest.mark.parametrize("text", ["overall.nope < 1", "followers.robot_99.x < 1",
+                                  "overall.peak_contrl < 1"])
+def test_check_refuses_an_expected_metric_run_refuses(tmp_path, capsys, text):
+    """A metric no run can have: ``check`` refuses it in the very line ``run`` does."""
+    import json
+
+    sets = ["--set", f"expect={json.dumps([text])}"]
+    assert cli.main(["run", str(PAPER), "--horizon", "0.01", "--out", str(tmp_path / "o"),
+                     "--quiet", *sets]) == 2
+    said = one_line_error(capsys)
+    assert said.startswith(f"fptfc-mj: error: expect[0]: no metric {text.split()[0]!r}")
+    assert cli.main(["check", str(PAPER), *sets]) == 2
+    assert one_line_error(capsys) == said
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_check_accepts_an_expected_metric_a_run_has(capsys):
+    assert cli.main(["check", str(PAPER), "--set",
+                     'expect=["overall.peak_control > 0", "followers.follower_3.rms_control '
+                     '< 1"]']) == 0
 
 
 def untimed(rec: dict) -> dict:

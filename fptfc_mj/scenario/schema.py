@@ -39,6 +39,12 @@ def spec(default: Any = dataclasses.MISSING, *, doc: str = "", unit: str = "", g
 AXES = ("x", "y")
 MAX_DELAY = 3600.0
 """Longest broadcast delay, s: the states in flight are buffered per control step."""
+MAX_SWARM_FOLLOWERS = 3000
+"""Followers of a generated swarm: the scene's composition (a MuJoCo body per robot, named
+through dm_control) grows with them in time and memory; 3000 build in under 3 minutes."""
+MAX_SWARM_EDGES = 50_000
+"""Edges of a generated knn graph: about those a hand-written ``graph.edges`` holds within
+the YAML node limit (four nodes an edge: :data:`fptfc_mj.scenario.yamlio.MAX_NODES` / 4)."""
 EXPECT_PATTERN = (r"\s*(complete|overall\.[A-Za-z0-9_]+|followers\.[A-Za-z0-9._-]+\.[A-Za-z0-9_]+)"
                   r"\s*(<=|>=|==|!=|<|>)\s*(\S+)\s*")
 """``KEY OP VALUE`` of an expectation (fptfc_mj/studies/expect.py)."""
@@ -234,15 +240,18 @@ class Swarm:
     ``followers`` followers; generates ``robots.initial_position``, ``robots.leaders``,
     ``graph.edges`` and the ``formation`` expressions (see fptfc_mj/scenario/swarm.py)."""
 
-    followers: int = spec(doc="number of followers (at most 10000: generating and checking "
-                          "the graph and formation is checked before anything is built)",
-                          ge=1, le=10_000)
+    followers: int = spec(doc=f"number of followers (at most {MAX_SWARM_FOLLOWERS}: composing "
+                          "the MuJoCo scene of a run took 109 s and 2.3 GB for 2000 followers, 147 "
+                          "s and 3.3 GB for 3000, 313 s and 4.3 GB for 4000 on 2 cores; checked "
+                          "before anything is built)", ge=1, le=MAX_SWARM_FOLLOWERS)
     topology: Literal["ring", "line", "tree", "knn"] = spec(
         "ring", doc="ring: follower m hears m - 1 and m + 1, follower 1 pinned to the leader "
         "(it hears no follower); line: m hears m - 1; tree: m hears a parent drawn uniformly "
         "from 1..m-1 (seeded); knn: m hears its k nearest formation slots, made rooted at "
         "follower 1 by linking nearest unreached followers")
-    k: int = spec(3, doc="neighbours of the knn topology", ge=1)
+    k: int = spec(3, doc="neighbours of the knn topology (at most 64, and followers x k at "
+                  f"most {MAX_SWARM_EDGES} edges: a generated graph.edges is held to the size a "
+                  "hand-written one can have; checked before anything is built)", ge=1, le=64)
     shape: Literal["circle", "grid", "v", "rotating_ring"] = spec(
         "grid", doc="circle: a fixed ring around the leader; grid: rows behind the leader; v: "
         "two arms behind the leader; rotating_ring: the paper's ring turning at `rate`")
@@ -397,8 +406,9 @@ class Attack:
                               ge=0.0, le=1.0)
     period: float = spec(0.0, doc="hold time of each bernoulli draw; 0 draws every control "
                          "step", unit="s", ge=0.0)
-    delay: float = spec(0.0, doc="delay of the broadcast (delay); at most an hour (the "
-                        "delayed states are buffered per control step)", unit="s", ge=0.0,
+    delay: float = spec(0.0, doc="delay of the broadcast (delay): a whole number of control "
+                        "periods, at most an hour (the delayed states are buffered per control "
+                        "step)", unit="s", ge=0.0,
                         le=MAX_DELAY)
     record_start: float | None = spec(None, doc="replay: start of the recorded window",
                                       unit="s", ge=0.0)
