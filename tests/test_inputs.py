@@ -320,3 +320,33 @@ def test_damaged_variant_records_are_rerun_not_trusted(tmp_path):
         records[0].write_bytes(damage)
         assert cli.main(argv) == 0
         assert untimed(json.loads(records[0].read_text())) == untimed(json.loads(good))
+
+
+@pytest.mark.parametrize("overrides, line", [
+    # a swarm's followers were listed one by one: a line of kilobytes
+    (["swarm.followers=400"], "attacks[0].robots[1]: robot 570 is not a follower; followers "
+                              "are 2..401"),
+    (["swarm.followers=400", "attacks[0].robots=[3, 1]"],
+     "attacks[0].robots[1]: robot 1 is not a follower; followers are 2..401"),
+])
+def test_a_long_list_of_robots_is_said_by_its_runs(capsys, overrides, line):
+    args = ["check", "swarm_1000", *(a for o in overrides for a in ("--set", o))]
+    assert cli.main(args) == 2
+    assert capsys.readouterr().err == f"fptfc-mj: error: {line}\n"
+
+
+def test_a_huge_value_out_of_range_is_cut_in_its_message(capsys):
+    # the whole value was printed: 4300 digits on one line
+    assert cli.main(["check", "paper", "--set", "seed=" + "1" * 4000]) == 2
+    err = capsys.readouterr().err
+    assert err == (f"fptfc-mj: error: seed: expected a value <= 9223372036854775807, got "
+                   f"{'1' * 57}...\n")
+
+
+def test_robot_numbers_in_a_message_are_runs_past_twenty():
+    from fptfc_mj.scenario.crosscheck import _numbers
+
+    assert _numbers({9, 3, 4}) == "[3, 4, 9]"
+    assert _numbers(set(range(2, 5)) | set(range(6, 9)) | set(range(10, 404))) == \
+        "2..4, 6..8, 10..403"
+    assert _numbers(set(range(1, 100, 2))) == "50 robots from 1 to 99"

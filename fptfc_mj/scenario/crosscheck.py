@@ -68,7 +68,7 @@ def cross_check(sc: Scenario) -> None:
         for i, number in enumerate(attack.robots):
             if number not in follower_numbers:
                 raise ScenarioError(f"attacks[{a}].robots[{i}]", f"robot {number} is not a "
-                                    f"follower; followers are {sorted(follower_numbers)}")
+                                    f"follower; followers are {_numbers(follower_numbers)}")
         if attack.kind == "noise" and attack.amplitude is not None and attack.amplitude < 0:
             raise ScenarioError(f"attacks[{a}].amplitude", f"kind noise takes a standard "
                                 f"deviation, >= 0; got {attack.amplitude}")
@@ -179,6 +179,22 @@ def _check_attack(attack, where: str, period: float) -> None:
         if attack.record_stop > attack.start:
             raise ScenarioError(f"{where}.record_stop", f"the recording must end by the "
                                 f"replay's start ({attack.start})")
+
+
+def _numbers(numbers: set[int]) -> str:
+    """Robot numbers for a message: the list, or its runs (``2..401``) where it is long (a
+    swarm's followers made a line of kilobytes)."""
+    found = sorted(numbers)
+    if len(found) <= 20:
+        return str(found)
+    runs, start = [], found[0]
+    for prev, n in zip(found, found[1:] + [None]):
+        if n != prev + 1:
+            runs.append(str(start) if start == prev else f"{start}..{prev}")
+            start = n
+    if len(runs) <= 20:
+        return ", ".join(runs)
+    return f"{len(found)} robots from {found[0]} to {found[-1]}"
 
 
 def _check_horizon(sc: Scenario, robots: int) -> None:

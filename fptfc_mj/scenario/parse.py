@@ -131,7 +131,8 @@ def _check_range(value: float, path: str, meta: dict) -> None:
     for key, ok, sym in checks:
         bound = meta.get(key)
         if bound is not None and not ok(value, bound):
-            raise ScenarioError(path, f"expected a value {sym} {bound}, got {value}")
+            got = str(value) if len(str(value)) <= 60 else f"{str(value)[:57]}..."
+            raise ScenarioError(path, f"expected a value {sym} {bound}, got {got}")
 
 
 def _short(value: Any, limit: int = 60) -> str:
