@@ -45,3 +45,36 @@ def test_unknown_controller_is_a_usage_error(tmp_path, capsys):
                      str(out)]) == 2
     assert "--controllers" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_controller_given_twice_is_a_usage_error(tmp_path, capsys):
+    # it ran twice, the second overwriting the first's folder, two identical columns
+    out = tmp_path / "cmp"
+    assert cli.main(["compare", str(PAPER), "--controllers", "fptfc,linear,fptfc", "--out",
+                     str(out)]) == 2
+    assert capsys.readouterr().err == (
+        "fptfc-mj: error: --controllers: 'fptfc' is given twice (each controller runs once: "
+        "its folder and its column are named by it)\n")
+    assert not out.exists()
+
+
+def test_a_rerun_that_diverges_keeps_the_complete_comparison_and_says_what_ran(
+        tmp_path, capsys, restore_signals):
+    """A comparison has no metrics.json of its own: a rerun that diverged replaced a
+    complete one (its manifest said so); and the diverged controller's column read as any
+    other, the one never run unmentioned."""
+    out = tmp_path / "cmp"
+    cmd = ["compare", str(PAPER), "--horizon", "0.05", "--controllers", "fptfc,ppc_hgo,linear",
+           "--quiet", "--out", str(out)]
+    assert cli.main(cmd) == 0
+    good = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    assert cli.main(cmd + ["--set", "controller.hgo_epsilon=1e-6"]) == 1   # ppc_hgo diverges
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == good
+    partial = tmp_path / "cmp.incomplete"
+    m = json.loads((partial / "manifest.json").read_text())
+    assert (m["complete"], m["ran"], m["not_run"]) == (False, ["fptfc", "ppc_hgo"], ["linear"])
+    names = [r["controller"] for r in csv.DictReader((partial / "table1.csv").open())]
+    assert names == ["fptfc", "ppc_hgo (incomplete)"]
+    md = (partial / "table1.md").read_text()
+    assert "| fptfc | ppc_hgo (incomplete) |" in md and "not run: linear" in md
+    assert "**Incomplete:** ppc_hgo: diverged at t = " in (partial / "REPORT.md").read_text()

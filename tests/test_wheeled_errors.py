@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import fptfc_mj
+from fptfc_mj import cli
 from fptfc_mj.errors import ScenarioError
 from fptfc_mj.sim.wheeled import model
 
@@ -55,3 +56,20 @@ def test_check_and_run_both_exit_2_with_one_line(command, tmp_path, capsys):
                             "robots.omni3.wheel_mass)")
     assert not any("Traceback" in line for line in err)
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("scenario, plant, theirs", [
+    ("paper_diffdrive", "omni3", "diffdrive"),       # it ran the diffdrive robot, recorded
+    ("paper_omni3", "diffdrive", "omni3"),           # as the plant asked for
+    ("paper", "omni3", "slide"),                     # "the plant plug-in 'omni3' failed"
+])
+def test_a_wheeled_plant_that_is_not_the_scenarios_robot_is_refused(tmp_path, capsys,
+                                                                    scenario, plant, theirs):
+    out = tmp_path / "run"
+    assert cli.main(["run", scenario, "--horizon", "0.05", "--no-video", "--plant", plant,
+                     "--out", str(out)]) == 2
+    assert capsys.readouterr().err == (
+        f"fptfc-mj: error: --plant: {plant!r} is a robot model and the scenario's is "
+        f"{theirs!r} (robots.model); set robots.model={plant}, or give --plant mujoco for "
+        "the scenario's own robots\n")
+    assert not out.exists()

@@ -35,8 +35,11 @@ def main(args) -> int:
     formats, dpi = common.figure_options(args)
     kinds = list(KINDS) if args.controllers is None else [
         k.strip() for k in args.controllers.split(",") if k.strip()]
-    for k in kinds:
+    for i, k in enumerate(kinds):
         registry.controllers.get(k, key="--controllers")
+        if k in kinds[:i]:
+            raise ScenarioError("--controllers", f"{k!r} is given twice (each controller "
+                                "runs once: its folder and its column are named by it)")
     if not kinds:
         raise ScenarioError("--controllers", "no controller given; registered controllers "
                             f"are: {', '.join(registry.controllers.names())}")

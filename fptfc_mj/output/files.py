@@ -364,14 +364,17 @@ def staging_dir(destination: Path, *, kind: str = "run") -> Path:
 
 
 def holds_complete_run(folder: Path) -> bool:
-    """Whether ``folder`` has a metrics.json that says ``complete: true``."""
-    path = Path(folder) / "metrics.json"
-    try:
-        if not path.is_file() or path.stat().st_size > MAX_MARKER_BYTES:
+    """Whether ``folder`` holds complete outputs: its metrics.json (a run's) or, where it
+    has none, its manifest.json (a comparison's) says ``complete: true``."""
+    for name in ("metrics.json", "manifest.json"):
+        path = Path(folder) / name
+        try:
+            if not path.is_file() or path.stat().st_size > MAX_MARKER_BYTES:
+                continue
+            return bool(json.loads(path.read_text()).get("complete"))
+        except (OSError, ValueError, RecursionError, AttributeError):
             return False
-        return bool(json.loads(path.read_text()).get("complete"))
-    except (OSError, ValueError, RecursionError, AttributeError):
-        return False
+    return False
 
 
 def publish(staging: Path, destination: Path, *, complete: bool, kind: str | None = None

@@ -17,6 +17,10 @@ import fptfc_mj.sim.wheeled  # noqa: E402,F401  (registers omni3 and diffdrive)
 #: of the scenario's ``robots.model``.
 MUJOCO = "mujoco"
 
+#: the wheeled robot models, each a plant that builds the scenario's ``robots.model`` (so
+#: ``--plant`` names one only where it is that model)
+WHEELED = ("omni3", "diffdrive")
+
 
 def resolve(sc, plant: str) -> str:
     """The registered plant a run of ``sc`` on ``plant`` uses: ``mujoco`` names the
@@ -40,6 +44,11 @@ def factory(sc, plant: str):
     from fptfc_mj.errors import ScenarioError
 
     name = resolve(sc, plant)
+    model = getattr(sc.robots, "model", "slide")
+    if plant in WHEELED and model != plant:   # the wheeled plant builds robots.model's robot
+        raise ScenarioError("--plant", f"{plant!r} is a robot model and the scenario's is "
+                            f"{model!r} (robots.model); set robots.model={plant}, or give "
+                            f"--plant mujoco for the scenario's own robots")
     if name in registry.plants:
         return registry.plants.get(name)
     if plant == MUJOCO:

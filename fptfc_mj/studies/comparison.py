@@ -81,16 +81,26 @@ def compare(sc: Scenario, kinds: list[str], out: Path, *, progress: bool = True,
             "|b_attacked - b_attack-free|",
             "control: ||mu_m|| (commanded, per follower), peak and RMS over followers and time",
         ]
+        ran = [kind for kind, _ in results]
+        not_run = [kind for kind in kinds if kind not in ran]
+        # a controller whose run stopped early is named so wherever its numbers appear
+        shown = [(kind if m.get("complete") else f"{kind} (incomplete)", m)
+                 for kind, m in results]
+        if error is not None:
+            notes.insert(0, f"INCOMPLETE: {error}; its numbers cover what ran"
+                         + (f"; not run: {', '.join(not_run)}" if not_run else ""))
         files.write_text(staging / "table1.md", table.to_markdown(
-            results, title=f"Table 1 (measured): {sc.name}", notes=notes))
-        files.write_text(staging / "table1.csv", table.to_csv(results))
+            shown, title=f"Table 1 (measured): {sc.name}", notes=notes))
+        files.write_text(staging / "table1.csv", table.to_csv(shown))
         figures.formation_grid(grid, staging / "formations.png", formats=figure_formats,
                                dpi=dpi)
-        table.plot(results, staging / "table1.png", formats=figure_formats, dpi=dpi)
-        files.write_text(staging / "REPORT.md", verdict_matrix(results, sc.name))
+        table.plot(shown, staging / "table1.png", formats=figure_formats, dpi=dpi)
+        files.write_text(staging / "REPORT.md", verdict_matrix(shown, sc.name) + (
+            "" if error is None else f"\n**Incomplete:** {error}"
+            + (f"; not run: {', '.join(not_run)}" if not_run else "") + ".\n"))
         files.write_json(staging / "manifest.json", manifest.build(
             sc, staging, source=source, overrides=list(overrides), complete=error is None)
-            | {"controllers": list(kinds)})
+            | {"controllers": list(kinds), "ran": ran, "not_run": not_run})
         folder = files.publish(staging, out, complete=error is None)
     except BaseException:
         import shutil
