@@ -13,6 +13,7 @@ import socket
 import struct
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import mujoco
@@ -232,3 +233,71 @@ def test_a_client_that_leaves_mid_send_prints_no_traceback(caplog):
         assert "never retrieved" in orphaned(ValueError("a real fault"))   # still said
     finally:
         logger.removeFilter(kept)
+
+
+@needs_studio
+def test_studios_server_gets_a_handshake_timeout_while_it_starts(monkeypatch):
+    """Studio passes open_timeout=None to websockets' serve (a client that never ends its
+    request holds a socket for good): the serving wrapper gives it HANDSHAKE_TIMEOUT_S,
+    keeps a timeout given, and puts Studio's serve back."""
+    from mujoco.studio.web import web_server
+
+    seen = []
+    monkeypatch.setattr(web_server, "serve", lambda *a, **kw: seen.append(kw) or "server")
+    recorder = web_server.serve
+    with web._timed_handshakes():
+        assert web_server.serve(None, open_timeout=None, ping_timeout=None) == "server"
+        web_server.serve(None, open_timeout=3)
+    assert web_server.serve is recorder
+    assert [kw["open_timeout"] for kw in seen] == [web.HANDSHAKE_TIMEOUT_S, 3]
+    assert seen[0]["ping_timeout"] is None
+
+
+def test_running_out_of_files_is_one_line_not_a_traceback_per_accept(capsys):
+    """asyncio logged every accept it retried, out of files, with a traceback (2000 lines
+    in seconds under a flood of idle clients): the filter says it once."""
+    import logging
+
+    kept = web._ClosedConnections()
+    records = [logging.LogRecord("asyncio", logging.ERROR, __file__, 1,
+                                 "socket.accept() out of system resource", None, None)
+               for _ in range(3)]
+    assert [kept.filter(r) for r in records] == [False] * 3
+    assert capsys.readouterr().err == ("fptfc-mj view: warning: out of open files (too many "
+                                       "connections); new ones wait until others close\n")
+    other = logging.LogRecord("asyncio", logging.ERROR, __file__, 1, "something else", None,
+                              None)
+    assert kept.filter(other)
+
+
+@needs_studio
+@pytest.mark.slow
+def test_idle_half_requests_are_dropped_and_the_server_serves_again(run_folder):
+    """1100 clients that send half a request, against a process held to 1024 files (its
+    hard limit): they held every socket for good; now they are closed after the handshake
+    timeout, and the model is served again."""
+    import resource
+    import urllib.request
+
+    def held():
+        resource.setrlimit(resource.RLIMIT_NOFILE, (1024, 1024))
+
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    proc = subprocess.Popen([sys.executable, "-m", "fptfc_mj.cli", "view", "--web",
+                             str(run_folder)], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, preexec_fn=held)
+    socks = []
+    try:
+        port = int(URL.match(proc.stdout.readline())["port"])
+        for _ in range(1100):
+            s = socket.create_connection(("127.0.0.1", port))
+            s.sendall(b"GET / HTTP/1.1\r\n")
+            socks.append(s)
+        time.sleep(web.HANDSHAKE_TIMEOUT_S + 3)
+        url = f"http://127.0.0.1:{port}/model?total_bytes"
+        assert b"total_bytes" in urllib.request.urlopen(url, timeout=10).read()
+    finally:
+        for s in socks:
+            s.close()
+        out, err = _stop(proc)
+    assert "Traceback" not in err and len(err.splitlines()) <= 1, err

@@ -36,6 +36,7 @@ import io
 import logging
 import math
 import signal
+import sys
 import threading
 import time
 
@@ -58,6 +59,12 @@ FRAME_S = 1.0 / 30.0
 """Wall time per frame sent, s (the client draws at its own rate in between)."""
 START_TIMEOUT_S = 30.0
 """How long the server may take to bind its port and load the model."""
+
+HANDSHAKE_TIMEOUT_S = 30.0
+"""How long a connection may take to send its request (and take the response of one that
+is no WebSocket). Studio's server passes ``open_timeout=None`` to websockets' ``serve``: a
+client that never finished its request held its socket for good, and a few hundred such
+exhausted a 1024-file limit, shutting every browser out."""
 
 _LINE = int(mujoco.mjtGeom.mjGEOM_LINE)
 _CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
@@ -310,6 +317,7 @@ def serve(player: app.Player, *, host: str = "127.0.0.1", port: int = 0,
     config = viewer_protocol.ViewerConfig(gfx="web", title="fptfc-mj", http_port=int(port),
                                           private=host in LOOPBACK)
     banner = io.StringIO()
+    _raise_file_limit()
     previous = signal.signal(signal.SIGTERM, _raise_stop)
     stopped = signal.SIGINT
     handle = None
@@ -318,7 +326,7 @@ def serve(player: app.Player, *, host: str = "127.0.0.1", port: int = 0,
     try:
         # Studio prints its own banner from the viewer thread: kept off the terminal, so
         # that the first line printed is ours, with the port.
-        with contextlib.redirect_stdout(banner):
+        with contextlib.redirect_stdout(banner), _timed_handshakes():
             handle = launch_web.launch(config, plugins=[panel, bridge])
             handle.set_model(player.model, data=player.data)
             start = time.monotonic()
@@ -351,13 +359,56 @@ def serve(player: app.Player, *, host: str = "127.0.0.1", port: int = 0,
     return stopped
 
 
+@contextlib.contextmanager
+def _timed_handshakes():
+    """While Studio's server starts, its ``serve`` (websockets') gives every connection
+    :data:`HANDSHAKE_TIMEOUT_S` to open where Studio asks for no limit."""
+    from mujoco.studio.web import web_server
+
+    plain = web_server.serve
+
+    def timed(*args, **kwargs):
+        if kwargs.get("open_timeout") is None:
+            kwargs["open_timeout"] = HANDSHAKE_TIMEOUT_S
+        return plain(*args, **kwargs)
+
+    web_server.serve = timed
+    try:
+        yield
+    finally:
+        web_server.serve = plain
+
+
+def _raise_file_limit() -> None:
+    """The soft limit on open files up to the hard one (a browser's page and its sockets
+    want more than a 1024 default leaves under many connections)."""
+    try:
+        import resource
+
+        soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+        if hard == resource.RLIM_INFINITY or soft < hard:
+            resource.setrlimit(resource.RLIMIT_NOFILE, (max(soft, min(hard, 2**20)), hard))
+    except (ImportError, ValueError, OSError):
+        pass
+
+
 class _ClosedConnections(logging.Filter):
     """Drops asyncio's "Task exception was never retrieved" report of a WebSocket that the
     browser closed while Studio's server was sending to it (a client leaving mid-frame:
     its send task ends with ``ConnectionClosed`` as its receive task is already done, and
-    the report is a traceback on the terminal); every other record passes."""
+    the report is a traceback on the terminal), and says once, in one line, that the
+    process ran out of open files (asyncio reported every accept it retried with a
+    traceback: thousands of lines); every other record passes."""
+
+    out_of_files = False
 
     def filter(self, record: logging.LogRecord) -> bool:
+        if record.getMessage().startswith("socket.accept() out of system resource"):
+            if not self.out_of_files:
+                self.out_of_files = True
+                print("fptfc-mj view: warning: out of open files (too many connections); "
+                      "new ones wait until others close", file=sys.stderr)
+            return False
         exc = record.exc_info[1] if record.exc_info else None
         try:
             from websockets.exceptions import ConnectionClosed
