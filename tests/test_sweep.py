@@ -307,3 +307,19 @@ def test_a_plotted_metric_that_no_variant_has_is_said_with_the_nearest_names():
     assert unknown_plots(("overall.zzz",), records) == [
         "plot[0]: no variant has a metric 'overall.zzz', so its column and plot are empty"]
     assert unknown_plots(("overall.zzz",), records[1:]) == []   # nothing ran to tell
+
+
+def test_a_big_sweep_says_it_checks_its_variants_before_the_first_runs(tmp_path, capsys,
+                                                                       monkeypatch):
+    # 10 000 variants were ~7 minutes of silent pre-validation
+    from fptfc_mj.commands import sweep as sweep_command
+
+    path = _write(tmp_path, TINY.replace("horizon=0.05", "horizon=0.02"))
+    monkeypatch.setattr(sweep_command, "ANNOUNCE_VARIANTS", 4)
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(path), "--workers", "1", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert err.startswith("fptfc-mj: checking the 4 variants before the first runs\n"), err
+    monkeypatch.setattr(sweep_command, "ANNOUNCE_VARIANTS", 5)
+    assert cli.main(["sweep", str(path), "--workers", "1", "--out", str(out)]) == 0
+    assert "checking the" not in capsys.readouterr().err

@@ -13,6 +13,10 @@ HELP = "run a sweep (grid or seeded sample over scenario keys); results.csv, res
 #: what the CLI's exit-4 line says is left when an output cannot be written
 KEPT_ON_OUTPUT_ERROR = ("the variants recorded before it are kept in the folder; rerun the "
                         "same command to run the rest")
+ANNOUNCE_VARIANTS = 200
+"""Variants from which a sweep says it is checking them before the first runs (about 50 ms
+each here: 10 000 variants were minutes of silence)."""
+
 #: what the line of a SIGINT / SIGTERM once the folder is being written says is left
 KEPT_ON_INTERRUPT = ("the variants recorded so far are kept in the folder; rerun the same "
                      "command to run the rest")
@@ -42,6 +46,9 @@ def main(args) -> int:
     expectations = common.expectations(args, None)
     out = common.destination(args.out, Path("renders") / "sweeps" / sweep.name, kind="sweep")
     expect.check_junit_path(args.junit, out)     # not into the folder: it would be foreign
+    if not args.quiet and len(sweep.variants) >= ANNOUNCE_VARIANTS:   # ~50 ms a variant
+        print(f"fptfc-mj: checking the {len(sweep.variants)} variants before the first runs",
+              file=sys.stderr, flush=True)
     scenarios = spec.resolve(sweep)   # every variant valid before the first runs
     keys = [e.key for e in expectations] + list(sweep.plot)
     wheres = ["--expect"] * len(expectations) + [f"plot[{i}]" for i in range(len(sweep.plot))]
