@@ -34,6 +34,7 @@ def main(args) -> int:
     from fptfc_mj.errors import ScenarioError
     from fptfc_mj.output import files
     from fptfc_mj.output import validation_report as report_lib
+    from fptfc_mj.scenario.crosscheck import whole_steps
     from fptfc_mj.scenario.derived import derived
     from fptfc_mj.studies import validation
 
@@ -51,8 +52,7 @@ def main(args) -> int:
         if not 0 < value <= sc.horizon:
             raise ScenarioError(option, f"expected 0 < value <= horizon ({sc.horizon} s), got "
                                 f"{value}")
-        n = value / every
-        if round(n) < 1 or abs(n - round(n)) > 1e-6 * max(1.0, n):
+        if round(value / every) < 1 or not whole_steps(value, every):
             raise ScenarioError(option, f"{value} s is not a whole number (at least one) of "
                                 f"{what} steps of {every:g} s")
     out = common.destination(args.out, Path("renders") / sc.name / "validation",

@@ -158,10 +158,16 @@ def _part_of(folder: Path) -> tuple[str, str | None] | None:
     """(the parent's kind, the command that may replace it) of a marker-less sub-folder its
     parent's marker vouches for (a run's ``figures/``, which ``figures RUN`` redraws; a
     sweep's ``variants/`` records, which no command replaces), or None."""
-    above = read_marker(folder.parent)
-    if not above or folder.name + "/" not in above["files"]:
+    above = _vouching(folder)
+    if not above:
         return None
     return str(above.get("kind")), "figures" if folder.name == "figures" else None
+
+
+def _vouching(folder: Path) -> dict:
+    """The marker of ``folder``'s parent where it lists ``folder`` as its own, else {}."""
+    above = read_marker(folder.parent)
+    return above if above and folder.name + "/" in above["files"] else {}
 
 
 def read_marker(folder: Path) -> dict:
@@ -198,8 +204,8 @@ def foreign_entry(folder: Path) -> str | None:
     marker = read_marker(folder)
     if not marker:
         # a sub-folder the project wrote inside a marked folder (a run's figures/)
-        above = read_marker(folder.parent)
-        if above and folder.name + "/" in above["files"]:
+        above = _vouching(folder)
+        if above:
             inner = _foreign_under(folder.parent, folder.name + "/",
                                    {str(x) for x in above["files"]}, _stamps(above))
             return None if inner is None else inner.removeprefix(folder.name + "/")

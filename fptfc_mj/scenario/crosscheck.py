@@ -143,11 +143,17 @@ def _control_period(sc: Scenario) -> float:
     return sc.physics.timestep * sc.physics.control_divisor
 
 
+def whole_steps(seconds: float, step: float) -> bool:
+    """Whether ``seconds`` is a whole number of steps of ``step`` s (to 1e-6 of a step,
+    relative beyond one: the decimal times of a scenario are not exact in binary)."""
+    steps = seconds / step
+    return abs(steps - round(steps)) <= 1e-6 * max(1.0, steps)
+
+
 def _whole_periods(seconds: float, period: float, where: str) -> None:
     """A delay is buffered per control step: one between steps would be rounded (to none,
     below half a step), so it is refused at ``where``."""
-    steps = seconds / period
-    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+    if not whole_steps(seconds, period):
         raise ScenarioError(where, f"{seconds} s is not a whole number of control periods of "
                             f"{period} s")
 
@@ -204,7 +210,7 @@ def _check_horizon(sc: Scenario, robots: int) -> None:
     if steps > MAX_PHYSICS_STEPS:
         raise ScenarioError("horizon", f"{sc.horizon:g} s at a timestep of {p.timestep:g} s is "
                             f"{steps:.3g} physics steps; the limit is {MAX_PHYSICS_STEPS:.0e}")
-    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+    if not whole_steps(sc.horizon, p.timestep):
         raise ScenarioError("horizon", f"{sc.horizon} s is not a whole number of physics steps "
                             f"of {p.timestep} s")
     steps = round(steps)
