@@ -10,8 +10,9 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from fptfc_mj import cli
+from fptfc_mj import cli, paths
 from fptfc_mj.errors import ScenarioError
+from fptfc_mj.scenario import load
 from fptfc_mj.studies.sweep import spec
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -344,9 +345,45 @@ def test_a_huge_value_out_of_range_is_cut_in_its_message(capsys):
 
 
 def test_robot_numbers_in_a_message_are_runs_past_twenty():
-    from fptfc_mj.scenario.crosscheck import _numbers
+    from fptfc_mj.scenario.crosscheck import number_list
 
-    assert _numbers({9, 3, 4}) == "[3, 4, 9]"
-    assert _numbers(set(range(2, 5)) | set(range(6, 9)) | set(range(10, 404))) == \
+    assert number_list({9, 3, 4}) == "[3, 4, 9]"
+    assert number_list(set(range(2, 5)) | set(range(6, 9)) | set(range(10, 404))) == \
         "2..4, 6..8, 10..403"
-    assert _numbers(set(range(1, 100, 2))) == "50 robots from 1 to 99"
+    assert number_list(set(range(1, 100, 2))) == "50 robots from 1 to 99"
+
+
+@pytest.mark.parametrize("override, line", [
+    ("robots.initial_position=[[0,0],[1e11,0],[1,1],[2,2],[3,3],[4,4],[5,5],[6,6],[7,7]]",
+     "robots.initial_position[1][0]: 1e+11 m; "),
+    ("robots.initial_position=[[0,0],[1,0],[1,1],[2,-1e10],[3,3],[4,4],[5,5],[6,6],[7,7]]",
+     "robots.initial_position[3][1]: -1e+10 m; "),
+    ('leader.position=["1e11*t","0"]', "leader.position[0]: reaches 1e+10 at t = 0.1 s; "),
+    ('leader.velocity=["0","-2e10"]', "leader.velocity[1]: reaches -2e+10 at t = 0 s; "),
+    ('formation.offset=["1e12*cos(t)","0"]',
+     "formation.offset[0]: reaches 1e+12 at t = 0 s, robot m = 2; "),
+])
+def test_a_start_or_reference_past_mujocos_range_is_refused_at_its_key(capsys, tmp_path,
+                                                                         override, line):
+    """Values of 1e10 or more (mjMAXVAL) passed check, and run diverged at its first step
+    (mjWARN_BADQPOS or BADCTRL at t = 0)."""
+    out = tmp_path / "out"
+    for extra in ([], ["run", "--out", str(out)]):
+        command = extra[:1] or ["check"]
+        assert cli.main([*command, "paper", "--set", override, "--set", "horizon=1",
+                         *extra[1:]]) == 2
+        assert capsys.readouterr().err == (f"fptfc-mj: error: {line}MuJoCo takes a position, "
+                                           "velocity or control of 1e+10 (mjMAXVAL) or more "
+                                           "as diverged\n")
+    assert not out.exists()
+
+
+def test_a_long_precondition_list_is_said_by_its_runs():
+    """The precondition |sigma_hat(0)| < rho(0) listed every axis outside (a swarm's made a
+    line of 3 kB); past ten it says how many and which robots."""
+    from fptfc_mj.studies.checks import analyse
+
+    detail = next(c.detail for c in analyse(load(paths.SCENARIOS / "swarm_100.yaml",
+                                                 ["swarm.spread=1000"])).conditions
+                  if c.name.startswith("|sigma_hat(0)|"))
+    assert detail.endswith("; outside: 199 of 200 axes, robots 2..101")

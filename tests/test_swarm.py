@@ -179,10 +179,31 @@ def test_slots_too_far_apart_for_a_float_are_refused_at_the_size_key(swarm, key,
 
 def test_a_huge_but_computable_swarm_keeps_the_neighbours_of_a_small_one():
     """Below the overflow the knn graph is that of the same grid at unit spacing (k-nearest
-    is scale-free; 2**500 scales every coordinate exactly)."""
-    graphs = [from_dict(_tiny(topology="knn", shape="grid", followers=30, spacing=s,
-                              spread=0.0)).graph.edges for s in (1.0, 2.0**500)]
-    assert graphs[0] == graphs[1] and len(graphs[0]) >= 29
+    is scale-free; 2**500 scales every coordinate exactly). Such a swarm is refused as a
+    scenario (its starts are past MuJoCo's range, below); its graph is still the same."""
+    kw = {"followers": 30, "topology": "knn", "shape": "grid", "spread": 0.0}
+    graphs = [edges(Swarm(**kw, spacing=s), _slots(**kw, spacing=s)) for s in (1.0, 2.0**500)]
+    assert np.array_equal(graphs[0], graphs[1]) and len(graphs[0]) >= 29
+
+
+@pytest.mark.parametrize("swarm, key, said", [
+    ({"shape": "grid", "spacing": 1.0e10}, "swarm.spacing",
+     "10000000000.0 m puts slots 5e+10 m from the origin at t = 0; "),
+    ({"shape": "circle", "radius": 1.0e10}, "swarm.radius",
+     "10000000000.0 m puts slots 1e+10 m from the origin at t = 0; "),
+    ({"spread": 1.0e30}, "swarm.spread", "1e+30 m starts followers up to "),
+    ({"spread": 1.0e308}, "swarm.spread", "1e+308 m starts followers up to "),
+])
+def test_starts_past_mujocos_range_are_refused_at_the_swarm_key(swarm, key, said):
+    """A start at 1e10 m or more (mjMAXVAL) was a run diverged at t = 0 (mjWARN_BADQPOS),
+    and check passed it; it is refused at the key that put it there, not at the generated
+    robots.initial_position."""
+    with pytest.raises(ScenarioError) as err:
+        from_dict(_tiny(followers=30, **swarm))
+    assert err.value.path == key
+    assert err.value.message.startswith(said)
+    assert err.value.message.endswith("MuJoCo takes a position, velocity or control of "
+                                      "1e+10 (mjMAXVAL) or more as diverged")
 
 
 def test_shipped_swarm_scenarios_load():

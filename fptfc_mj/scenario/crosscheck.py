@@ -13,6 +13,8 @@ from fptfc_mj.scenario.derived import derived
 from fptfc_mj.scenario.schema import (
     ATTACK_KINDS,
     ATTACK_WAVEFORMS,
+    BEYOND_MAXVAL,
+    MAX_COORDINATE,
     Scenario,
     wheeled_conflict,
 )
@@ -37,6 +39,7 @@ MAX_PHYSICS_STEPS = 10**9
 """Physics steps a run may take (about an hour of MuJoCo stepping alone on these machines)."""
 
 
+
 def cross_check(sc: Scenario) -> None:
     """Checks that span several keys: counts, shapes, roles, windows, expressions, and the
     registered names (controller kind, attack kinds)."""
@@ -50,6 +53,7 @@ def cross_check(sc: Scenario) -> None:
                                 f"(robots are 1..{count})")
     if len(set(sc.robots.leaders)) != len(sc.robots.leaders):
         raise ScenarioError("robots.leaders", "a robot is listed twice")
+    _check_starts(sc)
     followers = count - len(sc.robots.leaders)
     if followers < 1:
         raise ScenarioError("robots.leaders", "every robot is a leader; there is no follower")
@@ -68,7 +72,7 @@ def cross_check(sc: Scenario) -> None:
         for i, number in enumerate(attack.robots):
             if number not in follower_numbers:
                 raise ScenarioError(f"attacks[{a}].robots[{i}]", f"robot {number} is not a "
-                                    f"follower; followers are {_numbers(follower_numbers)}")
+                                    f"follower; followers are {number_list(follower_numbers)}")
         if attack.kind == "noise" and attack.amplitude is not None and attack.amplitude < 0:
             raise ScenarioError(f"attacks[{a}].amplitude", f"kind noise takes a standard "
                                 f"deviation, >= 0; got {attack.amplitude}")
@@ -187,7 +191,7 @@ def _check_attack(attack, where: str, period: float) -> None:
                                 f"replay's start ({attack.start})")
 
 
-def _numbers(numbers: set[int]) -> str:
+def number_list(numbers: set[int]) -> str:
     """Robot numbers for a message: the list, or its runs (``2..401``) where it is long (a
     swarm's followers made a line of kilobytes)."""
     found = sorted(numbers)
@@ -234,14 +238,26 @@ def _check_signals(sc: Scenario) -> None:
               ("formation", ("offset", "velocity", "acceleration"), signals.formation_offsets))
     for section, keys, table in checks:
         values = table(sc, t)                             # (K, 3, 2) or (K, R, 3, 2)
-        bad = ~np.isfinite(values)
+        bad = ~(np.abs(values) < MAX_COORDINATE)
         if not bad.any():
             continue
         where = np.argwhere(bad)[0]
         k, d, axis = where[0], where[-2], where[-1]
         robot = f", robot m = {where[1] + 1}" if values.ndim == 4 else ""
-        raise ScenarioError(f"{section}.{keys[d]}[{axis}]", f"not finite at t = {t[k]:g} s"
-                            f"{robot} (value {values[tuple(where)]})")
+        value = values[tuple(where)]
+        said = (f"not finite at t = {t[k]:g} s{robot} (value {value})" if not np.isfinite(value)
+                else f"reaches {value:.3g} at t = {t[k]:g} s{robot}; {BEYOND_MAXVAL}")
+        raise ScenarioError(f"{section}.{keys[d]}[{axis}]", said)
+
+
+def _check_starts(sc: Scenario) -> None:
+    """Every robot starts within :data:`MAX_COORDINATE` of the origin."""
+    x = np.array(sc.robots.initial_position, float)
+    bad = np.argwhere(~(np.abs(x) < MAX_COORDINATE))
+    if bad.size:
+        i, a = bad[0]
+        raise ScenarioError(f"robots.initial_position[{i}][{a}]",
+                            f"{x[i, a]:.3g} m; {BEYOND_MAXVAL}")
 
 
 MIN_INERTIA = 1e-12

@@ -185,7 +185,9 @@ evaluated over numpy arrays by walking a whitelist; Python's `eval`/`exec` is ne
   a value, a wrong number of arguments, numbers too large for a float (`1e400`).
 - Size: at most {expr.MAX_LENGTH} characters, {expr.MAX_NODES} syntax-tree nodes, nesting depth
   {expr.MAX_DEPTH}.
-- Every value over the time grid must be finite (`1/t` fails at t = 0, `t**1e10` overflows).
+- Every value over the time grid must be finite (`1/t` fails at t = 0, `t**1e10` overflows)
+  and below {schema.MAX_COORDINATE:g} in magnitude, as must every robot's start: MuJoCo takes a
+  position, velocity or control of {schema.MAX_COORDINATE:g} (mjMAXVAL) or more as diverged.
 """
 
 

@@ -42,6 +42,13 @@ MAX_DELAY = 3600.0
 MAX_SWARM_FOLLOWERS = 3000
 """Followers of a generated swarm: the scene's composition (a MuJoCo body per robot, named
 through dm_control) grows with them in time and memory; 3000 build in under 3 minutes."""
+MAX_COORDINATE = 1e10
+"""Largest |value| a start or a reference (position, velocity, acceleration) may reach:
+MuJoCo's mjMAXVAL, past which it takes a qpos, qvel or ctrl as diverged (mjWARN_BADQPOS,
+BADQVEL, BADCTRL) at the first step that meets it."""
+BEYOND_MAXVAL = (f"MuJoCo takes a position, velocity or control of {MAX_COORDINATE:g} "
+                 "(mjMAXVAL) or more as diverged")
+"""What a refusal at :data:`MAX_COORDINATE` says."""
 MAX_SWARM_EDGES = 50_000
 """Edges of a generated knn graph: about those a hand-written ``graph.edges`` holds within
 the YAML node limit (four nodes an edge: :data:`fptfc_mj.scenario.yamlio.MAX_NODES` / 4)."""

@@ -33,7 +33,14 @@ from fptfc_mj.errors import ScenarioError
 from fptfc_mj.method import graph
 from fptfc_mj.scenario import expr
 from fptfc_mj.scenario.parse import _kind, convert
-from fptfc_mj.scenario.schema import MAX_SWARM_EDGES, Leader, Swarm, parse_section
+from fptfc_mj.scenario.schema import (
+    BEYOND_MAXVAL,
+    MAX_COORDINATE,
+    MAX_SWARM_EDGES,
+    Leader,
+    Swarm,
+    parse_section,
+)
 
 GENERATED = {"robots": ("initial_position", "leaders"), "graph": ("adjacency", "edges"),
              "formation": ("offset", "velocity", "acceleration", "zero_offset")}
@@ -62,6 +69,7 @@ def expand(data: Any) -> Any:
     radius = sw.spread * np.sqrt(rng.uniform(size=N))
     angle = rng.uniform(0.0, 2.0 * math.pi, size=N)
     start = lead0 + slots + np.stack([radius * np.cos(angle), radius * np.sin(angle)], -1)
+    _check_starts(sw, lead0 + slots, start)
     positions = [[float(lead0[0]), float(lead0[1])]] + start.tolist()
     data = dict(data)
     data["robots"] = {**data.get("robots", {}), "initial_position": positions, "leaders": [1]}
@@ -115,12 +123,31 @@ def _check_extent(sw: Swarm, slots: np.ndarray) -> None:
         span = float(np.max(np.ptp(slots, axis=0))) if np.isfinite(slots).all() else math.inf
         ok = math.isfinite(span * span * 2.0)
     if not ok:
-        key = ("swarm.radius" if sw.radius is not None and sw.shape in ("circle", "rotating_ring")
-               else "swarm.spacing")
-        value = sw.radius if key == "swarm.radius" else sw.spacing
+        key, value = _size_key(sw)
         raise ScenarioError(key, f"{value!r} m spreads the formation's slots over {span:.3g} m: "
                             "too far apart for their distances to be computed in floating "
                             "point; use a smaller value")
+
+
+def _size_key(sw: Swarm) -> tuple[str, float]:
+    """The key, and its value, that sets the size of the swarm's formation."""
+    if sw.radius is not None and sw.shape in ("circle", "rotating_ring"):
+        return "swarm.radius", sw.radius
+    return "swarm.spacing", sw.spacing
+
+
+def _check_starts(sw: Swarm, slots: np.ndarray, start: np.ndarray) -> None:
+    """The generated starts within MuJoCo's range (:data:`MAX_COORDINATE`), named at the key
+    that put them out of it: the slots' size, else ``swarm.spread``."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        far = float(np.max(np.abs(slots))), float(np.max(np.abs(start)))
+    if not far[0] < MAX_COORDINATE:
+        key, value = _size_key(sw)
+        raise ScenarioError(key, f"{value!r} m puts slots {far[0]:.3g} m from the origin at "
+                            f"t = 0; {BEYOND_MAXVAL}")
+    if not far[1] < MAX_COORDINATE:
+        raise ScenarioError("swarm.spread", f"{sw.spread!r} m starts followers up to "
+                            f"{far[1]:.3g} m from the origin; {BEYOND_MAXVAL}")
 
 
 def _num(x: float, path: str) -> str:

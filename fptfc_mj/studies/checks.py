@@ -29,6 +29,7 @@ import numpy as np
 from fptfc_mj.method import control, graph, observer, rbf
 from fptfc_mj.method.dynamics import drift
 from fptfc_mj.scenario import robot_numbers, signals
+from fptfc_mj.scenario.crosscheck import number_list
 from fptfc_mj.scenario.derived import derived, graph_matrices
 from fptfc_mj.scenario.schema import Scenario
 from fptfc_mj.studies import budget
@@ -203,8 +204,11 @@ def _analyse(sc: Scenario) -> Report:
     worst_m, worst_a = np.unravel_index(ratio.argmax(), ratio.shape)
     detail = (f"max |sigma_hat(0)| / rho(0) = {ratio.max():.3g} (rho(0) = {rho0:.4g}; robot "
               f"{numbers[worst_m]}, axis {'xy'[worst_a]})")
-    if outside.size:
+    if 0 < len(outside) <= 10:
         detail += "; outside: " + ", ".join(f"robot {numbers[m]} {'xy'[a]}" for m, a in outside)
+    elif len(outside):   # a swarm's list made a line of kilobytes
+        robots = number_list({int(numbers[m]) for m, _ in outside})
+        detail += f"; outside: {len(outside)} of {ratio.size} axes, robots {robots}"
     report.conditions.append(Condition(
         "|sigma_hat(0)| < rho(0) per follower and axis", "Theorem 4.7", outside.size == 0,
         detail))
