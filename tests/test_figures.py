@@ -172,3 +172,27 @@ def test_importing_the_figures_package_loads_no_matplotlib():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.strip()
     assert out == "False"
+
+
+def test_every_figure_of_an_incomplete_run_says_so(tmp_path):
+    """A diverged run's figures read like a complete run's cut short (a PNG copied out of
+    its folder said nothing of it): each title gets a second line, and INDEX.md a first."""
+    from PIL import Image
+
+    from fptfc_mj.scenario.derived import derived
+
+    sc, arrays = short_run()
+    K = derived(sc).t.size
+    cut = {k: (v[:K // 2] if isinstance(v, np.ndarray) and v.ndim and v.shape[0] == K else v)
+           for k, v in arrays.items()}
+    end = f"{arrays['t'][K // 2 - 1]:.4f}"
+    note = (f"INCOMPLETE RUN: it stopped at t = {end} s of its {sc.horizon:g} s (metrics.json "
+            "says why); the data end there")
+    for folder, given, said in ((tmp_path / "cut", cut, True), (tmp_path / "whole", arrays,
+                                                                  False)):
+        paths = figures.draw_all(given, sc, folder)
+        assert len(paths) >= 16
+        for path in paths:
+            assert Image.open(path).text["Title"].endswith("\n" + note) == said, path.name
+        index = (folder / "INDEX.md").read_text().splitlines()
+        assert (index[2] == f"**{note}.**") == said

@@ -52,6 +52,8 @@ class Run:
         self.has_nn = bool(np.isfinite(arrays["r_hat"][:, self.fi]).any())
         step = max(1, int(np.ceil(self.t.size / CSV_ROWS)))
         self.rows = np.arange(0, self.t.size, step)           # the CSVs' time samples
+        #: what every title says of a run that stopped before its horizon (else None)
+        self.incomplete = incomplete_note(self.t, sc)
 
     def mark(self, ax, *, t_phi: bool = True) -> None:
         """T_phi as a dotted line, the attack window shaded."""
@@ -61,7 +63,8 @@ class Run:
             ax.axvspan(*self.window, color="tab:red", alpha=0.08, lw=0)
 
     def title(self, text: str) -> str:
-        return text
+        """A figure's title, with a second line where the run is incomplete."""
+        return text if self.incomplete is None else f"{text}\n{self.incomplete}"
 
     def series(self, **columns) -> dict[str, np.ndarray]:
         """{"t": t} and the given (K, ...) columns at the CSV's time samples."""
@@ -69,6 +72,19 @@ class Run:
         for k, v in columns.items():
             out[k] = np.asarray(v)[self.rows]
         return out
+
+
+def incomplete_note(t: np.ndarray, sc: Scenario) -> str | None:
+    """What a figure of a run whose samples ``t`` end before ``sc``'s horizon says (None
+    where they reach it): a figure alone, copied out of its folder, still tells it."""
+    from fptfc_mj.scenario.derived import derived
+
+    grid = derived(sc).t
+    if t.size >= grid.size:
+        return None
+    end = f"{t[-1]:.4f}" if t.size else "0"
+    return (f"INCOMPLETE RUN: it stopped at t = {end} s of its {sc.horizon:g} s "
+            "(metrics.json says why); the data end there")
 
 
 def colors(n: int):

@@ -115,15 +115,19 @@ def draw_all(arrays: dict, sc: Scenario, folder: Path, *,
         save(fig, path, out, title=title, data=data)
         paths.append(path)
         drawn.append(spec)
-    write_index(folder, drawn, out)
+    write_index(folder, drawn, out, run.incomplete)
     return paths
 
 
-def write_index(folder: Path, drawn: list[FigureSpec], out: Output) -> Path:
-    """figures/INDEX.md: one line per figure, its files and its caption."""
+def write_index(folder: Path, drawn: list[FigureSpec], out: Output,
+                incomplete: str | None = None) -> Path:
+    """figures/INDEX.md: one line per figure, its files and its caption (and first, where
+    the run is incomplete, that it is)."""
     lines = ["# Figures", "", f"Run: {out.tag}. Formats: {', '.join(out.formats)} at "
              f"{out.dpi} dpi; each figure's data in `<stem>.csv` (time series sampled down to "
              f"at most {CSV_ROWS} rows).", "", "| figure | files | caption |", "|---|---|---|"]
+    if incomplete is not None:
+        lines[2:2] = [f"**{incomplete}.**", ""]
     for spec in drawn:
         names = ", ".join(f"`{spec.stem}.{f}`" for f in out.formats) + f", `{spec.stem}.csv`"
         lines.append(f"| {spec.number} | {names} | {spec.index_caption} |")
