@@ -164,11 +164,21 @@ def test_zero_broadcast_attack_reproduces_the_unattacked_run():
     ({"kind": "replay", "record_start": 0.0, "record_stop": 0.02}, "attacks[0].record_stop"),
     ({"kind": "sinusoid", "amplitude": "null"}, "attacks[0].amplitude"),
     ({"kind": "noise", "target": "radio"}, "attacks[0].target"),
+    ({"robots": [4, 6, 4]}, "attacks[0].robots[2]"),
+    ({"axes": ["y", "y"]}, "attacks[0].axes[1]"),
 ])
 def test_bad_attack_entries_name_their_key(kw, where):
     with pytest.raises(ScenarioError) as err:
         paper_with(*_attack(**kw))
     assert err.value.path == where
+
+
+def test_a_robot_or_axis_listed_twice_is_refused_not_counted_twice():
+    """[4, 4] once added the value twice on the compiled path and once on the numpy
+    path (a fancy-indexed +=): the same scenario gave two ``attack`` logs."""
+    for kw in ({"robots": [4, 4]}, {"axes": ["x", "x"]}):
+        with pytest.raises(ScenarioError, match="listed twice"):
+            paper_with(*_attack(**kw))
 
 
 @pytest.mark.parametrize("divisor, delay, whole", [
@@ -238,7 +248,9 @@ def test_a_registered_attack_kind_is_logged_like_a_builtin(target, key, bit):
 def test_an_unknown_attack_kind_names_its_key_and_the_registered_kinds():
     from fptfc_mj.errors import ScenarioError
 
-    with pytest.raises(ScenarioError, match=r"^attacks\[0\]\.kind: unknown attack kind 'nope'"):
+    with pytest.raises(ScenarioError, match=r"^attacks\[0\]\.kind: unknown attack kind "
+                       r"'nope'; kinds are: sinusoid, bias, ramp, noise, bernoulli, replay, "
+                       r"delay, drop"):
         paper_with("attacks=[{kind: nope, robots: [4], start: 0, stop: 1}]")
 
 

@@ -69,6 +69,13 @@ def cross_check(sc: Scenario) -> None:
             if number not in follower_numbers:
                 raise ScenarioError(f"attacks[{a}].robots[{i}]", f"robot {number} is not a "
                                     f"follower; followers are {_numbers(follower_numbers)}")
+            if number in attack.robots[:i]:
+                raise ScenarioError(f"attacks[{a}].robots[{i}]", f"robot {number} is listed "
+                                    "twice (an attack acts once on each robot it names)")
+        for i, axis in enumerate(attack.axes):
+            if axis in attack.axes[:i]:
+                raise ScenarioError(f"attacks[{a}].axes[{i}]", f"axis {axis} is listed twice "
+                                    "(an attack acts once on each axis it names)")
         if attack.kind == "noise" and attack.amplitude is not None and attack.amplitude < 0:
             raise ScenarioError(f"attacks[{a}].amplitude", f"kind noise takes a standard "
                                 f"deviation, >= 0; got {attack.amplitude}")
@@ -164,6 +171,9 @@ def _check_attack(attack, where: str, period: float) -> None:
     if attack.kind not in ATTACK_KINDS:
         from fptfc_mj import registry  # plug-in kinds: the registry imports no upper layer
 
+        if attack.kind not in registry.attacks:
+            raise ScenarioError(f"{where}.kind", f"unknown attack kind {attack.kind!r}; kinds "
+                                f"are: {', '.join(ATTACK_KINDS + registry.attacks.names())}")
         registry.attacks.get(attack.kind, key=f"{where}.kind")
     if attack.kind in ATTACK_WAVEFORMS and attack.amplitude is None:
         raise ScenarioError(f"{where}.amplitude", f"required for kind {attack.kind}")

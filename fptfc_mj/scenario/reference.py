@@ -47,7 +47,8 @@ CROSS_CHECKS = """## Checks across keys
   weights >= 0, zero diagonal, and every follower reachable from the leader (a spanning tree
   rooted at the leader, Sec. 2.1; otherwise F = L + C is singular).
 - `formation.zero_offset`, `attacks[i].robots`: existing robots; attacked robots are
-  followers; `attacks[i].stop` > `attacks[i].start`.
+  followers, each listed once (and each of `attacks[i].axes` once); `attacks[i].stop` >
+  `attacks[i].start`.
 - `horizon` is a whole number of physics steps, `physics.control_divisor` divides that
   number, and the run fits the limits below.
 - Every expression parses and is finite at every control time (and for every robot m).
