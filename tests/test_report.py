@@ -155,3 +155,27 @@ def test_the_contact_sentence_says_whether_the_contacts_are_physical():
     assert "bumpers pushed each other" in report.render(m, title="t")
     m["contacts"]["collisions"] = False
     assert "pass through each other" in report.render(m, title="t")
+
+
+def test_a_horizon_that_ends_by_T_phi_leaves_the_after_T_phi_claims_not_measured():
+    """A 0.5 s run of the paper (T_phi = 2 s): convergence 'from T_phi on' was 'does not
+    hold', the networks 'this controller has no neural network' (fptfc has two), and the
+    true-error table quoted a 'max |sigma| after T_phi 0' no sample gave."""
+    why = "after T_phi: horizon 0.5 s ends at or before T_phi = 2 s"
+    m = copy.deepcopy(BASE)
+    after = [k for k in m["overall"] if k.endswith("_after_T_phi")]
+    m["overall"].update({k: None for k in after}, convergence_time_true=None,
+                        convergence_time_estimated=None, convergence_time_true_s1=None)
+    m["null_reasons"] = {f"overall.{k}": why for k in after}
+    m["followers"] = {"follower_3": {"convergence_time_true": None,
+                                     "max_abs_sigma_after_T_phi": None,
+                                     "max_pos_error_after_T_phi": None}}
+    c = report.claims(m)
+    for i in (CONV, NN1, NN2):
+        assert (c[i].verdict, c[i].numbers) == (report.UNMEASURED, why), c[i]
+    v = report.true_error_verdicts(m)
+    assert v[1].holds is None and v[1].numbers == why
+    assert "after T_phi 0" not in report.render(m, title="t")
+    # without the reason (a controller with no networks) the networks' line is unchanged
+    del m["null_reasons"]
+    assert report.claims(m)[NN1].numbers == "this controller has no neural network"

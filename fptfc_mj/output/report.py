@@ -87,6 +87,14 @@ def _s1(o: dict, key: str, fmt=str) -> str:
     return f"; on s1 {fmt(o[key])}" if key in o else ""
 
 
+def after_T_phi_missing(m: dict) -> str | None:
+    """Why no sample comes after T_phi, as metrics.json's ``null_reasons`` says (the horizon
+    ends at or before it), or None where there are such samples: the claims about "T_phi
+    and after" are then not measured, not failed."""
+    why = (m.get("null_reasons") or {}).get("overall.max_pos_error_after_T_phi", "")
+    return why if why.startswith("after T_phi") else None
+
+
 def fdi_source(o: dict) -> str:
     """Where the robustness to the actuator attack comes from, measured: how far the attack
     moves the followers with the observer driven by mu + omega and by mu alone ('' where the
@@ -121,11 +129,14 @@ def claims(m: dict) -> list[Claim]:
                      f"samples outside: estimated {v_est}, true {v_true}"
                      + _s1(o, "envelope_exits_true_s1"), PPC_SCOPE))
     c_est, c_true = o["convergence_time_estimated"], o["convergence_time_true"]
+    short = after_T_phi_missing(m)
     out.append(Claim(f"Convergence within T_phi = {T_phi:g} s (|sigma| <= theta_T = "
                      f"{theta_T:g} from then on)",
+                     UNMEASURED if short else
                      _pair(_below(c_true, T_phi) or False, _below(c_est, T_phi) or False),
-                     f"time into the bound: estimated {_when(c_est)}, true {_when(c_true)}"
-                     + _s1(o, "convergence_time_true_s1", _when), PPC_SCOPE))
+                     short or f"time into the bound: estimated {_when(c_est)}, true "
+                     f"{_when(c_true)}" + _s1(o, "convergence_time_true_s1", _when),
+                     PPC_SCOPE))
     p_est, p_true = o["max_pos_error_hat_after_T_phi"], o["max_pos_error_after_T_phi"]
     out.append(Claim("Small max formation error after T_phi",
                      _pair(_below(p_true, half), _below(p_est, half)),
@@ -152,7 +163,9 @@ def claims(m: dict) -> list[Claim]:
         name = f"NN approximation of r_m,{n}"
         scope = f"network {n}: r_hat_m,{n} against r_m,{n} on the paper's state (s_0, s_1)"
         if z is None:
-            out.append(Claim(name, UNMEASURED, "this controller has no neural network", scope))
+            why = (m.get("null_reasons") or {}).get(f"overall.rms_nn_error_zeta{n}_after_T_phi")
+            out.append(Claim(name, UNMEASURED, why or "this controller has no neural network",
+                             scope))
         elif r is None or r <= NO_DRIFT:
             out.append(Claim(name, UNMEASURED, f"the plant has no r_m,{n} (RMS r_{n} "
                              f"{_g(r)} {units[n]}): nothing to approximate", scope))
@@ -219,15 +232,20 @@ def true_error_verdicts(m: dict) -> list[TrueVerdict]:
               + (", ..." if len(worst) > 4 else "")) if worst else ""
         return f"{n} samples outside{share}{by}"
 
+    short = after_T_phi_missing(m)
+
     def into(key: str) -> str:
         if key not in o:
             return ""
+        if short:
+            return short
         late = [k for k, v in f.items() if v.get(key) is None or v[key] > T_phi]
         return (f"time into the bound {_when(o[key])}"
                 + (f"; not by T_phi: {', '.join(late)}" if late else ""))
 
     def sigma_after(key: str) -> str:
-        worst = max(((v.get(key) or 0.0, k) for k, v in f.items() if key in v), default=None)
+        worst = max(((v[key], k) for k, v in f.items() if v.get(key) is not None),
+                    default=None)
         return f"; max |sigma| after T_phi {worst[0]:.3g} ({worst[1]})" if worst else ""
 
     n_exits = o["envelope_exits_true"]
@@ -236,7 +254,8 @@ def true_error_verdicts(m: dict) -> list[TrueVerdict]:
     conv = o["convergence_time_true"]
     out.append(TrueVerdict(
         f"true sigma inside +-theta_T = {theta_T:g} by T_phi = {T_phi:g} s and after",
-        None if not f and conv is None else bool(conv is not None and conv <= T_phi),
+        None if short or (not f and conv is None) else bool(conv is not None
+                                                             and conv <= T_phi),
         into("convergence_time_true") + sigma_after("max_abs_sigma_after_T_phi"),
         into("convergence_time_true_s1") + sigma_after("max_abs_sigma_s1_after_T_phi")))
     p = o["max_pos_error_after_T_phi"]
