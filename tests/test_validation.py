@@ -137,3 +137,33 @@ def test_paper_realistic_scenario_loads_and_builds():
     assert all(getattr(sc.realism, k) is not None for k in validation.EFFECTS)
     assert 0.3 <= sc.robots.mass <= 1.0
     build_scene(sc)
+
+
+@pytest.mark.parametrize("args, option", [
+    (["--horizon", "0.01", "--ladder-horizon", "0.005"], "--ladder-horizon"),
+    (["--horizon", "0.005"], "horizon"),
+])
+def test_a_ladder_horizon_off_the_control_rate_row_names_its_option(tmp_path, capsys, args,
+                                                                    option):
+    """The ladder's control-rate row computes the control every 10 physics steps: a ladder
+    of 5 steps was refused at physics.control_divisor, a key the user never set (and only
+    after both closed-loop runs)."""
+    rc = cli_main(["validate", str(PAPER), *args, "--open-loop-horizon", "0.005", "--quiet",
+                   "--out", str(tmp_path / "v")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"fptfc-mj: error: {option}: 0.005 s is not a whole number of the "
+                          "realism ladder's control steps") and err.count("\n") == 1, err
+    assert "a multiple of 0.01 s" in err
+    assert not (tmp_path / "v").exists()
+
+
+def test_a_ladder_shorter_than_the_horizon_needs_whole_control_rate_steps_of_its_own_only(
+        tmp_path):
+    """A 15-step horizon with a 10-step ladder: the rows are checked at the ladder's
+    horizon, not the scenario's (they were refused at physics.control_divisor)."""
+    rc = cli_main(["validate", str(PAPER), "--horizon", "0.015", "--ladder-horizon", "0.01",
+                   "--open-loop-horizon", "0.005", "--quiet", "--out", str(tmp_path / "v")])
+    assert rc == 0
+    report = json.loads((tmp_path / "v" / "validation.json").read_text())
+    assert report["ladder"]["horizon"] == 0.01

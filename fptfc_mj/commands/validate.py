@@ -55,6 +55,20 @@ def main(args) -> int:
         if round(value / every) < 1 or not whole_steps(value, every):
             raise ScenarioError(option, f"{value} s is not a whole number (at least one) of "
                                 f"{what} steps of {every:g} s")
+    try:    # before any work: the ladder's rows at its horizon (its control-rate row)
+        validation.rungs(sc, horizon=args.ladder_horizon)
+    except ScenarioError as err:
+        if err.path != "physics.control_divisor":
+            raise
+        given = args.ladder_horizon is not None
+        value = args.ladder_horizon if given else sc.horizon
+        div = validation.control_divisor(sc)
+        period = div * sc.physics.timestep
+        fix = "--ladder-horizon" if given else "a horizon (or --ladder-horizon)"
+        raise ScenarioError("--ladder-horizon" if given else "horizon", f"{value} s is not a "
+                            "whole number of the realism ladder's control steps: its "
+                            f"control-rate row computes the control every {div} physics steps "
+                            f"({period:g} s); give {fix} a multiple of {period:g} s") from None
     out = common.destination(args.out, Path("renders") / sc.name / "validation",
                              kind="validation")
     start = time.perf_counter()

@@ -87,13 +87,20 @@ class Rung:
     alone: bool = True
 
 
-def rungs(sc: Scenario) -> list[Rung]:
-    """The ladder's rows: the ideal, each effect alone, the drive's pair, all on."""
+def control_divisor(sc: Scenario) -> int:
+    """The control divisor of the ladder's control-rate and all-on rows: the scenario's, or
+    :data:`DEFAULT_CONTROL_DIVISOR` where it controls at the physics rate."""
+    return sc.physics.control_divisor if sc.physics.control_divisor > 1 \
+        else DEFAULT_CONTROL_DIVISOR
+
+
+def rungs(sc: Scenario, *, horizon: float | None = None) -> list[Rung]:
+    """The ladder's rows: the ideal, each effect alone, the drive's pair, all on; each
+    cross-checked at ``horizon`` (s; None: the scenario's)."""
     base = ideal(sc)
     r0 = base.realism
     e = {k: _effect(sc, k) for k in EFFECTS}
-    div = sc.physics.control_divisor if sc.physics.control_divisor > 1 \
-        else DEFAULT_CONTROL_DIVISOR
+    div = control_divisor(sc)
     lim, sen = e["actuator_limits"], e["sensor"]
     period = base.physics.timestep * div
 
@@ -153,6 +160,8 @@ def rungs(sc: Scenario) -> list[Rung]:
     else:
         # a wheeled robot has its own floor, drive and limits: the slide robot's rows go
         rows = [row for row in rows if wheeled_model.applies(row.scenario)]
+    if horizon is not None:
+        rows = [replace(row, scenario=replace(row.scenario, horizon=horizon)) for row in rows]
     for row in rows:
         cross_check(row.scenario)
     return rows
@@ -341,11 +350,7 @@ def ladder(sc: Scenario, *, horizon: float | None = None, ideal_run: dict | None
         ideal_run: an already computed ``run`` of the ideal scenario at that horizon.
     """
     rows, series = [], {}
-    steps = []
-    for rung in rungs(sc):
-        s = rung.scenario if horizon is None else replace(rung.scenario, horizon=horizon)
-        cross_check(s)
-        steps.append((rung, s))
+    steps = [(rung, rung.scenario) for rung in rungs(sc, horizon=horizon)]
     todo = [i for i, (rung, _) in enumerate(steps)
             if not (rung.effect == "none" and ideal_run is not None)]
     done = dict(zip(todo, run_many([steps[i][1] for i in todo])))
