@@ -113,6 +113,17 @@ def test_run_command_plant_ode_writes_plant_in_manifest(tmp_path, capsys):
     assert not (tmp_path / "bad").exists()
 
 
+def test_a_realism_key_the_ode_plant_cannot_realise_is_one_line_before_any_work(tmp_path,
+                                                                                capsys):
+    """Not quiet: the refusal came after the 'simulating ... into' line, two lines."""
+    rc = cli_main(["run", str(PAPER), "--horizon", "0.1", "--no-video", "--plant", "ode",
+                   "--set", "realism.floor={}", "--out", str(tmp_path / "bad")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert err.startswith("fptfc-mj: error: realism.floor: ") and err.count("\n") == 1, err
+    assert not (tmp_path / "bad").exists()
+
+
 @pytest.mark.parametrize("plant", ["ode", "mujoco"])
 def test_logged_velocity_is_the_rate_of_the_position(plant):
     """``vel`` is the robots' physical velocity: the rate of ``pos``. Explicit Euler (the

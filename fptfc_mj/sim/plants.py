@@ -6,7 +6,7 @@ joints, :mod:`fptfc_mj.sim.plant`), ``ode`` (the paper's ideal model in numpy,
 from __future__ import annotations
 
 from fptfc_mj import registry
-from fptfc_mj.sim import ode_plant, plant
+from fptfc_mj.sim import ode_plant, plant, realism
 
 registry.register_plant("slide", plant.make)
 registry.register_plant("ode", ode_plant.make)
@@ -40,7 +40,8 @@ def make(sc, plant: str, variants, scene=None, *, threads: int = 1):
 
 def factory(sc, plant: str):
     """The registered factory of the plant a run of ``sc`` on ``plant`` uses;
-    ScenarioError at ``--plant`` (or ``robots.model``) listing the plants if unknown."""
+    ScenarioError at ``--plant`` (or ``robots.model``) listing the plants if unknown, or at
+    the realism key the ODE plant cannot realise."""
     from fptfc_mj.errors import ScenarioError
 
     name = resolve(sc, plant)
@@ -49,6 +50,8 @@ def factory(sc, plant: str):
         raise ScenarioError("--plant", f"{plant!r} is a robot model and the scenario's is "
                             f"{model!r} (robots.model); set robots.model={plant}, or give "
                             f"--plant mujoco for the scenario's own robots")
+    if name == "ode":                   # the realism keys only MuJoCo realises, before work
+        realism.check_plant(sc, name)
     if name in registry.plants:
         return registry.plants.get(name)
     if plant == MUJOCO:
