@@ -209,6 +209,27 @@ def test_a_delay_between_control_steps_is_refused_as_a_latency_is(divisor, delay
         f"{delay} s is not a whole number of control periods of {0.001 * divisor} s")
 
 
+@pytest.mark.parametrize("divisor, period, steps", [
+    (1, 0.0025, None), (1, 0.0015, None), (2, 0.003, None),
+    (1, 0.003, 3), (2, 0.004, 2), (1, 0.0, 1),
+])
+def test_a_bernoulli_hold_between_control_steps_is_refused(divisor, period, steps):
+    """A hold of 2.5 control steps was rounded to 2 (and 1.5 to 2) without a word; refused
+    at its key as a delay between steps is."""
+    sets = [f"physics.control_divisor={divisor}", "horizon=0.054",
+            *_attack(kind="bernoulli", period=period)[1:]]
+    if steps is None:
+        with pytest.raises(ScenarioError) as err:
+            paper_with(*sets)
+        assert err.value.path == "attacks[0].period"
+        assert err.value.message == (f"{period} s is not a whole number of control periods "
+                                     f"of {0.001 * divisor} s")
+        return
+    sc = paper_with(*sets)
+    assert attacks.Injection(sc.attacks[0], [2], 0.001 * divisor, 0,
+                             steps=54).period == steps
+
+
 # ----------------------------------------------------------------- registered attack kinds
 
 

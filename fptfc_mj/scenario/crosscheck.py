@@ -158,16 +158,17 @@ def whole_steps(seconds: float, step: float) -> bool:
 
 
 def _whole_periods(seconds: float, period: float, where: str) -> None:
-    """A delay is buffered per control step: one between steps would be rounded (to none,
-    below half a step), so it is refused at ``where``."""
+    """A delay is buffered per control step, a bernoulli draw held for whole steps: one
+    between steps would be rounded (a delay to none below half a step, a hold of 2.5 steps
+    to 2 and of 1.5 to 2), so it is refused at ``where``."""
     if not whole_steps(seconds, period):
         raise ScenarioError(where, f"{seconds} s is not a whole number of control periods of "
                             f"{period} s")
 
 
 def _check_attack(attack, where: str, period: float) -> None:
-    """The keys each attack kind needs, which targets it may act on, and a delay of whole
-    control periods (``period``, s)."""
+    """The keys each attack kind needs, which targets it may act on, and a delay or a
+    bernoulli hold of whole control periods (``period``, s)."""
     if attack.kind not in ATTACK_KINDS:
         from fptfc_mj import registry  # plug-in kinds: the registry imports no upper layer
 
@@ -184,6 +185,8 @@ def _check_attack(attack, where: str, period: float) -> None:
         raise ScenarioError(f"{where}.delay", "kind delay needs a delay > 0 s")
     if attack.kind == "delay":
         _whole_periods(attack.delay, period, f"{where}.delay")
+    if attack.kind == "bernoulli" and attack.period > 0:
+        _whole_periods(attack.period, period, f"{where}.period")
     if attack.kind == "replay":
         if attack.target == "broadcast":
             raise ScenarioError(f"{where}.target", "replay acts on actuator or sensor")

@@ -404,8 +404,8 @@ class Attack:
     phase: float = spec(0.0, doc="phase p (sinusoid)", unit="rad")
     probability: float = spec(0.5, doc="probability of on (bernoulli) or of a loss (drop)",
                               ge=0.0, le=1.0)
-    period: float = spec(0.0, doc="hold time of each bernoulli draw; 0 draws every control "
-                         "step", unit="s", ge=0.0)
+    period: float = spec(0.0, doc="hold time of each bernoulli draw: a whole number of "
+                         "control periods; 0 draws every control step", unit="s", ge=0.0)
     delay: float = spec(0.0, doc="delay of the broadcast (delay): a whole number of control "
                         "periods, at most an hour (the delayed states are buffered per control "
                         "step)", unit="s", ge=0.0,
