@@ -167,3 +167,18 @@ def test_a_ladder_shorter_than_the_horizon_needs_whole_control_rate_steps_of_its
     assert rc == 0
     report = json.loads((tmp_path / "v" / "validation.json").read_text())
     assert report["ladder"]["horizon"] == 0.01
+
+
+def test_a_value_only_the_ladder_cannot_run_names_the_ladder_row(tmp_path, capsys):
+    """A 5 ms delay attack is whole control steps of the scenario (1 ms) and not of the
+    ladder's 100 Hz row: the refusal said 'control periods of 0.01 s' of a scenario that
+    controls every 1 ms, with no word of the ladder."""
+    rc = cli_main(["validate", str(PAPER), "--horizon", "0.02", "--quiet", "--set",
+                   "attacks=[{kind: delay, target: broadcast, robots: [3], delay: 0.005, "
+                   "start: 0, stop: 1}]", "--out", str(tmp_path / "v")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert err == ("fptfc-mj: error: attacks[0].delay: 0.005 s is not a whole number of "
+                   "control periods of 0.01 s, in the realism ladder's row 'control at 100 Hz "
+                   "(ZOH)' (fptfc-mj validate)\n")
+    assert not (tmp_path / "v").exists()

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from fptfc_mj.errors import ScenarioError
 from fptfc_mj.method.dynamics import coefficients, drift
 from fptfc_mj.output import metrics
 from fptfc_mj.scenario import schema
@@ -163,7 +164,11 @@ def rungs(sc: Scenario, *, horizon: float | None = None) -> list[Rung]:
     if horizon is not None:
         rows = [replace(row, scenario=replace(row.scenario, horizon=horizon)) for row in rows]
     for row in rows:
-        cross_check(row.scenario)
+        try:
+            cross_check(row.scenario)
+        except ScenarioError as err:    # the scenario passes: what the row changes does not
+            raise ScenarioError(err.path, f"{err.message}, in the realism ladder's row "
+                                f"'{row.label}' (fptfc-mj validate)") from None
     return rows
 
 
