@@ -179,3 +179,17 @@ def test_a_horizon_that_ends_by_T_phi_leaves_the_after_T_phi_claims_not_measured
     # without the reason (a controller with no networks) the networks' line is unchanged
     del m["null_reasons"]
     assert report.claims(m)[NN1].numbers == "this controller has no neural network"
+
+
+def test_an_attack_after_the_horizon_is_said_to_start_after_the_run():
+    """The paper's attack at [5, 10) s and a 0.1 s run: the verdict's reason was 'no attack
+    in the scenario, or no attack-free reference run'."""
+    why = "during the attack: horizon 0.1 s ends before the attack starts at 5 s"
+    m = copy.deepcopy(BASE)
+    m["overall"].update(max_attack_deviation=None, max_attack_deviation_hat=None)
+    m["null_reasons"] = {"overall.rms_pos_error_during_attack": why}
+    assert (report.claims(m)[FDI].verdict, report.claims(m)[FDI].numbers) == (
+        report.UNMEASURED, why)
+    m["attack_window"] = None
+    del m["null_reasons"]
+    assert report.claims(m)[FDI].numbers.startswith("no attack in the scenario")
