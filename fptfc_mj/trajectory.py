@@ -13,8 +13,9 @@ Array names, shapes (K samples, R robots, 2 axes) and meanings:
 - ``u_cmd`` (K,R,2): the controller's mu (the leaders' own tracking command for leaders).
 - ``attack`` (K,R,2): ground truth of the actuator attacks: the injected omega
   (``target: actuator``; a replay's omega is the replayed command minus the true one).
-- ``sensor_attack`` (K,R,2): ground truth of the sensor attacks: reported minus true
-  position, m (``target: sensor``); the controllers saw ``pos`` + ``sensor_attack``.
+- ``sensor_attack`` (K,R,2): ground truth of the sensor attacks: what they added to the
+  reading, m (``target: sensor``); the controllers saw ``pos`` + ``sensor_attack``, plus
+  ``realism.sensor``'s noise and bias where it is on (a realism effect, not logged here).
 - ``broadcast_error`` (K,R,2,2): ground truth of the communication attacks: delivered minus
   sent observer state of each follower's broadcast (last axis: position, velocity state);
   NaN for leaders (they broadcast no observer state).
