@@ -155,3 +155,41 @@ def test_the_contact_sentence_says_whether_the_contacts_are_physical():
     assert "bumpers pushed each other" in report.render(m, title="t")
     m["contacts"]["collisions"] = False
     assert "pass through each other" in report.render(m, title="t")
+
+
+def test_a_horizon_that_ends_by_T_phi_leaves_the_after_T_phi_claims_not_measured():
+    """A 0.5 s run of the paper (T_phi = 2 s): convergence 'from T_phi on' was 'does not
+    hold', the networks 'this controller has no neural network' (fptfc has two), and the
+    true-error table quoted a 'max |sigma| after T_phi 0' no sample gave."""
+    why = "after T_phi: horizon 0.5 s ends at or before T_phi = 2 s"
+    m = copy.deepcopy(BASE)
+    after = [k for k in m["overall"] if k.endswith("_after_T_phi")]
+    m["overall"].update({k: None for k in after}, convergence_time_true=None,
+                        convergence_time_estimated=None, convergence_time_true_s1=None)
+    m["null_reasons"] = {f"overall.{k}": why for k in after}
+    m["followers"] = {"follower_3": {"convergence_time_true": None,
+                                     "max_abs_sigma_after_T_phi": None,
+                                     "max_pos_error_after_T_phi": None}}
+    c = report.claims(m)
+    for i in (CONV, NN1, NN2):
+        assert (c[i].verdict, c[i].numbers) == (report.UNMEASURED, why), c[i]
+    v = report.true_error_verdicts(m)
+    assert v[1].holds is None and v[1].numbers == why
+    assert "after T_phi 0" not in report.render(m, title="t")
+    # without the reason (a controller with no networks) the networks' line is unchanged
+    del m["null_reasons"]
+    assert report.claims(m)[NN1].numbers == "this controller has no neural network"
+
+
+def test_an_attack_after_the_horizon_is_said_to_start_after_the_run():
+    """The paper's attack at [5, 10) s and a 0.1 s run: the verdict's reason was 'no attack
+    in the scenario, or no attack-free reference run'."""
+    why = "during the attack: horizon 0.1 s ends before the attack starts at 5 s"
+    m = copy.deepcopy(BASE)
+    m["overall"].update(max_attack_deviation=None, max_attack_deviation_hat=None)
+    m["null_reasons"] = {"overall.rms_pos_error_during_attack": why}
+    assert (report.claims(m)[FDI].verdict, report.claims(m)[FDI].numbers) == (
+        report.UNMEASURED, why)
+    m["attack_window"] = None
+    del m["null_reasons"]
+    assert report.claims(m)[FDI].numbers.startswith("no attack in the scenario")

@@ -73,6 +73,13 @@ def cross_check(sc: Scenario) -> None:
             if number not in follower_numbers:
                 raise ScenarioError(f"attacks[{a}].robots[{i}]", f"robot {number} is not a "
                                     f"follower; followers are {number_list(follower_numbers)}")
+            if number in attack.robots[:i]:
+                raise ScenarioError(f"attacks[{a}].robots[{i}]", f"robot {number} is listed "
+                                    "twice (an attack acts once on each robot it names)")
+        for i, axis in enumerate(attack.axes):
+            if axis in attack.axes[:i]:
+                raise ScenarioError(f"attacks[{a}].axes[{i}]", f"axis {axis} is listed twice "
+                                    "(an attack acts once on each axis it names)")
         if attack.kind == "noise" and attack.amplitude is not None and attack.amplitude < 0:
             raise ScenarioError(f"attacks[{a}].amplitude", f"kind noise takes a standard "
                                 f"deviation, >= 0; got {attack.amplitude}")
@@ -155,19 +162,23 @@ def whole_steps(seconds: float, step: float) -> bool:
 
 
 def _whole_periods(seconds: float, period: float, where: str) -> None:
-    """A delay is buffered per control step: one between steps would be rounded (to none,
-    below half a step), so it is refused at ``where``."""
+    """A delay is buffered per control step, a bernoulli draw held for whole steps: one
+    between steps would be rounded (a delay to none below half a step, a hold of 2.5 steps
+    to 2 and of 1.5 to 2), so it is refused at ``where``."""
     if not whole_steps(seconds, period):
         raise ScenarioError(where, f"{seconds} s is not a whole number of control periods of "
                             f"{period} s")
 
 
 def _check_attack(attack, where: str, period: float) -> None:
-    """The keys each attack kind needs, which targets it may act on, and a delay of whole
-    control periods (``period``, s)."""
+    """The keys each attack kind needs, which targets it may act on, and a delay or a
+    bernoulli hold of whole control periods (``period``, s)."""
     if attack.kind not in ATTACK_KINDS:
         from fptfc_mj import registry  # plug-in kinds: the registry imports no upper layer
 
+        if attack.kind not in registry.attacks:
+            raise ScenarioError(f"{where}.kind", f"unknown attack kind {attack.kind!r}; kinds "
+                                f"are: {', '.join(ATTACK_KINDS + registry.attacks.names())}")
         registry.attacks.get(attack.kind, key=f"{where}.kind")
     if attack.kind in ATTACK_WAVEFORMS and attack.amplitude is None:
         raise ScenarioError(f"{where}.amplitude", f"required for kind {attack.kind}")
@@ -178,6 +189,8 @@ def _check_attack(attack, where: str, period: float) -> None:
         raise ScenarioError(f"{where}.delay", "kind delay needs a delay > 0 s")
     if attack.kind == "delay":
         _whole_periods(attack.delay, period, f"{where}.delay")
+    if attack.kind == "bernoulli" and attack.period > 0:
+        _whole_periods(attack.period, period, f"{where}.period")
     if attack.kind == "replay":
         if attack.target == "broadcast":
             raise ScenarioError(f"{where}.target", "replay acts on actuator or sensor")
