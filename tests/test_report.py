@@ -193,3 +193,29 @@ def test_an_attack_after_the_horizon_is_said_to_start_after_the_run():
     m["attack_window"] = None
     del m["null_reasons"]
     assert report.claims(m)[FDI].numbers.startswith("no attack in the scenario")
+
+
+def test_a_run_that_stopped_early_says_so_in_its_reasons_and_sentences():
+    """A run that diverged at t = 0 of a 1 s horizon: the reasons said 'horizon 0 s ends at
+    or before T_phi', the contact sentence 'checked every 0 s', and the readings' sentence
+    spoke of a wheeled robot on the slide robot."""
+    import numpy as np
+
+    sc, _ = short_run()
+    t = np.zeros(1)
+    phases = {"after_T_phi": np.zeros(1, bool), "during_attack": np.zeros(1, bool)}
+    for complete, ended in ((True, "horizon 0 s ends"),
+                            (False, "the run stopped at t = 0 s,")):
+        why = metrics.null_reasons({"rms_pos_error_after_T_phi": None}, {}, t, sc, phases,
+                                   0.0, complete, None if complete else "diverged")
+        assert why["overall.rms_pos_error_after_T_phi"] == (
+            f"after T_phi: {ended} at or before T_phi = {sc.performance.T_phi:g} s")
+    m = copy.deepcopy(BASE)
+    m["contacts"] = {"radius": 0.1, "samples_with_contact": 1, "fraction_of_time": 1.0,
+                     "sample_step": 0.0, "max_pairs": 1, "robots_ever_touching": 2,
+                     "first_contact_time": 0.0, "collisions": False}
+    m["overall"]["max_vel_s1_gap"] = 0.0
+    text = report.render(m, title="t")
+    assert "(checked at its one sample)" in text and "every 0 s" not in text
+    assert ("Here the robots' measured velocity and the velocity state s1 agree (a wheeled "
+            "robot has no separate state), so the two readings coincide.") in text

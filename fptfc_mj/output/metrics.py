@@ -532,25 +532,26 @@ def null_reasons(overall: dict, followers: dict, t: np.ndarray, sc: Scenario, ph
     never-settled convergence, or non-finite values of a diverged run."""
     T_phi = sc.performance.T_phi
     window = attack_window(sc)
+    # what ended the samples: the horizon, or the run stopping before it
+    ended = (f"horizon {simulated:g} s ends" if complete
+             else f"the run stopped at t = {simulated:g} s,")
     why_phase = {}
     for phase, mask in phases.items():
         if mask.any():
             continue
         if phase == "after_T_phi" or (phase == "before_attack" and simulated <= T_phi):
-            why_phase[phase] = (f"after T_phi: horizon {simulated:g} s ends at or before "
-                                f"T_phi = {T_phi:g} s")
+            why_phase[phase] = f"after T_phi: {ended} at or before T_phi = {T_phi:g} s"
         elif phase == "before_attack":
             why_phase[phase] = (f"before the attack: no sample in [T_phi = {T_phi:g} s, "
                                 f"attack start {window[0]:g} s)")
         elif phase == "during_attack":
-            why_phase[phase] = (f"during the attack: horizon {simulated:g} s ends before the "
-                                f"attack starts at {window[0]:g} s")
+            why_phase[phase] = (f"during the attack: {ended} before the attack starts at "
+                                f"{window[0]:g} s")
         else:
-            why_phase[phase] = (f"after the attack: horizon {simulated:g} s ends before the "
-                                f"attack stops at {window[1]:g} s")
+            why_phase[phase] = (f"after the attack: {ended} before the attack stops at "
+                                f"{window[1]:g} s")
     if "after_T_phi" not in phases and not (t >= T_phi).any():
-        why_phase["after_T_phi"] = (f"after T_phi: horizon {simulated:g} s ends at or before "
-                                    f"T_phi = {T_phi:g} s")
+        why_phase["after_T_phi"] = f"after T_phi: {ended} at or before T_phi = {T_phi:g} s"
 
     def reason(name: str) -> str:
         for phase, text in why_phase.items():

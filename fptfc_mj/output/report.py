@@ -278,8 +278,8 @@ def readings_differ(o: dict) -> str:
     if gap is None:
         return ""
     if gap <= SAME:
-        return ("Here the velocity state s1 is the robots' measured velocity (a wheeled robot "
-                "has no separate state), so the two readings coincide.")
+        return ("Here the robots' measured velocity and the velocity state s1 agree (a "
+                "wheeled robot has no separate state), so the two readings coincide.")
     return (f"The readings differ because the paper's plant (4.1) moves the body at s1 + r1, "
             f"not at s1 (here |vel - s1| reaches {gap:.3g} m/s): a perfect formation has "
             "b_m,1 = -r_m,1 on s1, so sigma = 0 on s1 would hold a robot about F r1 / gamma "
@@ -317,9 +317,11 @@ def render(m: dict, *, title: str) -> str:
         lines += ["", f"The run is incomplete: {m.get('error')}."]
     c = m.get("contacts")
     if c and c.get("samples_with_contact"):
+        every = (f"checked every {c['sample_step']:.3g} s" if c["sample_step"] > 0
+                 else "checked at its one sample")
         lines += ["", f"Robots touch or overlap (centres at most 2 x {c['radius']:g} m apart) "
-                  f"during {100 * c['fraction_of_time']:.1f} % of the run (checked every "
-                  f"{c['sample_step']:.3g} s), at most {c['max_pairs']} pairs at once, "
+                  f"during {100 * c['fraction_of_time']:.1f} % of the run ({every}), at most "
+                  f"{c['max_pairs']} pairs at once, "
                   f"{c['robots_ever_touching']} robots in all, first at "
                   f"t = {c['first_contact_time']:.2f} s "
                   + ("(realism.collisions is on: the robots' bumpers pushed each other)."
