@@ -123,6 +123,20 @@ def test_vector_actions_are_one_row_per_sub_environment():
     vec.step(np.zeros((2, C)))
 
 
+def test_a_ragged_action_is_refused_naming_it(env, formation):
+    vec = envs.AttackerVectorEnv(PAPER, num_envs=2, overrides=SHORT)
+    vec.reset(seed=0)
+    agent, k = formation.agents[0], (env.simulation.k, formation.sim.k)
+    for step, bad, name in ((env.step, [0.1, [0.2], 0.3, 0.4], "action"),
+                            (vec.step, [[0.1] * C, [0.1] * (C - 1)], "actions"),
+                            (lambda a: formation.step({agent: a}), [0.1, [0.2]],
+                             rf"actions\['{agent}'\]")):
+        with pytest.raises(ValueError, match=rf"^{name}: expected real numbers of shape "
+                           r"\(\d.*\), got a ragged list \(rows of different lengths\)$"):
+            step(bad)
+    assert (env.simulation.k, formation.sim.k, vec.game.sim.k) == (*k, 0)   # none stepped
+
+
 @pytest.mark.parametrize("n", [0, -1, 2.0, True, "2"])
 def test_make_vec_num_envs_must_be_a_positive_integer(n):
     with pytest.raises(ValueError, match=rf"^num_envs: must be a positive integer, got "

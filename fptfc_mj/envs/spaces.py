@@ -124,11 +124,17 @@ def check_action(action, space: spaces.Box, *, name: str = "action",
     """``action`` as a float64 array of ``space``'s shape, clipped to its bounds.
 
     Raises:
-        ValueError: naming ``name``: not real numbers, a wrong shape (no broadcasting: a
-            scalar, a transposed or a flattened array is refused), or a NaN (which no bound
+        ValueError: naming ``name``: not real numbers (a ragged sequence included), a wrong
+            shape (no broadcasting: a scalar, a transposed or a flattened array is refused),
+            or a NaN (which no bound
             can clip); ``labels`` name the entries of a 1-D action.
     """
-    raw = np.asarray(action) if not isinstance(action, np.ndarray) else action
+    try:
+        raw = np.asarray(action) if not isinstance(action, np.ndarray) else action
+    except ValueError:                                  # a ragged sequence
+        raise ValueError(f"{name}: expected real numbers of shape {space.shape}, got a "
+                         f"ragged {type(action).__name__} (rows of different lengths)"
+                         ) from None
     if raw.dtype.kind not in "iuf":
         raise ValueError(f"{name}: expected real numbers of shape {space.shape}, got "
                          f"{_what(action, raw)}")
