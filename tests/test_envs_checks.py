@@ -258,6 +258,20 @@ def test_observation_bounds_hold_the_grid_quantities(formation):
     assert np.isfinite(formation.state_space.low).all()
 
 
+@pytest.mark.parametrize("target, key", [("sensor", "sensed"), ("broadcast", "neighbours")])
+def test_a_reading_past_the_bound_is_clamped_into_the_formation_space(target, key):
+    e = envs.FormationEnv(PAPER, overrides=["horizon=0.003", f"attacks[0].target={target}",
+                                            "attacks[0].kind=bias", "attacks[0].amplitude=1e200",
+                                            "attacks[0].start=0.0"])
+    seen = [e.reset(seed=0)[0]]
+    while e.agents:
+        seen.append(e.step({})[0])
+    assert len(seen) == 2 and all(                     # the core stops it at the first step
+        e.observation_space(a).contains(obs[a]) for obs in seen for a in e.possible_agents)
+    assert any((obs[a][key] == sp.STATE_BOUND).any() for obs in seen for a in obs
+               if key in obs[a])
+
+
 def test_a_diverged_observation_is_clamped_into_the_space():
     e = envs.AttackerEnv(PAPER, overrides=SHORT)
     obs = e.game._obs(np.full((1, 9, 2), np.inf), np.full((1, 9, 2), np.nan),

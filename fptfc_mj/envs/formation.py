@@ -210,6 +210,8 @@ class FormationEnv(ParallelEnv):
                                                           o["received"][1][0])
         leader, offset = o["leader"][0], o["offset"][0]
         rho = np.array([float(o["rho"][0]), float(o["rho_dot"][0])])
+        # a reading past the spaces' bound (a sensor or broadcast attack that large): clamped
+        past = not all((np.abs(x) <= sp.STATE_BOUND).all() for x in (w, s0, s1, r0, r1))
         obs = {}
         for agent, h in zip(self.possible_agents, self.hoods):
             m, nb = h.index, h.neighbours
@@ -218,5 +220,5 @@ class FormationEnv(ParallelEnv):
             if nb.size:
                 entry["neighbours"] = np.stack([r0[nb], r1[nb]], axis=1)
                 entry["neighbour_offset"] = offset[nb].copy()
-            obs[agent] = entry
+            obs[agent] = sp.clamp(entry, self._obs_spaces[agent]) if past else entry
         self._obs = obs

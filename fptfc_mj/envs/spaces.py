@@ -15,7 +15,8 @@ Bounds (all finite):
 - every state, estimate and error: +-:data:`STATE_BOUND`, the largest magnitude the
   core lets a step have: it stops a variant as diverged once the sum of the squares of its
   states, estimates and inputs overflows a float. After a divergence the last observation
-  is clamped into the space (NaN as 0).
+  is clamped into the space (NaN as 0), and so is a follower's observation prepared from a
+  sensed position or a broadcast past the bound (a sensor or broadcast attack that large).
 """
 
 from __future__ import annotations
@@ -113,8 +114,9 @@ def _widen(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def clamp(obs: dict, space: spaces.Dict) -> dict:
-    """``obs`` inside ``space`` (a diverged step's last observation): NaN as 0, the rest
-    clipped to each Box's bounds."""
+    """``obs`` inside ``space`` (a diverged step's last observation, or a follower's built
+    from a reading past :data:`STATE_BOUND`): NaN as 0, the rest clipped to each Box's
+    bounds."""
     return {k: np.clip(np.nan_to_num(v, nan=0.0), space[k].low, space[k].high)
             for k, v in obs.items()}
 
