@@ -5,6 +5,7 @@ and the same seed gives the same observations bit for bit on every environment."
 
 from __future__ import annotations
 
+import gymnasium
 import numpy as np
 import pytest
 
@@ -58,6 +59,19 @@ def test_an_env_refuses_one_override_string_as_load_scenario_does(make):
         assert "pass ['horizon=0.02']" in _one_line(err)
     with pytest.raises(TypeError, match=r"^overrides must be a list"):
         make(fptfc_mj.load_scenario(PAPER, SHORT), overrides=None)
+
+
+@pytest.mark.parametrize("make", [envs.AttackerEnv, lambda s, **kw: envs.AttackerVectorEnv(
+    s, num_envs=2, **kw), lambda s, **kw: gymnasium.make(envs.ATTACKER_ID, scenario=s, **kw)])
+def test_an_attacker_env_refuses_a_bad_plant_when_made_not_at_its_first_reset(make):
+    # the core is built at the first reset: a plant that cannot be passed the constructor
+    for plant, err, what in (("nope", fptfc_mj.ScenarioError, "unknown plant 'nope'"),
+                             ("omni3", fptfc_mj.ScenarioError, "'omni3' is a robot model"),
+                             (3, TypeError, "plant must be a plant's name, got int")):
+        with pytest.raises(err, match=what):
+            make(PAPER, overrides=SHORT, plant=plant)
+    with pytest.raises(ValueError, match=r"^threads must be between 1 and 1024, got 2000$"):
+        envs.AttackerVectorEnv(PAPER, num_envs=2, overrides=SHORT, threads=2000)
 
 
 def test_run_scenario_applies_overrides_to_a_scenario_too(tmp_path):

@@ -33,6 +33,7 @@ class AttackerGame:
         self.scenario = sp.load(scenario, overrides)
         self.batch = sp.positive_int(batch, "num_envs")
         self.threads = sp.positive_int(threads, "threads")
+        core.check(self.scenario, plant=plant, threads=self.threads)   # not at the first reset
         self.plant = plant
         self.normalize = sp.flag(normalize_actions, "normalize_actions")
         self.channels = sp.attack_channels(self.scenario)

@@ -20,6 +20,16 @@ def simulation(variants: list[Scenario], *, plant: str = "mujoco", threads: int 
     return Simulation(list(variants), plant=plant, threads=threads)
 
 
+def check(sc: Scenario, *, plant: str, threads: int) -> None:
+    """What :func:`simulation` passes on for ``sc``, checked now, as the Simulation checks
+    it (an environment builds its core at the first reset): ``plant`` a name that runs
+    ``sc``, ``threads`` within the Simulation's bounds."""
+    from fptfc_mj.sim import arguments, plants
+
+    arguments.integer(threads, "threads", low=1, high=arguments.THREADS_MAX)
+    plants.factory(sc, arguments.plant(plant))
+
+
 def diverged(sim) -> np.ndarray:
     """(B,) bool: the variants that stopped before the horizon (diverged or interrupted)."""
     return ~np.asarray(sim.alive, bool)

@@ -39,6 +39,13 @@ def flag(value, name: str) -> bool:
     return bool(value)
 
 
+def plant(value) -> str:
+    """A ``plant=``: a plant's name (which names exist: :func:`fptfc_mj.sim.plants.factory`)."""
+    if not isinstance(value, str):
+        raise TypeError(f"plant must be a plant's name, got {type(value).__name__}")
+    return value
+
+
 def callback(value, name: str):
     """``value`` if it is None or callable (a ``progress`` or ``stop_flag``)."""
     if value is not None and not callable(value):

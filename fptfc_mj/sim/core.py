@@ -174,8 +174,7 @@ class Simulation:
         variants = arguments.scenarios(scenarios, batch)
         threads = arguments.integer(threads, "threads", low=1, high=arguments.THREADS_MAX)
         fused = arguments.flag(fused, "fused")
-        if not isinstance(plant, str):
-            raise TypeError(f"plant must be a plant's name, got {type(plant).__name__}")
+        plant = arguments.plant(plant)
         if not variants:
             raise ValueError("no scenario to simulate")
         key = scene_key(variants[0])
