@@ -137,6 +137,20 @@ def test_a_ragged_action_is_refused_naming_it(env, formation):
     assert (env.simulation.k, formation.sim.k, vec.game.sim.k) == (*k, 0)   # none stepped
 
 
+def test_a_vector_variant_that_diverges_says_why_in_info_as_the_single_env():
+    over = SHORT + ["attacks[0].bound=1e300"]
+    acts = np.array([[1e300] * C, [0.0] * C])
+    vec = envs.AttackerVectorEnv(PAPER, num_envs=2, overrides=over)
+    vec.reset(seed=0)
+    _, _, terminated, _, info = vec.step(acts)
+    single = envs.AttackerEnv(PAPER, overrides=over)
+    single.reset(seed=0)
+    *_, info0 = single.step(acts[0])
+    assert terminated.tolist() == [True, False] and info0["error"].startswith("diverged at")
+    assert info["error"].tolist() == [info0["error"], None]
+    assert vec.step(np.zeros((2, C)))[4]["error"].tolist() == [info0["error"], None]  # held
+
+
 @pytest.mark.parametrize("n", [0, -1, 2.0, True, "2"])
 def test_make_vec_num_envs_must_be_a_positive_integer(n):
     with pytest.raises(ValueError, match=rf"^num_envs: must be a positive integer, got "

@@ -5,7 +5,9 @@ stages seeded ``seed + b``; the vector env equals B single envs fed the same act
 variants share the horizon, so they end together and the next ``step`` resets the batch
 (``AutoresetMode.NEXT_STEP``: that step returns the first observations, reward 0). A variant
 that diverges earlier is ``terminated`` once, then held (reward 0, its last observation,
-neither flag) until the batch ends: the batched core resets all variants together.
+neither flag) until the batch ends: the batched core resets all variants together. A step's
+info holds ``omega`` (B, R, 2) and ``error`` (B,), each variant's as the single env's info
+(what diverged, or None).
 """
 
 from __future__ import annotations
@@ -114,4 +116,6 @@ class AttackerVectorEnv(VectorEnv):
         self._ended = self._ended | diverged
         self._last = obs
         self._reset_next = bool(end) or bool(self._ended.all())
-        return obs, reward, terminated, truncated, info
+        error = np.empty(B, object)
+        error[:] = self.game.sim.errors
+        return obs, reward, terminated, truncated, {**info, "error": error}
