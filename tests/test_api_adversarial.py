@@ -222,6 +222,17 @@ def test_to_dm_env_names_what_is_not_an_env():
     with pytest.raises(TypeError, match=r"^env: expected a Gymnasium Env or a PettingZoo "
                                         r"ParallelEnv, got int$"):
         envs.to_dm_env(5)
+    # both passed the duck test and failed at their first reset or step with numpy's or
+    # the adapter's own error
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    for env, what in ((envs.AttackerVectorEnv(PAPER, num_envs=2, overrides=SHORT),
+                       r"a Gymnasium vector env \(wrap its single env\)"),
+                      (parallel_to_aec(envs.FormationEnv(PAPER, overrides=SHORT)),
+                       r"a PettingZoo AEC env \(wrap its parallel env\)")):
+        with pytest.raises(TypeError, match=rf"^env: expected a Gymnasium Env or a PettingZoo "
+                                            rf"ParallelEnv, got {what}$"):
+            envs.to_dm_env(env)
 
 
 @pytest.mark.parametrize("seed", [np.int64(3), np.uint32(3), np.int8(3)])

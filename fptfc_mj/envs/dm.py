@@ -31,13 +31,19 @@ def spec_of(space: spaces.Space, name: str = ""):
 
 def to_dm_env(env) -> dm_env.Environment:
     """``env`` as a ``dm_env.Environment``: Gymnasium envs and PettingZoo parallel envs
-    (TypeError naming ``env`` for anything else)."""
-    if hasattr(env, "possible_agents"):
+    (TypeError naming ``env`` for anything else, a vector env or an AEC env included)."""
+    from gymnasium.vector import VectorEnv
+    from pettingzoo import AECEnv
+
+    other = ("a Gymnasium vector env (wrap its single env)" if isinstance(env, VectorEnv)
+             else "a PettingZoo AEC env (wrap its parallel env)" if isinstance(env, AECEnv)
+             else None)
+    if other is None and hasattr(env, "possible_agents"):
         return _ParallelAdapter(env)
-    if not all(hasattr(env, a) for a in ("observation_space", "action_space", "reset",
-                                         "step")):
+    if other is not None or not all(hasattr(env, a) for a in (
+            "observation_space", "action_space", "reset", "step")):
         raise TypeError(f"env: expected a Gymnasium Env or a PettingZoo ParallelEnv, got "
-                        f"{type(env).__name__}")
+                        f"{other or type(env).__name__}")
     return _GymAdapter(env)
 
 
