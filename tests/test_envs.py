@@ -238,6 +238,28 @@ def test_scenario_action_reproduces_the_scenarios_own_attack():
                  {k: v for k, v in ref.items() if k != "attack_active"})
 
 
+def test_scenario_action_makes_the_waveform_once_and_hands_out_copies(monkeypatch):
+    # it made the whole horizon's (K, C) waveform at every call: more than a step costs
+    from fptfc_mj import attacks
+
+    made = []
+    signal = attacks.total_signal
+    monkeypatch.setattr(attacks, "total_signal", lambda *a: made.append(1) or signal(*a))
+    env = attacker()
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(env.scenario_action())
+    before, mine = env.scenario_action(), env.scenario_action()
+    mine[:] = 99.0                                    # the caller's own array
+    np.testing.assert_array_equal(env.scenario_action(), before)
+    assert len(made) == 1
+    noisy = attacker(SHORT + ["attacks[0].kind=noise"])
+    noisy.reset(seed=0)
+    with pytest.raises(ValueError, match=r"^scenario_action: attack kind 'noise' has no "
+                                         r"deterministic waveform to play back$"):
+        noisy.scenario_action()
+
+
 def test_formation_agents_see_the_broadcasts_as_delivered():
     # follower 4 hears followers 3 and 5 (row 2 of the adjacency); follower 3's broadcast
     # position is corrupted by +0.1 m on both axes

@@ -56,6 +56,7 @@ class AttackerGame:
                           + signals.formation_offsets(sc, t[:1])[:, self.fi, 0])
         self.windows = np.stack([self.channels.active(float(x)) for x in t])    # (K, C)
         self._seeds: tuple | None = None
+        self._played = None
         self.sim = None
         self._frames = None
 
@@ -68,9 +69,16 @@ class AttackerGame:
 
     def scenario_actions(self) -> np.ndarray:
         """(K, C) the scenario's own deterministic actuator attacks (sinusoid, bias, ramp)
-        as channel actions, m/s^2: played back, they reproduce the scenario's run."""
-        omega = attack_lib.total_signal(self.scenario.attacks, self.t, self.R)
-        return omega[:, self.channels.robot, self.channels.axis]
+        as channel actions, m/s^2: played back, they reproduce the scenario's run (made
+        once: a step's look-up, not the whole horizon's waveform per step); ValueError
+        naming ``scenario_action`` for a random kind."""
+        if self._played is None:
+            try:
+                omega = attack_lib.total_signal(self.scenario.attacks, self.t, self.R)
+            except ValueError as e:
+                raise ValueError(f"scenario_action: {e} to play back") from None
+            self._played = omega[:, self.channels.robot, self.channels.axis]
+        return self._played
 
     def reset(self, seeds: list[int]) -> dict:
         """Every variant at t = 0, variant b with random stages seeded ``seeds[b]``."""
@@ -234,7 +242,7 @@ class AttackerEnv(gymnasium.Env):
             raise RuntimeError(f"scenario_action after the episode ended ({self._ended}): "
                                "call reset()")
         a = self.game.scenario_actions()[min(self.game.k("scenario_action"),
-                                                self.game.K - 1)]
+                                                self.game.K - 1)].copy()
         return a / np.where(self.channels.bound > 0, self.channels.bound, 1.0) \
             if self.game.normalize else a
 
