@@ -223,6 +223,20 @@ def test_bound_key_sets_the_action_space():
     np.testing.assert_array_equal(env.action_space.high, np.full(4, 0.2))
 
 
+def test_a_ramps_bound_is_its_peak_and_its_playback_reproduces_the_run():
+    # a ramp's amplitude is its rate (m/s^3): taken as the bound (m/s^2), the playback was
+    # clipped to 0.5 from t = 1 s on and the robots ran 3 cm from the scenario's run
+    over = ["horizon=1.2", "attacks[0].kind=ramp", "attacks[0].start=0.0"]
+    env = attacker(over)
+    np.testing.assert_allclose(env.action_space.high, np.full(4, 0.5 * 1.2))   # stop: 10 s
+    env.reset()
+    while not env.step(env.scenario_action())[3]:
+        pass
+    ref = Simulation(scenario_mod.load(PAPER, over)).run().arrays
+    _assert_same({k: v for k, v in env.simulation.arrays().items() if k != "attack_active"},
+                 {k: v for k, v in ref.items() if k != "attack_active"})
+
+
 def test_scenario_action_reproduces_the_scenarios_own_attack():
     env = attacker()
     env.reset()

@@ -244,7 +244,7 @@ class AttackChannels:
             ``formation_error``).
         axis: (C,) 0 for x, 1 for y.
         bound: (C,) the largest |omega| on the channel, m/s^2 (the sum of the bounds of the
-            attacks naming it).
+            attacks naming it; an attack without ``bound``: its |amplitude|, a ramp's peak).
         windows: per channel, the [start, stop) windows, s, in which the agent's omega is
             applied; outside them the channel carries no attack.
         labels: per channel, "<robot name> <axis>" (e.g. ``follower_4 x``).
@@ -268,8 +268,7 @@ def attack_channels(sc: Scenario) -> AttackChannels:
     for i, a in enumerate(sc.attacks):
         if a.target != "actuator":
             continue
-        bound = a.bound if a.bound is not None else (
-            abs(a.amplitude) if a.amplitude is not None else None)
+        bound = a.bound if a.bound is not None else _peak(a, sc.horizon)
         if bound is None:
             raise ScenarioError(f"attacks[{i}].bound", "required for an attack agent (the "
                                 f"{a.kind!r} attack has no amplitude to take it from)")
@@ -288,6 +287,17 @@ def attack_channels(sc: Scenario) -> AttackChannels:
         bound=np.array([sum(b for b, _ in found[k]) for k in keys], float),
         windows=tuple(tuple(w for _, w in found[k]) for k in keys),
         labels=tuple(f"{robot_name(sc, r)} {AXES[ax]}" for r, ax in keys))
+
+
+def _peak(a, horizon: float) -> float | None:
+    """The largest |omega| of attack entry ``a`` over the run, m/s^2, from its amplitude (its
+    default bound): a ramp's amplitude is its rate, so its peak is that times the window's
+    length within the horizon; None without an amplitude."""
+    if a.amplitude is None:
+        return None
+    if a.kind == "ramp":
+        return abs(a.amplitude) * max(0.0, min(a.stop, horizon) - a.start)
+    return abs(a.amplitude)
 
 
 def attacker_spaces(sc: Scenario, channels: AttackChannels):

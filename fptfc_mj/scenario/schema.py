@@ -425,7 +425,8 @@ class Attack:
     bound: float | None = spec(
         None, doc="actuator attacks in environments (fptfc_mj.envs.AttackerEnv): the largest "
         "|omega| an agent may inject on these robots and axes within the window, the paper's "
-        "bounded-attack assumption; null: |amplitude|", unit="target's unit", ge=0.0)
+        "bounded-attack assumption; null: |amplitude| (a ramp's peak: |amplitude| times the "
+        "window's length within the horizon)", unit="target's unit", ge=0.0)
 
 
 @dataclass(frozen=True, kw_only=True)
