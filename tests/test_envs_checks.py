@@ -397,6 +397,39 @@ def test_human_mode_opens_the_viewer_window(xvfb, tmp_path):  # noqa: F811
     assert c["attacked"] > 2 * 20, c
 
 
+HUMAN_AGAIN = """
+import numpy as np
+import fptfc_mj.envs as envs
+def human():
+    e = envs.AttackerEnv("scenarios/paper.yaml", overrides=["horizon=0.01"], render_mode="human")
+    e.reset(seed=0)
+    e.step(np.zeros(4))
+    return e
+first = human()
+second = human()                       # made while the first window is open
+first.step(np.zeros(4))
+assert first._window.viewer.is_running() and second._window.viewer.is_running()
+first.close()
+second.close()
+human().close()                        # made after both closed
+print("three windows")
+"""
+
+
+def test_human_mode_opens_a_window_after_another_one(xvfb):  # noqa: F811
+    # each constructor's display check terminated GLFW under the viewer: the next window's
+    # launch aborted the process (glfwGetVideoMode: Assertion `monitor != NULL' failed)
+    import os
+    import subprocess
+    import sys
+
+    from tests.test_viewer import ROOT
+
+    out = subprocess.run([sys.executable, "-c", HUMAN_AGAIN], cwd=ROOT, timeout=240,
+                         env={**os.environ, "DISPLAY": xvfb}, capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout == "three windows\n", out.stderr
+
+
 def test_human_mode_without_a_display_is_refused(monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)

@@ -46,7 +46,9 @@ def display_problem() -> str | None:
     if not opened:
         why = "; ".join(_glfw_text(w.message) for w in said) or "GLFW failed"
         return f"no display: cannot open display {os.environ.get('DISPLAY')!r} ({why})"
-    glfw.terminate()
+    # left initialised (mujoco.viewer's own glfw.init is then a no-op): terminating it under
+    # a viewer this process has opened, open or closed, aborted the next window's launch
+    # (glfwGetVideoMode on a library no longer initialised)
     return None
 
 
