@@ -179,6 +179,10 @@ def test_formation_actions_are_checked(formation):
     with pytest.raises(ValueError, match=r"^actions: expected a mapping"):
         formation.step([np.zeros(2)])
     assert formation.sim.k == k
+    for space in (formation.observation_space, formation.action_space):
+        with pytest.raises(ValueError, match=r"^agent: no agent 'follower_1'; agents are "
+                           r"follower_3, "):        # a KeyError, and any name's action space
+            space("follower_1")
 
 
 # ----------------------------------------------------------------------------- normalised

@@ -90,9 +90,11 @@ class FormationEnv(ParallelEnv):
         self._frames = self._window = None
 
     def observation_space(self, agent):
+        self._agent(agent, "agent")                  # ValueError naming the agents
         return self._obs_spaces[agent]
 
     def action_space(self, agent):
+        self._agent(agent, "agent")
         return self._act_space
 
     # ------------------------------------------------------------------ episode
