@@ -128,8 +128,7 @@ def check_action(action, space: spaces.Box, *, name: str = "action",
     Raises:
         ValueError: naming ``name``: not real numbers (a ragged sequence included), a wrong
             shape (no broadcasting: a scalar, a transposed or a flattened array is refused),
-            or a NaN (which no bound
-            can clip); ``labels`` name the entries of a 1-D action.
+            or a NaN (which no bound can clip); ``labels`` name the entries of a 1-D action.
     """
     try:
         raw = np.asarray(action) if not isinstance(action, np.ndarray) else action
