@@ -123,6 +123,34 @@ def test_vector_actions_are_one_row_per_sub_environment():
     vec.step(np.zeros((2, C)))
 
 
+def test_a_ragged_action_is_refused_naming_it(env, formation):
+    vec = envs.AttackerVectorEnv(PAPER, num_envs=2, overrides=SHORT)
+    vec.reset(seed=0)
+    agent, k = formation.agents[0], (env.simulation.k, formation.sim.k)
+    for step, bad, name in ((env.step, [0.1, [0.2], 0.3, 0.4], "action"),
+                            (vec.step, [[0.1] * C, [0.1] * (C - 1)], "actions"),
+                            (lambda a: formation.step({agent: a}), [0.1, [0.2]],
+                             rf"actions\['{agent}'\]")):
+        with pytest.raises(ValueError, match=rf"^{name}: expected real numbers of shape "
+                           r"\(\d.*\), got a ragged list \(rows of different lengths\)$"):
+            step(bad)
+    assert (env.simulation.k, formation.sim.k, vec.game.sim.k) == (*k, 0)   # none stepped
+
+
+def test_a_vector_variant_that_diverges_says_why_in_info_as_the_single_env():
+    over = SHORT + ["attacks[0].bound=1e300"]
+    acts = np.array([[1e300] * C, [0.0] * C])
+    vec = envs.AttackerVectorEnv(PAPER, num_envs=2, overrides=over)
+    vec.reset(seed=0)
+    _, _, terminated, _, info = vec.step(acts)
+    single = envs.AttackerEnv(PAPER, overrides=over)
+    single.reset(seed=0)
+    *_, info0 = single.step(acts[0])
+    assert terminated.tolist() == [True, False] and info0["error"].startswith("diverged at")
+    assert info["error"].tolist() == [info0["error"], None]
+    assert vec.step(np.zeros((2, C)))[4]["error"].tolist() == [info0["error"], None]  # held
+
+
 @pytest.mark.parametrize("n", [0, -1, 2.0, True, "2"])
 def test_make_vec_num_envs_must_be_a_positive_integer(n):
     with pytest.raises(ValueError, match=rf"^num_envs: must be a positive integer, got "
@@ -151,6 +179,10 @@ def test_formation_actions_are_checked(formation):
     with pytest.raises(ValueError, match=r"^actions: expected a mapping"):
         formation.step([np.zeros(2)])
     assert formation.sim.k == k
+    for space in (formation.observation_space, formation.action_space):
+        with pytest.raises(ValueError, match=r"^agent: no agent 'follower_1'; agents are "
+                           r"follower_3, "):        # a KeyError, and any name's action space
+            space("follower_1")
 
 
 # ----------------------------------------------------------------------------- normalised
@@ -242,6 +274,20 @@ def test_observation_bounds_hold_the_grid_quantities(formation):
     for agent, ob in formation._obs.items():
         assert formation.observation_space(agent).contains(ob), agent
     assert np.isfinite(formation.state_space.low).all()
+
+
+@pytest.mark.parametrize("target, key", [("sensor", "sensed"), ("broadcast", "neighbours")])
+def test_a_reading_past_the_bound_is_clamped_into_the_formation_space(target, key):
+    e = envs.FormationEnv(PAPER, overrides=["horizon=0.003", f"attacks[0].target={target}",
+                                            "attacks[0].kind=bias", "attacks[0].amplitude=1e200",
+                                            "attacks[0].start=0.0"])
+    seen = [e.reset(seed=0)[0]]
+    while e.agents:
+        seen.append(e.step({})[0])
+    assert len(seen) == 2 and all(                     # the core stops it at the first step
+        e.observation_space(a).contains(obs[a]) for obs in seen for a in e.possible_agents)
+    assert any((obs[a][key] == sp.STATE_BOUND).any() for obs in seen for a in obs
+               if key in obs[a])
 
 
 def test_a_diverged_observation_is_clamped_into_the_space():
@@ -353,6 +399,39 @@ def test_human_mode_opens_the_viewer_window(xvfb, tmp_path):  # noqa: F811
     # the robots in their colours, follower_4 and follower_7 red under the attack
     assert c["std"] > 20.0 and c["follower"] > 5 * 20 and c["leader"] > 2 * 20, c
     assert c["attacked"] > 2 * 20, c
+
+
+HUMAN_AGAIN = """
+import numpy as np
+import fptfc_mj.envs as envs
+def human():
+    e = envs.AttackerEnv("scenarios/paper.yaml", overrides=["horizon=0.01"], render_mode="human")
+    e.reset(seed=0)
+    e.step(np.zeros(4))
+    return e
+first = human()
+second = human()                       # made while the first window is open
+first.step(np.zeros(4))
+assert first._window.viewer.is_running() and second._window.viewer.is_running()
+first.close()
+second.close()
+human().close()                        # made after both closed
+print("three windows")
+"""
+
+
+def test_human_mode_opens_a_window_after_another_one(xvfb):  # noqa: F811
+    # each constructor's display check terminated GLFW under the viewer: the next window's
+    # launch aborted the process (glfwGetVideoMode: Assertion `monitor != NULL' failed)
+    import os
+    import subprocess
+    import sys
+
+    from tests.test_viewer import ROOT
+
+    out = subprocess.run([sys.executable, "-c", HUMAN_AGAIN], cwd=ROOT, timeout=240,
+                         env={**os.environ, "DISPLAY": xvfb}, capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout == "three windows\n", out.stderr
 
 
 def test_human_mode_without_a_display_is_refused(monkeypatch):

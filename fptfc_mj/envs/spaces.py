@@ -15,7 +15,8 @@ Bounds (all finite):
 - every state, estimate and error: +-:data:`STATE_BOUND`, the largest magnitude the
   core lets a step have: it stops a variant as diverged once the sum of the squares of its
   states, estimates and inputs overflows a float. After a divergence the last observation
-  is clamped into the space (NaN as 0).
+  is clamped into the space (NaN as 0), and so is a follower's observation prepared from a
+  sensed position or a broadcast past the bound (a sensor or broadcast attack that large).
 """
 
 from __future__ import annotations
@@ -113,8 +114,9 @@ def _widen(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def clamp(obs: dict, space: spaces.Dict) -> dict:
-    """``obs`` inside ``space`` (a diverged step's last observation): NaN as 0, the rest
-    clipped to each Box's bounds."""
+    """``obs`` inside ``space`` (a diverged step's last observation, or a follower's built
+    from a reading past :data:`STATE_BOUND`): NaN as 0, the rest clipped to each Box's
+    bounds."""
     return {k: np.clip(np.nan_to_num(v, nan=0.0), space[k].low, space[k].high)
             for k, v in obs.items()}
 
@@ -124,11 +126,16 @@ def check_action(action, space: spaces.Box, *, name: str = "action",
     """``action`` as a float64 array of ``space``'s shape, clipped to its bounds.
 
     Raises:
-        ValueError: naming ``name``: not real numbers, a wrong shape (no broadcasting: a
-            scalar, a transposed or a flattened array is refused), or a NaN (which no bound
-            can clip); ``labels`` name the entries of a 1-D action.
+        ValueError: naming ``name``: not real numbers (a ragged sequence included), a wrong
+            shape (no broadcasting: a scalar, a transposed or a flattened array is refused),
+            or a NaN (which no bound can clip); ``labels`` name the entries of a 1-D action.
     """
-    raw = np.asarray(action) if not isinstance(action, np.ndarray) else action
+    try:
+        raw = np.asarray(action) if not isinstance(action, np.ndarray) else action
+    except ValueError:                                  # a ragged sequence
+        raise ValueError(f"{name}: expected real numbers of shape {space.shape}, got a "
+                         f"ragged {type(action).__name__} (rows of different lengths)"
+                         ) from None
     if raw.dtype.kind not in "iuf":
         raise ValueError(f"{name}: expected real numbers of shape {space.shape}, got "
                          f"{_what(action, raw)}")
@@ -236,7 +243,7 @@ class AttackChannels:
             ``formation_error``).
         axis: (C,) 0 for x, 1 for y.
         bound: (C,) the largest |omega| on the channel, m/s^2 (the sum of the bounds of the
-            attacks naming it).
+            attacks naming it; an attack without ``bound``: its |amplitude|, a ramp's peak).
         windows: per channel, the [start, stop) windows, s, in which the agent's omega is
             applied; outside them the channel carries no attack.
         labels: per channel, "<robot name> <axis>" (e.g. ``follower_4 x``).
@@ -260,8 +267,7 @@ def attack_channels(sc: Scenario) -> AttackChannels:
     for i, a in enumerate(sc.attacks):
         if a.target != "actuator":
             continue
-        bound = a.bound if a.bound is not None else (
-            abs(a.amplitude) if a.amplitude is not None else None)
+        bound = a.bound if a.bound is not None else _peak(a, sc.horizon)
         if bound is None:
             raise ScenarioError(f"attacks[{i}].bound", "required for an attack agent (the "
                                 f"{a.kind!r} attack has no amplitude to take it from)")
@@ -280,6 +286,17 @@ def attack_channels(sc: Scenario) -> AttackChannels:
         bound=np.array([sum(b for b, _ in found[k]) for k in keys], float),
         windows=tuple(tuple(w for _, w in found[k]) for k in keys),
         labels=tuple(f"{robot_name(sc, r)} {AXES[ax]}" for r, ax in keys))
+
+
+def _peak(a, horizon: float) -> float | None:
+    """The largest |omega| of attack entry ``a`` over the run, m/s^2, from its amplitude (its
+    default bound): a ramp's amplitude is its rate, so its peak is that times the window's
+    length within the horizon; None without an amplitude."""
+    if a.amplitude is None:
+        return None
+    if a.kind == "ramp":
+        return abs(a.amplitude) * max(0.0, min(a.stop, horizon) - a.start)
+    return abs(a.amplitude)
 
 
 def attacker_spaces(sc: Scenario, channels: AttackChannels):
