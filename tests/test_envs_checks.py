@@ -410,19 +410,25 @@ def human():
     e.step(np.zeros(4))
     return e
 first = human()
-second = human()                       # made while the first window is open
+try:                                   # two windows at once crashed in GLFW (4 of 5 tries)
+    human()
+    raise SystemExit("a second window opened")
+except ValueError as e:
+    assert str(e).startswith("render_mode: 'human' opens the viewer, but another "
+                             "environment's window is open in this process"), e
 first.step(np.zeros(4))
-assert first._window.viewer.is_running() and second._window.viewer.is_running()
 first.close()
+second = human()                       # made after the first closed
 second.close()
-human().close()                        # made after both closed
+human().close()
 print("three windows")
 """
 
 
 def test_human_mode_opens_a_window_after_another_one(xvfb):  # noqa: F811
     # each constructor's display check terminated GLFW under the viewer: the next window's
-    # launch aborted the process (glfwGetVideoMode: Assertion `monitor != NULL' failed)
+    # launch aborted the process (glfwGetVideoMode: Assertion `monitor != NULL' failed); a
+    # second window while one is open is refused (two at once segfaulted in GLFW)
     import os
     import subprocess
     import sys
@@ -440,3 +446,25 @@ def test_human_mode_without_a_display_is_refused(monkeypatch):
     with pytest.raises(ValueError, match=r"^render_mode: 'human' opens the viewer, but no "
                        r"display: DISPLAY is not set"):
         envs.AttackerEnv(PAPER, overrides=SHORT, render_mode="human")
+
+
+@pytest.mark.parametrize("plant", ["slide", "ode"])
+def test_frames_of_a_wheeled_scenario_on_the_slide_robots_are_refused_when_made(plant):
+    """paper_omni3 films its chase camera, which the slide robots (and the ODE plant's
+    scene) lack: render() raised "no camera 'leader_1/chase'" after the episode had begun;
+    without a render mode the env is made as before."""
+    from fptfc_mj.errors import ScenarioError
+
+    overrides = ["realism.collisions=null"] if plant == "ode" else []
+    said = (f"--plant: {plant!r} draws the slide robots, which carry no chase camera "
+            "(video.camera: chase is the wheeled robots'); add --set video.camera=follow, or "
+            "give --plant mujoco for the scenario's own robots")
+    for env in (envs.AttackerEnv, lambda *a, **kw: envs.AttackerVectorEnv(*a, num_envs=2,
+                                                                          **kw),
+                envs.FormationEnv):
+        with pytest.raises(ScenarioError) as err:
+            env("paper_omni3", overrides=overrides, plant=plant, render_mode="rgb_array")
+        assert str(err.value) == said
+        env("paper_omni3", overrides=overrides, plant=plant).close()
+        env("paper_omni3", overrides=[*overrides, "video.camera=follow"], plant=plant,
+            render_mode="rgb_array").close()

@@ -73,3 +73,20 @@ def test_a_wheeled_plant_that_is_not_the_scenarios_robot_is_refused(tmp_path, ca
         f"{theirs!r} (robots.model); set robots.model={plant}, or give --plant mujoco for "
         "the scenario's own robots\n")
     assert not out.exists()
+
+
+def test_a_video_of_a_wheeled_scenario_on_the_slide_robots_is_refused_before_any_work(
+        tmp_path, capsys):
+    """paper_omni3 films its chase camera, which the slide robots lack: the run simulated,
+    then wrote no MP4 (exit 6); without the video, or with another camera, it runs."""
+    out = tmp_path / "run"
+    assert cli.main(["run", "paper_omni3", "--horizon", "0.05", "--plant", "slide", "--out",
+                     str(out)]) == 2
+    assert capsys.readouterr().err == (
+        "fptfc-mj: error: --plant: 'slide' draws the slide robots, which carry no chase "
+        "camera (video.camera: chase is the wheeled robots'); add --set video.camera=follow, "
+        "or give --plant mujoco for the scenario's own robots\n")
+    assert not out.exists()
+    assert cli.main(["run", "paper_omni3", "--horizon", "0.05", "--plant", "slide",
+                     "--no-video", "--no-figures", "--no-report", "--quiet", "--out",
+                     str(out)]) == 0

@@ -53,9 +53,13 @@ def main(args) -> int:
 
     stop = common.StopFlag(until_polled=True).install()
     sc, overrides = common.load_scenario(args)
+    from fptfc_mj.errors import ScenarioError
     from fptfc_mj.sim import plants
 
     plants.factory(sc, args.plant)          # an unknown plant is bad input, before any work
+    conflict = None if args.no_video else plants.camera_conflict(sc, args.plant)
+    if conflict is not None:
+        raise ScenarioError(*conflict)
     runner.check_horizon(sc)
     expectations = common.expectations(args, sc)
     formats, dpi = common.figure_options(args)

@@ -182,6 +182,7 @@ class AttackerEnv(gymnasium.Env):
         self.render_mode = sp_render.check_mode(render_mode)
         self.game = AttackerGame(scenario, overrides=overrides, plant=plant,
                                  normalize_actions=normalize_actions)
+        sp_render.check_camera(self.game.scenario, plant, self.render_mode)
         self.metadata = {**type(self).metadata, "render_fps": sp_render.fps(self.game.scenario)}
         self.observation_space = self.game.observation_space
         self.action_space = self.game.action_space

@@ -53,6 +53,7 @@ class FormationEnv(ParallelEnv):
                  render_mode: str | None = None):
         self.render_mode = sp_render.check_mode(render_mode)
         self.scenario = sc = sp.load(scenario, overrides)
+        sp_render.check_camera(sc, plant, self.render_mode)
         self.metadata = {**type(self).metadata, "render_fps": sp_render.fps(sc)}
         self.normalize = sp.flag(normalize_actions, "normalize_actions")
         self.possible_agents = sp.follower_names(sc)

@@ -30,12 +30,23 @@ def check_mode(render_mode: str | None) -> str | None:
         raise ValueError(f"render_mode: expected one of {', '.join(RENDER_MODES)} or None, got "
                          f"{render_mode!r}")
     if render_mode == "human":
-        from fptfc_mj.envs.window import display_problem
+        from fptfc_mj.envs.window import display_problem, window_open
 
-        problem = display_problem()
+        problem = display_problem() or window_open()
         if problem is not None:
             raise ValueError(f"render_mode: 'human' opens the viewer, but {problem}")
     return render_mode
+
+
+def check_camera(sc, plant: str, render_mode: str | None) -> None:
+    """ScenarioError where frames of ``sc`` on ``plant`` cannot take the scenario's camera
+    (:func:`fptfc_mj.sim.plants.camera_conflict`), when there is a ``render_mode``."""
+    from fptfc_mj.errors import ScenarioError
+    from fptfc_mj.sim import plants
+
+    conflict = None if render_mode is None else plants.camera_conflict(sc, plant)
+    if conflict is not None:
+        raise ScenarioError(*conflict)
 
 
 def fps(sc) -> float:

@@ -37,6 +37,7 @@ class AttackerVectorEnv(VectorEnv):
         self.render_mode = sp_render.check_mode(render_mode)
         self.game = AttackerGame(scenario, batch=num_envs, overrides=overrides, plant=plant,
                                  threads=threads, normalize_actions=normalize_actions)
+        sp_render.check_camera(self.game.scenario, plant, self.render_mode)
         self.metadata = {**type(self).metadata, "render_fps": sp_render.fps(self.game.scenario)}
         self.num_envs = self.game.batch
         num_envs = self.num_envs

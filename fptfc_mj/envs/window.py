@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import threading
 import warnings
+import weakref
 from collections.abc import Mapping
 
 import mujoco
@@ -49,6 +50,23 @@ def display_problem() -> str | None:
     # left initialised (mujoco.viewer's own glfw.init is then a no-op): terminating it under
     # a viewer this process has opened, open or closed, aborted the next window's launch
     # (glfwGetVideoMode on a library no longer initialised)
+    return None
+
+
+_WINDOWS: weakref.WeakSet = weakref.WeakSet()
+"""The windows this process has opened (:meth:`Window.show`)."""
+
+
+def window_open() -> str | None:
+    """Why no second window can open in this process now (one line), or None: MuJoCo's
+    passive viewer draws one window at a time here (two at once crashed the interpreter in
+    4 of 5 tries, a segfault in GLFW)."""
+    for w in list(_WINDOWS):
+        if w.viewer is not None and (w.viewer.is_running()
+                                     or (w.thread is not None and w.thread.is_alive())):
+            return ("another environment's window is open in this process (the viewer draws "
+                    "one at a time); close that environment first, or render this one with "
+                    "render_mode='rgb_array'")
     return None
 
 
@@ -141,6 +159,9 @@ class Window:
                 self.data.qpos[:] = self.model.key_qpos[0]
             self.overlay = Overlay(self.model, self.sim.scene.names, self.sim.scene.roles,
                                    trail=self.sc.video.trail)
+            busy = window_open()
+            if busy is not None:
+                raise RuntimeError(f"render_mode='human': {busy}")
             before = set(threading.enumerate())
             self.viewer = mujoco.viewer.launch_passive(self.model, self.data,
                                                        show_left_ui=False,
@@ -148,6 +169,7 @@ class Window:
             # the viewer's render thread (a daemon): close() waits for it, so the window is
             # gone before the model it draws, or the interpreter, is
             self.thread = next((t for t in threading.enumerate() if t not in before), None)
+            _WINDOWS.add(self)
             with self.viewer.lock():
                 overhead(self.viewer.cam, scenario_points(self.sc))
         if not self.viewer.is_running():

@@ -22,6 +22,23 @@ MUJOCO = "mujoco"
 WHEELED = ("omni3", "diffdrive")
 
 
+#: the plants that build the slide robots' scene whatever ``robots.model`` says
+SLIDE_SCENES = ("slide", "ode")
+
+
+def camera_conflict(sc, plant: str) -> tuple[str, str] | None:
+    """(key, message) where a video or frame of ``sc`` on ``plant`` cannot take the
+    scenario's camera, else None: the slide and ODE plants draw the slide robots, which carry
+    no chase camera (``video.camera: chase`` of a wheeled scenario)."""
+    model = getattr(sc.robots, "model", "slide")
+    if resolve(sc, plant) in SLIDE_SCENES and model in WHEELED and sc.video.camera == "chase":
+        return "--plant", (f"{plant!r} draws the slide robots, which carry no chase camera "
+                           "(video.camera: chase is the wheeled robots'); add --set "
+                           "video.camera=follow, or give --plant mujoco for the scenario's "
+                           "own robots")
+    return None
+
+
 def resolve(sc, plant: str) -> str:
     """The registered plant a run of ``sc`` on ``plant`` uses: ``mujoco`` names the
     scenario's robot model (``robots.model``, "slide" by default)."""
