@@ -118,6 +118,19 @@ def test_view_of_a_run_with_a_foreign_model(replay_folder, tmp_path):
             "'leader_1' (not this run's model)")
 
 
+def test_view_of_a_run_whose_model_was_edited(replay_folder, tmp_path):
+    """A model.xml that still holds the logged robots but not as the run wrote them (its
+    chassis five times wider) is refused as trajectory.npz is: by the manifest's digest."""
+    bad = tmp_path / "run"
+    shutil.copytree(replay_folder, bad)
+    xml = (bad / "model.xml").read_text()
+    chassis = 'size="0.10000000000000001 0.040000000000000001"'
+    assert chassis in xml
+    (bad / "model.xml").write_text(xml.replace(chassis, 'size="0.5 0.04"'))
+    refused(view(None, bad), f"{bad}/model.xml: is not the file its run wrote: its SHA-256 "
+            "differs from the one manifest.json records (changed after the run)")
+
+
 def test_screenshot_never_overwrites(replay_folder, tmp_path):
     shot = tmp_path / "mine.png"
     shot.write_bytes(b"not ours")

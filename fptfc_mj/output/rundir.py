@@ -150,12 +150,12 @@ def read(folder: Path | str) -> RunFolder:
                   "wrote")
     manifest = read_json(folder / "manifest.json", f"{folder}/manifest.json")
     sc = scenario_of(manifest, f"{folder}/manifest.json")
-    _check_hash(folder, "trajectory.npz", manifest)
+    check_hash(folder, "trajectory.npz", manifest)
     arrays = read_npz(folder / "trajectory.npz", sc, f"{folder}/trajectory.npz")
     return RunFolder(folder, arrays, sc, manifest)
 
 
-def _check_hash(folder: Path, name: str, manifest: dict) -> None:
+def check_hash(folder: Path, name: str, manifest: dict) -> None:
     """``name`` must be the file the run wrote: the SHA-256 digest its manifest's
     ``files_sha256`` records (a manifest without one, an older run's, is taken as it is)."""
     from fptfc_mj.output.manifest import sha256

@@ -49,6 +49,7 @@ class ReplaySource:
         self.scenario = run.scenario
         self._arrays = run.arrays
         self.xml = _model_xml(Path(folder) / "model.xml", self._arrays["names"])
+        rundir.check_hash(Path(folder), "model.xml", run.manifest)  # as the run wrote it
         t = np.asarray(self._arrays["t"], float)
         self.dt = float(t[1] - t[0]) if t.size > 1 else 1.0
         self.K = int(t.size)
