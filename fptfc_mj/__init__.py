@@ -22,7 +22,9 @@ import os
 
 if not os.environ.get("MUJOCO_GL", "").strip():   # unset or empty: no backend chosen
     os.environ["MUJOCO_GL"] = "egl"
-os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+# as MuJoCo reads MUJOCO_GL (case and spaces aside): its EGL backend refuses any other
+# PYOPENGL_PLATFORM than "egl"
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"].lower().strip())
 
 __version__ = "0.2.0"
 

@@ -227,6 +227,21 @@ def test_an_empty_mujoco_gl_chooses_egl(tmp_path):
     assert done.stdout.split() == ["egl", "egl"], done.stderr
 
 
+def test_a_mujoco_gl_in_capitals_or_spaces_keeps_its_backend(tmp_path):
+    """MuJoCo takes " EGL " as egl; the PYOPENGL_PLATFORM the package sets beside it is
+    read the same way, or MuJoCo's EGL backend refuses to load (the MP4 failed, exit 6)."""
+    def backend(value: str) -> list[str]:
+        env = dict(os.environ, MUJOCO_GL=value)
+        env.pop("PYOPENGL_PLATFORM", None)
+        done = subprocess.run([sys.executable, "-c", "import os, fptfc_mj; from mujoco import "
+                               "gl_context as g; print(os.environ['PYOPENGL_PLATFORM'], "
+                               "g.GLContext.__name__)"],
+                              env=env, capture_output=True, text=True, timeout=60, cwd=tmp_path)
+        return done.stdout.split()
+
+    assert backend(" EGL ") == backend("egl") and backend(" EGL ")[0] == "egl"
+
+
 def test_render_failure_in_process_keeps_every_other_output(tmp_path, monkeypatch, capsys,
                                                             restore_signals):
     from fptfc_mj.output import video
