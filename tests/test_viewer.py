@@ -139,6 +139,29 @@ def test_screenshot_never_overwrites(replay_folder, tmp_path):
     assert shot.read_bytes() == b"not ours"
 
 
+@pytest.mark.parametrize("where, why", [
+    ("run/shot.png", "is inside {run!r}, a folder fptfc-mj wrote"),
+    ("run/figures/shot.png", "is inside {run!r}, a folder fptfc-mj wrote"),
+    ("/proc/shot.png", "cannot write into '/proc'"),
+    ("file/shot.png", "cannot write into {file!r}: not a folder"),
+])
+def test_a_screenshot_that_cannot_go_there_is_refused_before_the_window(replay_folder,
+                                                                        tmp_path, where, why):
+    """Into a run folder it would be a file the folder's marker does not list (every later
+    run into it refused); where no file can be made it failed after the window closed, exit
+    4 saying "nothing was published". Exit 2, one line, before any display is needed."""
+    run = tmp_path / "run"
+    shutil.copytree(replay_folder, run)
+    (tmp_path / "file").write_text("mine")
+    before = sorted(p.name for p in run.iterdir())
+    shot = Path(where) if where.startswith("/") else tmp_path / where
+    out = view(None, run, "--frames", "1", "--screenshot", shot)
+    assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
+    assert out.stderr.startswith("fptfc-mj: error: --screenshot")
+    assert why.format(run=str(run), file=str(tmp_path / "file")) in out.stderr, out.stderr
+    assert sorted(p.name for p in run.iterdir()) == before
+
+
 # ----------------------------------------------------------------------------- cursor, keys
 @pytest.fixture(scope="module")
 def replay_folder(tmp_path_factory):

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from fptfc_mj.commands import common
 
+KEPT_ON_OUTPUT_ERROR = "no screenshot was saved"
 HELP = ("watch a scenario live or replay a run folder in the MuJoCo viewer, or in a browser "
         "with --web (pause, step, scrub, real-time factor)")
 
@@ -59,6 +60,10 @@ def main(args) -> int:
         return _usage(f"--screenshot: {args.screenshot} is not a .png path")
     if args.screenshot is not None and args.screenshot.exists():
         return _usage(f"--screenshot: {args.screenshot} exists (give a new path)")
+    if args.screenshot is not None:     # before the window: never into a run folder
+        from fptfc_mj.output import files
+
+        files.check_new_file(files.canonical(args.screenshot), "--screenshot")
     if not args.web and (args.host != "127.0.0.1" or args.port):
         return _usage("--host/--port: only with --web")
     if args.web:

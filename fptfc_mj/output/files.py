@@ -586,6 +586,50 @@ class OwnedFolder:
             self._write()
 
 
+def check_new_file(path: Path, flag: str) -> None:
+    """OutputError (naming ``flag``) unless a file the command writes beside its output
+    folder can go to ``path`` (canonical): outside every folder the project wrote (one with
+    a :data:`MARKER`: the file in it is one the folder's marker does not list, so every
+    later command into that folder was refused), and in a folder where a file can really
+    be made (:func:`_try_write`: ``os.access`` says yes to root anywhere, so ``/proc/x``
+    passed and failed after the work was done)."""
+    for folder in path.parents:
+        if folder.is_dir() and read_marker(folder):
+            raise OutputError(f"{flag} {str(path)!r} is inside {str(folder)!r}, a folder "
+                              "fptfc-mj wrote, which holds only what fptfc-mj writes there "
+                              "(a rerun would be refused); give a path outside it")
+    _try_write(path, flag)
+
+
+def _try_write(path: Path, flag: str) -> None:
+    """Make ``path``'s missing folders and a file beside it, as the writer will, then
+    remove exactly what was made; OutputError naming ``flag`` if that fails."""
+    missing = []
+    ancestor = path.parent
+    while not (ancestor.exists() or ancestor.is_symlink()):
+        missing.append(ancestor)
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise OutputError(f"{flag}: cannot write into {str(ancestor)!r}: not a folder")
+    made: list[Path] = []
+    probe = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(3)}.probe")
+    where = ancestor
+    try:
+        for folder in reversed(missing):
+            folder.mkdir()
+            made.append(folder)
+            where = folder
+        os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))
+        made.append(probe)
+    except OSError as exc:
+        raise OutputError(f"{flag} {str(path)!r}: cannot write into {str(where)!r}: "
+                          f"{exc.strerror or exc}") from None
+    finally:
+        for p in reversed(made):       # what this check made, and nothing else
+            with contextlib.suppress(OSError):
+                p.unlink() if p == probe else p.rmdir()
+
+
 def write_text(path: Path, text: str) -> None:
     """Write via a temporary name and a rename."""
     write_via(path, lambda tmp: tmp.write_text(text))

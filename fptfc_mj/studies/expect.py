@@ -14,10 +14,8 @@ with the metric's reason.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import operator
-import os
 import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -181,8 +179,9 @@ def check_junit_path(path: Path | None, out: Path | None = None) -> Path | None:
     command's output folder ``out`` and outside every folder the project wrote (one with a
     marker, ``files.MARKER``: the report in it is a file the folder's marker does not list,
     so every later command into that folder was refused); and in a folder where a file
-    can really be made (:func:`_try_write`: ``os.access`` says yes to root anywhere, so
-    ``/proc/x.xml`` passed and failed after the outputs were published)."""
+    can really be made (:func:`fptfc_mj.output.files.check_new_file`: ``os.access``
+    says yes to root anywhere, so ``/proc/x.xml`` passed and failed after the outputs were
+    published)."""
     if path is None:
         return None
     from fptfc_mj.output import files
@@ -203,44 +202,8 @@ def check_junit_path(path: Path | None, out: Path | None = None) -> Path | None:
         raise OutputError(f"--junit {str(path)!r} is inside the output folder "
                           f"{str(files.canonical(out))!r}, which holds only what fptfc-mj "
                           "writes there (a rerun would be refused); give a path outside it")
-    for folder in path.parents:
-        if folder.is_dir() and files.read_marker(folder):
-            raise OutputError(f"--junit {str(path)!r} is inside {str(folder)!r}, a folder "
-                              "fptfc-mj wrote, which holds only what fptfc-mj writes there "
-                              "(a rerun would be refused); give a path outside it")
-    _try_write(path)
+    files.check_new_file(path, "--junit")
     return path
-
-
-def _try_write(path: Path) -> None:
-    """Make ``path``'s missing folders and a file beside it, as :func:`write_junit` will,
-    then remove exactly what was made; OutputError naming --junit if that fails."""
-    import secrets
-
-    missing = []
-    ancestor = path.parent
-    while not (ancestor.exists() or ancestor.is_symlink()):
-        missing.append(ancestor)
-        ancestor = ancestor.parent
-    if not ancestor.is_dir():
-        raise OutputError(f"--junit: cannot write into {str(ancestor)!r}: not a folder")
-    made: list[Path] = []
-    probe = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(3)}.probe")
-    where = ancestor
-    try:
-        for folder in reversed(missing):
-            folder.mkdir()
-            made.append(folder)
-            where = folder
-        os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))
-        made.append(probe)
-    except OSError as exc:
-        raise OutputError(f"--junit {str(path)!r}: cannot write into {str(where)!r}: "
-                          f"{exc.strerror or exc}") from None
-    finally:
-        for p in reversed(made):       # what this check made, and nothing else
-            with contextlib.suppress(OSError):
-                p.unlink() if p == probe else p.rmdir()
 
 
 def write_junit(path: Path, results: list[Result], suite: str) -> None:
