@@ -79,10 +79,23 @@ def _gl_problem() -> str | None:
             "osmesa, glfw, glx, or disable); unset it to render with EGL")
 
 
+def _cwd_problem() -> str | None:
+    """Why the working folder cannot be used (removed while the shell stood in it: relative
+    paths, and libraries that ask for it at import, fail as an output that "could not be
+    written"), or None."""
+    try:
+        os.getcwd()
+    except OSError as exc:
+        return (f"the working folder: {exc.strerror} (removed?); run the command from an "
+                "existing folder")
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     found = _commands()
     args = _parser(found).parse_args(argv)
-    problem = _gl_problem()   # the environment is input too: before mujoco is imported
+    # the environment is input too: checked before mujoco, or anything that reads it, loads
+    problem = _gl_problem() or _cwd_problem()
     if problem is not None:
         print(f"fptfc-mj: error: {problem}", file=sys.stderr)
         return EXIT_USAGE

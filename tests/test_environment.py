@@ -216,6 +216,25 @@ def test_a_mujoco_gl_that_mujoco_refuses_is_one_line_exit_2(tmp_path, value, mon
     assert cli.main(["check", str(PAPER)]) == 0
 
 
+def test_a_removed_working_folder_is_one_line_exit_2(tmp_path):
+    """A shell standing in a folder removed meanwhile: every command says so in one line,
+    exit 2 (it was exit 4, "an output could not be written: No such file or directory",
+    naming nothing: a library's import asked for the working folder)."""
+    gone = tmp_path / "gone"
+    script = ("import os, sys; os.chdir(sys.argv[1]); os.rmdir(sys.argv[1]); "
+              "from fptfc_mj import cli; sys.exit(cli.main(sys.argv[2:]))")
+    env = dict(os.environ, PYTHONPATH=str(paths.ROOT))
+    for args in (["run", str(PAPER), "--out", str(tmp_path / "run")] + QUICK,
+                 ["check", str(PAPER)]):
+        gone.mkdir()
+        done = subprocess.run([sys.executable, "-c", script, str(gone), *args], env=env,
+                              capture_output=True, text=True, timeout=120, cwd=tmp_path)
+        assert (done.returncode, done.stderr) == (2, (
+            "fptfc-mj: error: the working folder: No such file or directory (removed?); run "
+            "the command from an existing folder\n")), done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
 def test_an_empty_mujoco_gl_chooses_egl(tmp_path):
     """MUJOCO_GL set but empty is no choice: the package selects EGL, as when it is unset
     (MuJoCo would take GLFW, which needs a display)."""
