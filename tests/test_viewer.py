@@ -162,6 +162,24 @@ def test_a_screenshot_that_cannot_go_there_is_refused_before_the_window(replay_f
     assert sorted(p.name for p in run.iterdir()) == before
 
 
+def test_a_screenshot_on_a_full_disk_names_its_file(tmp_path, monkeypatch, capsys):
+    """The disk full while the PNG is saved (PIL removes its partial file and raises an
+    OSError naming none): the one line names the screenshot."""
+    import errno
+
+    from PIL import Image, ImageGrab
+
+    def full(self, fp, *args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(ImageGrab, "grab", lambda **kw: Image.new("RGB", (4, 4)))
+    monkeypatch.setattr(Image.Image, "save", full)
+    shot = tmp_path / "shot.png"
+    with pytest.raises(OSError) as info:
+        app._grab(shot)
+    assert info.value.filename == str(shot) and not shot.exists()
+
+
 # ----------------------------------------------------------------------------- cursor, keys
 @pytest.fixture(scope="module")
 def replay_folder(tmp_path_factory):

@@ -333,4 +333,8 @@ def _grab(path: Path) -> None:
     from PIL import ImageGrab
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    ImageGrab.grab(xdisplay=os.environ.get("DISPLAY")).save(path)
+    try:
+        ImageGrab.grab(xdisplay=os.environ.get("DISPLAY")).save(path)
+    except OSError as exc:      # a full disk: PIL removes its partial file, names none
+        exc.filename = exc.filename or str(path)
+        raise
