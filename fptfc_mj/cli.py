@@ -91,16 +91,41 @@ def _cwd_problem() -> str | None:
     return None
 
 
+def _reader_gone(exc: OSError) -> bool:
+    """Whether ``exc`` is standard output's reader closing the pipe (``| head``): a broken
+    pipe that names no file (the command's files are named; ffmpeg's pipe is the
+    encoder's own error)."""
+    return isinstance(exc, BrokenPipeError) and exc.filename is None
+
+
+def _quiet_after_pipe() -> int:
+    """A command whose reader went away ends quietly, with 128 + SIGPIPE, as a shell
+    reports a program SIGPIPE ended: what it wrote to files is there. Standard output goes
+    to /dev/null, so that the interpreter's last flush does not fail again ("Exception
+    ignored", exit 120)."""
+    null = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(null, sys.stdout.fileno())
+    os.close(null)
+    return 128 + signal.SIGPIPE
+
+
 def main(argv: list[str] | None = None) -> int:
     found = _commands()
-    args = _parser(found).parse_args(argv)
+    try:
+        args = _parser(found).parse_args(argv)
+    except BrokenPipeError as exc:      # --help, --version: printing is all they do
+        if not _reader_gone(exc):
+            raise
+        return _quiet_after_pipe()
     # the environment is input too: checked before mujoco, or anything that reads it, loads
     problem = _gl_problem() or _cwd_problem()
     if problem is not None:
         print(f"fptfc-mj: error: {problem}", file=sys.stderr)
         return EXIT_USAGE
     try:
-        return found[args.command].main(args)
+        code = found[args.command].main(args)
+        sys.stdout.flush()      # a failure to print is this command's, not the exit's
+        return code
     except (ScenarioError, OutputError) as exc:
         print(f"fptfc-mj: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -111,6 +136,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fptfc-mj: error: {exc}", file=sys.stderr)
         return EXIT_INSTALL
     except OSError as exc:
+        if _reader_gone(exc):
+            return _quiet_after_pipe()
         where = f" writing {exc.filename}" if getattr(exc, "filename", None) else ""
         what = "the disk is full" if exc.errno in DISK_FULL else "an output could not be written"
         kept = getattr(found[args.command], "KEPT_ON_OUTPUT_ERROR",

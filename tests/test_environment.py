@@ -235,6 +235,22 @@ def test_a_removed_working_folder_is_one_line_exit_2(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("args", [["check", str(PAPER)], ["--version"],
+                                  ["run", str(PAPER), "--out", "run"] + QUICK])
+def test_a_reader_that_closes_the_pipe_ends_the_command_quietly(tmp_path, args):
+    """``fptfc-mj check paper | head -1``: standard output's reader gone is exit 141
+    (128 + SIGPIPE) and nothing on stderr; a run's folder is published all the same (it
+    was exit 4 saying "nothing was published", and --version a traceback)."""
+    env = dict(os.environ, PYTHONPATH=str(paths.ROOT))
+    p = subprocess.Popen([sys.executable, "-m", "fptfc_mj.cli", *args], cwd=tmp_path, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()                                   # the reader goes away at once
+    err = p.stderr.read().decode()
+    assert (p.wait(timeout=120), err) == (141, "")
+    if args[0] == "run":
+        assert json.loads((tmp_path / "run" / "metrics.json").read_text())["complete"]
+
+
 def test_an_empty_mujoco_gl_chooses_egl(tmp_path):
     """MUJOCO_GL set but empty is no choice: the package selects EGL, as when it is unset
     (MuJoCo would take GLFW, which needs a display)."""
