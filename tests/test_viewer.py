@@ -22,16 +22,15 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 # ----------------------------------------------------------------------------- helpers
-@pytest.fixture(scope="module")
-def xvfb():
-    """DISPLAY of a private Xvfb server (1280x800), skipped where Xvfb is not installed. The
-    server picks a free display itself (``-displayfd``), so that test workers running side
-    by side never pick the same one."""
+def _xvfb(*options: str):
+    """DISPLAY of a private Xvfb server (1280x800) started with ``options``, skipped where
+    Xvfb is not installed. The server picks a free display itself (``-displayfd``), so
+    that test workers running side by side never pick the same one."""
     if shutil.which("Xvfb") is None:
         pytest.skip("Xvfb is not installed (apt-get install -y xvfb)")
     read, write = os.pipe()
     proc = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", "1280x800x24",
-                             "-nolisten", "tcp"], stdout=subprocess.DEVNULL,
+                             "-nolisten", "tcp", *options], stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, pass_fds=(write,))
     os.close(write)
     with os.fdopen(read) as told:
@@ -42,6 +41,11 @@ def xvfb():
     yield f":{number}"
     proc.terminate()
     proc.wait(timeout=10)
+
+
+@pytest.fixture(scope="module")
+def xvfb():
+    yield from _xvfb()
 
 
 def view(display: str | None, *args, cwd=ROOT) -> subprocess.CompletedProcess:
@@ -92,6 +96,23 @@ def test_replay_view_shows_the_run(xvfb, tmp_path):
     assert c["std"] > 20.0 and c["follower"] > 5 * 20 and c["leader"] > 2 * 20
     assert c["attacked"] > 2 * 20 and d["attacked"] == 0, (c, d)   # red only in the window
     assert d["follower"] > c["follower"]                    # robots 4 and 7 blue again
+
+
+def test_a_display_without_opengl_says_so_and_exits_2(tmp_path):
+    """An X server that opens but makes no OpenGL window (no GLX, as over some remote
+    desktops): one line naming the display and GLFW's reason, exit 2 (it was GLFW's
+    warning, the viewer's "ERROR: could not create window" and exit 1)."""
+    server = _xvfb("-extension", "GLX")
+    display = next(server)
+    try:
+        out = view(display, ROOT / PAPER, "--frames", "1", cwd=tmp_path)
+    finally:
+        server.close()
+    assert out.returncode == 2, out.stderr
+    assert out.stderr == (f"fptfc-mj: error: no display: display {display!r} makes no OpenGL "
+                          "window (GLX: GLX extension not found); or add --web to watch it in "
+                          "a browser\n")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_view_without_a_display_says_so_and_exits_2(tmp_path):

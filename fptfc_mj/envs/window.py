@@ -43,9 +43,19 @@ def display_problem() -> str | None:
     with warnings.catch_warnings(record=True) as said:  # GLFW warns as it fails: one line
         warnings.simplefilter("always")
         opened = glfw.init()
+        window = None
+        if opened:   # a display that opens may make no OpenGL window (an X server without GLX)
+            glfw.window_hint(glfw.VISIBLE, glfw.FALSE)
+            window = glfw.create_window(16, 16, "fptfc-mj", None, None)
+            glfw.default_window_hints()
+    why = "; ".join(_glfw_text(w.message) for w in said) or "GLFW failed"
     if not opened:
-        why = "; ".join(_glfw_text(w.message) for w in said) or "GLFW failed"
         return f"no display: cannot open display {os.environ.get('DISPLAY')!r} ({why})"
+    if not window:
+        glfw.terminate()
+        return (f"no display: display {os.environ.get('DISPLAY')!r} makes no OpenGL window "
+                f"({why})")
+    glfw.destroy_window(window)
     glfw.terminate()
     return None
 
