@@ -319,6 +319,11 @@ def test_only_a_gl_context_failure_blames_egl(tmp_path, monkeypatch):
     assert said.startswith("rendering failed (RuntimeError: eglInitialize failed: "
                            "EGL_NOT_INITIALIZED) with MUJOCO_GL=egl; "), said
     assert said.endswith("; EGL needs a GPU driver or Mesa's EGL (libegl1, libegl-mesa0)"), said
+    monkeypatch.setenv("MUJOCO_EGL_DEVICE_ID", "abc")   # MuJoCo's int(): no word of it
+    said = render._failed(tmp_path / "run.mp4", caught.value)["failed"]
+    assert said.endswith("with MUJOCO_GL=egl; MUJOCO_EGL_DEVICE_ID='abc' chooses the EGL "
+                         "device (unset it to take the first that works)"), said
+    monkeypatch.delenv("MUJOCO_EGL_DEVICE_ID")
     monkeypatch.setenv("MUJOCO_GL", "osmesa")   # the backend's own needs, not EGL's
     said = render._failed(tmp_path / "run.mp4", caught.value)["failed"]
     assert said.endswith("with MUJOCO_GL=osmesa; OSMesa needs Mesa's off-screen library "

@@ -112,7 +112,12 @@ def _failed(path: Path, exc: BaseException) -> dict:
     gl = isinstance(exc, GLUnavailable)
     cause = exc.__cause__ if gl and exc.__cause__ is not None else exc
     first = (str(cause).strip().splitlines() or [""])[0][:300]
-    hint = HINTS.get(os.environ.get("MUJOCO_GL", "").lower().strip(), "") if gl else ""
+    backend = os.environ.get("MUJOCO_GL", "").lower().strip()
+    hint = HINTS.get(backend, "") if gl else ""
+    device = os.environ.get("MUJOCO_EGL_DEVICE_ID")
+    if gl and backend == "egl" and device is not None:   # the user's choice is first to blame
+        hint = (f"; MUJOCO_EGL_DEVICE_ID={device[:40]!r} chooses the EGL device (unset it to "
+                "take the first that works)")
     return {"frames": 0, "file": None,
             "failed": f"rendering failed ({type(cause).__name__}: {first}) with MUJOCO_GL="
                       f"{os.environ.get('MUJOCO_GL')}{hint}"}
