@@ -297,6 +297,24 @@ def test_render_failure_in_process_keeps_every_other_output(tmp_path, monkeypatc
     assert "MP4 not written" in capsys.readouterr().err
 
 
+def test_glfw_without_a_display_is_one_line_with_glfws_reason(tmp_path):
+    """MUJOCO_GL=glfw where no display is: GLFW warns (four lines of Python warnings) and
+    makes no window, and MuJoCo's render context then fails for want of one. The one line
+    gives GLFW's reason, not MuJoCo's "an OpenGL platform library has not been loaded"."""
+    pytest.importorskip("glfw")
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env.update(MUJOCO_GL="glfw", PYTHONPATH=str(paths.ROOT))
+    env.pop("PYOPENGL_PLATFORM", None)
+    done = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", "run", str(PAPER), "--out",
+                           "run", "--horizon", "0.05", "--no-figures", "--no-report",
+                           "--quiet"], env=env, capture_output=True, text=True, timeout=300,
+                          cwd=tmp_path)
+    assert done.returncode == common.EXIT_VIDEO, done.stderr
+    (line,) = done.stderr.splitlines()
+    assert line.startswith("fptfc-mj: MP4 not written: rendering failed (GLFWError: "), line
+    assert "GLFW needs a display" in line and "OpenGL platform library" not in line, line
+
+
 def test_only_a_gl_context_failure_blames_egl(tmp_path, monkeypatch):
     """The offscreen view wraps what the GL backend raises as GLUnavailable; metrics.json's
     reason then says what EGL needs. Any other rendering error (a bug in the drawing,

@@ -20,6 +20,7 @@ import numpy as np
 
 from fptfc_mj.output import metrics
 from fptfc_mj.output.video import decorations as deco
+from fptfc_mj.output.video.gl import glfw_text
 from fptfc_mj.output.video.painter import role_colours
 from fptfc_mj.output.video.timing import fill_nonfinite
 
@@ -48,7 +49,7 @@ def display_problem() -> str | None:
             glfw.window_hint(glfw.VISIBLE, glfw.FALSE)
             window = glfw.create_window(16, 16, "fptfc-mj", None, None)
             glfw.default_window_hints()
-    why = "; ".join(_glfw_text(w.message) for w in said) or "GLFW failed"
+    why = "; ".join(glfw_text(w.message) for w in said) or "GLFW failed"
     if not opened:
         return f"no display: cannot open display {os.environ.get('DISPLAY')!r} ({why})"
     if not window:
@@ -58,13 +59,6 @@ def display_problem() -> str | None:
     glfw.destroy_window(window)
     glfw.terminate()
     return None
-
-
-def _glfw_text(message) -> str:
-    """A GLFW warning's description without its code and bytes quoting."""
-    text = str(message)
-    start, end = text.find("b'"), text.rfind("'")
-    return text[start + 2:end] if 0 <= start < end else text
 
 
 class Overlay:

@@ -109,9 +109,9 @@ def _failed(path: Path, exc: BaseException) -> dict:
     from fptfc_mj.output.video.gl import GLUnavailable
 
     # only a GL context that could not be made is the backend's fault: say what it needs
-    gl = isinstance(exc, GLUnavailable)
-    cause = exc.__cause__ if gl and exc.__cause__ is not None else exc
-    first = (str(cause).strip().splitlines() or [""])[0][:300]
+    gl = isinstance(exc, GLUnavailable)   # its message: the backend's own reason first
+    said = str(exc) if gl else f"{type(exc).__name__}: {exc}"
+    first = (said.strip().splitlines() or [""])[0][:300]
     backend = os.environ.get("MUJOCO_GL", "").lower().strip()
     hint = HINTS.get(backend, "") if gl else ""
     device = os.environ.get("MUJOCO_EGL_DEVICE_ID")
@@ -119,7 +119,7 @@ def _failed(path: Path, exc: BaseException) -> dict:
         hint = (f"; MUJOCO_EGL_DEVICE_ID={device[:40]!r} chooses the EGL device (unset it to "
                 "take the first that works)")
     return {"frames": 0, "file": None,
-            "failed": f"rendering failed ({type(cause).__name__}: {first}) with MUJOCO_GL="
+            "failed": f"rendering failed ({first}) with MUJOCO_GL="
                       f"{os.environ.get('MUJOCO_GL')}{hint}"}
 
 

@@ -4,6 +4,8 @@ it owns (what ``mujoco.Renderer`` does for colour alone, allocating a new image 
 
 from __future__ import annotations
 
+import warnings
+
 import mujoco
 import numpy as np
 
@@ -28,7 +30,23 @@ _OWNED = None
 
 class GLUnavailable(RuntimeError):
     """No offscreen GL context could be made: the ``MUJOCO_GL`` backend did not load or
-    start, or MuJoCo's render context failed on it. ``__cause__`` is the error raised."""
+    start, or MuJoCo's render context failed on it. ``__cause__`` is the error raised; the
+    message leads with what the backend warned as it failed (GLFW warns, makes no window
+    and MuJoCo's render context then fails for want of one)."""
+
+
+def glfw_text(message) -> str:
+    """A GLFW warning's description without its code and bytes quoting."""
+    text = str(message)
+    start, end = text.find("b'"), text.rfind("'")
+    return text[start + 2:end] if 0 <= start < end else text
+
+
+def _unavailable(exc: Exception, said: list) -> GLUnavailable:
+    warned = [glfw_text(w.message) for w in said if type(w.message).__name__ == "GLFWError"]
+    if warned:
+        return GLUnavailable(f"GLFWError: {warned[0]}")
+    return GLUnavailable(f"{type(exc).__name__}: {exc}")
 
 
 class Offscreen:
@@ -45,20 +63,24 @@ class Offscreen:
         self._ctx = None
         self.scene = mujoco.MjvScene(model, maxgeom=max_geom)
         self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
-        try:
-            self._gl = _owned_context()(self.width, self.height)
-        except Exception as exc:
-            raise GLUnavailable(f"{type(exc).__name__}: {exc}") from exc
-        try:
-            self._gl.make_current()
-            self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
-            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._ctx)
-            self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
-        except BaseException as exc:
-            self._gl.free()
-            if isinstance(exc, Exception):
-                raise GLUnavailable(f"{type(exc).__name__}: {exc}") from exc
-            raise
+        with warnings.catch_warnings(record=True) as said:
+            warnings.simplefilter("always")
+            try:
+                self._gl = _owned_context()(self.width, self.height)
+            except Exception as exc:
+                raise _unavailable(exc, said) from exc
+            try:
+                self._gl.make_current()
+                self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+                mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._ctx)
+                self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+            except BaseException as exc:
+                self._gl.free()
+                if isinstance(exc, Exception):
+                    raise _unavailable(exc, said) from exc
+                raise
+        for w in said:                 # a context made: what it warned is not swallowed
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         self._rgb = np.empty((self.height, self.width, 3), np.uint8)
         self._depth = np.empty((self.height, self.width), np.float32)
 
