@@ -507,6 +507,35 @@ def test_signals_counted_first_stops_second_skips_third_abandons(monkeypatch, ca
     assert capsys.readouterr().err == "fptfc-mj: interrupted; nothing written\n"
 
 
+def test_after_the_simulation_the_first_signal_is_the_second_and_the_next_abandons():
+    """README: a signal once the simulation has finished counts as the second (it skips
+    what is still to come), so the next one is the third and abandons the run (it took two
+    more). One signal during the simulation leaves the count as it is."""
+    from fptfc_mj.commands import common
+
+    flag = common.StopFlag()
+    flag.simulation_ended()
+    later = runner._later(flag)
+    flag._handle(signal.SIGINT, None)
+    assert flag() and later() and flag.exit_code() == 130
+    with pytest.raises(KeyboardInterrupt):
+        flag._handle(signal.SIGINT, None)
+
+    flag = common.StopFlag()
+    flag._handle(signal.SIGINT, None)                 # during the simulation: it stops it
+    flag.simulation_ended()
+    flag._handle(signal.SIGINT, None)                 # the second: skips the rest
+    with pytest.raises(KeyboardInterrupt):
+        flag._handle(signal.SIGINT, None)
+
+    flag = common.StopFlag()                          # the folder published: exit code only
+    flag.simulation_ended()
+    flag.published()
+    for _ in range(3):
+        flag._handle(signal.SIGTERM, None)
+    assert flag.exit_code() == 143
+
+
 # ------------------------------------------------------------ the MP4 of a stopped run
 
 def test_divergent_rerun_leaves_a_playable_mp4_and_the_good_run_intact(tmp_path):
@@ -761,8 +790,12 @@ def test_a_signal_while_the_outputs_are_written_shows_in_the_exit_code(
     target = importlib.import_module(module)
     real = getattr(target, name)
 
+    sent = []
+
     def signalled(*args, **kwargs):
-        os.kill(os.getpid(), signal.SIGTERM)     # handled by the command's StopFlag
+        if not sent:          # one signal (the manifest is built again for the incomplete run)
+            sent.append(True)
+            os.kill(os.getpid(), signal.SIGTERM)     # handled by the command's StopFlag
         return real(*args, **kwargs)
 
     monkeypatch.setattr(target, name, signalled)

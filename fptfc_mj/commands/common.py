@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 from pathlib import Path
@@ -188,6 +189,8 @@ class StopFlag:
     exits 128 + that signal's number (130 for SIGINT, 143 for SIGTERM). A second signal
     ends the output stage at hand (the MP4, the figures' and report's extra runs) and keeps
     the rest. A third raises KeyboardInterrupt: the run stops at once and writes nothing.
+    Once the simulation has ended (:meth:`simulation_ended`), the first signal counts as the
+    second, so the next one is the third.
 
     With ``until_polled``, a signal before the step loop first asks (while the scene is
     built: a swarm's MJCF takes a minute) raises :class:`Interrupted` at once, as nothing
@@ -198,6 +201,7 @@ class StopFlag:
         self.signum: int | None = None
         self.count = 0
         self.polled = not until_polled
+        self.abandon_at = 3
 
     def __call__(self) -> bool:
         self.polled = True
@@ -214,8 +218,19 @@ class StopFlag:
             self.signum = signum
         if not self.polled:
             raise Interrupted(signum)
-        if self.count >= 3:
+        if self.count >= self.abandon_at:
             raise KeyboardInterrupt
+
+    def simulation_ended(self) -> None:
+        """The simulation is over: with no signal during it, the next signal is the second
+        (it skips what is still to come) and the one after it the third."""
+        if self.count == 0:
+            self.abandon_at = 2
+
+    def published(self) -> None:
+        """The outputs are in place: a signal from now on only sets the exit code (there is
+        nothing left to abandon)."""
+        self.abandon_at = math.inf
 
     def exit_code(self) -> int | None:
         """128 + the first signal's number, or None when no signal came."""

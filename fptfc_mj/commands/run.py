@@ -71,6 +71,7 @@ def main(args) -> int:
                          stop_flag=stop, source=str(args.scenario), overrides=overrides,
                          plant=args.plant, expectations=expectations,
                          figure_formats=formats, dpi=dpi)
+    stop.published()
     m = outcome.metrics
     o, why = m["overall"], m.get("null_reasons", {})
     video_failed = (outcome.video or {}).get("failed")

@@ -240,6 +240,8 @@ class RunFolder:
                 stop_flag=self.stop_flag, feedback=self.feedback)
         self.complete, self.error = self.result.complete, self.result.error
         self._late = _later(self.stop_flag)
+        if hasattr(self.stop_flag, "simulation_ended"):   # a signal now counts as the second
+            self.stop_flag.simulation_ended()
         if not self.complete and self.progress and (self.video or self.figures):
             print("fptfc-mj: writing the outputs of what ran; Ctrl-C again skips the MP4 and "
                   "figures", file=sys.stderr, flush=True)
