@@ -342,6 +342,26 @@ def test_destination_errors_name_the_problem(tmp_path):
         files.check_destination(link)
 
 
+def test_a_mount_point_as_the_output_is_refused_before_any_work(tmp_path, monkeypatch,
+                                                                capsys):
+    """``--out /out`` where /out is a mounted volume (a container's): the run used to
+    simulate, render and then fail to rename its folder into place (EBUSY, exit 4). It is
+    refused first, exit 2, nothing written; a folder inside it is fine."""
+    mnt = tmp_path / "volume"
+    mnt.mkdir()
+    real = os.path.ismount
+    monkeypatch.setattr(os.path, "ismount", lambda p: Path(p) == mnt or real(p))
+    assert cli.main(["run", str(PAPER), "--out", str(mnt), "--horizon", "0.01",
+                     "--no-video", "--no-figures", "--no-report", "--quiet"]) == 2
+    assert capsys.readouterr().err == (
+        f"fptfc-mj: error: output {str(mnt)!r} is a mount point, which a command cannot "
+        "replace (it publishes its folder by renaming it into place); give a folder inside "
+        "it\n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["volume"]
+    assert list(mnt.iterdir()) == []
+    assert files.check_destination(mnt / "run") == mnt / "run"
+
+
 def test_two_cli_runs_into_one_folder_at_once(tmp_path):
     """The stress case of the issue through the command line: two processes publish into
     the same folder at the same time; both succeed, one complete run is left, nothing

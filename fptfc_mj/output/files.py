@@ -125,6 +125,10 @@ def check_destination(destination: Path | str, *, kind: str | None = None) -> Pa
         raise OutputError(f"output {shown}: {str(ancestor)!r} is not a folder")
     if not os.access(ancestor, os.W_OK | os.X_OK):
         raise OutputError(f"cannot write into {str(ancestor)!r}; choose another --out")
+    if os.path.ismount(path):   # a container's volume: publishing renames into its place
+        raise OutputError(f"output {shown} is a mount point, which a command cannot replace "
+                          "(it publishes its folder by renaming it into place); give a folder "
+                          "inside it")
     for folder in (path, path.with_name(path.name + ".incomplete")):
         look = _look(folder)
         if look is None:
