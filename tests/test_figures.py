@@ -172,3 +172,44 @@ def test_importing_the_figures_package_loads_no_matplotlib():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.strip()
     assert out == "False"
+
+
+@pytest.mark.parametrize("signame, dropped", [("SIGTERM", False), ("SIGINT", True)])
+def test_a_signal_while_drawing_publishes_nothing_and_leaves_no_staging(tmp_path, signame,
+                                                                       dropped):
+    """A SIGTERM while `figures` draws killed the process and left its staging folder in
+    the run folder; a Ctrl-C whose KeyboardInterrupt fell inside a weakref callback (where
+    Python drops it) let the figures publish. Both: exit 128 + the signal, one line, no
+    figures folder and nothing else left in the run folder."""
+    import os
+    import subprocess
+    import sys
+
+    from fptfc_mj import paths
+
+    run = tmp_path / "run"
+    assert cli.main(["run", str(PAPER), "--out", str(run), "--horizon", "0.05", "--no-video",
+                     "--no-figures", "--no-report", "--quiet"]) == 0
+    before = sorted(p.name for p in run.iterdir())
+    script = f"""
+import os, signal, sys
+from fptfc_mj import cli
+from fptfc_mj.output import figures
+real = figures.draw_all
+def draw_all(*args, **kwargs):
+    try:
+        os.kill(os.getpid(), signal.{signame})
+    except BaseException:
+        if not {dropped}:
+            raise
+    return real(*args, **kwargs)
+figures.draw_all = draw_all
+sys.exit(cli.main(["figures", sys.argv[1], "--only", "1"]))
+"""
+    done = subprocess.run([sys.executable, "-c", script, str(run)], capture_output=True,
+                          text=True, timeout=300, cwd=tmp_path,
+                          env=dict(os.environ, PYTHONPATH=str(paths.ROOT)))
+    signum = 15 if signame == "SIGTERM" else 2
+    assert (done.returncode, done.stderr) == (128 + signum,
+                                              "fptfc-mj: interrupted; nothing written\n")
+    assert sorted(p.name for p in run.iterdir()) == before
