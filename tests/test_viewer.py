@@ -82,6 +82,16 @@ def test_live_view_shows_the_robots(xvfb, tmp_path):
     assert c["follower"] > 5 * 20 and c["leader"] > 2 * 20 and c["attacked"] > 2 * 20, c
 
 
+def test_a_live_view_that_diverges_says_why_and_exits_1(xvfb, tmp_path):
+    """The window's panel says "stopped"; the command says what stopped it (the run's
+    divergence, as `run` would), exit 1."""
+    out = view(xvfb, PAPER, "--horizon", "0.05", "--set", "observer.y1=3000", "--speed", "64",
+               "--frames", "60")
+    assert out.returncode == 1, out.stderr
+    (line,) = out.stderr.splitlines()
+    assert line.startswith("fptfc-mj view: the run stopped: diverged at t = "), line
+
+
 def test_replay_view_shows_the_run(xvfb, tmp_path):
     run = tmp_path / "run"
     assert cli_main(["run", PAPER, "--out", str(run), "--horizon", "0.5", "--no-video",

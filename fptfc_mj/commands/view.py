@@ -107,6 +107,10 @@ def main(args) -> int:
     if args.web:
         return _serve(player, args.host, args.port)
     app.run(player, frames=args.frames, screenshot=args.screenshot)
+    error = source.sim.errors[0] if source.live else None
+    if error is not None:     # the window only said "stopped"
+        print(f"fptfc-mj view: the run stopped: {error}", file=sys.stderr)
+        return common.EXIT_FAILED
     return common.EXIT_OK
 
 
