@@ -342,6 +342,11 @@ def test_only_a_gl_context_failure_blames_egl(tmp_path, monkeypatch):
     assert said.endswith("with MUJOCO_GL=egl; MUJOCO_EGL_DEVICE_ID='abc' chooses the EGL "
                          "device (unset it to take the first that works)"), said
     monkeypatch.delenv("MUJOCO_EGL_DEVICE_ID")
+    monkeypatch.setenv("PYOPENGL_PLATFORM", "osmesa")   # MuJoCo's own line prints "{!r}"
+    said = render._failed(tmp_path / "run.mp4", caught.value)["failed"]
+    assert said.endswith("with MUJOCO_GL=egl; PYOPENGL_PLATFORM='osmesa' is set: MuJoCo's "
+                         "egl backend needs it unset or 'egl'"), said
+    monkeypatch.delenv("PYOPENGL_PLATFORM")
     monkeypatch.setenv("MUJOCO_GL", "osmesa")   # the backend's own needs, not EGL's
     said = render._failed(tmp_path / "run.mp4", caught.value)["failed"]
     assert said.endswith("with MUJOCO_GL=osmesa; OSMesa needs Mesa's off-screen library "

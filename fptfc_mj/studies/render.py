@@ -118,6 +118,10 @@ def _failed(path: Path, exc: BaseException) -> dict:
     if gl and backend == "egl" and device is not None:   # the user's choice is first to blame
         hint = (f"; MUJOCO_EGL_DEVICE_ID={device[:40]!r} chooses the EGL device (unset it to "
                 "take the first that works)")
+    platform = os.environ.get("PYOPENGL_PLATFORM", "")
+    if gl and backend in ("egl", "osmesa") and platform.lower().strip() not in ("", backend):
+        hint = (f"; PYOPENGL_PLATFORM={platform[:40]!r} is set: MuJoCo's {backend} backend "
+                f"needs it unset or {backend!r}")
     return {"frames": 0, "file": None,
             "failed": f"rendering failed ({first}) with MUJOCO_GL="
                       f"{os.environ.get('MUJOCO_GL')}{hint}"}
