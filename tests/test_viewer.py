@@ -38,9 +38,11 @@ def _xvfb(*options: str):
     if not number:
         proc.kill()
         pytest.fail(f"Xvfb exited ({proc.wait()}) without naming its display")
-    yield f":{number}"
-    proc.terminate()
-    proc.wait(timeout=10)
+    try:
+        yield f":{number}"
+    finally:                    # also when the test closes the generator early
+        proc.terminate()
+        proc.wait(timeout=10)
 
 
 @pytest.fixture(scope="module")
