@@ -28,6 +28,19 @@ def test_a_display_that_does_not_answer_is_one_line_exit_2(tmp_path, display):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_wayland_display_alone_is_named_not_none(tmp_path):
+    """WAYLAND_DISPLAY set and no DISPLAY (a GLFW built for X11 only fails): the line names
+    the display given, not "cannot open display None"."""
+    pytest.importorskip("glfw")
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env.update(PYTHONPATH=str(ROOT), WAYLAND_DISPLAY="wayland-987", XDG_RUNTIME_DIR=str(tmp_path))
+    done = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", "view", "paper"], cwd=tmp_path,
+                          env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    (line,) = done.stderr.strip().splitlines()
+    assert line.startswith("fptfc-mj: error: no display: cannot open display 'wayland-987' ("), line
+
+
 # ----------------------------------------------------------------------------- bad options
 def view(*args, cwd: Path) -> subprocess.CompletedProcess:
     """``fptfc-mj view ARGS`` with no display at all: an option's error must come first."""

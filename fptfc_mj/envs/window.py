@@ -50,12 +50,12 @@ def display_problem() -> str | None:
             window = glfw.create_window(16, 16, "fptfc-mj", None, None)
             glfw.default_window_hints()
     why = "; ".join(glfw_text(w.message) for w in said) or "GLFW failed"
+    shown = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
     if not opened:
-        return f"no display: cannot open display {os.environ.get('DISPLAY')!r} ({why})"
+        return f"no display: cannot open display {shown!r} ({why})"
     if not window:
         glfw.terminate()
-        return (f"no display: display {os.environ.get('DISPLAY')!r} makes no OpenGL window "
-                f"({why})")
+        return f"no display: display {shown!r} makes no OpenGL window ({why})"
     glfw.destroy_window(window)
     glfw.terminate()
     return None
