@@ -213,3 +213,25 @@ sys.exit(cli.main(["figures", sys.argv[1], "--only", "1"]))
     assert (done.returncode, done.stderr) == (128 + signum,
                                               "fptfc-mj: interrupted; nothing written\n")
     assert sorted(p.name for p in run.iterdir()) == before
+
+
+def test_a_full_disk_while_drawing_says_the_earlier_figures_are_kept(tmp_path, monkeypatch,
+                                                                     capsys):
+    """exit 4; the line speaks of figures (it said "a previous run in the folder is kept",
+    of a command that never replaces a run)."""
+    import errno
+
+    run = tmp_path / "run"
+    assert cli.main(["run", str(PAPER), "--out", str(run), "--horizon", "0.05", "--no-video",
+                     "--no-figures", "--no-report", "--quiet"]) == 0
+
+    def full(arrays, sc, folder, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device", str(folder / "fig01.png"))
+
+    monkeypatch.setattr(figures, "draw_all", full)
+    capsys.readouterr()
+    assert cli.main(["figures", str(run), "--only", "1"]) == 4
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.endswith(
+        "nothing was published (the figures drawn before, if any, are kept)\n"), err
+    assert not (run / "figures").exists()

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from fptfc_mj.commands import common
 
+KEPT_ON_OUTPUT_ERROR = "nothing was published (the figures drawn before, if any, are kept)"
 HELP = "draw the paper's Figures 1-16 from a run folder (trajectory.npz + manifest.json)"
 MIN_SAMPLES = 1
 """Samples a run folder needs for its figures (an empty log has nothing to draw)."""
