@@ -216,6 +216,41 @@ def test_a_mujoco_gl_that_mujoco_refuses_is_one_line_exit_2(tmp_path, value, mon
     assert cli.main(["check", str(PAPER)]) == 0
 
 
+def test_a_removed_working_folder_is_one_line_exit_2(tmp_path):
+    """A shell standing in a folder removed meanwhile: every command says so in one line,
+    exit 2 (it was exit 4, "an output could not be written: No such file or directory",
+    naming nothing: a library's import asked for the working folder)."""
+    gone = tmp_path / "gone"
+    script = ("import os, sys; os.chdir(sys.argv[1]); os.rmdir(sys.argv[1]); "
+              "from fptfc_mj import cli; sys.exit(cli.main(sys.argv[2:]))")
+    env = dict(os.environ, PYTHONPATH=str(paths.ROOT))
+    for args in (["run", str(PAPER), "--out", str(tmp_path / "run")] + QUICK,
+                 ["check", str(PAPER)]):
+        gone.mkdir()
+        done = subprocess.run([sys.executable, "-c", script, str(gone), *args], env=env,
+                              capture_output=True, text=True, timeout=120, cwd=tmp_path)
+        assert (done.returncode, done.stderr) == (2, (
+            "fptfc-mj: error: the working folder: No such file or directory (removed?); run "
+            "the command from an existing folder\n")), done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args", [["check", str(PAPER)], ["--version"],
+                                  ["run", str(PAPER), "--out", "run"] + QUICK])
+def test_a_reader_that_closes_the_pipe_ends_the_command_quietly(tmp_path, args):
+    """``fptfc-mj check paper | head -1``: standard output's reader gone is exit 141
+    (128 + SIGPIPE) and nothing on stderr; a run's folder is published all the same (it
+    was exit 4 saying "nothing was published", and --version a traceback)."""
+    env = dict(os.environ, PYTHONPATH=str(paths.ROOT))
+    p = subprocess.Popen([sys.executable, "-m", "fptfc_mj.cli", *args], cwd=tmp_path, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()                                   # the reader goes away at once
+    err = p.stderr.read().decode()
+    assert (p.wait(timeout=120), err) == (141, "")
+    if args[0] == "run":
+        assert json.loads((tmp_path / "run" / "metrics.json").read_text())["complete"]
+
+
 def test_an_empty_mujoco_gl_chooses_egl(tmp_path):
     """MUJOCO_GL set but empty is no choice: the package selects EGL, as when it is unset
     (MuJoCo would take GLFW, which needs a display)."""
@@ -225,6 +260,21 @@ def test_an_empty_mujoco_gl_chooses_egl(tmp_path):
                            "print(os.environ['MUJOCO_GL'], os.environ['PYOPENGL_PLATFORM'])"],
                           env=env, capture_output=True, text=True, timeout=60, cwd=tmp_path)
     assert done.stdout.split() == ["egl", "egl"], done.stderr
+
+
+def test_a_mujoco_gl_in_capitals_or_spaces_keeps_its_backend(tmp_path):
+    """MuJoCo takes " EGL " as egl; the PYOPENGL_PLATFORM the package sets beside it is
+    read the same way, or MuJoCo's EGL backend refuses to load (the MP4 failed, exit 6)."""
+    def backend(value: str) -> list[str]:
+        env = dict(os.environ, MUJOCO_GL=value)
+        env.pop("PYOPENGL_PLATFORM", None)
+        done = subprocess.run([sys.executable, "-c", "import os, fptfc_mj; from mujoco import "
+                               "gl_context as g; print(os.environ['PYOPENGL_PLATFORM'], "
+                               "g.GLContext.__name__)"],
+                              env=env, capture_output=True, text=True, timeout=60, cwd=tmp_path)
+        return done.stdout.split()
+
+    assert backend(" EGL ") == backend("egl") and backend(" EGL ")[0] == "egl"
 
 
 def test_render_failure_in_process_keeps_every_other_output(tmp_path, monkeypatch, capsys,
@@ -245,6 +295,24 @@ def test_render_failure_in_process_keeps_every_other_output(tmp_path, monkeypatc
     m = json.loads((out / "metrics.json").read_text())
     assert "EGL_NOT_INITIALIZED" in m["timing"]["video"]["failed"]
     assert "MP4 not written" in capsys.readouterr().err
+
+
+def test_glfw_without_a_display_is_one_line_with_glfws_reason(tmp_path):
+    """MUJOCO_GL=glfw where no display is: GLFW warns (four lines of Python warnings) and
+    makes no window, and MuJoCo's render context then fails for want of one. The one line
+    gives GLFW's reason, not MuJoCo's "an OpenGL platform library has not been loaded"."""
+    pytest.importorskip("glfw")
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env.update(MUJOCO_GL="glfw", PYTHONPATH=str(paths.ROOT))
+    env.pop("PYOPENGL_PLATFORM", None)
+    done = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", "run", str(PAPER), "--out",
+                           "run", "--horizon", "0.05", "--no-figures", "--no-report",
+                           "--quiet"], env=env, capture_output=True, text=True, timeout=300,
+                          cwd=tmp_path)
+    assert done.returncode == common.EXIT_VIDEO, done.stderr
+    (line,) = done.stderr.splitlines()
+    assert line.startswith("fptfc-mj: MP4 not written: rendering failed (GLFWError: "), line
+    assert "GLFW needs a display" in line and "OpenGL platform library" not in line, line
 
 
 def test_only_a_gl_context_failure_blames_egl(tmp_path, monkeypatch):
@@ -269,6 +337,16 @@ def test_only_a_gl_context_failure_blames_egl(tmp_path, monkeypatch):
     assert said.startswith("rendering failed (RuntimeError: eglInitialize failed: "
                            "EGL_NOT_INITIALIZED) with MUJOCO_GL=egl; "), said
     assert said.endswith("; EGL needs a GPU driver or Mesa's EGL (libegl1, libegl-mesa0)"), said
+    monkeypatch.setenv("MUJOCO_EGL_DEVICE_ID", "abc")   # MuJoCo's int(): no word of it
+    said = render._failed(tmp_path / "run.mp4", caught.value)["failed"]
+    assert said.endswith("with MUJOCO_GL=egl; MUJOCO_EGL_DEVICE_ID='abc' chooses the EGL "
+                         "device (unset it to take the first that works)"), said
+    monkeypatch.delenv("MUJOCO_EGL_DEVICE_ID")
+    monkeypatch.setenv("PYOPENGL_PLATFORM", "osmesa")   # MuJoCo's own line prints "{!r}"
+    said = render._failed(tmp_path / "run.mp4", caught.value)["failed"]
+    assert said.endswith("with MUJOCO_GL=egl; PYOPENGL_PLATFORM='osmesa' is set: MuJoCo's "
+                         "egl backend needs it unset or 'egl'"), said
+    monkeypatch.delenv("PYOPENGL_PLATFORM")
     monkeypatch.setenv("MUJOCO_GL", "osmesa")   # the backend's own needs, not EGL's
     said = render._failed(tmp_path / "run.mp4", caught.value)["failed"]
     assert said.endswith("with MUJOCO_GL=osmesa; OSMesa needs Mesa's off-screen library "

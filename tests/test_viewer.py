@@ -22,16 +22,15 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 # ----------------------------------------------------------------------------- helpers
-@pytest.fixture(scope="module")
-def xvfb():
-    """DISPLAY of a private Xvfb server (1280x800), skipped where Xvfb is not installed. The
-    server picks a free display itself (``-displayfd``), so that test workers running side
-    by side never pick the same one."""
+def _xvfb(*options: str):
+    """DISPLAY of a private Xvfb server (1280x800) started with ``options``, skipped where
+    Xvfb is not installed. The server picks a free display itself (``-displayfd``), so
+    that test workers running side by side never pick the same one."""
     if shutil.which("Xvfb") is None:
         pytest.skip("Xvfb is not installed (apt-get install -y xvfb)")
     read, write = os.pipe()
     proc = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", "1280x800x24",
-                             "-nolisten", "tcp"], stdout=subprocess.DEVNULL,
+                             "-nolisten", "tcp", *options], stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, pass_fds=(write,))
     os.close(write)
     with os.fdopen(read) as told:
@@ -39,9 +38,16 @@ def xvfb():
     if not number:
         proc.kill()
         pytest.fail(f"Xvfb exited ({proc.wait()}) without naming its display")
-    yield f":{number}"
-    proc.terminate()
-    proc.wait(timeout=10)
+    try:
+        yield f":{number}"
+    finally:                    # also when the test closes the generator early
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+@pytest.fixture(scope="module")
+def xvfb():
+    yield from _xvfb()
 
 
 def view(display: str | None, *args, cwd=ROOT) -> subprocess.CompletedProcess:
@@ -78,6 +84,16 @@ def test_live_view_shows_the_robots(xvfb, tmp_path):
     assert c["follower"] > 5 * 20 and c["leader"] > 2 * 20 and c["attacked"] > 2 * 20, c
 
 
+def test_a_live_view_that_diverges_says_why_and_exits_1(xvfb, tmp_path):
+    """The window's panel says "stopped"; the command says what stopped it (the run's
+    divergence, as `run` would), exit 1."""
+    out = view(xvfb, PAPER, "--horizon", "0.05", "--set", "observer.y1=3000", "--speed", "64",
+               "--frames", "60")
+    assert out.returncode == 1, out.stderr
+    (line,) = out.stderr.splitlines()
+    assert line.startswith("fptfc-mj view: the run stopped: diverged at t = "), line
+
+
 def test_replay_view_shows_the_run(xvfb, tmp_path):
     run = tmp_path / "run"
     assert cli_main(["run", PAPER, "--out", str(run), "--horizon", "0.5", "--no-video",
@@ -92,6 +108,23 @@ def test_replay_view_shows_the_run(xvfb, tmp_path):
     assert c["std"] > 20.0 and c["follower"] > 5 * 20 and c["leader"] > 2 * 20
     assert c["attacked"] > 2 * 20 and d["attacked"] == 0, (c, d)   # red only in the window
     assert d["follower"] > c["follower"]                    # robots 4 and 7 blue again
+
+
+def test_a_display_without_opengl_says_so_and_exits_2(tmp_path):
+    """An X server that opens but makes no OpenGL window (no GLX, as over some remote
+    desktops): one line naming the display and GLFW's reason, exit 2 (it was GLFW's
+    warning, the viewer's "ERROR: could not create window" and exit 1)."""
+    server = _xvfb("-extension", "GLX")
+    display = next(server)
+    try:
+        out = view(display, ROOT / PAPER, "--frames", "1", cwd=tmp_path)
+    finally:
+        server.close()
+    assert out.returncode == 2, out.stderr
+    assert out.stderr == (f"fptfc-mj: error: no display: display {display!r} makes no OpenGL "
+                          "window (GLX: GLX extension not found); or add --web to watch it in "
+                          "a browser\n")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_view_without_a_display_says_so_and_exits_2(tmp_path):
@@ -118,12 +151,66 @@ def test_view_of_a_run_with_a_foreign_model(replay_folder, tmp_path):
             "'leader_1' (not this run's model)")
 
 
+def test_view_of_a_run_whose_model_was_edited(replay_folder, tmp_path):
+    """A model.xml that still holds the logged robots but not as the run wrote them (its
+    chassis five times wider) is refused as trajectory.npz is: by the manifest's digest."""
+    bad = tmp_path / "run"
+    shutil.copytree(replay_folder, bad)
+    xml = (bad / "model.xml").read_text()
+    chassis = 'size="0.10000000000000001 0.040000000000000001"'
+    assert chassis in xml
+    (bad / "model.xml").write_text(xml.replace(chassis, 'size="0.5 0.04"'))
+    refused(view(None, bad), f"{bad}/model.xml: is not the file its run wrote: its SHA-256 "
+            "differs from the one manifest.json records (changed after the run)")
+
+
 def test_screenshot_never_overwrites(replay_folder, tmp_path):
     shot = tmp_path / "mine.png"
     shot.write_bytes(b"not ours")
     out = view(":0", replay_folder, "--frames", "1", "--screenshot", shot)
     assert out.returncode == 2 and "exists" in out.stderr
     assert shot.read_bytes() == b"not ours"
+
+
+@pytest.mark.parametrize("where, why", [
+    ("run/shot.png", "is inside {run!r}, a folder fptfc-mj wrote"),
+    ("run/figures/shot.png", "is inside {run!r}, a folder fptfc-mj wrote"),
+    ("/proc/shot.png", "cannot write into '/proc'"),
+    ("file/shot.png", "cannot write into {file!r}: not a folder"),
+])
+def test_a_screenshot_that_cannot_go_there_is_refused_before_the_window(replay_folder,
+                                                                        tmp_path, where, why):
+    """Into a run folder it would be a file the folder's marker does not list (every later
+    run into it refused); where no file can be made it failed after the window closed, exit
+    4 saying "nothing was published". Exit 2, one line, before any display is needed."""
+    run = tmp_path / "run"
+    shutil.copytree(replay_folder, run)
+    (tmp_path / "file").write_text("mine")
+    before = sorted(p.name for p in run.iterdir())
+    shot = Path(where) if where.startswith("/") else tmp_path / where
+    out = view(None, run, "--frames", "1", "--screenshot", shot)
+    assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
+    assert out.stderr.startswith("fptfc-mj: error: --screenshot")
+    assert why.format(run=str(run), file=str(tmp_path / "file")) in out.stderr, out.stderr
+    assert sorted(p.name for p in run.iterdir()) == before
+
+
+def test_a_screenshot_on_a_full_disk_names_its_file(tmp_path, monkeypatch, capsys):
+    """The disk full while the PNG is saved (PIL removes its partial file and raises an
+    OSError naming none): the one line names the screenshot."""
+    import errno
+
+    from PIL import Image, ImageGrab
+
+    def full(self, fp, *args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(ImageGrab, "grab", lambda **kw: Image.new("RGB", (4, 4)))
+    monkeypatch.setattr(Image.Image, "save", full)
+    shot = tmp_path / "shot.png"
+    with pytest.raises(OSError) as info:
+        app._grab(shot)
+    assert info.value.filename == str(shot) and not shot.exists()
 
 
 # ----------------------------------------------------------------------------- cursor, keys

@@ -32,7 +32,7 @@ def check_mode(render_mode: str | None) -> str | None:
     if render_mode == "human":
         from fptfc_mj.envs.window import display_problem, window_open
 
-        problem = display_problem() or window_open()
+        problem = window_open() or display_problem()   # GLFW untouched under an open one
         if problem is not None:
             raise ValueError(f"render_mode: 'human' opens the viewer, but {problem}")
     return render_mode

@@ -21,6 +21,7 @@ import numpy as np
 
 from fptfc_mj.output import metrics
 from fptfc_mj.output.video import decorations as deco
+from fptfc_mj.output.video.gl import glfw_text
 from fptfc_mj.output.video.painter import role_colours
 from fptfc_mj.output.video.timing import fill_nonfinite
 
@@ -44,9 +45,19 @@ def display_problem() -> str | None:
     with warnings.catch_warnings(record=True) as said:  # GLFW warns as it fails: one line
         warnings.simplefilter("always")
         opened = glfw.init()
+        window = None
+        if opened:   # a display that opens may make no OpenGL window (an X server without GLX)
+            glfw.window_hint(glfw.VISIBLE, glfw.FALSE)
+            window = glfw.create_window(16, 16, "fptfc-mj", None, None)
+            glfw.default_window_hints()
+    why = "; ".join(glfw_text(w.message) for w in said) or "GLFW failed"
+    shown = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
     if not opened:
-        why = "; ".join(_glfw_text(w.message) for w in said) or "GLFW failed"
-        return f"no display: cannot open display {os.environ.get('DISPLAY')!r} ({why})"
+        return f"no display: cannot open display {shown!r} ({why})"
+    if not window:
+        glfw.terminate()
+        return f"no display: display {shown!r} makes no OpenGL window ({why})"
+    glfw.destroy_window(window)
     # left initialised (mujoco.viewer's own glfw.init is then a no-op): terminating it under
     # a viewer this process has opened, open or closed, aborted the next window's launch
     # (glfwGetVideoMode on a library no longer initialised)
@@ -68,13 +79,6 @@ def window_open() -> str | None:
                     "one at a time); close that environment first, or render this one with "
                     "render_mode='rgb_array'")
     return None
-
-
-def _glfw_text(message) -> str:
-    """A GLFW warning's description without its code and bytes quoting."""
-    text = str(message)
-    start, end = text.find("b'"), text.rfind("'")
-    return text[start + 2:end] if 0 <= start < end else text
 
 
 class Overlay:

@@ -49,6 +49,7 @@ class ReplaySource:
         self.scenario = run.scenario
         self._arrays = run.arrays
         self.xml = _model_xml(Path(folder) / "model.xml", self._arrays["names"])
+        rundir.check_hash(Path(folder), "model.xml", run.manifest)  # as the run wrote it
         t = np.asarray(self._arrays["t"], float)
         self.dt = float(t[1] - t[0]) if t.size > 1 else 1.0
         self.K = int(t.size)
@@ -332,4 +333,8 @@ def _grab(path: Path) -> None:
     from PIL import ImageGrab
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    ImageGrab.grab(xdisplay=os.environ.get("DISPLAY")).save(path)
+    try:
+        ImageGrab.grab(xdisplay=os.environ.get("DISPLAY")).save(path)
+    except OSError as exc:      # a full disk: PIL removes its partial file, names none
+        exc.filename = exc.filename or str(path)
+        raise
