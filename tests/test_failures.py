@@ -471,8 +471,9 @@ def test_a_signal_before_the_loop_asks_ends_a_run_at_once_writing_nothing(tmp_pa
     assert flag() and flag.exit_code() == 130
 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))   # nothing built before
-    out = tmp_path / "swarm"
-    run = Tty("run", "swarm_1000", "--set", "swarm.followers=400", "--set", "attacks=[]",
+    out = tmp_path / "swarm"   # 1500 robots: a build of a minute, so the signal lands in it
+    # however late a loaded machine lets the test send it (400 took 4 s, and failed once)
+    run = Tty("run", "swarm_1000", "--set", "swarm.followers=1500", "--set", "attacks=[]",
               "--horizon", "0.5", "--no-video", "--no-figures", "--no-report", "--out",
               str(out), cwd=tmp_path)
     run.wait_for("fptfc-mj: simulating")
