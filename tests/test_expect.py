@@ -280,3 +280,35 @@ def test_version(capsys):
         cli.main(["--version"])
     assert info.value.code == 0
     assert capsys.readouterr().out.strip() == f"fptfc-mj {metadata.version('fptfc-mj')}"
+
+
+def test_every_null_number_of_a_sensor_attack_run_has_a_reason(tmp_path, restore_signals):
+    """A sensor attack injects no actuator signal: the attack's gain and deviations (filled
+    in from the attack-free run) were null with no reason in null_reasons."""
+    import json
+
+    out = tmp_path / "run"
+    assert cli.main(["run", str(PAPER), "--out", str(out), "--horizon", "0.05",
+                     "--set", "attacks=[{kind: bias, target: sensor, robots: [4], "
+                     "amplitude: 0.1, start: 0.01, stop: 0.04}]", "--no-video",
+                     "--no-figures", "--quiet"]) == 0          # the report's attack-free run
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["overall"]["max_attack_deviation"] is None
+    for key, value in m["overall"].items():
+        if value is None:
+            assert f"overall.{key}" in m["null_reasons"], key
+    assert m["null_reasons"]["overall.attack_gain"].startswith(
+        "the run's actuator attack signal omega is zero throughout")
+
+
+def test_a_one_step_run_is_said_to_cover_its_step(tmp_path, restore_signals):
+    """A run of one control step covers dt: its reasons said 'horizon 0 s' and its
+    simulated time was 0."""
+    import json
+
+    out = tmp_path / "run"
+    assert cli.main(["run", str(PAPER), "--out", str(out), "--horizon", "0.001"] + QUICK) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["timing"]["simulated_seconds"] == 0.001
+    assert m["null_reasons"]["overall.rms_pos_error_after_T_phi"] == (
+        "after T_phi: horizon 0.001 s ends at or before T_phi = 2 s")

@@ -42,7 +42,7 @@ import numpy as np
 from fptfc_mj.method import control
 from fptfc_mj.method.dynamics import coefficients, drifts
 from fptfc_mj.scenario import signals
-from fptfc_mj.scenario.derived import graph_matrices
+from fptfc_mj.scenario.derived import derived, graph_matrices
 from fptfc_mj.scenario.schema import Scenario
 
 
@@ -244,6 +244,18 @@ def observer_models_effect(attacked: dict, flipped: dict, clean: dict, sc: Scena
     matched, unmatched = (own, other) if sc.observer.sees_attack else (other, own)
     return {"max_attack_deviation_matched_observer": matched,
             "max_attack_deviation_unmatched_observer": unmatched}
+
+
+NO_INJECTION = ("the run's actuator attack signal omega is zero throughout (an attack on a "
+                "sensor or the links, or a window past the horizon): no gain or deviation "
+                "from it")
+"""Why :func:`attack_effect`'s and :func:`observer_models_effect`'s numbers are null."""
+
+
+def effect_reasons(effect: dict) -> dict[str, str]:
+    """``null_reasons`` entries (``overall.NAME``) for the null numbers of ``effect``, a
+    result of :func:`attack_effect` or :func:`observer_models_effect`."""
+    return {f"overall.{k}": NO_INJECTION for k, v in effect.items() if v is None}
 
 
 def _position_error(a: dict, sc: Scenario, offs: np.ndarray | None = None
@@ -481,7 +493,7 @@ def _compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None, complete
             during = overall[f"rms_pos_error{sfx}_during_attack"]
             overall[f"attack_error_ratio{sfx}"] = (
                 None if not before or during is None else during / before)
-    simulated = float(t[-1] + (t[1] - t[0])) if t.size > 1 else 0.0
+    simulated = float(t[-1] + derived(sc).dt) if t.size else 0.0   # each sample covers dt
     timing = {"loop_seconds": loop_seconds, "simulated_seconds": simulated,
               "steps": int(t.size),
               "us_per_step": None if not loop_seconds or not t.size
@@ -534,7 +546,7 @@ def null_reasons(overall: dict, followers: dict, t: np.ndarray, sc: Scenario, ph
     window = attack_window(sc)
     # what ended the samples: the horizon, or the run stopping before it
     ended = (f"horizon {simulated:g} s ends" if complete
-             else f"the run stopped at t = {simulated:g} s,")
+             else f"the run stopped at t = {float(t[-1]) if t.size else 0.0:g} s,")
     why_phase = {}
     for phase, mask in phases.items():
         if mask.any():

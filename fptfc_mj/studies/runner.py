@@ -272,11 +272,14 @@ class RunFolder:
                                      complete=r.complete, error=r.error)
             clean = self.others.get("attack_free")
             if self.report and r.complete and self.sc.attacks and clean is not None:
-                self.m["overall"].update(metrics.attack_effect(r.arrays, clean, self.sc))
+                effects = [metrics.attack_effect(r.arrays, clean, self.sc)]
                 flipped = self.others.get("observer_flipped")
                 if flipped is not None:
-                    self.m["overall"].update(metrics.observer_models_effect(
-                        r.arrays, flipped, clean, self.sc))
+                    effects.append(metrics.observer_models_effect(r.arrays, flipped, clean,
+                                                                  self.sc))
+                for effect in effects:
+                    self.m["overall"].update(effect)
+                    self.m["null_reasons"].update(metrics.effect_reasons(effect))
 
     def draw(self, *, beside: bool) -> None:
         if self._stopped("before the figures") or self.result.arrays["t"].size == 0:
