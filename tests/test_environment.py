@@ -95,6 +95,14 @@ def _sweep(tmp: Path) -> Path:
     return path
 
 
+def _tune(tmp: Path) -> Path:
+    path = tmp / "t.yaml"
+    path.write_text(f"name: t\nbase: {PAPER}\nset: [horizon=0.01]\n"
+                    "space: {controller.gamma: {range: [2.0, 8.0]}}\n"
+                    "objective: {minimize: overall.peak_control}\ntrials: 1\nbatch: 1\n")
+    return path
+
+
 @settings(max_examples=30, deadline=None)
 @given(address=st.one_of(st.text(max_size=30), st.from_regex(r"[a-z]{1,5}:[0-9]{6,9}",
                                                              fullmatch=True),
@@ -129,6 +137,19 @@ def test_unreachable_ray_address_is_exit_5_quickly_and_writes_nothing(tmp_path, 
     rc = cli.main(["sweep", str(sweep), "--executor", "ray", "--address", "not an address",
                    "--out", str(out), "--quiet"])
     assert rc == 2 and not out.exists()
+
+
+@pytest.mark.parametrize("command", ["sweep", "tune"])
+def test_an_address_without_the_ray_executor_is_bad_input(tmp_path, capsys, command):
+    """--address with the local executor ran every batch here, ignoring the cluster the
+    user named; it is refused, exit 2, one line naming --address, nothing written."""
+    study = _sweep(tmp_path) if command == "sweep" else _tune(tmp_path)
+    out = tmp_path / "out"
+    rc = cli.main([command, str(study), "--address", f"127.0.0.1:{_free_port()}",
+                   "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "--address" in err and "--executor ray" in err
+    assert not out.exists()
 
 
 def test_a_port_that_is_not_ray_is_a_bounded_wait(tmp_path, capsys, monkeypatch):

@@ -41,14 +41,16 @@ def add_executor_arguments(p: argparse.ArgumentParser) -> None:
                    help="worker processes (local) or CPUs of a local Ray instance "
                         "(default: the machine's CPU count)")
     p.add_argument("--address", default=None,
-                   help="Ray cluster address host:port for ray.init (default: start a local "
-                   "instance); an address that does not answer in 10 s exits 5")
+                   help="Ray cluster address host:port for ray.init, with --executor ray "
+                   "(default: start a local instance); an address that does not answer in "
+                   "10 s exits 5")
 
 
 def executor_options(args) -> int:
     """The worker count of ``--workers`` (default: the CPU count), and a malformed
-    ``--address`` refused; ScenarioError (exit 2) naming the flag. Reaching the cluster is
-    :func:`check_cluster`, called once the inputs are known good."""
+    ``--address`` (or one without ``--executor ray``) refused; ScenarioError (exit 2)
+    naming the flag. Reaching the cluster is :func:`check_cluster`, called once the inputs
+    are known good."""
     from fptfc_mj.errors import ScenarioError
     from fptfc_mj.studies.sweep import engine
 
@@ -57,6 +59,9 @@ def executor_options(args) -> int:
         raise ScenarioError("--workers", "expected an integer >= 1")
     if args.address is not None:
         engine.parse_address(args.address)
+        if args.executor != "ray":   # ignored, the batches ran here while a cluster waited
+            raise ScenarioError("--address", "names a Ray cluster, which only --executor ray "
+                                "uses; add --executor ray or drop --address")
     return workers
 
 
