@@ -138,6 +138,23 @@ def test_cli_writes_csv_markdown_and_plots(tmp_path):
     assert (out / "results.md").read_text() == kept
 
 
+def test_a_sweep_file_edited_to_sweep_fewer_keys_leaves_no_plot_of_the_old_key(tmp_path):
+    """The plot against a key the edited file no longer sweeps was left beside results.md
+    (which no longer has that column); it is removed, with its marker entry, and the folder
+    stays one a rerun takes."""
+    out = tmp_path / "out"
+    path = _write(tmp_path, TINY)
+    assert cli.main(["sweep", str(path), "--workers", "1", "--out", str(out), "--quiet"]) == 0
+    assert (out / "plot_attacks_0_.kind.png").is_file()
+    path.write_text(path.read_text().replace("  attacks[0].kind: [sinusoid, ramp]\n", ""))
+    assert cli.main(["sweep", str(path), "--workers", "1", "--out", str(out), "--quiet"]) == 0
+    assert sorted(p.name for p in out.glob("plot_*")) == ["plot_performance.T_phi.png"]
+    marker = json.loads((out / ".fptfc-mj.json").read_text())
+    assert "plot_attacks_0_.kind.png" not in marker["files"]
+    assert "plot_attacks_0_.kind.png" not in marker["stamps"]
+    assert cli.main(["sweep", str(path), "--workers", "1", "--out", str(out), "--quiet"]) == 0
+
+
 def _metric_rows(out):
     rows = list(csv.DictReader((out / "results.csv").open()))
     return [{k: v for k, v in r.items() if not k.startswith(engine.TIMING_PREFIX)}

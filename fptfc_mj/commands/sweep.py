@@ -88,6 +88,7 @@ def main(args) -> int:
             owned.unseal(*report.output_names(sweep))
             report.write_all(out, sweep, outcome.records, summary)
             owned.seal(*report.output_names(sweep))   # an edited summary: not overwritten
+            owned.discard(*report.stale_plots(owned.entries, sweep))
     except KeyboardInterrupt:
         # each record is written whole as its batch returns, so what ran is kept (the
         # generic "nothing written" was false) and a rerun skips it

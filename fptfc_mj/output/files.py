@@ -589,6 +589,21 @@ class OwnedFolder:
                 self.stamps.pop(rel, None)
             self._write()
 
+    def discard(self, *relative: str) -> None:
+        """Remove the listed files ``relative`` (outputs of an earlier run that this one no
+        longer writes), then unlist them: a crash in between leaves a listed, absent file,
+        never an unlisted one. Only entries of the marker are touched."""
+        gone = [rel for rel in relative if rel in self.entries]
+        for rel in gone:
+            p = self.path / rel
+            if p.is_file() and not p.is_symlink():
+                p.unlink()
+        if gone:
+            self.entries -= set(gone)
+            for rel in gone:
+                self.stamps.pop(rel, None)
+            self._write()
+
 
 def check_new_file(path: Path, flag: str) -> None:
     """OutputError (naming ``flag``) unless a file the command writes beside its output

@@ -127,6 +127,15 @@ def output_names(sweep: Sweep) -> list[str]:
     return ["results.csv", "results.md"] + [plot_name(k) for k in sweep.keys]
 
 
+def stale_plots(entries, sweep: Sweep) -> list[str]:
+    """The plots among a sweep folder's listed ``entries`` that ``sweep`` does not draw:
+    those against a key an earlier sweep file into the folder swept (left in place, they
+    showed beside results.md variants they no longer described)."""
+    wanted = set(output_names(sweep))
+    return sorted(e for e in entries
+                  if re.fullmatch(r"plot_[^/]*\.png", e) and e not in wanted)
+
+
 def write_all(out: Path, sweep: Sweep, records: list[dict], summary: str) -> None:
     write_csv(Path(out) / "results.csv", sweep, records)
     write_markdown(Path(out) / "results.md", sweep, records, summary)
