@@ -308,6 +308,22 @@ def test_concurrent_publishes_last_complete_writer_wins(tmp_path):
     assert files.foreign_entry(dest) is None
 
 
+def test_a_folder_of_another_kind_made_since_the_check_is_not_replaced(tmp_path):
+    """A sweep that began writing in place after a compare had checked the same --out:
+    the compare's publish replaced the sweep's folder (its records and results.csv gone,
+    the sweep had said 'wrote'). It is refused at the publish, as it is up front."""
+    dest = tmp_path / "out"
+    staging = files.staging_dir(dest, kind="compare")
+    (staging / "table1.md").write_text("t")
+    sweep = files.OwnedFolder(dest, "sweep")
+    sweep.claim("results.csv")
+    (dest / "results.csv").write_text("id\n")
+    with pytest.raises(OutputError, match="now holds a sweep folder, not a compare folder"):
+        files.publish(staging, dest, complete=True)
+    assert (dest / "results.csv").read_text() == "id\n"
+    assert files.read_marker(dest)["kind"] == "sweep"
+
+
 def test_leftovers_of_a_killed_run_are_removed_by_the_next(tmp_path):
     dest = tmp_path / "out"
     staging = files.staging_dir(dest)

@@ -410,6 +410,10 @@ def publish(staging: Path, destination: Path, *, complete: bool, kind: str | Non
             if look.foreign is not None:
                 raise OutputError(f"output folder {str(destination)!r} now "
                                   f"{_holds(look.foreign)}; nothing was published")
+            if look.marker.get("kind") not in (None, kind):   # made since the check
+                raise OutputError(f"output folder {str(destination)!r} now holds a "
+                                  f"{look.marker.get('kind')} folder, not a {kind} folder; "
+                                  "nothing was published: choose another --out")
             for name in nested_outputs(destination):   # a first look: refused before
                 if os.path.lexists(staging / name):
                     raise OutputError(f"output folder {str(destination)!r} holds {name!r}, "
