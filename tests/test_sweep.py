@@ -175,6 +175,23 @@ def test_ray_gives_the_local_numbers(tmp_path):
     assert rec["status"] == "ok" and np.isfinite(rec["metrics"]["overall.peak_control"])
 
 
+def test_joining_ray_keeps_the_commands_sigterm_handler():
+    """ray.init makes SIGTERM sys.exit(15): a SIGTERM to a Ray sweep exited 1 with Ray's
+    stack dump and no line, not 143 with the records kept. The handler the command had
+    before is the one after joining."""
+    pytest.importorskip("ray")
+
+    def mine(signum, frame):
+        raise KeyboardInterrupt
+
+    before = signal.signal(signal.SIGTERM, mine)
+    try:
+        engine._run_ray([], 1, lambda records: None, None)
+        assert signal.getsignal(signal.SIGTERM) is mine
+    finally:
+        signal.signal(signal.SIGTERM, before)
+
+
 def _stable_record(rec: dict) -> dict:
     """A record less what differs between runs of one variant (timing, so the digest)."""
     return {k: ({m: x for m, x in v.items() if not m.startswith(engine.TIMING_PREFIX)}

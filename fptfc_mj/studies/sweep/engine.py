@@ -21,7 +21,9 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable
@@ -299,6 +301,7 @@ def _run_ray(tasks: list[Task], workers: int, on_done: Callable, address: str | 
     started = False
     if not ray.is_initialized():
         env = worker_env()
+        sigterm = signal.getsignal(signal.SIGTERM)
         if address:
             try:
                 ray.init(address=address, runtime_env=env, log_to_driver=False)
@@ -313,6 +316,10 @@ def _run_ray(tasks: list[Task], workers: int, on_done: Callable, address: str | 
             ray.init(address="local", num_cpus=max(1, workers), runtime_env=env,
                      log_to_driver=False, include_dashboard=False)
         started = True
+        if sigterm is not None and threading.current_thread() is threading.main_thread():
+            # ray.init makes SIGTERM sys.exit(15): the command's own handler (records kept,
+            # one line, exit 143) gave way to exit 1 and Ray's stack dump
+            signal.signal(signal.SIGTERM, sigterm)
     try:
         remote = ray.remote(num_cpus=1)(run_batch)
         pending = [remote.remote(task) for task in tasks]
