@@ -155,6 +155,20 @@ def test_a_sweep_file_edited_to_sweep_fewer_keys_leaves_no_plot_of_the_old_key(t
     assert cli.main(["sweep", str(path), "--workers", "1", "--out", str(out), "--quiet"]) == 0
 
 
+def test_an_installation_without_its_assets_is_exit_7_not_failed_variants(
+        tmp_path, monkeypatch, capsys):
+    """Every variant was recorded failed (exit 1), and a rerun after reinstalling skipped
+    them all as recorded; now the sweep stops at once with the installation's line, exit 7,
+    and records nothing a rerun would skip."""
+    monkeypatch.setattr(paths, "ASSETS", tmp_path / "no-assets")
+    out = tmp_path / "out"
+    rc = cli.main(["sweep", str(_write(tmp_path, TINY)), "--workers", "1", "--out", str(out),
+                   "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 7 and err.count("\n") == 1 and "no assets folder" in err, err
+    assert not list((out / "variants").glob("*.json"))
+
+
 def _metric_rows(out):
     rows = list(csv.DictReader((out / "results.csv").open()))
     return [{k: v for k, v in r.items() if not k.startswith(engine.TIMING_PREFIX)}

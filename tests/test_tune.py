@@ -427,3 +427,16 @@ def test_a_study_of_an_earlier_version_without_digests_resumes_as_it_is(
     assert j.read_bytes().startswith(b"".join(kept))     # not rebuilt: appended to only
     assert [_stable(r) for r in _rows(out / "trials.csv")] == \
         [_stable(r) for r in _rows(whole / "trials.csv")]
+
+
+def test_an_installation_without_its_assets_is_exit_7_before_anything_is_written(
+        tmp_path, monkeypatch, capsys):
+    """The probe run's failure read as a missing metric: 'no metric ... overall metrics
+    are: ' (an empty list), exit 2. It is the installation's line, exit 7."""
+    path = _write(tmp_path, TINY.format(trials=2))
+    monkeypatch.setattr(paths, "ASSETS", tmp_path / "no-assets")
+    out = tmp_path / "out"
+    rc = cli.main(["tune", str(path), "--workers", "1", "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 7 and err.count("\n") == 1 and "no assets folder" in err, err
+    assert not out.exists()

@@ -30,7 +30,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from fptfc_mj.errors import ScenarioError
+from fptfc_mj.errors import InstallationError, ScenarioError
 from fptfc_mj.output import files
 from fptfc_mj.studies.sweep import folder, records
 from fptfc_mj.studies.sweep.spec import Sweep, Variant
@@ -87,6 +87,8 @@ def run_batch(task: Task) -> list[dict]:
     try:
         results = Simulation(scs).run()
         results = results if isinstance(results, list) else [results]
+    except InstallationError:
+        raise       # no variant can run here (exit 7), not one failed variant after another
     except Exception:
         if len(runnable) == 1:
             vid, params, _ = runnable[0]
