@@ -138,6 +138,37 @@ def test_cli_writes_csv_markdown_and_plots(tmp_path):
     assert (out / "results.md").read_text() == kept
 
 
+def test_a_sweep_file_edited_to_sweep_fewer_keys_leaves_no_plot_of_the_old_key(tmp_path):
+    """The plot against a key the edited file no longer sweeps was left beside results.md
+    (which no longer has that column); it is removed, with its marker entry, and the folder
+    stays one a rerun takes."""
+    out = tmp_path / "out"
+    path = _write(tmp_path, TINY)
+    assert cli.main(["sweep", str(path), "--workers", "1", "--out", str(out), "--quiet"]) == 0
+    assert (out / "plot_attacks_0_.kind.png").is_file()
+    path.write_text(path.read_text().replace("  attacks[0].kind: [sinusoid, ramp]\n", ""))
+    assert cli.main(["sweep", str(path), "--workers", "1", "--out", str(out), "--quiet"]) == 0
+    assert sorted(p.name for p in out.glob("plot_*")) == ["plot_performance.T_phi.png"]
+    marker = json.loads((out / ".fptfc-mj.json").read_text())
+    assert "plot_attacks_0_.kind.png" not in marker["files"]
+    assert "plot_attacks_0_.kind.png" not in marker["stamps"]
+    assert cli.main(["sweep", str(path), "--workers", "1", "--out", str(out), "--quiet"]) == 0
+
+
+def test_an_installation_without_its_assets_is_exit_7_not_failed_variants(
+        tmp_path, monkeypatch, capsys):
+    """Every variant was recorded failed (exit 1), and a rerun after reinstalling skipped
+    them all as recorded; now the sweep stops at once with the installation's line, exit 7,
+    and records nothing a rerun would skip."""
+    monkeypatch.setattr(paths, "ASSETS", tmp_path / "no-assets")
+    out = tmp_path / "out"
+    rc = cli.main(["sweep", str(_write(tmp_path, TINY)), "--workers", "1", "--out", str(out),
+                   "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 7 and err.count("\n") == 1 and "no assets folder" in err, err
+    assert not list((out / "variants").glob("*.json"))
+
+
 def _metric_rows(out):
     rows = list(csv.DictReader((out / "results.csv").open()))
     return [{k: v for k, v in r.items() if not k.startswith(engine.TIMING_PREFIX)}
@@ -156,6 +187,23 @@ def test_ray_gives_the_local_numbers(tmp_path):
     assert local == remote and len(local) == 4
     rec = json.loads(next((tmp_path / "ray" / "variants").iterdir()).read_text())
     assert rec["status"] == "ok" and np.isfinite(rec["metrics"]["overall.peak_control"])
+
+
+def test_joining_ray_keeps_the_commands_sigterm_handler():
+    """ray.init makes SIGTERM sys.exit(15): a SIGTERM to a Ray sweep exited 1 with Ray's
+    stack dump and no line, not 143 with the records kept. The handler the command had
+    before is the one after joining."""
+    pytest.importorskip("ray")
+
+    def mine(signum, frame):
+        raise KeyboardInterrupt
+
+    before = signal.signal(signal.SIGTERM, mine)
+    try:
+        engine._run_ray([], 1, lambda records: None, None)
+        assert signal.getsignal(signal.SIGTERM) is mine
+    finally:
+        signal.signal(signal.SIGTERM, before)
 
 
 def _stable_record(rec: dict) -> dict:

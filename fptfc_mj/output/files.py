@@ -410,6 +410,10 @@ def publish(staging: Path, destination: Path, *, complete: bool, kind: str | Non
             if look.foreign is not None:
                 raise OutputError(f"output folder {str(destination)!r} now "
                                   f"{_holds(look.foreign)}; nothing was published")
+            if look.marker.get("kind") not in (None, kind):   # made since the check
+                raise OutputError(f"output folder {str(destination)!r} now holds a "
+                                  f"{look.marker.get('kind')} folder, not a {kind} folder; "
+                                  "nothing was published: choose another --out")
             for name in nested_outputs(destination):   # a first look: refused before
                 if os.path.lexists(staging / name):
                     raise OutputError(f"output folder {str(destination)!r} holds {name!r}, "
@@ -586,6 +590,21 @@ class OwnedFolder:
         """Drop the stamps of ``relative``: they are about to be rewritten."""
         if any(rel in self.stamps for rel in relative):
             for rel in relative:
+                self.stamps.pop(rel, None)
+            self._write()
+
+    def discard(self, *relative: str) -> None:
+        """Remove the listed files ``relative`` (outputs of an earlier run that this one no
+        longer writes), then unlist them: a crash in between leaves a listed, absent file,
+        never an unlisted one. Only entries of the marker are touched."""
+        gone = [rel for rel in relative if rel in self.entries]
+        for rel in gone:
+            p = self.path / rel
+            if p.is_file() and not p.is_symlink():
+                p.unlink()
+        if gone:
+            self.entries -= set(gone)
+            for rel in gone:
                 self.stamps.pop(rel, None)
             self._write()
 

@@ -21,14 +21,16 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from fptfc_mj.errors import ScenarioError
+from fptfc_mj.errors import InstallationError, ScenarioError
 from fptfc_mj.output import files
 from fptfc_mj.studies.sweep import folder, records
 from fptfc_mj.studies.sweep.spec import Sweep, Variant
@@ -85,6 +87,8 @@ def run_batch(task: Task) -> list[dict]:
     try:
         results = Simulation(scs).run()
         results = results if isinstance(results, list) else [results]
+    except InstallationError:
+        raise       # no variant can run here (exit 7), not one failed variant after another
     except Exception:
         if len(runnable) == 1:
             vid, params, _ = runnable[0]
@@ -299,6 +303,7 @@ def _run_ray(tasks: list[Task], workers: int, on_done: Callable, address: str | 
     started = False
     if not ray.is_initialized():
         env = worker_env()
+        sigterm = signal.getsignal(signal.SIGTERM)
         if address:
             try:
                 ray.init(address=address, runtime_env=env, log_to_driver=False)
@@ -313,6 +318,10 @@ def _run_ray(tasks: list[Task], workers: int, on_done: Callable, address: str | 
             ray.init(address="local", num_cpus=max(1, workers), runtime_env=env,
                      log_to_driver=False, include_dashboard=False)
         started = True
+        if sigterm is not None and threading.current_thread() is threading.main_thread():
+            # ray.init makes SIGTERM sys.exit(15): the command's own handler (records kept,
+            # one line, exit 143) gave way to exit 1 and Ray's stack dump
+            signal.signal(signal.SIGTERM, sigterm)
     try:
         remote = ray.remote(num_cpus=1)(run_batch)
         pending = [remote.remote(task) for task in tasks]
