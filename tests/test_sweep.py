@@ -371,3 +371,21 @@ def test_a_big_sweep_says_it_checks_its_variants_before_the_first_runs(tmp_path,
     monkeypatch.setattr(sweep_command, "ANNOUNCE_VARIANTS", 5)
     assert cli.main(["sweep", str(path), "--workers", "1", "--out", str(out)]) == 0
     assert "checking the" not in capsys.readouterr().err
+
+
+def test_a_ray_workers_failure_blames_a_missing_package_only_when_it_is_missing():
+    """The hint 'the node lacks fptfc-mj' came with any worker error whose text named the
+    package, as every traceback of a batch does (a missing asset on a worker, say)."""
+    missing = ("ray::run_batch()\n  File \"x.py\", line 1\nModuleNotFoundError: No module "
+               "named 'fptfc_mj'")
+    other = ("ray::run_batch()\n  File \"/site/fptfc_mj/studies/sweep/engine.py\", line 9\n"
+             "fptfc_mj.errors.InstallationError: the installation is incomplete")
+    assert engine.worker_failure(missing, "RayTaskError") == (
+        "a Ray worker could not run a batch: ModuleNotFoundError: No module named 'fptfc_mj' "
+        "(the node lacks fptfc-mj: install it on every node, docs/sweeps.md); the variants "
+        "finished so far are recorded")
+    assert engine.worker_failure(other, "RayTaskError") == (
+        "a Ray worker could not run a batch: fptfc_mj.errors.InstallationError: the "
+        "installation is incomplete; the variants finished so far are recorded")
+    assert engine.worker_failure("", "RayTaskError").startswith(
+        "a Ray worker could not run a batch: RayTaskError;")

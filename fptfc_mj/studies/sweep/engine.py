@@ -333,16 +333,23 @@ def _run_ray(tasks: list[Task], workers: int, on_done: Callable, address: str | 
                 except ray.exceptions.RayError as exc:
                     from fptfc_mj.errors import ClusterError
 
-                    lines = [ln for ln in str(exc).strip().splitlines() if ln.strip()]
-                    last = lines[-1][:240] if lines else type(exc).__name__
-                    hint = (" (the node lacks fptfc-mj: install it on every node, "
-                            "docs/sweeps.md)" if "fptfc_mj" in str(exc) else "")
-                    raise ClusterError(f"a Ray worker could not run a batch: {last}{hint}; "
-                                       "the variants finished so far are recorded") from None
+                    raise ClusterError(worker_failure(str(exc), type(exc).__name__)) from None
                 on_done(records)
     finally:
         if started:
             ray.shutdown()
+
+
+def worker_failure(text: str, kind: str) -> str:
+    """The one line of a Ray worker's error ``text`` (of exception class ``kind``): its last
+    line, and where the worker could not import the package, that the node lacks it (not
+    wherever the text names the package: every traceback of a batch does)."""
+    lines = [ln for ln in text.strip().splitlines() if ln.strip()]
+    last = lines[-1][:240] if lines else kind
+    hint = (" (the node lacks fptfc-mj: install it on every node, docs/sweeps.md)"
+            if "No module named 'fptfc_mj" in text else "")
+    return (f"a Ray worker could not run a batch: {last}{hint}; the variants finished so far "
+            "are recorded")
 
 
 @dataclass
