@@ -80,6 +80,27 @@ def builtin_scenarios() -> dict[str, Path]:
     return {p.stem: p for p in sorted(SCENARIOS.glob("*.yaml")) if NAME.fullmatch(p.stem)}
 
 
+STUDY_FOLDERS = {"sweep": "sweeps", "tune": "tune"}
+"""Where the shipped study files of each kind lie, under :data:`SCENARIOS`."""
+
+
+def study_file(arg: str | Path, what: str) -> Path:
+    """The ``what`` ("sweep", "tune") file an argument names: an existing file as given, else
+    a bare name (``tphi``) as the shipped file of that name (``scenarios/sweeps/tphi.yaml``),
+    as :func:`scenario_file` takes scenarios; anything else unchanged, for the reader to
+    refuse. A bare name that is no shipped file is a ScenarioError listing those that are."""
+    path = Path(arg)
+    text = str(arg)
+    if path.exists() or not NAME.fullmatch(text):
+        return path
+    shipped = {p.stem: p for p in sorted((SCENARIOS / STUDY_FOLDERS[what]).glob("*.yaml"))
+               if NAME.fullmatch(p.stem)}
+    if text in shipped:
+        return shipped[text]
+    raise ScenarioError("", f"no {what} file {text!r} and no shipped {what} file of that name; "
+                        f"shipped: {', '.join(shipped) or 'none'}")
+
+
 def scenario_file(arg: str | Path) -> Path:
     """The scenario file an argument names: an existing file as given, else a bare name
     (``paper``: no folder, no suffix) as the shipped scenario of that name.

@@ -389,3 +389,26 @@ def test_a_ray_workers_failure_blames_a_missing_package_only_when_it_is_missing(
         "installation is incomplete; the variants finished so far are recorded")
     assert engine.worker_failure("", "RayTaskError").startswith(
         "a Ray worker could not run a batch: RayTaskError;")
+
+
+def test_a_shipped_sweep_or_tune_file_runs_by_its_name(tmp_path, capsys):
+    """Scenarios run by name (`run paper`); the shipped sweep and tune files did not (`sweep
+    tphi`: "no sweep file 'tphi'"), though a wheel ships them where a user cannot see."""
+    from fptfc_mj.studies.tune import spec as tune_spec
+
+    out = tmp_path / "tphi"
+    assert cli.main(["sweep", "tphi", "--set", "horizon=0.02", "--out", str(out),
+                     "--quiet"]) == 0
+    with (out / "results.csv").open() as f:
+        assert len(list(csv.DictReader(f))) == 5
+    assert tune_spec.load("paper_observer").path == paths.SCENARIOS / "tune" / \
+        "paper_observer.yaml"
+    for command, kind, shipped in (("sweep", "sweep", "attacks, tphi"),
+                                   ("tune", "tune", "omni3_realistic, paper_observer, "
+                                                    "paper_observer_realistic")):
+        capsys.readouterr()
+        assert cli.main([command, "nope", "--out", str(tmp_path / "n")]) == 2
+        assert capsys.readouterr().err == (
+            f"fptfc-mj: error: no {kind} file 'nope' and no shipped {kind} file of that "
+            f"name; shipped: {shipped}\n")
+    assert not (tmp_path / "n").exists()

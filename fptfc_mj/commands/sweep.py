@@ -23,7 +23,8 @@ KEPT_ON_INTERRUPT = ("the variants recorded so far are kept in the folder; rerun
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("sweep", help="sweep YAML file (see docs/sweeps.md)")
+    p.add_argument("sweep", help="sweep YAML file, or a shipped one's name such as tphi "
+                   "(see docs/sweeps.md)")
     common.add_executor_arguments(p)
     p.add_argument("--out", type=Path, help="output folder (default renders/sweeps/<name>/)")
     p.add_argument("--horizon", type=float,

@@ -16,7 +16,8 @@ KEPT_ON_OUTPUT_ERROR = ("the trials finished before it are kept in the study; re
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("tune", help="tune YAML file (see docs/tuning.md)")
+    p.add_argument("tune", help="tune YAML file, or a shipped one's name such as "
+                   "paper_observer (see docs/tuning.md)")
     common.add_executor_arguments(p)
     p.add_argument("--out", type=Path, help="output folder (default renders/tune/<name>/)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")

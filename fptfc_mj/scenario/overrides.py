@@ -174,13 +174,12 @@ def read_study(path, what: str, top: tuple[str, ...], folder: str) -> tuple[dict
     ``folder``), ``base`` (relative to the file, or a shipped scenario's name such as
     ``paper``, as ``fptfc-mj run`` takes them: :func:`fptfc_mj.paths.scenario_file`) is
     not a scenario file (a sweep or tune file is not one)."""
-    from pathlib import Path
 
     from fptfc_mj import paths
     from fptfc_mj.scenario.schema import NAME_PATTERN
     from fptfc_mj.scenario.yamlio import read_file
 
-    path = Path(path)
+    path = paths.study_file(path, what)     # a file, or a shipped one's name such as tphi
     raw = read_file(path, what)
     if not isinstance(raw, dict):
         raise ScenarioError("<top>", f"a {what} file is a mapping of {', '.join(top)}")

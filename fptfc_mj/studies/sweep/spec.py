@@ -32,6 +32,7 @@ from typing import Any, NoReturn
 
 import numpy as np
 
+from fptfc_mj import paths
 from fptfc_mj.errors import ScenarioError
 from fptfc_mj.scenario.overrides import (
     MAX_MAGNITUDE,
@@ -105,7 +106,7 @@ def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Sweep
     """
     import re
 
-    path = Path(path)
+    path = paths.study_file(path, "sweep")   # a file, or a shipped one's name
     raw, name, base_path, base = read_study(path, "sweep", _TOP, "renders/sweeps")
     fixed = fixed_overrides(raw) + list(overrides)
     grid = raw.get("grid", {}) or {}

@@ -44,6 +44,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from fptfc_mj import paths
 from fptfc_mj.errors import ScenarioError
 from fptfc_mj.scenario.overrides import (
     MAX_MAGNITUDE,
@@ -177,7 +178,7 @@ def load(path: str | Path) -> Tune:
     from fptfc_mj.scenario.derived import check_horizon
     from fptfc_mj.studies.sweep.spec import step_key
 
-    path = Path(path)
+    path = paths.study_file(path, "tune")   # a file, or a shipped one's name
     raw, name, base_path, base = read_study(path, "tune", _TOP, "renders/tune")
     fixed = fixed_overrides(raw)
     space = _space(raw.get("space"))
