@@ -85,20 +85,14 @@ STUDY_FOLDERS = {"sweep": "sweeps", "tune": "tune"}
 
 
 def study_file(arg: str | Path, what: str) -> Path:
-    """The ``what`` ("sweep", "tune") file an argument names: an existing file as given, else
-    a bare name (``tphi``) as the shipped file of that name (``scenarios/sweeps/tphi.yaml``),
-    as :func:`scenario_file` takes scenarios; anything else unchanged, for the reader to
-    refuse. A bare name that is no shipped file is a ScenarioError listing those that are."""
-    path = Path(arg)
-    text = str(arg)
-    if path.exists() or not NAME.fullmatch(text):
-        return path
-    shipped = {p.stem: p for p in sorted((SCENARIOS / STUDY_FOLDERS[what]).glob("*.yaml"))
-               if NAME.fullmatch(p.stem)}
-    if text in shipped:
-        return shipped[text]
-    raise ScenarioError("", f"no {what} file {text!r} and no shipped {what} file of that name; "
-                        f"shipped: {', '.join(shipped) or 'none'}")
+    """The ``what`` ("sweep", "tune") file an argument names, as :func:`scenario_file` names
+    a scenario: a bare name (``tphi``) is the shipped file of that name
+    (``scenarios/sweeps/tphi.yaml``)."""
+    folder = SCENARIOS / STUDY_FOLDERS[what]
+    return _file_or_shipped(arg, lambda: {p.stem: p for p in sorted(folder.glob("*.yaml"))
+                                          if NAME.fullmatch(p.stem)},
+                            lambda shipped: f"no {what} file {str(arg)!r} and no shipped "
+                            f"{what} file of that name; shipped: {', '.join(shipped) or 'none'}")
 
 
 def scenario_file(arg: str | Path) -> Path:
@@ -108,14 +102,23 @@ def scenario_file(arg: str | Path) -> Path:
     Anything else comes back unchanged, for the reader to refuse with its own message; a
     bare name that is no shipped scenario is a ScenarioError listing those that are.
     """
+    return _file_or_shipped(arg, builtin_scenarios,
+                            lambda shipped: f"no scenario file {str(arg)!r} and no shipped "
+                            f"scenario of that name; shipped: {', '.join(shipped)} "
+                            "(fptfc-mj scenarios lists them)")
+
+
+def _file_or_shipped(arg: str | Path, shipped, missing) -> Path:
+    """``arg`` as a path where it is a file or no bare name; else the shipped file of that
+    name (``shipped()``: {name: path}); else a folder of that name as given (the reader says
+    so); else ScenarioError ``missing(shipped)``."""
     path = Path(arg)
     text = str(arg)
     if path.is_file() or not NAME.fullmatch(text):
         return path
-    shipped = builtin_scenarios()
-    if text in shipped:
-        return shipped[text]
+    found = shipped()
+    if text in found:
+        return found[text]
     if path.is_dir():
-        return path   # a folder of that name and no such scenario: the reader says so
-    raise ScenarioError("", f"no scenario file {text!r} and no shipped scenario of that name; "
-                        f"shipped: {', '.join(shipped)} (fptfc-mj scenarios lists them)")
+        return path   # a folder of that name and no such file: the reader says so
+    raise ScenarioError("", missing(found))

@@ -21,7 +21,6 @@ MUJOCO = "mujoco"
 #: ``--plant`` names one only where it is that model)
 WHEELED = ("omni3", "diffdrive")
 
-
 #: the plants that build the slide robots' scene whatever ``robots.model`` says
 SLIDE_SCENES = ("slide", "ode")
 
