@@ -257,6 +257,34 @@ def test_compare_and_sweep_judge_every_controller_and_variant(tmp_path, restore_
     assert rc == 3 and text.count("expect FAIL") == 2
 
 
+def test_an_incomplete_run_passes_no_bound_but_complete_is_judged():
+    """A bound met on the part of a run that ran is no pass: of an incomplete run only
+    ``complete`` is judged, every other expectation fails and says why."""
+    m = {"complete": False, "error": "diverged at t = 0.02 s: NaN in qacc",
+         "overall": {"peak_control": 3.0}}
+    r = expect.judge(expect.parse("overall.peak_control < 5"), m, "s")
+    assert (r.passed, r.actual) == (False, 3.0)
+    assert r.reason == ("not judged: the run is incomplete (diverged at t = 0.02 s: NaN in "
+                        "qacc), so its metrics cover only the part that ran")
+    assert expect.judge(expect.parse("complete == false"), m, "s").passed
+    assert not expect.judge(expect.parse("complete == true"), m, "s").passed
+    m["complete"] = True
+    assert expect.judge(expect.parse("overall.peak_control < 5"), m, "s").passed
+
+
+def test_compare_fails_a_bound_its_diverged_controller_met(tmp_path, restore_signals, capsys):
+    """compare judged a diverged controller's partial metrics as any other's ("expect pass"
+    for a bound the diverged run met)."""
+    rc = cli.main(["compare", str(PAPER), "--controllers", "fptfc,ppc_hgo", "--horizon", "0.05",
+                   "--set", "controller.hgo_epsilon=1e-6", "--quiet", "--out",
+                   str(tmp_path / "c"), "--expect", "overall.peak_control >= 0"])
+    text = capsys.readouterr().out
+    assert rc == 1
+    assert "expect pass: fptfc: overall.peak_control >= 0" in text
+    line = next(x for x in text.splitlines() if x.startswith("expect FAIL: ppc_hgo:"))
+    assert "not judged: the run is incomplete (diverged" in line
+
+
 def test_check_strict_and_run_warn_on_failed_preconditions(tmp_path, capsys, restore_signals):
     # a leakage below the bound of Theorem 4.3: check prints it as FAIL
     weak = ["--set", "network.alpha=[0.001, 0.001]"]

@@ -158,7 +158,7 @@ def unknown_plots(plot, records: list[dict]) -> list[str]:
 
 def unflatten(rec: dict) -> dict:
     """A sweep record's flat ``a.b.c`` metric columns as metrics.json's nesting."""
-    out: dict = {"complete": rec.get("status") == "ok"}
+    out: dict = {"complete": rec.get("status") == "ok", "error": rec.get("error")}
     for key, value in rec.get("metrics", {}).items():
         head, _, rest = key.partition(".")
         if head == "overall":

@@ -9,7 +9,9 @@ each is then printed as pass or fail, and a failed one makes the command exit
 anything runs (:func:`check_names`; ``run``, ``compare``, and ``sweep``, where no variant
 can have it). A metric that is null (the
 horizon cannot support it, or the run diverged) fails every comparison but ``== null``,
-with the metric's reason.
+with the metric's reason. Of a run that did not complete (it diverged, or was stopped) only
+``complete`` is judged: every other expectation fails, saying so, since the metrics cover
+only the part that ran (a bound met by a diverged run is no pass).
 """
 
 from __future__ import annotations
@@ -143,6 +145,10 @@ def judge(e: Expectation, metrics: dict, subject: str) -> Result:
         hint = (did_you_mean(rest, metrics.get("overall", {})) if head == "overall" else
                 did_you_mean(e.key, [f"followers.{f}" for f in metrics.get("followers", {})]))
         return Result(e, subject, False, None, f"no metric {e.key!r}{hint}")
+    if e.key != "complete" and metrics.get("complete") is False:
+        why = metrics.get("error") or "it did not complete"
+        return Result(e, subject, False, actual, f"not judged: the run is incomplete "
+                      f"({why}), so its metrics cover only the part that ran")
     if e.value is None or actual is None:
         ok = e.value is None and (actual is None) == (e.op == "==")
         reason = (metrics.get("null_reasons", {}).get(e.key) or "null") if actual is None \
