@@ -166,7 +166,11 @@ def test_an_installation_without_its_assets_is_exit_7_not_failed_variants(
                    "--quiet"])
     err = capsys.readouterr().err
     assert rc == 7 and err.count("\n") == 1 and "no assets folder" in err, err
-    assert not list((out / "variants").glob("*.json"))
+    assert not out.exists()     # exit 7 writes nothing: not even the marker and the lock
+    out.mkdir()                 # a folder that was there, empty, is kept as it was
+    assert cli.main(["sweep", str(_write(tmp_path, TINY)), "--workers", "1", "--out", str(out),
+                     "--quiet"]) == 7
+    assert out.is_dir() and not list(out.iterdir())
 
 
 def _metric_rows(out):

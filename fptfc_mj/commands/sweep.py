@@ -37,6 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args) -> int:
+    from fptfc_mj.errors import InstallationError
     from fptfc_mj.output import files
     from fptfc_mj.studies import expect
     from fptfc_mj.studies.sweep import engine, folder, report, spec
@@ -90,6 +91,9 @@ def main(args) -> int:
             report.write_all(out, sweep, outcome.records, summary)
             owned.seal(*report.output_names(sweep))   # an edited summary: not overwritten
             owned.discard(*report.stale_plots(owned.entries, sweep))
+    except InstallationError:
+        owned.withdraw(folder.LOCK_FILE)   # made here, holding its marker and lock only
+        raise
     except KeyboardInterrupt:
         # each record is written whole as its batch returns, so what ran is kept (the
         # generic "nothing written" was false) and a rerun skips it

@@ -549,12 +549,20 @@ class OwnedFolder:
     def __init__(self, path: Path, kind: str):
         self.path = check_destination(path, kind=kind)
         self.kind = kind
+        self.created = None
+        """the outermost folder this object made (None: the folder was there before)"""
+        for folder in (self.path, *self.path.parents):
+            if folder.exists():
+                break
+            self.created = folder
         try:
             self.path.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise OutputError(f"cannot create output folder {str(self.path)!r}: "
                               f"{exc.strerror or exc}") from None
         marker = read_marker(self.path)
+        self.fresh = not marker
+        """whether the folder held no marker before (absent or empty: checked above)"""
         self.entries = set(marker.get("files", []))
         self.stamps = {e: v for e, v in _stamps(marker).items() if e in self.entries}
         self._write()
@@ -607,6 +615,42 @@ class OwnedFolder:
             for rel in gone:
                 self.stamps.pop(rel, None)
             self._write()
+
+    def withdraw(self, *own: str) -> bool:
+        """Undo this object's folder where it was new (absent or empty before) and still
+        holds nothing but its marker, listed empty folders, listed empty files and the
+        listed files ``own`` (the command's lock): those go, and the folders this object
+        made, so that a command that stopped before its first output (an incomplete
+        installation) leaves nothing behind; whether it did. Anything else in it keeps
+        the folder as it is."""
+        if not self.fresh or not self.path.is_dir():
+            return False
+        files, folders = [], []
+        for p in sorted(self.path.rglob("*"), reverse=True):
+            rel = p.relative_to(self.path).as_posix()
+            if p.is_symlink():
+                return False
+            if p.is_dir() and rel + "/" in self.entries:
+                folders.append(p)
+            elif rel == MARKER or (p.is_file() and rel in self.entries
+                                   and (rel in own or p.stat().st_size == 0)):
+                files.append(p)
+            else:
+                return False
+        try:   # another command may have come in meanwhile: then what it wrote stays
+            for p in files:
+                p.unlink()
+            for p in folders:
+                p.rmdir()
+            folder = self.path
+            while self.created is not None:
+                folder.rmdir()
+                if folder == self.created:
+                    break
+                folder = folder.parent
+        except OSError:
+            return False
+        return True
 
 
 def check_new_file(path: Path, flag: str) -> None:
