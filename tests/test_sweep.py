@@ -377,6 +377,21 @@ def test_a_big_sweep_says_it_checks_its_variants_before_the_first_runs(tmp_path,
     assert "checking the" not in capsys.readouterr().err
 
 
+def test_a_ray_workers_incomplete_installation_is_exit_7_with_its_whole_line():
+    """A worker's missing asset came back as a cluster failure (exit 5), its line cut at
+    240 characters, where a local sweep's is the installation's line, exit 7."""
+    ray = pytest.importorskip("ray")
+    from fptfc_mj.errors import ClusterError, InstallationError
+
+    line = "the installation has no assets folder '/node/" + "x" * 300 + "'; reinstall fptfc-mj"
+    err = engine.worker_error(ray.exceptions.RayTaskError("run_batch", "Traceback ...",
+                                                          InstallationError(line)))
+    assert isinstance(err, InstallationError) and str(err) == f"on a Ray worker, {line}"
+    other = engine.worker_error(ray.exceptions.RayTaskError("run_batch", "Traceback ...",
+                                                            ValueError("boom")))
+    assert isinstance(other, ClusterError)
+
+
 def test_a_ray_workers_failure_blames_a_missing_package_only_when_it_is_missing():
     """The hint 'the node lacks fptfc-mj' came with any worker error whose text named the
     package, as every traceback of a batch does (a missing asset on a worker, say)."""

@@ -331,13 +331,23 @@ def _run_ray(tasks: list[Task], workers: int, on_done: Callable, address: str | 
                 try:
                     records = ray.get(ref)
                 except ray.exceptions.RayError as exc:
-                    from fptfc_mj.errors import ClusterError
-
-                    raise ClusterError(worker_failure(str(exc), type(exc).__name__)) from None
+                    raise worker_error(exc) from None
                 on_done(records)
     finally:
         if started:
             ray.shutdown()
+
+
+def worker_error(exc: Exception) -> Exception:
+    """What the command raises for a Ray worker's error ``exc``: the worker's own
+    InstallationError where that was the cause (exit 7 and its whole line, as a local
+    sweep's), else a ClusterError of :func:`worker_failure`."""
+    from fptfc_mj.errors import ClusterError
+
+    cause = getattr(exc, "cause", None)
+    if isinstance(cause, InstallationError):
+        return InstallationError(f"on a Ray worker, {cause}")
+    return ClusterError(worker_failure(str(exc), type(exc).__name__))
 
 
 def worker_failure(text: str, kind: str) -> str:
