@@ -245,6 +245,29 @@ def test_a_planted_stage_with_a_kernel_runs_compiled_through_its_address():
         sim.run()
 
 
+def _divide(k, bus, view):
+    view.seen[k] = view.scale / (view.scale * 0.0)
+    return GO
+
+
+def test_a_kernel_keeps_its_own_compile_options_inlined_in_its_entry():
+    """The entry inlines its kernel (a call would copy the whole bus and view onto the
+    stack at every step); the kernel's own options still hold there: with numpy's error
+    model a division by zero is inf, where the default model raises ZeroDivisionError."""
+    numba = _compile._load()
+    for options, raised in (({"error_model": "numpy"}, None), ({}, ZeroDivisionError)):
+        sim = Simulation(paper_with("horizon=0.01"))
+        planted = _Planted(sim, numba.njit(**options)(_divide))
+        sim.pipeline.append(planted)
+        assert sim.stepping == "compiled"
+        if raised is None:
+            assert sim.run().complete
+            assert np.isposinf(planted.view.seen).all()
+        else:
+            with pytest.raises(raised):
+                sim.run()
+
+
 class _At(NamedTuple):
     at: int
     status: int

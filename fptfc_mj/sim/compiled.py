@@ -154,9 +154,15 @@ import numpy as np
 from fptfc_mj.sim.kernel_call import from_ref, size_of, store
 
 
-@numba.njit(cache=True)
+# the kernel inlined into its entry, compiled with the kernel's own options (numba links
+# each compiled function on its own: a call of K would copy the whole bus and view onto the
+# stack at every step)
+K_INLINED = numba.njit(inline="always", **OPTIONS)(K.py_func)
+
+
+@numba.njit(cache=True, **OPTIONS)
 def ref(k, bus_p, view_p, bus_t, view_t):
-    return K(k, from_ref(bus_p, bus_t), from_ref(view_p, view_t))
+    return K_INLINED(k, from_ref(bus_p, bus_t), from_ref(view_p, view_t))
 
 
 @numba.njit(cache=True)
@@ -167,6 +173,11 @@ def pack(view):
 '''
 
 
+_INLINED_OPTIONS = ("fastmath", "error_model", "boundscheck")
+"""A kernel's compile options its inlined body keeps in its entry (what its arithmetic
+means: reassociation, division by zero, bounds)."""
+
+
 def _entry(fn):
     """Kernel ``fn``'s generated module: its by-reference entry ``ref`` and the packer of
     its views ``pack`` (each view type's build in this kernel's own cache index, so that a
@@ -174,8 +185,11 @@ def _entry(fn):
     found = _entries.get(id(fn))
     if found is None or found[0] is not fn:
         source = _ENTRY.format(name=_name(fn))
-        tag = _tag(source, _identity(fn))
-        found = _entries[id(fn)] = (fn, _load(f"kernel_{tag}", source, {"K": fn}))
+        options = {k: v for k, v in getattr(fn, "targetoptions", {}).items()
+                   if k in _INLINED_OPTIONS}
+        tag = _tag(source, _identity(fn), repr(sorted(options.items())))
+        found = _entries[id(fn)] = (fn, _load(f"kernel_{tag}", source,
+                                              {"K": fn, "OPTIONS": options}))
     return found[1]
 
 
