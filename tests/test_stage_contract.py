@@ -181,9 +181,12 @@ def test_every_shipped_scenario_steps_compiled(name):
     assert sim.stepping == "compiled"
 
 
-def test_the_stage_example_of_the_api_docs_runs_compiled(tmp_path):
-    """docs/api.md's stage and kernel example, saved as a script and run: a stage added
-    with its kernel keeps the run compiled."""
+@pytest.mark.parametrize("how", ["file", "stdin"])
+def test_the_stage_example_of_the_api_docs_runs_compiled(how, tmp_path):
+    """docs/api.md's stage and kernel example, saved as a script and run, or piped on
+    stdin (where numba has no file to cache its kernel by: it compiles uncached, saying so,
+    instead of failing every Simulation as "the plant plug-in 'slide' failed"): a stage
+    added with its kernel keeps the run compiled."""
     import re
     import subprocess
     import sys
@@ -193,11 +196,16 @@ def test_the_stage_example_of_the_api_docs_runs_compiled(tmp_path):
                  if "class ScaleInput" in b)
     script = tmp_path / "stage_example.py"
     script.write_text(block)
-    proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
-                          text=True, timeout=600, env=dict(os.environ,
-                                                           PYTHONPATH=str(paths.ROOT)))
+    cmd = [sys.executable, str(script)] if how == "file" else [sys.executable, "-"]
+    with open(script) as stdin:
+        proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600,
+                              stdin=stdin if how == "stdin" else subprocess.DEVNULL,
+                              env=dict(os.environ, PYTHONPATH=str(paths.ROOT)))
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["compiled", "True"]
+    if how == "stdin":
+        assert "the kernel 'scale_input' cannot be cached (its source is <stdin>" in \
+            proc.stderr
 
 
 PLUGIN = '''

@@ -178,7 +178,7 @@ def _make_pending(mod) -> None:
     then each in its stand-in's place among the package's modules' globals."""
     for p in _pending:
         if p.kind != "scalar":
-            p.dispatcher = mod.njit(**p.options)(p.fn)
+            p.dispatcher = _njit(mod, p.fn, p.options)
     _replace_in_modules()
     for p in _pending:
         if p.kind == "scalar":
@@ -258,7 +258,24 @@ def _dispatcher(fn, kind: str, options: dict):
             p = Pending(fn, kind, options)
             _pending.append(p)
             return p
-        return _load().njit(**options)(fn)
+        return _njit(_load(), fn, options)
+
+
+def _njit(mod, fn, options: dict):
+    """``fn`` compiled with ``options``; uncached, said in one line, where numba has no
+    place to cache it: a function whose source is no file (a script piped on stdin,
+    ``python -c``), where numba's ``cache=True`` raises."""
+    try:
+        return mod.njit(**options)(fn)
+    except RuntimeError as exc:
+        if not options.get("cache") or "no locator available" not in str(exc):
+            raise
+    from fptfc_mj.method import _kcache
+
+    _kcache.say(f"no-locator {fn.__code__.co_filename}", f"the kernel {fn.__qualname__!r} "
+                f"cannot be cached (its source is {fn.__code__.co_filename}, not a file); "
+                "compiling it uncached, in every process")
+    return mod.njit(**{**options, "cache": False})(fn)
 
 
 def helper(fn):
