@@ -54,8 +54,14 @@ def run(sc, bound: float | None) -> dict:
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--horizon", type=float, default=12.0)
+    p.add_argument("--bound", type=float, default=None,
+                   help="|omega| bound, m/s^2, of both attacks (default: the scenario's "
+                   "attack amplitude)")
     args = p.parse_args(argv)
-    sc = fptfc_mj.load_scenario(SCENARIO, [f"horizon={args.horizon}"])
+    if args.bound is not None and not args.bound >= 0:
+        p.error(f"--bound: expected a number >= 0, got {args.bound}")
+    sc = fptfc_mj.load_scenario(SCENARIO, [f"horizon={args.horizon}"] + (
+        [] if args.bound is None else [f"attacks[0].amplitude={args.bound}"]))
     bound = sc.attacks[0].amplitude
     out = {"sinusoid": run(sc, None), "reactive": run(sc, bound)}
     for name, r in out.items():

@@ -52,6 +52,17 @@ def test_reactive_attack_logs_what_it_injected_within_its_bound():
         out["reactive"]["rms_error"] != out["sinusoid"]["rms_error"]
 
 
+def test_reactive_attack_takes_the_bound_its_docstring_names():
+    """``python examples/reactive_attack.py [--horizon S] [--bound A]``: both attacks keep
+    to the bound given (the flag was named but not accepted: exit 2)."""
+    _, out = _example("reactive_attack.py", "--horizon", "5.3", "--bound", "0.2")
+    assert out["reactive"]["peak_omega"] == pytest.approx(0.2, abs=0)
+    assert 0 < out["sinusoid"]["peak_omega"] <= 0.2 + 1e-12
+    with pytest.raises(SystemExit) as exc:
+        _example("reactive_attack.py", "--bound", "-1")
+    assert exc.value.code == 2
+
+
 def test_unknown_controller_kind_is_one_line_listing_the_registered_ones():
     import fptfc_mj
     from fptfc_mj.errors import ScenarioError
