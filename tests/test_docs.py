@@ -1,0 +1,83 @@
+"""The documentation as a user follows it: the paths it names exist, the flags it gives a
+command are that command's, the modules and names it points to import. (The code blocks
+that run are run where their subject is tested: test_run.py, test_stage_contract.py,
+test_ci.py, test_examples.py.)"""
+
+from __future__ import annotations
+
+import importlib
+import re
+
+import pytest
+
+from fptfc_mj import cli
+from fptfc_mj.paths import ROOT
+
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+TOP = ("docs", "tests", "scenarios", "examples", "fptfc_mj", "benchmarks", "tools", "assets",
+       ".ci", ".github")
+#: dotted names in the docs that are entry-point groups, not modules
+GROUPS = {"fptfc_mj.controllers", "fptfc_mj.attacks", "fptfc_mj.plants"}
+
+
+def _spans(text: str) -> list[str]:
+    """Inline code and the lines of code blocks."""
+    blocks = re.findall(r"^```\w*\n(.*?)^```", text, re.S | re.M)
+    return re.findall(r"`([^`\n]+)`", text) + [line for b in blocks for line in b.splitlines()]
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_every_link_and_named_path_exists(doc):
+    text = doc.read_text()
+    missing = []
+    for target in re.findall(r"\]\(([^)\s]+)\)", text):
+        path = target.partition("#")[0]
+        if path and not re.match(r"[a-z]+:", path) and not (doc.parent / path).exists():
+            missing.append(target)
+    top = "|".join(map(re.escape, TOP))
+    for span in re.findall(rf"`((?:{top})/[^`\s]*)`", text):
+        path = re.sub(r"[:#].*$", "", span).rstrip(".,;")
+        if not re.search(r"[<*…]", path) and not (ROOT / path).exists():
+            missing.append(path)
+    assert not missing, f"{doc.name} names what is not in the repository: {missing}"
+
+
+def _flags() -> dict[str, set[str]]:
+    sub = next(a for a in cli._parser(cli._commands())._actions
+               if hasattr(a, "choices") and isinstance(a.choices, dict))
+    return {name: {s for a in p._actions for s in a.option_strings}
+            for name, p in sub.choices.items()}
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_every_flag_given_a_command_is_that_commands(doc):
+    flags = _flags()
+    names = "|".join(flags)
+    wrong = []
+    for span in _spans(doc.read_text()):
+        m = re.search(rf"(?:fptfc-mj\s+|^)({names})\b(.*)", span)
+        if m:
+            wrong += [f"{m.group(1)} {f}" for f in re.findall(r"(?<![\w-])--[a-z][\w-]*",
+                                                              m.group(2))
+                      if f not in flags[m.group(1)]]
+    assert not wrong, f"{doc.name} gives flags their command lacks: {wrong}"
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_every_dotted_name_imports(doc):
+    missing = []
+    for name in sorted(set(re.findall(r"\bfptfc_mj(?:\.[A-Za-z_]\w*)+", doc.read_text()))
+                       - GROUPS):
+        parts = name.split(".")
+        for i in range(len(parts), 0, -1):
+            try:
+                obj = importlib.import_module(".".join(parts[:i]))
+                break
+            except ImportError:
+                continue
+        for part in parts[i:]:
+            if not hasattr(obj, part):
+                missing.append(name)
+                break
+            obj = getattr(obj, part)
+    assert not missing, f"{doc.name} names what fptfc_mj lacks: {missing}"
