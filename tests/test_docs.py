@@ -81,3 +81,20 @@ def test_every_dotted_name_imports(doc):
                 break
             obj = getattr(obj, part)
     assert not missing, f"{doc.name} names what fptfc_mj lacks: {missing}"
+
+
+#: CamelCase names the docs give that are a third party's, not fptfc_mj's
+FOREIGN = {"ResetNeeded", "FlattenObservation"}
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_every_class_name_is_in_the_package(doc):
+    """A class the docs name in code (`Simulation`, `StepLoop.communicate`) is one the
+    package's sources still have (StepLoop was replaced by Simulation; the docs kept it)."""
+    words = set()
+    for path in (ROOT / "fptfc_mj").rglob("*.py"):
+        words.update(re.findall(r"\w+", path.read_text()))
+    gone = sorted({name for span in re.findall(r"`([^`\n]+)`", doc.read_text())
+                   for name in re.findall(r"(?<![\w.])([A-Z][a-z0-9]+[A-Z]\w*)", span)}
+                  - words - FOREIGN)
+    assert not gone, f"{doc.name} names classes fptfc_mj lacks: {gone}"
