@@ -206,7 +206,7 @@ class FptfcController(FollowerController):
                 "r_hat": r_hat, "beta_norm": norms}
 
     def kernel(self, what: str, ctx):
-        """The controller's stage kernels (:mod:`fptfc_mj.sim.stage`): ``"broadcast"``
+        """The controller's stage kernels (:mod:`fptfc_mj.stage`): ``"broadcast"``
         (its observer state into ``bus.recv0``/``recv1``), ``"command"`` (observe, command
         and log row k) and ``"advance"`` (the Euler step, in place), sharing one view per
         context; a reason string where it has none."""
