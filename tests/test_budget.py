@@ -117,6 +117,23 @@ def test_motor_torque_by_hand_and_the_back_emf():
     assert np.isinf(bot.motor_use(f, speed, acc)[0])
 
 
+def test_a_speed_where_friction_takes_the_whole_torque_is_said_so():
+    """Just under the top speed the back-EMF leaves less torque than the gearbox friction:
+    the motors give no acceleration there, and the warning said "33.4x the 0 m/s^2 it
+    allows there"."""
+    sc = load(paths.SCENARIOS / "paper_omni3.yaml", [])
+    bot = budget.wheeled_robot(sc)
+    v = np.array([0.999 * bot.top_speed, 0.0])
+    assert bot.motor_limit(np.array([1.0, 0.0]), v, 0.0) == 0.0
+    u = budget.Use("reference and formation", "motor torque", 33.4, 45.9, 0.0, "m/s^2",
+                   "robot 8, t = 0.414 s, along (1.00, 0.00)")
+    assert budget._beyond(u) == (
+        "motor torque: 45.9 m/s^2 at robot 8, t = 0.414 s, along (1.00, 0.00) needs 33.4x "
+        "the torque the motors have there, where they give no acceleration along it at all "
+        "(at that wheel speed the back-EMF leaves less torque than the gearbox friction "
+        "takes)")
+
+
 @pytest.mark.parametrize("direction", [(1.0, 0.0), (0.0, 1.0)])
 def test_inside_the_budget_the_mujoco_robot_delivers_the_command(direction):
     """A second path: one omni3 commanded 0.9 x the budget's worst-direction traction limit

@@ -125,6 +125,11 @@ def _beyond(u: Use) -> str:
     if not np.isfinite(u.use):
         return (f"{u.limit}: {u.value:.3g} {u.unit} at {u.where}, where the wheels turn "
                 "past the motors' no-load speed (no torque left)")
+    if u.allowed == 0:   # the motors give nothing along it there (bisection from 0)
+        return (f"{u.limit}: {u.value:.3g} {u.unit} at {u.where} needs {u.use:.3g}x the "
+                "torque the motors have there, where they give no acceleration along it at "
+                "all (at that wheel speed the back-EMF leaves less torque than the gearbox "
+                "friction takes)")
     return (f"{u.limit}: {u.value:.3g} {u.unit} at {u.where} is {u.use:.3g}x the "
             f"{u.allowed:.3g} {u.unit} it allows there")
 
