@@ -118,6 +118,31 @@ def test_a_taken_port_is_one_line_and_exit_2():
     assert err.count("\n") == 1 and f"--port: Port {port} is already in use" in err, err
 
 
+NOT_ROOT = """
+import errno, socket, sys
+plain = socket.socket.bind
+def bind(self, address):           # as for a user who is not root
+    if address[1] == 80:
+        raise PermissionError(errno.EACCES, "Permission denied")
+    return plain(self, address)
+socket.socket.bind = bind
+from fptfc_mj.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_a_port_refused_to_this_user_says_so_not_in_use():
+    # Studio reports every failed bind as "already in use": --port 80 of a user who is not
+    # root said another web viewer was running there
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    out = subprocess.run([sys.executable, "-c", NOT_ROOT, "view", "--web", PAPER, "--horizon",
+                          "1", "--port", "80"], cwd=ROOT, env=env, capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 2 and out.stdout == "" and out.stderr.count("\n") == 1, out
+    assert out.stderr.startswith("fptfc-mj: error: --port: Port 80 cannot be listened on: "
+                                 "Permission denied (a port below 1024 needs root"), out.stderr
+
+
 def test_host_other_than_loopback_or_all_is_refused():
     out = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", "view", "--web", PAPER,
                           "--host", "192.0.2.1"], cwd=ROOT, capture_output=True, text=True,

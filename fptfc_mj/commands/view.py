@@ -129,8 +129,10 @@ def _serve(player, host: str, port: int) -> int:
 
     try:
         stopped = web.serve(player, host=host, port=port, announce=announce)
+    except web.PortError as exc:
+        return _usage(f"--port: {exc}")
     except RuntimeError as exc:
-        return _usage(f"--port: {exc}" if "in use" in str(exc) else str(exc))
+        return _usage(str(exc))
     print("fptfc-mj view: stopped", flush=True)
     return 128 + int(stopped if stopped is not None else signal.SIGINT)
 

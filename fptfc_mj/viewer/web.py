@@ -32,6 +32,7 @@ page are discarded.
 import contextlib
 import copy
 import dataclasses
+import errno
 import io
 import logging
 import math
@@ -291,6 +292,10 @@ class Stop(Exception):
     """SIGTERM while serving (SIGINT arrives as KeyboardInterrupt)."""
 
 
+class PortError(RuntimeError):
+    """The port asked for cannot be listened on (taken, or refused to this user)."""
+
+
 def serve(player: app.Player, *, host: str = "127.0.0.1", port: int = 0,
           announce=print) -> int:
     """Serve ``player`` in the browser until Ctrl-C (SIGINT) or SIGTERM.
@@ -306,7 +311,8 @@ def serve(player: app.Player, *, host: str = "127.0.0.1", port: int = 0,
         The signal that stopped it (``signal.SIGINT`` or ``signal.SIGTERM``).
 
     Raises:
-        RuntimeError: the port is taken (Studio's message), or the server did not start.
+        PortError: the port is taken (Studio's message) or cannot be bound (why).
+        RuntimeError: the server did not start.
     """
     from mujoco.studio import launch_web, viewer_protocol
     from mujoco.studio.web import state_payload
@@ -326,7 +332,7 @@ def serve(player: app.Player, *, host: str = "127.0.0.1", port: int = 0,
     try:
         # Studio prints its own banner from the viewer thread: kept off the terminal, so
         # that the first line printed is ours, with the port.
-        with contextlib.redirect_stdout(banner), _timed_handshakes():
+        with contextlib.redirect_stdout(banner), _timed_handshakes(), _bind_errors():
             handle = launch_web.launch(config, plugins=[panel, bridge])
             handle.set_model(player.model, data=player.data)
             start = time.monotonic()
@@ -377,6 +383,52 @@ def _timed_handshakes():
         yield
     finally:
         web_server.serve = plain
+
+
+@contextlib.contextmanager
+def _bind_errors():
+    """While Studio's server starts, a port it cannot bind is a :class:`PortError` saying
+    why: Studio reports every failed ``bind`` as "already in use", a port below 1024
+    refused to a user who is not root among them."""
+    from mujoco.studio.web import web_server
+
+    plain = web_server.bind_public_socket
+
+    def bind(host, port=0):
+        try:
+            return plain(host, port)
+        except RuntimeError as exc:
+            why = _bind_error(host, port) if port else None
+            if why is None or why.errno == errno.EADDRINUSE:
+                raise PortError(str(exc)) from None
+            hint = (" (a port below 1024 needs root: give one from 1024, or leave --port "
+                    "out for the first free one from 8080)"
+                    if why.errno == errno.EACCES and port < 1024 else "")
+            raise PortError(f"Port {port} cannot be listened on: {why.strerror}{hint}") from None
+
+    web_server.bind_public_socket = bind
+    try:
+        yield
+    finally:
+        web_server.bind_public_socket = plain
+
+
+def _bind_error(host: str, port: int) -> OSError | None:
+    """Why ``port`` of ``host`` cannot be bound as Studio binds it (None: it can now)."""
+    import socket
+
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    try:
+        sock = socket.socket(family, socket.SOCK_STREAM)
+    except OSError:          # no IPv6: Studio binds IPv4 instead
+        host, sock = "0.0.0.0", socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    with sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((host, port))
+        except OSError as exc:
+            return exc
+    return None
 
 
 def _raise_file_limit() -> None:
