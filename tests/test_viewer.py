@@ -276,6 +276,40 @@ def test_the_largest_speed_and_trail_do_not_overflow(replay):
     assert src.sim.done and p.k == src.K - 1
 
 
+def test_a_replay_of_a_run_that_stopped_early_says_so(tmp_path):
+    """A diverged run replayed: the panel showed its 14 samples as the horizon ("0.013 /
+    0.01 s") and "paused" at the end, a complete run's; the live view of it says
+    "stopped" over the scenario's horizon."""
+    run = tmp_path / "div"
+    assert cli_main(["run", PAPER, "--out", str(run), "--horizon", "0.5", "--no-video",
+                     "--no-figures", "--no-report", "--quiet", "--set",
+                     "observer.y1=3000"]) == 1                       # diverges at 13 ms
+    src = app.ReplaySource(run)
+    p = app.Player(src)
+    assert 1 < src.K < 500
+    assert dict(p.panel(*p.frame()))["state"] == "playing"
+    p.tick(10.0)
+    rows = dict(p.panel(*p.frame()))
+    assert rows["t"] == f"{(src.K - 1) * 0.001:.3f} / 0.50 s", rows
+    assert rows["state"] == "stopped (run incomplete)", rows
+    assert not src.complete
+
+
+def test_a_replay_of_one_sample_keeps_its_time_step(tmp_path, capsys):
+    """One sample: the time step was taken as 1 s (the run "lasted" 1 s, --start 0.9 was
+    accepted); it is the scenario's."""
+    run = tmp_path / "one"
+    assert cli_main(["run", PAPER, "--out", str(run), "--horizon", "0.001", "--no-video",
+                     "--no-figures", "--no-report", "--quiet", "--plant", "ode"]) == 0
+    src = app.ReplaySource(run)
+    assert (src.K, src.dt, src.duration) == (1, 0.001, 0.001)
+    assert src.complete
+    capsys.readouterr()
+    assert cli_main(["view", str(run), "--start", "0.9"]) == 2
+    assert capsys.readouterr().err == ("fptfc-mj: error: --start: 0.9 s is past the end of "
+                                       "the run (0.001 s)\n")
+
+
 def test_live_source_steps_the_core_as_the_run_does():
     sc = scenario_mod.load(PAPER, ["horizon=0.05", "attacks[0].start=0.0"])
     src = app.LiveSource(sc)

@@ -50,9 +50,13 @@ class ReplaySource:
         self._arrays = run.arrays
         self.xml = _model_xml(Path(folder) / "model.xml", self._arrays["names"])
         rundir.check_hash(Path(folder), "model.xml", run.manifest)  # as the run wrote it
-        t = np.asarray(self._arrays["t"], float)
-        self.dt = float(t[1] - t[0]) if t.size > 1 else 1.0
-        self.K = int(t.size)
+        from fptfc_mj.scenario.derived import derived
+
+        grid = derived(self.scenario)      # the logged t is its grid (rundir checks it)
+        self.dt, self.K = float(grid.dt), int(np.asarray(self._arrays["t"]).size)
+        self.horizon = grid.K * self.dt
+        # stopped early (diverged, interrupted): its samples end before the horizon
+        self.complete = run.manifest.get("complete") is not False and self.K == grid.K
         self.names, self.roles = self._arrays["names"], self._arrays["roles"]
         self.capacity = None
 
@@ -89,6 +93,7 @@ class LiveSource:
         self.sim.reset()
         self.xml = self.sim.scene.xml
         self.dt, self.K = float(self.sim.dt), int(self.sim.K)
+        self.horizon = self.K * self.dt
         self.names, self.roles = self.sim.scene.names, self.sim.scene.roles
         self.capacity: float | None = None       # simulated s per wall s of the core
         self._cache = None
@@ -237,15 +242,19 @@ class Player:
         return a, k, attacked
 
     def state_word(self) -> str:
-        """``playing``, ``paused``, and live also ``done`` (the horizon) or ``stopped``."""
+        """``playing``, ``paused``, and live also ``done`` (the horizon) or ``stopped``; a
+        replay of a run that stopped early, ``stopped (run incomplete)`` at its last
+        sample."""
         if self.src.live and self.src.sim.done:
             return "done" if self.src.sim.k >= self.src.K else "stopped"
+        if not self.src.live and not self.src.complete and self.k >= self.src.K - 1:
+            return "stopped (run incomplete)"
         return "paused" if self.paused else "playing"
 
     def panel(self, a, k: int, attacked: np.ndarray) -> list[tuple[str, str]]:
         """The panel's (label, value) rows: time, speed, real-time factor, (live) what the
         core can run, state, and the robots under FDI by their scene names."""
-        horizon = self.src.K * self.src.dt
+        horizon = self.src.horizon        # a run that stopped early: still the scenario's
         rtf = self.real_time_factor()
         rows = [("t", f"{a['t'][k]:.3f} / {horizon:.2f} s"),
                 ("speed", draw.speed_label(self.speed)),
