@@ -95,6 +95,44 @@ def test_browser_shows_the_formation(run_folder, tmp_path):
     assert "Traceback" not in err, err
 
 
+@pytest.mark.skipif(chromium() is None, reason="chromium is not installed "
+                    "(apt-get install -y chromium)")
+def test_a_live_view_that_diverges_says_why_on_the_terminal():
+    """The panel says "stopped"; the terminal said nothing of why (the desktop viewer's
+    command says it once its window closes): one line as the run stops."""
+    import threading
+
+    proc, first = serve(PAPER, "--horizon", "0.5", "--set", "observer.y1=3000")
+    lines, said = [], threading.Event()
+
+    def read():
+        for line in proc.stderr:
+            lines.append(line)
+            if "the run stopped" in line:
+                said.set()
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    browser = None
+    try:
+        m = URL.match(first)
+        assert m, first
+        browser = Browser()                    # time runs once a browser draws the panel
+        browser.shots(f"http://127.0.0.1:{m['port']}/", until=lambda png: said.is_set(),
+                      timeout=120.0)
+    finally:
+        if browser is not None:
+            browser.close()
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=60)
+        reader.join(timeout=10)
+    assert proc.returncode == 130, lines
+    said = [line for line in lines if "the run stopped" in line]
+    assert len(said) == 1 and said[0].startswith("fptfc-mj view: the run stopped: diverged "
+                                                 "at t = "), lines
+    assert not any("Traceback" in line for line in lines), lines
+
+
 def test_sigterm_stops_a_live_view_and_the_port_is_free_again():
     proc, first = serve(PAPER, "--horizon", "1")
     m = URL.match(first)

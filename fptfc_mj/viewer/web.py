@@ -342,12 +342,17 @@ def serve(player: app.Player, *, host: str = "127.0.0.1", port: int = 0,
         shown = "127.0.0.1" if host in LOOPBACK else host
         announce(f"fptfc-mj view: http://{'[::1]' if shown == '::' else shown}:{panel.port}/ "
                  "(MuJoCo Studio's web client; Ctrl-C stops it)")
-        last, last_frame = time.perf_counter(), {}
+        last, last_frame, said = time.perf_counter(), {}, False
         while handle.is_running():
             now = time.perf_counter()
             if panel.connected.is_set():         # time runs once someone is watching
                 player.tick(now - last)
             last = now
+            if not said and player.src.live and player.src.sim.errors[0] is not None:
+                # the panel says "stopped"; why, as the desktop viewer's command says it
+                said = True
+                print(f"fptfc-mj view: the run stopped: {player.src.sim.errors[0]}",
+                      file=sys.stderr, flush=True)
             _publish(player, geoms, handle, Frame, last_frame)
             handle.sync()
             took = time.perf_counter() - now      # at least as long again for the server
