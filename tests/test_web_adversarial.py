@@ -141,6 +141,40 @@ def test_garbage_clients_leave_it_serving_and_ctrl_c_ends_it(run_folder):
 
 
 @needs_studio
+@pytest.mark.parametrize("reader", ["stays", "took the address and left"])
+def test_standard_output_holds_the_commands_lines_alone(run_folder, reader):
+    """Studio's server logged each browser's coming and going to standard output (after
+    the address, between it and "stopped"); with its reader gone (``| head -1``) each was
+    a 35-line logging traceback. Now on standard error."""
+    websockets = pytest.importorskip("websockets")
+    proc, first = _serve(run_folder)
+    try:
+        port = URL.match(first)["port"]
+        if reader != "stays":
+            proc.stdout.close()
+
+        async def browser():
+            async with websockets.connect(f"ws://127.0.0.1:{port}/state?sid=s",
+                                          max_size=2**24) as c:
+                for _ in range(3):
+                    await asyncio.wait_for(c.recv(), 10)
+
+        asyncio.run(browser())
+        time.sleep(0.5)                        # its disconnection logged too
+    finally:
+        proc.send_signal(signal.SIGINT)
+        err = proc.stderr.read()
+        out = proc.stdout.read() if reader == "stays" else ""
+        proc.wait(timeout=60)
+    assert "Traceback" not in err and "Logging error" not in err, err
+    assert "Browser connected" in err, err
+    if reader == "stays":
+        assert (proc.returncode, out) == (130, "fptfc-mj view: stopped\n")
+    else:
+        assert proc.returncode == 141              # docs/ci.md: the reader closed the pipe
+
+
+@needs_studio
 def test_dropped_files_are_not_kept(run_folder):
     # the viewer loop never takes a drop: each stayed queued in memory for good
     websockets = pytest.importorskip("websockets")

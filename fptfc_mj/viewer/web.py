@@ -329,6 +329,7 @@ def serve(player: app.Player, *, host: str = "127.0.0.1", port: int = 0,
     handle = None
     closed = _ClosedConnections()
     logging.getLogger("asyncio").addFilter(closed)
+    moved = _studio_log_to_stderr()
     try:
         # Studio prints its own banner from the viewer thread: kept off the terminal, so
         # that the first line printed is ours, with the port.
@@ -367,7 +368,23 @@ def serve(player: app.Player, *, host: str = "127.0.0.1", port: int = 0,
             with contextlib.redirect_stdout(io.StringIO()):
                 handle.close()
         logging.getLogger("asyncio").removeFilter(closed)
+        for handler in moved:
+            handler.setStream(sys.stdout)
     return stopped
+
+
+def _studio_log_to_stderr() -> list:
+    """Studio's server logs each browser's coming and going to standard output: moved to
+    standard error (returned: the handlers moved), so that standard output holds this
+    command's lines alone (a reader that took the address and left, ``| head -1``, made
+    each of those lines a logging traceback)."""
+    from mujoco.studio.web import web_server
+
+    moved = [h for h in web_server.logger.handlers
+             if isinstance(h, logging.StreamHandler) and h.stream is sys.stdout]
+    for handler in moved:
+        handler.setStream(sys.stderr)
+    return moved
 
 
 @contextlib.contextmanager
