@@ -95,6 +95,44 @@ def test_browser_shows_the_formation(run_folder, tmp_path):
     assert "Traceback" not in err, err
 
 
+@pytest.mark.skipif(chromium() is None, reason="chromium is not installed "
+                    "(apt-get install -y chromium)")
+def test_a_live_view_that_diverges_says_why_on_the_terminal():
+    """The panel says "stopped"; the terminal said nothing of why (the desktop viewer's
+    command says it once its window closes): one line as the run stops."""
+    import threading
+
+    proc, first = serve(PAPER, "--horizon", "0.5", "--set", "observer.y1=3000")
+    lines, said = [], threading.Event()
+
+    def read():
+        for line in proc.stderr:
+            lines.append(line)
+            if "the run stopped" in line:
+                said.set()
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    browser = None
+    try:
+        m = URL.match(first)
+        assert m, first
+        browser = Browser()                    # time runs once a browser draws the panel
+        browser.shots(f"http://127.0.0.1:{m['port']}/", until=lambda png: said.is_set(),
+                      timeout=120.0)
+    finally:
+        if browser is not None:
+            browser.close()
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=60)
+        reader.join(timeout=10)
+    assert proc.returncode == 130, lines
+    said = [line for line in lines if "the run stopped" in line]
+    assert len(said) == 1 and said[0].startswith("fptfc-mj view: the run stopped: diverged "
+                                                 "at t = "), lines
+    assert not any("Traceback" in line for line in lines), lines
+
+
 def test_sigterm_stops_a_live_view_and_the_port_is_free_again():
     proc, first = serve(PAPER, "--horizon", "1")
     m = URL.match(first)
@@ -116,6 +154,31 @@ def test_a_taken_port_is_one_line_and_exit_2():
         out, err = proc.communicate(timeout=60)
     assert proc.returncode == 2 and first == "" and "Traceback" not in err
     assert err.count("\n") == 1 and f"--port: Port {port} is already in use" in err, err
+
+
+NOT_ROOT = """
+import errno, socket, sys
+plain = socket.socket.bind
+def bind(self, address):           # as for a user who is not root
+    if address[1] == 80:
+        raise PermissionError(errno.EACCES, "Permission denied")
+    return plain(self, address)
+socket.socket.bind = bind
+from fptfc_mj.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_a_port_refused_to_this_user_says_so_not_in_use():
+    # Studio reports every failed bind as "already in use": --port 80 of a user who is not
+    # root said another web viewer was running there
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    out = subprocess.run([sys.executable, "-c", NOT_ROOT, "view", "--web", PAPER, "--horizon",
+                          "1", "--port", "80"], cwd=ROOT, env=env, capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 2 and out.stdout == "" and out.stderr.count("\n") == 1, out
+    assert out.stderr.startswith("fptfc-mj: error: --port: Port 80 cannot be listened on: "
+                                 "Permission denied (a port below 1024 needs root"), out.stderr
 
 
 def test_host_other_than_loopback_or_all_is_refused():
