@@ -123,8 +123,8 @@ def _serve(player, host: str, port: int) -> int:
     def announce(line: str) -> None:
         # warned once it listens: a port refused is one line, the error
         if host not in web.LOOPBACK:
-            print(f"fptfc-mj: warning: --host {host}: the viewer is open to every interface, "
-                  "without authentication", file=sys.stderr, flush=True)
+            print(f"fptfc-mj: warning: the viewer (--host {host}) is open to every "
+                  "interface, without authentication", file=sys.stderr, flush=True)
         print(line, flush=True)
 
     try:
