@@ -103,8 +103,12 @@ def test_deleting_an_optional_key_takes_its_default(full):
 @pytest.mark.parametrize("text,expected", [
     ("", "is empty"),
     ("# only a comment\n", "is empty"),
-    ("- 1\n- 2\n", "a scenario is a mapping of keys, got a list"),
-    ("just a string\n", "a scenario is a mapping of keys, got str"),
+    ("- 1\n- 2\n", ".yaml' is not a scenario: a scenario is a mapping of keys "
+                   "(docs/scenario.md), got a list"),
+    ("just a string\n", "' is not a scenario: a scenario is a mapping of keys "
+                        "(docs/scenario.md), got str"),
+    ("<mujoco/>\n", "' is not a scenario: a scenario is a mapping of keys "
+                    "(docs/scenario.md), got str '<mujoco/>'"),
     ("name: a\nname: b\n", "name: duplicate key (lines 1 and 2)"),
     ("robots:\n  mass: 1\n  mass: 2\n", "robots.mass: duplicate key (lines 2 and 3)"),
     ("1: x\n", "[1]: keys are names, got int 1"),

@@ -46,6 +46,9 @@ def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Scena
     if data is None:
         raise ScenarioError("", f"{str(path)!r} is empty; a scenario is a mapping of keys "
                             "(docs/scenario.md)")
+    if not isinstance(data, dict):   # a model.xml, a YAML list: the file named, not only what
+        raise ScenarioError("", f"{str(path)!r} is not a scenario: a scenario is a mapping "
+                            f"of keys (docs/scenario.md), got {_kind(data)}")
     return from_dict(data, overrides)
 
 
