@@ -198,6 +198,19 @@ def test_every_figure_of_an_incomplete_run_says_so(tmp_path):
         assert (index[2] == f"**{note}.**") == said
 
 
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf, 1e308])
+def test_a_diverged_last_sample_does_not_stop_the_figures(tmp_path, value):
+    """A diverged run's last sample holds what its divergence check stopped at (the reader
+    accepts it): a non-finite position, or one whose square overflows. Figures 3 and 6
+    scaled their axes by it and raised (Axis limits cannot be NaN or Inf; arange: cannot
+    compute length); now they span the other samples."""
+    sc, arrays = short_run()
+    pos = arrays["pos"].copy()
+    pos[-1, -1] = value
+    paths = figures.draw_all(dict(arrays, pos=pos), sc, tmp_path, only=[3, 6])
+    assert len(paths) == 2 and all(p.stat().st_size > 5_000 for p in paths)
+
+
 @pytest.mark.parametrize("signame, dropped", [("SIGTERM", False), ("SIGINT", True)])
 def test_a_signal_while_drawing_publishes_nothing_and_leaves_no_staging(tmp_path, signame,
                                                                        dropped):

@@ -87,6 +87,15 @@ def incomplete_note(t: np.ndarray, sc: Scenario) -> str | None:
             "(metrics.json says why); the data end there")
 
 
+def extent(values) -> float:
+    """The largest |value| an axis is scaled by: over the values whose square is finite (0
+    where none is). A diverged run's last sample may hold what its divergence check stopped
+    at, a non-finite value or one whose square overflows, which no axis can span."""
+    v = np.abs(np.asarray(values, float))
+    with np.errstate(over="ignore", invalid="ignore"):
+        return float(np.max(v[np.isfinite(v * v)], initial=0.0))
+
+
 def colors(n: int):
     """n colours that stay distinct: tab10 up to 10, tab20 up to 20, then evenly spaced on
     a perceptually ordered map (series are then told apart by their order, see

@@ -12,6 +12,7 @@ from fptfc_mj.output.figures.common import (
     Drawn,
     Run,
     colors,
+    extent,
     finish_multiples,
     panels,
     pick_robots,
@@ -30,7 +31,7 @@ def trajectories(r: Run) -> Drawn:
     ref = r.a["leader"][:, None, 0]                                  # (K, 1, 2)
     rel = r.a["pos"] - ref                                           # (K, R, 2)
     desired = r.a["offset"]
-    span = float(np.nanmax(np.abs(rel[:, shown]))) + 0.2
+    span = extent(rel[:, shown]) + 0.2
     cols = {"reference_x": ref[:, 0, 0], "reference_y": ref[:, 0, 1]}
     for ax, i in zip(axs, shown):
         lead = i in r.li
@@ -92,7 +93,7 @@ def _formation_panel(ax, r: Run, k: int, col) -> None:
         ax.plot(*desired[i], marker="o", mfc="none", mec=col[i], ms=9, ls="none")
         ax.plot(*pos[i], marker="o", color=col[i], ms=5, ls="none")
         ax.plot([desired[i, 0], pos[i, 0]], [desired[i, 1], pos[i, 1]], color=col[i], lw=0.7)
-    span = max(1.0, float(np.abs(pos - lead).max()) + 0.2)
+    span = max(1.0, extent(pos - lead) + 0.2)
     ax.set_xlim(lead[0] - span, lead[0] + span)
     ax.set_ylim(lead[1] - span, lead[1] + span)
     ax.set_aspect("equal")
