@@ -126,6 +126,12 @@ def _mutations(a: dict) -> dict:
                                                 np.inf, a["pos"])),
         "leader infinite inside": npz(leader=np.where(
             np.arange(K)[:, None, None] == 1, np.inf, a["leader"])),
+        # the reference is the scenario's, finite and below mjMAXVAL in every sample (a
+        # last one that was not raised in Figures 3 and 6)
+        "leader not finite at the end": npz(leader=np.where(
+            np.arange(K)[:, None, None] == K - 1, np.nan, a["leader"])),
+        "leader huge at the end": npz(leader=np.where(
+            np.arange(K)[:, None, None] == K - 1, 1e300, a["leader"])),
         "not a zip": text("trajectory.npz", b"PK\x03\x04garbage"),
         "empty npz": text("trajectory.npz", b""),
         "npz is a folder": lambda folder: ((folder / "trajectory.npz").unlink(),

@@ -29,6 +29,7 @@ import numpy as np
 
 from fptfc_mj.errors import ScenarioError
 from fptfc_mj.scenario.derived import derived
+from fptfc_mj.scenario.schema import MAX_COORDINATE
 
 MAX_JSON_BYTES = 64 * 2**20
 """manifest.json holds the resolved scenario: a 10000-robot swarm's is a few MB."""
@@ -265,12 +266,17 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
     for key in FINITE:     # a diverged run's last sample may hold what diverged
         if not np.isfinite(arrays[key][:-1]).all():
             _fail(f"{shown}: {key}", "non-finite values before the last sample")
+    if not (np.abs(arrays["leader"]) < MAX_COORDINATE).all():
+        _fail(f"{shown}: leader", "not the scenario's reference: a value non-finite or of "
+              f"{MAX_COORDINATE:g} or more (the scenario's expressions stay below it)")
     return arrays
 
 
 FINITE = ("pos", "leader")
 """Arrays finite in every sample of a run but a diverged one's last (what the figures and
-the viewer scale their axes by)."""
+the viewer scale their axes by). ``leader``, the reference, is finite and below
+MAX_COORDINATE in every sample, the last included: the scenario's expressions are
+validated so at every control time."""
 
 
 def _nbytes(shape: tuple, dtype: np.dtype) -> int:
