@@ -211,6 +211,47 @@ def test_a_diverged_last_sample_does_not_stop_the_figures(tmp_path, value):
     assert len(paths) == 2 and all(p.stat().st_size > 5_000 for p in paths)
 
 
+def test_a_run_diverged_at_its_last_sample_has_figures_that_say_so(tmp_path, capsys):
+    """A run whose divergence came at its last step logs every sample of its horizon:
+    its figures (of run, and redrawn by figures) read as a complete run's, titles and
+    INDEX.md saying nothing, though manifest.json says complete: false; figures also ran
+    Fig. 8's T_phi runs that run skips for a diverged run. Now both say it, the same
+    bytes, and a manifest's 'complete' that is no boolean is refused."""
+    import json
+
+    from PIL import Image
+
+    probe = tmp_path / "probe"
+    quiet = ["--no-video", "--no-report", "--quiet", "--set", "observer.y1=3000"]
+    assert cli.main(["run", str(PAPER), "--out", str(probe), "--horizon", "0.5",
+                     "--no-figures", *quiet]) == 1
+    t = np.load(probe / "trajectory.npz")["t"]
+    horizon = f"{t[-1] + (t[1] - t[0]):.6g}"           # its last step is the diverging one
+    out = tmp_path / "run"
+    assert cli.main(["run", str(PAPER), "--out", str(out), "--horizon", horizon, *quiet]) == 1
+    assert np.load(out / "trajectory.npz")["t"].size == t.size
+    assert json.loads((out / "manifest.json").read_text())["complete"] is False
+    note = (f"INCOMPLETE RUN: its data reach t = {t[-1]:.4f} s of its {float(horizon):g} s, "
+            "but it is complete: false (metrics.json says why)")
+    index = (out / "figures" / "INDEX.md").read_text().splitlines()
+    assert index[2] == f"**{note}.**"
+    png = out / "figures" / figures.NAMES[8]
+    assert Image.open(png).text["Title"].endswith("\n" + note)
+    again = tmp_path / "again"
+    assert cli.main(["figures", str(out), "--only", "1,8", "--out", str(again)]) == 0
+    for n in (1, 8):
+        name = figures.NAMES[n]
+        assert (again / name).read_bytes() == (out / "figures" / name).read_bytes(), name
+    m = json.loads((out / "manifest.json").read_text())
+    m["complete"] = "no"
+    (out / "manifest.json").write_text(json.dumps(m))
+    capsys.readouterr()
+    assert cli.main(["figures", str(out), "--only", "1", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert err == (f"fptfc-mj: error: {out}/manifest.json: complete: expected true or false, "
+                   'got "no"\n'), err
+
+
 @pytest.mark.parametrize("signame, dropped", [("SIGTERM", False), ("SIGINT", True)])
 def test_a_signal_while_drawing_publishes_nothing_and_leaves_no_staging(tmp_path, signame,
                                                                        dropped):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import signal
 import sys
@@ -58,7 +59,11 @@ def main(args) -> int:
                             f"figures need at least {MIN_SAMPLES}")
     from fptfc_mj.scenario.derived import derived
 
-    complete = int(arrays["steps"]) * derived(sc).dt >= sc.horizon - 1e-9
+    recorded = run.manifest.get("complete", True)   # (an older manifest's: its samples say)
+    if not isinstance(recorded, bool):
+        raise ScenarioError(f"{folder}/manifest.json: complete", f"expected true or false, got "
+                            f"{json.dumps(recorded)[:60]}")
+    complete = recorded and int(arrays["steps"]) * derived(sc).dt >= sc.horizon - 1e-9
     skip = args.no_variants or not complete or (only is not None and 8 not in only)
     # SIGINT and SIGTERM raise at once (figures never poll) and are remembered: a SIGTERM
     # killed the process and left its staging folder in the run folder, and a Ctrl-C
@@ -76,7 +81,7 @@ def main(args) -> int:
                         (staging / name).parent.mkdir(parents=True, exist_ok=True)
                         shutil.copyfile(src, staging / name)
             paths = figures.draw_all(arrays, sc, staging, variants=variants, only=only,
-                                     formats=formats, dpi=dpi)
+                                     formats=formats, dpi=dpi, complete=recorded)
             if stop.signum is not None:     # its exception fell where Python drops it
                 raise common.Interrupted(stop.signum)
             out = files.publish(staging, out, complete=True)

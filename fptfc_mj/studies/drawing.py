@@ -43,18 +43,19 @@ class Drawing:
         sc: its scenario.
         folder: the figures' folder (created).
         variants: Fig. 8's (T_phi, arrays, scenario), or None.
-        formats, dpi: as :func:`fptfc_mj.output.figures.draw_all` (dpi None: its default).
+        formats, dpi, complete: as :func:`fptfc_mj.output.figures.draw_all` (dpi None: its
+            default).
         beside: draw in a child process while the caller goes on.
     """
 
     def __init__(self, arrays: dict, sc: Scenario, folder: Path, variants, *,
                  formats: tuple[str, ...] = ("png",), dpi: int | None = None,
-                 beside: bool = False):
+                 beside: bool = False, complete: bool = True):
         from fptfc_mj.output.figures import DPI
 
         self.job = {"arrays": arrays, "scenario": sc, "folder": Path(folder),
                     "variants": variants, "formats": tuple(formats),
-                    "dpi": DPI if dpi is None else int(dpi)}
+                    "dpi": DPI if dpi is None else int(dpi), "complete": bool(complete)}
         self.process: subprocess.Popen | None = None
         self.seconds: float | None = None
         if beside:
@@ -65,7 +66,7 @@ class Drawing:
 
             job = self.job
             draw_all(job["arrays"], job["scenario"], job["folder"], variants=job["variants"],
-                     formats=job["formats"], dpi=job["dpi"])
+                     formats=job["formats"], dpi=job["dpi"], complete=job["complete"])
             self.seconds = time.perf_counter() - start
 
     def _start(self) -> None:

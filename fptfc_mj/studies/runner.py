@@ -295,7 +295,7 @@ class RunFolder:
                                                      plant=self.plant, runs=runs)
             self.drawing = Drawing(self.result.arrays, self.sc, self.staging / "figures",
                                    variants, formats=self.formats, dpi=self.dpi,
-                                   beside=beside)
+                                   beside=beside, complete=self.result.complete)
 
     def render(self) -> None:
         if self._stopped("before the MP4"):

@@ -4,7 +4,7 @@ The run folder's draw phase (:mod:`fptfc_mj.studies.drawing`) starts this proces
 path, so that the figures draw on another core while the MP4 renders, without the
 ``multiprocessing`` start methods that re-import the caller's ``__main__``. The job is a
 pickle written by that parent into the pipe: ``{"arrays", "scenario", "folder",
-"variants", "formats", "dpi"}`` (:func:`fptfc_mj.output.figures.draw_all`'s arguments).
+"variants", "formats", "dpi", "complete"}`` (:func:`fptfc_mj.output.figures.draw_all`'s arguments).
 One JSON line on stdout answers: ``{"seconds": s}``, or ``{"error": "Type: message"}`` with
 exit code 1. Ctrl-C is the parent's to count (it cancels this process), so SIGINT is
 ignored here. ``--nice N`` lowers this process's priority by N first (the parent's render
@@ -32,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
         from fptfc_mj.output.figures.registry import draw_all
 
         draw_all(job["arrays"], job["scenario"], job["folder"], variants=job["variants"],
-                 formats=job["formats"], dpi=job["dpi"])
+                 formats=job["formats"], dpi=job["dpi"], complete=job["complete"])
     except BaseException as exc:  # noqa: BLE001  (answered to the parent, which raises)
         first = (str(exc).strip().splitlines() or [""])[0][:300]
         print(json.dumps({"error": f"{type(exc).__name__}: {first}"}), flush=True)

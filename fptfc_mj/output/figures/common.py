@@ -34,10 +34,13 @@ class Run:
         sc: its resolved scenario.
         variants: (T_phi, arrays, scenario) of runs differing only in T_phi, for Fig. 8
             (None: Fig. 8 shows the run's own T_phi and says so).
+        complete: False where the run is incomplete although its samples reach the
+            horizon (it diverged at its last sample).
     """
 
     def __init__(self, arrays: dict, sc: Scenario,
-                 variants: list[tuple[float, dict, Scenario]] | None = None):
+                 variants: list[tuple[float, dict, Scenario]] | None = None,
+                 complete: bool = True):
         self.a, self.sc = arrays, sc
         self.variants = variants
         self.t = arrays["t"]
@@ -53,7 +56,7 @@ class Run:
         step = max(1, int(np.ceil(self.t.size / CSV_ROWS)))
         self.rows = np.arange(0, self.t.size, step)           # the CSVs' time samples
         #: what every title says of a run that stopped before its horizon (else None)
-        self.incomplete = incomplete_note(self.t, sc)
+        self.incomplete = incomplete_note(self.t, sc, complete)
 
     def mark(self, ax, *, t_phi: bool = True) -> None:
         """T_phi as a dotted line, the attack window shaded."""
@@ -74,15 +77,18 @@ class Run:
         return out
 
 
-def incomplete_note(t: np.ndarray, sc: Scenario) -> str | None:
-    """What a figure of a run whose samples ``t`` end before ``sc``'s horizon says (None
-    where they reach it): a figure alone, copied out of its folder, still tells it."""
+def incomplete_note(t: np.ndarray, sc: Scenario, complete: bool = True) -> str | None:
+    """What a figure of a run whose samples ``t`` end before ``sc``'s horizon says, or of a
+    run not ``complete`` whose samples reach it (None where it is complete): a figure
+    alone, copied out of its folder, still tells it."""
     from fptfc_mj.scenario.derived import derived
 
     grid = derived(sc).t
-    if t.size >= grid.size:
-        return None
     end = f"{t[-1]:.4f}" if t.size else "0"
+    if t.size >= grid.size:
+        return None if complete else (
+            f"INCOMPLETE RUN: its data reach t = {end} s of its {sc.horizon:g} s, but it is "
+            "complete: false (metrics.json says why)")
     return (f"INCOMPLETE RUN: it stopped at t = {end} s of its {sc.horizon:g} s "
             "(metrics.json says why); the data end there")
 

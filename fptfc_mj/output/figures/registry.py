@@ -85,7 +85,7 @@ def run_tag(sc: Scenario) -> str:
 def draw_all(arrays: dict, sc: Scenario, folder: Path, *,
              variants: list[tuple[float, dict, Scenario]] | None = None,
              only: list[int] | None = None, formats: tuple[str, ...] = ("png",),
-             dpi: int = DPI) -> list[Path]:
+             dpi: int = DPI, complete: bool = True) -> list[Path]:
     """Write Figures 1-16 of one run into ``folder``, each in every format of ``formats``
     with its data as ``figNN_*.csv``, and ``INDEX.md``; returns the figures' paths in the
     first format.
@@ -98,13 +98,15 @@ def draw_all(arrays: dict, sc: Scenario, folder: Path, *,
         only: figure numbers to draw (default all).
         formats: any of :data:`~fptfc_mj.output.figures.saving.FORMATS`.
         dpi: resolution of the raster formats.
+        complete: False where the run is incomplete although its samples reach the horizon
+            (it diverged at its last sample): every figure says so, as a shorter run's do.
     """
     from fptfc_mj.output.figures.common import Run
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     out = Output(tuple(formats), int(dpi), run_tag(sc))
-    run = Run(arrays, sc, variants)
+    run = Run(arrays, sc, variants, complete)
     paths, drawn = [], []
     for number, spec in specs().items():
         if only is not None and number not in only:
