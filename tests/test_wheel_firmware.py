@@ -143,8 +143,11 @@ def test_past_the_arena_headroom_a_variant_steps_through_the_bindings(monkeypatc
     from fptfc_mj.sim.wheeled import plant as wplant
 
     calls, staged = [], []
-    real, real_step = fw._substeps, Simulation.staged_step
-    monkeypatch.setattr(fw, "_substeps", lambda *a: calls.append(1) or real(*a))
+    # counted at the plant's method: a kernel compiled after a patch of fw._substeps itself
+    # would meet the Python stand-in (where no earlier test had cached the physics kernel)
+    real, real_step = wplant.WheeledPlant._substeps, Simulation.staged_step
+    monkeypatch.setattr(wplant.WheeledPlant, "_substeps",
+                        lambda self, *a: calls.append(1) or real(self, *a))
     monkeypatch.setattr(Simulation, "staged_step",
                         lambda self: staged.append(self.k) or real_step(self))
     out = []

@@ -5,10 +5,12 @@ numpy ufuncs only (:func:`fptfc_mj.method._compile.scalar`): :func:`low_level` c
 on arrays, one robot per row and one wheel per column (the numpy path), and the kernel
 :func:`_firmware` calls their compiled twins in its loops over robots and wheels. Both paths
 evaluate the same operations in the same order, so they compute the same bits
-(``tests/test_wheel_firmware.py``); the smooth sign of the friction feed-forward is tanh
-written through ``expm1`` because numpy's SIMD ``tanh`` differs from the C library's
-(the twins') by one ulp in about a quarter of arguments, while ``expm1``, ``sin``, ``cos``
-and ``hypot`` agree.
+(``tests/test_wheel_firmware.py``), on any CPU. Where numpy's own SIMD code for a function
+differs from the C library's (the twins'), the equations avoid it: the smooth sign of the
+friction feed-forward is tanh written through ``expm1`` (numpy's ``tanh`` differs by one ulp
+in about a quarter of arguments), and its numpy path calls the C library's ``expm1``
+(:func:`libm_expm1`: on a CPU with AVX-512 numpy's ``expm1`` differs in ~10% of arguments,
+measured). ``sin``, ``cos`` and ``hypot`` agree.
 
 Per physics step, after ``mj_step1`` (sensors at the current state):
 
@@ -30,6 +32,7 @@ Per physics step, after ``mj_step1`` (sensors at the current state):
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -109,10 +112,27 @@ def diff_advance(v, w, vdot, wdot, dt, top_speed, half):
             np.minimum(np.maximum(w + dt * wdot, -top_w), top_w))
 
 
+_EXPM1 = np.frompyfunc(math.expm1, 1, 1)
+
+
+def libm_expm1(x):
+    """expm1 of each entry as the C library computes it (Python's ``math.expm1``), for the
+    numpy path: numpy's SIMD ``expm1`` is not the C library's on every CPU (see the module).
+    Its compiled twin is ``np.expm1``, which numba takes from the C library."""
+    return np.asarray(_EXPM1(x), dtype=float)
+
+
+def _expm1_twin(x):
+    return np.expm1(x)
+
+
+libm_expm1.jit = helper(_expm1_twin)
+
+
 @scalar
 def smooth_sign(x):
     """tanh x, as expm1(2x) / (expm1(2x) + 2) (exact in both paths; see the module)."""
-    e = np.expm1(2.0 * np.minimum(np.maximum(x, -_SIGN_FLAT), _SIGN_FLAT))
+    e = libm_expm1(2.0 * np.minimum(np.maximum(x, -_SIGN_FLAT), _SIGN_FLAT))
     return e / (e + 2.0)
 
 
