@@ -301,3 +301,26 @@ def test_a_phase_of_contiguous_samples_is_a_view_of_the_same_values():
     gaps = (t < 2.0) | (t >= 5.0)
     assert metrics._samples(gaps) is gaps
     assert metrics._samples(np.zeros(100, bool)).dtype == bool
+
+
+def _first(arrays, n):
+    """The first ``n`` samples of a run's arrays (a shorter horizon's run)."""
+    K = arrays["t"].size
+    return {k: (np.array(v[:n]) if getattr(v, "ndim", 0) and v.shape[0] == K else v)
+            for k, v in arrays.items()}
+
+
+def test_a_run_that_ends_by_T_phi_has_no_verdict_on_converging_within_it():
+    """`run paper --horizon 1.5` (T_phi = 2 s): converged_within_T_phi_estimated was true
+    and _true false, where REPORT.md says the convergence claim is not measured (no sample
+    at or after T_phi)."""
+    sc, a = short_run()
+    n = int(np.searchsorted(a["t"], sc.performance.T_phi))   # every sample before T_phi
+    m = metrics.compute(_first(a, n), sc)
+    for sfx in ("estimated", "true", "true_s1"):
+        key = f"converged_within_T_phi_{sfx}"
+        assert m["overall"][key] is None
+        assert m["null_reasons"][f"overall.{key}"].startswith("after T_phi: horizon")
+    full = metrics.compute(a, sc)["overall"]
+    assert all(isinstance(full[f"converged_within_T_phi_{s}"], bool)
+               for s in ("estimated", "true", "true_s1"))

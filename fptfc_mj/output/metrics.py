@@ -444,13 +444,19 @@ def _compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None, complete
 
     conv_hat, conv_true = latest("convergence_time_estimated"), latest("convergence_time_true")
     conv_s1 = latest("convergence_time_true_s1")
+
+    def within(conv):
+        """Whether the bound holds from T_phi to the end: None where no sample comes at
+        or after T_phi (inside by then and after is not measured, as REPORT.md says)."""
+        return bool(conv is not None and conv <= T_phi) if after.any() else None
+
     overall = {
         "convergence_time_estimated": conv_hat,
         "convergence_time_true": conv_true,
         "convergence_time_true_s1": conv_s1,
-        "converged_within_T_phi_estimated": bool(conv_hat is not None and conv_hat <= T_phi),
-        "converged_within_T_phi_true": bool(conv_true is not None and conv_true <= T_phi),
-        "converged_within_T_phi_true_s1": bool(conv_s1 is not None and conv_s1 <= T_phi),
+        "converged_within_T_phi_estimated": within(conv_hat),
+        "converged_within_T_phi_true": within(conv_true),
+        "converged_within_T_phi_true_s1": within(conv_s1),
         "envelope_violations_estimated": int(e["clipped"].sum()),
         "envelope_exits_true": int(true_exit.sum()),
         "envelope_exits_true_s1": int(true_exit_s1.sum()),
@@ -566,6 +572,8 @@ def null_reasons(overall: dict, followers: dict, t: np.ndarray, sc: Scenario, ph
         why_phase["after_T_phi"] = f"after T_phi: {ended} at or before T_phi = {T_phi:g} s"
 
     def reason(name: str) -> str:
+        if name.startswith("converged_within_T_phi") and "after_T_phi" in why_phase:
+            return why_phase["after_T_phi"]
         for phase, text in why_phase.items():
             if name.endswith(phase) or (phase == "before_attack"
                                         and name.startswith("attack_error_ratio")):
