@@ -324,3 +324,17 @@ def test_a_run_that_ends_by_T_phi_has_no_verdict_on_converging_within_it():
     full = metrics.compute(a, sc)["overall"]
     assert all(isinstance(full[f"converged_within_T_phi_{s}"], bool)
                for s in ("estimated", "true", "true_s1"))
+
+
+def test_an_attack_ratio_without_samples_in_the_attack_says_the_run_ends_before_it():
+    """`run paper --horizon 3` (attack from 5 s): attack_error_ratio was null as 'no attack
+    signal in the run, or its reference run is missing'."""
+    sc, a = short_run()
+    start = min(x.start for x in sc.attacks)
+    n = int(np.searchsorted(a["t"], start))                  # after T_phi, before the attack
+    assert a["t"][n - 1] >= sc.performance.T_phi
+    why = metrics.compute(_first(a, n), sc)["null_reasons"]
+    for sfx in ("", "_hat"):
+        assert why[f"overall.attack_error_ratio{sfx}"] == why[
+            "overall.rms_pos_error_during_attack"]
+        assert why[f"overall.attack_error_ratio{sfx}"].startswith("during the attack:")

@@ -575,7 +575,7 @@ def null_reasons(overall: dict, followers: dict, t: np.ndarray, sc: Scenario, ph
         if name.startswith("converged_within_T_phi") and "after_T_phi" in why_phase:
             return why_phase["after_T_phi"]
         for phase, text in why_phase.items():
-            if name.endswith(phase) or (phase == "before_attack"
+            if name.endswith(phase) or (phase in ("before_attack", "during_attack")
                                         and name.startswith("attack_error_ratio")):
                 return text
         if name.startswith("convergence_time"):
