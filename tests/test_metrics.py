@@ -326,6 +326,20 @@ def test_a_run_that_ends_by_T_phi_has_no_verdict_on_converging_within_it():
                for s in ("estimated", "true", "true_s1"))
 
 
+def test_a_controller_without_networks_says_so_for_its_null_nn_errors():
+    """`run paper --set controller.kind=linear` (no networks, r_hat NaN throughout): the NN
+    errors were null as 'not finite', and REPORT.md's NN claims read 'not finite'."""
+    sc, a = short_run()
+    b = _copy(a)
+    b["r_hat"][:] = np.nan
+    why = metrics.compute(b, sc)["null_reasons"]
+    none = "this controller has no neural network"
+    for key in ("max_nn_error_zeta1", "rms_nn_error_zeta2_after_T_phi"):
+        assert why[f"overall.{key}"] == none
+    assert why["followers.follower_3.max_nn_error_zeta1"] == none
+    assert "overall.max_nn_error_zeta1" not in metrics.compute(a, sc)["null_reasons"]
+
+
 def test_an_attack_ratio_without_samples_in_the_attack_says_the_run_ends_before_it():
     """`run paper --horizon 3` (attack from 5 s): attack_error_ratio was null as 'no attack
     signal in the run, or its reference run is missing'."""

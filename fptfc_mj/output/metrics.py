@@ -505,7 +505,9 @@ def _compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None, complete
               "us_per_step": None if not loop_seconds or not t.size
               else 1e6 * loop_seconds / t.size,
               "real_time_factor": None if not loop_seconds else simulated / loop_seconds}
-    reasons = null_reasons(overall, followers, t, sc, phases, simulated, complete, error)
+    networks = bool(np.isfinite(a["r_hat"][:, fi]).any()) if t.size else True
+    reasons = null_reasons(overall, followers, t, sc, phases, simulated, complete, error,
+                           networks=networks)
     return {"complete": bool(complete), "error": error, "controller": sc.controller.kind,
             "T_phi": T_phi, "theta_T": theta_T,
             "attack_window": list(window) if window else None, "overall": overall,
@@ -543,11 +545,17 @@ def names(sc: Scenario) -> tuple[set[str], set[str]] | None:
     return overall, each
 
 
+NO_NETWORK = "this controller has no neural network"
+"""Why the NN errors zeta of a controller without networks (no ``r_hat`` logged) are null."""
+
+
 def null_reasons(overall: dict, followers: dict, t: np.ndarray, sc: Scenario, phases: dict,
-                 simulated: float, complete: bool, error: str | None) -> dict[str, str]:
+                 simulated: float, complete: bool, error: str | None, *,
+                 networks: bool = True) -> dict[str, str]:
     """Why each null metric is null, keyed ``overall.NAME`` / ``followers.F.NAME``: a
     horizon that ends before the samples a metric needs, a phase with no sample, a
-    never-settled convergence, or non-finite values of a diverged run."""
+    never-settled convergence, a controller without networks (``networks`` false: its
+    ``r_hat`` is NaN throughout), or non-finite values of a diverged run."""
     T_phi = sc.performance.T_phi
     window = attack_window(sc)
     # what ended the samples: the horizon, or the run stopping before it
@@ -578,6 +586,8 @@ def null_reasons(overall: dict, followers: dict, t: np.ndarray, sc: Scenario, ph
             if name.endswith(phase) or (phase in ("before_attack", "during_attack")
                                         and name.startswith("attack_error_ratio")):
                 return text
+        if "nn_error_zeta" in name and not networks:
+            return NO_NETWORK
         if name.startswith("convergence_time"):
             return "never stays within theta_T to the end of the run"
         if name.startswith("attack_"):
