@@ -219,3 +219,14 @@ def test_a_run_that_stopped_early_says_so_in_its_reasons_and_sentences():
     assert "(checked at its one sample)" in text and "every 0 s" not in text
     assert ("Here the robots' measured velocity and the velocity state s1 agree (a wheeled "
             "robot has no separate state), so the two readings coincide.") in text
+
+
+def test_an_attack_without_an_actuator_signal_is_not_called_no_attack():
+    """`run paper --set attacks[0].target=sensor`: metrics.json says why the attack's
+    numbers are null (omega is zero throughout), the FDI verdict said 'no attack in the
+    scenario, or no attack-free reference run'."""
+    m = copy.deepcopy(BASE)
+    m["overall"].update(max_attack_deviation=None, max_attack_deviation_hat=None)
+    m["null_reasons"] = {"overall.max_attack_deviation": metrics.NO_INJECTION}
+    c = report.claims(m)[FDI]
+    assert (c.verdict, c.numbers) == (report.UNMEASURED, metrics.NO_INJECTION)

@@ -146,10 +146,12 @@ def claims(m: dict) -> list[Claim]:
     d_true, d_est = o.get("max_attack_deviation"), o.get("max_attack_deviation_hat")
     fdi_scope = "position b_m,0, against a run without the attack"
     if m.get("attack_window") is None or d_true is None:
-        late = (m.get("null_reasons") or {}).get("overall.rms_pos_error_during_attack", "")
+        why = m.get("null_reasons") or {}
+        late = why.get("overall.rms_pos_error_during_attack", "")
         out.append(Claim("FDI robustness", UNMEASURED,
                          late if late.startswith("during the attack") else
-                         "no attack in the scenario, or no attack-free reference run",
+                         why.get("overall.max_attack_deviation")   # no omega: a sensor's
+                         or "no attack in the scenario, or no attack-free reference run",
                          fdi_scope))
     else:
         out.append(Claim("FDI robustness (the attack moves no follower far from where it "
