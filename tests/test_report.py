@@ -230,3 +230,23 @@ def test_an_attack_without_an_actuator_signal_is_not_called_no_attack():
     m["null_reasons"] = {"overall.max_attack_deviation": metrics.NO_INJECTION}
     c = report.claims(m)[FDI]
     assert (c.verdict, c.numbers) == (report.UNMEASURED, metrics.NO_INJECTION)
+
+
+def test_a_run_that_stopped_early_holds_no_claim():
+    """`run paper --horizon 3 --set observer.y1=3000` diverges at t = 0.013 s: REPORT.md
+    said the PPC claim 'holds for the estimated error only' (0 estimated samples outside
+    in the 14 that ran), a pass of a run that diverged."""
+    m = copy.deepcopy(BASE)
+    m["complete"], m["error"] = False, "diverged at t = 0.0130 s: MuJoCo warning"
+    m["overall"]["envelope_exits_true"] = 3                           # the true error failed
+    c = report.claims(m)
+    assert c[PPC].verdict == report.FAILS                  # was: holds for the estimated only
+    assert [x.verdict for x in c[CONV:]] == [report.UNMEASURED] * (CLAIMS - CONV)
+    assert all("the run stopped early" in x.numbers for x in c)
+    v = report.true_error_verdicts(m)
+    assert [x.holds for x in v] == [False, None, None]
+    assert "the run stopped early" in v[1].numbers and "stopped" not in v[0].numbers
+    text = report.render(m, title="t")
+    assert "**holds" not in text and "The run is incomplete: diverged" in text
+    m["complete"] = True
+    assert _verdicts(m) == [report.EST_ONLY] + [report.HOLDS] * (CLAIMS - 1)

@@ -3,7 +3,9 @@
 Verdicts: "holds" (true and estimated errors both satisfy the claim), "holds for the estimated
 error only" (the observer-state error satisfies it, the robots' true error does not), "does
 not hold", or "not measured" (the quantity is absent: no attack in the scenario, no network
-in the controller, no drift r_m,n in the plant for a network to learn, no observer).
+in the controller, no drift r_m,n in the plant for a network to learn, no observer). A run
+that stopped early (metrics.json ``complete`` false) holds no claim: one its samples pass is
+"not measured" (the estimated-only pass: "does not hold", the true error failed).
 
 Every claim names its scope (what it is judged on). *True* errors are the robots' physical
 motion: their positions ``pos`` and the rate of those positions ``vel`` (the reading a
@@ -117,8 +119,26 @@ def fdi_source(o: dict) -> str:
             f"-(gamma y1 + y2) E_0 of (4.29) feeds back: {unmatched:.3g} m; {how}")
 
 
+STOPPED = ("; not judged over the horizon: the run stopped early, and a bound its samples "
+           "met before that is not one met to the end")
+"""Said of a verdict an incomplete run's samples would have passed."""
+UNVERIFIED = {HOLDS: UNMEASURED, EST_ONLY: FAILS}
+"""The verdict of an incomplete run where its samples pass a claim: a bound met until the
+run stopped is not met over the horizon (not measured), one broken before it is broken
+(the true error's part of "holds for the estimated error only": does not hold)."""
+
+
 def claims(m: dict) -> list[Claim]:
-    """The paper's claims judged on one run's metrics (metrics.json content)."""
+    """The paper's claims judged on one run's metrics (metrics.json content). A run that
+    stopped early (``complete`` false) passes none: see :data:`UNVERIFIED`."""
+    out = _claims(m)
+    if m.get("complete", True) is not False:
+        return out
+    return [Claim(c.claim, UNVERIFIED[c.verdict], c.numbers + STOPPED, c.scope)
+            if c.verdict in UNVERIFIED else c for c in out]
+
+
+def _claims(m: dict) -> list[Claim]:
     o = m["overall"]
     T_phi, theta_T = m["T_phi"], m["theta_T"]
     half = 0.5 * o["formation_spacing"]
@@ -218,6 +238,8 @@ def true_error_verdicts(m: dict) -> list[TrueVerdict]:
     - true sigma inside +-rho(t) at every sample (``envelope_exits_true`` == 0);
     - true sigma in its final bound +-theta_T by T_phi and from then on;
     - max true position formation error after T_phi <= half the slot spacing.
+
+    A run that stopped early holds none of them (not measured where its samples would).
     """
     o, f = m["overall"], m.get("followers", {})
     T_phi, theta_T = m["T_phi"], m["theta_T"]
@@ -270,6 +292,9 @@ def true_error_verdicts(m: dict) -> list[TrueVerdict]:
         f"{_g(p, ' m')} (criterion {half:.3g} m)"
         + (f"; largest at {worst_p[1]}" if worst_p and p is not None else ""),
         "the same (positions)"))
+    if m.get("complete", True) is False:      # what ran passed it: not judged, see claims()
+        out = [TrueVerdict(v.claim, None, v.numbers + STOPPED, v.s1_numbers) if v.holds
+               else v for v in out]
     return out
 
 
