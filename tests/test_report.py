@@ -175,7 +175,10 @@ def test_a_horizon_that_ends_by_T_phi_leaves_the_after_T_phi_claims_not_measured
         assert (c[i].verdict, c[i].numbers) == (report.UNMEASURED, why), c[i]
     v = report.true_error_verdicts(m)
     assert v[1].holds is None and v[1].numbers == why
-    assert "after T_phi 0" not in report.render(m, title="t")
+    text = report.render(m, title="t")
+    assert "after T_phi 0" not in text
+    # `run paper --horizon 1.5` said '0 of 3 hold' of two claims it did not measure
+    assert "alone: 1 of 3 hold (2 not measured). Beside them" in text
     # without the reason (a controller with no networks) the networks' line is unchanged
     del m["null_reasons"]
     assert report.claims(m)[NN1].numbers == "this controller has no neural network"

@@ -330,9 +330,12 @@ def render(m: dict, *, title: str) -> str:
               for c in claims(m)]
     truth = true_error_verdicts(m)
     held = sum(v.holds is True for v in truth)
+    unmeasured = sum(v.holds is None for v in truth)
     lines += ["", "## On the robots' physical motion", "",
               f"The claims a robot's user relies on, judged {TRUE_SCOPE} alone: "
-              f"{held} of {len(truth)} hold. Beside them, the same claims on the plant's "
+              f"{held} of {len(truth)} hold"
+              + (f" ({unmeasured} not measured)" if unmeasured else "")
+              + ". Beside them, the same claims on the plant's "
               "velocity state s1 (the paper's s_m,1 of (4.1)).", "",
               "| claim | physical motion | numbers | on s1 |", "|---|---|---|---|"]
     lines += [f"| {cell(v.claim)} | **{_word(v.holds)}** | {cell(v.numbers)} | "
