@@ -119,8 +119,8 @@ def fdi_source(o: dict) -> str:
             f"-(gamma y1 + y2) E_0 of (4.29) feeds back: {unmatched:.3g} m; {how}")
 
 
-STOPPED = ("; not judged over the horizon: the run stopped early, and a bound its samples "
-           "met before that is not one met to the end")
+STOPPED = ("; the run stopped early: a bound its samples met is not judged (it need not "
+           "hold to the end), only one they broke")
 """Said of a verdict an incomplete run's samples would have passed."""
 UNVERIFIED = {HOLDS: UNMEASURED, EST_ONLY: FAILS}
 """The verdict of an incomplete run where its samples pass a claim: a bound met until the
