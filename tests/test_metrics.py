@@ -301,3 +301,54 @@ def test_a_phase_of_contiguous_samples_is_a_view_of_the_same_values():
     gaps = (t < 2.0) | (t >= 5.0)
     assert metrics._samples(gaps) is gaps
     assert metrics._samples(np.zeros(100, bool)).dtype == bool
+
+
+def _first(arrays, n):
+    """The first ``n`` samples of a run's arrays (a shorter horizon's run)."""
+    K = arrays["t"].size
+    return {k: (np.array(v[:n]) if getattr(v, "ndim", 0) and v.shape[0] == K else v)
+            for k, v in arrays.items()}
+
+
+def test_a_run_that_ends_by_T_phi_has_no_verdict_on_converging_within_it():
+    """`run paper --horizon 1.5` (T_phi = 2 s): converged_within_T_phi_estimated was true
+    and _true false, where REPORT.md says the convergence claim is not measured (no sample
+    at or after T_phi)."""
+    sc, a = short_run()
+    n = int(np.searchsorted(a["t"], sc.performance.T_phi))   # every sample before T_phi
+    m = metrics.compute(_first(a, n), sc)
+    for sfx in ("estimated", "true", "true_s1"):
+        key = f"converged_within_T_phi_{sfx}"
+        assert m["overall"][key] is None
+        assert m["null_reasons"][f"overall.{key}"].startswith("after T_phi: horizon")
+    full = metrics.compute(a, sc)["overall"]
+    assert all(isinstance(full[f"converged_within_T_phi_{s}"], bool)
+               for s in ("estimated", "true", "true_s1"))
+
+
+def test_a_controller_without_networks_says_so_for_its_null_nn_errors():
+    """`run paper --set controller.kind=linear` (no networks, r_hat NaN throughout): the NN
+    errors were null as 'not finite', and REPORT.md's NN claims read 'not finite'."""
+    sc, a = short_run()
+    b = _copy(a)
+    b["r_hat"][:] = np.nan
+    why = metrics.compute(b, sc)["null_reasons"]
+    none = "this controller has no neural network"
+    for key in ("max_nn_error_zeta1", "rms_nn_error_zeta2_after_T_phi"):
+        assert why[f"overall.{key}"] == none
+    assert why["followers.follower_3.max_nn_error_zeta1"] == none
+    assert "overall.max_nn_error_zeta1" not in metrics.compute(a, sc)["null_reasons"]
+
+
+def test_an_attack_ratio_without_samples_in_the_attack_says_the_run_ends_before_it():
+    """`run paper --horizon 3` (attack from 5 s): attack_error_ratio was null as 'no attack
+    signal in the run, or its reference run is missing'."""
+    sc, a = short_run()
+    start = min(x.start for x in sc.attacks)
+    n = int(np.searchsorted(a["t"], start))                  # after T_phi, before the attack
+    assert a["t"][n - 1] >= sc.performance.T_phi
+    why = metrics.compute(_first(a, n), sc)["null_reasons"]
+    for sfx in ("", "_hat"):
+        assert why[f"overall.attack_error_ratio{sfx}"] == why[
+            "overall.rms_pos_error_during_attack"]
+        assert why[f"overall.attack_error_ratio{sfx}"].startswith("during the attack:")

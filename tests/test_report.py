@@ -175,7 +175,10 @@ def test_a_horizon_that_ends_by_T_phi_leaves_the_after_T_phi_claims_not_measured
         assert (c[i].verdict, c[i].numbers) == (report.UNMEASURED, why), c[i]
     v = report.true_error_verdicts(m)
     assert v[1].holds is None and v[1].numbers == why
-    assert "after T_phi 0" not in report.render(m, title="t")
+    text = report.render(m, title="t")
+    assert "after T_phi 0" not in text
+    # `run paper --horizon 1.5` said '0 of 3 hold' of two claims it did not measure
+    assert "alone: 1 of 3 hold (2 not measured). Beside them" in text
     # without the reason (a controller with no networks) the networks' line is unchanged
     del m["null_reasons"]
     assert report.claims(m)[NN1].numbers == "this controller has no neural network"
@@ -219,3 +222,34 @@ def test_a_run_that_stopped_early_says_so_in_its_reasons_and_sentences():
     assert "(checked at its one sample)" in text and "every 0 s" not in text
     assert ("Here the robots' measured velocity and the velocity state s1 agree (a wheeled "
             "robot has no separate state), so the two readings coincide.") in text
+
+
+def test_an_attack_without_an_actuator_signal_is_not_called_no_attack():
+    """`run paper --set attacks[0].target=sensor`: metrics.json says why the attack's
+    numbers are null (omega is zero throughout), the FDI verdict said 'no attack in the
+    scenario, or no attack-free reference run'."""
+    m = copy.deepcopy(BASE)
+    m["overall"].update(max_attack_deviation=None, max_attack_deviation_hat=None)
+    m["null_reasons"] = {"overall.max_attack_deviation": metrics.NO_INJECTION}
+    c = report.claims(m)[FDI]
+    assert (c.verdict, c.numbers) == (report.UNMEASURED, metrics.NO_INJECTION)
+
+
+def test_a_run_that_stopped_early_holds_no_claim():
+    """`run paper --horizon 3 --set observer.y1=3000` diverges at t = 0.013 s: REPORT.md
+    said the PPC claim 'holds for the estimated error only' (0 estimated samples outside
+    in the 14 that ran), a pass of a run that diverged."""
+    m = copy.deepcopy(BASE)
+    m["complete"], m["error"] = False, "diverged at t = 0.0130 s: MuJoCo warning"
+    m["overall"]["envelope_exits_true"] = 3                           # the true error failed
+    c = report.claims(m)
+    assert c[PPC].verdict == report.FAILS                  # was: holds for the estimated only
+    assert [x.verdict for x in c[CONV:]] == [report.UNMEASURED] * (CLAIMS - CONV)
+    assert all("the run stopped early" in x.numbers for x in c)
+    v = report.true_error_verdicts(m)
+    assert [x.holds for x in v] == [False, None, None]
+    assert "the run stopped early" in v[1].numbers and "stopped" not in v[0].numbers
+    text = report.render(m, title="t")
+    assert "**holds" not in text and "The run is incomplete: diverged" in text
+    m["complete"] = True
+    assert _verdicts(m) == [report.EST_ONLY] + [report.HOLDS] * (CLAIMS - 1)

@@ -444,13 +444,19 @@ def _compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None, complete
 
     conv_hat, conv_true = latest("convergence_time_estimated"), latest("convergence_time_true")
     conv_s1 = latest("convergence_time_true_s1")
+
+    def within(conv):
+        """Whether the bound holds from T_phi to the end: None where no sample comes at
+        or after T_phi (inside by then and after is not measured, as REPORT.md says)."""
+        return bool(conv is not None and conv <= T_phi) if after.any() else None
+
     overall = {
         "convergence_time_estimated": conv_hat,
         "convergence_time_true": conv_true,
         "convergence_time_true_s1": conv_s1,
-        "converged_within_T_phi_estimated": bool(conv_hat is not None and conv_hat <= T_phi),
-        "converged_within_T_phi_true": bool(conv_true is not None and conv_true <= T_phi),
-        "converged_within_T_phi_true_s1": bool(conv_s1 is not None and conv_s1 <= T_phi),
+        "converged_within_T_phi_estimated": within(conv_hat),
+        "converged_within_T_phi_true": within(conv_true),
+        "converged_within_T_phi_true_s1": within(conv_s1),
         "envelope_violations_estimated": int(e["clipped"].sum()),
         "envelope_exits_true": int(true_exit.sum()),
         "envelope_exits_true_s1": int(true_exit_s1.sum()),
@@ -499,7 +505,9 @@ def _compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None, complete
               "us_per_step": None if not loop_seconds or not t.size
               else 1e6 * loop_seconds / t.size,
               "real_time_factor": None if not loop_seconds else simulated / loop_seconds}
-    reasons = null_reasons(overall, followers, t, sc, phases, simulated, complete, error)
+    networks = bool(np.isfinite(a["r_hat"][:, fi]).any()) if t.size else True
+    reasons = null_reasons(overall, followers, t, sc, phases, simulated, complete, error,
+                           networks=networks)
     return {"complete": bool(complete), "error": error, "controller": sc.controller.kind,
             "T_phi": T_phi, "theta_T": theta_T,
             "attack_window": list(window) if window else None, "overall": overall,
@@ -537,11 +545,17 @@ def names(sc: Scenario) -> tuple[set[str], set[str]] | None:
     return overall, each
 
 
+NO_NETWORK = "this controller has no neural network"
+"""Why the NN errors zeta of a controller without networks (no ``r_hat`` logged) are null."""
+
+
 def null_reasons(overall: dict, followers: dict, t: np.ndarray, sc: Scenario, phases: dict,
-                 simulated: float, complete: bool, error: str | None) -> dict[str, str]:
+                 simulated: float, complete: bool, error: str | None, *,
+                 networks: bool = True) -> dict[str, str]:
     """Why each null metric is null, keyed ``overall.NAME`` / ``followers.F.NAME``: a
     horizon that ends before the samples a metric needs, a phase with no sample, a
-    never-settled convergence, or non-finite values of a diverged run."""
+    never-settled convergence, a controller without networks (``networks`` false: its
+    ``r_hat`` is NaN throughout), or non-finite values of a diverged run."""
     T_phi = sc.performance.T_phi
     window = attack_window(sc)
     # what ended the samples: the horizon, or the run stopping before it
@@ -566,10 +580,14 @@ def null_reasons(overall: dict, followers: dict, t: np.ndarray, sc: Scenario, ph
         why_phase["after_T_phi"] = f"after T_phi: {ended} at or before T_phi = {T_phi:g} s"
 
     def reason(name: str) -> str:
+        if name.startswith("converged_within_T_phi") and "after_T_phi" in why_phase:
+            return why_phase["after_T_phi"]
         for phase, text in why_phase.items():
-            if name.endswith(phase) or (phase == "before_attack"
+            if name.endswith(phase) or (phase in ("before_attack", "during_attack")
                                         and name.startswith("attack_error_ratio")):
                 return text
+        if "nn_error_zeta" in name and not networks:
+            return NO_NETWORK
         if name.startswith("convergence_time"):
             return "never stays within theta_T to the end of the run"
         if name.startswith("attack_"):
