@@ -182,3 +182,52 @@ def test_a_value_only_the_ladder_cannot_run_names_the_ladder_row(tmp_path, capsy
                    "control periods of 0.01 s, in the realism ladder's row 'control at 100 Hz "
                    "(ZOH)' (fptfc-mj validate)\n")
     assert not (tmp_path / "v").exists()
+
+
+def test_an_open_loop_replay_that_diverges_is_reported_not_raised():
+    """Zero input on r2 = 3000 s0 (open-loop unstable): MuJoCo's replay warned (BADQACC) and
+    the command ended in a RuntimeError traceback; an input that overflows the reference
+    made solve_ivp stop at t = 0 and its first point was taken as the state at the horizon."""
+    sc = validation.ideal(paper_with("horizon=0.4", "nonlinearity.r1={}",
+                                     "nonlinearity.r2={pos: 3000}"))
+    R = len(sc.robots.initial_position)
+    ol = validation.open_loop(sc, np.full((400, R, 2), 1e300), horizon=0.4)
+    json.dumps(ol, allow_nan=False)
+    zero = ol["cases"]["zero input"]
+    assert zero["mujoco"]["pos"] == [None] * 3 and zero["mujoco"]["order_pos"] == [None] * 2
+    assert all(isinstance(v, float) for v in zero["ode"]["pos"])
+    assert len(zero["notes"]) == 3 and all(n.startswith("mujoco at dt = ") and "diverged at t"
+                                           in n for n in zero["notes"])
+    rec = ol["cases"]["recorded input"]
+    assert rec["mujoco"]["pos"] == rec["ode"]["pos"] == [None] * 3
+    assert rec["notes"] and rec["notes"][0].startswith("not compared: the reference solve_ivp "
+                                                       "stopped at t = 0.0000 s")
+    with pytest.raises(validation.Diverged, match="not finite"):
+        validation.replay(sc, "ode", np.full((3, R, 2), np.inf), 1)
+
+
+def test_a_diverged_ideal_run_is_marked_and_its_input_not_replayed(tmp_path):
+    """observer.y2 = 1e5: the ideal MuJoCo run diverges at 0.133 s. Its input was replayed
+    over the open-loop horizon (a MuJoCo warning, a traceback), and the closed-loop section
+    gave the divergences of the 0.133 s both ran as the run's, with no word of it."""
+    out = tmp_path / "v"
+    rc = cli_main(["validate", str(PAPER), "--horizon", "0.2", "--ladder-horizon", "0.01",
+                   "--set", "observer.y2=1e5", "--quiet", "--out", str(out)])
+    assert rc == 0
+    report = json.loads((out / "validation.json").read_text())
+    rec = report["open_loop"]["cases"]["recorded input"]
+    assert rec["mujoco"]["pos"] == rec["ode"]["pos"] == [None] * 3
+    assert rec["notes"] == ["not run: the recorded input covers 0.1330 s of the 0.2 s horizon "
+                            "(the ideal closed-loop MuJoCo run diverged at t = 0.1330 s: MuJoCo "
+                            "warning: mjWARN_BADQACC: NaN, Inf or huge value in QACC at DOF 4 "
+                            "(joint follower_3/x))"]
+    assert all(isinstance(v, float) for v in report["open_loop"]["cases"]["zero input"]
+               ["mujoco"]["pos"])
+    cl = report["closed_loop"]
+    assert cl["complete"] == {"mujoco": False, "ode": True}
+    assert cl["compared_seconds"] == pytest.approx(0.133)
+    md = (out / "validation.md").read_text()
+    assert "- **Incomplete**: the mujoco run diverged at t = 0.1330 s" in md
+    assert "The divergences cover t = 0 to 0.133 s, the samples both runs logged, not the " \
+           "0.2 s horizon" in md
+    assert "- n/a: not run: the recorded input covers 0.1330 s" in md

@@ -63,6 +63,8 @@ def markdown(report: dict, *, notes: list[str] = ()) -> str:
                 out.append(f"| {kind} | {g(dt)} | {g(c['pos'][i])} | {op} | {g(c['vel'][i])} "
                            f"| {ov} |")
         out.append("")
+        if case.get("notes"):
+            out += [f"- n/a: {n}" for n in case["notes"]] + [""]
     out += ["## Closed-loop pairing", "",
             "The ideal scenario on the MuJoCo plant and on the ODE plant (same controller, "
             "same step, same hold). Divergence d_m(t) = |s_m,0 (MuJoCo) - s_m,0 (ODE)|.", "",
@@ -71,6 +73,12 @@ def markdown(report: dict, *, notes: list[str] = ()) -> str:
     for name, d in cl["per_robot"].items():
         out.append(f"| {name} | {g(d['rms_pos_divergence'])} | {g(d['max_pos_divergence'])} "
                    f"| {g(d['rms_vel_divergence'])} | {g(d['max_vel_divergence'])} |")
+    stopped = [k for k, done in cl["complete"].items() if not done]
+    if stopped:     # a diverged run: its numbers cover only what it ran
+        out += [""] + [f"- **Incomplete**: the {k} run {cl['error'][k]}." for k in stopped]
+        out.append(f"- The divergences cover t = 0 to {g(cl['compared_seconds'])} s, the "
+                   f"samples both runs logged, not the {g(report['horizon'])} s horizon; each "
+                   "run's metrics below cover only what it ran.")
     out += ["", "Every overall metric (metrics.json) side by side:", "",
             "| metric | MuJoCo | ODE | delta (MuJoCo - ODE) |", "|---|---|---|---|"]
     for key, v in cl["overall"].items():
@@ -136,12 +144,18 @@ def plots(report: dict, series: dict, folder: Path, *, formats: tuple[str, ...] 
         dt = np.array(case["dt"])
         data[f"{name}_dt_s"] = dt
         for kind, mark in (("mujoco", "o-"), ("ode", "s--")):
-            ax.loglog(dt, case[kind]["pos"], mark, label=f"{kind} position (m)")
-            ax.loglog(dt, case[kind]["vel"], mark, alpha=0.5, label=f"{kind} velocity (m/s)")
-            data[f"{name}_{kind}_pos_m"] = np.array(case[kind]["pos"], float)
-            data[f"{name}_{kind}_vel_m_s"] = np.array(case[kind]["vel"], float)
+            pos = np.array([np.nan if v is None else v for v in case[kind]["pos"]], float)
+            vel = np.array([np.nan if v is None else v for v in case[kind]["vel"]], float)
+            ax.loglog(dt, pos, mark, label=f"{kind} position (m)")
+            ax.loglog(dt, vel, mark, alpha=0.5, label=f"{kind} velocity (m/s)")
+            data[f"{name}_{kind}_pos_m"] = pos
+            data[f"{name}_{kind}_vel_m_s"] = vel
         ref = case["mujoco"]["pos"][0]
-        ax.loglog(dt, ref * dt / dt[0], "k:", label="slope 1")
+        if ref is not None and ref > 0:
+            ax.loglog(dt, ref * dt / dt[0], "k:", label="slope 1")
+        if case.get("notes"):       # a diverged replay, or a case that was not run
+            ax.text(0.02, 0.02, "n/a where not drawn: see validation.md", fontsize=7,
+                    transform=ax.transAxes)
         ax.set(title=f"open loop, {name}", xlabel="dt (s)", ylabel="error at horizon")
         ax.grid(alpha=0.3, which="both")
     legend(axes[-1])

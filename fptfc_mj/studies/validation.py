@@ -182,6 +182,11 @@ def min_start_gap(sc: Scenario) -> float:
 # --------------------------------------------------------------------------- open loop
 
 
+class Diverged(RuntimeError):
+    """An open-loop replay, or its reference solution, that did not reach the horizon
+    finite (the message says where)."""
+
+
 def reference_solution(sc: Scenario, u: np.ndarray, dt_input: float) -> tuple:
     """Tight DOP853 solution of (4.1) (followers) / (4.2) (leaders) from the scenario's
     initial state (zero velocities) with input ``u`` (K, R, 2) held over each ``dt_input``.
@@ -207,8 +212,14 @@ def reference_solution(sc: Scenario, u: np.ndarray, dt_input: float) -> tuple:
             pieces.append(k)
     pieces.append(len(u))
     for a, b in zip(pieces[:-1], pieces[1:]):
-        sol = solve_ivp(rhs, (a * dt_input, b * dt_input), y, method="DOP853", rtol=1e-12,
-                        atol=1e-12, args=(u[a],))
+        with np.errstate(all="ignore"):
+            sol = solve_ivp(rhs, (a * dt_input, b * dt_input), y, method="DOP853",
+                            rtol=1e-12, atol=1e-12, args=(u[a],))
+        if not sol.success or not np.isfinite(sol.y[:, -1]).all():
+            # the last point solve_ivp reached is not the state at b dt_input
+            raise Diverged(f"the reference solve_ivp stopped at t = {sol.t[-1]:.4f} s "
+                           f"({sol.message})" if not sol.success else
+                           f"the reference solution is not finite at t = {b * dt_input:.4f} s")
         y = sol.y[:, -1]
     return y[:n].reshape(x0.shape), y[n:].reshape(x0.shape)
 
@@ -224,27 +235,36 @@ def replay(sc: Scenario, plant_kind: str, u: np.ndarray, factor: int) -> tuple:
     fine = replace(sc, physics=replace(sc.physics, timestep=sc.physics.timestep / factor))
     plant = plants.factory(fine, plant_kind)([fine])
     plant.reset()
-    for k in range(len(u)):
-        plant.sense()
-        plant.actuate(u[k][None])
-        warnings = plant.step(factor)[0]
-        if warnings:
-            raise RuntimeError(f"open-loop replay: MuJoCo warning {warnings}")
-    s0, s1 = plant.state()
+    dt = sc.physics.timestep
+    with np.errstate(all="ignore"):     # a diverging ODE plant overflows: named below
+        for k in range(len(u)):
+            plant.sense()
+            plant.actuate(u[k][None])
+            warnings = plant.step(factor)[0]
+            if warnings:
+                raise Diverged(f"diverged at t = {(k + 1) * dt:.4f} s: MuJoCo warning: "
+                               f"{warnings[0]}")
+        s0, s1 = plant.state()
+    if not (np.isfinite(s0).all() and np.isfinite(s1).all()):
+        raise Diverged(f"diverged: the state is not finite at t = {len(u) * dt:.4f} s")
     return s0[0].copy(), s1[0].copy()
 
 
-def open_loop(sc: Scenario, recorded_u: np.ndarray, *, horizon: float) -> dict:
+def open_loop(sc: Scenario, recorded_u: np.ndarray, *, horizon: float,
+              recorded_note: str | None = None) -> dict:
     """Errors of both plants against the tight solution, per input and timestep.
 
     Args:
         sc: the ideal scenario.
-        recorded_u: (K', R, 2) u_applied of a closed-loop run at sc's timestep, K' >=
-            horizon / timestep.
+        recorded_u: (K', R, 2) u_applied of a closed-loop run at sc's timestep; with K' <
+            horizon / timestep the recorded-input case is not run (its errors None).
+        recorded_note: why ``recorded_u`` is shorter (the closed-loop run that diverged).
 
     Returns:
-        {"horizon", "cases": {input: {"dt": [...], plant: {"pos": [...], "vel": [...],
-        "order_pos": [...], "order_vel": [...]}}}}: max-over-robots errors at the horizon.
+        {"horizon", "cases": {input: {"dt": [...], "notes": [...], plant: {"pos": [...],
+        "vel": [...], "order_pos": [...], "order_vel": [...]}}}}: max-over-robots errors
+        at the horizon; an error is None where its replay diverged (or the reference did,
+        or the case was not run), and ``notes`` says why.
     """
     dt = sc.physics.timestep
     K = int(round(horizon / dt))
@@ -252,24 +272,45 @@ def open_loop(sc: Scenario, recorded_u: np.ndarray, *, horizon: float) -> dict:
     inputs = {"zero input": np.zeros((K, R, 2)), "recorded input": recorded_u[:K]}
     cases = {}
     for name, u in inputs.items():
-        r0, r1 = reference_solution(sc, u, dt)
-        case: dict = {"dt": [dt / f for f in REFINEMENTS]}
+        case: dict = {"dt": [dt / f for f in REFINEMENTS], "notes": []}
+        reference = None
+        if len(u) < K:
+            case["notes"].append(
+                f"not run: the recorded input covers {len(u) * dt:.4f} s of the "
+                f"{K * dt:g} s horizon ({recorded_note or 'the closed-loop run stopped'})")
+        else:
+            try:
+                reference = reference_solution(sc, u, dt)
+            except Diverged as exc:
+                case["notes"].append(f"not compared: {exc}")
         for kind in ("mujoco", "ode"):
-            pos, vel = [], []
+            pos: list[float | None] = []
+            vel: list[float | None] = []
             for f in REFINEMENTS:
-                s0, s1 = replay(sc, kind, u, f)
-                pos.append(float(np.abs(s0 - r0).max()))
-                vel.append(float(np.abs(s1 - r1).max()))
+                if reference is None:
+                    pos.append(None)
+                    vel.append(None)
+                    continue
+                try:
+                    s0, s1 = replay(sc, kind, u, f)
+                except Diverged as exc:
+                    case["notes"].append(f"{kind} at dt = {dt / f:g} s: {exc}")
+                    pos.append(None)
+                    vel.append(None)
+                    continue
+                pos.append(_num(np.abs(s0 - reference[0]).max()))
+                vel.append(_num(np.abs(s1 - reference[1]).max()))
             case[kind] = {"pos": pos, "vel": vel, "order_pos": _orders(pos),
                           "order_vel": _orders(vel)}
         cases[name] = case
     return {"horizon": K * dt, "cases": cases}
 
 
-def _orders(errors: list[float]) -> list[float | None]:
+def _orders(errors: list[float | None]) -> list[float | None]:
     out = []
     for a, b, fa, fb in zip(errors[:-1], errors[1:], REFINEMENTS[:-1], REFINEMENTS[1:]):
-        out.append(math.log(a / b) / math.log(fb / fa) if a > 0 and b > 0 else None)
+        out.append(math.log(a / b) / math.log(fb / fa)
+                   if a is not None and b is not None and a > 0 and b > 0 else None)
     return out
 
 
@@ -339,6 +380,8 @@ def closed_loop(sc: Scenario, runs: dict | None = None) -> dict:
                      for key, v in fm.items()} for f, fm in ma["followers"].items()}
     return {"per_robot": per_robot, "overall": side, "followers": followers,
             "complete": {k: r["complete"] for k, r in runs.items()},
+            "error": {k: r["error"] for k, r in runs.items()},
+            "compared_seconds": float(a["t"][K - 1]) if K else 0.0,
             "t": a["t"][:K], "divergence": d, "names": names,
             "us_per_step": {k: r["metrics"]["timing"]["us_per_step"] for k, r in runs.items()}}
 
@@ -436,7 +479,13 @@ def validate(sc: Scenario, *, open_loop_horizon: float = 1.0,
         runs[kind] = run(base, kind)
         say(f"closed loop on the {kind} plant: {runs[kind]['seconds']:.1f} s")
     pairing = closed_loop(base, runs)
-    ol = open_loop(base, runs["mujoco"]["arrays"]["u_applied"], horizon=open_loop_horizon)
+    mj = runs["mujoco"]
+    recorded = mj["arrays"]["u_applied"]
+    if not mj["complete"]:      # its last row is the step that diverged
+        recorded = recorded[:-1]
+    ol = open_loop(base, recorded, horizon=open_loop_horizon,
+                   recorded_note=None if mj["complete"] else
+                   f"the ideal closed-loop MuJoCo run {mj['error']}")
     say("open loop: done")
     same = ladder_horizon is None or abs(ladder_horizon - base.horizon) < 1e-12
     lad = ladder(sc, horizon=ladder_horizon, ideal_run=runs["mujoco"] if same else None,
