@@ -231,3 +231,18 @@ def test_a_diverged_ideal_run_is_marked_and_its_input_not_replayed(tmp_path):
     assert "The divergences cover t = 0 to 0.133 s, the samples both runs logged, not the " \
            "0.2 s horizon" in md
     assert "- n/a: not run: the recorded input covers 0.1330 s" in md
+
+
+def test_the_report_names_the_plots_in_the_formats_written(tmp_path):
+    """--figure-format svg,pdf wrote open_loop.svg/.pdf ... and validation.md listed
+    `open_loop.png`, ..., files that were not there."""
+    out = tmp_path / "v"
+    rc = cli_main(["validate", str(PAPER), "--horizon", "0.01", "--figure-format", "svg,pdf",
+                   "--quiet", "--out", str(out)])
+    assert rc == 0
+    plots = [line for line in (out / "validation.md").read_text().splitlines()
+             if line.startswith("Plots: ")]
+    assert len(plots) == 1
+    named = [n.strip("`") for n in plots[0].removeprefix("Plots: ").split(", ")]
+    assert len(named) == 8 and all((out / n).is_file() for n in named), named
+    assert not list(out.glob("*.png"))

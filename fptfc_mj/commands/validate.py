@@ -87,7 +87,8 @@ def main(args) -> int:
     staging = files.staging_dir(out, kind="validation")
     try:
         files.write_json(staging / "validation.json", report)
-        files.write_text(staging / "validation.md", report_lib.markdown(report, notes=notes))
+        files.write_text(staging / "validation.md", report_lib.markdown(report, notes=notes,
+                                                                         formats=formats))
         report_lib.plots(report, series, staging, formats=formats, dpi=dpi)
         folder = files.publish(staging, out, complete=True)
     except BaseException:

@@ -37,8 +37,10 @@ def signed(x) -> str:
     return f"{x:+.3g}"
 
 
-def markdown(report: dict, *, notes: list[str] = ()) -> str:
-    """validation.md: the tables a person reads (the numbers of validation.json)."""
+def markdown(report: dict, *, notes: list[str] = (), formats: tuple[str, ...] = ("png",)
+             ) -> str:
+    """validation.md: the tables a person reads (the numbers of validation.json); its
+    list of plots names them in ``formats``, those :func:`plots` writes."""
     ol, cl, lad = report["open_loop"], report["closed_loop"], report["ladder"]
     out = [f"# Physics-realism validation: `{report['scenario']}`", ""]
     out += [f"Physics step dt = {g(report['timestep'])} s, ideal servo gain kv = "
@@ -113,7 +115,8 @@ def markdown(report: dict, *, notes: list[str] = ()) -> str:
     out += ["", f"Worst single effect on the RMS true position error after T_phi: {worst}"
             + (f"; rows without a number, not judged: {', '.join(lad['unjudged'])}"
                if lad.get("unjudged") else "") + ".", ""]
-    out += ["Plots: " + ", ".join(f"`{p}`" for p in PLOTS), ""]
+    out += ["Plots: " + ", ".join(f"`{Path(p).stem}.{fmt}`" for p in PLOTS for fmt in formats),
+            ""]
     return "\n".join(out)
 
 
