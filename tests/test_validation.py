@@ -101,6 +101,11 @@ def test_validate_command_writes_report(tmp_path):
         assert (out / png).stat().st_size > 1000
     m = report["closed_loop"]["overall"]["peak_control"]
     assert m["delta"] == pytest.approx(m["mujoco"] - m["ode"])
+    # the paper's scenario has attacks: their companion metrics need runs validate does not
+    # make, and the side-by-side table said "every overall metric (metrics.json)"
+    assert "attack_gain" not in report["closed_loop"]["overall"]
+    assert "Every overall metric (metrics.json)" not in md
+    assert "not the attack companions' `attack_gain*` and `max_attack_deviation*`" in md
     # the ladder: limits bound u_applied, and every row changes some measured value
     lad = report["ladder"]
     rows = {r["effect"]: r for r in lad["rows"]}

@@ -81,7 +81,9 @@ def markdown(report: dict, *, notes: list[str] = (), formats: tuple[str, ...] = 
         out.append(f"- The divergences cover t = 0 to {g(cl['compared_seconds'])} s, the "
                    f"samples both runs logged, not the {g(report['horizon'])} s horizon; each "
                    "run's metrics below cover only what it ran.")
-    out += ["", "Every overall metric (metrics.json) side by side:", "",
+    out += ["", "Every overall metric of metrics.json that one run gives, side by side (not "
+            "the attack companions' `attack_gain*` and `max_attack_deviation*`, which `run` "
+            "takes from extra runs without the attack):", "",
             "| metric | MuJoCo | ODE | delta (MuJoCo - ODE) |", "|---|---|---|---|"]
     for key, v in cl["overall"].items():
         out.append(f"| {key} | {g(v['mujoco'])} | {g(v['ode'])} | {signed(v['delta'])} |")
