@@ -251,3 +251,50 @@ def test_the_report_names_the_plots_in_the_formats_written(tmp_path):
     named = [n.strip("`") for n in plots[0].removeprefix("Plots: ").split(", ")]
     assert len(named) == 8 and all((out / n).is_file() for n in named), named
     assert not list(out.glob("*.png"))
+
+
+@pytest.mark.parametrize("signame, dropped", [("SIGTERM", False), ("SIGINT", True)])
+def test_a_signal_while_plotting_publishes_nothing_and_leaves_no_staging(tmp_path, signame,
+                                                                        dropped):
+    """A SIGTERM while `validate` drew its plots killed the process (no line) and left its
+    staging folder beside the destination; a Ctrl-C whose KeyboardInterrupt fell where
+    Python drops it (a weakref callback) let the folder publish, exit 0. Both: exit 128 +
+    the signal, one line, nothing in the parent folder."""
+    import os
+    import subprocess
+    import sys
+
+    from fptfc_mj import paths
+
+    script = f"""
+import os, signal, sys
+from fptfc_mj import cli
+from fptfc_mj.output import validation_report
+real = validation_report.plots
+def plots(*args, **kwargs):
+    try:
+        os.kill(os.getpid(), signal.{signame})
+    except BaseException:
+        if not {dropped}:
+            raise
+    return real(*args, **kwargs)
+validation_report.plots = plots
+sys.exit(cli.main(["validate", {str(PAPER)!r}, "--horizon", "0.01", "--quiet", "--out",
+                   sys.argv[1]]))
+"""
+    parent = tmp_path / "parent"
+    parent.mkdir()
+    done = subprocess.run([sys.executable, "-c", script, str(parent / "v")],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path,
+                          env=dict(os.environ, PYTHONPATH=str(paths.ROOT)))
+    signum = 15 if signame == "SIGTERM" else 2
+    assert (done.returncode, done.stderr) == (128 + signum,
+                                              "fptfc-mj: interrupted; nothing written\n")
+    assert list(parent.iterdir()) == []
+    if signame == "SIGINT":     # a background job's ignored SIGINT stays ignored
+        done = subprocess.run([sys.executable, "-c", "import signal; signal.signal("
+                               "signal.SIGINT, signal.SIG_IGN)\n" + script, str(parent / "v")],
+                              capture_output=True, text=True, timeout=300, cwd=tmp_path,
+                              env=dict(os.environ, PYTHONPATH=str(paths.ROOT)))
+        assert (done.returncode, done.stderr) == (0, "")
+        assert (parent / "v" / "validation.json").is_file()
