@@ -298,3 +298,16 @@ sys.exit(cli.main(["validate", {str(PAPER)!r}, "--horizon", "0.01", "--quiet", "
                               env=dict(os.environ, PYTHONPATH=str(paths.ROOT)))
         assert (done.returncode, done.stderr) == (0, "")
         assert (parent / "v" / "validation.json").is_file()
+
+
+def test_a_wheeled_scenarios_report_claims_no_servo_gain(tmp_path):
+    """On omni3 the header said 'ideal servo gain kv = 1e+05 N s/m', a servo the wheeled
+    robot does not have (physics.servo_gain is the slide robot's)."""
+    out = tmp_path / "v"
+    rc = cli_main(["validate", "paper_omni3", "--horizon", "0.01", "--quiet", "--out", str(out)])
+    assert rc == 0
+    md = (out / "validation.md").read_text()
+    assert "servo gain kv =" not in md
+    assert "robot omni3 (assets/omni3: its own drive, no servo gain kv)" in md
+    report = json.loads((out / "validation.json").read_text())
+    assert (report["servo_gain"], report["robot_model"]) == (None, "omni3")

@@ -43,8 +43,11 @@ def markdown(report: dict, *, notes: list[str] = (), formats: tuple[str, ...] = 
     list of plots names them in ``formats``, those :func:`plots` writes."""
     ol, cl, lad = report["open_loop"], report["closed_loop"], report["ladder"]
     out = [f"# Physics-realism validation: `{report['scenario']}`", ""]
-    out += [f"Physics step dt = {g(report['timestep'])} s, ideal servo gain kv = "
-            f"{g(report['servo_gain'])} N s/m, horizon {g(report['horizon'])} s.", ""]
+    model = report.get("robot_model", "slide")
+    robot = (f"ideal servo gain kv = {g(report['servo_gain'])} N s/m" if model == "slide" else
+             f"robot {model} (assets/{model}: its own drive, no servo gain kv)")
+    out += [f"Physics step dt = {g(report['timestep'])} s, {robot}, horizon "
+            f"{g(report['horizon'])} s.", ""]
     out += [f"- {n}" for n in notes]
     out += ["", "## Open-loop fidelity", "",
             f"Both plants against a tight `solve_ivp` (DOP853, rtol = atol = 1e-12) of (4.1) "

@@ -493,6 +493,7 @@ def validate(sc: Scenario, *, open_loop_horizon: float = 1.0,
     series = {"closed_loop": {k: pairing.pop(k) for k in ("t", "divergence", "names")},
               "ladder": lad.pop("series")}
     report = {"scenario": sc.name, "horizon": base.horizon, "timestep": base.physics.timestep,
-              "servo_gain": base.physics.servo_gain, "open_loop": ol, "closed_loop": pairing,
+              "servo_gain": base.physics.servo_gain if base.robots.model == "slide" else None,
+              "robot_model": base.robots.model, "open_loop": ol, "closed_loop": pairing,
               "ladder": lad}
     return report, series
