@@ -101,6 +101,11 @@ def test_validate_command_writes_report(tmp_path):
         assert (out / png).stat().st_size > 1000
     m = report["closed_loop"]["overall"]["peak_control"]
     assert m["delta"] == pytest.approx(m["mujoco"] - m["ode"])
+    # the paper's scenario has attacks: their companion metrics need runs validate does not
+    # make, and the side-by-side table said "every overall metric (metrics.json)"
+    assert "attack_gain" not in report["closed_loop"]["overall"]
+    assert "Every overall metric (metrics.json)" not in md
+    assert "not the attack companions' `attack_gain*` and `max_attack_deviation*`" in md
     # the ladder: limits bound u_applied, and every row changes some measured value
     lad = report["ladder"]
     rows = {r["effect"]: r for r in lad["rows"]}
@@ -182,3 +187,127 @@ def test_a_value_only_the_ladder_cannot_run_names_the_ladder_row(tmp_path, capsy
                    "control periods of 0.01 s, in the realism ladder's row 'control at 100 Hz "
                    "(ZOH)' (fptfc-mj validate)\n")
     assert not (tmp_path / "v").exists()
+
+
+def test_an_open_loop_replay_that_diverges_is_reported_not_raised():
+    """Zero input on r2 = 3000 s0 (open-loop unstable): MuJoCo's replay warned (BADQACC) and
+    the command ended in a RuntimeError traceback; an input that overflows the reference
+    made solve_ivp stop at t = 0 and its first point was taken as the state at the horizon."""
+    sc = validation.ideal(paper_with("horizon=0.4", "nonlinearity.r1={}",
+                                     "nonlinearity.r2={pos: 3000}"))
+    R = len(sc.robots.initial_position)
+    ol = validation.open_loop(sc, np.full((400, R, 2), 1e300), horizon=0.4)
+    json.dumps(ol, allow_nan=False)
+    zero = ol["cases"]["zero input"]
+    assert zero["mujoco"]["pos"] == [None] * 3 and zero["mujoco"]["order_pos"] == [None] * 2
+    assert all(isinstance(v, float) for v in zero["ode"]["pos"])
+    assert len(zero["notes"]) == 3 and all(n.startswith("mujoco at dt = ") and "diverged at t"
+                                           in n for n in zero["notes"])
+    rec = ol["cases"]["recorded input"]
+    assert rec["mujoco"]["pos"] == rec["ode"]["pos"] == [None] * 3
+    assert rec["notes"] and rec["notes"][0].startswith("not compared: the reference solve_ivp "
+                                                       "stopped at t = 0.0000 s")
+    with pytest.raises(validation.Diverged, match="not finite"):
+        validation.replay(sc, "ode", np.full((3, R, 2), np.inf), 1)
+
+
+def test_a_diverged_ideal_run_is_marked_and_its_input_not_replayed(tmp_path):
+    """observer.y2 = 1e5: the ideal MuJoCo run diverges at 0.133 s. Its input was replayed
+    over the open-loop horizon (a MuJoCo warning, a traceback), and the closed-loop section
+    gave the divergences of the 0.133 s both ran as the run's, with no word of it."""
+    out = tmp_path / "v"
+    rc = cli_main(["validate", str(PAPER), "--horizon", "0.2", "--ladder-horizon", "0.01",
+                   "--set", "observer.y2=1e5", "--quiet", "--out", str(out)])
+    assert rc == 0
+    report = json.loads((out / "validation.json").read_text())
+    rec = report["open_loop"]["cases"]["recorded input"]
+    assert rec["mujoco"]["pos"] == rec["ode"]["pos"] == [None] * 3
+    assert rec["notes"] == ["not run: the recorded input covers 0.1330 s of the 0.2 s horizon "
+                            "(the ideal closed-loop MuJoCo run diverged at t = 0.1330 s: MuJoCo "
+                            "warning: mjWARN_BADQACC: NaN, Inf or huge value in QACC at DOF 4 "
+                            "(joint follower_3/x))"]
+    assert all(isinstance(v, float) for v in report["open_loop"]["cases"]["zero input"]
+               ["mujoco"]["pos"])
+    cl = report["closed_loop"]
+    assert cl["complete"] == {"mujoco": False, "ode": True}
+    assert cl["compared_seconds"] == pytest.approx(0.133)
+    md = (out / "validation.md").read_text()
+    assert "- **Incomplete**: the mujoco run diverged at t = 0.1330 s" in md
+    assert "The divergences cover t = 0 to 0.133 s, the samples both runs logged, not the " \
+           "0.2 s horizon" in md
+    assert "- n/a: not run: the recorded input covers 0.1330 s" in md
+
+
+def test_the_report_names_the_plots_in_the_formats_written(tmp_path):
+    """--figure-format svg,pdf wrote open_loop.svg/.pdf ... and validation.md listed
+    `open_loop.png`, ..., files that were not there."""
+    out = tmp_path / "v"
+    rc = cli_main(["validate", str(PAPER), "--horizon", "0.01", "--figure-format", "svg,pdf",
+                   "--quiet", "--out", str(out)])
+    assert rc == 0
+    plots = [line for line in (out / "validation.md").read_text().splitlines()
+             if line.startswith("Plots: ")]
+    assert len(plots) == 1
+    named = [n.strip("`") for n in plots[0].removeprefix("Plots: ").split(", ")]
+    assert len(named) == 8 and all((out / n).is_file() for n in named), named
+    assert not list(out.glob("*.png"))
+
+
+@pytest.mark.parametrize("signame, dropped", [("SIGTERM", False), ("SIGINT", True)])
+def test_a_signal_while_plotting_publishes_nothing_and_leaves_no_staging(tmp_path, signame,
+                                                                        dropped):
+    """A SIGTERM while `validate` drew its plots killed the process (no line) and left its
+    staging folder beside the destination; a Ctrl-C whose KeyboardInterrupt fell where
+    Python drops it (a weakref callback) let the folder publish, exit 0. Both: exit 128 +
+    the signal, one line, nothing in the parent folder."""
+    import os
+    import subprocess
+    import sys
+
+    from fptfc_mj import paths
+
+    script = f"""
+import os, signal, sys
+from fptfc_mj import cli
+from fptfc_mj.output import validation_report
+real = validation_report.plots
+def plots(*args, **kwargs):
+    try:
+        os.kill(os.getpid(), signal.{signame})
+    except BaseException:
+        if not {dropped}:
+            raise
+    return real(*args, **kwargs)
+validation_report.plots = plots
+sys.exit(cli.main(["validate", {str(PAPER)!r}, "--horizon", "0.01", "--quiet", "--out",
+                   sys.argv[1]]))
+"""
+    parent = tmp_path / "parent"
+    parent.mkdir()
+    done = subprocess.run([sys.executable, "-c", script, str(parent / "v")],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path,
+                          env=dict(os.environ, PYTHONPATH=str(paths.ROOT)))
+    signum = 15 if signame == "SIGTERM" else 2
+    assert (done.returncode, done.stderr) == (128 + signum,
+                                              "fptfc-mj: interrupted; nothing written\n")
+    assert list(parent.iterdir()) == []
+    if signame == "SIGINT":     # a background job's ignored SIGINT stays ignored
+        done = subprocess.run([sys.executable, "-c", "import signal; signal.signal("
+                               "signal.SIGINT, signal.SIG_IGN)\n" + script, str(parent / "v")],
+                              capture_output=True, text=True, timeout=300, cwd=tmp_path,
+                              env=dict(os.environ, PYTHONPATH=str(paths.ROOT)))
+        assert (done.returncode, done.stderr) == (0, "")
+        assert (parent / "v" / "validation.json").is_file()
+
+
+def test_a_wheeled_scenarios_report_claims_no_servo_gain(tmp_path):
+    """On omni3 the header said 'ideal servo gain kv = 1e+05 N s/m', a servo the wheeled
+    robot does not have (physics.servo_gain is the slide robot's)."""
+    out = tmp_path / "v"
+    rc = cli_main(["validate", "paper_omni3", "--horizon", "0.01", "--quiet", "--out", str(out)])
+    assert rc == 0
+    md = (out / "validation.md").read_text()
+    assert "servo gain kv =" not in md
+    assert "robot omni3 (assets/omni3: its own drive, no servo gain kv)" in md
+    report = json.loads((out / "validation.json").read_text())
+    assert (report["servo_gain"], report["robot_model"]) == (None, "omni3")
