@@ -249,6 +249,11 @@ def test_a_run_that_stopped_early_holds_no_claim():
     v = report.true_error_verdicts(m)
     assert [x.holds for x in v] == [False, None, None]
     assert "the run stopped early" in v[1].numbers and "stopped" not in v[0].numbers
+    m["overall"].update(max_attack_deviation=None, max_attack_deviation_hat=None)
+    fdi = report.claims(m)[FDI].numbers             # it said "no attack in the scenario, or"
+    assert "no attack-free reference run: none is made for a run that stopped" in fdi
+    assert "no attack in the scenario" not in fdi
+    m["overall"].update(max_attack_deviation=0.05, max_attack_deviation_hat=0.05)
     text = report.render(m, title="t")
     assert "**holds" not in text and "The run is incomplete: diverged" in text
     m["complete"] = True

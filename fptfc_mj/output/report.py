@@ -168,10 +168,13 @@ def _claims(m: dict) -> list[Claim]:
     if m.get("attack_window") is None or d_true is None:
         why = m.get("null_reasons") or {}
         late = why.get("overall.rms_pos_error_during_attack", "")
+        stopped = m.get("complete") is False and m.get("attack_window") is not None
         out.append(Claim("FDI robustness", UNMEASURED,
                          late if late.startswith("during the attack") else
                          why.get("overall.max_attack_deviation")   # no omega: a sensor's
-                         or "no attack in the scenario, or no attack-free reference run",
+                         or ("no attack-free reference run: none is made for a run that "
+                             "stopped" if stopped else
+                             "no attack in the scenario, or no attack-free reference run"),
                          fdi_scope))
     else:
         out.append(Claim("FDI robustness (the attack moves no follower far from where it "
