@@ -151,6 +151,27 @@ def test_view_of_a_run_with_a_foreign_model(replay_folder, tmp_path):
             "'leader_1' (not this run's model)")
 
 
+def test_view_of_a_run_whose_model_is_a_link_a_folder_or_truncated(replay_folder, tmp_path):
+    """model.xml as a symbolic link was replayed (its digest matched) where manifest.json and
+    trajectory.npz links are refused; a folder in its place was called "missing"; a truncated
+    one gave MuJoCo's message with its newlines inside the one line."""
+    bad = tmp_path / "run"
+    shutil.copytree(replay_folder, bad)
+    model = bad / "model.xml"
+    model.rename(tmp_path / "elsewhere.xml")
+    model.symlink_to(tmp_path / "elsewhere.xml")
+    refused(view(None, bad), f"{model}: a symbolic link; a run folder holds the files its run "
+            "wrote")
+    model.unlink()
+    model.mkdir()
+    refused(view(None, bad), f"{model}: a folder, not the model file its run wrote")
+    model.rmdir()
+    model.write_text((tmp_path / "elsewhere.xml").read_text()[:500])
+    out = view(None, bad)
+    assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
+    assert f"{model}: not a model MuJoCo can load: " in out.stderr and "\\n" not in out.stderr
+
+
 def test_view_of_a_run_whose_model_was_edited(replay_folder, tmp_path):
     """A model.xml that still holds the logged robots but not as the run wrote them (its
     chassis five times wider) is refused as trajectory.npz is: by the manifest's digest."""

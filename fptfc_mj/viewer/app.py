@@ -275,6 +275,11 @@ def _model_xml(path: Path, names) -> str:
     logged robots (their slide joints and chassis)."""
     from fptfc_mj.errors import ScenarioError
 
+    if path.is_symlink():   # as manifest.json and trajectory.npz (rundir.read)
+        raise ScenarioError(str(path), "a symbolic link; a run folder holds the files its run "
+                            "wrote")
+    if path.is_dir():
+        raise ScenarioError(str(path), "a folder, not the model file its run wrote")
     if not path.is_file():
         raise ScenarioError(str(path), "missing (a run folder has the model it ran)")
     if path.stat().st_size > MAX_MODEL_BYTES:
@@ -283,7 +288,8 @@ def _model_xml(path: Path, names) -> str:
         xml = path.read_text(encoding="utf-8")
         model = mujoco.MjModel.from_xml_string(xml)
     except (UnicodeDecodeError, ValueError) as exc:
-        raise ScenarioError(str(path), f"not a model MuJoCo can load: {exc}") from None
+        said = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+        raise ScenarioError(str(path), f"not a model MuJoCo can load: {said}") from None
     for n in map(str, names):
         for element, name in (("joint", f"{n}/x"), ("joint", f"{n}/y"), ("geom", f"{n}/chassis")):
             kind = mujoco.mjtObj.mjOBJ_JOINT if element == "joint" else mujoco.mjtObj.mjOBJ_GEOM
