@@ -60,3 +60,34 @@ def compiled_simulation(*args, **kwargs):
 
     kwargs.setdefault("compiled", True)
     return Simulation(*args, **kwargs)
+
+
+def signal_inside(target: str, signame: str, dropped: bool, argv: list, cwd, *,
+                  prelude: str = ""):
+    """``fptfc-mj argv`` in a fresh interpreter (the command's own signal handlers) with
+    ``target`` (``module.function``) patched to send the process ``signame`` first; with
+    ``dropped`` the exception the signal raises there is swallowed, as Python drops one
+    raised inside a weakref callback. ``prelude`` runs before anything. The
+    CompletedProcess."""
+    import os
+    import subprocess
+    import sys
+
+    module, _, name = target.rpartition(".")
+    script = f"""{prelude}
+import os, signal, sys
+from fptfc_mj import cli
+import {module} as target
+real = target.{name}
+def patched(*args, **kwargs):
+    try:
+        os.kill(os.getpid(), signal.{signame})
+    except BaseException:
+        if not {dropped}:
+            raise
+    return real(*args, **kwargs)
+target.{name} = patched
+sys.exit(cli.main({[str(a) for a in argv]!r}))
+"""
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300, cwd=cwd, env=dict(os.environ, PYTHONPATH=str(paths.ROOT)))

@@ -7,7 +7,7 @@ import pytest
 
 from fptfc_mj import cli
 from fptfc_mj.output import figures
-from tests.conftest import PAPER
+from tests.conftest import PAPER, signal_inside
 from tests.short_run import SHORT, short_run
 
 
@@ -259,34 +259,12 @@ def test_a_signal_while_drawing_publishes_nothing_and_leaves_no_staging(tmp_path
     the run folder; a Ctrl-C whose KeyboardInterrupt fell inside a weakref callback (where
     Python drops it) let the figures publish. Both: exit 128 + the signal, one line, no
     figures folder and nothing else left in the run folder."""
-    import os
-    import subprocess
-    import sys
-
-    from fptfc_mj import paths
-
     run = tmp_path / "run"
     assert cli.main(["run", str(PAPER), "--out", str(run), "--horizon", "0.05", "--no-video",
                      "--no-figures", "--no-report", "--quiet"]) == 0
     before = sorted(p.name for p in run.iterdir())
-    script = f"""
-import os, signal, sys
-from fptfc_mj import cli
-from fptfc_mj.output import figures
-real = figures.draw_all
-def draw_all(*args, **kwargs):
-    try:
-        os.kill(os.getpid(), signal.{signame})
-    except BaseException:
-        if not {dropped}:
-            raise
-    return real(*args, **kwargs)
-figures.draw_all = draw_all
-sys.exit(cli.main(["figures", sys.argv[1], "--only", "1"]))
-"""
-    done = subprocess.run([sys.executable, "-c", script, str(run)], capture_output=True,
-                          text=True, timeout=300, cwd=tmp_path,
-                          env=dict(os.environ, PYTHONPATH=str(paths.ROOT)))
+    done = signal_inside("fptfc_mj.output.figures.draw_all", signame, dropped,
+                         ["figures", run, "--only", "1"], tmp_path)
     signum = 15 if signame == "SIGTERM" else 2
     assert (done.returncode, done.stderr) == (128 + signum,
                                               "fptfc-mj: interrupted; nothing written\n")

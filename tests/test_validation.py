@@ -9,7 +9,7 @@ from fptfc_mj.cli import main as cli_main
 from fptfc_mj.scenario import schema, to_dict
 from fptfc_mj.sim.model import build_scene
 from fptfc_mj.studies import validation
-from tests.conftest import PAPER, paper_with
+from tests.conftest import PAPER, paper_with, signal_inside
 
 
 def test_open_loop_order_of_convergence_is_one():
@@ -260,42 +260,18 @@ def test_a_signal_while_plotting_publishes_nothing_and_leaves_no_staging(tmp_pat
     staging folder beside the destination; a Ctrl-C whose KeyboardInterrupt fell where
     Python drops it (a weakref callback) let the folder publish, exit 0. Both: exit 128 +
     the signal, one line, nothing in the parent folder."""
-    import os
-    import subprocess
-    import sys
-
-    from fptfc_mj import paths
-
-    script = f"""
-import os, signal, sys
-from fptfc_mj import cli
-from fptfc_mj.output import validation_report
-real = validation_report.plots
-def plots(*args, **kwargs):
-    try:
-        os.kill(os.getpid(), signal.{signame})
-    except BaseException:
-        if not {dropped}:
-            raise
-    return real(*args, **kwargs)
-validation_report.plots = plots
-sys.exit(cli.main(["validate", {str(PAPER)!r}, "--horizon", "0.01", "--quiet", "--out",
-                   sys.argv[1]]))
-"""
     parent = tmp_path / "parent"
     parent.mkdir()
-    done = subprocess.run([sys.executable, "-c", script, str(parent / "v")],
-                          capture_output=True, text=True, timeout=300, cwd=tmp_path,
-                          env=dict(os.environ, PYTHONPATH=str(paths.ROOT)))
+    argv = ["validate", PAPER, "--horizon", "0.01", "--quiet", "--out", parent / "v"]
+    plots = "fptfc_mj.output.validation_report.plots"
+    done = signal_inside(plots, signame, dropped, argv, tmp_path)
     signum = 15 if signame == "SIGTERM" else 2
     assert (done.returncode, done.stderr) == (128 + signum,
                                               "fptfc-mj: interrupted; nothing written\n")
     assert list(parent.iterdir()) == []
     if signame == "SIGINT":     # a background job's ignored SIGINT stays ignored
-        done = subprocess.run([sys.executable, "-c", "import signal; signal.signal("
-                               "signal.SIGINT, signal.SIG_IGN)\n" + script, str(parent / "v")],
-                              capture_output=True, text=True, timeout=300, cwd=tmp_path,
-                              env=dict(os.environ, PYTHONPATH=str(paths.ROOT)))
+        done = signal_inside(plots, signame, dropped, argv, tmp_path, prelude="import signal; "
+                             "signal.signal(signal.SIGINT, signal.SIG_IGN)")
         assert (done.returncode, done.stderr) == (0, "")
         assert (parent / "v" / "validation.json").is_file()
 

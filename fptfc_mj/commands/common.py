@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import signal
@@ -240,6 +241,44 @@ class StopFlag:
     def exit_code(self) -> int | None:
         """128 + the first signal's number, or None when no signal came."""
         return None if self.signum is None else 128 + self.signum
+
+
+@contextlib.contextmanager
+def signals_raise(*, keep_ignored: bool = False):
+    """Within: SIGINT and SIGTERM raise :class:`Interrupted` at once and are remembered in
+    the :class:`StopFlag` yielded, for a command that never polls (a SIGTERM would kill it
+    and leave its staging folder; a Ctrl-C raised inside a weakref callback is dropped by
+    Python, so :func:`publish_staged` asks the flag). The handlers before are put back
+    after; with ``keep_ignored`` a SIGINT ignored before (a background job's) stays so."""
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    stop = StopFlag(until_polled=True).install()
+    if keep_ignored and previous[signal.SIGINT] == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield stop
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def publish_staged(out: Path, kind: str, stop: StopFlag, fill):
+    """``fill(staging)`` into a staging folder of ``out``, then the folder published whole
+    as ``out``: (the published folder, what ``fill`` returned). On any exception, and on a
+    signal ``stop`` saw whose exception Python dropped (:class:`Interrupted`), the staging
+    folder is removed and nothing is published."""
+    import shutil
+
+    from fptfc_mj.output import files
+
+    staging = files.staging_dir(out, kind=kind)
+    try:
+        filled = fill(staging)
+        if stop.signum is not None:
+            raise Interrupted(stop.signum)
+        return files.publish(staging, out, complete=True), filled
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
 
 
 def fmt(x, reason: str | None = None, unit: str = "") -> str:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import signal
 import sys
 from pathlib import Path
 
@@ -65,31 +64,19 @@ def main(args) -> int:
                             f"{json.dumps(recorded)[:60]}")
     complete = recorded and int(arrays["steps"]) * derived(sc).dt >= sc.horizon - 1e-9
     skip = args.no_variants or not complete or (only is not None and 8 not in only)
-    # SIGINT and SIGTERM raise at once (figures never poll) and are remembered: a SIGTERM
-    # killed the process and left its staging folder in the run folder, and a Ctrl-C
-    # raised inside a weakref callback was dropped and the figures published
-    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    stop = common.StopFlag(until_polled=True).install()
-    try:
+    with common.signals_raise() as stop:
         variants = None if skip else companions.t_phi_variants(sc, arrays)
-        staging = files.staging_dir(out, kind="figures")
-        try:
+
+        def fill(staging: Path) -> list:
             if only is not None and out.is_dir():  # keep the figures not redrawn
                 for name in files.listing(out):
                     src = out / name
                     if not name.endswith("/") and src.is_file() and not src.is_symlink():
                         (staging / name).parent.mkdir(parents=True, exist_ok=True)
                         shutil.copyfile(src, staging / name)
-            paths = figures.draw_all(arrays, sc, staging, variants=variants, only=only,
-                                     formats=formats, dpi=dpi, complete=recorded)
-            if stop.signum is not None:     # its exception fell where Python drops it
-                raise common.Interrupted(stop.signum)
-            out = files.publish(staging, out, complete=True)
-        except BaseException:
-            shutil.rmtree(staging, ignore_errors=True)
-            raise
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-    print(f"wrote {len(paths)} figures to {out}/")
+            return figures.draw_all(arrays, sc, staging, variants=variants, only=only,
+                                    formats=formats, dpi=dpi, complete=recorded)
+
+        published, paths = common.publish_staged(out, "figures", stop, fill)
+    print(f"wrote {len(paths)} figures to {published}/")
     return common.EXIT_OK

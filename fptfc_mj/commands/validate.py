@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 from pathlib import Path
@@ -78,14 +77,7 @@ def main(args) -> int:
         if not args.quiet:
             print(f"[{time.perf_counter() - start:6.1f} s] {msg}", file=sys.stderr)
 
-    # SIGINT and SIGTERM raise at once (nothing polls) and are remembered: a SIGTERM killed
-    # the process and left its staging folder beside the destination, and a Ctrl-C raised
-    # inside a weakref callback while plotting was dropped and the folder published
-    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    stop = common.StopFlag(until_polled=True).install()
-    if previous[signal.SIGINT] == signal.SIG_IGN:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)   # a background job's stays ignored
-    try:
+    with common.signals_raise(keep_ignored=True) as stop:
         report, series = validation.validate(sc, open_loop_horizon=args.open_loop_horizon,
                                              ladder_horizon=args.ladder_horizon, progress=say)
         report["wall_seconds"] = time.perf_counter() - start
@@ -93,23 +85,14 @@ def main(args) -> int:
         span = "the full horizon" if lh == sc.horizon else "shorter than the scenario's horizon"
         notes = [f"Ladder rows ran {lh} s each ({span}); the whole validation took "
                  f"{report['wall_seconds']:.0f} s on this machine."]
-        staging = files.staging_dir(out, kind="validation")
-        try:
+
+        def fill(staging: Path) -> None:
             files.write_json(staging / "validation.json", report)
             files.write_text(staging / "validation.md",
                              report_lib.markdown(report, notes=notes, formats=formats))
             report_lib.plots(report, series, staging, formats=formats, dpi=dpi)
-            if stop.signum is not None:     # its exception fell where Python drops it
-                raise common.Interrupted(stop.signum)
-            folder = files.publish(staging, out, complete=True)
-        except BaseException:
-            import shutil
 
-            shutil.rmtree(staging, ignore_errors=True)
-            raise
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+        folder, _ = common.publish_staged(out, "validation", stop, fill)
     lad = report["ladder"]
     worst = lad["worst"] if lad["worst"] is not None else f"none ({lad['worst_reason']})"
     print(f"wrote {folder}/ — worst single effect: {worst}; "
