@@ -30,7 +30,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--horizon", type=float, default=4.0, help="simulated time, s")
     args = p.parse_args()
-    env = gymnasium.make("fptfc_mj/Attacker-v0", scenario="scenarios/paper.yaml",
+    env = gymnasium.make("fptfc_mj/Attacker-v0", scenario="paper",
                          overrides=[f"horizon={args.horizon}", "attacks[0].start=1.0"])
     rng = np.random.default_rng(0)
     space = env.action_space

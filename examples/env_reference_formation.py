@@ -18,7 +18,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--horizon", type=float, default=3.0, help="simulated time, s")
     args = p.parse_args()
-    env = FormationEnv("scenarios/paper.yaml", overrides=[f"horizon={args.horizon}"])
+    env = FormationEnv("paper", overrides=[f"horizon={args.horizon}"])
     observations, _ = env.reset(seed=0)
     returns = dict.fromkeys(env.possible_agents, 0.0)
     while env.agents:

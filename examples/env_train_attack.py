@@ -33,7 +33,7 @@ def main() -> None:
     p.add_argument("--iterations", type=int, default=6)
     p.add_argument("--population", type=int, default=16)
     args = p.parse_args()
-    env = AttackerVectorEnv("scenarios/paper.yaml", num_envs=args.population,
+    env = AttackerVectorEnv("paper", num_envs=args.population,
                             overrides=[f"horizon={args.horizon}", "attacks[0].start=1.0"])
     ch, rng = env.channels, np.random.default_rng(0)
 

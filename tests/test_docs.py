@@ -98,3 +98,22 @@ def test_every_class_name_is_in_the_package(doc):
                    for name in re.findall(r"(?<![\w.])([A-Z][a-z0-9]+[A-Z]\w*)", span)}
                   - words - FOREIGN)
     assert not gone, f"{doc.name} names classes fptfc_mj lacks: {gone}"
+
+
+def _python_sources() -> list[tuple[str, str]]:
+    """(where, text) of every python code block of the docs and of every example."""
+    out = []
+    for doc in DOCS:
+        blocks = re.findall(r"^```python\n(.*?)^```", doc.read_text(), re.S | re.M)
+        out += [(f"{doc.name} block {i}", b) for i, b in enumerate(blocks)]
+    return out + [(p.name, p.read_text()) for p in sorted((ROOT / "examples").glob("*.py"))]
+
+
+def test_the_api_examples_name_scenarios_that_load_from_any_folder():
+    """The env examples and docs/envs.md, docs/api.md loaded "scenarios/paper.yaml", a path
+    from the repository's root: from any other folder, or from an installed wheel, they
+    raised 'no scenario file'. A shipped scenario is named ("paper") or found through
+    fptfc_mj.paths."""
+    relative = [where for where, text in _python_sources()
+                if re.search(r"""["']scenarios/""", text)]
+    assert relative == []

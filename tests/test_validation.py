@@ -211,14 +211,19 @@ def test_an_open_loop_replay_that_diverges_is_reported_not_raised():
         validation.replay(sc, "ode", np.full((3, R, 2), np.inf), 1)
 
 
-def test_a_diverged_ideal_run_is_marked_and_its_input_not_replayed(tmp_path):
+def test_a_diverged_ideal_run_is_marked_and_its_input_not_replayed(tmp_path, capsys):
     """observer.y2 = 1e5: the ideal MuJoCo run diverges at 0.133 s. Its input was replayed
     over the open-loop horizon (a MuJoCo warning, a traceback), and the closed-loop section
-    gave the divergences of the 0.133 s both ran as the run's, with no word of it."""
+    gave the divergences of the 0.133 s both ran as the run's, with no word of it; and the
+    command exited 0, where a run that diverged exits 1."""
     out = tmp_path / "v"
     rc = cli_main(["validate", str(PAPER), "--horizon", "0.2", "--ladder-horizon", "0.01",
                    "--set", "observer.y2=1e5", "--quiet", "--out", str(out)])
-    assert rc == 0
+    assert rc == 1     # as `run`'s exit for a run that diverged; the report is whole
+    assert capsys.readouterr().err == (
+        "fptfc-mj: validate: 1 of its runs diverged: the ideal mujoco run diverged at t = "
+        "0.1330 s: MuJoCo warning: mjWARN_BADQACC: NaN, Inf or huge value in QACC at DOF 4 "
+        "(joint follower_3/x); validation.md marks what they cover\n")
     report = json.loads((out / "validation.json").read_text())
     rec = report["open_loop"]["cases"]["recorded input"]
     assert rec["mujoco"]["pos"] == rec["ode"]["pos"] == [None] * 3
@@ -287,3 +292,27 @@ def test_a_wheeled_scenarios_report_claims_no_servo_gain(tmp_path):
     assert "robot omni3 (assets/omni3: its own drive, no servo gain kv)" in md
     report = json.loads((out / "validation.json").read_text())
     assert (report["servo_gain"], report["robot_model"]) == (None, "omni3")
+
+
+def test_the_diverged_runs_of_a_report_are_the_pair_and_the_ladder_rows_each_once():
+    """The runs `validate` exits 1 for: the ideal pair's incomplete ones, then the ladder's
+    incomplete rows; the ladder's ideal row is the pair's MuJoCo run where the horizons
+    agree (named once), its own run where they differ."""
+    def report(ladder_horizon):
+        return {"horizon": 2.0,
+                "closed_loop": {"complete": {"mujoco": False, "ode": True},
+                                "error": {"mujoco": "diverged at t = 1 s", "ode": None}},
+                "ladder": {"horizon": ladder_horizon, "rows": [
+                    {"label": "ideal", "complete": False, "error": "diverged at t = 1 s"},
+                    {"label": "delay 20 ms", "complete": True, "error": None},
+                    {"label": "all on", "complete": False, "error": "diverged at t = 0.5 s"}]}}
+    assert validation.diverged_runs(report(2.0)) == [
+        "the ideal mujoco run diverged at t = 1 s", "ladder row 'all on' diverged at t = 0.5 s"]
+    assert validation.diverged_runs(report(1.0)) == [
+        "the ideal mujoco run diverged at t = 1 s", "ladder row 'ideal' diverged at t = 1 s",
+        "ladder row 'all on' diverged at t = 0.5 s"]
+    done = report(2.0)
+    done["closed_loop"]["complete"]["mujoco"] = True
+    for row in done["ladder"]["rows"]:
+        row["complete"] = True
+    assert validation.diverged_runs(done) == []

@@ -97,4 +97,9 @@ def main(args) -> int:
     worst = lad["worst"] if lad["worst"] is not None else f"none ({lad['worst_reason']})"
     print(f"wrote {folder}/ — worst single effect: {worst}; "
           f"{len(lad['rows']) - 1} ladder rows in {report['wall_seconds']:.0f} s")
+    stopped = validation.diverged_runs(report)
+    if stopped:   # as a run that diverged: the report is whole, the exit code says so
+        print(f"fptfc-mj: validate: {len(stopped)} of its runs diverged: "
+              f"{'; '.join(stopped)}; validation.md marks what they cover", file=sys.stderr)
+        return common.EXIT_FAILED
     return common.EXIT_OK

@@ -440,6 +440,20 @@ def ladder(sc: Scenario, *, horizon: float | None = None, ideal_run: dict | None
             "series": series}
 
 
+def diverged_runs(report: dict) -> list[str]:
+    """The runs of a validation report that did not complete, each named with its error:
+    the ideal closed-loop pair, then the ladder's rows (the ideal row is the MuJoCo run of
+    the pair where the horizons agree, named once)."""
+    cl = report["closed_loop"]
+    out = [f"the ideal {kind} run {cl['error'][kind]}" for kind in ("mujoco", "ode")
+           if not cl["complete"][kind]]
+    rows = report["ladder"]["rows"]
+    shared = report["ladder"]["horizon"] == report["horizon"]
+    out += [f"ladder row {row['label']!r} {row['error']}" for i, row in enumerate(rows)
+            if not row["complete"] and not (i == 0 and shared)]
+    return out
+
+
 # --------------------------------------------------------------------------- helpers
 
 
