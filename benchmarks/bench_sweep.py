@@ -6,6 +6,8 @@ measured in one run and printed as ratios.
    second, beside physics alone: ``mujoco.batch.Batch`` of the same model stepping ``batch``
    simulations with ctrl held (one thread, as the sweep runs here); the two in turn
    ``--repeats`` times, the fastest of each.
+   The same variants as a sweep file of them runs them (its planner's cuts, the sweep's
+   default batch): beside ``Batch`` of as many simulations as a cut, and of all of them.
 2. 1000 robots: the generated swarm (scenarios/swarm_1000.yaml, knn graph), control every
    1 ms physics step: the loop's cost per step against the 1 ms of simulated time it
    covers, beside mj_step of the same model alone; with 9 and 100 robots for the scaling;
@@ -66,6 +68,42 @@ def throughput(batch: int, steps: int, repeats: int = 3) -> dict:
                                            if run.get("staged_us_per_step") else None)}
 
 
+def as_planned(batch: int, steps: int, physics_256: float, repeats: int = 3) -> dict:
+    """The same ``batch`` variants as a sweep file of them runs them: cut by the sweep's own
+    planner (its default ``batch``, one worker), each cut stepped on its own batched core in
+    turn; beside ``Batch`` of as many simulations as a cut holds, and ``physics_256`` (the
+    sim-steps per second of ``Batch`` of all of them)."""
+    import tempfile
+    from pathlib import Path
+
+    from fptfc_mj.scenario import from_dict
+    from fptfc_mj.studies.sweep import engine, spec
+
+    values = [float(v) for v in np.linspace(0.5, 4.0, batch)]
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "tphi.yaml"
+        path.write_text(json.dumps({"name": "tphi", "base": str(paths.SCENARIOS / "paper.yaml"),
+                                    "set": [f"horizon={steps * 0.001!r}"],
+                                    "grid": {"performance.T_phi": values}}))
+        sweep = spec.load(path)
+        tasks = engine.plan(sweep, list(sweep.variants), workers=1)
+    cuts = [[from_dict(d) for d in task.data] for task in tasks]
+    scene = build_scene(cuts[0][0])
+    size = max(len(c) for c in cuts)
+    runs, physics = [], []
+    for _ in range(repeats):
+        seconds = 0.0
+        for cut in cuts:
+            run = run_batched(cut, scene)
+            seconds += run["seconds"]
+        runs.append(batch * run["steps"] / seconds)
+        physics.append(batch_physics(scene.model, size, run["steps"] * batch // size))
+    best, same = max(runs), max(physics)
+    return {"cuts": len(cuts), "cut_size": size, "variant_steps_per_s": best,
+            "batch_physics_same_size_sim_steps_per_s": same, "ratio_same_size": best / same,
+            "ratio_to_batch_of_all": best / physics_256, "runs": runs, "physics_runs": physics}
+
+
 def swarm(followers: int, steps: int, *, profile: bool = False, repeats: int = 1,
           shipped_rate: bool = False) -> dict:
     """The loop's cost per 1 ms physics step of the generated swarm; control every physics
@@ -116,6 +154,12 @@ def main() -> None:
                   f"{t['staged_variant_steps_per_s']:.0f} variant-steps/s, by stage:")
         for stage, us in t["stages_us"].items():
             print(f"    {stage:<24}{us:10.1f} µs per batch step")
+        p = t["as_planned"] = as_planned(a.batch, a.steps, t["batch_physics_sim_steps_per_s"],
+                                         a.repeats)
+        print(f"  the same {a.batch} variants as a sweep file runs them ({p['cuts']} cuts of "
+              f"{p['cut_size']}, the sweep's default batch): {p['variant_steps_per_s']:.0f} "
+              f"variant-steps/s; / Batch of {p['cut_size']}: {p['ratio_same_size']:.2f}, "
+              f"/ Batch of {a.batch}: {p['ratio_to_batch_of_all']:.2f}")
     rows = [swarm(n, a.swarm_steps, profile=n == 999, repeats=a.repeats) for n in (8, 99, 999)]
     print(f"swarm, knn grid, {a.swarm_steps} steps of 1 ms, fastest of {a.repeats} runs:")
     for r in rows:

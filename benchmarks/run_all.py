@@ -76,6 +76,13 @@ def targets(r: dict) -> list[tuple[str, str, str, bool, str]]:
     out.append((f"batched sweep {sw['batch']} variants / physics-only Batch",
                 f"{sw['ratio']:.2f}", ">= 0.8", sw["ratio"] >= 0.8,
                 _where(sw, "batch step", per_step_phys)))
+    planned = sw.get("as_planned")
+    if planned:
+        out.append((f"the same {sw['batch']} variants as a sweep file runs them "
+                    f"({planned['cuts']} cuts of {planned['cut_size']}) / physics-only Batch "
+                    f"of {planned['cut_size']}", f"{planned['ratio_same_size']:.2f}",
+                    "reported", True, f"/ Batch of {sw['batch']}: "
+                    f"{planned['ratio_to_batch_of_all']:.2f}"))
     big = r["sweep"]["scaling"][-1]
     out.append((f"{big['robots']} robots at a 1 kHz step / real time",
                 f"{big['real_time_factor']:.2f} x ({big['loop_us_per_step']:.0f} µs per 1 ms "
