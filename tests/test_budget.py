@@ -183,3 +183,19 @@ def test_check_warns_on_the_paper_omni3_budget_and_strict_fails(capsys):
     capsys.readouterr()
     assert cli.main(["check", "--strict", str(paths.SCENARIOS / "paper.yaml")]) == 0
     assert "actuation budget" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("kind", ["omni3", "diffdrive"])
+def test_no_traction_is_said_so_not_a_denormal(kind, capsys):
+    """robots.<kind>.traction = 0 (valid: >= 0): the wheels have no grip. The limits read
+    "traction 1.87e-300 to 2.17e-300 m/s^2" and each warning "3.39e+301x the 1.95e-300 m/s^2
+    it allows there" (a 1e-300 stand-in for mu N = 0), at the first sample rather than the
+    largest demand."""
+    assert cli.main(["check", f"paper_{kind}", "--set", f"robots.{kind}.traction=0"]) == 0
+    out = capsys.readouterr().out
+    assert "e-300" not in out and "e+30" not in out
+    assert f"{kind} limits: traction 0 to 0 m/s^2" in out
+    assert "uses traction beyond (no grip)" in out
+    assert ("law (4.29) at t = 0 is beyond the robot's traction: 178 m/s^2 at robot 6, along "
+            "(0.96, -0.29), where the wheels have no grip (traction 0: the robot gives no "
+            "acceleration at all)") in out

@@ -116,12 +116,17 @@ class Budget:
         return out
 
 
-def _times(use: float) -> str:
-    return "beyond (no torque left at that speed)" if not np.isfinite(use) else f"{use:.3g}x"
+def _times(use: float, limit: str = "motor torque") -> str:
+    if np.isfinite(use):
+        return f"{use:.3g}x"
+    return "beyond (no grip)" if limit == "traction" else "beyond (no torque left at that speed)"
 
 
 def _beyond(u: Use) -> str:
     """'traction: 66.2 m/s^2 at robot 8, t = 3.85 s, ... is 16.2x the 4.09 it allows'."""
+    if not np.isfinite(u.use) and u.limit == "traction":
+        return (f"{u.limit}: {u.value:.3g} {u.unit} at {u.where}, where the wheels have no "
+                "grip (traction 0: the robot gives no acceleration at all)")
     if not np.isfinite(u.use):
         return (f"{u.limit}: {u.value:.3g} {u.unit} at {u.where}, where the wheels turn "
                 "past the motors' no-load speed (no torque left)")
@@ -380,11 +385,14 @@ def _direction(x: np.ndarray) -> str:
 
 def _worst(demand: Demand, limit: str, use: np.ndarray, value: np.ndarray, unit: str,
            vectors: np.ndarray | None = None) -> Use | None:
-    """The :class:`Use` of the sample where ``use`` (S,) is largest (None without samples);
-    what the limit allows there is value / use (a limit linear in the demand)."""
+    """The :class:`Use` of the sample where ``use`` (S,) is largest (None without samples;
+    of the samples the limit gives nothing for, the largest ``value``); what the limit
+    allows there is value / use (a limit linear in the demand)."""
     if use.size == 0:
         return None
     i = int(np.argmax(np.where(np.isnan(use), -np.inf, use)))
+    if np.isposinf(use[i]):
+        i = int(np.argmax(np.where(np.isposinf(use), value, -np.inf)))
     u, val = float(use[i]), float(value[i])
     cap = val / u if u > 0 else float("inf")
     where = demand.labels[i] + ("" if vectors is None else _direction(vectors[i]))
@@ -500,9 +508,12 @@ class WheeledRobot:
         return f, lateral, speed, acc
 
     def traction_use(self, f, lateral) -> np.ndarray:
-        """(S,) largest |wheel force| / (mu N_i)."""
+        """(S,) largest |wheel force| / (mu N_i); inf where a wheel without grip
+        (mu N_i = 0: ``traction`` 0) must carry a force."""
         cap = self.traction * self.loads
-        return (np.hypot(f, lateral) / np.where(cap > 0, cap, 1e-300)).max(axis=1)
+        need = np.hypot(f, lateral)
+        return np.where(cap > 0, need / np.where(cap > 0, cap, 1.0),
+                        np.where(need > 0, np.inf, 0.0)).max(axis=1)
 
     def motor_use(self, f, speed, acc) -> np.ndarray:
         """(S,) largest |torque needed| / torque available at that wheel speed: the current
@@ -671,5 +682,5 @@ def lines(b: Budget) -> list[str]:
     for name, text in b.demands.items():
         uses = [u for u in b.uses if u.demand == name]
         out.append(f"{name}: {text}" + ("; uses " + ", ".join(
-            f"{u.limit} {_times(u.use)}" for u in uses) if uses else ""))
+            f"{u.limit} {_times(u.use, u.limit)}" for u in uses) if uses else ""))
     return out
