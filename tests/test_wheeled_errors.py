@@ -90,3 +90,16 @@ def test_a_video_of_a_wheeled_scenario_on_the_slide_robots_is_refused_before_any
     assert cli.main(["run", "paper_omni3", "--horizon", "0.05", "--plant", "slide",
                      "--no-video", "--no-figures", "--no-report", "--quiet", "--out",
                      str(out)]) == 0
+
+
+@pytest.mark.parametrize("kind, key", [("omni3", "wheel_radius"), ("omni3", "wheel_distance"),
+                                       ("diffdrive", "track"), ("diffdrive", "wheel_radius")])
+def test_a_base_part_placed_far_off_is_named_at_the_key_that_placed_it(kind, key):
+    """A wheel radius or wheel distance of 1e308 places the base's geoms so far off that its
+    inertia is not finite: MuJoCo names the part 'base', which the error gave to
+    robots.<kind>.mass, the one key the user had not changed."""
+    with pytest.raises(ScenarioError) as err:
+        model.build(_scenario(kind, key, 1e308))
+    assert err.value.path == f"robots.{kind}.{key}"
+    assert "part 'leader_1/base'" in str(err.value) and "\n" not in str(err.value)
+

@@ -160,11 +160,14 @@ def _compose(sc: Scenario) -> Scene:
     return Scene(xml=xml, model=model, names=tuple(names), roles=np.array(roles, np.int8))
 
 
-#: the keys of ``robots.<model>`` that size and weigh each part of the robot's MJCF, by the
-#: part's name (the element MuJoCo names in a compile error)
+#: the keys of ``robots.<model>`` that size, place and weigh each part of the robot's MJCF,
+#: by the part's name (the element MuJoCo names in a compile error); the base body's inertia
+#: sums its geoms', placed by the wheel radius (height), wheel distance / track (motors) and
+#: offset (chassis, battery, caster)
+BASE_KEYS = ("mass", "wheel_radius", "wheel_distance", "track", "offset")
 PART_KEYS = {"wheel": ("wheel_radius", "wheel_mass"), "roller": ("wheel_radius", "wheel_mass"),
              "caster": ("wheel_radius",), "motor": ("wheel_distance", "track", "offset"),
-             "base": ("mass",), "chassis": ("mass",), "battery": ("mass",)}
+             "base": BASE_KEYS, "chassis": BASE_KEYS, "battery": BASE_KEYS}
 
 
 def _compiled(xml: str, assets: dict, kind: str, p) -> mujoco.MjModel:
