@@ -103,3 +103,23 @@ def test_a_base_part_placed_far_off_is_named_at_the_key_that_placed_it(kind, key
     assert err.value.path == f"robots.{kind}.{key}"
     assert "part 'leader_1/base'" in str(err.value) and "\n" not in str(err.value)
 
+
+@pytest.mark.parametrize("command", ["check", "run"])
+@pytest.mark.parametrize("kind, key, value", [("diffdrive", "offset", 1e308),
+                                              ("diffdrive", "offset", 1e10),
+                                              ("omni3", "wheel_radius", 1e10)])
+def test_a_robot_that_does_not_stand_on_its_wheels_is_refused(command, kind, key, value,
+                                                              tmp_path, capsys):
+    """An offset of 1e308 was an OverflowError traceback (exit 1); 1e10 (and a 1e10 m omni
+    wheel) left the wheels carrying 0 N, so check printed 'traction 2.48e-300 to 2.04e-299
+    m/s^2 ... 0% of the weight on the wheels' and run diverged at t = 0."""
+    out = tmp_path / "out"
+    args = [command, f"paper_{kind}", "--set", f"robots.{kind}.{key}={value!r}"]
+    if command == "run":
+        args += ["--horizon", "0.05", "--no-video", "--quiet", "--out", str(out)]
+    assert cli.main(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"fptfc-mj: error: robots.{kind}: the wheels carry 0% of the "
+                          "robot's weight at rest")
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert not out.exists()

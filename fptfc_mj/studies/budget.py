@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fptfc_mj.errors import ScenarioError
 from fptfc_mj.method import control, rbf
 from fptfc_mj.method.dynamics import coefficients, drifts
 from fptfc_mj.scenario import robot_numbers, signals
@@ -69,6 +70,10 @@ short that more are needed (time constant d / speed far below the samples) takes
 heading the dynamics settles on, facing the desired velocity (:func:`path_heading`)."""
 GRAVITY = 9.81
 """m/s^2, as the wheeled scenes set it."""
+MIN_WHEEL_SHARE = 0.5
+"""Least share of a wheeled robot's weight its wheels must carry at rest: the rest is the
+diffdrive's caster (27%); less is a robot that does not stand on its wheels (sizes so large
+MuJoCo's contacts miss them, an inertia that swamps the contact solver)."""
 
 
 @dataclass(frozen=True)
@@ -584,9 +589,16 @@ def wheeled_robot(sc: Scenario) -> WheeledRobot:
             if gid in (c.geom1, c.geom2):
                 mujoco.mj_contactForce(m, data, i, f6)
                 loads[j] += f6[0]
+    share = loads.sum() / (g.mass * GRAVITY)
+    if not share >= MIN_WHEEL_SHARE:
+        kind = sc.robots.model
+        raise ScenarioError(f"robots.{kind}", f"the wheels carry {100 * share:.3g}% of the "
+                            "robot's weight at rest (MuJoCo's contact forces once settled; "
+                            "100% on omni3, 73% on diffdrive): the robot does not stand on its "
+                            f"wheels; check the sizes and masses of robots.{kind}")
     p = wmodel.params(sc)
     motor = p.motor
-    inertia_axle = g.yaw_inertia - g.mass * g.offset**2
+    inertia_axle = g.yaw_inertia - g.mass * g.offset * g.offset
     return WheeledRobot(
         kind=sc.robots.model, mass=g.mass, wheel_radius=g.wheel_radius,
         wheel_inertia=g.wheel_inertia, distance=g.distance, offset=g.offset,
