@@ -264,3 +264,21 @@ def test_chase_camera_needs_a_wheeled_robot():
     with pytest.raises(ScenarioError, match="video.camera"):
         scenario("slide", ((0.0, 0.0), (1.0, 0.0)), "video.camera=chase")
     assert scenario("omni3", ((0.0, 0.0), (1.0, 0.0)), "video.camera=chase").video.camera == "chase"
+
+
+def test_the_model_table_of_docs_robots_md_is_the_compiled_model():
+    """docs/robots.md's inertias, top speeds and traction range are what the MuJoCo models
+    give (the omni3 wheel's read 9.6e-6 kg m^2; the model has 9.37e-6)."""
+    import fptfc_mj
+    from fptfc_mj.studies import budget
+
+    text = (paths.ROOT / "docs" / "robots.md").read_text()
+    omni = budget.wheeled_robot(fptfc_mj.load_scenario("paper_omni3"))
+    diff = budget.wheeled_robot(fptfc_mj.load_scenario("paper_diffdrive"))
+    wheels = (f"| wheel inertia with armature | {omni.wheel_inertia * 1e6:.1f}×10⁻⁶ kg m² | "
+              f"{diff.wheel_inertia * 1e5:.1f}×10⁻⁵ kg m² | MuJoCo |")
+    assert wheels in text
+    yaw = f"| yaw inertia | {omni.yaw_inertia_axle * 1e3:.2f}×10⁻³ kg m² (about the centre) | "
+    assert yaw in text
+    assert f"| top speed (rim at ω0) | {omni.top_speed:.1f} m/s | {diff.top_speed:.1f} m/s |" \
+        in text
