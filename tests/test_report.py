@@ -258,3 +258,17 @@ def test_a_run_that_stopped_early_holds_no_claim():
     assert "**holds" not in text and "The run is incomplete: diverged" in text
     m["complete"] = True
     assert _verdicts(m) == [report.EST_ONLY] + [report.HOLDS] * (CLAIMS - 1)
+
+
+def test_a_run_without_figures_does_not_point_at_their_index(tmp_path):
+    """`run --no-figures` wrote "Figures: `figures/INDEX.md` lists each figure ..." into
+    REPORT.md, a file that is not there; it says how to draw them instead."""
+    from fptfc_mj.cli import main as cli_main
+
+    out = tmp_path / "r"
+    assert cli_main(["run", "paper", "--horizon", "0.05", "--no-video", "--no-figures",
+                     "--quiet", "--out", str(out)]) == 0
+    text = (out / "REPORT.md").read_text()
+    assert not (out / "figures").exists()
+    assert "`figures/INDEX.md` lists" not in text
+    assert "Figures: this run drew none; `fptfc-mj figures` on this folder draws them" in text

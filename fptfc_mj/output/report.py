@@ -322,8 +322,8 @@ def cell(text: str) -> str:
     return text.replace("|", "\\|")
 
 
-def render(m: dict, *, title: str) -> str:
-    """REPORT.md text for one run."""
+def render(m: dict, *, title: str, figures: bool = True) -> str:
+    """REPORT.md text for one run; ``figures``: its folder holds the run's figures."""
     lines = [f"# {title}", "",
              "Each claim of the paper judged on this run's trajectory (metrics.json). "
              "*Estimated* errors use the observer states; *true* errors the robots' physical "
@@ -362,7 +362,10 @@ def render(m: dict, *, title: str) -> str:
                      "(with realism.collisions off robots pass through each other; the MP4 "
                      "outlines them).")]
     lines += ["", "Figures: `figures/INDEX.md` lists each figure with its caption and the "
-              "paper figure it corresponds to."]
+              "paper figure it corresponds to." if figures else "Figures: this run drew "
+              "none; `fptfc-mj figures` on this folder draws them into `figures/`, with "
+              "`figures/INDEX.md` giving each one's caption and the paper figure it "
+              "corresponds to."]
     lines += ["", "Criteria: see `fptfc_mj/output/report.py`; 'holds' needs both the true and "
               "the estimated error to satisfy the claim.", ""]
     return "\n".join(lines)
@@ -372,5 +375,6 @@ def _word(holds: bool | None) -> str:
     return UNMEASURED if holds is None else (HOLDS if holds else FAILS)
 
 
-def write(path: Path, m: dict, *, title: str) -> None:
-    files.write_text(Path(path), render(m, title=title))
+def write(path: Path, m: dict, *, title: str, figures: bool = True) -> None:
+    """REPORT.md of metrics ``m``; ``figures``: the folder holds the run's figures."""
+    files.write_text(Path(path), render(m, title=title, figures=figures))

@@ -354,7 +354,8 @@ class RunFolder:
             from fptfc_mj.output import report as rep
 
             rep.write(self.staging / "REPORT.md", m, title=f"Claims of the paper on "
-                      f"'{self.sc.name}' ({self.sc.controller.kind})")
+                      f"'{self.sc.name}' ({self.sc.controller.kind})",
+                      figures=(self.staging / "figures" / "INDEX.md").is_file())
         files.write_json(self.staging / "manifest.json", manifest.build(
             self.sc, self.staging, source=self.source, overrides=self.overrides,
             complete=self.complete, plant=self.plant, hashed=self.sha256))
