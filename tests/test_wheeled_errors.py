@@ -123,3 +123,20 @@ def test_a_robot_that_does_not_stand_on_its_wheels_is_refused(command, kind, key
                           "robot's weight at rest")
     assert err.count("\n") == 1 and "Traceback" not in err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("kind", ["omni3", "diffdrive"])
+def test_a_physics_step_the_floor_contact_cannot_take_is_refused(kind):
+    """The wheels' floor pairs have a 4 ms time constant (solref); at a 2.5 ms or 4 ms step
+    MuJoCo clamped it to 2 steps, a softer floor than the model's, and nothing said so."""
+    model_step = model.FLOOR_SOLREF[0] / 2
+    fine = ["horizon=0.2", "realism.collisions=null"]
+    assert fptfc_mj.load_scenario(f"paper_{kind}", [*fine, f"physics.timestep={model_step!r}"])
+    for step in (0.0025, 0.004):
+        with pytest.raises(ScenarioError) as err:
+            fptfc_mj.load_scenario(f"paper_{kind}", [*fine, f"physics.timestep={step!r}"])
+        assert err.value.path == "physics.timestep"
+        assert str(err.value) == (
+            f"physics.timestep: expected at most 0.002 s on robots.model {kind}, got {step:g}: "
+            "its floor contact's time constant of 0.004 s is below 2 physics steps (MuJoCo "
+            "would clamp it, a softer floor than the model's)")

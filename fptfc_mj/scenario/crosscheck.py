@@ -15,6 +15,7 @@ from fptfc_mj.scenario.schema import (
     ATTACK_WAVEFORMS,
     BEYOND_MAXVAL,
     MAX_COORDINATE,
+    WHEEL_FLOOR_TIMECONST,
     Scenario,
     wheeled_conflict,
 )
@@ -322,6 +323,13 @@ def _check_realism(sc: Scenario) -> None:
     conflict = wheeled_conflict(sc)
     if conflict is not None:
         raise ScenarioError(*conflict)
+    step = sc.physics.timestep
+    if sc.robots.model != "slide" and step > WHEEL_FLOOR_TIMECONST / 2 + 1e-15:
+        raise ScenarioError("physics.timestep", f"expected at most "
+                            f"{WHEEL_FLOOR_TIMECONST / 2:g} s on robots.model "
+                            f"{sc.robots.model}, got {step:g}: its floor contact's time "
+                            f"constant of {WHEEL_FLOOR_TIMECONST:g} s is below 2 physics steps "
+                            "(MuJoCo would clamp it, a softer floor than the model's)")
     if sc.video.camera == "chase" and sc.robots.model == "slide":
         raise ScenarioError("video.camera", "chase is the wheeled robots' camera; robots.model "
                             "slide has none (use overhead or oblique)")

@@ -149,6 +149,11 @@ class DiffDrive:
     loop: SpeedLoop = spec(SpeedLoop(), doc="the low-level wheel-speed loop")
 
 
+#: the time constant of the wheeled robots' floor contact (their wheels' and caster's pairs'
+#: solref), s: 4 steps at 1 ms. MuJoCo clamps a time constant below 2 physics steps, so a
+#: wheeled scenario's physics.timestep is at most half of it.
+WHEEL_FLOOR_TIMECONST = 0.004
+
 #: realism keys that do not apply to a wheeled robot (robots.model omni3 / diffdrive): the
 #: slide robot's drive and floor model; the wheeled robots bring their own.
 NOT_WHEELED = {

@@ -20,7 +20,7 @@ import fptfc_mj  # noqa: F401  (sets MUJOCO_GL before mujoco or dm_control load)
 from fptfc_mj import mjsetup, paths
 from fptfc_mj.errors import ScenarioError
 from fptfc_mj.scenario import to_dict
-from fptfc_mj.scenario.schema import Scenario, wheeled_conflict
+from fptfc_mj.scenario.schema import WHEEL_FLOOR_TIMECONST, Scenario, wheeled_conflict
 from fptfc_mj.sim.model import (
     ROBOT_BIT,
     ROBOT_SOLIMP,
@@ -34,7 +34,7 @@ from fptfc_mj.sim.wheeled.kinematics import OMNI_ANGLES
 #: the wheeled models and their wheels, in actuator order.
 WHEELS = {"omni3": ("wheel_0", "wheel_1", "wheel_2"), "diffdrive": ("wheel_left", "wheel_right")}
 #: solref of the wheel-floor pairs: time constant, s (4 steps at 1 ms) and damping ratio.
-FLOOR_SOLREF = (0.004, 1.0)
+FLOOR_SOLREF = (WHEEL_FLOOR_TIMECONST, 1.0)
 #: fixed masses of the parts the assets name, kg (estimates, docs/robots.md): a 25D
 #: gearmotor with encoder, a 2S 1000 mAh LiPo pack, a 10 mm steel ball caster.
 MOTOR_MASS, BATTERY_MASS, CASTER_MASS = 0.1, 0.1, 0.01
