@@ -168,7 +168,15 @@ class Injection:
         if self.plugin is not None:
             view = clean.view()              # the plug-in reads the signal, never writes it
             view.flags.writeable = False
-            out = np.asarray(self.plugin.delta(k, t, view), float)
+            try:
+                out = self.plugin.delta(k, t, view)
+            except Exception as exc:
+                from fptfc_mj.errors import raised_in
+
+                raised_in(exc, f"attacks.kind: the attack plug-in {s.kind!r} raised in "
+                               "delta()")
+                raise
+            out = np.asarray(out, float)
             if out.shape != shape:
                 raise ValueError(f"attack kind {s.kind!r} returned shape {out.shape}; expected "
                                  f"{shape} (attacked rows x axes)")

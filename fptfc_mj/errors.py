@@ -28,6 +28,20 @@ class DivergenceError(RuntimeError):
         super().__init__(f"diverged at t = {t:.4f} s: {message}")
 
 
+def raised_in(exc: BaseException, where: str) -> BaseException:
+    """Mark ``exc``, raised inside a user's plug-in code, with where: ``where`` (e.g. "the
+    controller plug-in 'mine' raised in command()") as a note of its traceback and as
+    ``exc.raised_in``, which the one-line message of the run it ends names. The first mark
+    stays. Returns ``exc``."""
+    if getattr(exc, "raised_in", None) is None:
+        try:
+            exc.raised_in = where
+        except AttributeError:   # an exception type without a __dict__
+            return exc
+        exc.add_note(where)
+    return exc
+
+
 def _one_line(text: str) -> str:
     """Messages are one line: control characters (from a scenario's text) are escaped."""
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))

@@ -154,6 +154,12 @@ class Registry:
                                 f"{type(made).__name__}, which lacks {', '.join(missing)}")
         return made
 
+    def plugin(self, name: str) -> bool:
+        """Whether ``name`` is a user's entry (a plug-in or a decorator's), not the project's
+        own."""
+        self._load()
+        return name not in self._own
+
     def __contains__(self, name: str) -> bool:
         self._load()
         return name in self._table or name in self._plugins or name in self._failed

@@ -863,7 +863,8 @@ def test_an_error_inside_the_simulation_keeps_what_ran_marked_incomplete(
     assert cli.main(argv) == 1
     err = capsys.readouterr().err
     assert err.strip().splitlines()[-1] == (
-        "fptfc-mj: run incomplete: the simulation failed at t = 0.0300 s: FatalError: "
+        "fptfc-mj: run incomplete: the simulation failed at t = 0.0300 s: controller.kind: "
+        "the controller plug-in 'fails_at_step_31' raised in command(): FatalError: "
         f"mj_stackAlloc: insufficient memory (test); partial outputs in {out}.incomplete/ "
         "(complete: false)")
     assert "Traceback" not in err and _files(out) == before
@@ -873,6 +874,55 @@ def test_an_error_inside_the_simulation_keeps_what_ran_marked_incomplete(
     assert _json(partial / "manifest.json")["complete"] is False
     assert (partial / "REPORT.md").is_file()
     assert int(trajectory.load(partial / "trajectory.npz")["steps"]) == 30
+
+
+class _ResetFails(_FailsAtStep):
+    def reset(self, batch: int) -> None:
+        raise RuntimeError("no weights file")
+
+
+def test_a_plugin_controller_whose_reset_raises_is_one_line_naming_it_exit_2(
+        tmp_path, restore_signals, capsys):
+    """reset() runs as the Simulation is built, before any step: like an exception of the
+    plug-in's factory, one line naming the plug-in, exit 2, nothing written (it was a
+    traceback, exit 1)."""
+    import fptfc_mj
+
+    fptfc_mj.register_controller("reset_fails", _ResetFails)
+    out = tmp_path / "r"
+    argv = ["run", str(PAPER), "--horizon", "0.05", "--set", "controller.kind=reset_fails",
+            "--no-video", "--no-figures", "--quiet", "--out", str(out)]
+    capsys.readouterr()
+    assert cli.main(argv) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "fptfc-mj: error: controller.kind: the controller plug-in 'reset_fails' failed in "
+        "reset(): RuntimeError: no weights file"]
+    assert list(tmp_path.iterdir()) == []
+
+
+class _DeltaFails:
+    def __init__(self, spec, rows, dt, rng):
+        self.shape = (len(rows), len(spec.axes))
+
+    def delta(self, k, t, clean):
+        if k >= 20:
+            raise KeyError("no table row")
+        return np.zeros(self.shape)
+
+
+def test_a_plugin_attack_that_raises_mid_run_is_named_in_the_run_s_error(tmp_path):
+    """The incomplete run's error names the attack plug-in whose delta() raised (it gave
+    the exception alone); the exception keeps a note saying so in its traceback."""
+    import fptfc_mj
+    from fptfc_mj.studies import runner
+
+    fptfc_mj.register_attack("delta_fails", _DeltaFails)
+    sc = paper_with("horizon=0.05", "attacks=[{kind: delta_fails, target: actuator, "
+                    "robots: [3], start: 0.0, stop: 1.0}]")
+    result, _, _ = runner.simulate(sc, report=False, figures=False, progress=False)
+    assert not result.complete
+    assert result.error == ("the simulation failed at t = 0.0200 s: attacks.kind: the attack "
+                            "plug-in 'delta_fails' raised in delta(): KeyError: 'no table row'")
 
 
 def test_figures_of_an_empty_log_is_one_line_exit_2(tmp_path, restore_signals, capsys):

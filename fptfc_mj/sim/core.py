@@ -40,6 +40,7 @@ import numpy as np
 from fptfc_mj import attacks as attack_lib
 from fptfc_mj import controllers, registry
 from fptfc_mj.controllers.leader import LeaderTracker
+from fptfc_mj.errors import ScenarioError
 from fptfc_mj.method import _compile
 from fptfc_mj.scenario import Scenario, signals, to_dict
 from fptfc_mj.scenario.derived import accel_limit, check_horizon, derived
@@ -285,7 +286,14 @@ class Simulation:
         self._make_stages()
         self.plant.reset()
         for g in self.groups:
-            g.controller.reset(g.variants.size)
+            try:
+                g.controller.reset(g.variants.size)
+            except Exception as exc:
+                kind = self.variants[g.variants[0]].controller.kind
+                if not registry.controllers.plugin(kind):
+                    raise
+                raise ScenarioError("controller.kind", f"the controller plug-in {kind!r} "
+                                    f"failed in reset(): {type(exc).__name__}: {exc}") from exc
         self.leaders.reset()
         self.plant.set_velocity_state(self.li, self.leaders.v_cmd)
         self.log = TrajectoryLog(self.K, self.R, self.scene.names, self.scene.roles,

@@ -36,8 +36,9 @@ from typing import NamedTuple
 import numpy as np
 
 from fptfc_mj import attacks as attack_lib
+from fptfc_mj import registry
 from fptfc_mj.controllers.base import Reference
-from fptfc_mj.errors import DivergenceError
+from fptfc_mj.errors import DivergenceError, raised_in
 from fptfc_mj.method import _compile
 from fptfc_mj.sim import arguments
 from fptfc_mj.stage import GO, RERUN, STOP, Kernel, Stage
@@ -87,6 +88,15 @@ def _replaced(owner, names) -> str | None:
 
 def _home(cls, name):
     return next((base for base in cls.__mro__ if name in vars(base)), None)
+
+
+def plugin_raised(sim, g, method: str, exc: BaseException) -> None:
+    """Mark ``exc``, raised by group ``g``'s controller in ``method``, with the plug-in's
+    name where the controller is a user's (:func:`fptfc_mj.errors.raised_in`)."""
+    kind = sim.variants[g.variants[0]].controller.kind
+    if registry.controllers.plugin(kind):
+        raised_in(exc, f"controller.kind: the controller plug-in {kind!r} raised in "
+                       f"{method}()")
 
 
 # --------------------------------------------------------------------------- plant
@@ -235,7 +245,12 @@ class ChannelChain(CoreStage):
         if not sim.channel_chain:
             return
         for g in sim.groups:
-            bus.recv0[g.idx], bus.recv1[g.idx] = g.controller.broadcast()
+            try:
+                sent = g.controller.broadcast()
+            except Exception as exc:
+                plugin_raised(sim, g, "broadcast", exc)
+                raise
+            bus.recv0[g.idx], bus.recv1[g.idx] = sent
         s0, s1 = np.array(bus.recv0), np.array(bus.recv1)
         bus.broadcast_error[...] = 0.0
         fi = sim.fi
@@ -309,11 +324,15 @@ class Observe(CoreStage):
             mine = wf[g.idx]
             if k == 0 and g.start_at_sensed.any():
                 c.s0_hat = np.where(g.start_at_sensed[:, None, None], mine, c.s0_hat)
-            if c.needs_true_state:  # the full-state oracle baseline only
-                c.observe(mine, true_state=(bus.s0[:, sim.fsel][g.idx],
-                                            bus.s1[:, sim.fsel][g.idx]))
-            else:
-                c.observe(mine)
+            try:
+                if c.needs_true_state:  # the full-state oracle baseline only
+                    c.observe(mine, true_state=(bus.s0[:, sim.fsel][g.idx],
+                                                bus.s1[:, sim.fsel][g.idx]))
+                else:
+                    c.observe(mine)
+            except Exception as exc:
+                plugin_raised(sim, g, "observe", exc)
+                raise
 
     def kernel(self, ctx):
         sim = self.sim
@@ -348,11 +367,20 @@ class Command(CoreStage):
             ref = Reference(leader=readonly(lead[g.idx]), offset=readonly(off_f[g.idx]),
                             rho=readonly(rho[g.idx]), rho_dot=readonly(rho_dot[g.idx]))
             got = None if received is None else (received[0][g.idx], received[1][g.idx])
-            bus.u_cmd[g.sel] = arguments.command(g.controller.command(ref, got),
-                                                 (g.variants.size, sim.N, 2), sim.variants,
-                                                 g.variants)
+            try:
+                mu = g.controller.command(ref, got)
+            except Exception as exc:
+                plugin_raised(sim, g, "command", exc)
+                raise
+            bus.u_cmd[g.sel] = arguments.command(mu, (g.variants.size, sim.N, 2),
+                                                 sim.variants, g.variants)
             log = sim.log.arrays
-            for key, value in g.controller.telemetry().items():
+            try:
+                telemetry = g.controller.telemetry()
+            except Exception as exc:
+                plugin_raised(sim, g, "telemetry", exc)
+                raise
+            for key, value in telemetry.items():
                 arguments.telemetry(log, key, sim.variants, g.variants)[k][g.sel] = value
 
     def kernel(self, ctx):
@@ -413,7 +441,11 @@ class Advance(CoreStage):
     def apply(self, k, bus):
         sim = self.sim
         for g in sim.groups:
-            g.controller.advance(bus.u_obs[g.idx], sim.dt)
+            try:
+                g.controller.advance(bus.u_obs[g.idx], sim.dt)
+            except Exception as exc:
+                plugin_raised(sim, g, "advance", exc)
+                raise
 
     def kernel(self, ctx):
         sim = self.sim

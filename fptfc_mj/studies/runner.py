@@ -152,8 +152,10 @@ def failed_results(sim: Simulation, exc: Exception, seconds: float) -> list:
         r = dataclasses.replace(r, loop_seconds=seconds / len(results))
         if r.error is None:
             t = int(r.arrays["steps"]) * sim.dt
+            where = getattr(exc, "raised_in", None)    # a plug-in's own code raised
             r = dataclasses.replace(r, complete=False, error=f"the simulation failed at t = "
-                                    f"{t:.4f} s: {type(exc).__name__}: {what}")
+                                    f"{t:.4f} s: {where + ': ' if where else ''}"
+                                    f"{type(exc).__name__}: {what}")
         out.append(r)
     return out
 
