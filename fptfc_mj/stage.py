@@ -213,7 +213,41 @@ class Stage:
                 raise TypeError(f"stage {self.name!r}: kernel() returned {k!r:.80}; a stage "
                                 "offers Kernel(fn, view) with fn a @fptfc_mj.kernel function, "
                                 "a list of them, or None")
+            fault = view_fault(k.view)
+            if fault is not None:
+                fn = getattr(k.fn, "py_func", None) or getattr(k.fn, "fn", k.fn)
+                raise TypeError(f"stage {self.name!r}: the view of its kernel "
+                                f"{getattr(fn, '__qualname__', fn)!r} {fault}; a view is a "
+                                "NamedTuple of arrays, numbers and tuples of them (no list, "
+                                "dict, set or object array)")
         return found
+
+
+def view_fault(view) -> str | None:
+    """What makes ``view`` no kernel view, or None: a view is a NamedTuple, and a list, a
+    dict, a set or an object array in it (in a tuple in it) is refused here, where numba
+    would take it with a message that names neither the stage nor the field, or pack it
+    wrongly (a list in a packed view read garbage: IndexError on its first item).
+    Anything else is numba's to type (the plant's function pointers, records)."""
+    if not (isinstance(view, tuple) and hasattr(type(view), "_fields")):
+        return f"is a {type(view).__name__}, not a NamedTuple"
+    return _value_fault(view, "view")
+
+
+def _value_fault(value, path: str) -> str | None:
+    if isinstance(value, np.ndarray):
+        return (None if value.dtype.kind in "biufc" else
+                f"holds {path}, an array of {value.dtype}")
+    if isinstance(value, tuple):
+        names = getattr(type(value), "_fields", None)
+        for i, member in enumerate(value):
+            fault = _value_fault(member, f"{path}.{names[i]}" if names else f"{path}[{i}]")
+            if fault is not None:
+                return fault
+        return None
+    if isinstance(value, (list, dict, set, frozenset)):
+        return f"holds {path}, a {type(value).__name__}"
+    return None
 
 
 def _owner(cls, name: str):

@@ -360,6 +360,26 @@ def test_a_malformed_kernel_is_refused_in_one_line_naming_it(fn, said):
     assert "\n" not in str(got.value)
 
 
+@pytest.mark.parametrize("view, said", [
+    ({"at": 3, "status": STOP}, "is a dict, not a NamedTuple"),
+    ((3, STOP), "is a tuple, not a NamedTuple"),
+    (_Counts(np.zeros(3), 1.0, ([0.0, 1.0], np.zeros(1))), "holds view.rows[0], a list"),
+    (_Counts(np.zeros(3, object), 1.0, ()), "holds view.seen, an array of object"),
+])
+def test_a_view_numba_cannot_take_by_reference_is_refused_naming_the_stage(view, said):
+    """A list in a view was packed wrongly (the kernel's first write raised IndexError:
+    setitem out of range), an object array failed with a bare AssertionError and a dict
+    with numba's 'Cannot determine Numba type', none naming the stage."""
+    sim = Simulation(paper_with("horizon=0.05"))
+    stage = _insert(sim, _Stopper(sim, 3))
+    stage.kernel = lambda ctx: Kernel(_status_at, view)
+    with pytest.raises(TypeError) as got:
+        sim.run()
+    assert str(got.value) == (
+        f"stage 'stopper': the view of its kernel '_status_at' {said}; a view is a NamedTuple "
+        "of arrays, numbers and tuples of them (no list, dict, set or object array)")
+
+
 def test_stages_a_user_added_or_removed_stay_so_across_reset():
     """reset() (and run() after steps) rebuilds the pipeline's own stages; a stage the user
     inserted stays in its place (the same object), one they removed stays out."""
