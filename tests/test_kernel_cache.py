@@ -81,3 +81,61 @@ def test_an_unwritable_folder_falls_back_and_writes_nothing_beside_the_sources(t
     beside = [p for p in [*tmp_path.rglob("*.nbi"), *tmp_path.rglob("*.nbc"),
                           *ROOT.joinpath("fptfc_mj").rglob("*.nbi")]]
     assert beside == []
+
+
+PLUGIN_KERNEL = textwrap.dedent("""
+    from typing import NamedTuple
+
+    import numpy as np
+
+    import fptfc_mj
+    from plughelp import value
+
+
+    class View(NamedTuple):
+        a: np.ndarray
+
+
+    @fptfc_mj.kernel
+    def write(k, bus, view):
+        view.a[0] = value()
+        return 0
+""")
+
+PLUGIN_RUN = textwrap.dedent("""
+    import numpy as np
+
+    from fptfc_mj.method import _compile
+    from fptfc_mj.sim.compiled import compose
+    from fptfc_mj.stage import Kernel, make_bus
+
+    _compile.numba   # loaded as a run loads it, before the plug-in's module
+    import plugk
+
+    kernels = [[Kernel(plugk.write, plugk.View(np.zeros(1)))]]
+    program = compose(kernels, set())
+    (segment,) = program.bind(make_bus(1, 2, 1), program.views(kernels))
+    segment(0, 1)
+    print(kernels[0][0].view.a[0])
+""")
+
+
+def test_a_plugin_kernel_whose_helper_in_another_file_changed_is_compiled_again(tmp_path):
+    """A plug-in's kernel calls a compiled helper of another of its files: after an edit of
+    that file the pipeline's entry is a new one, not the cached build of the old helper
+    (numba checks a cached function against its own file only; the entry's digest named the
+    kernel's file alone, and a second run printed 1.0)."""
+    (tmp_path / "plugk.py").write_text(PLUGIN_KERNEL)
+    helper = tmp_path / "plughelp.py"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(tmp_path)]),
+           "XDG_CACHE_HOME": str(tmp_path / "cache"), "FPTFC_MJ_JIT": "1"}
+    env.pop("NUMBA_CACHE_DIR", None)
+    printed = []
+    for value in ("1.0", "2.0"):
+        helper.write_text(f"import numba\n\n\n@numba.njit(cache=True)\ndef value():\n"
+                          f"    return {value}\n")
+        done = subprocess.run([sys.executable, "-c", PLUGIN_RUN], cwd=tmp_path, env=env,
+                              capture_output=True, text=True, timeout=240)
+        assert done.returncode == 0, done.stderr
+        printed.append(done.stdout.split()[-1])
+    assert printed == ["1.0", "2.0"]

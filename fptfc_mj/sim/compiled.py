@@ -210,21 +210,61 @@ def _name(fn) -> str:
 
 def _identity(fn) -> str:
     """What names a kernel in its entry's digest: its module and name, and, where it lies
-    outside the package (a plug-in's), the source of its whole file (the entry inlines the
-    kernel and what it calls there: an edit of a helper beside it is a new entry), else of
-    the function alone, else the process's identity of it."""
+    outside the package (a plug-in's), the sources of its whole file and of every file
+    outside the package whose functions or module it names, transitively (the entry
+    inlines the kernel and compiles what it calls: an edit of a helper beside it, or in
+    another file of the plug-in, is a new entry — numba's cache checks a function's own
+    file only), else of the function alone, else the process's identity of it."""
     py = getattr(fn, "py_func", fn)
     name = _name(fn)
     if not py.__module__.startswith("fptfc_mj"):
+        h = hashlib.sha256()
         try:
-            source = Path(inspect.getsourcefile(py)).read_bytes()
+            for path in sorted(p for p in _files(py, {}) if p is not None):
+                h.update(path.encode() + b"\0" + Path(path).read_bytes())
         except (OSError, TypeError):
             try:
-                source = inspect.getsource(py).encode()
+                h.update(inspect.getsource(py).encode())
             except (OSError, TypeError):
                 return name + str(id(py))
-        name += hashlib.sha256(source).hexdigest()[:16]
+        name += h.hexdigest()[:16]
     return name
+
+
+def _files(py, found: dict) -> dict:
+    """The source files (outside the package) of ``py`` and of what it names: functions
+    (compiled or not) and modules among its globals, their own names in turn (the keys
+    of ``found``; its key None lists the functions walked)."""
+    path = inspect.getsourcefile(py)
+    if path is None:
+        raise TypeError("no source file")
+    if py in found.setdefault(None, []) or py.__module__.startswith("fptfc_mj"):
+        return found
+    found[None].append(py)
+    found[path] = True
+    names, codes = set(), [py.__code__]
+    while codes:                 # the names of nested code too (a closure, a generator)
+        code = codes.pop()
+        names.update(code.co_names)
+        codes += [c for c in code.co_consts if hasattr(c, "co_names")]
+    for key in sorted(names):
+        value = py.__globals__.get(key)
+        value = getattr(value, "py_func", None) or getattr(value, "fn", None) or value
+        if inspect.ismodule(value):
+            module_file = getattr(value, "__file__", None)
+            if module_file and module_file.endswith(".py") and \
+                    not value.__name__.startswith("fptfc_mj") and \
+                    not module_file.startswith(_STDLIB):
+                found.setdefault(module_file, value)
+        elif inspect.isfunction(value):
+            try:
+                _files(value, found)
+            except (OSError, TypeError):
+                pass
+    return found
+
+
+_STDLIB = tuple(sorted({os.path.dirname(os.__file__), sys.prefix, sys.base_prefix}))
 
 
 def _tag(*parts: str) -> str:
