@@ -176,9 +176,10 @@ def _wrapped(name, **replace):
     return fptfc_mj.load_scenario("paper", ["horizon=0.05", f"controller.kind={name}"])
 
 
-@pytest.mark.parametrize("dtype", [complex, object])
+@pytest.mark.parametrize("dtype", [complex, object, bool])
 def test_a_controller_whose_command_is_not_real_numbers_is_named(dtype):
-    # a complex command lost its imaginary part with a warning; an object array was taken
+    # a complex command lost its imaginary part with a warning; an object array was taken,
+    # a boolean one too (True read as 1 m/s²; commit(mu=...) refuses booleans)
     bad = _wrapped(f"returns_{dtype.__name__}", command=lambda right: (
         lambda ref, received=None: right(ref, received).astype(dtype)))
     with pytest.raises(ValueError, match=rf"'returns_{dtype.__name__}' returned a command "

@@ -110,7 +110,7 @@ def command(mu, shape: tuple[int, ...], variants, members):
         raise ValueError(f"controller.kind: the controller {kind!r} returned a command of "
                          f"{'shape ' + str(got) if got is not None else type(mu).__name__}"
                          f", expected an array of shape {shape} (batch, followers, 2)")
-    if mu.dtype.kind not in "biuf":     # complex, object, text: not a real force
+    if mu.dtype.kind not in "iuf":      # bool, complex, object, text: not a real force
         kind = variants[members[0]].controller.kind
         raise ValueError(f"controller.kind: the controller {kind!r} returned a command of "
                          f"dtype {mu.dtype}, expected real numbers")
