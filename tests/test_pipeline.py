@@ -223,7 +223,7 @@ def test_a_planted_stage_with_a_kernel_runs_compiled_through_its_address():
     """A stage added with a kernel (a view of arrays, a float and a nested tuple) runs
     compiled, its kernel called at every step through its by-reference entry; a kernel that
     returns a float is refused by name, and one that raises stops the run with its
-    exception."""
+    exception, marked with the stage's name."""
     sc = paper_with("horizon=0.05")
     sim = Simulation(sc)
     planted = _Planted(sim, _count)
@@ -241,8 +241,11 @@ def test_a_planted_stage_with_a_kernel_runs_compiled_through_its_address():
     sim = Simulation(sc)
     planted = _Planted(sim, _raise_at_3)
     sim.pipeline.append(planted)
-    with pytest.raises(ValueError, match="planted kernel: step 3"):
+    with pytest.raises(ValueError, match="planted kernel: step 3") as got:
         sim.run()
+    # numba says not which kernel raised: the run's error names the user's stages
+    assert got.value.raised_in == "stage 'planted' (kernel tests.test_pipeline._raise_at_3) raised"
+    assert got.value.raised_in in got.value.__notes__
 
 
 def _divide(k, bus, view):

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fptfc_mj.errors import raised_in
 from fptfc_mj.method import _compile
 from fptfc_mj.stage import GO, RERUN, STOP, Context, first_without_kernel
 
@@ -191,6 +192,17 @@ def _entry(fn):
         found = _entries[id(fn)] = (fn, _load(f"kernel_{tag}", source,
                                               {"K": fn, "OPTIONS": options}))
     return found[1]
+
+
+def _raised(exc: Exception, program: Program, j: int, stages) -> None:
+    """Mark ``exc``, raised inside segment j's compiled loop (numba says not where), with
+    the stages whose kernels are a user's (outside the package: the project's own return
+    RERUN or STOP, they raise nothing): the one that raised is among them."""
+    users = [f"stage {stages[stage].name!r} (kernel {_name(fn)})"
+             for (stage, _), fn in zip(program.segments[j], program.kernels[j])
+             if not _name(fn).startswith("fptfc_mj")]
+    if users:
+        raised_in(exc, f"{' or '.join(users)} raised")
 
 
 def _first_cause(error: Exception) -> str:
@@ -379,7 +391,11 @@ class Driver:
         stages, bus = sim.pipeline, sim.bus
         bound = program.bind(bus, views)
         if len(program.parts) == 1:
-            status, k, who = bound[0](k0, k1)
+            try:
+                status, k, who = bound[0](k0, k1)
+            except Exception as exc:
+                _raised(exc, program, 0, stages)
+                raise
             self._sync()
             self._after(status, k, who, k0, k1)
             return True
@@ -390,7 +406,11 @@ class Driver:
                 if part[0] == "native":
                     stages[part[1]].apply(k, bus)
                     continue
-                status, _, who = bound[seg](k, k + 1)
+                try:
+                    status, _, who = bound[seg](k, k + 1)
+                except Exception as exc:
+                    _raised(exc, program, seg, stages)
+                    raise
                 seg += 1
                 if status == RERUN:   # staged, then a new plan: the stages' apply may
                     self._sync()      # have replaced the arrays the views hold
