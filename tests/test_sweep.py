@@ -118,6 +118,31 @@ def test_sweep_rows_equal_single_runs_resume_and_record_failures(tmp_path):
     assert retried.ran == 2
 
 
+def test_a_plugin_controller_that_raises_is_recorded_failed_naming_it_and_its_error(
+        tmp_path):
+    """The record's error names the plug-in and keeps the exception's own line (the note
+    naming the plug-in, the traceback's last line, had taken its place)."""
+    import fptfc_mj
+    from fptfc_mj.controllers import builtin
+
+    def factory(scenario, followers):
+        controller = builtin.BUILTIN["fptfc"](scenario, followers)
+
+        def command(ref, received=None):
+            raise RuntimeError("no weights file")
+
+        controller.command = command
+        return controller
+
+    fptfc_mj.register_controller("sweep_raises", factory)
+    s = spec.load(_write(tmp_path, "name: raises\nset: [horizon=0.05]\n"
+                                   "grid:\n  controller.kind: [sweep_raises]\n"))
+    (record,) = engine.run(s, tmp_path / "out", workers=1, progress=False).records
+    assert (record["status"], record["error"]) == (
+        "failed", "controller.kind: the controller plug-in 'sweep_raises' raised in command(): "
+                  "RuntimeError: no weights file")
+
+
 def test_cli_writes_csv_markdown_and_plots(tmp_path):
     path = _write(tmp_path, TINY)
     out = tmp_path / "out"

@@ -119,8 +119,17 @@ def _record(vid: str, params: dict, status: str, error: str | None) -> dict:
 
 
 def _last_line() -> str:
+    """The exception being handled in one line: its traceback's last line (the notes after
+    it left out), after where a plug-in's own code raised it
+    (:func:`fptfc_mj.errors.raised_in`)."""
+    exc = sys.exc_info()[1]
+    notes = getattr(exc, "__notes__", None) or []
     lines = traceback.format_exc().strip().splitlines()
-    return lines[-1] if lines else "unknown error"
+    while lines and notes and lines[-1] == notes[-1]:
+        lines, notes = lines[:-1], notes[:-1]
+    last = lines[-1] if lines else "unknown error"
+    where = getattr(exc, "raised_in", None)
+    return f"{where}: {last}" if where else last
 
 
 # --------------------------------------------------------------------------- planning
