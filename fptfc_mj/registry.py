@@ -62,7 +62,10 @@ class Registry:
 
     def register(self, name: str, factory: Callable | None = None):
         """Register ``factory`` under ``name`` (a decorator when ``factory`` is omitted).
-        Registering a name again replaces the entry (a reloaded script)."""
+        Registering a name again replaces the entry (a reloaded script); the project's own
+        names are refused (ValueError: a run folder would record the built-in's name, and
+        REPORT.md judge the paper's claims, for the user's code). An installed entry point
+        under one of them is never loaded."""
         if not isinstance(name, str) or not name.isidentifier():
             raise ValueError(f"a {self.kind} name is an identifier, got {name!r}")
 
@@ -71,10 +74,14 @@ class Registry:
                 self._load()        # the project's own and installed plug-ins list first
             if not callable(f):
                 raise TypeError(f"a {self.kind} factory must be callable, got {f!r}")
+            own = self._loading or (getattr(f, "__module__", None) or "").startswith("fptfc_mj.")
+            if name in self._own and not own:
+                raise ValueError(f"{name!r} is the project's own {self.kind}; register yours "
+                                 f"under another name (a run would record {name!r} for it)")
             self._table[name] = f
             self._plugins.pop(name, None)
             self._failed.pop(name, None)
-            if self._loading:
+            if own:    # the project's (also one whose module was imported before a look-up)
                 self._own.add(name)
             return f
 

@@ -98,3 +98,19 @@ def test_a_broken_controller_plugin_breaks_no_other_run(tmp_path):
         (line,) = done.stderr.strip().splitlines()
         assert line.startswith("fptfc-mj: ") or "controller.kind" in line
         assert "controller.kind" in line and f"plug_{name}" in line
+
+
+def test_a_builtin_name_is_not_taken_by_a_decorator_nor_an_entry_point(tmp_path):
+    """register_controller("fptfc", ...) replaced the paper's controller for the process:
+    its runs recorded controller.kind fptfc (and REPORT.md judged the paper's claims) for
+    the user's code. An entry point under a built-in name is never loaded."""
+    import fptfc_mj
+    from fptfc_mj import registry
+
+    with pytest.raises(ValueError, match=r"^'fptfc' is the project's own controller; register "
+                                         r"yours under another name"):
+        fptfc_mj.register_controller("fptfc", lambda scenario, n: None)
+    with pytest.raises(ValueError, match="'ode' is the project's own plant"):
+        fptfc_mj.register_plant("ode", lambda *args, **kwargs: None)
+    assert not registry.controllers.plugin("fptfc")
+    assert registry.controllers.get("fptfc").__module__.startswith("fptfc_mj.")
