@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fptfc_mj.errors import raised_in
 from fptfc_mj.method import _compile
 from fptfc_mj.stage import GO, RERUN, STOP, Context, first_without_kernel
 
@@ -193,6 +194,17 @@ def _entry(fn):
     return found[1]
 
 
+def _raised(exc: Exception, program: Program, j: int, stages) -> None:
+    """Mark ``exc``, raised inside segment j's compiled loop (numba says not where), with
+    the stages whose kernels are a user's (outside the package: the project's own return
+    RERUN or STOP, they raise nothing): the one that raised is among them."""
+    users = [f"stage {stages[stage].name!r} (kernel {_name(fn)})"
+             for (stage, _), fn in zip(program.segments[j], program.kernels[j])
+             if not _name(fn).startswith("fptfc_mj")]
+    if users:
+        raised_in(exc, f"{' or '.join(users)} raised")
+
+
 def _first_cause(error: Exception) -> str:
     """The line of a numba error that says what is wrong (not where numba was)."""
     lines = [line.strip() for line in str(error).splitlines() if line.strip()
@@ -210,21 +222,61 @@ def _name(fn) -> str:
 
 def _identity(fn) -> str:
     """What names a kernel in its entry's digest: its module and name, and, where it lies
-    outside the package (a plug-in's), the source of its whole file (the entry inlines the
-    kernel and what it calls there: an edit of a helper beside it is a new entry), else of
-    the function alone, else the process's identity of it."""
+    outside the package (a plug-in's), the sources of its whole file and of every file
+    outside the package whose functions or module it names, transitively (the entry
+    inlines the kernel and compiles what it calls: an edit of a helper beside it, or in
+    another file of the plug-in, is a new entry — numba's cache checks a function's own
+    file only), else of the function alone, else the process's identity of it."""
     py = getattr(fn, "py_func", fn)
     name = _name(fn)
     if not py.__module__.startswith("fptfc_mj"):
+        h = hashlib.sha256()
         try:
-            source = Path(inspect.getsourcefile(py)).read_bytes()
+            for path in sorted(p for p in _files(py, {}) if p is not None):
+                h.update(path.encode() + b"\0" + Path(path).read_bytes())
         except (OSError, TypeError):
             try:
-                source = inspect.getsource(py).encode()
+                h.update(inspect.getsource(py).encode())
             except (OSError, TypeError):
                 return name + str(id(py))
-        name += hashlib.sha256(source).hexdigest()[:16]
+        name += h.hexdigest()[:16]
     return name
+
+
+def _files(py, found: dict) -> dict:
+    """The source files (outside the package) of ``py`` and of what it names: functions
+    (compiled or not) and modules among its globals, their own names in turn (the keys
+    of ``found``; its key None lists the functions walked)."""
+    path = inspect.getsourcefile(py)
+    if path is None:
+        raise TypeError("no source file")
+    if py in found.setdefault(None, []) or py.__module__.startswith("fptfc_mj"):
+        return found
+    found[None].append(py)
+    found[path] = True
+    names, codes = set(), [py.__code__]
+    while codes:                 # the names of nested code too (a closure, a generator)
+        code = codes.pop()
+        names.update(code.co_names)
+        codes += [c for c in code.co_consts if hasattr(c, "co_names")]
+    for key in sorted(names):
+        value = py.__globals__.get(key)
+        value = getattr(value, "py_func", None) or getattr(value, "fn", None) or value
+        if inspect.ismodule(value):
+            module_file = getattr(value, "__file__", None)
+            if module_file and module_file.endswith(".py") and \
+                    not value.__name__.startswith("fptfc_mj") and \
+                    not module_file.startswith(_STDLIB):
+                found.setdefault(module_file, value)
+        elif inspect.isfunction(value):
+            try:
+                _files(value, found)
+            except (OSError, TypeError):
+                pass
+    return found
+
+
+_STDLIB = tuple(sorted({os.path.dirname(os.__file__), sys.prefix, sys.base_prefix}))
 
 
 def _tag(*parts: str) -> str:
@@ -339,7 +391,11 @@ class Driver:
         stages, bus = sim.pipeline, sim.bus
         bound = program.bind(bus, views)
         if len(program.parts) == 1:
-            status, k, who = bound[0](k0, k1)
+            try:
+                status, k, who = bound[0](k0, k1)
+            except Exception as exc:
+                _raised(exc, program, 0, stages)
+                raise
             self._sync()
             self._after(status, k, who, k0, k1)
             return True
@@ -350,7 +406,11 @@ class Driver:
                 if part[0] == "native":
                     stages[part[1]].apply(k, bus)
                     continue
-                status, _, who = bound[seg](k, k + 1)
+                try:
+                    status, _, who = bound[seg](k, k + 1)
+                except Exception as exc:
+                    _raised(exc, program, seg, stages)
+                    raise
                 seg += 1
                 if status == RERUN:   # staged, then a new plan: the stages' apply may
                     self._sync()      # have replaced the arrays the views hold
