@@ -28,6 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from fptfc_mj import registry
 from fptfc_mj.draws import Blocks
 from fptfc_mj.method import _compile
 from fptfc_mj.scenario.derived import derived
@@ -86,8 +87,6 @@ class Injection:
         self.wave = from_scenario(spec) if spec.kind in ("sinusoid", "bias", "ramp") else None
         self.plugin = None
         if spec.kind not in ATTACK_KINDS:  # a registered kind: its factory makes the model
-            from fptfc_mj import registry
-
             self.plugin = registry.attacks.make(spec.kind, spec, self.rows, dt, self.rng)
         self.period = max(1, int(round(min(spec.period / dt, steps))))
         self.delay_steps = int(round(min(spec.delay / dt, steps)))
@@ -603,3 +602,6 @@ def stages(scenarios: Sequence, dt: float):
     sensor = [SensorStage(scenarios, dt)] if "sensor" in targets else []
     channel = [ChannelStage(scenarios, dt)] if "broadcast" in targets else []
     return ActuatorStage(scenarios, dt), sensor, channel
+
+
+registry.attacks.reserve(ATTACK_KINDS)   # the built-in kinds: no plug-in takes their names

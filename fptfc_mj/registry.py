@@ -87,6 +87,12 @@ class Registry:
 
         return add if factory is None else add(factory)
 
+    def reserve(self, names) -> None:
+        """``names`` are the project's own, handled by its code without a factory here (the
+        built-in attack kinds): a decorator under one is refused, an entry point under one
+        never loaded, as for the project's registered entries."""
+        self._own.update(names)
+
     def _load(self) -> None:
         if self._loaded:
             return
@@ -101,7 +107,8 @@ class Registry:
         except Exception:  # unreadable distribution metadata lists no plug-ins
             found = ()
         for ep in found:
-            if ep.name not in self._table and ep.name not in self._plugins:
+            if ep.name not in self._table and ep.name not in self._plugins and \
+                    ep.name not in self._own:
                 self._plugins[ep.name] = ep
 
     def _import(self, name: str) -> None:

@@ -114,3 +114,17 @@ def test_a_builtin_name_is_not_taken_by_a_decorator_nor_an_entry_point(tmp_path)
         fptfc_mj.register_plant("ode", lambda *args, **kwargs: None)
     assert not registry.controllers.plugin("fptfc")
     assert registry.controllers.get("fptfc").__module__.startswith("fptfc_mj.")
+
+
+def test_a_builtin_attack_kind_is_not_taken_by_a_decorator_nor_an_entry_point(plugins):
+    """register_attack("sinusoid", ...) was accepted and never used (the built-in kinds are
+    the attack stage's own code, not registered factories): the user's code silently did
+    not run. Their names are reserved as a registered built-in's are."""
+    import fptfc_mj
+    from fptfc_mj.scenario.schema import ATTACK_KINDS
+
+    for kind in ATTACK_KINDS:
+        with pytest.raises(ValueError, match=f"^'{kind}' is the project's own attack kind"):
+            fptfc_mj.register_attack(kind, lambda *args: None)
+    plugins.reserve(["value"])      # an entry point under a reserved name is never listed
+    assert "value" not in plugins.names() and "value" not in plugins
