@@ -14,6 +14,7 @@ step) runs its apply in both.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -185,8 +186,8 @@ def test_every_shipped_scenario_steps_compiled(name):
 def test_the_stage_example_of_the_api_docs_runs_compiled(how, tmp_path):
     """docs/api.md's stage and kernel example, saved as a script and run, or piped on
     stdin (where numba has no file to cache its kernel by: it compiles uncached, saying so,
-    instead of failing every Simulation as "the plant plug-in 'slide' failed"): a stage
-    added with its kernel keeps the run compiled."""
+    instead of failing every Simulation as "the plant plug-in 'slide' failed", and leaving
+    nothing in the cache): a stage added with its kernel keeps the run compiled."""
     import re
     import subprocess
     import sys
@@ -196,16 +197,24 @@ def test_the_stage_example_of_the_api_docs_runs_compiled(how, tmp_path):
                  if "class ScaleInput" in b)
     script = tmp_path / "stage_example.py"
     script.write_text(block)
+    if how == "stdin":   # and where its entry lies
+        script.write_text(block + "\nfrom fptfc_mj.sim import compiled\n"
+                          "print(compiled._entry(scale_input).__file__)\n")
     cmd = [sys.executable, str(script)] if how == "file" else [sys.executable, "-"]
     with open(script) as stdin:
         proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600,
                               stdin=stdin if how == "stdin" else subprocess.DEVNULL,
                               env=dict(os.environ, PYTHONPATH=str(paths.ROOT)))
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.split() == ["compiled", "True"]
+    out = proc.stdout.split()
     if how == "stdin":
         assert "the kernel 'scale_input' cannot be cached (its source is <stdin>" in \
             proc.stderr
+        # its entry is the process's own, gone with it: in the cache, each run left a file
+        entry = Path(out.pop())
+        assert entry.name.startswith("kernel_") and not entry.exists()
+        assert entry.parent.name.startswith("fptfc-mj-entries-")
+    assert out == ["compiled", "True"]
 
 
 PLUGIN = '''

@@ -188,10 +188,30 @@ def _entry(fn):
         source = _ENTRY.format(name=_name(fn))
         options = {k: v for k, v in getattr(fn, "targetoptions", {}).items()
                    if k in _INLINED_OPTIONS}
-        tag = _tag(source, _identity(fn), repr(sorted(options.items())))
+        identity, folder = _identity(fn), None
+        if identity is None:   # no source names it: this process's own entry, uncached
+            source = source.replace("cache=True", "cache=False")
+            identity, folder = _name(fn) + str(id(fn)), _private()
+        tag = _tag(source, identity, repr(sorted(options.items())))
         found = _entries[id(fn)] = (fn, _load(f"kernel_{tag}", source,
-                                              {"K": fn, "OPTIONS": options}))
+                                              {"K": fn, "OPTIONS": options}, folder))
     return found[1]
+
+
+_private_folder: list[Path] = []
+
+
+def _private() -> Path:
+    """A folder of this process for the entries nothing outside it can reuse, removed when
+    the process exits (in the cache they would pile up, one more file per process)."""
+    if not _private_folder:
+        import atexit
+        import shutil
+
+        folder = Path(tempfile.mkdtemp(prefix="fptfc-mj-entries-"))
+        atexit.register(shutil.rmtree, folder, ignore_errors=True)
+        _private_folder.append(folder)
+    return _private_folder[0]
 
 
 def _raised(exc: Exception, program: Program, j: int, stages) -> None:
@@ -226,7 +246,8 @@ def _identity(fn) -> str:
     outside the package whose functions or module it names, transitively (the entry
     inlines the kernel and compiles what it calls: an edit of a helper beside it, or in
     another file of the plug-in, is a new entry — numba's cache checks a function's own
-    file only), else of the function alone, else the process's identity of it."""
+    file only), else of the function alone; None where there is no source (a kernel
+    piped on stdin: its entry is this process's own, :func:`_private`)."""
     py = getattr(fn, "py_func", fn)
     name = _name(fn)
     if not py.__module__.startswith("fptfc_mj"):
@@ -238,7 +259,7 @@ def _identity(fn) -> str:
             try:
                 h.update(inspect.getsource(py).encode())
             except (OSError, TypeError):
-                return name + str(id(py))
+                return None
         name += h.hexdigest()[:16]
     return name
 
@@ -323,10 +344,10 @@ def _compose(kernels, natives) -> Program:
                    [[fn for fn, _, _ in seg] for seg in segments])
 
 
-def _load(stem: str, source: str, globals_: dict):
-    """The generated module ``fptfc_mj._<stem>`` from its file ``<stem>.py`` (written once),
-    with ``globals_`` among its globals."""
-    folder = _folder()
+def _load(stem: str, source: str, globals_: dict, folder: Path | None = None):
+    """The generated module ``fptfc_mj._<stem>`` from its file ``<stem>.py`` (written once)
+    in ``folder`` (default: the cache's), with ``globals_`` among its globals."""
+    folder = _folder() if folder is None else folder
     path = folder / f"{stem}.py"
     try:
         if not path.exists() or path.read_text() != source:
@@ -335,9 +356,8 @@ def _load(stem: str, source: str, globals_: dict):
             with os.fdopen(fd, "w") as f:
                 f.write(source)
             os.replace(tmp, path)
-    except OSError:   # an unwritable cache: a folder of this process (compiled uncached)
-        folder = Path(tempfile.mkdtemp(prefix="fptfc-mj-pipelines-"))
-        path = folder / f"{stem}.py"
+    except OSError:   # an unwritable cache: a folder of this process
+        path = _private() / f"{stem}.py"
         path.write_text(source)
     name = f"fptfc_mj._{stem}"
     spec = importlib.util.spec_from_file_location(name, path)
