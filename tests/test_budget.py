@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -130,8 +131,22 @@ def test_a_speed_where_friction_takes_the_whole_torque_is_said_so():
     assert budget._beyond(u) == (
         "motor torque: 45.9 m/s^2 at robot 8, t = 0.414 s, along (1.00, 0.00) needs 33.4x "
         "the torque the motors have there, where they give no acceleration along it at all "
-        "(at that wheel speed the back-EMF leaves less torque than the gearbox friction "
-        "takes)")
+        "(at that wheel speed the motors' torque, the stall torque less the back-EMF and at "
+        "most the current limit, is less than the gearbox friction takes)")
+
+
+def test_friction_above_the_stall_torque_is_no_acceleration_from_rest():
+    """Gearbox friction above the stall torque: at rest (no back-EMF) the motors give no
+    acceleration either, and the warning said that the back-EMF took the torque."""
+    sc = load(paths.SCENARIOS / "paper_omni3.yaml", [])
+    bot = budget.wheeled_robot(sc)
+    bot = dataclasses.replace(bot, friction=1.5 * bot.stall_torque)
+    assert bot.motor_limit(np.array([1.0, 0.0]), np.zeros(2), 0.0) == 0.0
+    u = budget.Use("law (4.29) at t = 0", "motor torque", 2.0, 178.0, 0.0, "m/s^2",
+                   "robot 6, along (0.96, -0.29)")
+    assert "back-EMF leaves" not in budget._beyond(u)
+    assert "the stall torque less the back-EMF and at most the current limit, is less than " \
+        "the gearbox friction takes" in budget._beyond(u)
 
 
 @pytest.mark.parametrize("direction", [(1.0, 0.0), (0.0, 1.0)])

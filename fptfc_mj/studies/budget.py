@@ -138,8 +138,9 @@ def _beyond(u: Use) -> str:
     if u.allowed == 0:   # the motors give nothing along it there (bisection from 0)
         return (f"{u.limit}: {u.value:.3g} {u.unit} at {u.where} needs {u.use:.3g}x the "
                 "torque the motors have there, where they give no acceleration along it at "
-                "all (at that wheel speed the back-EMF leaves less torque than the gearbox "
-                "friction takes)")
+                "all (at that wheel speed the motors' torque, the stall torque less the "
+                "back-EMF and at most the current limit, is less than the gearbox friction "
+                "takes)")
     return (f"{u.limit}: {u.value:.3g} {u.unit} at {u.where} is {u.use:.3g}x the "
             f"{u.allowed:.3g} {u.unit} it allows there")
 
