@@ -140,3 +140,17 @@ def test_a_physics_step_the_floor_contact_cannot_take_is_refused(kind):
             f"physics.timestep: expected at most 0.002 s on robots.model {kind}, got {step:g}: "
             "its floor contact's time constant of 0.004 s is below 2 physics steps (MuJoCo "
             "would clamp it, a softer floor than the model's)")
+
+
+@pytest.mark.parametrize("key, value", [("offset", 1e308), ("offset", 1e10)])
+def test_a_robot_that_does_not_stand_on_its_wheels_is_refused_through_the_api(key, value):
+    """fptfc_mj.Simulation (no budget on that path): an offset of 1e308 raised an
+    OverflowError in the firmware's constants, one of 1e10 ran and diverged at t = 0. The
+    model's build refuses the robot, as check and run do."""
+    sc = fptfc_mj.load_scenario("paper_diffdrive", ["horizon=0.05",
+                                                    f"robots.diffdrive.{key}={value!r}"])
+    with pytest.raises(ScenarioError) as err:
+        fptfc_mj.Simulation(sc)
+    assert err.value.path == "robots.diffdrive"
+    assert str(err.value).startswith("robots.diffdrive: the wheels carry 0% of the robot's "
+                                     "weight at rest")

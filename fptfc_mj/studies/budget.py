@@ -48,7 +48,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fptfc_mj.errors import ScenarioError
 from fptfc_mj.method import control, rbf
 from fptfc_mj.method.dynamics import coefficients, drifts
 from fptfc_mj.scenario import robot_numbers, signals
@@ -70,10 +69,6 @@ short that more are needed (time constant d / speed far below the samples) takes
 heading the dynamics settles on, facing the desired velocity (:func:`path_heading`)."""
 GRAVITY = 9.81
 """m/s^2, as the wheeled scenes set it."""
-MIN_WHEEL_SHARE = 0.5
-"""Least share of a wheeled robot's weight its wheels must carry at rest: the rest is the
-diffdrive's caster (27%); less is a robot that does not stand on its wheels (sizes so large
-MuJoCo's contacts miss them, an inertia that swamps the contact solver)."""
 
 
 @dataclass(frozen=True)
@@ -565,38 +560,16 @@ class WheeledRobot:
 def wheeled_robot(sc: Scenario) -> WheeledRobot:
     """The :class:`WheeledRobot` of ``sc`` (robots.model omni3 or diffdrive): masses and
     inertias of its MuJoCo model, the wheels' normal loads at rest (one robot built alone,
-    contact forces after mj_forward)."""
-    import mujoco
-
+    contact forces after mj_forward: :func:`fptfc_mj.sim.wheeled.model.wheel_loads`)."""
     from fptfc_mj.sim.wheeled import model as wmodel
 
     one = dataclasses.replace(
         sc, robots=dataclasses.replace(sc.robots, initial_position=((0.0, 0.0),),
                                        leaders=(1,)),
         realism=dataclasses.replace(sc.realism, collisions=None))
-    scene = wmodel.build(one)
+    scene = wmodel.build(one)       # refuses a robot that does not stand on its wheels
     g = wmodel.geometry(one, scene)
-    m = scene.model
-    data = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, data, m.key("initial").id)
-    mujoco.mj_forward(m, data)
-    wheels = wmodel.WHEELS[sc.robots.model]
-    ids = [m.geom(f"{scene.names[0]}/{w}").id for w in wheels]
-    loads = np.zeros(len(wheels))
-    f6 = np.zeros(6)
-    for i in range(data.ncon):
-        c = data.contact[i]
-        for j, gid in enumerate(ids):
-            if gid in (c.geom1, c.geom2):
-                mujoco.mj_contactForce(m, data, i, f6)
-                loads[j] += f6[0]
-    share = loads.sum() / (g.mass * GRAVITY)
-    if not share >= MIN_WHEEL_SHARE:
-        kind = sc.robots.model
-        raise ScenarioError(f"robots.{kind}", f"the wheels carry {100 * share:.3g}% of the "
-                            "robot's weight at rest (MuJoCo's contact forces once settled; "
-                            "100% on omni3, 73% on diffdrive): the robot does not stand on its "
-                            f"wheels; check the sizes and masses of robots.{kind}")
+    loads = wmodel.wheel_loads(scene, sc.robots.model)
     p = wmodel.params(sc)
     motor = p.motor
     inertia_axle = g.yaw_inertia - g.mass * g.offset * g.offset

@@ -157,7 +157,39 @@ def _compose(sc: Scenario) -> Scene:
     arena.keyframe.add("key", name="initial", qpos=qpos0)
     xml = arena.to_xml_string(precision=17)
     model = _compiled(xml, arena.get_assets(), kind, p)
-    return Scene(xml=xml, model=model, names=tuple(names), roles=np.array(roles, np.int8))
+    scene = Scene(xml=xml, model=model, names=tuple(names), roles=np.array(roles, np.int8))
+    share = wheel_loads(scene, kind).sum() / (geometry(sc, scene).mass * -model.opt.gravity[2])
+    if not share >= MIN_WHEEL_SHARE:
+        raise ScenarioError(f"robots.{kind}", f"the wheels carry {100 * share:.3g}% of the "
+                            "robot's weight at rest (MuJoCo's contact forces once settled; "
+                            "100% on omni3, 73% on diffdrive): the robot does not stand on its "
+                            f"wheels; check the sizes and masses of robots.{kind}")
+    return scene
+
+
+MIN_WHEEL_SHARE = 0.5
+"""Least share of a wheeled robot's weight its wheels must carry at rest: the rest is the
+diffdrive's caster (27%); less is a robot that does not stand on its wheels (sizes so large
+MuJoCo's contacts miss them, an inertia that swamps the contact solver)."""
+
+
+def wheel_loads(scene: Scene, kind: str) -> np.ndarray:
+    """The normal loads of the first robot's wheels at the keyframe, N (MuJoCo's contact
+    forces after mj_forward), in :data:`WHEELS` order."""
+    m = scene.model
+    data = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, data, m.key("initial").id)
+    mujoco.mj_forward(m, data)
+    ids = [m.geom(f"{scene.names[0]}/{w}").id for w in WHEELS[kind]]
+    loads = np.zeros(len(ids))
+    f6 = np.zeros(6)
+    for i in range(data.ncon):
+        c = data.contact[i]
+        for j, gid in enumerate(ids):
+            if gid in (c.geom1, c.geom2):
+                mujoco.mj_contactForce(m, data, i, f6)
+                loads[j] += f6[0]
+    return loads
 
 
 #: the keys of ``robots.<model>`` that size, place and weigh each part of the robot's MJCF,
