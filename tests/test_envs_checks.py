@@ -440,6 +440,40 @@ def test_human_mode_opens_a_window_after_another_one(xvfb):  # noqa: F811
     assert out.returncode == 0 and out.stdout == "three windows\n", out.stderr
 
 
+HUMAN_RESEED = """
+import numpy as np
+import fptfc_mj.envs as envs
+e = envs.AttackerEnv("scenarios/paper.yaml", overrides=["horizon=0.01"], render_mode="human")
+v = envs.AttackerVectorEnv("scenarios/paper.yaml", num_envs=2, overrides=["horizon=0.01"],
+                           render_mode="human")
+for env, zeros, reset in ((e, np.zeros(4), e.reset), (v, np.zeros((2, 4)), v.reset)):
+    reset(seed=0)
+    for _ in range(5):
+        env.step(zeros)
+    env.render()
+    reset(seed=1)                          # another seed: the env builds another core
+    env.step(zeros)
+    env.render()
+    assert env._window.sim is env.game.sim, "the window shows the first episode's core"
+    env.close()
+print("follows")
+"""
+
+
+def test_human_window_follows_an_episode_with_another_seed(xvfb):  # noqa: F811
+    # the window kept the first episode's core: after reset(seed=1) (or any unseeded reset
+    # after the first, which draws a new seed) it showed the old episode, frozen
+    import os
+    import subprocess
+    import sys
+
+    from tests.test_viewer import ROOT
+
+    out = subprocess.run([sys.executable, "-c", HUMAN_RESEED], cwd=ROOT, timeout=240,
+                         env={**os.environ, "DISPLAY": xvfb}, capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout == "follows\n", out.stderr
+
+
 def test_human_mode_without_a_display_is_refused(monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)

@@ -229,7 +229,7 @@ class AttackerEnv(gymnasium.Env):
             return None
         if self.render_mode == "rgb_array":
             return self.game.frame(0)
-        self._window = self._window or sp_render.window(self.game.sim, self.game.scenario)
+        self._window = sp_render.window(self._window, self.game.sim, self.game.scenario)
         self._window.show()
         return None
 

@@ -192,7 +192,7 @@ class FormationEnv(ParallelEnv):
                 self._frames = sp_render.Frames(self.scenario, self.sim.scene)
             pos, _ = self.sim.state()
             return self._frames.frame(self.sim.arrays(), pos[0])
-        self._window = self._window or sp_render.window(self.sim, self.scenario)
+        self._window = sp_render.window(self._window, self.sim, self.scenario)
         self._window.show()
         return None
 

@@ -98,9 +98,13 @@ class Frames:
                             fps=v.fps, inset=inset)
 
 
-def window(sim, sc):
+def window(win, sim, sc):
     """The ``human`` window of ``sim`` (:class:`fptfc_mj.envs.window.Window`, imported
-    only for it: it brings the viewer's drawing)."""
+    only for it: it brings the viewer's drawing): ``win`` (an open one, or None) made to
+    show ``sim``, the core a reset with other seeds builds (same scene), else a new one."""
+    if win is not None:
+        win.sim = sim
+        return win
     from fptfc_mj.envs.window import Window
 
     return Window(sim, sc)

@@ -92,7 +92,7 @@ class AttackerVectorEnv(VectorEnv):
             return None
         if self.render_mode == "rgb_array":
             return tuple(self.game.frame(b) for b in range(self.num_envs))
-        self._window = self._window or sp_render.window(self.game.sim, self.game.scenario)
+        self._window = sp_render.window(self._window, self.game.sim, self.game.scenario)
         self._window.show()
         return None
 
