@@ -474,6 +474,33 @@ def test_human_window_follows_an_episode_with_another_seed(xvfb):  # noqa: F811
     assert out.returncode == 0 and out.stdout == "follows\n", out.stderr
 
 
+HUMAN_VECTOR = """
+import numpy as np
+import fptfc_mj.envs as envs
+v = envs.AttackerVectorEnv("scenarios/paper.yaml", num_envs=2, overrides=["horizon=0.01"],
+                           render_mode="human")
+v.reset(seed=0)
+assert v._window is not None and v._window.viewer is not None, "no window after reset"
+v.step(np.zeros((2, 4)))
+assert v._window.viewer.is_running()
+v.close()
+print("shown")
+"""
+
+
+def test_vector_human_mode_draws_at_every_reset_and_step(xvfb):  # noqa: F811
+    # as the single env (Gymnasium's human mode): the window opened only on render()
+    import os
+    import subprocess
+    import sys
+
+    from tests.test_viewer import ROOT
+
+    out = subprocess.run([sys.executable, "-c", HUMAN_VECTOR], cwd=ROOT, timeout=240,
+                         env={**os.environ, "DISPLAY": xvfb}, capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout == "shown\n", out.stderr
+
+
 def test_human_mode_without_a_display_is_refused(monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)

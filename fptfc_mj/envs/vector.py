@@ -26,7 +26,8 @@ class AttackerVectorEnv(VectorEnv):
     """``num_envs`` attack agents, one batched core. Spaces: those of AttackerEnv, batched
     (``normalize_actions`` as there); actions of shape (num_envs, C), checked as the single
     env's; ``threads``: MuJoCo threads stepping the batch. ``render_mode``: ``rgb_array``
-    (a tuple of every variant's frame) or ``human`` (variant 0 in the desktop viewer)."""
+    (a tuple of every variant's frame) or ``human`` (variant 0 in the desktop viewer, drawn
+    at every reset and step)."""
 
     metadata = {"render_modes": list(sp_render.RENDER_MODES), "render_fps": 1000.0,
                 "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -74,6 +75,8 @@ class AttackerVectorEnv(VectorEnv):
         self._reset_next = False
         self._ended[:] = False
         self._last = obs
+        if self.render_mode == "human":
+            self.render()
         return obs, {"seed": np.array(seeds)}
 
     def scenario_action(self) -> np.ndarray:
@@ -119,4 +122,6 @@ class AttackerVectorEnv(VectorEnv):
         self._reset_next = bool(end) or bool(self._ended.all())
         error = np.empty(B, object)
         error[:] = self.game.sim.errors
+        if self.render_mode == "human":
+            self.render()
         return obs, reward, terminated, truncated, {**info, "error": error}
