@@ -18,12 +18,14 @@ from fptfc_mj.envs import AttackerVectorEnv
 
 
 def returns(env, policy) -> np.ndarray:
-    """(B,) returns of one episode of every variant under ``policy(obs) -> (B, C)``."""
+    """(B,) returns of one episode of every variant under ``policy(obs) -> (B, C)``: until
+    every variant has ended once (a diverged one is terminated, then held, neither flag,
+    while the others run to the horizon)."""
     obs, _ = env.reset(seed=0)
-    total, done = np.zeros(env.num_envs), False
-    while not done:
+    total, ended = np.zeros(env.num_envs), np.zeros(env.num_envs, bool)
+    while not ended.all():
         obs, reward, term, trunc, _ = env.step(policy(obs))
-        total, done = total + reward, bool(np.all(term | trunc))
+        total, ended = total + reward, ended | term | trunc
     return total
 
 

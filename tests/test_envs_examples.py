@@ -47,6 +47,35 @@ def test_train_attack_example_runs():
     _trained_and_paper(text)
 
 
+def test_train_attack_returns_end_when_a_variant_diverges_before_the_others():
+    # its loop waited for every flag at one step: a diverged variant (terminated once, then
+    # held with neither flag) never had one at the horizon, so it ran on through the next
+    # episodes forever, summing their rewards
+    import importlib.util
+
+    import numpy as np
+
+    from fptfc_mj.envs import AttackerVectorEnv
+
+    spec = importlib.util.spec_from_file_location("train", ROOT / "examples" /
+                                                  "env_train_attack.py")
+    train = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(train)
+    env = AttackerVectorEnv("paper", num_envs=2, overrides=[
+        "horizon=0.02", "attacks[0].start=0.0", "attacks[0].bound=1e200"])
+    steps = []
+
+    def policy(obs):
+        steps.append(1)
+        assert len(steps) <= env.game.K, "ran past the horizon"
+        return np.array([[1e200] * 4, [0.0] * 4])
+
+    total = train.returns(env, policy)
+    single = AttackerVectorEnv("paper", num_envs=1, overrides=["horizon=0.02"])
+    clean = train.returns(single, lambda obs: np.zeros((1, 4)))
+    assert len(steps) == env.game.K and total[0] == 0.0 and total[1] == clean[0]
+
+
 @pytest.mark.slow
 def test_trained_attack_beats_the_papers_sinusoid():
     trained, paper = _trained_and_paper(run("env_train_attack.py"))
