@@ -186,6 +186,18 @@ def test_formation_actions_are_checked(formation):
 
 
 # ----------------------------------------------------------------------------- normalised
+def test_a_formation_agent_left_out_of_the_actions_takes_its_reference_action():
+    # docs/envs.md: step({}) is the scenario's own closed loop (it was not said)
+    a, b = (envs.FormationEnv(PAPER, overrides=SHORT) for _ in range(2))
+    a.reset(seed=0)
+    b.reset(seed=0)
+    for _ in range(3):
+        mine = {"follower_4": np.array([0.1, -0.2])}
+        oa, ra, *_ = a.step(mine)
+        ob, rb, *_ = b.step({**{g: b.reference_action(g) for g in b.agents}, **mine})
+        assert ra == rb and all(np.array_equal(oa[g][k], ob[g][k]) for g in oa for k in oa[g])
+
+
 def test_normalised_actions_scale_by_the_bound():
     e = envs.AttackerEnv(PAPER, overrides=SHORT, normalize_actions=True)
     assert e.action_space == gymnasium.spaces.Box(-1, 1, (C,), np.float32)
