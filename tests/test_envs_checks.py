@@ -186,6 +186,18 @@ def test_formation_actions_are_checked(formation):
 
 
 # ----------------------------------------------------------------------------- normalised
+def test_a_formation_agent_left_out_of_the_actions_takes_its_reference_action():
+    # docs/envs.md: step({}) is the scenario's own closed loop (it was not said)
+    a, b = (envs.FormationEnv(PAPER, overrides=SHORT) for _ in range(2))
+    a.reset(seed=0)
+    b.reset(seed=0)
+    for _ in range(3):
+        mine = {"follower_4": np.array([0.1, -0.2])}
+        oa, ra, *_ = a.step(mine)
+        ob, rb, *_ = b.step({**{g: b.reference_action(g) for g in b.agents}, **mine})
+        assert ra == rb and all(np.array_equal(oa[g][k], ob[g][k]) for g in oa for k in oa[g])
+
+
 def test_normalised_actions_scale_by_the_bound():
     e = envs.AttackerEnv(PAPER, overrides=SHORT, normalize_actions=True)
     assert e.action_space == gymnasium.spaces.Box(-1, 1, (C,), np.float32)
@@ -438,6 +450,67 @@ def test_human_mode_opens_a_window_after_another_one(xvfb):  # noqa: F811
     out = subprocess.run([sys.executable, "-c", HUMAN_AGAIN], cwd=ROOT, timeout=240,
                          env={**os.environ, "DISPLAY": xvfb}, capture_output=True, text=True)
     assert out.returncode == 0 and out.stdout == "three windows\n", out.stderr
+
+
+HUMAN_RESEED = """
+import numpy as np
+import fptfc_mj.envs as envs
+e = envs.AttackerEnv("scenarios/paper.yaml", overrides=["horizon=0.01"], render_mode="human")
+v = envs.AttackerVectorEnv("scenarios/paper.yaml", num_envs=2, overrides=["horizon=0.01"],
+                           render_mode="human")
+for env, zeros, reset in ((e, np.zeros(4), e.reset), (v, np.zeros((2, 4)), v.reset)):
+    reset(seed=0)
+    for _ in range(5):
+        env.step(zeros)
+    env.render()
+    reset(seed=1)                          # another seed: the env builds another core
+    env.step(zeros)
+    env.render()
+    assert env._window.sim is env.game.sim, "the window shows the first episode's core"
+    env.close()
+print("follows")
+"""
+
+
+def test_human_window_follows_an_episode_with_another_seed(xvfb):  # noqa: F811
+    # the window kept the first episode's core: after reset(seed=1) (or any unseeded reset
+    # after the first, which draws a new seed) it showed the old episode, frozen
+    import os
+    import subprocess
+    import sys
+
+    from tests.test_viewer import ROOT
+
+    out = subprocess.run([sys.executable, "-c", HUMAN_RESEED], cwd=ROOT, timeout=240,
+                         env={**os.environ, "DISPLAY": xvfb}, capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout == "follows\n", out.stderr
+
+
+HUMAN_VECTOR = """
+import numpy as np
+import fptfc_mj.envs as envs
+v = envs.AttackerVectorEnv("scenarios/paper.yaml", num_envs=2, overrides=["horizon=0.01"],
+                           render_mode="human")
+v.reset(seed=0)
+assert v._window is not None and v._window.viewer is not None, "no window after reset"
+v.step(np.zeros((2, 4)))
+assert v._window.viewer.is_running()
+v.close()
+print("shown")
+"""
+
+
+def test_vector_human_mode_draws_at_every_reset_and_step(xvfb):  # noqa: F811
+    # as the single env (Gymnasium's human mode): the window opened only on render()
+    import os
+    import subprocess
+    import sys
+
+    from tests.test_viewer import ROOT
+
+    out = subprocess.run([sys.executable, "-c", HUMAN_VECTOR], cwd=ROOT, timeout=240,
+                         env={**os.environ, "DISPLAY": xvfb}, capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout == "shown\n", out.stderr
 
 
 def test_human_mode_without_a_display_is_refused(monkeypatch):
