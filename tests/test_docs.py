@@ -84,7 +84,15 @@ def test_every_dotted_name_imports(doc):
 
 
 #: CamelCase names the docs give that are a third party's, not fptfc_mj's
-FOREIGN = {"ResetNeeded", "FlattenObservation"}
+FOREIGN = {"ResetNeeded", "FlattenObservation", "RecordEpisodeStatistics"}
+
+
+def test_the_foreign_class_names_are_gymnasiums():
+    """The class names the docs may give that are not the package's are Gymnasium's."""
+    import gymnasium.error
+    import gymnasium.wrappers
+
+    assert all(hasattr(gymnasium.wrappers, n) or hasattr(gymnasium.error, n) for n in FOREIGN)
 
 
 @pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
