@@ -161,3 +161,15 @@ def test_sample_integers_bounds_are_one_line_at_the_key(tmp_path, bounds, why):
     with pytest.raises(ScenarioError) as err:
         sweep_spec.load(path)
     assert err.value.path == "sample.keys.seed.integers" and why in err.value.message
+
+
+@pytest.mark.parametrize("loader", [sweep_spec.load, tune_spec.load])
+def test_a_base_that_is_a_link_loop_is_one_line_at_base(tmp_path, loader):
+    # (path.parent / base).resolve() raised RuntimeError("Symlink loop ...") on Python 3.11:
+    # a traceback and exit 1 instead of the one line of a base that cannot be read
+    (tmp_path / "a.yaml").symlink_to(tmp_path / "b.yaml")
+    (tmp_path / "b.yaml").symlink_to(tmp_path / "a.yaml")
+    data = copy.deepcopy(SWEEP if loader is sweep_spec.load else TUNE)
+    data["base"] = "a.yaml"
+    _, err = _read(loader, tmp_path, data)
+    assert err is not None and err.path == "base" and "a.yaml" in err.message, err

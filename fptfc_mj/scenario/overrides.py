@@ -192,7 +192,10 @@ def read_study(path, what: str, top: tuple[str, ...], folder: str) -> tuple[dict
                             f"letter or digit, at most 64): it names a folder under "
                             f"{folder}/; got {shown(name)}")
     given = required(raw, "base", str)
-    base_path = (path.parent / given).resolve()
+    try:
+        base_path = (path.parent / given).resolve()
+    except (OSError, RuntimeError):   # a link loop (Python 3.11's resolve raises on it)
+        base_path = path.parent / given   # read_file names it in one line
     try:
         if not base_path.exists() and paths.NAME.fullmatch(given):
             base_path = paths.scenario_file(given)      # a shipped scenario, by name
