@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SWEEP = "name: s\nbase: {base}\nset: [horizon=0.05]\ngrid:\n  performance.T_phi: [0.5, 1.0]\n"
 TUNE = ("name: t\nbase: {base}\nset: [horizon=0.05]\ntrials: 2\nspace:\n"
         "  observer.y1: {{range: [5.0, 100.0], log: true}}\n"
-        "objective: {{minimize: overall.max_pos_error_after_T_phi}}\n")
+        "objective: {{minimize: overall.peak_control}}\n")
 
 
 @pytest.mark.parametrize("text, load", [(SWEEP, sweep_spec.load), (TUNE, tune_spec.load)])

@@ -52,6 +52,24 @@ def test_every_trial_an_invalid_scenario_is_a_report_and_exit_1(tmp_path, capsys
     assert "Each constraint" not in text and "No trial ran to the end" in text
 
 
+def test_an_objective_null_in_every_trial_is_no_best_trial_and_exit_1(tmp_path, capsys,
+                                                                     restore_signals):
+    # the horizon ends before T_phi: the after-T_phi objective is null in every trial; the
+    # tune said "Trial 0 (feasible): `...` = ." with a best.yaml of trial 0 and exited 0,
+    # a search that compared nothing presented as a result
+    path = _file(tmp_path)
+    path.write_text(path.read_text().replace("performance.T_phi=0.02", "performance.T_phi=1.0")
+                    .replace("overall.peak_control", "overall.max_pos_error_after_T_phi"))
+    out = tmp_path / "out"
+    assert _tune(path, out) == 1, capsys.readouterr().err
+    assert "no trial has a value of it" in capsys.readouterr().out
+    assert not (out / "best.yaml").exists()
+    text = (out / "tune.md").read_text()
+    assert "(feasible)" not in text and "No `best.yaml`" in text, text
+    assert "no trial has a value of `overall.max_pos_error_after_T_phi`" in text, text
+    assert "= n/a." in text, text
+
+
 def test_a_study_started_again_leaves_no_best_yaml_of_the_old_one(tmp_path, restore_signals):
     path = _file(tmp_path)
     out = tmp_path / "out"

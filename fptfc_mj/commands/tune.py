@@ -24,8 +24,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args) -> int:
-    """0 when a trial ran; 1 when every trial failed (no best.yaml: as a sweep with a failed
-    variant); 130/143 when stopped (a rerun resumes)."""
+    """0 when a trial ran; 1 when every trial failed or none has a value of the objective
+    (no best.yaml: as a sweep with a failed variant); 130/143 when stopped (a rerun
+    resumes)."""
     import time
 
     from fptfc_mj.output import files
@@ -84,9 +85,12 @@ def _search(args, tune, owned, workers: int, tuning, start: float) -> int:
     best_text = ("no trial finished" if top is None else
                  f"best trial {top.user_attrs['index']}: {tune.objective} = "
                  f"{common.fmt(top.user_attrs.get('objective'))}"
-                 + ("" if top.user_attrs.get("feasible") else " (no trial feasible)"))
+                 + ("" if top.user_attrs.get("feasible") else
+                    " (no trial feasible)" if tuning.report.measured(trials) else
+                    " (no trial has a value of it; no best.yaml)"))
     print(f"wrote {out}/tune.md — {len(trials)} trials; {best_text}; {note}")
     if stopped:
         return stop.exit_code() or 130
-    # every trial an invalid scenario or an error: the search found nothing to use
-    return common.EXIT_OK if tuning.report.ran(top) else common.EXIT_FAILED
+    # every trial an invalid scenario or an error, or the objective null in every trial:
+    # the search found nothing to use
+    return common.EXIT_OK if tuning.report.found(trials) else common.EXIT_FAILED

@@ -78,7 +78,10 @@ class Evaluation:
 
     @property
     def feasible(self) -> bool:
-        return self.record["status"] == "ok" and not any(self.violations.values())
+        """Ran to the end, with a value of the objective (a trial where it is null counts
+        it missing, as a failed one does), and met every constraint."""
+        return self.record["status"] == "ok" and self.objective is not None and \
+            not any(self.violations.values())
 
 
 def evaluate(tune: Tune, record: dict) -> Evaluation:

@@ -199,12 +199,17 @@ def summary_text(tune: Tune, trials: list, imp: dict | None, note: str) -> str:
     feasible = [t for t in trials if t.user_attrs.get("feasible")]
     status = ("feasible" if u.get("feasible") else
               "no trial is feasible; this one has the smallest searched value")
+    if not measured(trials):
+        status = (f"no trial has a value of `{tune.objective}` (null in metrics.json in every "
+                  "trial that ran: an after-T_phi metric of a horizon that ends at or before "
+                  "T_phi?), so the search compared nothing; this one has the smallest "
+                  "searched value")
     if not ran(top):
         status = f"every trial failed; this one: {u.get('error')}"
     lines += ["## Best trial", "",
               f"Trial {u['index']} ({status}): `{tune.objective}` = "
-              f"{_num(u.get('objective'))}."
-              + (" Written as `best.yaml`." if ran(top) else " No `best.yaml`."), "",
+              f"{_num(u.get('objective')) or 'n/a'}."
+              + (" Written as `best.yaml`." if found(trials) else " No `best.yaml`."), "",
               "| key | value |", "|---|---|"]
     lines += [f"| `{k}` | `{_text(u['params'].get(k))}` |" for k in tune.keys]
     if tune.constraints:
@@ -224,7 +229,10 @@ def summary_text(tune: Tune, trials: list, imp: dict | None, note: str) -> str:
         if not ok:
             binding.append(c)
     lines.append("")
-    if not feasible and not tune.constraints:   # feasible is then: ran to the end
+    if not feasible and not tune.constraints and ran(top) and measured(trials):
+        lines += ["No trial ran to the end (status ok) with a value of the objective, so "
+                  "none is feasible.", ""]
+    elif not feasible and not tune.constraints:   # feasible is then: ran to the end
         lines += ["No trial ran to the end (status ok), so none is feasible.", ""]
     elif not feasible:
         lines += ["No trial met every constraint. "
@@ -256,13 +264,25 @@ def ran(trial) -> bool:
     return trial is not None and trial.user_attrs["status"] != "failed"
 
 
+def measured(trials: list) -> bool:
+    """Whether some trial has a value of the objective: where none has (null in every
+    metrics.json), the search compared nothing, and there is no best.yaml."""
+    return any(t.user_attrs.get("objective") is not None for t in trials)
+
+
+def found(trials: list) -> bool:
+    """Whether the search found a best trial worth writing as best.yaml: one that ran, of
+    a search where some trial has a value of the objective."""
+    return ran(best(trials)) and measured(trials)
+
+
 def write_all(out: Path, tune: Tune, study, trials: list, note: str) -> None:
     """Every file of :data:`FILES` (best.yaml only once a trial has run; an earlier one is
     removed until then: a study rebuilt from fewer trials or started again)."""
     out = Path(out)
     write_csv(out / "trials.csv", tune, trials)
     top = best(trials)
-    if ran(top):
+    if found(trials):
         files.write_text(out / "best.yaml", best_scenario_text(tune, top))
     else:
         (out / "best.yaml").unlink(missing_ok=True)
