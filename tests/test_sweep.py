@@ -386,6 +386,17 @@ def test_a_plotted_metric_that_no_variant_has_is_said_with_the_nearest_names():
     assert unknown_plots(("overall.zzz",), records[1:]) == []   # nothing ran to tell
 
 
+@pytest.mark.parametrize("entry", ["timing.loop_seconds", "peak_control", 3])
+def test_a_plot_entry_that_is_no_variant_metric_is_named_at_its_index(tmp_path, entry):
+    # the whole list was refused at "plot", naming no entry (docs/sweeps.md said a timing.*
+    # entry was taken, with a warning when no variant had it)
+    path = _write(tmp_path, TINY.replace("plot: [overall.peak_control]",
+                                         f"plot: [overall.peak_control, {entry}]"))
+    with pytest.raises(ScenarioError) as err:
+        spec.load(path)
+    assert err.value.path == "plot[1]" and str(entry) in err.value.message, err.value
+
+
 def test_a_big_sweep_says_it_checks_its_variants_before_the_first_runs(tmp_path, capsys,
                                                                        monkeypatch):
     # 10 000 variants were ~7 minutes of silent pre-validation

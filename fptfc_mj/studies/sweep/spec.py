@@ -134,11 +134,14 @@ def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Sweep
     if isinstance(batch, bool) or not isinstance(batch, int) or not 1 <= batch <= 4096:
         raise ScenarioError("batch", f"expected an integer in 1..4096, got {shown(batch)}")
     plot = raw.get("plot", list(DEFAULT_PLOTS))
-    if not isinstance(plot, list) or not plot or not all(
-            isinstance(x, str) and re.fullmatch(r"(overall|followers)\.[A-Za-z0-9._-]+", x)
-            for x in plot):
+    if not isinstance(plot, list) or not plot:
         raise ScenarioError("plot", "expected a non-empty list of metric names such as "
                             "overall.max_pos_error_after_T_phi")
+    for i, x in enumerate(plot):
+        if not (isinstance(x, str) and re.fullmatch(r"(overall|followers)\.[A-Za-z0-9._-]+", x)):
+            raise ScenarioError(f"plot[{i}]", f"expected a metric name overall.NAME or "
+                                f"followers.FOLLOWER.NAME (timing.* measures the machine, "
+                                f"not the variant), got {shown(x)}")
     grid_points = [dict(zip(grid, combo)) for combo in itertools.product(*grid.values())]
     sample_keys = list(samples[0]) if samples else []
     keys = tuple(list(grid) + [k for k in sample_keys if k not in grid])
