@@ -163,6 +163,23 @@ def test_cli_writes_csv_markdown_and_plots(tmp_path):
     assert (out / "results.md").read_text() == kept
 
 
+def test_a_swept_key_named_as_a_metric_column_keeps_the_metric_in_its_column(tmp_path):
+    # a grid over `controller` (whole mappings) and metrics.json's `controller` (the kind):
+    # both columns of results.csv showed the swept mapping, the metric's value was lost
+    from fptfc_mj.studies.sweep import report
+
+    path = _write(tmp_path, "name: c\nset: [horizon=0.05]\ngrid:\n  controller: "
+                  "[{kind: fptfc, gamma: 5.0, chi: [10.0, 10.0], varrho: 1.5}]\n")
+    sweep = spec.load(path)
+    rec = {"id": sweep.variants[0].id, "params": sweep.variants[0].params, "status": "ok",
+           "error": None, "metrics": {"controller": "fptfc", "overall.peak_control": 2.0}}
+    report.write_csv(tmp_path / "results.csv", sweep, [rec])
+    head, row = list(csv.reader((tmp_path / "results.csv").open()))
+    assert head == ["id", "status", "error", "controller", "controller", "overall.peak_control"]
+    assert json.loads(row[3]) == sweep.variants[0].params["controller"]
+    assert row[4:] == ["fptfc", "2.0"]
+
+
 def test_a_sweep_file_edited_to_sweep_fewer_keys_leaves_no_plot_of_the_old_key(tmp_path):
     """The plot against a key the edited file no longer sweeps was left beside results.md
     (which no longer has that column); it is removed, with its marker entry, and the folder

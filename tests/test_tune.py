@@ -52,6 +52,8 @@ def test_three_trials_resume_and_determinism(tmp_path, restore_signals):
         assert (a / name).is_file(), name
     rows = _rows(a / "trials.csv")
     assert [r["trial"] for r in rows] == ["0", "1", "2"]
+    head = (a / "trials.csv").read_text().splitlines()[0].split(",")
+    assert len(head) == len(set(head)), "a column twice (metrics.json's error was)"
     # the searched value from the row's own metric columns (a second path to evaluate())
     for r in rows:
         obj = float(r["overall.max_pos_error_after_T_phi"])

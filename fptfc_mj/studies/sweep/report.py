@@ -33,19 +33,16 @@ def columns(sweep: Sweep, records: list[dict]) -> list[str]:
 def write_csv(path: Path, sweep: Sweep, records: list[dict]) -> None:
     """One row per variant: its id, status, error, parameters and every metric."""
     cols = columns(sweep, records)
+    metric_cols = cols[len(FIXED) + len(sweep.keys):]
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(cols)
     for r in records:
-        row = []
-        for c in cols:
-            if c in FIXED:
-                row.append(_text(r.get(c)))
-            elif c in sweep.keys:
-                row.append(_text(r["params"].get(c)))
-            else:
-                row.append(_text(r.get("metrics", {}).get(c)))
-        writer.writerow(row)
+        # by place, not by name: a swept key can be named as a metric column is (a grid over
+        # `controller` and metrics.json's `controller`), and the metric showed the params
+        writer.writerow([_text(r.get(c)) for c in FIXED]
+                        + [_text(r["params"].get(k)) for k in sweep.keys]
+                        + [_text(r.get("metrics", {}).get(m)) for m in metric_cols])
     files.write_text(path, buf.getvalue())
 
 

@@ -62,8 +62,11 @@ def write_csv(path: Path, tune: Tune, trials: list) -> None:
     import csv
     import io
 
-    metric_keys = sorted({k for t in trials for k in t.user_attrs.get("metrics", {})})
-    head = (["trial", "status", "error", "value", "feasible", "objective"] + list(tune.keys)
+    fixed = ["trial", "status", "error", "value", "feasible", "objective"]
+    # metrics.json's `error` is the trial's (its column was there twice)
+    metric_keys = sorted({k for t in trials for k in t.user_attrs.get("metrics", {})}
+                         - set(fixed))
+    head = (fixed + list(tune.keys)
             + [f"violation:{c.metric}" for c in tune.constraints] + metric_keys)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
