@@ -163,6 +163,17 @@ def test_cli_writes_csv_markdown_and_plots(tmp_path):
     assert (out / "results.md").read_text() == kept
 
 
+@pytest.mark.parametrize("values, where", [("[1.0, 1.0]", "grid"), ("[1, 1.0]", "grid")])
+def test_repeated_grid_values_are_refused_before_any_variant_runs(tmp_path, values, where):
+    # 1 and 1.0 of a float key hash to two ids but are one scenario: both ran, as two rows
+    # of the same numbers in results.csv and two points of the plot
+    path = _write(tmp_path, f"name: d\nset: [horizon=0.05]\ngrid:\n  performance.T_phi: "
+                  f"{values}\n")
+    with pytest.raises(ScenarioError) as err:
+        spec.resolve(spec.load(path))
+    assert err.value.path == where and "the same" in err.value.message, err.value
+
+
 def test_a_swept_key_named_as_a_metric_column_keeps_the_metric_in_its_column(tmp_path):
     # a grid over `controller` (whole mappings) and metrics.json's `controller` (the kind):
     # both columns of results.csv showed the swept mapping, the metric's value was lost

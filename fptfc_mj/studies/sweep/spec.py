@@ -178,6 +178,7 @@ def resolve(sweep: Sweep) -> list:
                             f"fixed overrides is invalid: {exc}") from None
     del base
     out = []
+    seen: dict[str, tuple[Variant, Any]] = {}
     for v in sweep.variants:
         try:
             sc = from_dict(sweep.scenario_data(v.params))
@@ -191,8 +192,22 @@ def resolve(sweep: Sweep) -> list:
                 raise ScenarioError("set" if sweep.fixed else "base", f"the base scenario "
                                     f"with the fixed overrides is invalid: {exc}") from None
             _refuse(sweep, v, exc, key)
+        first = seen.setdefault(repr(sc), (v, sc))
+        if first[0] is not v and first[1] == sc:   # 1 and 1.0 of a float key: one scenario
+            _same(sweep, first[0], v)
         out.append(sc)
     return out
+
+
+def _same(sweep: Sweep, a: Variant, b: Variant) -> NoReturn:
+    """ScenarioError naming ``grid`` (or ``sample``) and two variants that resolve to one
+    scenario: their ids differ (1 and 1.0 hash apart), their runs would not."""
+    keys = [k for k in a.params if a.params[k] != b.params.get(k) or
+            type(a.params[k]) is not type(b.params.get(k))]
+    where = "grid" if all(k in sweep.grid_keys for k in keys) else "sample"
+    text = "; ".join(", ".join(f"{k}={shown(v.params[k])}" for k in keys) for v in (a, b))
+    raise ScenarioError(where, f"two variants are the same scenario ({text}); remove "
+                        "repeated values")
 
 
 def _refuse(sweep: Sweep, v: Variant, exc: ScenarioError, key: str | None) -> NoReturn:
