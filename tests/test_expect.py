@@ -212,17 +212,38 @@ def test_a_sweep_refuses_a_metric_no_variant_can_have_before_running(
 
 
 def test_a_sweep_takes_a_metric_that_only_some_variants_have():
-    """A name is refused only where no variant can have it: the attack companions' metrics
+    """A name is refused only where no variant can have it: the attack window's metrics
     exist in a variant with attacks, not in one without."""
     from fptfc_mj.scenario import load
 
     calm, attacked = load(PAPER, ["attacks=[]"]), load(PAPER)
-    expect.check_names(["overall.attack_gain"], ["--expect"], [calm, attacked])
-    with pytest.raises(ScenarioError, match=r"^--expect: no metric 'overall.attack_gain' in a "
-                                            r"run of this sweep"):
-        expect.check_names(["overall.attack_gain"], ["--expect"], [calm, calm])
+    key = ["overall.rms_pos_error_during_attack"]
+    expect.check_names(key, ["--expect"], [calm, attacked], companions=False)
+    with pytest.raises(ScenarioError, match=r"^--expect: no metric 'overall.rms_pos_error_"
+                                            r"during_attack' in a run of this sweep"):
+        expect.check_names(key, ["--expect"], [calm, calm], companions=False)
     with pytest.raises(ScenarioError, match="in a run of this scenario"):
         expect.check_names(["overall.attack_gain"], ["--expect"], calm)
+
+
+@pytest.mark.parametrize("given, where", [
+    (["--expect", "overall.max_attack_deviation < 1"], "--expect"),
+    ([], "plot[0]")])
+def test_a_sweep_refuses_a_metric_of_the_attack_companions(tmp_path, capsys, given, where):
+    # a sweep's variants take no companion runs: overall.attack_gain was taken up front (the
+    # names of a run's metrics.json), then its column and plot were empty (a warning) and
+    # its expectation failed as missing, exit 3, after every variant had run
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text(f"name: s\nbase: {PAPER}\ngrid: {{controller.gamma: [1.0, 2.0]}}\n"
+                     f"plot: [overall.attack_gain]\n" if not given else
+                     f"name: s\nbase: {PAPER}\ngrid: {{controller.gamma: [1.0, 2.0]}}\n")
+    out = tmp_path / "sw"
+    assert cli.main(["sweep", str(sweep), "--horizon", "0.01", "--workers", "1", "--quiet",
+                     "--out", str(out), *given]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith(f"fptfc-mj: error: {where}: no metric 'overall.") and \
+        "in a run of this sweep" in line, line
+    assert not out.exists()
 
 
 def test_the_metric_names_known_before_a_run_are_those_of_a_run_with_its_report(

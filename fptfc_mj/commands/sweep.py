@@ -61,7 +61,9 @@ def main(args) -> int:
                 seen.add((i, text))
                 keys.append(expect.parse(text, f"expect[{i}]").key)
                 wheres.append(f"expect[{i}]")
-    expect.check_names(keys, wheres, scenarios)   # a misspelt metric before any variant runs
+    # a misspelt metric before any variant runs; and a companion run's (attack_gain): a
+    # variant takes none, so its column, plot and expectation were empty or failed after
+    expect.check_names(keys, wheres, scenarios, companions=False)
     common.check_cluster(args)           # a bounded wait, before anything is written
     # one sweep at a time in a folder, and no link among its files: refused before any write
     writer = folder.Writer(out, "sweep")

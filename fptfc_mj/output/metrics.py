@@ -517,11 +517,12 @@ def _compute(arrays: dict, sc: Scenario, *, loop_seconds: float | None, complete
             "timing": timing, "null_reasons": reasons}
 
 
-def names(sc: Scenario) -> tuple[set[str], set[str]] | None:
+def names(sc: Scenario, companions: bool = True) -> tuple[set[str], set[str]] | None:
     """(overall names, per-follower names) that a run of ``sc`` can have in metrics.json: its
     :func:`compute` keys (which depend on the scenario, not on the values: taken from a log
     of three samples of zeros), with the attack companions' names whether or not a run takes
-    them. A superset, so a name outside it is never there; None where it cannot be made."""
+    them (``companions=False``: without them, for a sweep's variant, which takes none). A
+    superset, so a name outside it is never there; None where it cannot be made."""
     from fptfc_mj.scenario.derived import derived
     from fptfc_mj.trajectory import TrajectoryLog
 
@@ -536,7 +537,7 @@ def names(sc: Scenario) -> tuple[set[str], set[str]] | None:
         with np.errstate(all="ignore"):
             m = compute(a, sc, complete=True)
             overall = set(m["overall"])
-            if sc.attacks:
+            if sc.attacks and companions:
                 overall |= set(attack_effect(a, a, sc)) | set(observer_models_effect(a, a, a,
                                                                                      sc))
     except Exception:   # the check is only a help: without it, the run judges as before

@@ -89,14 +89,16 @@ def did_you_mean(name: str, names, prefix: str = "") -> str:
     return f"; did you mean {', '.join(prefix + n for n in near)}?" if near else ""
 
 
-def check_names(keys: list[str], wheres: list[str], scenarios) -> None:
+def check_names(keys: list[str], wheres: list[str], scenarios, companions: bool = True
+                ) -> None:
     """ScenarioError naming the first of the metric ``keys`` (``wheres``: where each came
     from) that no run of ``scenarios`` can have (:func:`fptfc_mj.output.metrics.names`), with
     the nearest names: a misspelt key is refused before anything runs, not judged missing
     after. ``scenarios`` is one scenario, or a sweep's variants: a key is refused when no
     variant can have it (the names are made variant by variant, only until every key is
     found). A follower's metric is checked by its name only (the follower by the run); keys
-    outside ``overall.`` and ``followers.`` are left to the run."""
+    outside ``overall.`` and ``followers.`` are left to the run. ``companions=False`` (a
+    sweep: its variants run no attack companions) leaves out the companions' names."""
     from fptfc_mj.output import metrics
 
     if not isinstance(scenarios, (list, tuple)):
@@ -111,7 +113,7 @@ def check_names(keys: list[str], wheres: list[str], scenarios) -> None:
     for sc in scenarios:
         if not wanted:
             return
-        known = metrics.names(sc)
+        known = metrics.names(sc, companions)
         if known is None:
             return
         pools[0].update(known[0])
