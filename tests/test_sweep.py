@@ -163,6 +163,34 @@ def test_cli_writes_csv_markdown_and_plots(tmp_path):
     assert (out / "results.md").read_text() == kept
 
 
+@pytest.mark.parametrize("values, where", [("[1.0, 1.0]", "grid"), ("[1, 1.0]", "grid")])
+def test_repeated_grid_values_are_refused_before_any_variant_runs(tmp_path, values, where):
+    # 1 and 1.0 of a float key hash to two ids but are one scenario: both ran, as two rows
+    # of the same numbers in results.csv and two points of the plot
+    path = _write(tmp_path, f"name: d\nset: [horizon=0.05]\ngrid:\n  performance.T_phi: "
+                  f"{values}\n")
+    with pytest.raises(ScenarioError) as err:
+        spec.resolve(spec.load(path))
+    assert err.value.path == where and "the same" in err.value.message, err.value
+
+
+def test_a_swept_key_named_as_a_metric_column_keeps_the_metric_in_its_column(tmp_path):
+    # a grid over `controller` (whole mappings) and metrics.json's `controller` (the kind):
+    # both columns of results.csv showed the swept mapping, the metric's value was lost
+    from fptfc_mj.studies.sweep import report
+
+    path = _write(tmp_path, "name: c\nset: [horizon=0.05]\ngrid:\n  controller: "
+                  "[{kind: fptfc, gamma: 5.0, chi: [10.0, 10.0], varrho: 1.5}]\n")
+    sweep = spec.load(path)
+    rec = {"id": sweep.variants[0].id, "params": sweep.variants[0].params, "status": "ok",
+           "error": None, "metrics": {"controller": "fptfc", "overall.peak_control": 2.0}}
+    report.write_csv(tmp_path / "results.csv", sweep, [rec])
+    head, row = list(csv.reader((tmp_path / "results.csv").open()))
+    assert head == ["id", "status", "error", "controller", "controller", "overall.peak_control"]
+    assert json.loads(row[3]) == sweep.variants[0].params["controller"]
+    assert row[4:] == ["fptfc", "2.0"]
+
+
 def test_a_sweep_file_edited_to_sweep_fewer_keys_leaves_no_plot_of_the_old_key(tmp_path):
     """The plot against a key the edited file no longer sweeps was left beside results.md
     (which no longer has that column); it is removed, with its marker entry, and the folder
@@ -384,6 +412,17 @@ def test_a_plotted_metric_that_no_variant_has_is_said_with_the_nearest_names():
     assert unknown_plots(("overall.zzz",), records) == [
         "plot[0]: no variant has a metric 'overall.zzz', so its column and plot are empty"]
     assert unknown_plots(("overall.zzz",), records[1:]) == []   # nothing ran to tell
+
+
+@pytest.mark.parametrize("entry", ["timing.loop_seconds", "peak_control", 3])
+def test_a_plot_entry_that_is_no_variant_metric_is_named_at_its_index(tmp_path, entry):
+    # the whole list was refused at "plot", naming no entry (docs/sweeps.md said a timing.*
+    # entry was taken, with a warning when no variant had it)
+    path = _write(tmp_path, TINY.replace("plot: [overall.peak_control]",
+                                         f"plot: [overall.peak_control, {entry}]"))
+    with pytest.raises(ScenarioError) as err:
+        spec.load(path)
+    assert err.value.path == "plot[1]" and str(entry) in err.value.message, err.value
 
 
 def test_a_big_sweep_says_it_checks_its_variants_before_the_first_runs(tmp_path, capsys,

@@ -134,11 +134,14 @@ def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Sweep
     if isinstance(batch, bool) or not isinstance(batch, int) or not 1 <= batch <= 4096:
         raise ScenarioError("batch", f"expected an integer in 1..4096, got {shown(batch)}")
     plot = raw.get("plot", list(DEFAULT_PLOTS))
-    if not isinstance(plot, list) or not plot or not all(
-            isinstance(x, str) and re.fullmatch(r"(overall|followers)\.[A-Za-z0-9._-]+", x)
-            for x in plot):
+    if not isinstance(plot, list) or not plot:
         raise ScenarioError("plot", "expected a non-empty list of metric names such as "
                             "overall.max_pos_error_after_T_phi")
+    for i, x in enumerate(plot):
+        if not (isinstance(x, str) and re.fullmatch(r"(overall|followers)\.[A-Za-z0-9._-]+", x)):
+            raise ScenarioError(f"plot[{i}]", f"expected a metric name overall.NAME or "
+                                f"followers.FOLLOWER.NAME (timing.* measures the machine, "
+                                f"not the variant), got {shown(x)}")
     grid_points = [dict(zip(grid, combo)) for combo in itertools.product(*grid.values())]
     sample_keys = list(samples[0]) if samples else []
     keys = tuple(list(grid) + [k for k in sample_keys if k not in grid])
@@ -175,6 +178,7 @@ def resolve(sweep: Sweep) -> list:
                             f"fixed overrides is invalid: {exc}") from None
     del base
     out = []
+    seen: dict[str, tuple[Variant, Any]] = {}
     for v in sweep.variants:
         try:
             sc = from_dict(sweep.scenario_data(v.params))
@@ -188,8 +192,22 @@ def resolve(sweep: Sweep) -> list:
                 raise ScenarioError("set" if sweep.fixed else "base", f"the base scenario "
                                     f"with the fixed overrides is invalid: {exc}") from None
             _refuse(sweep, v, exc, key)
+        first = seen.setdefault(repr(sc), (v, sc))
+        if first[0] is not v and first[1] == sc:   # 1 and 1.0 of a float key: one scenario
+            _same(sweep, first[0], v)
         out.append(sc)
     return out
+
+
+def _same(sweep: Sweep, a: Variant, b: Variant) -> NoReturn:
+    """ScenarioError naming ``grid`` (or ``sample``) and two variants that resolve to one
+    scenario: their ids differ (1 and 1.0 hash apart), their runs would not."""
+    keys = [k for k in a.params if a.params[k] != b.params.get(k) or
+            type(a.params[k]) is not type(b.params.get(k))]
+    where = "grid" if all(k in sweep.grid_keys for k in keys) else "sample"
+    text = "; ".join(", ".join(f"{k}={shown(v.params[k])}" for k in keys) for v in (a, b))
+    raise ScenarioError(where, f"two variants are the same scenario ({text}); remove "
+                        "repeated values")
 
 
 def _refuse(sweep: Sweep, v: Variant, exc: ScenarioError, key: str | None) -> NoReturn:
