@@ -58,6 +58,17 @@ def test_a_controller_given_twice_is_a_usage_error(tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("given", ["fptfc,,linear", "fptfc,linear,", ",fptfc", "fptfc, ,adrc"])
+def test_an_empty_controller_entry_is_a_usage_error(tmp_path, capsys, given):
+    # it was dropped: a name left out between two commas ran a comparison of the others
+    out = tmp_path / "cmp"
+    assert cli.main(["compare", str(PAPER), "--controllers", given, "--out", str(out)]) == 2
+    assert capsys.readouterr().err == (
+        f"fptfc-mj: error: --controllers: {given!r} has an empty entry; give each "
+        "controller's name once, separated by commas\n")
+    assert not out.exists()
+
+
 def test_a_rerun_that_diverges_keeps_the_complete_comparison_and_says_what_ran(
         tmp_path, capsys, restore_signals):
     """A comparison has no metrics.json of its own: a rerun that diverged replaced a

@@ -34,7 +34,12 @@ def main(args) -> int:
     runner.check_horizon(sc)
     formats, dpi = common.figure_options(args)
     kinds = list(KINDS) if args.controllers is None else [
-        k.strip() for k in args.controllers.split(",") if k.strip()]
+        k.strip() for k in args.controllers.split(",")]
+    if kinds == [""]:
+        kinds = []
+    elif "" in kinds:   # a name left out between commas (as --figure-format refuses it)
+        raise ScenarioError("--controllers", f"{args.controllers!r} has an empty entry; "
+                            "give each controller's name once, separated by commas")
     for i, k in enumerate(kinds):
         registry.controllers.get(k, key="--controllers")
         if k in kinds[:i]:
