@@ -137,3 +137,24 @@ def test_logged_velocity_is_the_rate_of_the_position(plant):
     np.testing.assert_allclose(rate, vel, rtol=0, atol=1e-10)   # round-off of pos / dt
     fi = a["roles"] == 1
     assert np.abs(a["vel"][:, fi] - a["s1"][:, fi]).max() > 0.1  # the drift r1 between them
+
+
+@pytest.mark.parametrize("plant", ["ode", "slide"])
+def test_a_wheeled_scenario_without_drifts_has_none_on_the_ideal_plants(plant):
+    """``robots.<model>.loop.drifts: none`` takes r1, r2 out of the robots, and the metrics
+    and checks evaluate none (metrics.plant_drifts). The ODE and slide plants stepped the
+    scenario's nonlinearity all the same: a plant with r1 whose metrics said r1 = 0 and
+    the NN's error zeta = 0. Now it runs as the scenario without a nonlinearity does."""
+    from fptfc_mj.output.metrics import plant_drifts
+    from fptfc_mj.scenario import load
+    from fptfc_mj.scenario.derived import plant_drifts as derived_drifts
+
+    base = ["horizon=0.05", "realism.collisions=null"]
+    sc = load("paper_omni3", base + ["robots.omni3.loop.drifts=none"])
+    assert all(not c.any() for c in plant_drifts(sc))
+    assert plant_drifts is derived_drifts                       # one home
+    a = Simulation(sc, plant=plant).run().arrays
+    none = load("paper_omni3", base + ["nonlinearity={r1: {}, r2: {}}"])
+    np.testing.assert_array_equal(a["pos"], Simulation(none, plant=plant).run().arrays["pos"])
+    b = Simulation(load("paper_omni3", base), plant=plant).run().arrays   # forces: r1, r2
+    assert np.abs(a["pos"] - b["pos"]).max() > 0.01

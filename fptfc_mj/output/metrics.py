@@ -40,9 +40,9 @@ from __future__ import annotations
 import numpy as np
 
 from fptfc_mj.method import control
-from fptfc_mj.method.dynamics import coefficients, drifts
+from fptfc_mj.method.dynamics import drifts
 from fptfc_mj.scenario import signals
-from fptfc_mj.scenario.derived import derived, graph_matrices
+from fptfc_mj.scenario.derived import derived, graph_matrices, plant_drifts
 from fptfc_mj.scenario.schema import Scenario
 
 
@@ -61,15 +61,6 @@ def _rms(x: np.ndarray, axis=0):
 
 def _max(x: np.ndarray, axis=0):
     return np.max(x, axis=axis) if x.shape[axis] else np.full(x.shape[1:], np.nan)
-
-
-def plant_drifts(sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """(6,) coefficients of the r_{m,1}, r_{m,2} the followers' plant has: the scenario's
-    ``nonlinearity``, or none on a wheeled robot whose ``loop.drifts`` is ``none``."""
-    model = sc.robots.model
-    if model != "slide" and getattr(sc.robots, model).loop.drifts == "none":
-        return np.zeros(6), np.zeros(6)
-    return coefficients(sc.nonlinearity.r1), coefficients(sc.nonlinearity.r2)
 
 
 def _norm(x: np.ndarray) -> np.ndarray:

@@ -103,6 +103,19 @@ def plant_friction(sc: Scenario) -> float | None:
     return fl.sliding_friction
 
 
+def plant_drifts(sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """(6,) coefficients of the r_{m,1}, r_{m,2} the followers' plant has: the scenario's
+    ``nonlinearity``, or none on a wheeled robot whose ``loop.drifts`` is ``none`` (on any
+    plant that runs it: its own, the slide robots', the ODE). The plants step these and
+    the metrics and checks evaluate them."""
+    from fptfc_mj.method.dynamics import coefficients
+
+    model = sc.robots.model
+    if model != "slide" and getattr(sc.robots, model).loop.drifts == "none":
+        return np.zeros(6), np.zeros(6)
+    return coefficients(sc.nonlinearity.r1), coefficients(sc.nonlinearity.r2)
+
+
 def accel_limit(sc: Scenario) -> float | None:
     """The bound on the applied |mu + omega| per axis, m/s^2: the tighter of the
     controller's own saturation (controller.limit) and the drive's ctrlrange

@@ -34,7 +34,8 @@ import numpy as np
 from fptfc_mj import mjsetup
 from fptfc_mj.method import _compile
 from fptfc_mj.method._compile import twins
-from fptfc_mj.method.dynamics import coefficients, drifts
+from fptfc_mj.method.dynamics import drifts
+from fptfc_mj.scenario.derived import plant_drifts
 from fptfc_mj.sim import realism
 from fptfc_mj.sim.model import Scene
 from fptfc_mj.stage import RERUN, STOP, Kernel
@@ -100,10 +101,11 @@ def _as_slice(index: np.ndarray) -> slice | np.ndarray:
 
 
 def drift_coefficients(variants: Sequence) -> tuple[np.ndarray, np.ndarray]:
-    """r_{m,1}, r_{m,2} coefficients of the variants: (6,) plain floats when they all agree
-    (zero terms are then skipped), else (6, B, 1, 1)."""
-    c1 = np.array([coefficients(v.nonlinearity.r1) for v in variants])
-    c2 = np.array([coefficients(v.nonlinearity.r2) for v in variants])
+    """r_{m,1}, r_{m,2} coefficients of the variants (:func:`fptfc_mj.scenario.derived.
+    plant_drifts`: none for a wheeled robot whose ``loop.drifts`` is ``none``, as on its own
+    plant): (6,) plain floats when they all agree (zero terms are then skipped), else
+    (6, B, 1, 1)."""
+    c1, c2 = (np.array(c) for c in zip(*(plant_drifts(v) for v in variants)))
     if (c1 == c1[0]).all() and (c2 == c2[0]).all():
         return c1[0], c2[0]
     return c1.T[:, :, None, None], c2.T[:, :, None, None]
