@@ -219,6 +219,40 @@ def test_spanning_tree_error_names_the_unreachable_followers():
         load(PAPER, [f"graph.adjacency={adj}"])
 
 
+_CHAIN = "[3, 1, 1.0], [4, 2, 1.0], [5, 3, 1.0], [6, 4, 1.0], [7, 5, 1.0]"
+
+
+@pytest.mark.parametrize("argv, expected", [
+    # a subnormal weight: SuperLU's "Factor is exactly singular" was a traceback (exit 1),
+    # with normalize true too (the sparse rows were scaled by 1/sum = inf)
+    (["graph.edges=[[2, 1, 1.0e-320], " + _CHAIN + "]"], "graph.edges: F = L + C cannot be "
+     "factorised"),
+    (["graph.edges=[[2, 1, 1.0e-320], " + _CHAIN + "]", "graph.normalize=false"],
+     "graph.edges: F = L + C cannot be factorised"),
+    # an eigenvalue of 1e-300: the dense form of the same graph is refused, the sparse one ran
+    (["graph.edges=[[2, 1, 1.0e-300], " + _CHAIN + "]", "graph.normalize=false"],
+     "graph.edges: F = L + C is numerically singular (condition number 2e+300"),
+    (["graph.edges=[[2, 1, 1.0e-11], " + _CHAIN + "]", "graph.normalize=false"], None),
+    # rows summing to inf were normalised to zeros: follower 2 heard no one, unpinned, and
+    # check said "[ok] spanning tree"
+    (["graph.edges=[[2, 1, 1.0e308], [2, 3, 1.0e308], " + _CHAIN + "]"],
+     "graph.edges: follower 2's weights sum to inf"),
+    (["graph.adjacency[1]=[1.0e308, 0, 1.0e308, 0, 0, 0, 0]"],
+     "graph.adjacency[1]: follower 2's weights sum to inf"),
+])
+@pytest.mark.filterwarnings("error")      # a numpy warning is a second stderr line
+def test_graph_weights_that_floating_point_cannot_take_are_refused(capsys, argv, expected):
+    sparse = ["graph.adjacency=[]"] if argv[0].startswith("graph.edges") else []
+    rc = cli.main(["check", str(PAPER), *[a for item in sparse + argv for a in ("--set", item)]])
+    err = capsys.readouterr().err
+    if expected is None:
+        assert rc == 0, err
+        return
+    assert rc == 2, err
+    assert len(err.strip().splitlines()) == 1, err
+    assert f"fptfc-mj: error: {expected}" in err, err
+
+
 def test_log_memory_per_robot_sample_is_what_the_limit_assumes():
     def nbytes(R):
         return sum(a.nbytes for a in TrajectoryLog(100, R, ["r"] * R, [1] * R).arrays.values())

@@ -107,6 +107,7 @@ def _check_adjacency(sc: Scenario, followers: int) -> None:
                 raise ScenarioError(f"graph.adjacency[{i}][{j}]", f"weights are >= 0, got {v}")
         if row[i] != 0:
             raise ScenarioError(f"graph.adjacency[{i}][{i}]", "self-loops are not allowed")
+        _check_row_sum(float(sum(row)), f"graph.adjacency[{i}]", i)
     lost = graph.unreached(np.array(adj, dtype=float))
     if lost.size:
         numbers = derived(sc).followers + 1
@@ -144,11 +145,50 @@ def _check_edges(sc: Scenario, followers: int) -> None:
             raise ScenarioError(f"graph.edges[{i}]", f"edge ({m}, {n}) is listed twice")
         seen.add((m, n))
     e = np.array(sc.graph.edges, float).reshape(-1, 3) - np.array([1.0, 1.0, 0.0])
+    sums = np.bincount(e[:, 0].astype(int), weights=e[:, 2], minlength=followers)
+    for m in np.where(~np.isfinite(sums))[0]:
+        _check_row_sum(float(sums[m]), "graph.edges", int(m))
     lost = np.where(~graph.reached_from_pinned(followers, e))[0]
     if lost.size:
         raise ScenarioError("graph.edges", f"{lost.size} followers (first: {lost[0] + 1}) are "
                             "not reachable from the leader: no spanning tree rooted at the "
                             "leader (Sec. 2.1), so F = L + C is singular")
+    _check_sparse_condition(sc)
+
+
+def _check_row_sum(total: float, where: str, m: int) -> None:
+    """Follower m's (0-based) in-weights sum to a finite number: d_m of Sec. 2.1 (an
+    infinite one normalised its row to zeros, so the follower heard no one, unpinned)."""
+    if not np.isfinite(total):
+        raise ScenarioError(where, f"follower {m + 1}'s weights sum to {total}, beyond a "
+                            "float: d_m of Sec. 2.1 (and the normalised row) cannot be "
+                            "computed; use smaller weights")
+
+
+def _check_sparse_condition(sc: Scenario) -> None:
+    """F = L + C of a graph.edges graph factorises and is as well conditioned as a dense
+    one must be (:data:`MAX_CONDITION`). F is a non-singular M-matrix here (every follower
+    reached), so F^-1 >= 0 and ||F^-1||_inf = max(F^-1 1): one solve gives the infinity-norm
+    condition number exactly."""
+    from fptfc_mj.scenario.derived import graph_matrices
+
+    said = ("F = L + C cannot be factorised in floating point: weights too small (or "
+            "spanning too many orders of magnitude) for F^-1 of (4.17) to mean anything")
+    with np.errstate(all="ignore"):     # 1 / a subnormal row sum: inf, refused below
+        try:
+            g = graph_matrices(sc)
+        except RuntimeError:            # SuperLU: "Factor is exactly singular"
+            raise ScenarioError("graph.edges", said) from None
+        F = g.F.matrix
+        if not np.isfinite(F.data).all():
+            raise ScenarioError("graph.edges", said)
+        inverse = np.abs(g.F_inv.lu.solve(np.ones(F.shape[0]))).max()
+        cond = float(abs(F).sum(axis=1).max() * inverse)
+    if not cond < MAX_CONDITION:
+        raise ScenarioError("graph.edges", f"F = L + C is numerically singular (condition "
+                            f"number {cond:.3g} > {MAX_CONDITION:.0e}, infinity norm): its "
+                            "weights span too many orders of magnitude for F^-1 of (4.17) to "
+                            "mean anything")
 
 
 def _control_period(sc: Scenario) -> float:

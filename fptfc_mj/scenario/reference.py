@@ -15,6 +15,7 @@ from typing import Any, Literal
 from fptfc_mj.scenario import expr, schema
 from fptfc_mj.scenario.load import (
     BYTES_PER_ROBOT_SAMPLE,
+    MAX_CONDITION,
     MAX_DEPTH,
     MAX_FILE_BYTES,
     MAX_NODES,
@@ -40,12 +41,15 @@ them without simulating and reports the theory's preconditions.
 language server complete and check the keys.
 """
 
-CROSS_CHECKS = """## Checks across keys
+CROSS_CHECKS = f"""## Checks across keys
 
 - `robots.leaders`: numbers of existing robots, each once, and at least one follower is left.
 - `graph.adjacency`: one row and one column per follower (followers in robot-number order),
   weights >= 0, zero diagonal, and every follower reachable from the leader (a spanning tree
   rooted at the leader, Sec. 2.1; otherwise F = L + C is singular).
+- `graph.adjacency`, `graph.edges`: each follower's weights sum to a finite number, and
+  F = L + C factorises in floating point with a condition number below {MAX_CONDITION:.0e}
+  (2-norm for an adjacency, infinity norm for edges).
 - `formation.zero_offset`, `attacks[i].robots`: existing robots; attacked robots are
   followers, each listed once (and each of `attacks[i].axes` once); `attacks[i].stop` >
   `attacks[i].start`.
