@@ -206,6 +206,16 @@ def test_starts_past_mujocos_range_are_refused_at_the_swarm_key(swarm, key, said
                                       "1e+10 (mjMAXVAL) or more as diverged")
 
 
+@pytest.mark.parametrize("rate", [1.0e9, -3.0e9])
+def test_a_rate_whose_formation_passes_mujocos_range_is_refused_at_swarm_rate(rate):
+    """A rotating ring's generated velocity and acceleration (r w, r w^2) of 1e10 or more
+    were refused at formation.acceleration[0], a key the file has not and may not have."""
+    with pytest.raises(ScenarioError) as err:
+        from_dict(_tiny(shape="rotating_ring", rate=rate))
+    assert err.value.path == "swarm.rate"
+    assert err.value.message.startswith("the generated formation.")
+
+
 def test_shipped_swarm_scenarios_load():
     for name, count in (("swarm_100.yaml", 101), ("swarm_1000.yaml", 1001)):
         sc = load(paths.SCENARIOS / name)

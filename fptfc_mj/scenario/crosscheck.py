@@ -301,7 +301,13 @@ def _check_signals(sc: Scenario) -> None:
         value = values[tuple(where)]
         said = (f"not finite at t = {t[k]:g} s{robot} (value {value})" if not np.isfinite(value)
                 else f"reaches {value:.3g} at t = {t[k]:g} s{robot}; {BEYOND_MAXVAL}")
-        raise ScenarioError(f"{section}.{keys[d]}[{axis}]", said)
+        key = f"{section}.{keys[d]}[{axis}]"
+        if section == "formation" and sc.swarm is not None:   # generated: name what made it
+            from fptfc_mj.scenario.swarm import _size_key
+
+            said = f"the generated {key} {said}"
+            key = "swarm.rate" if d else _size_key(sc.swarm)[0]
+        raise ScenarioError(key, said)
 
 
 def _check_starts(sc: Scenario) -> None:
