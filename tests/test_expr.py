@@ -61,6 +61,12 @@ def test_values_against_numpy():
     ("[t for t in ()]", "ListComp not allowed"),
     ("(t := 1)", "NamedExpr not allowed"),
     ("t;t", "cannot parse"),
+    # look-alikes Python folds to ASCII names (NFKC): they evaluated as t, e, sin
+    ("\uff54", "name '\uff54' in '\uff54' is not plain ASCII (Python would read it as 't')"),
+    ("\U0001d461 + 1", "not plain ASCII (Python would read it as 't')"),
+    ("2*\u212f", "not plain ASCII (Python would read it as 'e')"),
+    ("\uff53\uff49\uff4e(t)", "not plain ASCII (Python would read it as 'sin')"),
+    ("\ufb01", "not plain ASCII (Python would read it as 'fi')"),   # was "unknown name 'fi'"
 ])
 def test_refused(source, message):
     with pytest.raises(ScenarioError, match=None) as info:

@@ -108,7 +108,7 @@ def parse(source: object, variables: tuple[str, ...], *, path: str) -> Expressio
     except (ValueError, RecursionError, MemoryError):
         # null bytes; nesting beyond the parser's own limits
         raise ScenarioError(path, f"cannot parse expression {shown}") from None
-    _check_tree(tree, variables, path, shown)
+    _check_tree(tree, variables, path, shown, text.strip())
     return Expression(text, variables, tree)
 
 
@@ -116,8 +116,10 @@ def _shown(text: str) -> str:
     return repr(text) if len(text) <= 80 else repr(text[:77]) + "..."
 
 
-def _check_tree(tree: ast.Expression, variables: tuple[str, ...], path: str, shown: str) -> None:
-    """Walk ``tree`` (iteratively, with depth) and refuse anything off the whitelist."""
+def _check_tree(tree: ast.Expression, variables: tuple[str, ...], path: str, shown: str,
+                text: str) -> None:
+    """Walk ``tree`` (iteratively, with depth) and refuse anything off the whitelist;
+    ``text`` is the source it was parsed from (a name is checked as written there)."""
     allowed_names = ", ".join(list(variables) + sorted(CONSTANTS))
     count = 0
     stack: list[tuple[ast.AST, int, bool]] = [(tree.body, 1, False)]
@@ -149,6 +151,11 @@ def _check_tree(tree: ast.Expression, variables: tuple[str, ...], path: str, sho
             if not finite:
                 raise ScenarioError(path, f"a number in {shown} is too large for a float")
         elif isinstance(node, ast.Name):
+            written = ast.get_source_segment(text, node)
+            if written != node.id:      # Python reads ｔ, 𝑡, ℯ, ｓｉｎ as t, e, sin (NFKC)
+                raise ScenarioError(path, f"name {written!r} in {shown} is not plain ASCII "
+                                    f"(Python would read it as {node.id!r}); names are "
+                                    f"{allowed_names} and the functions, in ASCII letters")
             if is_callee:
                 continue
             if node.id in variables or node.id in CONSTANTS:

@@ -185,7 +185,8 @@ evaluated over numpy arrays by walking a whitelist; Python's `eval`/`exec` is ne
 
 - Allowed: numbers, the variables, the constants {consts}, `+ - * / ** %`, unary `+ -`,
   parentheses, and calls by name of {funcs}, positional arguments only.
-- Refused: any other name, attribute access, subscripts, comparisons, boolean operators,
+- Refused: any other name, a name not in ASCII letters (Python would read the look-alikes
+  `ｔ`, `𝑡`, `ℯ` as `t`, `e`), attribute access, subscripts, comparisons, boolean operators,
   conditionals, lambdas, comprehensions, strings, keyword arguments, a function name used as
   a value, a wrong number of arguments, numbers too large for a float (`1e400`).
 - Size: at most {expr.MAX_LENGTH} characters, {expr.MAX_NODES} syntax-tree nodes, nesting depth
