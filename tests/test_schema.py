@@ -198,6 +198,12 @@ def test_path_problems(tmp_path, capsys):
     ("video.width=1.5", "video.width: expected an integer, got float 1.5"),
     ("physics.integrator=RK4", "physics.integrator: expected one of"),
     ("graph.normalize=1", "graph.normalize: expected true or false, got int 1"),
+    # w t overflowed to inf from t = 1.8 s, sin(inf) NaN: check passed, the run diverged
+    ("attacks[0].frequency=1.0e308", "attacks[0].frequency: the sinusoid is not finite at "
+                                     "t = 5 s (value nan)"),
+    ("attacks[0]={kind: ramp, robots: [4], amplitude: 1.0e308, start: 5.0, stop: 10.0}",
+     "attacks[0].amplitude: the ramp is not finite at t = 6.798 s (value inf)"),
+    ("attacks[0].amplitude=1.0e308", None),       # finite: a divergence the run reports
 ])
 def test_set_and_range_errors(capsys, item, expected):
     rc = cli.main(["check", str(PAPER), "--set", item])

@@ -91,6 +91,7 @@ def cross_check(sc: Scenario) -> None:
     _check_bodies(sc)
     _check_realism(sc)
     _check_signals(sc)  # parses every expression (signals.py) and evaluates it
+    _check_waveforms(sc)
 
 
 def _check_adjacency(sc: Scenario, followers: int) -> None:
@@ -308,6 +309,29 @@ def _check_signals(sc: Scenario) -> None:
             said = f"the generated {key} {said}"
             key = "swarm.rate" if d else _size_key(sc.swarm)[0]
         raise ScenarioError(key, said)
+
+
+def _check_waveforms(sc: Scenario) -> None:
+    """Every sinusoid, bias and ramp attack is finite at every control time of its window
+    (a frequency of 1e308 makes w t overflow to inf, sin(inf) NaN: the run diverged there)."""
+    from fptfc_mj.scenario.waveforms import from_scenario
+
+    t = derived(sc).t
+    for a, attack in enumerate(sc.attacks):
+        if attack.kind not in ("sinusoid", "bias", "ramp"):
+            continue
+        times = t[(t >= attack.start) & (t < attack.stop)]
+        with np.errstate(all="ignore"):
+            wave = from_scenario(attack).waveform(times)
+            angle = attack.frequency * times + attack.phase
+        bad = np.where(~np.isfinite(wave))[0]
+        if bad.size:
+            k = bad[0]
+            key = ("frequency" if attack.kind == "sinusoid" and not np.isfinite(angle[k])
+                   else "amplitude")
+            raise ScenarioError(f"attacks[{a}].{key}", f"the {attack.kind} is not finite at "
+                                f"t = {times[k]:g} s (value {wave[k]}): its numbers overflow a "
+                                "float there; use a smaller value")
 
 
 def _check_starts(sc: Scenario) -> None:

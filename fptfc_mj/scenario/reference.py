@@ -55,7 +55,8 @@ CROSS_CHECKS = f"""## Checks across keys
   `attacks[i].start`.
 - `horizon` is a whole number of physics steps, `physics.control_divisor` divides that
   number, and the run fits the limits below.
-- Every expression parses and is finite at every control time (and for every robot m).
+- Every expression parses and is finite at every control time (and for every robot m), and
+  every sinusoid, bias and ramp attack is finite at every control time of its window.
 """
 
 
