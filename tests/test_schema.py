@@ -163,6 +163,10 @@ def test_path_problems(tmp_path, capsys):
     ("robots.initial_position[20][0]=1", "robots.initial_position[20]: no such list entry"),
     ("graph.adjacency[7]=[0]", "graph.adjacency[7]: no such list entry"),
     ("horizon[0]=1", "horizon[0]: not a list here"),
+    # were "not a list here (got a mapping)": the override had made an empty mapping there
+    ("video.nosuch[0]=1", "video.nosuch[0]: no list to index: the scenario has no "
+                          "video.nosuch (set the whole of it: video.nosuch=[...])"),
+    ("realism.collisions[0]=1", "realism.collisions[0]: no list to index"),
     ("horizon.x=1", "horizon.x: cannot set a key inside float"),
     ("horizon", "--set: expected key.path=value"),
     ("a..b=1", "--set: bad key path"),
@@ -214,6 +218,20 @@ def test_set_and_range_errors(capsys, item, expected):
     assert rc == 2, err
     assert len(err.strip().splitlines()) == 1
     assert f"fptfc-mj: error: {expected}" in err, err
+
+
+def test_an_index_into_a_list_the_scenario_has_not_says_so():
+    """A swarm's generated robots.initial_position was "not a list here (got a mapping)";
+    an empty list's range was "(0..-1)"."""
+    with pytest.raises(ScenarioError) as err:
+        load(paths.SCENARIOS / "swarm_100.yaml", ["robots.initial_position[0]=[1, 1]"])
+    assert (err.value.path, err.value.message) == (
+        "robots.initial_position[0]", "no list to index: the scenario has no "
+        "robots.initial_position (set the whole of it: robots.initial_position=[...])")
+    with pytest.raises(ScenarioError) as err:
+        load(PAPER, ["attacks=[]", "attacks[0].kind=bias"])
+    assert (err.value.path, err.value.message) == (
+        "attacks[0]", "no such list entry to override: the list is empty")
 
 
 def test_spanning_tree_error_names_the_unreachable_followers():

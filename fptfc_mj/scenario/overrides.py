@@ -50,8 +50,9 @@ def set_path(data: Any, key: str, value: Any) -> Any:
                 raise ScenarioError(where, f"not a list here (got {_kind(node)}); cannot "
                                     "index it")
             if tok >= len(node):
-                raise ScenarioError(where, f"no such list entry to override: the list has "
-                                    f"{len(node)} entries (0..{len(node) - 1})")
+                raise ScenarioError(where, "no such list entry to override: the list is "
+                                    "empty" if not node else "no such list entry to override: "
+                                    f"the list has {len(node)} entries (0..{len(node) - 1})")
             if last:
                 node[tok] = value
             else:
@@ -61,6 +62,10 @@ def set_path(data: Any, key: str, value: Any) -> Any:
                 raise ScenarioError(where, f"cannot set a key inside {_kind(node)}")
             if last:
                 node[tok] = value
+            elif tok not in node and isinstance(tokens[i + 1], int):
+                # an empty mapping made here was then "not a list here (got a mapping)"
+                raise ScenarioError(_join(tokens[: i + 2]), f"no list to index: the scenario "
+                                    f"has no {where} (set the whole of it: {where}=[...])")
             else:
                 node = node.setdefault(tok, {})
     return data
