@@ -163,6 +163,10 @@ def test_path_problems(tmp_path, capsys):
     ("robots.initial_position[20][0]=1", "robots.initial_position[20]: no such list entry"),
     ("graph.adjacency[7]=[0]", "graph.adjacency[7]: no such list entry"),
     ("horizon[0]=1", "horizon[0]: not a list here"),
+    # were "not a list here (got a mapping)": the override had made an empty mapping there
+    ("video.nosuch[0]=1", "video.nosuch[0]: no list to index: the scenario has no "
+                          "video.nosuch (set the whole of it: video.nosuch=[...])"),
+    ("realism.collisions[0]=1", "realism.collisions[0]: no list to index"),
     ("horizon.x=1", "horizon.x: cannot set a key inside float"),
     ("horizon", "--set: expected key.path=value"),
     ("a..b=1", "--set: bad key path"),
@@ -198,6 +202,12 @@ def test_path_problems(tmp_path, capsys):
     ("video.width=1.5", "video.width: expected an integer, got float 1.5"),
     ("physics.integrator=RK4", "physics.integrator: expected one of"),
     ("graph.normalize=1", "graph.normalize: expected true or false, got int 1"),
+    # w t overflowed to inf from t = 1.8 s, sin(inf) NaN: check passed, the run diverged
+    ("attacks[0].frequency=1.0e308", "attacks[0].frequency: the sinusoid is not finite at "
+                                     "t = 5 s (value nan)"),
+    ("attacks[0]={kind: ramp, robots: [4], amplitude: 1.0e308, start: 5.0, stop: 10.0}",
+     "attacks[0].amplitude: the ramp is not finite at t = 6.798 s (value inf)"),
+    ("attacks[0].amplitude=1.0e308", None),       # finite: a divergence the run reports
 ])
 def test_set_and_range_errors(capsys, item, expected):
     rc = cli.main(["check", str(PAPER), "--set", item])
@@ -210,6 +220,20 @@ def test_set_and_range_errors(capsys, item, expected):
     assert f"fptfc-mj: error: {expected}" in err, err
 
 
+def test_an_index_into_a_list_the_scenario_has_not_says_so():
+    """A swarm's generated robots.initial_position was "not a list here (got a mapping)";
+    an empty list's range was "(0..-1)"."""
+    with pytest.raises(ScenarioError) as err:
+        load(paths.SCENARIOS / "swarm_100.yaml", ["robots.initial_position[0]=[1, 1]"])
+    assert (err.value.path, err.value.message) == (
+        "robots.initial_position[0]", "no list to index: the scenario has no "
+        "robots.initial_position (set the whole of it: robots.initial_position=[...])")
+    with pytest.raises(ScenarioError) as err:
+        load(PAPER, ["attacks=[]", "attacks[0].kind=bias"])
+    assert (err.value.path, err.value.message) == (
+        "attacks[0]", "no such list entry to override: the list is empty")
+
+
 def test_spanning_tree_error_names_the_unreachable_followers():
     adj = [[0.0] * 7 for _ in range(7)]
     adj[1][2], adj[2][1] = 1.0, 1.0          # followers 2 and 3 hear only each other
@@ -217,6 +241,40 @@ def test_spanning_tree_error_names_the_unreachable_followers():
         adj[m][0] = 1.0
     with pytest.raises(ScenarioError, match=r"followers 2 \(robot 4\), 3 \(robot 5\) are not "):
         load(PAPER, [f"graph.adjacency={adj}"])
+
+
+_CHAIN = "[3, 1, 1.0], [4, 2, 1.0], [5, 3, 1.0], [6, 4, 1.0], [7, 5, 1.0]"
+
+
+@pytest.mark.parametrize("argv, expected", [
+    # a subnormal weight: SuperLU's "Factor is exactly singular" was a traceback (exit 1),
+    # with normalize true too (the sparse rows were scaled by 1/sum = inf)
+    (["graph.edges=[[2, 1, 1.0e-320], " + _CHAIN + "]"], "graph.edges: F = L + C cannot be "
+     "factorised"),
+    (["graph.edges=[[2, 1, 1.0e-320], " + _CHAIN + "]", "graph.normalize=false"],
+     "graph.edges: F = L + C cannot be factorised"),
+    # an eigenvalue of 1e-300: the dense form of the same graph is refused, the sparse one ran
+    (["graph.edges=[[2, 1, 1.0e-300], " + _CHAIN + "]", "graph.normalize=false"],
+     "graph.edges: F = L + C is numerically singular (condition number 2e+300"),
+    (["graph.edges=[[2, 1, 1.0e-11], " + _CHAIN + "]", "graph.normalize=false"], None),
+    # rows summing to inf were normalised to zeros: follower 2 heard no one, unpinned, and
+    # check said "[ok] spanning tree"
+    (["graph.edges=[[2, 1, 1.0e308], [2, 3, 1.0e308], " + _CHAIN + "]"],
+     "graph.edges: follower 2's weights sum to inf"),
+    (["graph.adjacency[1]=[1.0e308, 0, 1.0e308, 0, 0, 0, 0]"],
+     "graph.adjacency[1]: follower 2's weights sum to inf"),
+])
+@pytest.mark.filterwarnings("error")      # a numpy warning is a second stderr line
+def test_graph_weights_that_floating_point_cannot_take_are_refused(capsys, argv, expected):
+    sparse = ["graph.adjacency=[]"] if argv[0].startswith("graph.edges") else []
+    rc = cli.main(["check", str(PAPER), *[a for item in sparse + argv for a in ("--set", item)]])
+    err = capsys.readouterr().err
+    if expected is None:
+        assert rc == 0, err
+        return
+    assert rc == 2, err
+    assert len(err.strip().splitlines()) == 1, err
+    assert f"fptfc-mj: error: {expected}" in err, err
 
 
 def test_log_memory_per_robot_sample_is_what_the_limit_assumes():

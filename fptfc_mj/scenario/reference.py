@@ -15,6 +15,7 @@ from typing import Any, Literal
 from fptfc_mj.scenario import expr, schema
 from fptfc_mj.scenario.load import (
     BYTES_PER_ROBOT_SAMPLE,
+    MAX_CONDITION,
     MAX_DEPTH,
     MAX_FILE_BYTES,
     MAX_NODES,
@@ -40,18 +41,22 @@ them without simulating and reports the theory's preconditions.
 language server complete and check the keys.
 """
 
-CROSS_CHECKS = """## Checks across keys
+CROSS_CHECKS = f"""## Checks across keys
 
 - `robots.leaders`: numbers of existing robots, each once, and at least one follower is left.
 - `graph.adjacency`: one row and one column per follower (followers in robot-number order),
   weights >= 0, zero diagonal, and every follower reachable from the leader (a spanning tree
   rooted at the leader, Sec. 2.1; otherwise F = L + C is singular).
+- `graph.adjacency`, `graph.edges`: each follower's weights sum to a finite number, and
+  F = L + C factorises in floating point with a condition number below {MAX_CONDITION:.0e}
+  (2-norm for an adjacency, infinity norm for edges).
 - `formation.zero_offset`, `attacks[i].robots`: existing robots; attacked robots are
   followers, each listed once (and each of `attacks[i].axes` once); `attacks[i].stop` >
   `attacks[i].start`.
 - `horizon` is a whole number of physics steps, `physics.control_divisor` divides that
   number, and the run fits the limits below.
-- Every expression parses and is finite at every control time (and for every robot m).
+- Every expression parses and is finite at every control time (and for every robot m), and
+  every sinusoid, bias and ramp attack is finite at every control time of its window.
 """
 
 
@@ -181,7 +186,8 @@ evaluated over numpy arrays by walking a whitelist; Python's `eval`/`exec` is ne
 
 - Allowed: numbers, the variables, the constants {consts}, `+ - * / ** %`, unary `+ -`,
   parentheses, and calls by name of {funcs}, positional arguments only.
-- Refused: any other name, attribute access, subscripts, comparisons, boolean operators,
+- Refused: any other name, a name not in ASCII letters (Python would read the look-alikes
+  `ｔ`, `𝑡`, `ℯ` as `t`, `e`), attribute access, subscripts, comparisons, boolean operators,
   conditionals, lambdas, comprehensions, strings, keyword arguments, a function name used as
   a value, a wrong number of arguments, numbers too large for a float (`1e400`).
 - Size: at most {expr.MAX_LENGTH} characters, {expr.MAX_NODES} syntax-tree nodes, nesting depth
