@@ -105,3 +105,22 @@ def test_compiled_lu_solve_of_a_swarm_graph():
     got = g.F_inv.solve(x)
     np.testing.assert_allclose(got, g.F_inv @ x, rtol=0, atol=1e-12 * np.abs(got).max())
     np.testing.assert_allclose(g.F @ got, x, rtol=0, atol=1e-10)
+
+
+def test_sparse_matrices_are_canonical_and_no_read_changes_them():
+    """graph_matrices is cached, so one object serves check and run: scipy's abs() and
+    sum_duplicates() sort a CSR's indices in place, which reordered the compiled row sums of
+    every later run of the process (swarm_100 moved by 1e-13 once check read |F|)."""
+    rng = np.random.default_rng(3)
+    pairs = [(m, n) for m in range(1, 40) for n in rng.choice(m, size=min(m, 3), replace=False)]
+    e = np.array([(m, n, 1.0) for m, n in pairs])[rng.permutation(len(pairs))]
+    g = graph.sparse_matrices(40, e)
+    for m in (g.weights, g.laplacian, g.pinning, g.F.matrix):
+        before = [m.indptr.copy(), m.indices.copy(), m.data.copy()]
+        for i in range(m.shape[0]):
+            row = m.indices[m.indptr[i]:m.indptr[i + 1]]
+            assert (np.diff(row) > 0).all()                 # sorted, no duplicates
+        abs(m).sum(axis=1)
+        m.sum_duplicates()
+        assert all((a == b).all() for a, b in zip(before, (m.indptr, m.indices, m.data)))
+        assert not any(a.flags.writeable for a in (m.indptr, m.indices, m.data))

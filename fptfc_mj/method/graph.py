@@ -241,7 +241,19 @@ def sparse_matrices(count: int, edges: np.ndarray, *, normalize: bool = True) ->
     laplacian = scipy.sparse.csr_array(scipy.sparse.diags_array(d) - weights)
     pinning = scipy.sparse.csr_array(scipy.sparse.diags_array((~has_in).astype(float)))
     F = scipy.sparse.csr_array(laplacian + pinning)
+    weights, laplacian, pinning, F = (_frozen(m) for m in (weights, laplacian, pinning, F))
     return GraphMatrices(weights, laplacian, pinning, SparseOperator(F), SparseInverse(F), degree)
+
+
+def _frozen(m):
+    """``m`` in canonical form (each row's columns sorted, no duplicates) with read-only
+    buffers: the scenario's matrices are cached and shared, and scipy canonicalises a CSR in
+    place on a read such as ``abs(m)``, which would reorder the terms of every later row sum
+    (the compiled products add a row in stored order)."""
+    m.sum_duplicates()
+    for a in (m.indptr, m.indices, m.data):
+        a.flags.writeable = False
+    return m
 
 
 def reached_from_pinned(count: int, edges: np.ndarray) -> np.ndarray:
