@@ -124,3 +124,15 @@ def test_sparse_matrices_are_canonical_and_no_read_changes_them():
         m.sum_duplicates()
         assert all((a == b).all() for a, b in zip(before, (m.indptr, m.indices, m.data)))
         assert not any(a.flags.writeable for a in (m.indptr, m.indices, m.data))
+
+
+def test_the_cached_dense_matrices_are_read_only():
+    """derived.graph_matrices is cached and shared by check, the core and the figures, so
+    an in-place write would change every later run of the process: it raises instead."""
+    from fptfc_mj.scenario import load
+    from fptfc_mj.scenario.derived import graph_matrices
+
+    g = graph_matrices(load("paper"))
+    for name in ("weights", "laplacian", "pinning", "F", "F_inv", "degree"):
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(g, name)[0, ...] = 0.0

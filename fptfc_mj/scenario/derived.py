@@ -81,7 +81,10 @@ def graph_matrices(sc: Scenario):
     if g.edges:
         e = np.array(g.edges, float).reshape(-1, 3) - np.array([1.0, 1.0, 0.0])
         return graph.sparse_matrices(count, e, normalize=g.normalize)
-    return graph.matrices(np.array(g.adjacency, float), normalize=g.normalize)
+    dense = graph.matrices(np.array(g.adjacency, float), normalize=g.normalize)
+    for a in vars(dense).values():      # cached and shared, as derived's arrays are
+        a.setflags(write=False)
+    return dense
 
 
 # ------------------------------------------------- the plant's physical facts (realism)
