@@ -35,7 +35,7 @@ def main(args) -> int:
     formats, dpi = common.figure_options(args)
     kinds = list(KINDS) if args.controllers is None else [
         k.strip() for k in args.controllers.split(",")]
-    if kinds == [""]:
+    if not any(kinds):  # "" or " , ": no name at all
         kinds = []
     elif "" in kinds:   # a name left out between commas (as --figure-format refuses it)
         raise ScenarioError("--controllers", f"{args.controllers!r} has an empty entry; "
