@@ -222,6 +222,36 @@ def test_a_trajectory_that_is_not_the_one_its_run_wrote_is_refused(good, tmp_pat
     assert not (tmp_path / "figs").exists()
 
 
+def test_unknown_arrays_are_bounded_together_not_only_each(good, tmp_path):
+    """Arrays the reader does not know may hold EXTRA_BYTES_PER_ROBOT_SAMPLE per robot and
+    sample all together: many entries each within that limit, deflated from zeros, made a
+    small file allocate any amount (2000 of them: a 0.9 MB file, 230 MB read)."""
+    a = log.load(good / "trajectory.npz")
+    K, R = a["pos"].shape[:2]
+    each = np.zeros((K, rundir.EXTRA_BYTES_PER_ROBOT_SAMPLE * R // 8))   # at the limit
+    folder = tmp_path / "run"
+    shutil.copytree(good, folder)
+    _write_npz(folder / "trajectory.npz", {**a, "extra_a": each})
+    _rehash(folder)
+    assert rundir.read(folder).arrays["extra_a"].shape == each.shape   # one: read
+    _write_npz(folder / "trajectory.npz", {**a, **{f"extra_{i}": each for i in range(3)}})
+    _rehash(folder)
+    with pytest.raises(ScenarioError) as info:
+        rundir.read(folder)
+    assert "trajectory.npz: extra_1" in str(info.value), info.value
+    assert "does not know" in str(info.value) and "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("scenario", ["paper_omni3", "paper_diffdrive"])
+def test_a_wheeled_run_folder_reads_back_with_its_joint_positions(tmp_path, scenario):
+    """joint_pos (K, nq) float32, an array the reader does not know, is within the bound."""
+    out = tmp_path / "run"
+    assert cli.main(["run", scenario, "--horizon", "0.02", "--no-video", "--no-figures",
+                     "--no-report", "--quiet", "--out", str(out)]) == 0
+    run = rundir.read(out)
+    assert run.arrays["joint_pos"].shape[0] == run.arrays["t"].size
+
+
 KEYS = st.sampled_from(sorted(rundir.ARRAYS))
 DTYPES = st.sampled_from(["<f8", "<f4", "|b1", "<i8", "|u1", "<U8", "<c16", "|O", "|V8"])
 SHAPES = st.lists(st.integers(0, 2**40), min_size=0, max_size=4).map(tuple)

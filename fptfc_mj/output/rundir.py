@@ -11,8 +11,9 @@ anything big:
 - ``trajectory.npz``: a zip of ``.npy`` entries; every array's dtype and shape are read from
   its ``.npy`` header first and must match the scenario (K samples of R robots, K at most the
   horizon's; the dtypes of fptfc_mj/trajectory.py; no object arrays: nothing is unpickled),
-  and each entry's declared size must be exactly its header's, so neither a header that
-  claims 10 GB nor a zip bomb allocates anything.
+  and each entry's declared size must be exactly its header's, and the arrays it does not
+  know hold :data:`EXTRA_BYTES_PER_ROBOT_SAMPLE` per robot and sample all together, so
+  neither a header that claims 10 GB nor a zip bomb (one entry or many) allocates anything.
 
 Every failure is a ScenarioError naming the file and the array or key: one line, exit 2.
 """
@@ -53,8 +54,9 @@ ARRAYS: dict[str, tuple[tuple, str]] = {
 }
 OPTIONAL = frozenset({"s1", "disturbance_hat", "sensor_attack", "broadcast_error", "attack_active"})
 EXTRA_BYTES_PER_ROBOT_SAMPLE = 64
-"""An array this reader does not know (a newer log's) may hold at most this much per robot
-and sample; it must be numeric with K rows."""
+"""The arrays this reader does not know (a newer log's; a wheeled plant's ``joint_pos``) may
+hold at most this much per robot and sample, all of them together; each must be numeric
+with K rows."""
 
 
 @dataclass
@@ -221,6 +223,8 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
         K = t_shape[0]
         if K > K_max:
             _fail(f"{shown}: t", f"{K} samples; the scenario's horizon has {K_max}")
+        extra_budget = EXTRA_BYTES_PER_ROBOT_SAMPLE * max(K, 1) * R
+        extra_total = 0
         for key, (shape, dtype, header_len) in headers.items():
             where = f"{shown}: {key}"
             if key in ARRAYS:
@@ -236,8 +240,15 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
             else:
                 if dtype.kind not in "biuf" or not shape or shape[0] != K:
                     _fail(where, f"unknown array of dtype {dtype} and shape {shape}")
-                if _nbytes(shape, dtype) > EXTRA_BYTES_PER_ROBOT_SAMPLE * max(K, 1) * R:
+                if _nbytes(shape, dtype) > extra_budget:
                     _fail(where, f"unknown array of {_nbytes(shape, dtype)} bytes")
+                # a total, not only each: many small entries deflated from zeros would
+                # otherwise allocate any amount from a small file
+                extra_total += _nbytes(shape, dtype)
+                if extra_total > extra_budget:
+                    _fail(where, f"the arrays this reader does not know hold "
+                          f"{extra_total} bytes with this one; the limit is {extra_budget} "
+                          f"({EXTRA_BYTES_PER_ROBOT_SAMPLE} per robot and sample)")
             if dtype.itemsize > 16 and dtype.kind != "U":
                 _fail(where, f"dtype {dtype} is not a trajectory dtype")
             if infos[key].file_size != header_len + _nbytes(shape, dtype):
