@@ -322,6 +322,43 @@ def test_a_record_with_another_variants_params_is_not_trusted(tmp_path, capsys, 
     assert why is None and got["params"] == first.params and _stable_record(got) == before
 
 
+@pytest.mark.parametrize("edit,why", [
+    ({"metrics": {"overall.peak_control": 10**400}}, "beyond a float's range"),
+    ({"metrics": {"overall.peak_control": [1, 2]}}, "not a number, text or null"),
+    ({"metrics": {"overall.peak_control": {"a": 1}}}, "not a number, text or null"),
+    ({"metrics": {"overall.peak_control": "abc"}}, "is text, not a number"),
+    ({"metrics": {"followers.3.peak_control": "abc"}}, "is text, not a number"),
+    ({"steps": "many"}, "steps are not a count"),
+    ({"error": 5}, "error is not text"),
+])
+def test_a_record_with_values_no_run_writes_is_not_trusted(tmp_path, capsys, edit, why):
+    """The digest is unkeyed: a record edited with a value no run writes and its digest
+    recomputed was skipped, and the rerun's plots (float(10**400)) or an --expect on it
+    ('<' between a list and a number) ended in a traceback, exit 1. Such a record is
+    damaged now: its variant runs again, and the sweep finishes."""
+    path = _write(tmp_path, TINY)
+    s = spec.load(path)
+    out = tmp_path / "out"
+    engine.run(s, out, workers=1, progress=False)
+    first = s.variants[0]
+    rec_path = records.record_path(out, first.id)
+    rec = json.loads(rec_path.read_text())
+    before = _stable_record(rec)
+    for key, value in edit.items():
+        rec[key] = {**rec[key], **value} if key == "metrics" else value
+    rec["digest"] = records.digest(rec)
+    rec_path.write_text(json.dumps(rec))
+    got, problem = records.read_record(out, first.id, first.params)
+    assert got is None and why in problem, problem
+    capsys.readouterr()
+    assert cli.main(["sweep", str(path), "--out", str(out), "--quiet",
+                     "--expect", "overall.peak_control < 1e9"]) == 0
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and f"variants/{first.id}.json (its " in err, err
+    got, problem = records.read_record(out, first.id, first.params)
+    assert problem is None and _stable_record(got) == before
+
+
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_an_interrupted_sweep_keeps_its_records_says_so_and_a_rerun_resumes(
         tmp_path, capsys, monkeypatch, restore_signals, signum):

@@ -4,13 +4,13 @@ A record holds the variant's ``id``, ``params``, ``status`` (ok / diverged / fai
 ``error``, ``metrics`` (flat metrics.json columns) and ``steps``, and a ``digest``: the
 SHA-256 of the rest in canonical JSON. A rerun trusts a record only when it reads back
 whole: a file that is not JSON, has another shape, another id, or content that no longer
-matches its digest (a cut write, a flipped byte, an edit), or whose ``params`` are not those
-of the variant its id names (the digest is unkeyed: an edit can recompute it), is
-*damaged*, and its variant runs again (the variant's numbers are a function of its
-scenario, so rerunning restores exactly what was lost; the record is the project's own
-file). A record that is a symbolic link is
-refused (:func:`fptfc_mj.studies.sweep.folder.refuse_links`): the project never reads or
-writes through a link it did not make.
+matches its digest (a cut write, a flipped byte, an edit), whose ``params`` are not those
+of the variant its id names (the digest is unkeyed: an edit can recompute it), or whose
+values are not of the kinds a run writes (:func:`_values_problem`), is *damaged*, and its
+variant runs again (the variant's numbers are a function of its scenario, so rerunning
+restores exactly what was lost; the record is the project's own file). A record that is a
+symbolic link is refused (:func:`fptfc_mj.studies.sweep.folder.refuse_links`): the project
+never reads or writes through a link it did not make.
 """
 
 from __future__ import annotations
@@ -70,6 +70,9 @@ def read_record(out: Path, vid: str, params: dict | None = None
         return None, "not a variant record of this sweep"
     if "digest" not in rec:
         return None, "no digest: written by an earlier fptfc-mj"
+    problem = _values_problem(rec)
+    if problem is not None:
+        return None, problem
     try:
         whole = rec["digest"] == digest(rec)
     except (TypeError, ValueError):
@@ -79,6 +82,36 @@ def read_record(out: Path, vid: str, params: dict | None = None
     if params is not None and _canonical(rec["params"]) != _canonical(_clean(params)):
         return None, "its params are not those of its variant"
     return rec, None
+
+
+JUDGED = ("overall.", "followers.")
+"""Metric columns that --expect, expect: and the plots compare as numbers."""
+
+
+def _values_problem(rec: dict) -> str | None:
+    """Why ``rec``'s values are not those of a record the project writes (None: they are):
+    ``steps`` a count, ``error`` null or text, every metric a JSON scalar, a number within
+    a float's range, and the judged columns (:data:`JUDGED`) numbers, true/false or null.
+    The digest is unkeyed, so an edit that recomputes it passes it: a metric 10**400 or a
+    list ended the rerun's plots or expectations in a traceback."""
+    steps = rec.get("steps", 0)
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
+        return "its steps are not a count"
+    if rec.get("error") is not None and not isinstance(rec["error"], str):
+        return "its error is not text"
+    for key, value in rec["metrics"].items():
+        if isinstance(value, str):
+            if key.startswith(JUDGED):
+                return f"its metric {key[:80]!r} is text, not a number"
+            continue
+        if value is not None and not isinstance(value, (bool, int, float)):
+            return f"its metric {key[:80]!r} is not a number, text or null"
+        if isinstance(value, int):   # (a float beyond the range is read as inf: the
+            try:                      # digest's canonical JSON refuses it)
+                float(value)
+            except OverflowError:
+                return f"its metric {key[:80]!r} is beyond a float's range"
+    return None
 
 
 def _canonical(x) -> str:
