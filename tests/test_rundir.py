@@ -252,6 +252,38 @@ def test_a_wheeled_run_folder_reads_back_with_its_joint_positions(tmp_path, scen
     assert run.arrays["joint_pos"].shape[0] == run.arrays["t"].size
 
 
+@pytest.mark.parametrize("edit,where", [
+    ({"complete": "no"}, "manifest.json: complete: expected true or false"),
+    ({"complete": 1}, "manifest.json: complete: expected true or false"),
+    ({"files_sha256": [1]}, "manifest.json: files_sha256: expected a mapping"),
+    ({"files_sha256": {"trajectory.npz": 5}},
+     "manifest.json: files_sha256.trajectory.npz: expected a SHA-256 digest"),
+    ({"files_sha256": {"model.xml": "beef"}},
+     "manifest.json: files_sha256.model.xml: expected a SHA-256 digest"),
+])
+def test_the_manifests_keys_the_readers_act_on_are_checked(good, tmp_path, capsys, edit,
+                                                           where):
+    """complete and files_sha256 of another kind: `view` replayed a run whose complete is
+    "no" as complete (figures refused it), and a files_sha256 that is not a mapping of
+    digests turned the digest checks off without a word (both read it, exit 0). One line,
+    exit 2, from both now."""
+    from fptfc_mj.viewer import app
+
+    folder = tmp_path / "run"
+    shutil.copytree(good, folder)
+    m = json.loads((folder / "manifest.json").read_text())
+    m.update(edit)
+    (folder / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(ScenarioError) as info:
+        app.ReplaySource(folder)
+    assert where in str(info.value), info.value
+    rc = cli.main(["figures", str(folder), "--no-variants", "--only", "1", "--out",
+                   str(tmp_path / "figs")])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and where in err, err
+    assert not (tmp_path / "figs").exists()
+
+
 KEYS = st.sampled_from(sorted(rundir.ARRAYS))
 DTYPES = st.sampled_from(["<f8", "<f4", "|b1", "<i8", "|u1", "<U8", "<c16", "|O", "|V8"])
 SHAPES = st.lists(st.integers(0, 2**40), min_size=0, max_size=4).map(tuple)

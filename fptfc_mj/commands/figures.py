@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import sys
 from pathlib import Path
@@ -58,10 +57,8 @@ def main(args) -> int:
                             f"figures need at least {MIN_SAMPLES}")
     from fptfc_mj.scenario.derived import derived
 
-    recorded = run.manifest.get("complete", True)   # (an older manifest's: its samples say)
-    if not isinstance(recorded, bool):
-        raise ScenarioError(f"{folder}/manifest.json: complete", f"expected true or false, got "
-                            f"{json.dumps(recorded)[:60]}")
+    # true or false (rundir.check_keys); an older manifest's has none: its samples say
+    recorded = run.manifest.get("complete", True)
     complete = recorded and int(arrays["steps"]) * derived(sc).dt >= sc.horizon - 1e-9
     skip = args.no_variants or not complete or (only is not None and 8 not in only)
     with common.signals_raise() as stop:

@@ -7,7 +7,8 @@ anything big:
 - ``manifest.json`` (and ``metrics.json`` when asked for): a regular file of at most
   :data:`MAX_JSON_BYTES`, UTF-8, strict JSON (no NaN), nested at most :data:`MAX_JSON_DEPTH`
   deep; the manifest's ``scenario`` is validated like a scenario file (a swarm's generated
-  keys are read as written);
+  keys are read as written), its ``complete`` and ``files_sha256`` are of the kinds a run
+  writes (:func:`check_keys`);
 - ``trajectory.npz``: a zip of ``.npy`` entries; every array's dtype and shape are read from
   its ``.npy`` header first and must match the scenario (K samples of R robots, K at most the
   horizon's; the dtypes of fptfc_mj/trajectory.py; no object arrays: nothing is unpickled),
@@ -21,6 +22,7 @@ Every failure is a ScenarioError naming the file and the array or key: one line,
 from __future__ import annotations
 
 import json
+import re
 import stat
 import zipfile
 from dataclasses import dataclass
@@ -153,9 +155,33 @@ def read(folder: Path | str) -> RunFolder:
                   "wrote")
     manifest = read_json(folder / "manifest.json", f"{folder}/manifest.json")
     sc = scenario_of(manifest, f"{folder}/manifest.json")
+    check_keys(manifest, f"{folder}/manifest.json")
     check_hash(folder, "trajectory.npz", manifest)
     arrays = read_npz(folder / "trajectory.npz", sc, f"{folder}/trajectory.npz")
     return RunFolder(folder, arrays, sc, manifest)
+
+
+SHA256_HEX = re.compile(r"[0-9a-f]{64}")
+
+
+def check_keys(manifest: dict, where: str) -> None:
+    """The manifest's keys that the readers act on, of the kinds a run writes: ``complete``
+    true or false (absent in an older run's), ``files_sha256`` a mapping of file names to
+    SHA-256 digests (absent in an older run's). ``view`` took ``complete: "no"`` for a
+    complete run where ``figures`` refused it, and a ``files_sha256`` of another kind
+    turned the digest checks off without a word."""
+    complete = manifest.get("complete", True)
+    if not isinstance(complete, bool):
+        _fail(f"{where}: complete", f"expected true or false, got "
+              f"{json.dumps(complete)[:60]}")
+    recorded = manifest.get("files_sha256", {})
+    if not isinstance(recorded, dict):
+        _fail(f"{where}: files_sha256", f"expected a mapping of file names to SHA-256 "
+              f"digests, got {json.dumps(recorded)[:60]}")
+    for name, digest in recorded.items():
+        if not isinstance(digest, str) or not SHA256_HEX.fullmatch(digest):
+            _fail(f"{where}: files_sha256.{name[:60]}", f"expected a SHA-256 digest (64 hex "
+                  f"digits), got {json.dumps(digest)[:60]}")
 
 
 def check_hash(folder: Path, name: str, manifest: dict) -> None:
