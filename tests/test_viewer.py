@@ -3,6 +3,7 @@ colours), keys and time cursor, the live source against the core's own run, no d
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -183,6 +184,35 @@ def test_view_of_a_run_whose_model_was_edited(replay_folder, tmp_path):
     (bad / "model.xml").write_text(xml.replace(chassis, 'size="0.5 0.04"'))
     refused(view(None, bad), f"{bad}/model.xml: is not the file its run wrote: its SHA-256 "
             "differs from the one manifest.json records (changed after the run)")
+
+
+@pytest.mark.parametrize("edit,named", [
+    (lambda xml, other: xml.replace("<worldbody>", f'<include file="{other}"/><worldbody>', 1),
+     "<include file={other!r}>"),
+    (lambda xml, other: xml.replace("<worldbody>", f'<compiler meshdir="{other.parent}"/>'
+                                    "<worldbody>", 1), "<compiler meshdir={dir!r}>"),
+])
+def test_view_of_a_run_whose_model_names_a_file_is_refused_before_mujoco_reads_it(
+        replay_folder, tmp_path, edit, named):
+    """The models a run writes name no file; MuJoCo reads whatever an <include file> or a
+    meshdir names, anywhere (a FIFO's: view waited for ever), and with the manifest's
+    digest made that of the edited file the replay went on. Refused now before MuJoCo
+    parses it: one line naming the element, exit 2."""
+    import hashlib
+
+    bad = tmp_path / "run"
+    shutil.copytree(replay_folder, bad)
+    other = tmp_path / "elsewhere.xml"
+    other.write_text("<mujoco><option timestep='0.001'/></mujoco>")
+    model = bad / "model.xml"
+    model.write_text(edit(model.read_text(), other))
+    manifest = json.loads((bad / "manifest.json").read_text())
+    manifest["files_sha256"]["model.xml"] = hashlib.sha256(model.read_bytes()).hexdigest()
+    (bad / "manifest.json").write_text(json.dumps(manifest))
+    refused(view(None, bad), f"{model}: " + named.format(other=str(other),
+                                                         dir=str(other.parent))
+            + ": a run's model.xml is self-contained and names no file (not the model its "
+            "run wrote)")
 
 
 def test_screenshot_never_overwrites(replay_folder, tmp_path):

@@ -286,10 +286,15 @@ def _model_xml(path: Path, names) -> str:
         raise ScenarioError(str(path), f"larger than {MAX_MODEL_BYTES // 2**20} MB")
     try:
         xml = path.read_text(encoding="utf-8")
-        model = mujoco.MjModel.from_xml_string(xml)
+        referenced = _file_reference(xml)
+        if referenced is None:
+            model = mujoco.MjModel.from_xml_string(xml)
     except (UnicodeDecodeError, ValueError) as exc:
         said = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
         raise ScenarioError(str(path), f"not a model MuJoCo can load: {said}") from None
+    if referenced is not None:
+        raise ScenarioError(str(path), f"{referenced}: a run's model.xml is self-contained "
+                            "and names no file (not the model its run wrote)")
     for n in map(str, names):
         for element, name in (("joint", f"{n}/x"), ("joint", f"{n}/y"), ("geom", f"{n}/chassis")):
             kind = mujoco.mjtObj.mjOBJ_JOINT if element == "joint" else mujoco.mjtObj.mjOBJ_GEOM
@@ -303,6 +308,29 @@ def _model_xml(path: Path, names) -> str:
     except ValueError as exc:
         raise ScenarioError(str(path), str(exc)) from None
     return xml
+
+
+FILE_ATTRIBUTES = frozenset({"meshdir", "texturedir", "assetdir"})
+"""MJCF attributes naming a folder of files; those naming a file begin with ``file``
+(``<include file>``, ``<mesh file>``, ``<texture fileup>``, ...)."""
+
+
+def _file_reference(xml: str) -> str | None:
+    """The first element of the MJCF text ``xml`` that names a file or a folder of files
+    (``<include file="...">``), as ``<tag attribute="value">``; None when none does. The
+    models the project writes name none: MuJoCo would read whatever such a name points to
+    (a FIFO's: it waited for ever). ValueError when ``xml`` is not well-formed XML."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.fromstring(xml)
+    except ET.ParseError as exc:
+        raise ValueError(f"not well-formed XML: {exc}") from None
+    for element in root.iter():
+        for name, value in element.attrib.items():
+            if name.startswith("file") or name in FILE_ATTRIBUTES:
+                return f"<{element.tag} {name}={value[:80]!r}>"
+    return None
 
 
 def run(player: Player, *, frames: int | None = None, screenshot: Path | None = None) -> int:
