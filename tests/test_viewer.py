@@ -215,6 +215,18 @@ def test_view_of_a_run_whose_model_names_a_file_is_refused_before_mujoco_reads_i
             "run wrote)")
 
 
+def test_view_of_a_run_whose_model_is_a_fifo_says_so(replay_folder, tmp_path):
+    """A FIFO in model.xml's place was called "missing"."""
+    bad = tmp_path / "run"
+    shutil.copytree(replay_folder, bad)
+    (bad / "model.xml").unlink()
+    os.mkfifo(bad / "model.xml")
+    refused(view(None, bad), f"{bad}/model.xml: not a regular file (a run folder holds the "
+            "files its run wrote)")
+    (bad / "model.xml").unlink()
+    refused(view(None, bad), f"{bad}/model.xml: missing (a run folder has the model it ran)")
+
+
 def test_screenshot_never_overwrites(replay_folder, tmp_path):
     shot = tmp_path / "mine.png"
     shot.write_bytes(b"not ours")
