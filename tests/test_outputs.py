@@ -324,6 +324,23 @@ def test_a_folder_of_another_kind_made_since_the_check_is_not_replaced(tmp_path)
     assert files.read_marker(dest)["kind"] == "sweep"
 
 
+@pytest.mark.parametrize("entry", [["x"], {"a": 1}, 5, None])
+def test_a_marker_whose_entries_are_not_paths_is_not_the_projects(tmp_path, entry):
+    """A marker listing a list or a mapping (never written by the project) was taken as
+    the project's: a sweep into the folder ended in a TypeError traceback (unhashable
+    type), exit 1. The folder is another's now: refused, one line, nothing touched."""
+    dest = tmp_path / "out"
+    dest.mkdir()
+    (dest / "results.csv").write_text("mine\n")
+    (dest / files.MARKER).write_text(json.dumps(
+        {"written_by": "fptfc-mj", "kind": "sweep", "files": ["results.csv", entry]}))
+    assert files.read_marker(dest) == {}
+    with pytest.raises(OutputError, match="holds 'results.csv', which fptfc-mj did not "
+                       "write"):
+        files.OwnedFolder(dest, "sweep")
+    assert (dest / "results.csv").read_text() == "mine\n"
+
+
 def test_leftovers_of_a_killed_run_are_removed_by_the_next(tmp_path):
     dest = tmp_path / "out"
     staging = files.staging_dir(dest)

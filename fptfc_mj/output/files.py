@@ -187,7 +187,10 @@ def read_marker(folder: Path) -> dict:
         return {}
     if not isinstance(data, dict) or data.get("written_by") != "fptfc-mj":
         return {}
-    if not isinstance(data.get("files"), list):
+    # entries are paths (text): a list or mapping among them, a marker the project never
+    # wrote, ended a sweep into the folder in a TypeError (set() of the entries)
+    if not isinstance(data.get("files"), list) or \
+            not all(isinstance(x, str) for x in data["files"]):
         return {}
     return data
 
