@@ -119,6 +119,13 @@ def _mutations(a: dict) -> dict:
         "structured dtype": npz(rho=np.zeros(K, dtype=[("a", "f8")])),
         "steps lie": npz(steps=np.array(K + 5)),
         "roles lie": npz(roles=np.ones(R, dtype=np.int8)),
+        # names are the scene's (leader_m, follower_m): a duplicate lost a figure's CSV
+        # column, a newline split INDEX.md's lines
+        "names duplicated": npz(names=np.array(["follower_3" if i == 4 else n
+                                                for i, n in enumerate(a["names"])])),
+        "names with a newline": npz(names=np.array([n + ("\nx" if i == 4 else "")
+                                                    for i, n in enumerate(a["names"])])),
+        "names swapped": npz(names=a["names"][::-1].copy()),
         # the figures' axes and the viewer's clock come from these (tracebacks before)
         "t reversed": npz(t=a["t"][::-1].copy()),
         "t not a number": npz(t=np.full(K, np.nan)),

@@ -297,6 +297,15 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
     want_roles[np.array(sc.robots.leaders, int) - 1] = 0
     if not np.array_equal(arrays["roles"].astype(int), want_roles):
         _fail(f"{shown}: roles", "do not match the manifest's robots.leaders")
+    from fptfc_mj.sim.model import robot_name
+
+    # the scene names robot m leader_m or follower_m; the figures' columns and legends and
+    # the viewer's lookups are by name (two robots of one name: a CSV column lost)
+    for i, (got, role) in enumerate(zip(arrays["names"].tolist(), want_roles)):
+        want = robot_name(i + 1, role == 0)
+        if got != want:
+            _fail(f"{shown}: names", f"robot {i + 1} is named {got[:60]!r}; the manifest's "
+                  f"robots name it {want!r}")
     grid = time_grid(sc)[:K]
     if not np.allclose(arrays["t"], grid, rtol=1e-12, atol=1e-12 * (sc.horizon + 1.0)):
         _fail(f"{shown}: t", "not the scenario's control times t_k = k dt")
