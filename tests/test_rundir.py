@@ -152,8 +152,19 @@ def _mutations(a: dict) -> dict:
         "manifest bad scenario": manifest_edit(lambda m: m["scenario"].update(horizon=-1)),
         "manifest no scenario": manifest_edit(lambda m: m.pop("scenario")),
         "zip bomb": npz(pos=None, _raw={"pos": _bomb_entry(K, R)}),
+        "encrypted entry": _encrypted,
         "path in zip": npz(_raw={"../../evil": b"x"}),
     }
+
+
+def _encrypted(folder: Path) -> None:
+    """The first entry of trajectory.npz flagged encrypted in the central directory (its
+    bytes unchanged): zipfile's open raised RuntimeError, a traceback."""
+    path = folder / "trajectory.npz"
+    data = bytearray(path.read_bytes())
+    at = data.find(b"PK\x01\x02")
+    data[at + 8] |= 0x1                    # general purpose flag bit 0: encrypted
+    path.write_bytes(bytes(data))
 
 
 def _bomb_entry(K: int, R: int) -> bytes:

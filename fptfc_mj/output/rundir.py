@@ -235,6 +235,8 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
                 _fail(shown, f"entry {name[:60]!r} is not an array (.npy) of a trajectory")
             if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
                 _fail(f"{shown}: {name[:-4]}", "unsupported compression")
+            if info.flag_bits & 0x1:   # zipfile's open raised RuntimeError (a traceback)
+                _fail(f"{shown}: {name[:-4]}", "an encrypted entry (a trajectory has none)")
             if name[:-4] in infos:
                 _fail(f"{shown}: {name[:-4]}", "the array is stored twice")
             infos[name[:-4]] = info
