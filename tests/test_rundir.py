@@ -154,6 +154,8 @@ def _mutations(a: dict) -> dict:
         "zip bomb": npz(pos=None, _raw={"pos": _bomb_entry(K, R)}),
         "encrypted entry": _encrypted,
         "path in zip": npz(_raw={"../../evil": b"x"}),
+        "deflate stream broken at its start": lambda folder: _broken_deflate(folder, a, 0),
+        "deflate stream broken in the data": lambda folder: _broken_deflate(folder, a, None),
     }
 
 
@@ -165,6 +167,42 @@ def _encrypted(folder: Path) -> None:
     at = data.find(b"PK\x01\x02")
     data[at + 8] |= 0x1                    # general purpose flag bit 0: encrypted
     path.write_bytes(bytes(data))
+
+
+def _broken_deflate(folder: Path, arrays: dict, cut: int | None) -> None:
+    """trajectory.npz written whole but for ``r_hat``, a deflated entry whose stream turns
+    invalid (a reserved block type) at byte ``cut`` of its .npy, or (None) at its last 64
+    bytes (past the 4096 that zipfile inflates for the header's read), the whole array's
+    size declared: zlib.error, which the reader did not catch, came from the header's read
+    or the array's."""
+    import zlib
+
+    def deflated(npy: bytes, upto: int) -> bytes:
+        packer = zlib.compressobj(1, zlib.DEFLATED, -15)
+        good = packer.compress(npy[:upto])
+        if upto == len(npy):
+            return good + packer.flush()
+        return good + packer.flush(zlib.Z_FULL_FLUSH) + b"\x07" * 64
+
+    local, central = bytearray(), bytearray()
+    for name, array in arrays.items():
+        buf = io.BytesIO()
+        np.lib.format.write_array(buf, np.asanyarray(array))
+        npy = buf.getvalue()
+        upto = len(npy)
+        if name == "r_hat":
+            assert len(npy) > 4096 + 64
+            upto = len(npy) - 64 if cut is None else cut
+        data = deflated(npy, upto)
+        fields = struct.pack("<HHHHHIIIHH", 20, 0, zipfile.ZIP_DEFLATED, 0, 0x21,
+                             zlib.crc32(npy), len(data), len(npy), len(name) + 4, 0)
+        central += (b"PK\x01\x02" + struct.pack("<H", 20) + fields
+                    + struct.pack("<HHHII", 0, 0, 0, 0, len(local)) + f"{name}.npy".encode())
+        local += b"PK\x03\x04" + fields + f"{name}.npy".encode() + data
+    n = len(arrays)
+    (folder / "trajectory.npz").write_bytes(bytes(
+        local + central + b"PK\x05\x06" + struct.pack("<HHHHIIH", 0, 0, n, n, len(central),
+                                                      len(local), 0)))
 
 
 def _bomb_entry(K: int, R: int) -> bytes:

@@ -25,6 +25,7 @@ import json
 import re
 import stat
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -288,7 +289,7 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
                 with zf.open(info) as fp:
                     arrays[key] = np.lib.format.read_array(
                         fp, allow_pickle=False, max_header_size=MAX_HEADER_BYTES)
-            except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+            except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
                 _fail(f"{shown}: {key}", f"cannot read the array: {str(exc)[:120]}")
     steps = int(arrays["steps"])
     if steps != K:
@@ -350,7 +351,8 @@ def _header(zf: zipfile.ZipFile, info: zipfile.ZipInfo, where: str):
             header_len = fp.tell()
     except ScenarioError:
         raise
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile, SyntaxError) as exc:
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, SyntaxError,
+            zlib.error) as exc:
         _fail(where, f"not a valid .npy header: {str(exc).splitlines()[0][:120]}")
     if dtype.hasobject or dtype.fields is not None or dtype.subdtype is not None:
         _fail(where, f"dtype {dtype}: object or structured arrays are refused")
