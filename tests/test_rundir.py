@@ -154,6 +154,7 @@ def _mutations(a: dict) -> dict:
         "zip bomb": npz(pos=None, _raw={"pos": _bomb_entry(K, R)}),
         "encrypted entry": _encrypted,
         "path in zip": npz(_raw={"../../evil": b"x"}),
+        "last entry's data past the end": _data_past_the_end,
         "deflate stream broken at its start": lambda folder: _broken_deflate(folder, a, 0),
         "deflate stream broken in the data": lambda folder: _broken_deflate(folder, a, None),
     }
@@ -166,6 +167,18 @@ def _encrypted(folder: Path) -> None:
     data = bytearray(path.read_bytes())
     at = data.find(b"PK\x01\x02")
     data[at + 8] |= 0x1                    # general purpose flag bit 0: encrypted
+    path.write_bytes(bytes(data))
+
+
+def _data_past_the_end(folder: Path) -> None:
+    """The last entry's local header says 65535 bytes of extra field, so that its data
+    starts past the end of the file: zipfile raises an EOFError with no message, and the
+    reader's first line of "" was an IndexError."""
+    path = folder / "trajectory.npz"
+    data = bytearray(path.read_bytes())
+    last = data.rfind(b"PK\x03\x04")
+    data[last + 28:last + 30] = struct.pack("<H", 0xFFFF)
+    assert len(data) - last < 0xFFFF
     path.write_bytes(bytes(data))
 
 

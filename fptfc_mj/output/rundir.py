@@ -105,7 +105,15 @@ def read_json(path: Path, what: str | None = None) -> object:
     except RecursionError:
         _fail(shown, f"nested deeper than {MAX_JSON_DEPTH} levels")
     except ValueError as exc:
-        _fail(shown, f"not valid JSON: {str(exc).splitlines()[0][:120]}")
+        _fail(shown, f"not valid JSON: {_said(exc)}")
+
+
+def _said(exc: BaseException) -> str:
+    """An exception's first non-empty line, at most 120 characters, or its type's name when
+    it says nothing (zipfile's EOFError of an entry cut short: indexing the lines of "" was
+    an IndexError, a traceback)."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    return lines[0][:120] if lines else type(exc).__name__
 
 
 def _check_depth(text: str, shown: str) -> None:
@@ -290,7 +298,7 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
                     arrays[key] = np.lib.format.read_array(
                         fp, allow_pickle=False, max_header_size=MAX_HEADER_BYTES)
             except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
-                _fail(f"{shown}: {key}", f"cannot read the array: {str(exc)[:120]}")
+                _fail(f"{shown}: {key}", f"cannot read the array: {_said(exc)}")
     steps = int(arrays["steps"])
     if steps != K:
         _fail(f"{shown}: steps", f"{steps}, but the arrays hold {K} samples")
@@ -353,7 +361,7 @@ def _header(zf: zipfile.ZipFile, info: zipfile.ZipInfo, where: str):
         raise
     except (ValueError, OSError, EOFError, zipfile.BadZipFile, SyntaxError,
             zlib.error) as exc:
-        _fail(where, f"not a valid .npy header: {str(exc).splitlines()[0][:120]}")
+        _fail(where, f"not a valid .npy header: {_said(exc)}")
     if dtype.hasobject or dtype.fields is not None or dtype.subdtype is not None:
         _fail(where, f"dtype {dtype}: object or structured arrays are refused")
     if not all(isinstance(s, int) and s >= 0 for s in shape):
