@@ -155,6 +155,10 @@ def _mutations(a: dict) -> dict:
         "encrypted entry": _encrypted,
         "path in zip": npz(_raw={"../../evil": b"x"}),
         "last entry's data past the end": _data_past_the_end,
+        # zipfile raises NotImplementedError for what it cannot read
+        "zip version 18.6": lambda folder: _central(folder, 6, b"\xba"),
+        "compressed patched data": lambda folder: _central(folder, 8, b"\x20"),
+        "strong encryption": lambda folder: _central(folder, 8, b"\x40"),
         "deflate stream broken at its start": lambda folder: _broken_deflate(folder, a, 0),
         "deflate stream broken in the data": lambda folder: _broken_deflate(folder, a, None),
     }
@@ -167,6 +171,16 @@ def _encrypted(folder: Path) -> None:
     data = bytearray(path.read_bytes())
     at = data.find(b"PK\x01\x02")
     data[at + 8] |= 0x1                    # general purpose flag bit 0: encrypted
+    path.write_bytes(bytes(data))
+
+
+def _central(folder: Path, at: int, value: bytes) -> None:
+    """Byte ``at`` of trajectory.npz's first central directory header ORed with ``value``
+    (6: the version needed to extract; 8: the flags)."""
+    path = folder / "trajectory.npz"
+    data = bytearray(path.read_bytes())
+    first = data.find(b"PK\x01\x02")
+    data[first + at] |= value[0]
     path.write_bytes(bytes(data))
 
 

@@ -234,8 +234,8 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
     K_max = int(time_grid(sc).size)
     try:
         zf = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError, ValueError) as exc:
-        _fail(shown, f"not an npz (zip) file: {exc}")
+    except (zipfile.BadZipFile, OSError, ValueError, NotImplementedError) as exc:
+        _fail(shown, f"not an npz (zip) file: {_said(exc)}")
     with zf:
         infos = {}
         for info in zf.infolist():
@@ -297,7 +297,8 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
                 with zf.open(info) as fp:
                     arrays[key] = np.lib.format.read_array(
                         fp, allow_pickle=False, max_header_size=MAX_HEADER_BYTES)
-            except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+            except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error,
+                    NotImplementedError) as exc:
                 _fail(f"{shown}: {key}", f"cannot read the array: {_said(exc)}")
     steps = int(arrays["steps"])
     if steps != K:
@@ -360,7 +361,7 @@ def _header(zf: zipfile.ZipFile, info: zipfile.ZipInfo, where: str):
     except ScenarioError:
         raise
     except (ValueError, OSError, EOFError, zipfile.BadZipFile, SyntaxError,
-            zlib.error) as exc:
+            zlib.error, NotImplementedError) as exc:
         _fail(where, f"not a valid .npy header: {_said(exc)}")
     if dtype.hasobject or dtype.fields is not None or dtype.subdtype is not None:
         _fail(where, f"dtype {dtype}: object or structured arrays are refused")
