@@ -6,6 +6,7 @@ import csv
 import json
 import os
 import signal
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -357,6 +358,33 @@ def test_a_record_with_values_no_run_writes_is_not_trusted(tmp_path, capsys, edi
     assert "Traceback" not in err and f"variants/{first.id}.json (its " in err, err
     got, problem = records.read_record(out, first.id, first.params)
     assert problem is None and _stable_record(got) == before
+
+
+def test_a_fifo_in_the_lock_files_place_is_refused_not_waited_on(tmp_path):
+    """writer.lock replaced by a FIFO: opening it waited for a writer for ever (the sweep
+    hung before its first line). One line, exit 2, now; the records are kept."""
+    import subprocess
+    import sys
+
+    from fptfc_mj.studies.sweep import folder
+
+    path = _write(tmp_path, TINY)
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(path), "--out", str(out), "--quiet"]) == 0
+    records_before = sorted((out / "variants").iterdir())
+    (out / folder.LOCK_FILE).unlink()
+    os.mkfifo(out / folder.LOCK_FILE)
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    try:
+        done = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", "sweep", str(path),
+                               "--out", str(out), "--quiet"], capture_output=True, text=True,
+                              timeout=60, env=env, cwd=tmp_path)
+    except subprocess.TimeoutExpired:
+        pytest.fail("the sweep waited on the FIFO")
+    assert done.returncode == 2, done.stderr
+    assert done.stderr == (f"fptfc-mj: error: the lock file '{out / folder.LOCK_FILE}' is "
+                           "not a regular file; remove it or give another --out\n")
+    assert sorted((out / "variants").iterdir()) == records_before
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])

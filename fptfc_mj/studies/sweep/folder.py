@@ -15,6 +15,7 @@ from __future__ import annotations
 import errno
 import fcntl
 import os
+import stat
 from pathlib import Path
 
 from fptfc_mj.errors import OutputError
@@ -61,11 +62,9 @@ class Writer:
         """Refuse now if another process holds the lock, without creating anything (for a
         check before the folder is touched)."""
         try:
-            fd = os.open(self.path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+            fd = self._open(os.O_RDONLY)
         except FileNotFoundError:
             return
-        except OSError as exc:
-            raise self._unusable(exc) from None
         try:
             self._lock(fd)
             fcntl.flock(fd, fcntl.LOCK_UN)
@@ -73,11 +72,7 @@ class Writer:
             os.close(fd)
 
     def acquire(self) -> Writer:
-        try:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC,
-                         0o666)
-        except OSError as exc:
-            raise self._unusable(exc) from None
+        fd = self._open(os.O_RDWR | os.O_CREAT)
         try:
             self._lock(fd)
             os.ftruncate(fd, 0)
@@ -98,6 +93,23 @@ class Writer:
 
     def __exit__(self, *exc) -> None:
         self.release()
+
+    def _open(self, flags: int) -> int:
+        """The lock file opened with ``flags``, never through a link, and a regular file:
+        OutputError otherwise (FileNotFoundError passes). O_NONBLOCK: a FIFO in its place
+        made the open wait for a writer for ever (the sweep hung before its first line)."""
+        try:
+            fd = os.open(self.path, flags | os.O_NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK,
+                         0o666)
+        except FileNotFoundError:
+            raise
+        except OSError as exc:
+            raise self._unusable(exc) from None
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            os.close(fd)
+            raise OutputError(f"the lock file {str(self.path)!r} is not a regular file; "
+                              "remove it or give another --out")
+        return fd
 
     def _lock(self, fd: int) -> None:
         try:
