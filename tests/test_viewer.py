@@ -209,8 +209,8 @@ def test_view_of_a_run_whose_model_names_a_file_is_refused_before_mujoco_reads_i
     manifest = json.loads((bad / "manifest.json").read_text())
     manifest["files_sha256"]["model.xml"] = hashlib.sha256(model.read_bytes()).hexdigest()
     (bad / "manifest.json").write_text(json.dumps(manifest))
-    refused(view(None, bad), f"{model}: " + named.format(other=str(other),
-                                                         dir=str(other.parent))
+    refused(view(None, bad), f"{model}: " + named.format(other=str(other)[:80],   # as shown
+                                                         dir=str(other.parent)[:80])
             + ": a run's model.xml is self-contained and names no file (not the model its "
             "run wrote)")
 
