@@ -367,6 +367,51 @@ def test_the_manifests_keys_the_readers_act_on_are_checked(good, tmp_path, capsy
     assert not (tmp_path / "figs").exists()
 
 
+def test_a_trajectory_larger_than_its_run_writes_is_refused_before_its_digest(good, tmp_path,
+                                                                              capsys):
+    """Its digest was taken first, whatever the size: a 4 GB file took 14 s to be refused,
+    a 1 TB one an hour. A size beyond what a run of the manifest's scenario writes is
+    refused at once now, one line, exit 2; a run's own is far below the bound."""
+    import re
+
+    folder = tmp_path / "run"
+    shutil.copytree(good, folder)
+    size = 2**30
+    with open(folder / "trajectory.npz", "r+b") as fh:
+        fh.truncate(size)                                            # sparse: no disk used
+    rc = cli.main(["figures", str(folder), "--no-variants", "--only", "1", "--out",
+                   str(tmp_path / "figs")])
+    err = capsys.readouterr().err
+    assert rc == 2 and re.fullmatch(
+        f"fptfc-mj: error: {re.escape(str(folder))}/trajectory.npz: {size} bytes, more than a "
+        r"run of the manifest's scenario writes \(at most (\d+)\)\n", err), err
+    assert not (tmp_path / "figs").exists()
+    limit = rundir.max_npz_bytes(rundir.read(good).scenario)
+    assert (good / "trajectory.npz").stat().st_size < limit / 4 and f"at most {limit})" in err
+
+
+def test_a_fifo_in_the_trajectorys_place_is_refused_not_waited_on(good, tmp_path):
+    """trajectory.npz a FIFO: its digest's read waited for a writer for ever (figures and
+    view hung). 'not a regular file', exit 2."""
+    import os
+    import subprocess
+    import sys
+
+    folder = tmp_path / "run"
+    shutil.copytree(good, folder)
+    (folder / "trajectory.npz").unlink()
+    os.mkfifo(folder / "trajectory.npz")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    try:
+        done = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", "figures", str(folder),
+                               "--no-variants", "--only", "1", "--out", str(tmp_path / "figs")],
+                              capture_output=True, text=True, timeout=60, env=env)
+    except subprocess.TimeoutExpired:
+        pytest.fail("figures waited on the FIFO")
+    assert (done.returncode, done.stderr) == (
+        2, f"fptfc-mj: error: {folder}/trajectory.npz: not a regular file\n")
+
+
 KEYS = st.sampled_from(sorted(rundir.ARRAYS))
 DTYPES = st.sampled_from(["<f8", "<f4", "|b1", "<i8", "|u1", "<U8", "<c16", "|O", "|V8"])
 SHAPES = st.lists(st.integers(0, 2**40), min_size=0, max_size=4).map(tuple)

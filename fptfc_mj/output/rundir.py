@@ -9,12 +9,14 @@ anything big:
   deep; the manifest's ``scenario`` is validated like a scenario file (a swarm's generated
   keys are read as written), its ``complete`` and ``files_sha256`` are of the kinds a run
   writes (:func:`check_keys`);
-- ``trajectory.npz``: a zip of ``.npy`` entries; every array's dtype and shape are read from
-  its ``.npy`` header first and must match the scenario (K samples of R robots, K at most the
-  horizon's; the dtypes of fptfc_mj/trajectory.py; no object arrays: nothing is unpickled),
-  and each entry's declared size must be exactly its header's, and the arrays it does not
-  know hold :data:`EXTRA_BYTES_PER_ROBOT_SAMPLE` per robot and sample all together, so
-  neither a header that claims 10 GB nor a zip bomb (one entry or many) allocates anything.
+- ``trajectory.npz``: a regular file no larger than a run of the scenario writes
+  (:func:`max_npz_bytes`; checked before its digest is taken), a zip of ``.npy`` entries;
+  every array's dtype and shape are read from its ``.npy`` header first and must match the
+  scenario (K samples of R robots, K at most the horizon's; the dtypes of
+  fptfc_mj/trajectory.py; no object arrays: nothing is unpickled), and each entry's
+  declared size must be exactly its header's, and the arrays it does not know hold
+  :data:`EXTRA_BYTES_PER_ROBOT_SAMPLE` per robot and sample all together, so neither a
+  header that claims 10 GB nor a zip bomb (one entry or many) allocates anything.
 
 Every failure is a ScenarioError naming the file and the array or key: one line, exit 2.
 """
@@ -165,6 +167,9 @@ def read(folder: Path | str) -> RunFolder:
     manifest = read_json(folder / "manifest.json", f"{folder}/manifest.json")
     sc = scenario_of(manifest, f"{folder}/manifest.json")
     check_keys(manifest, f"{folder}/manifest.json")
+    # a regular file of a size this scenario's run can write, before its digest is taken
+    # (a FIFO made the hash wait for ever; a 1 TB file took an hour)
+    _check_file(folder / "trajectory.npz", sc, f"{folder}/trajectory.npz")
     check_hash(folder, "trajectory.npz", manifest)
     arrays = read_npz(folder / "trajectory.npz", sc, f"{folder}/trajectory.npz")
     return RunFolder(folder, arrays, sc, manifest)
@@ -214,6 +219,39 @@ def check_hash(folder: Path, name: str, manifest: dict) -> None:
               "manifest.json records (changed after the run)")
 
 
+MAX_BYTES_PER_ROBOT_SAMPLE = 1024
+"""More than the arrays of :data:`ARRAYS` hold per robot and sample at the widest dtypes they
+accept (16-byte floats: about 630), with :data:`EXTRA_BYTES_PER_ROBOT_SAMPLE`."""
+MAX_BYTES_PER_SAMPLE = 256
+"""More than ``t``, ``rho``, ``rho_dot`` and ``leader`` hold per sample (16-byte floats)."""
+MAX_BYTES_PER_ROBOT = 2048
+"""More than ``roles`` and ``names`` hold per robot."""
+MAX_ZIP_OVERHEAD = 16 * 2**20
+"""The zip's own headers and directory, and the arrays' .npy headers."""
+
+
+def max_npz_bytes(sc) -> int:
+    """The largest trajectory.npz a run of scenario ``sc`` can write, with room to spare."""
+    from fptfc_mj.scenario.load import time_grid
+
+    R, K = derived(sc).robots, int(time_grid(sc).size)
+    return (K * (R * MAX_BYTES_PER_ROBOT_SAMPLE + MAX_BYTES_PER_SAMPLE)
+            + R * MAX_BYTES_PER_ROBOT + MAX_ZIP_OVERHEAD)
+
+
+def _check_file(path: Path, sc, shown: str) -> None:
+    try:
+        st = path.stat()
+    except OSError:
+        _fail(shown, "missing (not a run folder?)")
+    if not stat.S_ISREG(st.st_mode):
+        _fail(shown, "not a regular file")
+    limit = max_npz_bytes(sc)
+    if st.st_size > limit:
+        _fail(shown, f"{st.st_size} bytes, more than a run of the manifest's scenario writes "
+              f"(at most {limit})")
+
+
 def _expected(shape: tuple, K: int, R: int) -> tuple:
     return tuple(K if s == "K" else R if s == "R" else s for s in shape)
 
@@ -224,12 +262,7 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
 
     shown = shown or str(path)
     path = Path(path)
-    try:
-        st = path.stat()
-    except OSError:
-        _fail(shown, "missing (not a run folder?)")
-    if not stat.S_ISREG(st.st_mode):
-        _fail(shown, "not a regular file")
+    _check_file(path, sc, shown)
     R = derived(sc).robots
     K_max = int(time_grid(sc).size)
     try:
