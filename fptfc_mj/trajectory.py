@@ -52,6 +52,12 @@ from pathlib import Path
 
 import numpy as np
 
+
+def robot_name(number: int, is_leader: bool) -> str:
+    """The name of robot ``number`` (1-based) in the scene and in ``names``."""
+    return f"{'leader' if is_leader else 'follower'}_{number}"
+
+
 ROBOT_ARRAYS = ("pos", "vel", "s1", "pos_hat", "vel_hat", "u_cmd", "attack", "u_applied",
                 "sigma_hat", "sigma_bar", "offset", "disturbance_hat")
 

@@ -412,6 +412,20 @@ def test_a_fifo_in_the_trajectorys_place_is_refused_not_waited_on(good, tmp_path
         2, f"fptfc-mj: error: {folder}/trajectory.npz: not a regular file\n")
 
 
+def test_reading_a_run_folder_imports_no_mujoco(good):
+    """rundir.read checks the arrays against the scenario alone: the check of the names
+    took the scene's naming from fptfc_mj.sim.model, which imports MuJoCo."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import sys; from fptfc_mj.output import rundir; rundir.read(sys.argv[1]); "
+            "print('mujoco' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code, str(good)], capture_output=True,
+                          text=True, timeout=120, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert (done.returncode, done.stdout) == (0, "False\n"), done.stderr
+
+
 KEYS = st.sampled_from(sorted(rundir.ARRAYS))
 DTYPES = st.sampled_from(["<f8", "<f4", "|b1", "<i8", "|u1", "<U8", "<c16", "|O", "|V8"])
 SHAPES = st.lists(st.integers(0, 2**40), min_size=0, max_size=4).map(tuple)

@@ -342,7 +342,7 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
     want_roles[np.array(sc.robots.leaders, int) - 1] = 0
     if not np.array_equal(arrays["roles"].astype(int), want_roles):
         _fail(f"{shown}: roles", "do not match the manifest's robots.leaders")
-    from fptfc_mj.sim.model import robot_name
+    from fptfc_mj.trajectory import robot_name  # (not sim.model's import of mujoco)
 
     # the scene names robot m leader_m or follower_m; the figures' columns and legends and
     # the viewer's lookups are by name (two robots of one name: a CSV column lost)

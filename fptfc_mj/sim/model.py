@@ -22,6 +22,7 @@ import numpy as np
 
 import fptfc_mj  # noqa: F401  (sets MUJOCO_GL before mujoco or dm_control load)
 from fptfc_mj import mjsetup, paths
+from fptfc_mj.trajectory import robot_name
 
 ROLE_MATERIALS = {"leader": "role_leader", "follower": "role_follower",
                   "attacked": "role_attacked"}
@@ -59,11 +60,6 @@ class Scene:
     model: mujoco.MjModel
     names: tuple[str, ...]
     roles: np.ndarray
-
-
-def robot_name(number: int, is_leader: bool) -> str:
-    """The name of robot ``number`` (1-based) in the scene."""
-    return f"{'leader' if is_leader else 'follower'}_{number}"
 
 
 @dataclass(frozen=True)
