@@ -6,6 +6,7 @@ import csv
 import json
 import os
 import signal
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -320,6 +321,70 @@ def test_a_record_with_another_variants_params_is_not_trusted(tmp_path, capsys, 
     assert f"variants/{first.id}.json (its params are not those of its variant)" in err
     got, why = records.read_record(out, first.id, first.params)
     assert why is None and got["params"] == first.params and _stable_record(got) == before
+
+
+@pytest.mark.parametrize("edit,why", [
+    ({"metrics": {"overall.peak_control": 10**400}}, "beyond a float's range"),
+    ({"metrics": {"overall.peak_control": [1, 2]}}, "not a number, text or null"),
+    ({"metrics": {"overall.peak_control": {"a": 1}}}, "not a number, text or null"),
+    ({"metrics": {"overall.peak_control": "abc"}}, "is text, not a number"),
+    ({"metrics": {"followers.3.peak_control": "abc"}}, "is text, not a number"),
+    ({"steps": "many"}, "steps are not a count"),
+    ({"error": 5}, "error is not text"),
+])
+def test_a_record_with_values_no_run_writes_is_not_trusted(tmp_path, capsys, edit, why):
+    """The digest is unkeyed: a record edited with a value no run writes and its digest
+    recomputed was skipped, and the rerun's plots (float(10**400)) or an --expect on it
+    ('<' between a list and a number) ended in a traceback, exit 1. Such a record is
+    damaged now: its variant runs again, and the sweep finishes."""
+    path = _write(tmp_path, TINY)
+    s = spec.load(path)
+    out = tmp_path / "out"
+    engine.run(s, out, workers=1, progress=False)
+    first = s.variants[0]
+    rec_path = records.record_path(out, first.id)
+    rec = json.loads(rec_path.read_text())
+    before = _stable_record(rec)
+    for key, value in edit.items():
+        rec[key] = {**rec[key], **value} if key == "metrics" else value
+    rec["digest"] = records.digest(rec)
+    rec_path.write_text(json.dumps(rec))
+    got, problem = records.read_record(out, first.id, first.params)
+    assert got is None and why in problem, problem
+    capsys.readouterr()
+    assert cli.main(["sweep", str(path), "--out", str(out), "--quiet",
+                     "--expect", "overall.peak_control < 1e9"]) == 0
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and f"variants/{first.id}.json (its " in err, err
+    got, problem = records.read_record(out, first.id, first.params)
+    assert problem is None and _stable_record(got) == before
+
+
+def test_a_fifo_in_the_lock_files_place_is_refused_not_waited_on(tmp_path):
+    """writer.lock replaced by a FIFO: opening it waited for a writer for ever (the sweep
+    hung before its first line). One line, exit 2, now; the records are kept."""
+    import subprocess
+    import sys
+
+    from fptfc_mj.studies.sweep import folder
+
+    path = _write(tmp_path, TINY)
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(path), "--out", str(out), "--quiet"]) == 0
+    records_before = sorted((out / "variants").iterdir())
+    (out / folder.LOCK_FILE).unlink()
+    os.mkfifo(out / folder.LOCK_FILE)
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    try:
+        done = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", "sweep", str(path),
+                               "--out", str(out), "--quiet"], capture_output=True, text=True,
+                              timeout=60, env=env, cwd=tmp_path)
+    except subprocess.TimeoutExpired:
+        pytest.fail("the sweep waited on the FIFO")
+    assert done.returncode == 2, done.stderr
+    assert done.stderr == (f"fptfc-mj: error: the lock file '{out / folder.LOCK_FILE}' is "
+                           "not a regular file; remove it or give another --out\n")
+    assert sorted((out / "variants").iterdir()) == records_before
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])

@@ -7,12 +7,16 @@ anything big:
 - ``manifest.json`` (and ``metrics.json`` when asked for): a regular file of at most
   :data:`MAX_JSON_BYTES`, UTF-8, strict JSON (no NaN), nested at most :data:`MAX_JSON_DEPTH`
   deep; the manifest's ``scenario`` is validated like a scenario file (a swarm's generated
-  keys are read as written);
-- ``trajectory.npz``: a zip of ``.npy`` entries; every array's dtype and shape are read from
-  its ``.npy`` header first and must match the scenario (K samples of R robots, K at most the
-  horizon's; the dtypes of fptfc_mj/trajectory.py; no object arrays: nothing is unpickled),
-  and each entry's declared size must be exactly its header's, so neither a header that
-  claims 10 GB nor a zip bomb allocates anything.
+  keys are read as written), its ``complete`` and ``files_sha256`` are of the kinds a run
+  writes (:func:`check_keys`);
+- ``trajectory.npz``: a regular file no larger than a run of the scenario writes
+  (:func:`max_npz_bytes`; checked before its digest is taken), a zip of ``.npy`` entries;
+  every array's dtype and shape are read from its ``.npy`` header first and must match the
+  scenario (K samples of R robots, K at most the horizon's; the dtypes of
+  fptfc_mj/trajectory.py; no object arrays: nothing is unpickled), and each entry's
+  declared size must be exactly its header's, and the arrays it does not know hold
+  :data:`EXTRA_BYTES_PER_ROBOT_SAMPLE` per robot and sample all together, so neither a
+  header that claims 10 GB nor a zip bomb (one entry or many) allocates anything.
 
 Every failure is a ScenarioError naming the file and the array or key: one line, exit 2.
 """
@@ -20,8 +24,10 @@ Every failure is a ScenarioError naming the file and the array or key: one line,
 from __future__ import annotations
 
 import json
+import re
 import stat
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -53,8 +59,9 @@ ARRAYS: dict[str, tuple[tuple, str]] = {
 }
 OPTIONAL = frozenset({"s1", "disturbance_hat", "sensor_attack", "broadcast_error", "attack_active"})
 EXTRA_BYTES_PER_ROBOT_SAMPLE = 64
-"""An array this reader does not know (a newer log's) may hold at most this much per robot
-and sample; it must be numeric with K rows."""
+"""The arrays this reader does not know (a newer log's; a wheeled plant's ``joint_pos``) may
+hold at most this much per robot and sample, all of them together; each must be numeric
+with K rows."""
 
 
 @dataclass
@@ -100,7 +107,15 @@ def read_json(path: Path, what: str | None = None) -> object:
     except RecursionError:
         _fail(shown, f"nested deeper than {MAX_JSON_DEPTH} levels")
     except ValueError as exc:
-        _fail(shown, f"not valid JSON: {str(exc).splitlines()[0][:120]}")
+        _fail(shown, f"not valid JSON: {_said(exc)}")
+
+
+def _said(exc: BaseException) -> str:
+    """An exception's first non-empty line, at most 120 characters, or its type's name when
+    it says nothing (zipfile's EOFError of an entry cut short: indexing the lines of "" was
+    an IndexError, a traceback)."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    return lines[0][:120] if lines else type(exc).__name__
 
 
 def _check_depth(text: str, shown: str) -> None:
@@ -151,9 +166,36 @@ def read(folder: Path | str) -> RunFolder:
                   "wrote")
     manifest = read_json(folder / "manifest.json", f"{folder}/manifest.json")
     sc = scenario_of(manifest, f"{folder}/manifest.json")
+    check_keys(manifest, f"{folder}/manifest.json")
+    # a regular file of a size this scenario's run can write, before its digest is taken
+    # (a FIFO made the hash wait for ever; a 1 TB file took an hour)
+    _check_file(folder / "trajectory.npz", sc, f"{folder}/trajectory.npz")
     check_hash(folder, "trajectory.npz", manifest)
     arrays = read_npz(folder / "trajectory.npz", sc, f"{folder}/trajectory.npz")
     return RunFolder(folder, arrays, sc, manifest)
+
+
+SHA256_HEX = re.compile(r"[0-9a-f]{64}")
+
+
+def check_keys(manifest: dict, where: str) -> None:
+    """The manifest's keys that the readers act on, of the kinds a run writes: ``complete``
+    true or false (absent in an older run's), ``files_sha256`` a mapping of file names to
+    SHA-256 digests (absent in an older run's). ``view`` took ``complete: "no"`` for a
+    complete run where ``figures`` refused it, and a ``files_sha256`` of another kind
+    turned the digest checks off without a word."""
+    complete = manifest.get("complete", True)
+    if not isinstance(complete, bool):
+        _fail(f"{where}: complete", f"expected true or false, got "
+              f"{json.dumps(complete)[:60]}")
+    recorded = manifest.get("files_sha256", {})
+    if not isinstance(recorded, dict):
+        _fail(f"{where}: files_sha256", f"expected a mapping of file names to SHA-256 "
+              f"digests, got {json.dumps(recorded)[:60]}")
+    for name, digest in recorded.items():
+        if not isinstance(digest, str) or not SHA256_HEX.fullmatch(digest):
+            _fail(f"{where}: files_sha256.{name[:60]}", f"expected a SHA-256 digest (64 hex "
+                  f"digits), got {json.dumps(digest)[:60]}")
 
 
 def check_hash(folder: Path, name: str, manifest: dict) -> None:
@@ -177,6 +219,39 @@ def check_hash(folder: Path, name: str, manifest: dict) -> None:
               "manifest.json records (changed after the run)")
 
 
+MAX_BYTES_PER_ROBOT_SAMPLE = 1024
+"""More than the arrays of :data:`ARRAYS` hold per robot and sample at the widest dtypes they
+accept (16-byte floats: about 630), with :data:`EXTRA_BYTES_PER_ROBOT_SAMPLE`."""
+MAX_BYTES_PER_SAMPLE = 256
+"""More than ``t``, ``rho``, ``rho_dot`` and ``leader`` hold per sample (16-byte floats)."""
+MAX_BYTES_PER_ROBOT = 2048
+"""More than ``roles`` and ``names`` hold per robot."""
+MAX_ZIP_OVERHEAD = 16 * 2**20
+"""The zip's own headers and directory, and the arrays' .npy headers."""
+
+
+def max_npz_bytes(sc) -> int:
+    """The largest trajectory.npz a run of scenario ``sc`` can write, with room to spare."""
+    from fptfc_mj.scenario.load import time_grid
+
+    R, K = derived(sc).robots, int(time_grid(sc).size)
+    return (K * (R * MAX_BYTES_PER_ROBOT_SAMPLE + MAX_BYTES_PER_SAMPLE)
+            + R * MAX_BYTES_PER_ROBOT + MAX_ZIP_OVERHEAD)
+
+
+def _check_file(path: Path, sc, shown: str) -> None:
+    try:
+        st = path.stat()
+    except OSError:
+        _fail(shown, "missing (not a run folder?)")
+    if not stat.S_ISREG(st.st_mode):
+        _fail(shown, "not a regular file")
+    limit = max_npz_bytes(sc)
+    if st.st_size > limit:
+        _fail(shown, f"{st.st_size} bytes, more than a run of the manifest's scenario writes "
+              f"(at most {limit})")
+
+
 def _expected(shape: tuple, K: int, R: int) -> tuple:
     return tuple(K if s == "K" else R if s == "R" else s for s in shape)
 
@@ -187,18 +262,13 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
 
     shown = shown or str(path)
     path = Path(path)
-    try:
-        st = path.stat()
-    except OSError:
-        _fail(shown, "missing (not a run folder?)")
-    if not stat.S_ISREG(st.st_mode):
-        _fail(shown, "not a regular file")
+    _check_file(path, sc, shown)
     R = derived(sc).robots
     K_max = int(time_grid(sc).size)
     try:
         zf = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError, ValueError) as exc:
-        _fail(shown, f"not an npz (zip) file: {exc}")
+    except (zipfile.BadZipFile, OSError, ValueError, NotImplementedError) as exc:
+        _fail(shown, f"not an npz (zip) file: {_said(exc)}")
     with zf:
         infos = {}
         for info in zf.infolist():
@@ -207,6 +277,8 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
                 _fail(shown, f"entry {name[:60]!r} is not an array (.npy) of a trajectory")
             if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
                 _fail(f"{shown}: {name[:-4]}", "unsupported compression")
+            if info.flag_bits & 0x1:   # zipfile's open raised RuntimeError (a traceback)
+                _fail(f"{shown}: {name[:-4]}", "an encrypted entry (a trajectory has none)")
             if name[:-4] in infos:
                 _fail(f"{shown}: {name[:-4]}", "the array is stored twice")
             infos[name[:-4]] = info
@@ -221,6 +293,8 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
         K = t_shape[0]
         if K > K_max:
             _fail(f"{shown}: t", f"{K} samples; the scenario's horizon has {K_max}")
+        extra_budget = EXTRA_BYTES_PER_ROBOT_SAMPLE * max(K, 1) * R
+        extra_total = 0
         for key, (shape, dtype, header_len) in headers.items():
             where = f"{shown}: {key}"
             if key in ARRAYS:
@@ -236,8 +310,15 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
             else:
                 if dtype.kind not in "biuf" or not shape or shape[0] != K:
                     _fail(where, f"unknown array of dtype {dtype} and shape {shape}")
-                if _nbytes(shape, dtype) > EXTRA_BYTES_PER_ROBOT_SAMPLE * max(K, 1) * R:
+                if _nbytes(shape, dtype) > extra_budget:
                     _fail(where, f"unknown array of {_nbytes(shape, dtype)} bytes")
+                # a total, not only each: many small entries deflated from zeros would
+                # otherwise allocate any amount from a small file
+                extra_total += _nbytes(shape, dtype)
+                if extra_total > extra_budget:
+                    _fail(where, f"the arrays this reader does not know hold "
+                          f"{extra_total} bytes with this one; the limit is {extra_budget} "
+                          f"({EXTRA_BYTES_PER_ROBOT_SAMPLE} per robot and sample)")
             if dtype.itemsize > 16 and dtype.kind != "U":
                 _fail(where, f"dtype {dtype} is not a trajectory dtype")
             if infos[key].file_size != header_len + _nbytes(shape, dtype):
@@ -249,8 +330,9 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
                 with zf.open(info) as fp:
                     arrays[key] = np.lib.format.read_array(
                         fp, allow_pickle=False, max_header_size=MAX_HEADER_BYTES)
-            except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
-                _fail(f"{shown}: {key}", f"cannot read the array: {str(exc)[:120]}")
+            except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error,
+                    NotImplementedError) as exc:
+                _fail(f"{shown}: {key}", f"cannot read the array: {_said(exc)}")
     steps = int(arrays["steps"])
     if steps != K:
         _fail(f"{shown}: steps", f"{steps}, but the arrays hold {K} samples")
@@ -260,6 +342,15 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
     want_roles[np.array(sc.robots.leaders, int) - 1] = 0
     if not np.array_equal(arrays["roles"].astype(int), want_roles):
         _fail(f"{shown}: roles", "do not match the manifest's robots.leaders")
+    from fptfc_mj.trajectory import robot_name  # (not sim.model's import of mujoco)
+
+    # the scene names robot m leader_m or follower_m; the figures' columns and legends and
+    # the viewer's lookups are by name (two robots of one name: a CSV column lost)
+    for i, (got, role) in enumerate(zip(arrays["names"].tolist(), want_roles)):
+        want = robot_name(i + 1, role == 0)
+        if got != want:
+            _fail(f"{shown}: names", f"robot {i + 1} is named {got[:60]!r}; the manifest's "
+                  f"robots name it {want!r}")
     grid = time_grid(sc)[:K]
     if not np.allclose(arrays["t"], grid, rtol=1e-12, atol=1e-12 * (sc.horizon + 1.0)):
         _fail(f"{shown}: t", "not the scenario's control times t_k = k dt")
@@ -302,8 +393,9 @@ def _header(zf: zipfile.ZipFile, info: zipfile.ZipInfo, where: str):
             header_len = fp.tell()
     except ScenarioError:
         raise
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile, SyntaxError) as exc:
-        _fail(where, f"not a valid .npy header: {str(exc).splitlines()[0][:120]}")
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, SyntaxError,
+            zlib.error, NotImplementedError) as exc:
+        _fail(where, f"not a valid .npy header: {_said(exc)}")
     if dtype.hasobject or dtype.fields is not None or dtype.subdtype is not None:
         _fail(where, f"dtype {dtype}: object or structured arrays are refused")
     if not all(isinstance(s, int) and s >= 0 for s in shape):
