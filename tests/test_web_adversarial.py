@@ -140,6 +140,38 @@ def test_garbage_clients_leave_it_serving_and_ctrl_c_ends_it(run_folder):
     assert "Traceback" not in out + err, (out, err)
 
 
+
+@needs_studio
+def test_a_client_that_stopped_reading_does_not_hold_up_the_stop(run_folder):
+    """A WebSocket client that stopped reading (a stalled link, a suspended laptop's
+    tunnel) filled the server's send buffer: at SIGTERM its close frame could not be
+    written, Studio's server thread waited on it until its 5 s join gave up, and the
+    command took 5 s to stop, its server thread left running. Now a connection that has
+    not closed :data:`web.CLOSE_GRACE_S` after the stop is cut off."""
+    proc, first = _serve(run_folder)
+    stalled = socket.socket()
+    try:
+        port = int(URL.match(first)["port"])
+        stalled.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        stalled.connect(("127.0.0.1", port))
+        stalled.sendall(b"GET /state?sid=stalled HTTP/1.1\r\nHost: x\r\n"
+                        b"Connection: Upgrade\r\nUpgrade: websocket\r\n"
+                        b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+                        b"Sec-WebSocket-Version: 13\r\n\r\n")
+        time.sleep(6)                           # state payloads fill what it leaves unread
+        start = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+        took = time.monotonic() - start
+    finally:
+        stalled.close()
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 128 + signal.SIGTERM, (out, err)
+    assert out.rstrip().endswith("fptfc-mj view: stopped") and "Traceback" not in err, err
+    assert took < web.CLOSE_GRACE_S + 2.0, took
+
 @needs_studio
 @pytest.mark.parametrize("reader", ["stays", "took the address and left"])
 def test_standard_output_holds_the_commands_lines_alone(run_folder, reader):

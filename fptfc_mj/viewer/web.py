@@ -66,6 +66,11 @@ HANDSHAKE_TIMEOUT_S = 30.0
 is no WebSocket). Studio's server passes ``open_timeout=None`` to websockets' ``serve``: a
 client that never finished its request held its socket for good, and a few hundred such
 exhausted a 1024-file limit, shutting every browser out."""
+CLOSE_GRACE_S = 1.0
+"""How long after the stop a connection may take to close before it is cut off. Studio's
+server gives its connections no close timeout: one whose client stopped reading (its send
+buffer full) could not even be sent its close frame, and held the stop until Studio's
+5 s join gave up, its server thread left running."""
 
 _LINE = int(mujoco.mjtGeom.mjGEOM_LINE)
 _CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
@@ -330,10 +335,12 @@ def serve(player: app.Player, *, host: str = "127.0.0.1", port: int = 0,
     closed = _ClosedConnections()
     logging.getLogger("asyncio").addFilter(closed)
     moved = _studio_log_to_stderr()
+    servers: list = []        # websockets' server under Studio's, once it serves
     try:
         # Studio prints its own banner from the viewer thread: kept off the terminal, so
         # that the first line printed is ours, with the port.
-        with contextlib.redirect_stdout(banner), _timed_handshakes(), _bind_errors():
+        with (contextlib.redirect_stdout(banner), _timed_handshakes(), _bind_errors(),
+              _kept_servers(servers)):
             handle = launch_web.launch(config, plugins=[panel, bridge])
             handle.set_model(player.model, data=player.data)
             start = time.monotonic()
@@ -365,6 +372,7 @@ def serve(player: app.Player, *, host: str = "127.0.0.1", port: int = 0,
     finally:
         signal.signal(signal.SIGTERM, previous)
         if handle is not None:
+            _cut_off_later(servers, CLOSE_GRACE_S)
             with contextlib.redirect_stdout(io.StringIO()):
                 handle.close()
         logging.getLogger("asyncio").removeFilter(closed)
@@ -405,6 +413,44 @@ def _timed_handshakes():
         yield
     finally:
         web_server.serve = plain
+
+
+@contextlib.contextmanager
+def _kept_servers(servers: list):
+    """While Studio's server starts, the websockets server its ``serve`` makes is appended
+    to ``servers`` (for :func:`_cut_off_later`)."""
+    from mujoco.studio.web import web_server
+
+    plain = web_server.serve
+
+    def kept(*args, **kwargs):
+        async def start():
+            server = await plain(*args, **kwargs)
+            servers.append(server)
+            return server
+
+        return start()
+
+    web_server.serve = kept
+    try:
+        yield
+    finally:
+        web_server.serve = plain
+
+
+def _cut_off_later(servers: list, after: float) -> None:
+    """Abort, ``after`` s from now, every connection of ``servers`` still open then (on
+    each server's own event loop; one that has ended by then has nothing left to cut)."""
+    for server in servers:
+        def cut(server=server) -> None:
+            for connection in list(server.all_connections):
+                connection.transport.abort()
+
+        loop = server.get_loop()
+        try:
+            loop.call_soon_threadsafe(loop.call_later, after, cut)
+        except RuntimeError:      # its loop has closed: the server stopped already
+            pass
 
 
 @contextlib.contextmanager
