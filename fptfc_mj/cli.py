@@ -109,6 +109,42 @@ def _quiet_after_pipe() -> int:
     return 128 + signal.SIGPIPE
 
 
+STDOUT = "standard output"
+"""The ``filename`` a failure to write standard output carries (:class:`_Stdout`)."""
+
+
+class _Stdout:
+    """Standard output while a command runs: a failure to write it names it (its
+    ``filename``), so that its one line says where, not that a run folder was not
+    published (a run's folder is published before its summary line is printed). A reader
+    gone (a broken pipe) is left unnamed: :func:`_reader_gone`."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text):
+        try:
+            return self._stream.write(text)
+        except OSError as exc:
+            _name(exc)
+            raise
+
+    def flush(self):
+        try:
+            return self._stream.flush()
+        except OSError as exc:
+            _name(exc)
+            raise
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def _name(exc: OSError) -> None:
+    if not isinstance(exc, BrokenPipeError) and exc.filename is None:
+        exc.filename = STDOUT
+
+
 def main(argv: list[str] | None = None) -> int:
     found = _commands()
     try:
@@ -122,6 +158,8 @@ def main(argv: list[str] | None = None) -> int:
     if problem is not None:
         print(f"fptfc-mj: error: {problem}", file=sys.stderr)
         return EXIT_USAGE
+    stdout = sys.stdout
+    sys.stdout = _Stdout(stdout)
     try:
         code = found[args.command].main(args)
         sys.stdout.flush()      # a failure to print is this command's, not the exit's
@@ -138,6 +176,10 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         if _reader_gone(exc):
             return _quiet_after_pipe()
+        if exc.filename == STDOUT:     # what the command wrote to files is as it left it
+            print(f"fptfc-mj: error: {STDOUT} could not be written: {exc.strerror or exc}",
+                  file=sys.stderr)
+            return EXIT_OUTPUT
         where = f" writing {exc.filename}" if getattr(exc, "filename", None) else ""
         what = "the disk is full" if exc.errno in DISK_FULL else "an output could not be written"
         kept = getattr(found[args.command], "KEPT_ON_OUTPUT_ERROR",
@@ -148,6 +190,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt as exc:
         print("fptfc-mj: interrupted; nothing written", file=sys.stderr)
         return 128 + getattr(exc, "signum", signal.SIGINT)   # SIGTERM in a build: 143
+    finally:
+        if isinstance(sys.stdout, _Stdout):
+            sys.stdout = stdout
 
 
 if __name__ == "__main__":

@@ -272,6 +272,40 @@ def test_a_reader_that_closes_the_pipe_ends_the_command_quietly(tmp_path, args):
         assert json.loads((tmp_path / "run" / "metrics.json").read_text())["complete"]
 
 
+def _studio_problem() -> str | None:
+    from fptfc_mj.viewer import web
+
+    return web.problem()
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="no /dev/full")
+@pytest.mark.parametrize("args", [
+    ["schema"], ["scenarios", "paper"],
+    ["run", str(PAPER), "--out", "run", "--horizon", "0.01", "--no-video", "--no-figures",
+     "--no-report"],
+    pytest.param(["view", "--web", str(PAPER), "--horizon", "0.1"],
+                 marks=pytest.mark.skipif(_studio_problem() is not None,
+                                          reason="MuJoCo Studio's web client"))])
+def test_a_full_standard_output_is_named_and_a_run_still_published(tmp_path, args):
+    """Standard output on a full device: one line naming standard output, exit 4. It said
+    "the disk is full: No space left on device; nothing was published (a previous run in
+    the folder is kept)", naming nothing, of a command that publishes nothing, and of a
+    run whose folder was published before its summary line failed; ``view --web``, whose
+    address could not be printed, said "no screenshot was saved"."""
+    env = dict(os.environ, PYTHONPATH=str(paths.ROOT))
+    with open("/dev/full", "w") as full:
+        done = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", *args], cwd=tmp_path,
+                              env=env, stdout=full, stderr=subprocess.PIPE, text=True,
+                              timeout=120)
+    last = done.stderr.splitlines()[-1:]
+    assert (done.returncode, last) == (common.EXIT_OUTPUT, [
+        "fptfc-mj: error: standard output could not be written: No space left on device"]), \
+        done.stderr
+    assert "Traceback" not in done.stderr
+    if args[0] == "run":
+        assert json.loads((tmp_path / "run" / "metrics.json").read_text())["complete"]
+
+
 def test_an_empty_mujoco_gl_chooses_egl(tmp_path):
     """MUJOCO_GL set but empty is no choice: the package selects EGL, as when it is unset
     (MuJoCo would take GLFW, which needs a display)."""
