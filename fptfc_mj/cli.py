@@ -145,7 +145,24 @@ def _name(exc: OSError) -> None:
         exc.filename = STDOUT
 
 
+def _closed_stdout_to_null() -> None:
+    """Standard output closed before the start (``>&-``): what is printed is discarded, as
+    into /dev/null (the final flush of a stream that did not exist was a traceback), and
+    descriptor 1 is taken by /dev/null, not by the first file the command opens."""
+    if sys.stdout is not None:
+        return
+    try:
+        os.fstat(1)
+    except OSError:
+        null = os.open(os.devnull, os.O_WRONLY)
+        if null != 1:
+            os.dup2(null, 1)
+            os.close(null)
+    sys.stdout = open(1, "w", closefd=False)
+
+
 def main(argv: list[str] | None = None) -> int:
+    _closed_stdout_to_null()
     found = _commands()
     try:
         args = _parser(found).parse_args(argv)

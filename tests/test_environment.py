@@ -306,6 +306,21 @@ def test_a_full_standard_output_is_named_and_a_run_still_published(tmp_path, arg
         assert json.loads((tmp_path / "run" / "metrics.json").read_text())["complete"]
 
 
+
+@pytest.mark.parametrize("args", [["schema", "--json"], ["scenarios"],
+                                  ["run", str(PAPER), "--out", "run"] + QUICK])
+def test_a_closed_standard_output_discards_what_is_printed(tmp_path, args):
+    """``fptfc-mj schema >&-``: standard output closed before the start; what is printed is
+    discarded, as into /dev/null, and the command does its work (it ended in a traceback,
+    ``'NoneType' object has no attribute 'flush'``, exit 1)."""
+    env = dict(os.environ, PYTHONPATH=str(paths.ROOT))
+    done = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", *args], cwd=tmp_path,
+                          env=env, stderr=subprocess.PIPE, text=True, timeout=120,
+                          preexec_fn=lambda: os.close(1))
+    assert (done.returncode, done.stderr) == (0, ""), done.stderr
+    if args[0] == "run":
+        assert json.loads((tmp_path / "run" / "metrics.json").read_text())["complete"]
+
 def test_an_empty_mujoco_gl_chooses_egl(tmp_path):
     """MUJOCO_GL set but empty is no choice: the package selects EGL, as when it is unset
     (MuJoCo would take GLFW, which needs a display)."""
