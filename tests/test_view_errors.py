@@ -42,12 +42,12 @@ def test_a_wayland_display_alone_is_named_not_none(tmp_path):
 
 
 # ----------------------------------------------------------------------------- bad options
-def view(*args, cwd: Path) -> subprocess.CompletedProcess:
+def view(*args, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
     """``fptfc-mj view ARGS`` with no display at all: an option's error must come first."""
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     env.update(PYTHONPATH=str(ROOT))
     return subprocess.run([sys.executable, "-m", "fptfc_mj.cli", "view", *map(str, args)],
-                          cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
+                          cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
 
 
 @pytest.fixture(scope="module")
@@ -100,3 +100,23 @@ def test_start_at_the_end_of_the_run_is_accepted(run_folder, tmp_path):
     out = view(run_folder, "--frames", "3", "--start", "0.1", cwd=tmp_path)
     assert out.returncode == 2 and out.stderr.startswith("fptfc-mj: error: no display: ")
 
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no named pipes")
+@pytest.mark.parametrize("name", ["trajectory.npz", "model.xml"])
+def test_a_run_folders_file_that_is_a_pipe_is_one_line_exit_2(run_folder, tmp_path, name):
+    """A run folder whose trajectory.npz is a named pipe: its SHA-256 was read before the
+    file was checked, and the command waited on the pipe for good; a model.xml that is one
+    was "missing". Both are "not a regular file", exit 2, at once."""
+    import shutil
+
+    folder = tmp_path / "run"
+    shutil.copytree(run_folder, folder)
+    (folder / name).unlink()
+    os.mkfifo(folder / name)
+    try:
+        out = view(folder, "--web", cwd=tmp_path, timeout=60)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"view waited on the pipe {name}")
+    assert (out.returncode, out.stderr) == (
+        2, f"fptfc-mj: error: {folder}/{name}: not a regular file\n"), out.stderr

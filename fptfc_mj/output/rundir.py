@@ -8,7 +8,8 @@ anything big:
   :data:`MAX_JSON_BYTES`, UTF-8, strict JSON (no NaN), nested at most :data:`MAX_JSON_DEPTH`
   deep; the manifest's ``scenario`` is validated like a scenario file (a swarm's generated
   keys are read as written);
-- ``trajectory.npz``: a zip of ``.npy`` entries; every array's dtype and shape are read from
+- ``trajectory.npz``: a regular file (a named pipe is refused before its digest is read)
+  and a zip of ``.npy`` entries; every array's dtype and shape are read from
   its ``.npy`` header first and must match the scenario (K samples of R robots, K at most the
   horizon's; the dtypes of fptfc_mj/trajectory.py; no object arrays: nothing is unpickled),
   and each entry's declared size must be exactly its header's, so neither a header that
@@ -167,6 +168,9 @@ def check_hash(folder: Path, name: str, manifest: dict) -> None:
         return
     shown = f"{folder}/{name}"
     try:
+        # a named pipe or a device would be read for good: refused before it is opened
+        if not stat.S_ISREG((folder / name).stat().st_mode):
+            _fail(shown, "not a regular file")
         got = sha256(folder / name)
     except FileNotFoundError:
         _fail(shown, "missing (not a run folder?)")

@@ -280,8 +280,10 @@ def _model_xml(path: Path, names) -> str:
                             "wrote")
     if path.is_dir():
         raise ScenarioError(str(path), "a folder, not the model file its run wrote")
-    if not path.is_file():
+    if not path.exists():
         raise ScenarioError(str(path), "missing (a run folder has the model it ran)")
+    if not path.is_file():      # a named pipe or a device, which reading waits on
+        raise ScenarioError(str(path), "not a regular file")
     if path.stat().st_size > MAX_MODEL_BYTES:
         raise ScenarioError(str(path), f"larger than {MAX_MODEL_BYTES // 2**20} MB")
     try:
