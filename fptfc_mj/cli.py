@@ -117,14 +117,21 @@ class _Stdout:
     """Standard output while a command runs: a failure to write it names it (its
     ``filename``), so that its one line says where, not that a run folder was not
     published (a run's folder is published before its summary line is printed). A reader
-    gone (a broken pipe) is left unnamed: :func:`_reader_gone`."""
+    gone (a broken pipe) is left unnamed: :func:`_reader_gone`. A character its encoding
+    lacks (PYTHONIOENCODING=ascii, a latin-1 terminal, a Windows code page) is written as
+    its ``\\u`` escape, as Python writes standard error, not a UnicodeEncodeError."""
 
     def __init__(self, stream):
         self._stream = stream
 
     def write(self, text):
         try:
-            return self._stream.write(text)
+            try:
+                return self._stream.write(text)
+            except UnicodeEncodeError:     # raised before anything is written
+                encoding = getattr(self._stream, "encoding", None) or "ascii"
+                return self._stream.write(
+                    text.encode(encoding, "backslashreplace").decode(encoding))
         except OSError as exc:
             _name(exc)
             raise

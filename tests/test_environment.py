@@ -321,6 +321,25 @@ def test_a_closed_standard_output_discards_what_is_printed(tmp_path, args):
     if args[0] == "run":
         assert json.loads((tmp_path / "run" / "metrics.json").read_text())["complete"]
 
+
+@pytest.mark.parametrize("args, escaped", [(["scenarios"], "\\u2026"),
+                                           (["schema"], "\\uff54"),
+                                           (["scenarios", "paper"], None)])
+def test_a_standard_output_without_utf8_escapes_what_it_cannot_write(tmp_path, args,
+                                                                      escaped):
+    """Standard output in an encoding without the text's characters (PYTHONIOENCODING=ascii,
+    a latin-1 terminal, a Windows code page): each is written as its \\u escape, as Python
+    writes standard error; ``scenarios`` (its ellipsis) and ``schema`` (its symbols)
+    ended in a UnicodeEncodeError traceback, exit 1."""
+    env = dict(os.environ, PYTHONPATH=str(paths.ROOT), PYTHONIOENCODING="ascii")
+    done = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", *args], cwd=tmp_path,
+                          env=env, capture_output=True, timeout=120)
+    assert (done.returncode, done.stderr) == (0, b""), done.stderr.decode()
+    out = done.stdout.decode("ascii")
+    assert escaped is None or escaped in out
+    if args == ["scenarios"]:
+        assert out.count("\n") == len(paths.builtin_scenarios())
+
 def test_an_empty_mujoco_gl_chooses_egl(tmp_path):
     """MUJOCO_GL set but empty is no choice: the package selects EGL, as when it is unset
     (MuJoCo would take GLFW, which needs a display)."""
