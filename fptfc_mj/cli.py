@@ -169,6 +169,36 @@ def _closed_stdout_to_null() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except KeyboardInterrupt as exc:       # from the first moments on, imports included
+        return _interrupted(exc)
+    except ImportError as exc:
+        # Ctrl-C while an extension initialises: pybind11 raises "initialization failed"
+        # from the KeyboardInterrupt
+        cause = _interrupt_behind(exc)
+        if cause is None:
+            raise
+        return _interrupted(cause)
+
+
+def _interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt ``exc`` was raised from or during, if any."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+def _interrupted(exc: KeyboardInterrupt) -> int:
+    print("fptfc-mj: interrupted; nothing written", file=sys.stderr)
+    return 128 + getattr(exc, "signum", signal.SIGINT)   # SIGTERM in a build: 143
+
+
+def _main(argv: list[str] | None) -> int:
     _closed_stdout_to_null()
     found = _commands()
     try:
@@ -211,9 +241,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fptfc-mj: error: {what}{where}: {exc.strerror or exc}; {kept}",
               file=sys.stderr)
         return EXIT_OUTPUT
-    except KeyboardInterrupt as exc:
-        print("fptfc-mj: interrupted; nothing written", file=sys.stderr)
-        return 128 + getattr(exc, "signum", signal.SIGINT)   # SIGTERM in a build: 143
     finally:
         if isinstance(sys.stdout, _Stdout):
             sys.stdout = stdout

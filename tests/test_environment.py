@@ -340,6 +340,47 @@ def test_a_standard_output_without_utf8_escapes_what_it_cannot_write(tmp_path, a
     if args == ["scenarios"]:
         assert out.count("\n") == len(paths.builtin_scenarios())
 
+
+def test_ctrl_c_while_the_commands_load_is_one_line_exit_130(monkeypatch, capsys):
+    """Ctrl-C in the first moments of a command, while its modules import (before its
+    arguments were parsed): a KeyboardInterrupt traceback, killed by SIGINT; now the line
+    every interrupted command prints, exit 130."""
+    def interrupted():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "_commands", interrupted)
+    try:
+        code = cli.main(["schema"])
+    except KeyboardInterrupt:
+        pytest.fail("the KeyboardInterrupt came out of cli.main")
+    assert code == 130
+    assert capsys.readouterr().err == "fptfc-mj: interrupted; nothing written\n"
+
+
+def test_ctrl_c_inside_an_extensions_import_is_an_interrupt_not_an_import_error(
+        monkeypatch, capsys):
+    """Ctrl-C while an extension module initialises (``import mujoco``: pybind11 turns the
+    KeyboardInterrupt into ``ImportError: initialization failed``) ended in that traceback,
+    exit 1; it is an interrupt, exit 130, one line."""
+    from fptfc_mj.commands import schema
+
+    def main(args):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise ImportError("initialization failed") from exc
+
+    monkeypatch.setattr(schema, "main", main)
+    assert cli.main(["schema"]) == 130
+    assert capsys.readouterr().err == "fptfc-mj: interrupted; nothing written\n"
+
+    def broken(args):
+        raise ImportError("a real missing module")
+
+    monkeypatch.setattr(schema, "main", broken)
+    with pytest.raises(ImportError, match="a real missing module"):
+        cli.main(["schema"])
+
 def test_an_empty_mujoco_gl_chooses_egl(tmp_path):
     """MUJOCO_GL set but empty is no choice: the package selects EGL, as when it is unset
     (MuJoCo would take GLFW, which needs a display)."""
