@@ -120,3 +120,14 @@ def test_a_run_folders_file_that_is_a_pipe_is_one_line_exit_2(run_folder, tmp_pa
         pytest.fail(f"view waited on the pipe {name}")
     assert (out.returncode, out.stderr) == (
         2, f"fptfc-mj: error: {folder}/{name}: not a regular file\n"), out.stderr
+
+
+def test_an_empty_target_is_named_not_taken_for_the_working_folder(run_folder, tmp_path):
+    """``fptfc-mj view ''`` (an unset shell variable, quoted) was the working folder: "./
+    manifest.json: missing (not a run folder?)", or, standing in a run folder, its replay.
+    It is refused as empty."""
+    for cwd in (tmp_path, run_folder):
+        out = view("", "--web", cwd=cwd)
+        assert (out.returncode, out.stderr) == (2, (
+            "fptfc-mj: error: SCENARIO|RUN_DIR: empty; give a scenario file, a shipped "
+            "scenario's name (fptfc-mj scenarios lists them) or a run folder\n")), out.stderr

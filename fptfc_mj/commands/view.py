@@ -45,6 +45,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args) -> int:
+    if not args.target:      # Path("") is the working folder, which would be read as a run
+        return _usage("SCENARIO|RUN_DIR: empty; give a scenario file, a shipped scenario's "
+                      "name (fptfc-mj scenarios lists them) or a run folder")
     target = Path(args.target)
     for flag, value, bound in (("--speed", args.speed, "> 0"), ("--trail", args.trail, ">= 0"),
                                ("--start", args.start, ">= 0"),
