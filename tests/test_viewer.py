@@ -266,6 +266,22 @@ def test_keys_pause_step_and_scrub(replay):
     assert p.speed == 2.0
 
 
+
+@pytest.mark.parametrize("speed", [100.0, 1e-3])
+def test_faster_is_never_slower_and_slower_never_faster(replay, speed):
+    """A --speed beyond the keys' range (1/64x to 64x): "faster" (=) from 100x made it 64x
+    and "slower" (-) from 0.001x made it 1/64x, each the opposite of its name. Past its end
+    of the range, a key keeps the speed; the other end's key moves it as before."""
+    p = app.Player(replay, speed=speed)
+    p.handle(app.KEY_EQUAL)
+    assert p.speed >= speed
+    p = app.Player(replay, speed=speed)
+    p.handle(app.KEY_MINUS)
+    assert p.speed <= speed
+    p = app.Player(replay, speed=speed)
+    p.handle(app.KEY_EQUAL if speed < 1 else app.KEY_MINUS)
+    assert p.speed == (2 * speed if speed < 1 else speed / 2)
+
 def test_playback_follows_wall_time_times_speed(replay):
     p = app.Player(replay, speed=2.0)
     p.tick(0.25)                                  # 0.5 s of the run

@@ -168,10 +168,12 @@ class Player:
             self.k = 0
         elif key == KEY_END and not src.live:
             self.k = last
+        # the keys move the speed within 1/64x..64x; a --speed beyond it is kept by the key
+        # that would move it further out, not pulled back by it
         elif key == KEY_EQUAL:
-            self.speed = min(self.speed * 2.0, 64.0)
+            self.speed = max(self.speed, min(self.speed * 2.0, 64.0))
         elif key == KEY_MINUS:
-            self.speed = max(self.speed / 2.0, 1.0 / 64.0)
+            self.speed = min(self.speed, max(self.speed / 2.0, 1.0 / 64.0))
         else:
             return
         self.cursor = self.k * src.dt
