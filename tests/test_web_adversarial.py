@@ -86,6 +86,35 @@ def test_geom_cap_thins_every_robots_ring_and_says_so(run_folder):
     assert ("slots, outlines", "thinned (the client's geom cap)") in handle.frame["rows"]
 
 
+
+@needs_studio
+def test_a_web_client_folder_from_the_environment_must_be_a_build_of_it(tmp_path,
+                                                                      monkeypatch):
+    """MUJOCO_WEB_VIEWER_DIST (Studio's option for a development build of its client) names
+    the folder the server serves its files from: set to /etc, the server served
+    /etc/passwd at /passwd, and a page that could not load. A folder without the client's
+    index.html and web_client.wasm, or no folder, is one line, exit 2; a build is served."""
+    for value, said in ((str(tmp_path), "holds no index.html and web_client.wasm"),
+                        (str(tmp_path / "nowhere"), "is not a folder")):
+        monkeypatch.setenv("MUJOCO_WEB_VIEWER_DIST", value)
+        problem = web.problem()
+        assert problem is not None and problem.startswith(
+            f"MUJOCO_WEB_VIEWER_DIST: {value!r} {said}"), problem
+    for name in ("index.html", "web_client.wasm"):
+        (tmp_path / name).write_bytes(b"")
+    monkeypatch.setenv("MUJOCO_WEB_VIEWER_DIST", str(tmp_path))
+    assert web.problem() is None
+
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["MUJOCO_WEB_VIEWER_DIST"] = "/etc"
+    try:
+        out = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", "view", "--web", PAPER],
+                             cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
+    except subprocess.TimeoutExpired:
+        pytest.fail("it served /etc")
+    assert out.returncode == 2 and out.stdout == "" and out.stderr.count("\n") == 1, out
+    assert out.stderr.startswith("fptfc-mj: error: MUJOCO_WEB_VIEWER_DIST: '/etc' "), out
+
 @needs_studio
 def test_taken_port_on_every_interface_is_one_line():
     # the warning about every interface came before the bind that failed: two lines

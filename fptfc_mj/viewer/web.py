@@ -36,10 +36,12 @@ import errno
 import io
 import logging
 import math
+import os
 import signal
 import sys
 import threading
 import time
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -88,6 +90,29 @@ def problem() -> str | None:
     except ImportError as exc:
         return (f"--web needs MuJoCo Studio's web client (mujoco >= 4.1 installs "
                 f"mujoco-studio and mujoco-studio-wasm): {exc}")
+    return _client_folder_problem()
+
+
+CLIENT_FILES = ("index.html", "web_client.wasm")
+"""What a folder of MuJoCo Studio's web client holds (``mujoco_studio_wasm.DIST_DIR``)."""
+
+
+def _client_folder_problem() -> str | None:
+    """Why ``MUJOCO_WEB_VIEWER_DIST`` cannot be served, or None (unset, or a build of the
+    client). Studio serves every file of the folder it names, in place of the installed
+    client: set to /etc, /passwd was /etc/passwd and the page did not load; a folder that
+    does not exist, Studio warned of and passed over."""
+    value = os.environ.get("MUJOCO_WEB_VIEWER_DIST")
+    if not value:
+        return None
+    folder = Path(value)
+    hint = "; unset it to serve the installed web client"
+    if not folder.is_dir():
+        return f"MUJOCO_WEB_VIEWER_DIST: {value!r} is not a folder{hint}"
+    if not all((folder / name).is_file() for name in CLIENT_FILES):
+        return (f"MUJOCO_WEB_VIEWER_DIST: {value!r} holds no {' and '.join(CLIENT_FILES)} "
+                f"(it is no build of MuJoCo Studio's web client, and every file in it would "
+                f"be served){hint}")
     return None
 
 
