@@ -115,6 +115,26 @@ def test_a_web_client_folder_from_the_environment_must_be_a_build_of_it(tmp_path
     assert out.returncode == 2 and out.stdout == "" and out.stderr.count("\n") == 1, out
     assert out.stderr.startswith("fptfc-mj: error: MUJOCO_WEB_VIEWER_DIST: '/etc' "), out
 
+
+@needs_studio
+def test_a_web_client_of_another_mujoco_version_is_one_line(run_folder, tmp_path):
+    """mujoco-studio-wasm of another version than mujoco's: Studio refuses it in two lines
+    (the mismatch, then the pip command on its own line); now one, exit 2."""
+    import mujoco_studio_wasm
+
+    shadow = tmp_path / "mujoco_studio_wasm"
+    shadow.mkdir()
+    (shadow / "__init__.py").write_text(f"__version__ = '0.0.1'\n"
+                                        f"DIST_DIR = {mujoco_studio_wasm.DIST_DIR!r}\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["PYTHONPATH"] = os.pathsep.join([str(tmp_path), str(ROOT)])
+    out = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", "view", "--web",
+                          str(run_folder)], cwd=ROOT, env=env, capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 2 and out.stdout == "", out
+    assert out.stderr.count("\n") == 1 and "0.0.1" in out.stderr, out.stderr
+    assert "pip install --upgrade" in out.stderr, out.stderr
+
 @needs_studio
 def test_taken_port_on_every_interface_is_one_line():
     # the warning about every interface came before the bind that failed: two lines

@@ -135,7 +135,9 @@ def _serve(player, host: str, port: int) -> int:
     except web.PortError as exc:
         return _usage(f"--port: {exc}")
     except RuntimeError as exc:
-        return _usage(str(exc))
+        # Studio's own reasons may run over lines (a client of another mujoco version:
+        # the pip command to fix it on a line of its own): one line, as every error
+        return _usage(" ".join(part.strip() for part in str(exc).splitlines() if part.strip()))
     print("fptfc-mj view: stopped", flush=True)
     return 128 + int(stopped if stopped is not None else signal.SIGINT)
 
