@@ -109,7 +109,97 @@ def _quiet_after_pipe() -> int:
     return 128 + signal.SIGPIPE
 
 
+STDOUT = "standard output"
+"""The ``filename`` a failure to write standard output carries (:class:`_Stdout`)."""
+
+
+class _Stdout:
+    """Standard output while a command runs: a failure to write it names it (its
+    ``filename``), so that its one line says where, not that a run folder was not
+    published (a run's folder is published before its summary line is printed). A reader
+    gone (a broken pipe) is left unnamed: :func:`_reader_gone`. A character its encoding
+    lacks (PYTHONIOENCODING=ascii, a latin-1 terminal, a Windows code page) is written as
+    its ``\\u`` escape, as Python writes standard error, not a UnicodeEncodeError."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text):
+        try:
+            try:
+                return self._stream.write(text)
+            except UnicodeEncodeError:     # raised before anything is written
+                encoding = getattr(self._stream, "encoding", None) or "ascii"
+                return self._stream.write(
+                    text.encode(encoding, "backslashreplace").decode(encoding))
+        except OSError as exc:
+            _name(exc)
+            raise
+
+    def flush(self):
+        try:
+            return self._stream.flush()
+        except OSError as exc:
+            _name(exc)
+            raise
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def _name(exc: OSError) -> None:
+    if not isinstance(exc, BrokenPipeError) and exc.filename is None:
+        exc.filename = STDOUT
+
+
+def _closed_stdout_to_null() -> None:
+    """Standard output closed before the start (``>&-``): what is printed is discarded, as
+    into /dev/null (the final flush of a stream that did not exist was a traceback), and
+    descriptor 1 is taken by /dev/null, not by the first file the command opens."""
+    if sys.stdout is not None:
+        return
+    try:
+        os.fstat(1)
+    except OSError:
+        null = os.open(os.devnull, os.O_WRONLY)
+        if null != 1:
+            os.dup2(null, 1)
+            os.close(null)
+    sys.stdout = open(1, "w", closefd=False)
+
+
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except KeyboardInterrupt as exc:       # from the first moments on, imports included
+        return _interrupted(exc)
+    except ImportError as exc:
+        # Ctrl-C while an extension initialises: pybind11 raises "initialization failed"
+        # from the KeyboardInterrupt
+        cause = _interrupt_behind(exc)
+        if cause is None:
+            raise
+        return _interrupted(cause)
+
+
+def _interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt ``exc`` was raised from or during, if any."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+def _interrupted(exc: KeyboardInterrupt) -> int:
+    print("fptfc-mj: interrupted; nothing written", file=sys.stderr)
+    return 128 + getattr(exc, "signum", signal.SIGINT)   # SIGTERM in a build: 143
+
+
+def _main(argv: list[str] | None) -> int:
+    _closed_stdout_to_null()
     found = _commands()
     try:
         args = _parser(found).parse_args(argv)
@@ -122,6 +212,8 @@ def main(argv: list[str] | None = None) -> int:
     if problem is not None:
         print(f"fptfc-mj: error: {problem}", file=sys.stderr)
         return EXIT_USAGE
+    stdout = sys.stdout
+    sys.stdout = _Stdout(stdout)
     try:
         code = found[args.command].main(args)
         sys.stdout.flush()      # a failure to print is this command's, not the exit's
@@ -138,6 +230,10 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         if _reader_gone(exc):
             return _quiet_after_pipe()
+        if exc.filename == STDOUT:     # what the command wrote to files is as it left it
+            print(f"fptfc-mj: error: {STDOUT} could not be written: {exc.strerror or exc}",
+                  file=sys.stderr)
+            return EXIT_OUTPUT
         where = f" writing {exc.filename}" if getattr(exc, "filename", None) else ""
         what = "the disk is full" if exc.errno in DISK_FULL else "an output could not be written"
         kept = getattr(found[args.command], "KEPT_ON_OUTPUT_ERROR",
@@ -145,9 +241,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fptfc-mj: error: {what}{where}: {exc.strerror or exc}; {kept}",
               file=sys.stderr)
         return EXIT_OUTPUT
-    except KeyboardInterrupt as exc:
-        print("fptfc-mj: interrupted; nothing written", file=sys.stderr)
-        return 128 + getattr(exc, "signum", signal.SIGINT)   # SIGTERM in a build: 143
+    finally:
+        if isinstance(sys.stdout, _Stdout):
+            sys.stdout = stdout
 
 
 if __name__ == "__main__":

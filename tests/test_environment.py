@@ -272,6 +272,115 @@ def test_a_reader_that_closes_the_pipe_ends_the_command_quietly(tmp_path, args):
         assert json.loads((tmp_path / "run" / "metrics.json").read_text())["complete"]
 
 
+def _studio_problem() -> str | None:
+    from fptfc_mj.viewer import web
+
+    return web.problem()
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="no /dev/full")
+@pytest.mark.parametrize("args", [
+    ["schema"], ["scenarios", "paper"],
+    ["run", str(PAPER), "--out", "run", "--horizon", "0.01", "--no-video", "--no-figures",
+     "--no-report"],
+    pytest.param(["view", "--web", str(PAPER), "--horizon", "0.1"],
+                 marks=pytest.mark.skipif(_studio_problem() is not None,
+                                          reason="MuJoCo Studio's web client"))])
+def test_a_full_standard_output_is_named_and_a_run_still_published(tmp_path, args):
+    """Standard output on a full device: one line naming standard output, exit 4. It said
+    "the disk is full: No space left on device; nothing was published (a previous run in
+    the folder is kept)", naming nothing, of a command that publishes nothing, and of a
+    run whose folder was published before its summary line failed; ``view --web``, whose
+    address could not be printed, said "no screenshot was saved"."""
+    env = dict(os.environ, PYTHONPATH=str(paths.ROOT))
+    with open("/dev/full", "w") as full:
+        done = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", *args], cwd=tmp_path,
+                              env=env, stdout=full, stderr=subprocess.PIPE, text=True,
+                              timeout=120)
+    last = done.stderr.splitlines()[-1:]
+    assert (done.returncode, last) == (common.EXIT_OUTPUT, [
+        "fptfc-mj: error: standard output could not be written: No space left on device"]), \
+        done.stderr
+    assert "Traceback" not in done.stderr
+    if args[0] == "run":
+        assert json.loads((tmp_path / "run" / "metrics.json").read_text())["complete"]
+
+
+
+@pytest.mark.parametrize("args", [["schema", "--json"], ["scenarios"],
+                                  ["run", str(PAPER), "--out", "run"] + QUICK])
+def test_a_closed_standard_output_discards_what_is_printed(tmp_path, args):
+    """``fptfc-mj schema >&-``: standard output closed before the start; what is printed is
+    discarded, as into /dev/null, and the command does its work (it ended in a traceback,
+    ``'NoneType' object has no attribute 'flush'``, exit 1)."""
+    env = dict(os.environ, PYTHONPATH=str(paths.ROOT))
+    done = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", *args], cwd=tmp_path,
+                          env=env, stderr=subprocess.PIPE, text=True, timeout=120,
+                          preexec_fn=lambda: os.close(1))
+    assert (done.returncode, done.stderr) == (0, ""), done.stderr
+    if args[0] == "run":
+        assert json.loads((tmp_path / "run" / "metrics.json").read_text())["complete"]
+
+
+@pytest.mark.parametrize("args, escaped", [(["scenarios"], "\\u2026"),
+                                           (["schema"], "\\uff54"),
+                                           (["scenarios", "paper"], None)])
+def test_a_standard_output_without_utf8_escapes_what_it_cannot_write(tmp_path, args,
+                                                                      escaped):
+    """Standard output in an encoding without the text's characters (PYTHONIOENCODING=ascii,
+    a latin-1 terminal, a Windows code page): each is written as its \\u escape, as Python
+    writes standard error; ``scenarios`` (its ellipsis) and ``schema`` (its symbols)
+    ended in a UnicodeEncodeError traceback, exit 1."""
+    env = dict(os.environ, PYTHONPATH=str(paths.ROOT), PYTHONIOENCODING="ascii")
+    done = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", *args], cwd=tmp_path,
+                          env=env, capture_output=True, timeout=120)
+    assert (done.returncode, done.stderr) == (0, b""), done.stderr.decode()
+    out = done.stdout.decode("ascii")
+    assert escaped is None or escaped in out
+    if args == ["scenarios"]:
+        assert out.count("\n") == len(paths.builtin_scenarios())
+
+
+def test_ctrl_c_while_the_commands_load_is_one_line_exit_130(monkeypatch, capsys):
+    """Ctrl-C in the first moments of a command, while its modules import (before its
+    arguments were parsed): a KeyboardInterrupt traceback, killed by SIGINT; now the line
+    every interrupted command prints, exit 130."""
+    def interrupted():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "_commands", interrupted)
+    try:
+        code = cli.main(["schema"])
+    except KeyboardInterrupt:
+        pytest.fail("the KeyboardInterrupt came out of cli.main")
+    assert code == 130
+    assert capsys.readouterr().err == "fptfc-mj: interrupted; nothing written\n"
+
+
+def test_ctrl_c_inside_an_extensions_import_is_an_interrupt_not_an_import_error(
+        monkeypatch, capsys):
+    """Ctrl-C while an extension module initialises (``import mujoco``: pybind11 turns the
+    KeyboardInterrupt into ``ImportError: initialization failed``) ended in that traceback,
+    exit 1; it is an interrupt, exit 130, one line."""
+    from fptfc_mj.commands import schema
+
+    def main(args):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise ImportError("initialization failed") from exc
+
+    monkeypatch.setattr(schema, "main", main)
+    assert cli.main(["schema"]) == 130
+    assert capsys.readouterr().err == "fptfc-mj: interrupted; nothing written\n"
+
+    def broken(args):
+        raise ImportError("a real missing module")
+
+    monkeypatch.setattr(schema, "main", broken)
+    with pytest.raises(ImportError, match="a real missing module"):
+        cli.main(["schema"])
+
 def test_an_empty_mujoco_gl_chooses_egl(tmp_path):
     """MUJOCO_GL set but empty is no choice: the package selects EGL, as when it is unset
     (MuJoCo would take GLFW, which needs a display)."""

@@ -86,6 +86,55 @@ def test_geom_cap_thins_every_robots_ring_and_says_so(run_folder):
     assert ("slots, outlines", "thinned (the client's geom cap)") in handle.frame["rows"]
 
 
+
+@needs_studio
+def test_a_web_client_folder_from_the_environment_must_be_a_build_of_it(tmp_path,
+                                                                      monkeypatch):
+    """MUJOCO_WEB_VIEWER_DIST (Studio's option for a development build of its client) names
+    the folder the server serves its files from: set to /etc, the server served
+    /etc/passwd at /passwd, and a page that could not load. A folder without the client's
+    index.html and web_client.wasm, or no folder, is one line, exit 2; a build is served."""
+    for value, said in ((str(tmp_path), "holds no index.html and web_client.wasm"),
+                        (str(tmp_path / "nowhere"), "is not a folder")):
+        monkeypatch.setenv("MUJOCO_WEB_VIEWER_DIST", value)
+        problem = web.problem()
+        assert problem is not None and problem.startswith(
+            f"MUJOCO_WEB_VIEWER_DIST: {value!r} {said}"), problem
+    for name in ("index.html", "web_client.wasm"):
+        (tmp_path / name).write_bytes(b"")
+    monkeypatch.setenv("MUJOCO_WEB_VIEWER_DIST", str(tmp_path))
+    assert web.problem() is None
+
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["MUJOCO_WEB_VIEWER_DIST"] = "/etc"
+    try:
+        out = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", "view", "--web", PAPER],
+                             cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
+    except subprocess.TimeoutExpired:
+        pytest.fail("it served /etc")
+    assert out.returncode == 2 and out.stdout == "" and out.stderr.count("\n") == 1, out
+    assert out.stderr.startswith("fptfc-mj: error: MUJOCO_WEB_VIEWER_DIST: '/etc' "), out
+
+
+@needs_studio
+def test_a_web_client_of_another_mujoco_version_is_one_line(run_folder, tmp_path):
+    """mujoco-studio-wasm of another version than mujoco's: Studio refuses it in two lines
+    (the mismatch, then the pip command on its own line); now one, exit 2."""
+    import mujoco_studio_wasm
+
+    shadow = tmp_path / "mujoco_studio_wasm"
+    shadow.mkdir()
+    (shadow / "__init__.py").write_text(f"__version__ = '0.0.1'\n"
+                                        f"DIST_DIR = {mujoco_studio_wasm.DIST_DIR!r}\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["PYTHONPATH"] = os.pathsep.join([str(tmp_path), str(ROOT)])
+    out = subprocess.run([sys.executable, "-m", "fptfc_mj.cli", "view", "--web",
+                          str(run_folder)], cwd=ROOT, env=env, capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 2 and out.stdout == "", out
+    assert out.stderr.count("\n") == 1 and "0.0.1" in out.stderr, out.stderr
+    assert "pip install --upgrade" in out.stderr, out.stderr
+
 @needs_studio
 def test_taken_port_on_every_interface_is_one_line():
     # the warning about every interface came before the bind that failed: two lines
@@ -139,6 +188,38 @@ def test_garbage_clients_leave_it_serving_and_ctrl_c_ends_it(run_folder):
     assert code == 128 + signal.SIGINT and out.rstrip().endswith("fptfc-mj view: stopped")
     assert "Traceback" not in out + err, (out, err)
 
+
+
+@needs_studio
+def test_a_client_that_stopped_reading_does_not_hold_up_the_stop(run_folder):
+    """A WebSocket client that stopped reading (a stalled link, a suspended laptop's
+    tunnel) filled the server's send buffer: at SIGTERM its close frame could not be
+    written, Studio's server thread waited on it until its 5 s join gave up, and the
+    command took 5 s to stop, its server thread left running. Now a connection that has
+    not closed :data:`web.CLOSE_GRACE_S` after the stop is cut off."""
+    proc, first = _serve(run_folder)
+    stalled = socket.socket()
+    try:
+        port = int(URL.match(first)["port"])
+        stalled.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        stalled.connect(("127.0.0.1", port))
+        stalled.sendall(b"GET /state?sid=stalled HTTP/1.1\r\nHost: x\r\n"
+                        b"Connection: Upgrade\r\nUpgrade: websocket\r\n"
+                        b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+                        b"Sec-WebSocket-Version: 13\r\n\r\n")
+        time.sleep(6)                           # state payloads fill what it leaves unread
+        start = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+        took = time.monotonic() - start
+    finally:
+        stalled.close()
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 128 + signal.SIGTERM, (out, err)
+    assert out.rstrip().endswith("fptfc-mj view: stopped") and "Traceback" not in err, err
+    assert took < web.CLOSE_GRACE_S + 2.0, took
 
 @needs_studio
 @pytest.mark.parametrize("reader", ["stays", "took the address and left"])

@@ -209,6 +209,9 @@ def check_hash(folder: Path, name: str, manifest: dict) -> None:
         return
     shown = f"{folder}/{name}"
     try:
+        # a named pipe or a device would be read for good: refused before it is opened
+        if not stat.S_ISREG((folder / name).stat().st_mode):
+            _fail(shown, "not a regular file")
         got = sha256(folder / name)
     except FileNotFoundError:
         _fail(shown, "missing (not a run folder?)")

@@ -36,10 +36,12 @@ import errno
 import io
 import logging
 import math
+import os
 import signal
 import sys
 import threading
 import time
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -66,6 +68,11 @@ HANDSHAKE_TIMEOUT_S = 30.0
 is no WebSocket). Studio's server passes ``open_timeout=None`` to websockets' ``serve``: a
 client that never finished its request held its socket for good, and a few hundred such
 exhausted a 1024-file limit, shutting every browser out."""
+CLOSE_GRACE_S = 1.0
+"""How long after the stop a connection may take to close before it is cut off. Studio's
+server gives its connections no close timeout: one whose client stopped reading (its send
+buffer full) could not even be sent its close frame, and held the stop until Studio's
+5 s join gave up, its server thread left running."""
 
 _LINE = int(mujoco.mjtGeom.mjGEOM_LINE)
 _CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
@@ -83,6 +90,29 @@ def problem() -> str | None:
     except ImportError as exc:
         return (f"--web needs MuJoCo Studio's web client (mujoco >= 4.1 installs "
                 f"mujoco-studio and mujoco-studio-wasm): {exc}")
+    return _client_folder_problem()
+
+
+CLIENT_FILES = ("index.html", "web_client.wasm")
+"""What a folder of MuJoCo Studio's web client holds (``mujoco_studio_wasm.DIST_DIR``)."""
+
+
+def _client_folder_problem() -> str | None:
+    """Why ``MUJOCO_WEB_VIEWER_DIST`` cannot be served, or None (unset, or a build of the
+    client). Studio serves every file of the folder it names, in place of the installed
+    client: set to /etc, /passwd was /etc/passwd and the page did not load; a folder that
+    does not exist, Studio warned of and passed over."""
+    value = os.environ.get("MUJOCO_WEB_VIEWER_DIST")
+    if not value:
+        return None
+    folder = Path(value)
+    hint = "; unset it to serve the installed web client"
+    if not folder.is_dir():
+        return f"MUJOCO_WEB_VIEWER_DIST: {value!r} is not a folder{hint}"
+    if not all((folder / name).is_file() for name in CLIENT_FILES):
+        return (f"MUJOCO_WEB_VIEWER_DIST: {value!r} holds no {' and '.join(CLIENT_FILES)} "
+                f"(it is no build of MuJoCo Studio's web client, and every file in it would "
+                f"be served){hint}")
     return None
 
 
@@ -330,10 +360,12 @@ def serve(player: app.Player, *, host: str = "127.0.0.1", port: int = 0,
     closed = _ClosedConnections()
     logging.getLogger("asyncio").addFilter(closed)
     moved = _studio_log_to_stderr()
+    servers: list = []        # websockets' server under Studio's, once it serves
     try:
         # Studio prints its own banner from the viewer thread: kept off the terminal, so
         # that the first line printed is ours, with the port.
-        with contextlib.redirect_stdout(banner), _timed_handshakes(), _bind_errors():
+        with (contextlib.redirect_stdout(banner), _timed_handshakes(), _bind_errors(),
+              _kept_servers(servers)):
             handle = launch_web.launch(config, plugins=[panel, bridge])
             handle.set_model(player.model, data=player.data)
             start = time.monotonic()
@@ -365,6 +397,7 @@ def serve(player: app.Player, *, host: str = "127.0.0.1", port: int = 0,
     finally:
         signal.signal(signal.SIGTERM, previous)
         if handle is not None:
+            _cut_off_later(servers, CLOSE_GRACE_S)
             with contextlib.redirect_stdout(io.StringIO()):
                 handle.close()
         logging.getLogger("asyncio").removeFilter(closed)
@@ -405,6 +438,44 @@ def _timed_handshakes():
         yield
     finally:
         web_server.serve = plain
+
+
+@contextlib.contextmanager
+def _kept_servers(servers: list):
+    """While Studio's server starts, the websockets server its ``serve`` makes is appended
+    to ``servers`` (for :func:`_cut_off_later`)."""
+    from mujoco.studio.web import web_server
+
+    plain = web_server.serve
+
+    def kept(*args, **kwargs):
+        async def start():
+            server = await plain(*args, **kwargs)
+            servers.append(server)
+            return server
+
+        return start()
+
+    web_server.serve = kept
+    try:
+        yield
+    finally:
+        web_server.serve = plain
+
+
+def _cut_off_later(servers: list, after: float) -> None:
+    """Abort, ``after`` s from now, every connection of ``servers`` still open then (on
+    each server's own event loop; one that has ended by then has nothing left to cut)."""
+    for server in servers:
+        def cut(server=server) -> None:
+            for connection in list(server.all_connections):
+                connection.transport.abort()
+
+        loop = server.get_loop()
+        try:
+            loop.call_soon_threadsafe(loop.call_later, after, cut)
+        except RuntimeError:      # its loop has closed: the server stopped already
+            pass
 
 
 @contextlib.contextmanager
