@@ -146,12 +146,13 @@ def run_arrays(sc) -> tuple[dict, str]:
 
 
 def physics_only(xml: str, steps: int) -> float:
-    """µs per mj_step of the model, ctrl held at a fixed random value."""
+    """µs per mj_step of the model, ctrl held at a fixed random value, stepped in MuJoCo's
+    own C loop (``nstep``): no Python call per step, the floor a compiled loop is held to (a
+    Python loop of ``mj_step`` calls adds ~0.6 µs a step, 8 % of the paper's)."""
     model = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, 0)
     data.ctrl[:] = np.random.default_rng(0).uniform(-1, 1, model.nu)
     start = time.perf_counter()
-    for _ in range(steps):
-        mujoco.mj_step(model, data)
+    mujoco.mj_step(model, data, nstep=steps)
     return 1e6 * (time.perf_counter() - start) / steps

@@ -76,11 +76,11 @@ mujoco.mj_resetDataKeyframe(model, data, 0)
 data.ctrl[:] = np.random.default_rng(0).uniform(-1, 1, model.nu)
 n = int(sys.argv[2])
 start = time.perf_counter()
-for _ in range(n):
-    mujoco.mj_step(model, data)
+mujoco.mj_step(model, data, nstep=n)
 print(1e6 * (time.perf_counter() - start) / n)
 """
-"""mj_step of model.xml, µs per step (ctrl held at a fixed random value)."""
+"""mj_step of model.xml, µs per step (ctrl held at a fixed random value), in MuJoCo's own C
+loop (``nstep``), as _core.physics_only."""
 
 KERNELS = """
 import os, sys, time

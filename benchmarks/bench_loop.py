@@ -4,8 +4,9 @@ robots (paper_omni3, paper_diffdrive), with the cost of each stage of the step; 
 paper scenario with a plug-in controller (examples/custom_controller.py) with its compiled
 kernels and as plain Python (``pd_luenberger_numpy``, stepped staged).
 
-The ratio compares the loop with ``mj_step`` over the same number of physics steps
-(paper_realistic controls every 10th physics step). The wheeled rows add the same run with
+The ratio compares the loop with ``mj_step`` (MuJoCo's C loop) over the same number of
+physics steps (paper_realistic controls every 10th physics step), each the fastest of
+:data:`REPEATS` runs taken in turns. The wheeled rows add the same run with
 the plant's firmware on its numpy path (a Python loop over the physics steps calling the
 bindings), beside the compiled substep loop.
 
@@ -37,14 +38,25 @@ def numpy_firmware_us(sc) -> float:
     return 1e6 * sim.loop_seconds / sim.K
 
 
+#: runs of the loop and of mj_step, in turns; each figure is the fastest (the machine's other
+#: tenants only ever slow a run down, and they come and go within a minute)
+REPEATS = 3
+
+
 def measure(name: str, horizon: float) -> dict:
     sc = load(paths.SCENARIOS / f"{name}.yaml", [f"horizon={horizon}"])
     run = run_single(sc, profile=True)
-    loop_s = run["us_per_step"] * run["steps"]
-    phys_us = physics_only(run["xml"], run["physics_steps"])
-    row = {"scenario": name, "loop_us_per_step": run["us_per_step"],
+    loops, physics = [run["us_per_step"]], []
+    for i in range(REPEATS):
+        if i:
+            loops.append(run_single(sc)["us_per_step"])
+        physics.append(physics_only(run["xml"], run["physics_steps"]))
+    loop_us, phys_us = min(loops), min(physics)
+    row = {"scenario": name, "loop_us_per_step": loop_us, "loop_runs_us": loops,
+           "mj_step_runs_us": physics,
            "control_steps": run["steps"], "physics_steps": run["physics_steps"],
-           "mj_step_us": phys_us, "ratio": loop_s / (phys_us * run["physics_steps"]),
+           "mj_step_us": phys_us,
+           "ratio": loop_us * run["steps"] / (phys_us * run["physics_steps"]),
            "stepping": run["stepping"], "staged_us_per_step": run.get("staged_us_per_step"),
            "stages_us": run["stages_us"], "kernels_us": run.get("kernels_us", {})}
     if name in WHEELED:
