@@ -112,6 +112,8 @@ def _file_or_shipped(arg: str | Path, shipped, missing) -> Path:
     """``arg`` as a path where it is a file or no bare name; else the shipped file of that
     name (``shipped()``: {name: path}); else a folder of that name as given (the reader says
     so); else ScenarioError ``missing(shipped)``."""
+    if isinstance(arg, str) and not arg:   # Path("") is the working folder
+        raise ScenarioError("", f"an empty name; {missing(shipped())}")
     path = Path(arg)
     text = str(arg)
     if path.is_file() or not NAME.fullmatch(text):

@@ -36,6 +36,9 @@ def _main(args) -> int:
     (["compare", "paper", "--horizon", "1e-10", "--out", "OUT"], "holds no control step"),
     (["compare", "paper", "--controllers", "", "--out", "OUT"], "no controller given"),
     (["compare", "paper", "--controllers", " , ", "--out", "OUT"], "no controller given"),
+    (["run", "", "--out", "OUT"], "an empty name; no scenario file ''"),
+    (["check", ""], "an empty name; no scenario file ''"),
+    (["sweep", "", "--out", "OUT"], "an empty name; no sweep file ''"),
 ])
 def test_bad_command_lines_are_one_line_exit_2(tmp_path, capsys, monkeypatch, args, says):
     monkeypatch.chdir(tmp_path)
