@@ -437,18 +437,24 @@ print("three windows")
 """
 
 
-def test_human_mode_opens_a_window_after_another_one(xvfb):  # noqa: F811
-    # each constructor's display check terminated GLFW under the viewer: the next window's
-    # launch aborted the process (glfwGetVideoMode: Assertion `monitor != NULL' failed); a
-    # second window while one is open is refused (two at once segfaulted in GLFW)
+def _on_display(script: str, display: str):
+    """``script`` run by ``python -c`` in the repository, on the X display ``display``."""
     import os
     import subprocess
     import sys
 
     from tests.test_viewer import ROOT
 
-    out = subprocess.run([sys.executable, "-c", HUMAN_AGAIN], cwd=ROOT, timeout=240,
-                         env={**os.environ, "DISPLAY": xvfb}, capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-c", script], cwd=ROOT, timeout=240,
+                          env={**os.environ, "DISPLAY": display}, capture_output=True,
+                          text=True)
+
+
+def test_human_mode_opens_a_window_after_another_one(xvfb):  # noqa: F811
+    # each constructor's display check terminated GLFW under the viewer: the next window's
+    # launch aborted the process (glfwGetVideoMode: Assertion `monitor != NULL' failed); a
+    # second window while one is open is refused (two at once segfaulted in GLFW)
+    out = _on_display(HUMAN_AGAIN, xvfb)
     assert out.returncode == 0 and out.stdout == "three windows\n", out.stderr
 
 
@@ -475,14 +481,7 @@ print("follows")
 def test_human_window_follows_an_episode_with_another_seed(xvfb):  # noqa: F811
     # the window kept the first episode's core: after reset(seed=1) (or any unseeded reset
     # after the first, which draws a new seed) it showed the old episode, frozen
-    import os
-    import subprocess
-    import sys
-
-    from tests.test_viewer import ROOT
-
-    out = subprocess.run([sys.executable, "-c", HUMAN_RESEED], cwd=ROOT, timeout=240,
-                         env={**os.environ, "DISPLAY": xvfb}, capture_output=True, text=True)
+    out = _on_display(HUMAN_RESEED, xvfb)
     assert out.returncode == 0 and out.stdout == "follows\n", out.stderr
 
 
@@ -502,14 +501,7 @@ print("shown")
 
 def test_vector_human_mode_draws_at_every_reset_and_step(xvfb):  # noqa: F811
     # as the single env (Gymnasium's human mode): the window opened only on render()
-    import os
-    import subprocess
-    import sys
-
-    from tests.test_viewer import ROOT
-
-    out = subprocess.run([sys.executable, "-c", HUMAN_VECTOR], cwd=ROOT, timeout=240,
-                         env={**os.environ, "DISPLAY": xvfb}, capture_output=True, text=True)
+    out = _on_display(HUMAN_VECTOR, xvfb)
     assert out.returncode == 0 and out.stdout == "shown\n", out.stderr
 
 

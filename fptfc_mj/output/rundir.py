@@ -222,6 +222,11 @@ def check_hash(folder: Path, name: str, manifest: dict) -> None:
               "manifest.json records (changed after the run)")
 
 
+_UNREADABLE = (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error,
+               NotImplementedError)
+"""What reading a damaged zip entry raises (a broken deflate stream, a feature zipfile
+lacks): one line naming the array, not a traceback."""
+
 MAX_BYTES_PER_ROBOT_SAMPLE = 1024
 """More than the arrays of :data:`ARRAYS` hold per robot and sample at the widest dtypes they
 accept (16-byte floats: about 630), with :data:`EXTRA_BYTES_PER_ROBOT_SAMPLE`."""
@@ -260,12 +265,12 @@ def _expected(shape: tuple, K: int, R: int) -> tuple:
 
 
 def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
-    """The arrays of a trajectory.npz of scenario ``sc``, every header checked first."""
+    """The arrays of a trajectory.npz of scenario ``sc`` (a regular file of a size its run
+    can write: :func:`read` checks that first), every header checked first."""
     from fptfc_mj.scenario.load import time_grid
 
     shown = shown or str(path)
     path = Path(path)
-    _check_file(path, sc, shown)
     R = derived(sc).robots
     K_max = int(time_grid(sc).size)
     try:
@@ -333,8 +338,7 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
                 with zf.open(info) as fp:
                     arrays[key] = np.lib.format.read_array(
                         fp, allow_pickle=False, max_header_size=MAX_HEADER_BYTES)
-            except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error,
-                    NotImplementedError) as exc:
+            except _UNREADABLE as exc:
                 _fail(f"{shown}: {key}", f"cannot read the array: {_said(exc)}")
     steps = int(arrays["steps"])
     if steps != K:
@@ -396,8 +400,7 @@ def _header(zf: zipfile.ZipFile, info: zipfile.ZipInfo, where: str):
             header_len = fp.tell()
     except ScenarioError:
         raise
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile, SyntaxError,
-            zlib.error, NotImplementedError) as exc:
+    except (*_UNREADABLE, SyntaxError) as exc:
         _fail(where, f"not a valid .npy header: {_said(exc)}")
     if dtype.hasobject or dtype.fields is not None or dtype.subdtype is not None:
         _fail(where, f"dtype {dtype}: object or structured arrays are refused")

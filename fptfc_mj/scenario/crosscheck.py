@@ -323,12 +323,11 @@ def _check_waveforms(sc: Scenario) -> None:
         times = t[(t >= attack.start) & (t < attack.stop)]
         with np.errstate(all="ignore"):
             wave = from_scenario(attack).waveform(times)
-            angle = attack.frequency * times + attack.phase
         bad = np.where(~np.isfinite(wave))[0]
         if bad.size:
             k = bad[0]
-            key = ("frequency" if attack.kind == "sinusoid" and not np.isfinite(angle[k])
-                   else "amplitude")
+            # a finite amplitude times a sine is finite: a sinusoid overflows in its angle
+            key = "frequency" if attack.kind == "sinusoid" else "amplitude"
             raise ScenarioError(f"attacks[{a}].{key}", f"the {attack.kind} is not finite at "
                                 f"t = {times[k]:g} s (value {wave[k]}): its numbers overflow a "
                                 "float there; use a smaller value")

@@ -90,13 +90,18 @@ def _home(cls, name):
     return next((base for base in cls.__mro__ if name in vars(base)), None)
 
 
-def plugin_raised(sim, g, method: str, exc: BaseException) -> None:
-    """Mark ``exc``, raised by group ``g``'s controller in ``method``, with the plug-in's
-    name where the controller is a user's (:func:`fptfc_mj.errors.raised_in`)."""
-    kind = sim.variants[g.variants[0]].controller.kind
-    if registry.controllers.plugin(kind):
-        raised_in(exc, f"controller.kind: the controller plug-in {kind!r} raised in "
-                       f"{method}()")
+def controller_call(sim, g, method: str, *args, **kwargs):
+    """Group ``g``'s controller's ``method(*args, **kwargs)``; an exception it raises is
+    marked with the plug-in's name where the controller is a user's
+    (:func:`fptfc_mj.errors.raised_in`)."""
+    try:
+        return getattr(g.controller, method)(*args, **kwargs)
+    except Exception as exc:
+        kind = sim.variants[g.variants[0]].controller.kind
+        if registry.controllers.plugin(kind):
+            raised_in(exc, f"controller.kind: the controller plug-in {kind!r} raised in "
+                           f"{method}()")
+        raise
 
 
 # --------------------------------------------------------------------------- plant
@@ -245,12 +250,7 @@ class ChannelChain(CoreStage):
         if not sim.channel_chain:
             return
         for g in sim.groups:
-            try:
-                sent = g.controller.broadcast()
-            except Exception as exc:
-                plugin_raised(sim, g, "broadcast", exc)
-                raise
-            bus.recv0[g.idx], bus.recv1[g.idx] = sent
+            bus.recv0[g.idx], bus.recv1[g.idx] = controller_call(sim, g, "broadcast")
         s0, s1 = np.array(bus.recv0), np.array(bus.recv1)
         bus.broadcast_error[...] = 0.0
         fi = sim.fi
@@ -324,15 +324,12 @@ class Observe(CoreStage):
             mine = wf[g.idx]
             if k == 0 and g.start_at_sensed.any():
                 c.s0_hat = np.where(g.start_at_sensed[:, None, None], mine, c.s0_hat)
-            try:
-                if c.needs_true_state:  # the full-state oracle baseline only
-                    c.observe(mine, true_state=(bus.s0[:, sim.fsel][g.idx],
-                                                bus.s1[:, sim.fsel][g.idx]))
-                else:
-                    c.observe(mine)
-            except Exception as exc:
-                plugin_raised(sim, g, "observe", exc)
-                raise
+            if c.needs_true_state:  # the full-state oracle baseline only
+                controller_call(sim, g, "observe", mine,
+                                true_state=(bus.s0[:, sim.fsel][g.idx],
+                                            bus.s1[:, sim.fsel][g.idx]))
+            else:
+                controller_call(sim, g, "observe", mine)
 
     def kernel(self, ctx):
         sim = self.sim
@@ -367,20 +364,11 @@ class Command(CoreStage):
             ref = Reference(leader=readonly(lead[g.idx]), offset=readonly(off_f[g.idx]),
                             rho=readonly(rho[g.idx]), rho_dot=readonly(rho_dot[g.idx]))
             got = None if received is None else (received[0][g.idx], received[1][g.idx])
-            try:
-                mu = g.controller.command(ref, got)
-            except Exception as exc:
-                plugin_raised(sim, g, "command", exc)
-                raise
-            bus.u_cmd[g.sel] = arguments.command(mu, (g.variants.size, sim.N, 2),
-                                                 sim.variants, g.variants)
+            bus.u_cmd[g.sel] = arguments.command(controller_call(sim, g, "command", ref, got),
+                                                 (g.variants.size, sim.N, 2), sim.variants,
+                                                 g.variants)
             log = sim.log.arrays
-            try:
-                telemetry = g.controller.telemetry()
-            except Exception as exc:
-                plugin_raised(sim, g, "telemetry", exc)
-                raise
-            for key, value in telemetry.items():
+            for key, value in controller_call(sim, g, "telemetry").items():
                 arguments.telemetry(log, key, sim.variants, g.variants)[k][g.sel] = value
 
     def kernel(self, ctx):
@@ -441,11 +429,7 @@ class Advance(CoreStage):
     def apply(self, k, bus):
         sim = self.sim
         for g in sim.groups:
-            try:
-                g.controller.advance(bus.u_obs[g.idx], sim.dt)
-            except Exception as exc:
-                plugin_raised(sim, g, "advance", exc)
-                raise
+            controller_call(sim, g, "advance", bus.u_obs[g.idx], sim.dt)
 
     def kernel(self, ctx):
         sim = self.sim
