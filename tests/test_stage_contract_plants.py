@@ -131,6 +131,18 @@ def run_kernels(kernels, k, bus) -> list[int]:
     return [int(kern.fn(k, bus, kern.view)) for kern in kernels]
 
 
+def actuate_and_step(kernel_sim, stage_sim, k: int, rng) -> None:
+    """A random command into both buses; the plant's actuate and physics kernels step the
+    first, their stages' apply the second."""
+    u = rng.normal(0.0, 3.0, kernel_sim.bus.u.shape)
+    for sim in (kernel_sim, stage_sim):
+        sim.bus.u[...] = u
+    assert run_kernels([kernel_sim.plant.kernel(w, context(kernel_sim, k))
+                        for w in ("actuate", "physics")], k, kernel_sim.bus) == [GO, GO]
+    for what in ("plant.actuate", "plant.physics"):
+        stage(stage_sim, what).apply(k, stage_sim.bus)
+
+
 def plant_state(plant) -> dict:
     if hasattr(plant, "data"):
         out = {f"{f}{b}": np.array(getattr(d, f)) for b, d in enumerate(plant.data)
@@ -186,13 +198,7 @@ def test_plant_kernels_equal_their_stages_on_random_states(name, plant, override
         if telemetry is not None:
             assert np.array_equal(kernel_sim.log.arrays["joint_pos"][k],
                                   telemetry()["joint_pos"])
-        u = rng.normal(0.0, 3.0, kernel_sim.bus.u.shape)
-        for sim in sims:
-            sim.bus.u[...] = u
-        assert run_kernels([kernel_sim.plant.kernel(w, ctx) for w in ("actuate", "physics")],
-                           k, kernel_sim.bus) == [GO, GO]
-        for what in ("plant.actuate", "plant.physics"):
-            stage(stage_sim, what).apply(k, stage_sim.bus)
+        actuate_and_step(kernel_sim, stage_sim, k, rng)
         same(plant_state(kernel_sim.plant), plant_state(stage_sim.plant))
         assert stage_sim.alive.all()
 

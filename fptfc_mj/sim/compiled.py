@@ -1,20 +1,20 @@
 """The compiled driver: a pipeline's stage kernels (:mod:`fptfc_mj.stage`) run by compiled
 code, for whole chunks of control steps.
 
-The pipeline splits at its native stages (a batch's ``mujoco.batch.Batch`` step) into
-segments of kernels. Each segment is run by one loop compiled once for every pipeline,
-:func:`fptfc_mj.sim.kernel_call.run_segment`: over the steps, each kernel in order through
-its address, its status handled (RERUN: step k goes through the stages' apply; STOP: the
-run ends after the step). A kernel's address is that of its by-reference entry, a small
-function written here once per kernel (under the kernel cache, named by a digest of the
-kernel and the package's sources) that reads the bus and the kernel's view from pointers
-and calls the kernel; the bus and the views are packed into buffers once per chunk
-(:func:`~fptfc_mj.sim.kernel_call.pack`). Composing a new pipeline therefore compiles
-nothing but the kernels it has not met, each once per machine.
+The pipeline splits at its native stages (a step of ``mujoco.batch.Batch``, the store of a
+batch stepped by more than one thread) into segments of kernels. Each segment is run by one
+loop compiled once for every pipeline, :func:`fptfc_mj.sim.kernel_call.run_segment`: over
+the steps, each kernel in order through its address, its status handled (RERUN: step k goes
+through the stages' apply; STOP: the run ends after the step). A kernel's address is that
+of its by-reference entry, a small function written here once per kernel (under the kernel
+cache, named by a digest of the kernel and the package's sources) that reads the bus and
+the kernel's view from pointers and calls the kernel; the bus and the views are packed into
+buffers once per chunk (:func:`~fptfc_mj.sim.kernel_call.pack`). Composing a new pipeline
+therefore compiles nothing but the kernels it has not met, each once per machine.
 
 A pipeline without native stages is one segment that runs a whole chunk in one call (a
-single run, MuJoCo stepped through its C entry points); otherwise the driver loops over the
-steps in Python, each step the segments and the native stages in order.
+single run or a one-thread batch, MuJoCo stepped through its C entry points); otherwise the
+driver loops over the steps in Python, each step the segments and the native stages in order.
 
 The kernels are the ones the stages offer; nothing here knows what a stage does.
 """

@@ -10,9 +10,10 @@ Every array is (B, R, 2). One physics back end per batch size, behind the same v
 
 - B = 1: one ``MjData`` stepped as ``mj_step1`` (in :meth:`MujocoPlant.sense`, so the
   position sensor belongs to the state the control is computed for) and ``mj_step2``;
-- B > 1: a persistent ``mujoco.batch.Batch`` whose steps end at ``mjSTAGE_VEL``, so the
-  sensors read before the next step belong to that state too (the same split and the same
-  numbers; ``Batch`` with one simulation costs ~5 us more per step than ``mj_step``).
+- B > 1: B ``MjData`` (:class:`~fptfc_mj.sim.datas.Datas`) on the compiled path with one
+  thread, stepped by the physics kernel, else a persistent ``mujoco.batch.Batch``; either
+  way each step ends at ``mjSTAGE_VEL``, so the sensors read before the next step belong to
+  that state too (the same split and the same numbers, bit for bit).
 
 MuJoCo warnings reach the core through one path, :meth:`MujocoPlant.step`: the warning
 counters of each variant (``mjData.warning``), described with the robot and joint of the
@@ -36,7 +37,8 @@ from fptfc_mj.method import _compile
 from fptfc_mj.method._compile import twins
 from fptfc_mj.method.dynamics import drifts
 from fptfc_mj.scenario.derived import plant_drifts
-from fptfc_mj.sim import realism
+from fptfc_mj.sim import datas, realism
+from fptfc_mj.sim.datas import Datas, Rows
 from fptfc_mj.sim.model import Scene
 from fptfc_mj.stage import RERUN, STOP, Kernel
 
@@ -153,7 +155,7 @@ class MujocoPlant:
             self.sim = None
         else:
             self.data = None
-            self.sim = mujoco.batch.Batch(m, B, nthread=threads, persistent=True)
+            self.sim = _batch_store(m, B, threads)
             bind = self.sim.bind
             self._qpos, self._qvel, self._act = bind("qpos"), bind("qvel"), bind("act")
             self._ctrl, self._sensordata = bind("ctrl"), bind("sensordata")
@@ -311,9 +313,10 @@ class MujocoPlant:
     # ------------------------------------------------------------------ stage kernels
     @property
     def native_physics(self) -> bool:
-        """A batch steps in ``mujoco.batch.Batch``, MuJoCo's own C++ (called from Python
-        between the compiled parts of a step)."""
-        return self.sim is not None
+        """A batch in ``mujoco.batch.Batch`` steps in MuJoCo's own C++ (called from Python
+        between the compiled parts of a step); one in :class:`~fptfc_mj.sim.datas.Datas`
+        steps in a kernel."""
+        return isinstance(self.sim, mujoco.batch.Batch)
 
     def invalidate(self) -> None:
         """The state changed outside the bindings (compiled steps): read it anew."""
@@ -347,6 +350,11 @@ class MujocoPlant:
         inputs = InputsView(self._ctrl, self._qpos, self._act, *self._kernel_args)
         if what == "actuate":
             return Kernel(_actuate_stage, inputs)
+        if what == "physics" and isinstance(self.sim, Datas):
+            d = self.sim
+            return Kernel(_batch_physics_stage, BatchPhysicsView(
+                step1, step2, model, d.views, d.rows, d.used, d.memory_limit, ctx.divisor,
+                self._live, self._seen, self._no_u, inputs))
         if what == "physics" and single:
             memory = _memory_use(self.data)
             if memory is None:
@@ -532,6 +540,56 @@ def _physics_stage(k, bus, view):
         if view.warnings[i] > view.seen[i]:
             return STOP
     return 0
+
+
+class BatchPhysicsView(NamedTuple):
+    step1: object
+    step2: object
+    model: int
+    views: object
+    """a typed list of each variant's :class:`~fptfc_mj.sim.datas.DataView`"""
+    rows: Rows
+    used: np.ndarray
+    memory_limit: int
+    divisor: int
+    live: np.ndarray
+    """(B, nwarning) the warning counters (the rows')"""
+    seen: np.ndarray
+    no_u: np.ndarray
+    inputs: InputsView
+
+
+@_compile.kernel
+def _batch_physics_stage(k, bus, view):
+    """:meth:`MujocoPlant.step` of a batch in its ``MjData``
+    (:class:`~fptfc_mj.sim.datas.Datas`): per variant ``divisor`` steps, the biases
+    rewritten before each but the first; RERUN before anything moves where a variant has
+    used its arena's headroom (the step then goes through the bindings), STOP where a
+    warning counter grew."""
+    if datas.over(view.views, view.used, view.memory_limit):
+        return RERUN
+    v = view.inputs
+    for b in range(len(view.views)):
+        for i in range(view.divisor):
+            if i > 0:
+                _write_inputs(v.ctrl[b:b + 1], v.qpos[b:b + 1], v.act[b:b + 1],
+                              view.no_u[b:b + 1], False, v.cmd, v.bias1, v.bias2, v.qadr,
+                              v.acmd, v.abias2, v.ff, v.c1[b:b + 1], v.c2[b:b + 1], v.fmask,
+                              v.friction_force[b:b + 1], v.friction_velocity)
+            datas.step_one(view.step1, view.step2, view.model, view.views[b], view.rows, b)
+    if _counters_grew(view.live, view.seen):
+        return STOP
+    return 0
+
+
+def _batch_store(model: mujoco.MjModel, batch: int, threads: int):
+    """A batch's MjData: :class:`~fptfc_mj.sim.datas.Datas` on the compiled path with one
+    thread (stepped by a kernel), else a persistent ``mujoco.batch.Batch``."""
+    if threads == 1 and _compile.enabled() and _C is not None:
+        scratch = mujoco.MjData(model)
+        if _memory_use(scratch) is not None:
+            return Datas(model, batch, _C, _memory_use, int(ARENA_HEADROOM * scratch.narena))
+    return mujoco.batch.Batch(model, batch, nthread=threads, persistent=True)
 
 
 def make(variants: Sequence, scene: Scene | None = None, *, threads: int = 1) -> MujocoPlant:

@@ -133,8 +133,9 @@ class PlantActuate(CoreStage):
 
 
 class PlantPhysics(CoreStage):
-    """``control_divisor`` physics steps with the input held. A batch of MuJoCo variants
-    steps natively (``mujoco.batch.Batch``, called from Python between compiled parts)."""
+    """``control_divisor`` physics steps with the input held. A batch of MuJoCo variants in
+    ``mujoco.batch.Batch`` (the numpy path, or more than one thread) steps natively, called
+    from Python between compiled parts."""
 
     name, phase = "plant.physics", "physics"
 
