@@ -136,6 +136,8 @@ def run_batched(variants, scene, *, profile: bool = False) -> dict:
     if profile:
         out.update(_staged(sim.stepping, lambda: Simulation(variants, scene=scene,
                                                             fused=False, compiled=True)))
+        if sim.stepping == "compiled":
+            out["kernels_us"] = kernel_profile(sim)
     return out
 
 

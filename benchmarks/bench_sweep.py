@@ -63,6 +63,7 @@ def throughput(batch: int, steps: int, repeats: int = 3) -> dict:
             "batch_physics_sim_steps_per_s": physics_best, "ratio": batched / physics_best,
             "batched_runs": runs, "batch_physics_runs": physics,
             "stepping": run["stepping"], "stages_us": run["stages_us"],
+            "kernels_us": run.get("kernels_us", {}),
             "staged_us_per_step": run.get("staged_us_per_step"),
             "staged_variant_steps_per_s": (batch * 1e6 / run["staged_us_per_step"]
                                            if run.get("staged_us_per_step") else None)}
@@ -154,6 +155,18 @@ def main() -> None:
                   f"{t['staged_variant_steps_per_s']:.0f} variant-steps/s, by stage:")
         for stage, us in t["stages_us"].items():
             print(f"    {stage:<24}{us:10.1f} µs per batch step")
+        kernels = t["kernels_us"]
+        if kernels:
+            print("    each stage's kernels alone, µs per variant-step:")
+            for stage, us in kernels.items():
+                print(f"    {stage:<24}{us / a.batch:10.2f}")
+            physics = kernels.get("plant.physics", 0.0) / a.batch
+            rest = sum(kernels.values()) / a.batch - physics
+            batch_us = 1e6 / t["batch_physics_sim_steps_per_s"]
+            t["bound"] = batch_us / (physics + rest)
+            print(f"    the kernels but the physics {rest:.2f} µs a variant-step beside the "
+                  f"physics kernel's {physics:.2f} and Batch's {batch_us:.2f}: the loop "
+                  f"reaches at most {t['bound']:.2f} of Batch")
         p = t["as_planned"] = as_planned(a.batch, a.steps, t["batch_physics_sim_steps_per_s"],
                                          a.repeats)
         print(f"  the same {a.batch} variants as a sweep file runs them ({p['cuts']} cuts of "

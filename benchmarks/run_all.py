@@ -73,9 +73,12 @@ def targets(r: dict) -> list[tuple[str, str, str, bool, str]]:
                     "reported", True, plug["python_stepping"]))
     sw = r["sweep"]["throughput"]
     per_step_phys = 1e6 * sw["batch"] / sw["batch_physics_sim_steps_per_s"]
+    where = _where(sw, "batch step", per_step_phys)
+    if sw.get("bound"):
+        where += (f"; the kernels alone (physics kernel + the rest) bound it at "
+                  f"{sw['bound']:.2f}")
     out.append((f"batched sweep {sw['batch']} variants / physics-only Batch",
-                f"{sw['ratio']:.2f}", ">= 0.8", sw["ratio"] >= 0.8,
-                _where(sw, "batch step", per_step_phys)))
+                f"{sw['ratio']:.2f}", ">= 0.8", sw["ratio"] >= 0.8, where))
     planned = sw.get("as_planned")
     if planned:
         out.append((f"the same {sw['batch']} variants as a sweep file runs them "
