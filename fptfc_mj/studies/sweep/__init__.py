@@ -1,1 +1,2 @@
-"""Sweeps: many variants of a base scenario, batched on mujoco.batch, locally or on Ray."""
+"""Sweeps: many variants of a base scenario, batched in one Simulation each, locally or on
+Ray."""

@@ -4,7 +4,8 @@
   physics, horizon: :func:`fptfc_mj.sim.core.scene_key`) are cut into batches of at most
   ``sweep.batch`` (at most ``ceil(n / workers)``, so every worker gets work, and no more
   than fit in :data:`MEMORY_PER_TASK`). A batch steps together on one
-  :class:`fptfc_mj.sim.core.Simulation` (``mujoco.batch.Batch``), realism variants too.
+  :class:`fptfc_mj.sim.core.Simulation` (:class:`fptfc_mj.sim.datas.Datas`, or
+  ``mujoco.batch.Batch`` on the numpy path), realism variants too.
 - Executors (:func:`execute`, the one entry a sweep and a tune both use): ``local`` runs
   batches in worker processes (in this process when workers is 1); ``ray`` submits the same
   batches as Ray tasks. Both call :func:`run_batch` on the same plan, so they give the same

@@ -14,7 +14,7 @@ A sweep file (YAML)::
         controller.gamma: {uniform: [2.0, 8.0]}
         attacks[0].kind: {choice: [sinusoid, bias]}
         seed: {integers: [0, 1000]}      # [low, high) integers
-    batch: 16                     # most variants stepping together on one mujoco Batch
+    batch: 16                     # most variants stepping together in one Simulation
     plot: [overall.max_pos_error_after_T_phi]   # metrics drawn against each swept key
 
 Key paths are those of ``--set`` (``fptfc_mj.scenario.load``): ``a.b[2].c``.

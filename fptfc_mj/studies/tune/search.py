@@ -3,7 +3,7 @@
 Batches: the optimiser (Optuna, :func:`.study.sampler`) is asked for ``batch`` trials at
 once (TPE with a constant liar; CMA-ES with population ``batch``); the trials become
 variants and run through the sweep engine's public entry (``engine.plan`` and
-``engine.execute``: those that share a scene step together on one ``mujoco.batch.Batch``,
+``engine.execute``: those that share a scene step together in one batched ``Simulation``,
 at most as many as fit in the engine's memory bound; ``local`` or ``ray`` executors); then
 every result is told. Each told value is finite (:func:`.objective.evaluate`), so every
 batch adds its trials and the search ends after ``trials`` of them.
