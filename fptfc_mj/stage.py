@@ -59,17 +59,31 @@ CHUNK = 500
 LONG_CHUNK = 4 * CHUNK
 
 
+#: robot-steps of physics (batch x robots x physics steps) one compiled call of a big run
+#: moves at most (:func:`chunk_for`): 1000 robots at two physics steps a control step fit
+#: 500 steps
+CALL_WORK = 2**20
+
+
 def chunk_for(batch: int, robots: int, divisor: int) -> int:
     """Control steps per compiled call of a run: :data:`LONG_CHUNK` where one control step
     moves at most 100 robot-steps of physics (``batch * robots * divisor``: the paper's
-    nine robots, alone, also at ten physics steps a control step), else :data:`CHUNK`.
+    nine robots, alone, also at ten physics steps a control step), else the largest divisor
+    of :data:`CHUNK` whose call moves at most :data:`CALL_WORK` robot-steps (500 for 1000
+    robots, 250 for 256 variants of the paper, 1 at the least).
 
     Each call first prepares the stages' tables and views (~0.7 ms). At ~20 µs a step that
-    is ~7% of a 500-step chunk, and under 2% of a long one. A bigger run keeps 500 steps, so
-    that a stop flag is still asked within a second or so (1000 robots take ~1 ms a step).
-    The outputs do not depend on the chunks: every chunk ends on a table boundary, and a
-    kernel reads step k's row wherever its call starts."""
-    return LONG_CHUNK if batch * robots * divisor <= 100 else CHUNK
+    is ~7% of a 500-step chunk, and under 2% of a long one. A bigger run's calls are cut
+    shorter so that a stop flag is asked, and Ctrl-C seen (no signal handler runs inside a
+    compiled call), within a second or so: 1000 robots take ~0.6 ms a step, 256 variants of
+    the paper ~2.5 ms. The outputs do not depend on the chunks: a kernel reads step k's row
+    of the tables wherever its call starts (tests/test_pipeline.py runs a batch in chunks
+    of 2000, 125 and 7)."""
+    work = batch * robots * divisor
+    if work <= 100:
+        return LONG_CHUNK
+    return next(c for c in range(CHUNK, 0, -1) if CHUNK % c == 0 and (c * work <= CALL_WORK
+                                                                      or c == 1))
 
 
 class Kernel(NamedTuple):

@@ -402,8 +402,9 @@ def test_stages_a_user_added_or_removed_stay_so_across_reset():
 
 def test_a_compiled_run_is_chunked_as_its_tables():
     """The driver runs chunk-aligned calls: a run's first step alone, then to each
-    multiple of its chunk, a whole number of the tables' blocks (the paper's nine robots:
-    LONG_CHUNK; 100 robot-steps of physics a control step and more: CHUNK)."""
+    multiple of its chunk (the paper's nine robots: LONG_CHUNK; 100 robot-steps of physics
+    a control step and more: the largest divisor of CHUNK whose call moves at most
+    CALL_WORK robot-steps)."""
     chunk = LONG_CHUNK
     sim = Simulation(paper_with(f"horizon={(2 * chunk + 7) * 0.001:.3f}"))
     assert sim.chunk == chunk and chunk % CHUNK == 0
@@ -412,8 +413,39 @@ def test_a_compiled_run_is_chunked_as_its_tables():
     sim._driver.advance = lambda k0, k1: calls.append((k0, k1)) or advance(k0, k1)
     assert sim.run().complete
     assert calls == [(0, 1), (1, chunk), (chunk, 2 * chunk), (2 * chunk, 2 * chunk + 7)]
+    # by hand: 256 x 9 = 2304 robot-steps a control step, 500 of them 1.15e6 > 2^20, 250
+    # of them 5.8e5; 256 x 101 = 25 856: 40 steps at most, so 25; 1001 x 2 x 500 = 1.001e6
     assert [chunk_for(1, 9, 1), chunk_for(1, 9, 10), chunk_for(1, 101, 1),
-            chunk_for(256, 9, 1), chunk_for(1, 1001, 2)] == [chunk, chunk, CHUNK, CHUNK, CHUNK]
+            chunk_for(256, 9, 1), chunk_for(256, 101, 1), chunk_for(1, 1001, 2),
+            chunk_for(4096, 1001, 2)] == [chunk, chunk, CHUNK, 250, 25, CHUNK, 1]
+
+
+def test_a_batchs_outputs_do_not_depend_on_its_chunks():
+    """paper_realistic's tables (sensor noise, packet loss, delay) across three of their
+    500-step blocks, two variants: compiled calls of 2000, 125 and 7 steps (7 divides no
+    block) give the same arrays, bit for bit."""
+    from fptfc_mj import paths
+    from fptfc_mj.scenario import load
+
+    variants = [load(paths.SCENARIOS / "paper_realistic.yaml", ["horizon=1.2", f"seed={s}"])
+                for s in (0, 1)]
+    got = []
+    for chunk in (2000, 125, 7):
+        sim = Simulation(variants, compiled=True)
+        assert sim.stepping == "compiled"
+        sim.chunk = chunk
+        calls = []
+        advance = sim._driver.advance
+        sim._driver.advance = (lambda k0, k1, calls=calls, advance=advance:
+                               calls.append((k0, k1)) or advance(k0, k1))
+        assert all(r.complete for r in sim.run())
+        assert max(k1 - k0 for k0, k1 in calls) == min(chunk, sim.K - 1)
+        got.append(sim.arrays())
+    for other in got[1:]:
+        assert other.keys() == got[0].keys()
+        for key in got[0]:
+            a, b = np.asarray(other[key]), np.asarray(got[0][key])
+            assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), key
 
 
 def test_a_sparse_swarm_compiled_equals_the_stages():

@@ -509,9 +509,9 @@ class Simulation:
         at the end of each chunk that ends on a multiple of 500); ``stop_flag()``
         returning true ends the run there (interrupts), the running variants marked
         interrupted. It is asked after every step of a staged run; in a compiled run after
-        the first step, then every :attr:`chunk` steps (2000 for a small run, 500 for a
-        big one: :func:`fptfc_mj.stage.chunk_for`), well under a second apart (no signal
-        handler runs inside a compiled call anyway).
+        the first step, then every :attr:`chunk` steps (2000 for a small run, 500 or fewer
+        for a big one: :func:`fptfc_mj.stage.chunk_for`), about a second apart at most (no
+        signal handler runs inside a compiled call anyway).
         """
         progress = arguments.callback(progress, "progress")
         stop_flag = arguments.callback(stop_flag, "stop_flag")
