@@ -73,15 +73,14 @@ class Datas:
         self.model, self.nsim = model, batch
         self.step1, self.step2 = entries
         self.datas = [mujoco.MjData(model) for _ in range(batch)]
-        self.used = None
-        views = []
-        for d in self.datas:
-            words, used = memory(d)
-            self.used = used
-            views.append(DataView(d._address, d.qpos, d.qvel, d.act, d.ctrl, d.sensordata,
-                                  d.warning.number, d.warning.lastinfo, words))
+        found = [memory(d) for d in self.datas]
+        #: where maxuse_stack and maxuse_arena are among a struct's words (one layout)
+        self.used = found[0][1]
         self.memory_limit = int(memory_limit)
-        self.views = _compile.numba.typed.List(views)
+        self.views = _compile.numba.typed.List([
+            DataView(d._address, d.qpos, d.qvel, d.act, d.ctrl, d.sensordata,
+                     d.warning.number, d.warning.lastinfo, words)
+            for d, (words, _) in zip(self.datas, found)])
         nw = len(self.datas[0].warning)
         self.rows = Rows(*(np.zeros((batch, getattr(model, n))) for n in
                            ("nq", "nv", "na", "nu", "nsensordata")),
@@ -106,10 +105,10 @@ class Datas:
             mujoco.mj_forward(self.model, d)
         _pull_all(self.views, self.rows, False)
 
-    def step(self, ids=None, stage=None) -> None:
+    def step(self, ids=None, stage=mujoco.mjtStage.mjSTAGE_VEL) -> None:
         """One physics step of every variant, ending at ``mjSTAGE_VEL`` (``ids`` and
-        ``stage`` as ``Batch.step``'s: None and ``mjSTAGE_VEL`` only)."""
-        if ids is not None or stage not in (None, mujoco.mjtStage.mjSTAGE_VEL):
+        ``stage`` as ``Batch.step``'s, here None and ``mjSTAGE_VEL`` only)."""
+        if ids is not None or stage != mujoco.mjtStage.mjSTAGE_VEL:
             raise ValueError("Datas.step steps every variant to mjSTAGE_VEL")
         if not over_headroom(self.views, self.used, self.memory_limit):
             step_all(self.step1, self.step2, self.model._address, self.views, self.rows)
