@@ -36,6 +36,7 @@ import numpy as np
 from fptfc_mj.errors import ScenarioError
 from fptfc_mj.scenario.derived import derived
 from fptfc_mj.scenario.schema import MAX_COORDINATE
+from fptfc_mj.trajectory import robot_name
 
 MAX_JSON_BYTES = 64 * 2**20
 """manifest.json holds the resolved scenario: a 10000-robot swarm's is a few MB."""
@@ -349,8 +350,6 @@ def read_npz(path: Path, sc, shown: str | None = None) -> dict[str, np.ndarray]:
     want_roles[np.array(sc.robots.leaders, int) - 1] = 0
     if not np.array_equal(arrays["roles"].astype(int), want_roles):
         _fail(f"{shown}: roles", "do not match the manifest's robots.leaders")
-    from fptfc_mj.trajectory import robot_name  # (not sim.model's import of mujoco)
-
     # the scene names robot m leader_m or follower_m; the figures' columns and legends and
     # the viewer's lookups are by name (two robots of one name: a CSV column lost)
     for i, (got, role) in enumerate(zip(arrays["names"].tolist(), want_roles)):

@@ -110,7 +110,7 @@ class Datas:
         ``stage`` as ``Batch.step``'s, here None and ``mjSTAGE_VEL`` only)."""
         if ids is not None or stage != mujoco.mjtStage.mjSTAGE_VEL:
             raise ValueError("Datas.step steps every variant to mjSTAGE_VEL")
-        if not over_headroom(self.views, self.used, self.memory_limit):
+        if not over(self.views, self.used, self.memory_limit):
             step_all(self.step1, self.step2, self.model._address, self.views, self.rows)
             return
         _push_all(self.views, self.rows)   # through the bindings: an arena outgrown raises
@@ -171,12 +171,6 @@ def over(views, used, limit):
         if w[used[0]] + w[used[1]] > limit:
             return True
     return False
-
-
-@_compile.kernel
-def over_headroom(views, used, limit):
-    """:func:`over`, from Python."""
-    return over(views, used, limit)
 
 
 @_compile.kernel

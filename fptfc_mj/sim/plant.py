@@ -585,10 +585,9 @@ def _batch_physics_stage(k, bus, view):
 def _batch_store(model: mujoco.MjModel, batch: int, threads: int):
     """A batch's MjData: :class:`~fptfc_mj.sim.datas.Datas` on the compiled path with one
     thread (stepped by a kernel), else a persistent ``mujoco.batch.Batch``."""
-    if threads == 1 and _compile.enabled() and _C is not None:
-        scratch = mujoco.MjData(model)
-        if _memory_use(scratch) is not None:
-            return Datas(model, batch, _C, _memory_use, int(ARENA_HEADROOM * scratch.narena))
+    if threads == 1 and _compile.enabled() and _C is not None and \
+            _memory_use(mujoco.MjData(model)) is not None:
+        return Datas(model, batch, _C, _memory_use, int(ARENA_HEADROOM * model.narena))
     return mujoco.batch.Batch(model, batch, nthread=threads, persistent=True)
 
 
