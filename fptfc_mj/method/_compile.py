@@ -262,9 +262,14 @@ def _dispatcher(fn, kind: str, options: dict):
 
 
 def _njit(mod, fn, options: dict):
-    """``fn`` compiled with ``options``; uncached, said in one line, where numba has no
+    """``fn`` compiled with ``options`` (an intrinsic of numba's where ``options`` has
+    ``intrinsic``); uncached, said in one line, where numba has no
     place to cache it: a function whose source is no file (a script piped on stdin,
     ``python -c``), where numba's ``cache=True`` raises."""
+    if options.get("intrinsic"):
+        from numba.extending import intrinsic
+
+        return intrinsic(fn)
     try:
         return mod.njit(**options)(fn)
     except RuntimeError as exc:
@@ -287,6 +292,13 @@ def helper(fn):
 def kernel(fn):
     """A per-step kernel: compiled (cached) with numba, or None without it."""
     return _dispatcher(fn, "kernel", {"cache": True})
+
+
+def intrinsic(fn):
+    """A compiled-only piece written in LLVM code (numba's ``extending.intrinsic``:
+    ``fn(typingctx, *argument_types)`` returns a signature and its code generator), or None
+    without numba; made when numba is imported, as the dispatchers are."""
+    return _dispatcher(fn, "intrinsic", {"intrinsic": True})
 
 
 def reassociating_kernel(fn):

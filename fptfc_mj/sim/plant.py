@@ -353,7 +353,7 @@ class MujocoPlant:
         if what == "physics" and isinstance(self.sim, Datas):
             d = self.sim
             return Kernel(_batch_physics_stage, BatchPhysicsView(
-                step1, step2, model, d.views, d.rows, d.used, d.memory_limit, ctx.divisor,
+                step1, step2, model, d.places, d.rows, d.used, d.memory_limit, ctx.divisor,
                 self._live, self._seen, self._no_u, inputs))
         if what == "physics" and single:
             memory = _memory_use(self.data)
@@ -546,8 +546,8 @@ class BatchPhysicsView(NamedTuple):
     step1: object
     step2: object
     model: int
-    views: object
-    """a typed list of each variant's :class:`~fptfc_mj.sim.datas.DataView`"""
+    places: np.ndarray
+    """(B, 7) each variant's addresses (:attr:`~fptfc_mj.sim.datas.Datas.places`)"""
     rows: Rows
     used: np.ndarray
     memory_limit: int
@@ -566,17 +566,18 @@ def _batch_physics_stage(k, bus, view):
     rewritten before each but the first; RERUN before anything moves where a variant has
     used its arena's headroom (the step then goes through the bindings), STOP where a
     warning counter grew."""
-    if datas.over(view.views, view.used, view.memory_limit):
+    if datas.over(view.places, view.rows, view.used, view.memory_limit):
         return RERUN
     v = view.inputs
-    for b in range(len(view.views)):
+    for b in range(view.places.shape[0]):
         for i in range(view.divisor):
             if i > 0:
                 _write_inputs(v.ctrl[b:b + 1], v.qpos[b:b + 1], v.act[b:b + 1],
                               view.no_u[b:b + 1], False, v.cmd, v.bias1, v.bias2, v.qadr,
                               v.acmd, v.abias2, v.ff, v.c1[b:b + 1], v.c2[b:b + 1], v.fmask,
                               v.friction_force[b:b + 1], v.friction_velocity)
-            datas.step_one(view.step1, view.step2, view.model, view.views[b], view.rows, b)
+            datas.step_one(view.step1, view.step2, view.model,
+                           datas.data_view(view.places, view.rows, b), view.rows, b)
     if _counters_grew(view.live, view.seen):
         return STOP
     return 0
