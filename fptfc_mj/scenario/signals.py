@@ -26,14 +26,19 @@ CACHE_ENTRIES = 16
 _cache: dict = {}
 
 
-def _cached(fn):
-    """``fn(sc, t)`` remembered per scenario and times (their bytes) while the result is at
-    most :data:`CACHE_BYTES`, returned read-only; the most recently used results, up to
-    :data:`CACHE_ENTRIES` of them and :data:`CACHE_TOTAL_BYTES` in all."""
+def _cached(depends):
+    """``fn(sc, t)`` remembered per ``depends(sc)`` (the part of the scenario it reads, so
+    that a sweep's variants which differ elsewhere share one table) and times (their bytes)
+    while the result is at most :data:`CACHE_BYTES`, returned read-only; the most recently
+    used results, up to :data:`CACHE_ENTRIES` of them and :data:`CACHE_TOTAL_BYTES` in
+    all."""
+    return lambda fn: _cache_of(fn, depends)
 
+
+def _cache_of(fn, depends):
     def cached(sc: Scenario, t: np.ndarray) -> np.ndarray:
         t = np.ascontiguousarray(t, dtype=float)
-        key = (fn.__name__, sc, t.shape, t.tobytes())
+        key = (fn.__name__, depends(sc), t.shape, t.tobytes())
         hit = _cache.pop(key, None)
         if hit is not None:
             _cache[key] = hit                       # the most recent one now
@@ -51,7 +56,7 @@ def _cached(fn):
     return cached
 
 
-@_cached
+@_cached(lambda sc: sc.leader)
 def leader_reference(sc: Scenario, t: np.ndarray) -> np.ndarray:
     """(K, 3, 2): the leader's position, velocity and acceleration s_{0,0..2}(t) per axis."""
     t = np.asarray(t, dtype=float)
@@ -63,7 +68,7 @@ def leader_reference(sc: Scenario, t: np.ndarray) -> np.ndarray:
     return out
 
 
-@_cached
+@_cached(lambda sc: (sc.formation, derived(sc).robots))
 def formation_offsets(sc: Scenario, t: np.ndarray) -> np.ndarray:
     """(K, R, 3, 2): l_{m,0..2}(t) per robot and axis; zero for ``formation.zero_offset``."""
     t = np.asarray(t, dtype=float)
