@@ -44,6 +44,7 @@ A log holds ``batch`` variants that stepped together (a sweep's batch); the buff
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import zipfile
@@ -72,6 +73,13 @@ class TrajectoryLog:
 
     def __init__(self, K: int, R: int, names, roles, *, batch: int | None = None):
         self.K, self.R, self.batch = K, R, batch
+        with _small_pages():
+            self._allocate(K, R, batch)
+        self.names = np.array(names)
+        self.roles = np.asarray(roles, dtype=np.int8)
+        self.steps = 0 if batch is None else np.zeros(batch, dtype=int)
+
+    def _allocate(self, K: int, R: int, batch: int | None) -> None:
         lead = (K,) if batch is None else (K, batch)
         self.arrays: dict[str, np.ndarray] = {
             name: np.full(lead + (R, 2), np.nan) for name in ROBOT_ARRAYS}
@@ -85,9 +93,6 @@ class TrajectoryLog:
         self.arrays["rho"] = np.full(lead, np.nan)
         self.arrays["rho_dot"] = np.full(lead, np.nan)
         self.arrays["leader"] = np.full(lead + (3, 2), np.nan)
-        self.names = np.array(names)
-        self.roles = np.asarray(roles, dtype=np.int8)
-        self.steps = 0 if batch is None else np.zeros(batch, dtype=int)
 
     def finished(self, variant: int | None = None) -> dict[str, np.ndarray]:
         """The filled part of every array (of one ``variant`` of a batched log), plus
@@ -102,6 +107,27 @@ class TrajectoryLog:
         out["names"] = self.names
         out["steps"] = np.array(n)
         return out
+
+
+@contextlib.contextmanager
+def _small_pages():
+    """Within: numpy asks for no transparent huge pages for its large arrays (it does by
+    default, with ``madvise``). A log's buffers are written once, a row at a time; where
+    the kernel must compact memory to find a huge page (``defrag`` = ``madvise``, the
+    usual setting) their first touch stalls: 543 MB of a 16-variant sweep cut took
+    0.8-1.6 s to fill with huge pages asked for, 0.25 s without (measured here), and a
+    40-variant sweep 15.5 s against 11.6 s. numpy's switch is process-wide: it is set back
+    on the way out."""
+    try:
+        from numpy._core.multiarray import _set_madvise_hugepage
+    except ImportError:    # a numpy without the switch: its default
+        yield
+        return
+    previous = _set_madvise_hugepage(False)
+    try:
+        yield
+    finally:
+        _set_madvise_hugepage(previous)
 
 
 PROBE_BYTES = 1 << 14
