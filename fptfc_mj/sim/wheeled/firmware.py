@@ -39,6 +39,7 @@ import numpy as np
 
 from fptfc_mj.method._compile import helper, kernel, scalar, twins
 from fptfc_mj.method.dynamics import drifts
+from fptfc_mj.sim.datas import array_at
 from fptfc_mj.sim.plant import _combine
 from fptfc_mj.sim.wheeled import kinematics as kin
 from fptfc_mj.sim.wheeled.kinematics import offset_accel
@@ -232,7 +233,7 @@ class Variant(NamedTuple):
     ctrl: np.ndarray
     qfrc_applied: np.ndarray
     actuator_force: np.ndarray
-    warnings: np.ndarray      # mjData.warning's counters (the struct's own)
+    warnings: np.ndarray      # (nwarning, 2) int32 mjData.warning's (lastinfo, number)
     seen: np.ndarray          # the counters already reported
     arena: np.ndarray         # one entry: mjData.maxuse_arena (the struct's own)
     u: np.ndarray             # (R, 2) the command held
@@ -246,6 +247,48 @@ class Variant(NamedTuple):
     fresh: np.ndarray         # (B,) bool: mj_step1 ran at the current state
     b: int
 
+
+
+class Variants(NamedTuple):
+    """Every variant of a batch for the stage kernels: each one's MjData through a (B, 9)
+    table of addresses (:data:`PLACES`; a numba typed list of :class:`Variant` would cost
+    every process an uncached compilation of the list's methods, ~0.9 s measured) and the
+    plant's (B, ...) arrays; :func:`variant` makes variant b's :class:`Variant`."""
+
+    places: np.ndarray
+    sizes: np.ndarray
+    """(7,) the lengths of sensordata, qpos, qvel, ctrl, qfrc_applied, actuator_force and
+    the warnings"""
+    seen: np.ndarray
+    u: np.ndarray
+    ref: np.ndarray
+    integral: np.ndarray
+    yaw_rate: np.ndarray
+    c1: np.ndarray
+    c2: np.ndarray
+    peak_torque: np.ndarray
+    peak_slip: np.ndarray
+    fresh: np.ndarray
+
+
+#: the columns of :attr:`Variants.places`: the MjData's address, the addresses of its
+#: sensordata, qpos, qvel, ctrl, qfrc_applied, actuator_force and warning arrays, and that
+#: of mjData.maxuse_arena in its struct
+PLACES = ("data", "sensordata", "qpos", "qvel", "ctrl", "qfrc_applied", "actuator_force",
+          "warnings", "arena")
+
+
+@helper
+def variant(vs, b):
+    """Variant b's :class:`Variant` from ``vs`` (:class:`Variants`), in a kernel."""
+    p, n, f = vs.places[b], vs.sizes, np.float64
+    return Variant(p[0], array_at(p[1], (n[0],), f), array_at(p[2], (n[1],), f),
+                   array_at(p[3], (n[2],), f), array_at(p[4], (n[3],), f),
+                   array_at(p[5], (n[4],), f), array_at(p[6], (n[5],), f),
+                   array_at(p[7], (n[6], 2), np.int32), vs.seen[b],
+                   array_at(p[8], (1,), np.uint64), vs.u[b], vs.ref[b], vs.integral[b],
+                   vs.yaw_rate[b], vs.c1[b], vs.c2[b], vs.peak_torque, vs.peak_slip,
+                   vs.fresh, b)
 
 def constants(kind: str, geo, p, dt: float, assumed_mass: float | None = None) -> Constants:
     """:class:`Constants` of a scene from its geometry (:func:`model.geometry`) and
@@ -420,7 +463,7 @@ def _substeps(step1, step2, model, n, c, ix, v):
         step2(model, v.data)
         v.fresh[v.b] = False
         for i in range(v.seen.size):
-            if v.warnings[i] > v.seen[i]:
+            if v.warnings[i, 1] > v.seen[i]:
                 warned = True
         if warned:
             break

@@ -37,6 +37,7 @@ the same order as the staged one.
 
 from __future__ import annotations
 
+import ctypes
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -142,13 +143,23 @@ class WheeledPlant:
         #: each variant's arrays for the compiled loop (views: the state is written in place)
         arenas = [_arena_use(d) if self.compiled else None for d in self.data]
         self._has_arena = all(a is not None for a in arenas)
+        nw = len(WARNINGS)
+        warnings = [np.ctypeslib.as_array((ctypes.c_int32 * (2 * nw)).from_address(
+            d.warning.lastinfo.ctypes.data)).reshape(nw, 2) for d in self.data]
+        arenas = [a if self._has_arena else np.zeros(1, np.uint64) for a in arenas]
         self._variants = [fw.Variant(
-            d._address, *self._mj[b], d.warning.number, self._seen[b],
-            arenas[b] if self._has_arena else np.zeros(1, np.uint64), self.u[b],
+            d._address, *self._mj[b], warnings[b], self._seen[b], arenas[b], self.u[b],
             self.v_ref[b], self.integral[b], self.yaw_rate[b], self.c1[b], self.c2[b],
             self.peak_torque, self.peak_slip, self._fresh, b)
             for b, d in enumerate(self.data)]
-        self._listed = None
+        #: the same for the stage kernels (:class:`firmware.Variants`)
+        self._batch = fw.Variants(
+            np.array([[d._address, *(a.ctypes.data for a in self._mj[b]),
+                       warnings[b].ctypes.data, arenas[b].ctypes.data]
+                      for b, d in enumerate(self.data)], np.int64).reshape(self.batch, 9),
+            np.array([a.size for a in self._mj[0]] + [nw], np.int64), self._seen, self.u,
+            self.v_ref, self.integral, self.yaw_rate, self.c1, self.c2, self.peak_torque,
+            self.peak_slip, self._fresh)
         if self.compiled and self._c is not None:
             _compile.announce("wheeled")
             self._substeps(0, 0)  # compile (or load) it now, outside the step loop
@@ -343,10 +354,8 @@ class WheeledPlant:
         fn = _STAGES.get(what)
         if fn is None:
             return None
-        if self._listed is None:   # one typed list for every batch size: one compilation
-            self._listed = _compile.numba.typed.List(self._variants)
         step1, step2, model = self._c
-        return Kernel(fn, WheeledView(step1, step2, model, self.fw, self._layout, self._listed,
+        return Kernel(fn, WheeledView(step1, step2, model, self.fw, self._layout, self._batch,
                                       ctx.divisor, ARENA_HEADROOM * self.model.narena,
                                       ctx.log["joint_pos"]))
 
@@ -359,8 +368,7 @@ class WheeledView(NamedTuple):
     model: int
     firmware: fw.Constants
     layout: fw.Layout
-    variants: object
-    """a typed list of each variant's :class:`firmware.Variant`"""
+    variants: fw.Variants
     divisor: int
     arena_limit: float
     """the arena use (bytes) from which a step goes through the bindings"""
@@ -373,8 +381,8 @@ def _sense_stage(k, bus, view):
     """:meth:`WheeledPlant.sense`, ``state`` and ``velocity`` into the bus (the step's
     attack labels start at zero) and :meth:`WheeledPlant.telemetry` into row k."""
     ix = view.layout
-    for b in range(len(view.variants)):
-        v = view.variants[b]
+    for b in range(view.variants.places.shape[0]):
+        v = fw.variant(view.variants, b)
         if not v.fresh[v.b]:
             view.step1(view.model, v.data)
             v.fresh[v.b] = True
@@ -394,8 +402,8 @@ def _sense_stage(k, bus, view):
 @_compile.kernel
 def _actuate_stage(k, bus, view):
     """:meth:`WheeledPlant.actuate` of ``bus.u``."""
-    for b in range(len(view.variants)):
-        u = view.variants[b].u
+    for b in range(view.variants.places.shape[0]):
+        u = view.variants.u[b]
         for r in range(u.shape[0]):
             for a in range(2):
                 u[r, a] = bus.u[b, r, a]
@@ -408,19 +416,20 @@ def _physics_stage(k, bus, view):
     has used its arena's headroom (the step then goes through the bindings); STOP after
     the step where a running variant's warning counter grew (a stopped variant's warnings
     are seen and dropped, as the core drops them)."""
-    for b in range(len(view.variants)):
-        if not view.variants[b].arena[0] < view.arena_limit:
+    B = view.variants.places.shape[0]
+    for b in range(B):
+        if not fw.variant(view.variants, b).arena[0] < view.arena_limit:
             return RERUN
     status = GO
-    for b in range(len(view.variants)):
-        v = view.variants[b]
+    for b in range(B):
+        v = fw.variant(view.variants, b)
         if fw._substeps(view.step1, view.step2, view.model, view.divisor, view.firmware,
                         view.layout, v):
             if bus.alive[b]:
                 status = STOP
             else:
                 for i in range(v.seen.size):
-                    v.seen[i] = v.warnings[i]
+                    v.seen[i] = v.warnings[i, 1]
     return status
 
 
