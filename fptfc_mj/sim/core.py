@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fptfc_mj import attacks as attack_lib
-from fptfc_mj import controllers, registry
+from fptfc_mj import controllers, mjsetup, registry
 from fptfc_mj.controllers.leader import LeaderTracker
 from fptfc_mj.errors import ScenarioError
 from fptfc_mj.method import _compile
@@ -482,16 +482,18 @@ class Simulation:
 
     def _advance(self, k_end: int) -> None:
         """Steps to ``k_end`` (fewer where every variant stops): compiled a chunk at a
-        time where every stage offers a kernel, else staged."""
-        while self.k < k_end and self.alive.any():
-            if self._pending is not None:   # a prepared step is committed as prepared
-                self.commit()
-                continue
-            k0 = self.k
-            k1 = min(k_end, (k0 // self.chunk + 1) * self.chunk)
-            if self._driver is None or not self._driver.advance(k0, k1):
-                while self.k < k1 and self.alive.any():
-                    self.staged_step()
+        time where every stage offers a kernel, else staged; MuJoCo's profiling timers off
+        meanwhile (:func:`fptfc_mj.mjsetup.untimed`)."""
+        with mjsetup.untimed():
+            while self.k < k_end and self.alive.any():
+                if self._pending is not None:   # a prepared step is committed as prepared
+                    self.commit()
+                    continue
+                k0 = self.k
+                k1 = min(k_end, (k0 // self.chunk + 1) * self.chunk)
+                if self._driver is None or not self._driver.advance(k0, k1):
+                    while self.k < k1 and self.alive.any():
+                        self.staged_step()
 
     def step(self, n: int = 1) -> None:
         """``n`` control steps (fewer where the horizon or divergence comes first)."""

@@ -25,7 +25,6 @@ from __future__ import annotations
 import ctypes
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import NamedTuple
 
 import mujoco
@@ -375,14 +374,12 @@ _NONE: list[list[str]] = [[]]
 def _libmujoco():
     """(mj_step1, mj_step2) of the libmujoco the bindings loaded, as ctypes functions, or
     None where the library is not found by name next to the bindings."""
-    folder = Path(mujoco.__file__).parent
-    names = sorted(folder.glob("libmujoco.so*")) + sorted(folder.glob("libmujoco*.dylib"))
-    if not names:
+    lib = mjsetup.library()
+    if lib is None:
         return None
     try:
-        lib = ctypes.CDLL(str(names[0]))
         step1, step2 = lib.mj_step1, lib.mj_step2
-    except (OSError, AttributeError):
+    except AttributeError:
         return None
     for f in (step1, step2):
         f.argtypes = (ctypes.c_void_p, ctypes.c_void_p)
