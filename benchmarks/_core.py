@@ -14,6 +14,7 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco
 
+import contextlib
 import dataclasses
 import time
 from collections import defaultdict
@@ -22,6 +23,7 @@ import mujoco
 import numpy as np
 
 import fptfc_mj  # noqa: F401
+from fptfc_mj import mjsetup
 from fptfc_mj.sim.core import Simulation
 from fptfc_mj.sim.model import build_scene
 
@@ -147,14 +149,19 @@ def run_arrays(sc) -> tuple[dict, str]:
     return result.arrays, result.scene.xml
 
 
-def physics_only(xml: str, steps: int) -> float:
+def physics_only(xml: str, steps: int, *, timers: bool = False) -> float:
     """µs per mj_step of the model, ctrl held at a fixed random value, stepped in MuJoCo's
     own C loop (``nstep``): no Python call per step, the floor a compiled loop is held to (a
-    Python loop of ``mj_step`` calls adds ~0.6 µs a step, 8 % of the paper's)."""
+    Python loop of ``mj_step`` calls adds ~0.6 µs a step, 8 % of the paper's).
+
+    MuJoCo's profiling timers are off, as the simulation steps (:func:`fptfc_mj.mjsetup.
+    untimed`): the same physics work. ``timers``: with the clock the bindings install by
+    default (12-13 % more for the paper's model), ``mj_step`` as a bare script calls it."""
     model = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, 0)
     data.ctrl[:] = np.random.default_rng(0).uniform(-1, 1, model.nu)
-    start = time.perf_counter()
-    mujoco.mj_step(model, data, nstep=steps)
-    return 1e6 * (time.perf_counter() - start) / steps
+    with contextlib.nullcontext() if timers else mjsetup.untimed():
+        start = time.perf_counter()
+        mujoco.mj_step(model, data, nstep=steps)
+        return 1e6 * (time.perf_counter() - start) / steps

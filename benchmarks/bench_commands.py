@@ -75,12 +75,16 @@ data = mujoco.MjData(model)
 mujoco.mj_resetDataKeyframe(model, data, 0)
 data.ctrl[:] = np.random.default_rng(0).uniform(-1, 1, model.nu)
 n = int(sys.argv[2])
-start = time.perf_counter()
-mujoco.mj_step(model, data, nstep=n)
-print(1e6 * (time.perf_counter() - start) / n)
+from fptfc_mj import mjsetup
+import contextlib
+with mjsetup.untimed() if sys.argv[3] == "untimed" else contextlib.nullcontext():
+    start = time.perf_counter()
+    mujoco.mj_step(model, data, nstep=n)
+    print(1e6 * (time.perf_counter() - start) / n)
 """
 """mj_step of model.xml, µs per step (ctrl held at a fixed random value), in MuJoCo's own C
-loop (``nstep``), as _core.physics_only."""
+loop (``nstep``), as _core.physics_only: with MuJoCo's profiling timers off (``untimed``, as
+the simulation steps) or on (``timed``, the bindings' default)."""
 
 KERNELS = """
 import os, sys, time
@@ -191,8 +195,9 @@ def main() -> None:
                         ["timing"]["steps"]) for h in HORIZONS}
         per_step = 1e6 * (walls[HORIZONS[1]] - walls[HORIZONS[0]]) / (
             steps[HORIZONS[1]] - steps[HORIZONS[0]])
-        mj = statistics.median(float(_output([sys.executable, "-c", MJ_STEP, str(xml),
-                                              str(steps[HORIZONS[1]])])) for _ in range(3))
+        mj, mj_timed = (statistics.median(float(_output(
+            [sys.executable, "-c", MJ_STEP, str(xml), str(steps[HORIZONS[1]]), how]))
+            for _ in range(3)) for how in ("untimed", "timed"))
         timing = {h: json.loads((tmp / f"h{h:g}" / "metrics.json").read_text())["timing"]
                   for h in HORIZONS}
         extra_steps = steps[HORIZONS[1]] - steps[HORIZONS[0]]
@@ -203,13 +208,15 @@ def main() -> None:
         out["per_step"] = {"horizons_s": list(HORIZONS), "wall_s": [walls[h] for h in HORIZONS],
                            "steps": [steps[h] for h in HORIZONS],
                            "us_per_step_from_outside": per_step, "mj_step_us": mj,
-                           "ratio": per_step / mj,
+                           "ratio": per_step / mj, "mj_step_timed_us": mj_timed,
+                           "ratio_to_timed": per_step / mj_timed,
                            "phases_long": timing[HORIZONS[1]]["phases"],
                            "us_per_step_by_phase": parts}
         print(f"run --no-video --no-figures --no-report: {walls[HORIZONS[0]]:.2f} s at "
               f"{HORIZONS[0]:g} s, {walls[HORIZONS[1]]:.2f} s at {HORIZONS[1]:g} s: "
-              f"{per_step:.1f} µs per simulated step from outside; mj_step {mj:.2f} µs: "
-              f"{per_step / mj:.2f} x")
+              f"{per_step:.1f} µs per simulated step from outside; mj_step {mj:.2f} µs "
+              f"(MuJoCo's profiling timers off, as the run steps): {per_step / mj:.2f} x; with "
+              f"the bindings' default timers {mj_timed:.2f} µs: {per_step / mj_timed:.2f} x")
         print(f"    per simulated step, by phase ({HORIZONS[1]:g} s run less "
               f"{HORIZONS[0]:g} s run; write and judge overlap): "
               + ", ".join(f"{k} {v:.1f} µs" for k, v in parts.items()))

@@ -46,17 +46,19 @@ REPEATS = 3
 def measure(name: str, horizon: float) -> dict:
     sc = load(paths.SCENARIOS / f"{name}.yaml", [f"horizon={horizon}"])
     run = run_single(sc, profile=True)
-    loops, physics = [run["us_per_step"]], []
+    loops, physics, timed = [run["us_per_step"]], [], []
     for i in range(REPEATS):
         if i:
             loops.append(run_single(sc)["us_per_step"])
         physics.append(physics_only(run["xml"], run["physics_steps"]))
-    loop_us, phys_us = min(loops), min(physics)
+        timed.append(physics_only(run["xml"], run["physics_steps"], timers=True))
+    loop_us, phys_us, timed_us = min(loops), min(physics), min(timed)
     row = {"scenario": name, "loop_us_per_step": loop_us, "loop_runs_us": loops,
            "mj_step_runs_us": physics,
            "control_steps": run["steps"], "physics_steps": run["physics_steps"],
-           "mj_step_us": phys_us,
+           "mj_step_us": phys_us, "mj_step_timed_us": timed_us,
            "ratio": loop_us * run["steps"] / (phys_us * run["physics_steps"]),
+           "ratio_to_timed": loop_us * run["steps"] / (timed_us * run["physics_steps"]),
            "stepping": run["stepping"], "staged_us_per_step": run.get("staged_us_per_step"),
            "stages_us": run["stages_us"], "kernels_us": run.get("kernels_us", {})}
     if name in WHEELED:
@@ -75,7 +77,9 @@ def main() -> None:
         r = rows[name] = measure(name, a.horizon)
         print(f"{name}: loop {r['loop_us_per_step']:.1f} µs per control step, mj_step "
               f"{r['mj_step_us']:.1f} µs x {r['physics_steps'] // r['control_steps']} per "
-              f"control step: ratio {r['ratio']:.1f} x")
+              f"control step: ratio {r['ratio']:.2f} x (mj_step with MuJoCo's profiling "
+              f"timers off, as the core steps; with the bindings' default timers "
+              f"{r['mj_step_timed_us']:.1f} µs: {r['ratio_to_timed']:.2f} x)")
         if r["staged_us_per_step"] is not None:
             print("    compiled; each stage's kernels alone, µs per control step:")
             for stage, us in r["kernels_us"].items():

@@ -23,6 +23,7 @@ Run: python benchmarks/bench_sweep.py [--batch 256] [--steps 1000] [--swarm-step
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import time
 
@@ -31,19 +32,23 @@ import mujoco.batch
 import numpy as np
 from _core import build_scene, physics_only, run_batched, run_single
 
-from fptfc_mj import paths
+from fptfc_mj import mjsetup, paths
 from fptfc_mj.scenario import load
 
 
-def batch_physics(model: mujoco.MjModel, nsim: int, steps: int) -> float:
-    """Simulation-steps per second of Batch(model, nsim, 1 thread), ctrl held."""
+def batch_physics(model: mujoco.MjModel, nsim: int, steps: int, *,
+                  timers: bool = False) -> float:
+    """Simulation-steps per second of Batch(model, nsim, 1 thread), ctrl held; MuJoCo's
+    profiling timers off as the simulation steps, or on (``timers``: the bindings'
+    default, as a bare script runs Batch)."""
     b = mujoco.batch.Batch(model, nsim, nthread=1, persistent=True)
     b.reset(keyframe=0)
     b.bind("ctrl")[:] = np.random.default_rng(0).uniform(-1, 1, (nsim, model.nu))
-    start = time.perf_counter()
-    for _ in range(steps):
-        b.step(stage=mujoco.mjtStage.mjSTAGE_VEL)
-    return nsim * steps / (time.perf_counter() - start)
+    with contextlib.nullcontext() if timers else mjsetup.untimed():
+        start = time.perf_counter()
+        for _ in range(steps):
+            b.step(stage=mujoco.mjtStage.mjSTAGE_VEL)
+        return nsim * steps / (time.perf_counter() - start)
 
 
 def throughput(batch: int, steps: int, repeats: int = 3) -> dict:
@@ -53,14 +58,17 @@ def throughput(batch: int, steps: int, repeats: int = 3) -> dict:
                      [f"horizon={horizon!r}", f"performance.T_phi={float(v)!r}"])
                 for v in values]
     scene = build_scene(variants[0])
-    runs, physics = [], []
+    runs, physics, timed = [], [], []
     for i in range(repeats):   # in turn, the fastest of each (a shared machine)
         run = run_batched(variants, scene, profile=i == repeats - 1)
         runs.append(batch * run["steps"] / run["seconds"])
         physics.append(batch_physics(scene.model, batch, run["steps"]))
-    batched, physics_best = max(runs), max(physics)
+        timed.append(batch_physics(scene.model, batch, run["steps"], timers=True))
+    batched, physics_best, timed_best = max(runs), max(physics), max(timed)
     return {"batch": batch, "steps": run["steps"], "batched_variant_steps_per_s": batched,
             "batch_physics_sim_steps_per_s": physics_best, "ratio": batched / physics_best,
+            "batch_physics_timed_sim_steps_per_s": timed_best,
+            "ratio_to_timed": batched / timed_best,
             "batched_runs": runs, "batch_physics_runs": physics,
             "stepping": run["stepping"], "stages_us": run["stages_us"],
             "kernels_us": run.get("kernels_us", {}),
@@ -149,7 +157,10 @@ def main() -> None:
         t = throughput(a.batch, a.steps, a.repeats)
         print(f"sweep, paper scenario, {a.batch} variants x {t['steps']} steps: batched core "
               f"{t['batched_variant_steps_per_s']:.0f} variant-steps/s, physics-only Batch "
-              f"{t['batch_physics_sim_steps_per_s']:.0f} sim-steps/s: ratio {t['ratio']:.2f}")
+              f"{t['batch_physics_sim_steps_per_s']:.0f} sim-steps/s (MuJoCo's profiling timers "
+              f"off, as the core steps): ratio {t['ratio']:.2f}; Batch with the bindings' "
+              f"default timers {t['batch_physics_timed_sim_steps_per_s']:.0f}: ratio "
+              f"{t['ratio_to_timed']:.2f}")
         if t["staged_variant_steps_per_s"]:
             print(f"    compiled; the same batch through the stages' apply "
                   f"{t['staged_variant_steps_per_s']:.0f} variant-steps/s, by stage:")

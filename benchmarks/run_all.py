@@ -3,6 +3,11 @@ in the same run, as ratios, with met / not met and, where not met, what limits i
 
 Run: python benchmarks/run_all.py [--json PATH] [--quick]
 
+Every floor (``mj_step``, ``Batch``) steps with MuJoCo's profiling timers off, as the
+simulation does (:func:`fptfc_mj.mjsetup.untimed`): the same physics work; each ratio
+against the floor with the bindings' default timers on (what a bare script of ``mj_step``
+gets) is printed beside it.
+
 ``--quick`` shortens every measurement (2 s horizons, 64 variants, a 4 s main job); the
 ratios are noisier but the same quantities. The commands (the main job among them) are
 timed from outside, as processes (``bench_commands.py``).
@@ -61,7 +66,8 @@ def targets(r: dict) -> list[tuple[str, str, str, bool, str]]:
         out.append((f"step loop / mj_step, {name}",
                     f"{ratio:.2f} x ({loop['loop_us_per_step']:.1f} µs vs "
                     f"{loop['physics_steps'] // loop['control_steps']} x "
-                    f"{loop['mj_step_us']:.1f} µs; {loop['stepping']})", "<= 2 x",
+                    f"{loop['mj_step_us']:.1f} µs; {loop['stepping']}; against mj_step with "
+                    f"the bindings' default timers {loop['ratio_to_timed']:.2f} x)", "<= 2 x",
                     ratio <= 2.0,
                     _where(loop, "control step", loop["mj_step_us"] * loop["physics_steps"]
                            / loop["control_steps"])))
@@ -78,7 +84,8 @@ def targets(r: dict) -> list[tuple[str, str, str, bool, str]]:
         where += (f"; the kernels alone (physics kernel + the rest) bound it at "
                   f"{sw['bound']:.2f}")
     out.append((f"batched sweep {sw['batch']} variants / physics-only Batch",
-                f"{sw['ratio']:.2f}", ">= 0.8", sw["ratio"] >= 0.8, where))
+                f"{sw['ratio']:.2f} (against Batch with the bindings' default timers "
+                f"{sw['ratio_to_timed']:.2f})", ">= 0.8", sw["ratio"] >= 0.8, where))
     planned = sw.get("as_planned")
     if planned:
         out.append((f"the same {sw['batch']} variants as a sweep file runs them "
@@ -103,7 +110,8 @@ def targets(r: dict) -> list[tuple[str, str, str, bool, str]]:
     step = c["per_step"]
     out.append(("`run --no-video --no-figures --no-report` per simulated step from outside / "
                 "mj_step", f"{step['ratio']:.1f} x ({step['us_per_step_from_outside']:.0f} µs "
-                f"vs {step['mj_step_us']:.1f} µs)", "<= 3 x", step["ratio"] <= 3.0,
+                f"vs {step['mj_step_us']:.1f} µs; against mj_step with the bindings' default "
+                f"timers {step['ratio_to_timed']:.1f} x)", "<= 3 x", step["ratio"] <= 3.0,
                 "per simulated step, by phase: " + ", ".join(
                     f"{k} {v:.0f} µs" for k, v in step["us_per_step_by_phase"].items())))
     st = c["startup"]
