@@ -184,7 +184,8 @@ class FptfcController(FollowerController):
                      c(ref.leader), c(ref.offset), rho, rho_dot, c(r0), c(r1), has_recv,
                      Fp, Fi, Fd, diag, pin, Gp, Gi, Gd, self._centers, self._params,
                      self._cancel, self._r_hat, self._beta_norm, mu, self.sigma,
-                     self.sigma_bar, self.clipped, self.innovation, self.feats, feedback)
+                     self.sigma_bar, self.clipped, self.innovation, self.feats, feedback,
+                     *_scratch(shape))
         self.r1_hat, self.r2_hat = self._r_hat[..., 0], self._r_hat[..., 1]
         if Gp.size == 0:  # F^{-1} only solves (a sparse LU): its product in its own kernel
             finv = graph.lu_solve(feedback, *self._lu)
@@ -234,7 +235,7 @@ class FptfcController(FollowerController):
             z((B, N, 2)), z((B, N, 2)),
             z((B, N, 2)), z((B, N, 3, 2)), z((B, 3, 2)), ctx.received,
             a["sigma_hat"], a["sigma_bar"], a["clipped"],
-            a["r_hat"], a["beta_norm"], ctx.tables, ctx.dt)
+            a["r_hat"], a["beta_norm"], ctx.tables, ctx.dt, _scratch((B, N, 2)))
 
     def advance(self, u_observer: np.ndarray, dt: float) -> None:
         if self.compiled:
@@ -378,19 +379,18 @@ def _received_errors(b, m, D, s0h, s1h, lead, recv0, recv1, Fp, Fi, Fd, diag, pi
 @_compile.kernel
 def _step_kernel(s0h, s1h, beta1, beta2, w, lead, off, rho, rho_dot, recv0, recv1, has_recv,
                  Fp, Fi, Fd, diag, pin, Gp, Gi, Gd, centers, P, cancel, r_hat, beta_norm, mu,
-                 sigma, sigma_bar, clipped, innovation, feats, feedback):
+                 sigma, sigma_bar, clipped, innovation, feats, feedback, nn, D, E):
     """Observe and command of one control step for every variant: features (Sec. 2.4),
     networks (4.8), consensus errors (4.17)/(4.18), surface (4.19), transform (4.21)-(4.23)
     and law (4.29). Fills ``r_hat`` and ``beta_norm`` (B, N, 2, 2) and the outputs ``mu``,
     ``sigma``, ``sigma_bar``, ``clipped``, ``innovation``, ``feats``, ``feedback``; ``mu``
     lacks the F^{-1} product when ``Gp`` is empty (then :func:`_finish_kernel` completes
-    it)."""
+    it). ``nn`` (B, N, 2), ``D`` and ``E`` (3, N, 2) are its scratch: the network terms,
+    what F multiplies and (e0, e1, h2), the last two of one variant at a time (a stage
+    kernel's view holds them, so that a step allocates nothing)."""
     B, N, J = s0h.shape[0], s0h.shape[1], centers.size
     y1, y2, width, gamma = P.y1, P.y2, P.width, P.gamma
     chi1, chi2, varrho, clip = P.chi1, P.chi2, P.varrho, P.clip
-    nn = np.empty((B, N, 2))
-    D = np.empty((3, N, 2))        # what F multiplies, of one variant
-    E = np.empty((3, N, 2))        # (e0, e1, h2) of one variant
     for b in range(B):
         rb = rho[b if rho.size > 1 else 0]
         K = twins.envelope_rate(rb, rho_dot[b if rho_dot.size > 1 else 0])
@@ -546,6 +546,13 @@ class FptfcView(NamedTuple):
     log_beta_norm: np.ndarray
     tables: tuple
     dt: float
+    scratch: tuple
+    """:func:`_step_kernel`'s scratch (:func:`_scratch`)"""
+
+
+def _scratch(shape: tuple) -> tuple:
+    """:func:`_step_kernel`'s scratch for state of ``shape`` (B, N, 2): nn, D, E."""
+    return np.empty(shape), np.empty((3, *shape[1:])), np.empty((3, *shape[1:]))
 
 
 @_compile.kernel
@@ -582,7 +589,8 @@ def _command_stage(k, bus, view):
                  view.offset, T.rho[k], T.rho_dot[k], r0, r1, view.has_recv, view.Fp, view.Fi,
                  view.Fd, view.diag, view.pin, view.Gp, view.Gi, view.Gd, view.centers,
                  view.params, view.cancel, view.r_hat, view.beta_norm, mu, view.sigma,
-                 view.sigma_bar, view.clipped, view.innovation, view.feats, view.feedback)
+                 view.sigma_bar, view.clipped, view.innovation, view.feats, view.feedback,
+                 *view.scratch)
     if view.Gp.size == 0:  # a sparse graph's global F^{-1}: its LU solve, then the rest
         finv = graph.lu_solve(view.feedback, *view.lu)
         mu = _finish_kernel(mu, finv, view.innovation, view.leader, view.params)
