@@ -61,7 +61,8 @@ def _profile(sim: Simulation) -> dict[str, float]:
 def kernel_profile(sim: Simulation, steps: int = 2000) -> dict[str, float]:
     """µs per control step of each stage's kernels alone (a program of that stage only,
     chunk by chunk over steps 0 .. ``steps``-1 of a fresh reset, the first step of each
-    stage untimed; the states they reach mean nothing)."""
+    stage untimed; the states they reach mean nothing), MuJoCo's profiling timers off as in
+    the simulation's stepping."""
     from fptfc_mj.sim.compiled import compose
     from fptfc_mj.stage import CHUNK, first_without_kernel
 
@@ -83,12 +84,13 @@ def kernel_profile(sim: Simulation, steps: int = 2000) -> dict[str, float]:
             only = [kernels[j] if j == i else [] for j in range(len(kernels))]
             program = compose(only, set())
             segment = program.bind(sim.bus, program.views(only))[0]
-            if c0 == 0:
-                segment(0, 1)
-                c0 = 1
-            start = time.perf_counter()
-            segment(c0, c1)
-            times[stage.name] += time.perf_counter() - start
+            with mjsetup.untimed():      # as the simulation steps
+                if c0 == 0:
+                    segment(0, 1)
+                    c0 = 1
+                start = time.perf_counter()
+                segment(c0, c1)
+                times[stage.name] += time.perf_counter() - start
     sim.reset()
     return {name: 1e6 * t / max(steps - 1, 1) for name, t in times.items()}
 
