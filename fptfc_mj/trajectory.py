@@ -112,12 +112,12 @@ class TrajectoryLog:
 @contextlib.contextmanager
 def _small_pages():
     """Within: numpy asks for no transparent huge pages for its large arrays (it does by
-    default, with ``madvise``). A log's buffers are written once, a row at a time; where
-    the kernel must compact memory to find a huge page (``defrag`` = ``madvise``, the
-    usual setting) their first touch stalls: 543 MB of a 16-variant sweep cut took
-    0.8-1.6 s to fill with huge pages asked for, 0.25 s without (measured here), and a
-    40-variant sweep 15.5 s against 11.6 s. numpy's switch is process-wide: it is set back
-    on the way out."""
+    default, with ``madvise``). A log's buffers are written once, a row at a time, and
+    their first touch with huge pages asked for took 0.03 s or 0.8-1.6 s for the 543 MB of a
+    16-variant sweep cut, with the kernel's memory state (measured here; no compaction
+    stalls counted), 0.22-0.26 s without. ``sweep attacks --workers 1`` with only this
+    switched, four interleaved rounds: 9.7-11.4 s without the advice, 11.7-14.1 s with it.
+    numpy's switch is process-wide: it is set back on the way out."""
     try:
         from numpy._core.multiarray import _set_madvise_hugepage
     except ImportError:    # a numpy without the switch: its default
