@@ -5,7 +5,6 @@ profiling timers switched off while a simulation steps (:func:`untimed`)."""
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import functools
 from pathlib import Path
@@ -63,20 +62,22 @@ def _timer_slot() -> ctypes.c_void_p | None:
         return None
 
 
-@contextlib.contextmanager
-def untimed():
+class untimed:
     """Within: MuJoCo's profiling timers are off, its ``mjcb_time`` callback cleared, then
     put back. The bindings install a clock there by default, which every stage of a physics
     step calls twice to fill ``mjData.timer``; nothing here reads those timers, and the
     clock took 12-13% of the paper model's ``mj_step`` (7.9 against 6.8 us, measured). The
-    simulation is the same: the timers only record."""
-    slot = _timer_slot()
-    saved = None if slot is None else slot.value
-    if saved is None:
-        yield
-        return
-    slot.value = None
-    try:
-        yield
-    finally:
-        slot.value = saved
+    simulation is the same: the timers only record. A class, not a generator: the core
+    enters it once per call of its stepping (an env's step among them)."""
+
+    __slots__ = ("_saved",)
+
+    def __enter__(self) -> None:
+        slot = _timer_slot()
+        self._saved = None if slot is None else slot.value
+        if self._saved is not None:
+            slot.value = None
+
+    def __exit__(self, *exc) -> None:
+        if self._saved is not None:
+            _timer_slot().value = self._saved
