@@ -563,7 +563,7 @@ def _batch_physics_stage(k, bus, view):
     rewritten before each but the first; RERUN before anything moves where a variant has
     used its arena's headroom (the step then goes through the bindings), STOP where a
     warning counter grew."""
-    if datas.over(view.places, view.rows, view.used, view.memory_limit):
+    if datas.over(view.places, view.used, view.memory_limit):
         return RERUN
     v = view.inputs
     for b in range(view.places.shape[0]):

@@ -248,14 +248,16 @@ class Variant(NamedTuple):
     b: int
 
 
-
 class Variants(NamedTuple):
     """Every variant of a batch for the stage kernels: each one's MjData through a (B, 9)
-    table of addresses (:data:`PLACES`; a numba typed list of :class:`Variant` would cost
-    every process an uncached compilation of the list's methods, ~0.9 s measured) and the
-    plant's (B, ...) arrays; :func:`variant` makes variant b's :class:`Variant`."""
+    table of addresses (a numba typed list of :class:`Variant` would cost every process an
+    uncached compilation of the list's methods, ~0.9 s measured) and the plant's (B, ...)
+    arrays; :func:`variant` makes variant b's :class:`Variant`."""
 
     places: np.ndarray
+    """(B, 9) the MjData's address, the addresses of its sensordata, qpos, qvel, ctrl,
+    qfrc_applied, actuator_force and warning arrays, and that of mjData.maxuse_arena in its
+    struct"""
     sizes: np.ndarray
     """(7,) the lengths of sensordata, qpos, qvel, ctrl, qfrc_applied, actuator_force and
     the warnings"""
@@ -271,12 +273,6 @@ class Variants(NamedTuple):
     fresh: np.ndarray
 
 
-#: the columns of :attr:`Variants.places`: the MjData's address, the addresses of its
-#: sensordata, qpos, qvel, ctrl, qfrc_applied, actuator_force and warning arrays, and that
-#: of mjData.maxuse_arena in its struct
-PLACES = ("data", "sensordata", "qpos", "qvel", "ctrl", "qfrc_applied", "actuator_force",
-          "warnings", "arena")
-
 
 @helper
 def variant(vs, b):
@@ -289,6 +285,7 @@ def variant(vs, b):
                    array_at(p[8], (1,), np.uint64), vs.u[b], vs.ref[b], vs.integral[b],
                    vs.yaw_rate[b], vs.c1[b], vs.c2[b], vs.peak_torque, vs.peak_slip,
                    vs.fresh, b)
+
 
 def constants(kind: str, geo, p, dt: float, assumed_mass: float | None = None) -> Constants:
     """:class:`Constants` of a scene from its geometry (:func:`model.geometry`) and
