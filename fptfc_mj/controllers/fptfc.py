@@ -172,7 +172,6 @@ class FptfcController(FollowerController):
         rho_dot = np.asarray(ref.rho_dot, dtype=float).reshape(-1)
         has_recv = received is not None
         r0, r1 = received if has_recv else (self.s0_hat, self.s1_hat)
-        Fp, Fi, Fd, diag, pin, Gp, Gi, Gd = self._graph
         c = np.ascontiguousarray   # one compiled specialisation: C-ordered arrays
         self.w = c(self.w)
         shape = self.s0_hat.shape
@@ -182,12 +181,12 @@ class FptfcController(FollowerController):
         self.feats = np.empty(shape + (self._centers.size,))
         _step_kernel(c(self.s0_hat), c(self.s1_hat), self.beta1, self.beta2, self.w,
                      c(ref.leader), c(ref.offset), rho, rho_dot, c(r0), c(r1), has_recv,
-                     Fp, Fi, Fd, diag, pin, Gp, Gi, Gd, self._centers, self._params,
-                     self._cancel, self._r_hat, self._beta_norm, mu, self.sigma,
-                     self.sigma_bar, self.clipped, self.innovation, self.feats, feedback,
-                     *_scratch(shape))
+                     self._graph, self._centers, self._params, self._cancel,
+                     StepOut(self._r_hat, self._beta_norm, mu, self.sigma, self.sigma_bar,
+                             self.clipped, self.innovation, self.feats, feedback),
+                     _scratch(shape))
         self.r1_hat, self.r2_hat = self._r_hat[..., 0], self._r_hat[..., 1]
-        if Gp.size == 0:  # F^{-1} only solves (a sparse LU): its product in its own kernel
+        if self._graph.Gp.size == 0:  # F^{-1} only solves (a sparse LU): its own kernel
             finv = graph.lu_solve(feedback, *self._lu)
             mu = _finish_kernel(mu, finv, self.innovation, c(ref.leader), self._params)
         return mu
@@ -227,13 +226,13 @@ class FptfcController(FollowerController):
             value = np.ascontiguousarray(getattr(self, name))
             setattr(self, name, value)
             state.append(value)
-        Fp, Fi, Fd, diag, pin, Gp, Gi, Gd = self._graph
+        out = StepOut(self._r_hat, self._beta_norm, mu=z((B, N, 2)), sigma=z((B, N, 2)),
+                      sigma_bar=z((B, N, 2)), clipped=z((B, N, 2), bool),
+                      innovation=z((B, N, 2)), feats=z((B, N, 2, J)), feedback=z((B, N, 2)))
         return FptfcView(
-            *state, Fp, Fi, Fd, diag, pin, Gp, Gi, Gd, self._centers, self._params,
-            self._cancel, getattr(self, "_lu", _NO_LU), self._r_hat, self._beta_norm,
-            z((B, N, 2)), z((B, N, 2)), z((B, N, 2), bool), z((B, N, 2)), z((B, N, 2, J)),
-            z((B, N, 2)), z((B, N, 2)),
-            z((B, N, 2)), z((B, N, 3, 2)), z((B, 3, 2)), ctx.received,
+            *state, self._graph, self._centers, self._params, self._cancel,
+            getattr(self, "_lu", _NO_LU), out, z((B, N, 2)), z((B, N, 3, 2)), z((B, 3, 2)),
+            ctx.received,
             a["sigma_hat"], a["sigma_bar"], a["clipped"],
             a["r_hat"], a["beta_norm"], ctx.tables, ctx.dt, _scratch((B, N, 2)))
 
@@ -293,7 +292,52 @@ def _graph_arrays(F, F_inv):
     inv = graph.csr_arrays(F_inv)
     if inv is None:
         inv = (_EMPTY_INT, _EMPTY_INT, np.zeros(0))
-    return Fp, Fi, Fd, diag, pin, *inv
+    return GraphRows(Fp, Fi, Fd, diag, pin, *inv)
+
+
+class GraphRows(NamedTuple):
+    """F and the F^{-1} the law uses, as the kernels read them (:func:`_graph_arrays`)."""
+
+    Fp: np.ndarray
+    """F's CSR row pointers"""
+    Fi: np.ndarray
+    """... column indices"""
+    Fd: np.ndarray
+    """... entries"""
+    diag: np.ndarray
+    """F's diagonal"""
+    pin: np.ndarray
+    """F's row sums c_m"""
+    Gp: np.ndarray
+    """F^{-1}'s CSR row pointers (empty where F^{-1} is a sparse LU that only solves)"""
+    Gi: np.ndarray
+    Gd: np.ndarray
+
+
+class StepOut(NamedTuple):
+    """What :func:`_step_kernel` fills, (B, N, 2) unless said."""
+
+    r_hat: np.ndarray
+    """(B, N, 2, 2) the networks' outputs"""
+    beta_norm: np.ndarray
+    """(B, N, 2, 2) |beta_1|, |beta_2|"""
+    mu: np.ndarray
+    sigma: np.ndarray
+    sigma_bar: np.ndarray
+    clipped: np.ndarray
+    innovation: np.ndarray
+    feats: np.ndarray
+    """(B, N, 2, J) the features"""
+    feedback: np.ndarray
+
+
+class Scratch(NamedTuple):
+    """:func:`_step_kernel`'s scratch: ``nn`` (B, N, 2) the network terms, ``D`` and ``E``
+    (3, N, 2) what F multiplies and (e0, e1, h2), of one variant at a time."""
+
+    nn: np.ndarray
+    D: np.ndarray
+    E: np.ndarray
 
 
 
@@ -376,18 +420,26 @@ def _received_errors(b, m, D, s0h, s1h, lead, recv0, recv1, Fp, Fi, Fd, diag, pi
                                           pin[m], lead[b, 1, a])
 
 
-@_compile.kernel
+@_compile.helper
 def _step_kernel(s0h, s1h, beta1, beta2, w, lead, off, rho, rho_dot, recv0, recv1, has_recv,
-                 Fp, Fi, Fd, diag, pin, Gp, Gi, Gd, centers, P, cancel, r_hat, beta_norm, mu,
-                 sigma, sigma_bar, clipped, innovation, feats, feedback, nn, D, E):
+                 rows, centers, P, cancel, out, scratch):
     """Observe and command of one control step for every variant: features (Sec. 2.4),
     networks (4.8), consensus errors (4.17)/(4.18), surface (4.19), transform (4.21)-(4.23)
-    and law (4.29). Fills ``r_hat`` and ``beta_norm`` (B, N, 2, 2) and the outputs ``mu``,
-    ``sigma``, ``sigma_bar``, ``clipped``, ``innovation``, ``feats``, ``feedback``; ``mu``
-    lacks the F^{-1} product when ``Gp`` is empty (then :func:`_finish_kernel` completes
-    it). ``nn`` (B, N, 2), ``D`` and ``E`` (3, N, 2) are its scratch: the network terms,
-    what F multiplies and (e0, e1, h2), the last two of one variant at a time (a stage
-    kernel's view holds them, so that a step allocates nothing)."""
+    and law (4.29), the graph's ``rows`` a :class:`GraphRows`. Fills ``out``
+    (:class:`StepOut`); its ``mu`` lacks the F^{-1} product when ``rows.Gp`` is empty (then
+    :func:`_finish_kernel` completes it). ``scratch`` is a :class:`Scratch` (a stage
+    kernel's view holds it, so that a step allocates nothing).
+
+    Inlined into the command stage's kernel (a call would pass its arrays' hundreds of
+    words on the stack: 0.4-0.5 us of the paper's step, measured); its calls take at most
+    30 arguments, which Python passes without packing them (numba inlines no call with
+    ``*args``)."""
+    Fp, Fi, Fd, diag, pin = rows.Fp, rows.Fi, rows.Fd, rows.diag, rows.pin
+    Gp, Gi, Gd = rows.Gp, rows.Gi, rows.Gd
+    r_hat, beta_norm, mu, sigma = out.r_hat, out.beta_norm, out.mu, out.sigma
+    sigma_bar, clipped, innovation = out.sigma_bar, out.clipped, out.innovation
+    feats, feedback = out.feats, out.feedback
+    nn, D, E = scratch.nn, scratch.D, scratch.E
     B, N, J = s0h.shape[0], s0h.shape[1], centers.size
     y1, y2, width, gamma = P.y1, P.y2, P.width, P.gamma
     chi1, chi2, varrho, clip = P.chi1, P.chi2, P.varrho, P.clip
@@ -470,7 +522,7 @@ def _finish_kernel(nn, finv_feedback, innovation, lead, P):
     return mu
 
 
-@_compile.kernel
+@_compile.helper
 def _advance_kernel(s0h, s1h, beta1, beta2, w, u, r_hat, feats, innovation, P, dt, n0, n1,
                     nb1, nb2):
     """One explicit Euler step of the observer (4.7) and the weight law (4.10) into
@@ -511,27 +563,13 @@ class FptfcView(NamedTuple):
     s1_hat: np.ndarray
     beta1: np.ndarray
     beta2: np.ndarray
-    Fp: np.ndarray
-    Fi: np.ndarray
-    Fd: np.ndarray
-    diag: np.ndarray
-    pin: np.ndarray
-    Gp: np.ndarray
-    Gi: np.ndarray
-    Gd: np.ndarray
+    rows: GraphRows
     centers: np.ndarray
     params: Gains
     cancel: bool
     lu: tuple
-    r_hat: np.ndarray
-    beta_norm: np.ndarray
-    sigma: np.ndarray
-    sigma_bar: np.ndarray
-    clipped: np.ndarray
-    innovation: np.ndarray
-    feats: np.ndarray
-    mu: np.ndarray
-    feedback: np.ndarray
+    out: StepOut
+    """what :func:`_step_kernel` fills"""
     w: np.ndarray
     """(B, N, 2) the followers' sensed positions of the step"""
     offset: np.ndarray
@@ -546,13 +584,13 @@ class FptfcView(NamedTuple):
     log_beta_norm: np.ndarray
     tables: tuple
     dt: float
-    scratch: tuple
+    scratch: Scratch
     """:func:`_step_kernel`'s scratch (:func:`_scratch`)"""
 
 
-def _scratch(shape: tuple) -> tuple:
-    """:func:`_step_kernel`'s scratch for state of ``shape`` (B, N, 2): nn, D, E."""
-    return np.empty(shape), np.empty((3, *shape[1:])), np.empty((3, *shape[1:]))
+def _scratch(shape: tuple) -> Scratch:
+    """:func:`_step_kernel`'s scratch for state of ``shape`` (B, N, 2)."""
+    return Scratch(np.empty(shape), np.empty((3, *shape[1:])), np.empty((3, *shape[1:])))
 
 
 @_compile.kernel
@@ -584,17 +622,15 @@ def _command_stage(k, bus, view):
         r0, r1 = bus.recv0, bus.recv1
     else:
         r0, r1 = view.s0_hat, view.s1_hat
-    mu = view.mu
+    out = view.out
     _step_kernel(view.s0_hat, view.s1_hat, view.beta1, view.beta2, view.w, view.leader,
-                 view.offset, T.rho[k], T.rho_dot[k], r0, r1, view.has_recv, view.Fp, view.Fi,
-                 view.Fd, view.diag, view.pin, view.Gp, view.Gi, view.Gd, view.centers,
-                 view.params, view.cancel, view.r_hat, view.beta_norm, mu, view.sigma,
-                 view.sigma_bar, view.clipped, view.innovation, view.feats, view.feedback,
-                 *view.scratch)
-    if view.Gp.size == 0:  # a sparse graph's global F^{-1}: its LU solve, then the rest
-        finv = graph.lu_solve(view.feedback, *view.lu)
-        mu = _finish_kernel(mu, finv, view.innovation, view.leader, view.params)
-    sigma, sigma_bar, clipped = view.sigma, view.sigma_bar, view.clipped
+                 view.offset, T.rho[k], T.rho_dot[k], r0, r1, view.has_recv, view.rows,
+                 view.centers, view.params, view.cancel, out, view.scratch)
+    mu = out.mu
+    if view.rows.Gp.size == 0:  # a sparse graph's global F^{-1}: its LU solve, the rest
+        finv = graph.lu_solve(out.feedback, *view.lu)
+        mu = _finish_kernel(mu, finv, out.innovation, view.leader, view.params)
+    sigma, sigma_bar, clipped = out.sigma, out.sigma_bar, out.clipped
     for b in range(B):
         for m in range(N):
             r = fi[m]
@@ -604,8 +640,8 @@ def _command_stage(k, bus, view):
                 view.log_sigma_bar[k, b, r, a] = sigma_bar[b, m, a]
                 view.log_clipped[k, b, r, a] = clipped[b, m, a]
                 for n in range(2):
-                    view.log_r_hat[k, b, r, a, n] = view.r_hat[b, m, a, n]
-                    view.log_beta_norm[k, b, r, a, n] = view.beta_norm[b, m, a, n]
+                    view.log_r_hat[k, b, r, a, n] = out.r_hat[b, m, a, n]
+                    view.log_beta_norm[k, b, r, a, n] = out.beta_norm[b, m, a, n]
     return 0
 
 
@@ -614,8 +650,9 @@ def _advance_stage(k, bus, view):
     """:func:`_advance_kernel` with what each observer sees (``view.u_obs`` is the core's
     ``observed input``), the state written in place."""
     return _advance_kernel(view.s0_hat, view.s1_hat, view.beta1, view.beta2, view.w,
-                           bus.u_obs, view.r_hat, view.feats, view.innovation, view.params,
-                           view.dt, view.s0_hat, view.s1_hat, view.beta1, view.beta2)
+                           bus.u_obs, view.out.r_hat, view.out.feats, view.out.innovation,
+                           view.params, view.dt, view.s0_hat, view.s1_hat, view.beta1,
+                           view.beta2)
 
 
 _STAGES = {"broadcast": _broadcast_stage, "command": _command_stage, "advance": _advance_stage}

@@ -86,7 +86,7 @@ class FormationController(FollowerController):
             if _compile.numba is None:
                 raise ValueError("the compiled path needs numba")
             self._graph = _graph_arrays(self.F, self.F_inv)
-            self._inv_degree = 1.0 / self._graph[3]
+            self._inv_degree = 1.0 / self._graph.diag
 
     def law_params(self) -> LawParams:
         """The :class:`LawParams` of :func:`_formation_kernel`."""

@@ -610,7 +610,7 @@ def _counters_grew(live, seen):
     return False
 
 
-@_compile.kernel
+@_compile.helper
 def _write_inputs(ctrl, qpos, act, u, has_u, cmd, bias1, bias2, qadr, acmd, abias2, ff, c1, c2,
                   fmask, friction_force, friction_velocity):
     """:meth:`MujocoPlant.actuate` (with ``has_u``) or the biases alone, for every variant,
