@@ -106,8 +106,13 @@ def _env(**extra: str) -> dict:
     """The environment of every timed process: this checkout first on the path and
     ``MUJOCO_GL=egl``, the backend the commands select themselves, for the floor too
     (``import mujoco`` with EGL takes less than with the default GLFW: the stricter
-    floor)."""
-    return dict(os.environ, PYTHONPATH=str(ROOT), MUJOCO_GL="egl", **extra)
+    floor); and Python's bytecode cache written, as a user's Python writes it by default
+    (``PYTHONDONTWRITEBYTECODE`` in the benchmark's own environment would make every
+    process compile the package's sources again: ~0.2 s a process, measured, where the
+    floor's packages have theirs from their install)."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT), MUJOCO_GL="egl", **extra)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    return env
 
 
 def _time(cmd: list[str], *, env: dict | None = None, cwd: Path | None = None) -> float:
