@@ -128,15 +128,20 @@ def _staged(stepping: str, make) -> dict:
     return {"staged_us_per_step": 1e6 * sim.loop_seconds / sim.K, "stages_us": _profile(make())}
 
 
-def run_batched(variants, scene, *, profile: bool = False) -> dict:
+def run_batched(variants, scene, *, profile: bool = False, block="default") -> dict:
     """One batched run of ``variants``: seconds of the loop, and with ``profile`` µs per
-    batch step of each stage (a second, instrumented run); warmed as :func:`run_single`."""
+    batch step of each stage (a second, instrumented run); warmed as :func:`run_single`.
+    ``block``: the simulation's (variants a block where it steps a block at a time; None:
+    every variant in every call); its own default otherwise."""
     short = [dataclasses.replace(v, horizon=10 * v.physics.timestep
                                  * v.physics.control_divisor) for v in variants]
     Simulation(short, scene=scene, compiled=True).run()
     sim = Simulation(variants, scene=scene, compiled=True)
+    if block != "default":
+        sim.block = block
     sim.run()
-    out = {"seconds": sim.loop_seconds, "steps": sim.K, "stepping": sim.stepping}
+    out = {"seconds": sim.loop_seconds, "steps": sim.K, "stepping": sim.stepping,
+           "blocked": sim.blocked, "block": sim.block}
     if profile:
         out.update(_staged(sim.stepping, lambda: Simulation(variants, scene=scene,
                                                             fused=False, compiled=True)))

@@ -2,10 +2,13 @@
 measured in one run and printed as ratios.
 
 1. Throughput: ``batch`` variants of the paper scenario (T_phi spread, as in
-   scenarios/sweeps/tphi.yaml) stepped together by the batched core, in variant-steps per
+   scenarios/sweeps/tphi.yaml) stepped together by the batched core (``Simulation.run``:
+   a block of :data:`fptfc_mj.stage.BLOCK` variants at a time), in variant-steps per
    second, beside physics alone: ``mujoco.batch.Batch`` of the same model stepping ``batch``
    simulations with ctrl held (one thread, as the sweep runs here); the two in turn
-   ``--repeats`` times, the fastest of each.
+   ``--repeats`` times, the fastest of each. Beside them, the same run with every variant
+   in every call (``Simulation.block = None``), and ``Batch`` of one block's simulations
+   stepping as many simulation-steps (the stricter floor: MuJoCo's own batch, blocked).
    The same variants as a sweep file of them runs them (its planner's cuts, the sweep's
    default batch): beside ``Batch`` of as many simulations as a cut, and of all of them.
 2. 1000 robots: the generated swarm (scenarios/swarm_1000.yaml, knn graph), control every
@@ -58,18 +61,28 @@ def throughput(batch: int, steps: int, repeats: int = 3) -> dict:
                      [f"horizon={horizon!r}", f"performance.T_phi={float(v)!r}"])
                 for v in values]
     scene = build_scene(variants[0])
-    runs, physics, timed = [], [], []
+    runs, physics, timed, whole, small = [], [], [], [], []
     for i in range(repeats):   # in turn, the fastest of each (a shared machine)
         run = run_batched(variants, scene, profile=i == repeats - 1)
         runs.append(batch * run["steps"] / run["seconds"])
         physics.append(batch_physics(scene.model, batch, run["steps"]))
         timed.append(batch_physics(scene.model, batch, run["steps"], timers=True))
+        unblocked = run_batched(variants, scene, block=None)
+        whole.append(batch * unblocked["steps"] / unblocked["seconds"])
+        if run["blocked"]:      # Batch of one block's simulations, as many steps in all
+            small.append(batch_physics(scene.model, run["block"],
+                                       run["steps"] * batch // run["block"]))
     batched, physics_best, timed_best = max(runs), max(physics), max(timed)
+    block = run["block"] if run["blocked"] else None
     return {"batch": batch, "steps": run["steps"], "batched_variant_steps_per_s": batched,
             "batch_physics_sim_steps_per_s": physics_best, "ratio": batched / physics_best,
             "batch_physics_timed_sim_steps_per_s": timed_best,
-            "ratio_to_timed": batched / timed_best,
-            "batched_runs": runs, "batch_physics_runs": physics,
+            "ratio_to_timed": batched / timed_best, "blocked": run["blocked"], "block": block,
+            "unblocked_variant_steps_per_s": max(whole),
+            "unblocked_ratio": max(whole) / physics_best,
+            "batch_of_block_sim_steps_per_s": max(small) if small else None,
+            "ratio_to_batch_of_block": batched / max(small) if small else None,
+            "batched_runs": runs, "batch_physics_runs": physics, "unblocked_runs": whole,
             "stepping": run["stepping"], "stages_us": run["stages_us"],
             "kernels_us": run.get("kernels_us", {}),
             "staged_us_per_step": run.get("staged_us_per_step"),
@@ -161,6 +174,12 @@ def main() -> None:
               f"off, as the core steps): ratio {t['ratio']:.2f}; Batch with the bindings' "
               f"default timers {t['batch_physics_timed_sim_steps_per_s']:.0f}: ratio "
               f"{t['ratio_to_timed']:.2f}")
+        if t["blocked"]:
+            print(f"    stepped {t['block']} variants at a time; every variant in every call "
+                  f"{t['unblocked_variant_steps_per_s']:.0f} variant-steps/s: ratio "
+                  f"{t['unblocked_ratio']:.2f}; beside Batch of {t['block']} simulations "
+                  f"({t['batch_of_block_sim_steps_per_s']:.0f} sim-steps/s, as many steps): "
+                  f"ratio {t['ratio_to_batch_of_block']:.2f}")
         if t["staged_variant_steps_per_s"]:
             print(f"    compiled; the same batch through the stages' apply "
                   f"{t['staged_variant_steps_per_s']:.0f} variant-steps/s, by stage:")
@@ -168,7 +187,8 @@ def main() -> None:
             print(f"    {stage:<24}{us:10.1f} µs per batch step")
         kernels = t["kernels_us"]
         if kernels:
-            print("    each stage's kernels alone, µs per variant-step:")
+            print("    each stage's kernels alone over the whole batch (every variant in every "
+                  "call), µs per variant-step:")
             for stage, us in kernels.items():
                 print(f"    {stage:<24}{us / a.batch:10.2f}")
             physics = kernels.get("plant.physics", 0.0) / a.batch
@@ -176,8 +196,9 @@ def main() -> None:
             batch_us = 1e6 / t["batch_physics_sim_steps_per_s"]
             t["bound"] = batch_us / (physics + rest)
             print(f"    the kernels but the physics {rest:.2f} µs a variant-step beside the "
-                  f"physics kernel's {physics:.2f} and Batch's {batch_us:.2f}: the loop "
-                  f"reaches at most {t['bound']:.2f} of Batch")
+                  f"physics kernel's {physics:.2f} and Batch's {batch_us:.2f}: the loop that "
+                  f"steps every variant in every call reaches at most {t['bound']:.2f} of "
+                  f"Batch")
         p = t["as_planned"] = as_planned(a.batch, a.steps, t["batch_physics_sim_steps_per_s"],
                                          a.repeats)
         print(f"  the same {a.batch} variants as a sweep file runs them ({p['cuts']} cuts of "

@@ -81,11 +81,16 @@ def targets(r: dict) -> list[tuple[str, str, str, bool, str]]:
     per_step_phys = 1e6 * sw["batch"] / sw["batch_physics_sim_steps_per_s"]
     where = _where(sw, "batch step", per_step_phys)
     if sw.get("bound"):
-        where += (f"; the kernels alone (physics kernel + the rest) bound it at "
-                  f"{sw['bound']:.2f}")
+        where += (f"; the kernels alone over the whole batch (physics kernel + the rest) "
+                  f"bound its loop of every variant in every call at {sw['bound']:.2f}")
+    blocks = ""
+    if sw.get("blocked"):
+        blocks = (f"; {sw['block']} variants at a time; every variant in every call "
+                  f"{sw['unblocked_ratio']:.2f}; / Batch of {sw['block']}: "
+                  f"{sw['ratio_to_batch_of_block']:.2f}")
     out.append((f"batched sweep {sw['batch']} variants / physics-only Batch",
                 f"{sw['ratio']:.2f} (against Batch with the bindings' default timers "
-                f"{sw['ratio_to_timed']:.2f})", ">= 0.8", sw["ratio"] >= 0.8, where))
+                f"{sw['ratio_to_timed']:.2f}{blocks})", ">= 0.8", sw["ratio"] >= 0.8, where))
     planned = sw.get("as_planned")
     if planned:
         out.append((f"the same {sw['batch']} variants as a sweep file runs them "

@@ -322,12 +322,13 @@ _NONE3, _NONE4, _NONE5 = np.zeros((0, 0, 2)), np.zeros((0, 0, 2, 2)), np.zeros((
 
 
 @_compile.helper
-def _record(view, row, clean):
-    """The replays' recordings of step ``row`` of the tables from ``clean`` (B, R, 2)."""
+def _record(view, row, clean, lo, hi):
+    """The replays' recordings of step ``row`` of the tables from ``clean`` (B, R, 2), of
+    the ops of variants lo .. hi - 1."""
     for op in range(view.code.size):
         slot = view.rec[row, op]
-        if slot >= 0:
-            b = view.variant[op]
+        b = view.variant[op]
+        if slot >= 0 and lo <= b < hi:
             for i in range(view.nrows[op]):
                 for j in range(view.ncols[op]):
                     view.tape[op, slot, i, j] = clean[b, view.rows[op, i], view.cols[op, j]]
@@ -346,15 +347,15 @@ def _injected(view, row, op, i, j, clean):
 
 
 @_compile.helper
-def _inject(view, row, base, into, stacked, labels, mark):
-    """What every op live at step ``row`` injects, added to ``into`` (B, R, 2) at its rows
-    and axes (:func:`_injected` of ``base`` there, plus what ``into`` already holds where
-    ``stacked``: sensor attacks see the reading as the ops before them left it); each robot
-    it touches marked in ``labels`` (``|= mark``)."""
+def _inject(view, row, base, into, stacked, labels, mark, lo, hi):
+    """What every op of variants lo .. hi - 1 live at step ``row`` injects, added to
+    ``into`` (B, R, 2) at its rows and axes (:func:`_injected` of ``base`` there, plus what
+    ``into`` already holds where ``stacked``: sensor attacks see the reading as the ops
+    before them left it); each robot it touches marked in ``labels`` (``|= mark``)."""
     for op in range(view.code.size):
-        if not view.on[row, op]:
-            continue
         b = view.variant[op]
+        if not view.on[row, op] or b < lo or b >= hi:
+            continue
         for i in range(view.nrows[op]):
             r = view.rows[op, i]
             for j in range(view.ncols[op]):
@@ -368,9 +369,10 @@ def _inject(view, row, base, into, stacked, labels, mark):
 def _actuator_attacks(k, bus, view):
     """:meth:`ActuatorStage.omega` into ``bus.omega`` and the actuator labels."""
     row = k - view.k0
-    bus.omega[...] = 0.0
-    _record(view, row, bus.u_cmd)
-    _inject(view, row, bus.u_cmd, bus.omega, False, bus.active, view.bit)
+    lo, hi = bus.block[0], bus.block[1]
+    bus.omega[lo:hi] = 0.0
+    _record(view, row, bus.u_cmd, lo, hi)
+    _inject(view, row, bus.u_cmd, bus.omega, False, bus.active, view.bit, lo, hi)
     return GO
 
 
@@ -382,8 +384,8 @@ def _sensor_attacks(k, bus, view):
     w, d, act = bus.w, view.delta, view.active
     d[...] = 0.0
     act[...] = False
-    _record(view, row, w)
-    _inject(view, row, w, d, True, act, True)
+    _record(view, row, w, 0, w.shape[0])
+    _inject(view, row, w, d, True, act, True, 0, w.shape[0])
     for b in range(w.shape[0]):
         for r in range(w.shape[1]):
             for a in range(2):
@@ -453,6 +455,8 @@ class _Injecting:
 
     kernel_name = ""
     """the module's kernel of the stage (looked up when called: the compiled one)"""
+    blocks = False
+    """whether the kernel steps a block of variants (:class:`fptfc_mj.stage.Kernel`)"""
     target = ""
 
     def __init__(self, scenarios: Sequence, dt: float):
@@ -472,13 +476,14 @@ class _Injecting:
         why = self.packed.plugins()
         if why is not None:
             return why
-        return Kernel(globals()[self.kernel_name], self._view(ctx))
+        return Kernel(globals()[self.kernel_name], self._view(ctx), blocks=self.blocks)
 
 
 class ActuatorStage(_Injecting):
     """The loop's ``attack`` stage: omega (batch, R, 2) for the commands mu of step k."""
 
     kernel_name = "_actuator_attacks"
+    blocks = True
     kernel = _Injecting.kernel   # the kernel of this class's own apply
     target = "actuator"
 

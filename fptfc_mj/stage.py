@@ -87,10 +87,24 @@ def chunk_for(batch: int, robots: int, divisor: int) -> int:
 
 
 class Kernel(NamedTuple):
-    """A stage's compiled form: ``fn(k, bus, view) -> int`` on a named ``view``."""
+    """A stage's compiled form: ``fn(k, bus, view) -> int`` on a named ``view``.
+
+    ``blocks``: the kernel steps only the variants ``bus.block[0] .. bus.block[1] - 1``
+    (each variant's arrays, nothing shared it writes) and its status is about them: the
+    compiled driver may then run a big batch a block of variants at a time
+    (:data:`BLOCK`). A kernel that does not say so makes its runs step every variant
+    in every call, as they always did."""
 
     fn: Callable
     view: tuple
+    blocks: bool = False
+
+
+#: variants a block holds where a batch's run steps a block at a time
+#: (:class:`fptfc_mj.sim.core.Simulation`'s ``block``): each block's MjData, state and rows
+#: stay in the core's caches over a whole chunk of steps (256 variants of the paper:
+#: 0.99 of ``Batch`` of 256 as 16 blocks, 0.67 as one, measured in pairs)
+BLOCK = 16
 
 
 class Bus(NamedTuple):
@@ -125,6 +139,9 @@ class Bus(NamedTuple):
     """(B, N, 2, 2) delivered minus sent (the broadcast attacks' ground truth)"""
     alive: np.ndarray
     """(B,) bool: variants still running"""
+    block: np.ndarray
+    """(2,) int64: the variants a kernel that offers ``blocks`` steps, lo .. hi - 1 (all
+    of them, 0 .. B, but while the driver steps a block)"""
 
 
 def make_bus(B: int, R: int, N: int) -> Bus:
@@ -134,7 +151,8 @@ def make_bus(B: int, R: int, N: int) -> Bus:
                u_cmd=z((B, R, 2)), omega=z((B, R, 2)), u=z((B, R, 2)),
                active=z((B, R), np.uint8), sensor_error=z((B, R, 2)), recv0=z((B, N, 2)),
                recv1=z((B, N, 2)), u_obs=z((B, N, 2)),
-               broadcast_error=z((B, N, 2, 2)), alive=np.ones(B, bool))
+               broadcast_error=z((B, N, 2, 2)), alive=np.ones(B, bool),
+               block=np.array([0, B], np.int64))
 
 
 class Tables(NamedTuple):

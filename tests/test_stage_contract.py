@@ -69,7 +69,7 @@ def _same(a: dict, b: dict, where: str) -> None:
 
 def _randomise(sim, rng: np.random.Generator, draw: dict, frozen) -> None:
     for name, value in sim.bus._asdict().items():
-        if name == "alive" or name in frozen:
+        if name in ("alive", "block") or name in frozen:   # the driver's, not a stage's
             continue
         if name not in draw:
             draw[name] = (rng.integers(0, 8, value.shape).astype(value.dtype)

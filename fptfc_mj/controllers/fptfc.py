@@ -184,7 +184,7 @@ class FptfcController(FollowerController):
                      self._graph, self._centers, self._params, self._cancel,
                      StepOut(self._r_hat, self._beta_norm, mu, self.sigma, self.sigma_bar,
                              self.clipped, self.innovation, self.feats, feedback),
-                     _scratch(shape))
+                     _scratch(shape), 0, shape[0])
         self.r1_hat, self.r2_hat = self._r_hat[..., 0], self._r_hat[..., 1]
         if self._graph.Gp.size == 0:  # F^{-1} only solves (a sparse LU): its own kernel
             finv = graph.lu_solve(feedback, *self._lu)
@@ -215,7 +215,12 @@ class FptfcController(FollowerController):
         if self._views is None or self._views[0] is not ctx:
             self._views = (ctx, self._view(ctx))
         view = self._views[1]
-        return Kernel(_STAGES[what], view) if what in _STAGES else None
+        if what not in _STAGES:
+            return None
+        # a block at a time, but for the broadcast (the whole bus's) and a sparse graph's
+        # global F^{-1} (one LU solve over every variant)
+        blocks = what != "broadcast" and self._graph.Gp.size > 0
+        return Kernel(_STAGES[what], view, blocks=blocks)
 
     def _view(self, ctx) -> FptfcView:
         B, N, J = self.s0_hat.shape[0], self.n, self.p.centers.size
@@ -243,7 +248,7 @@ class FptfcController(FollowerController):
                                                self.beta2)]
             _advance_kernel(c(self.s0_hat), c(self.s1_hat), self.beta1, self.beta2, self.w,
                             c(u_observer), self._r_hat, self.feats, self.innovation,
-                            self._params, dt, *new)
+                            self._params, dt, *new, 0, self.s0_hat.shape[0])
             self.s0_hat, self.s1_hat, self.beta1, self.beta2 = new
             return
         p = self.p
@@ -422,10 +427,11 @@ def _received_errors(b, m, D, s0h, s1h, lead, recv0, recv1, Fp, Fi, Fd, diag, pi
 
 @_compile.helper
 def _step_kernel(s0h, s1h, beta1, beta2, w, lead, off, rho, rho_dot, recv0, recv1, has_recv,
-                 rows, centers, P, cancel, out, scratch):
+                 rows, centers, P, cancel, out, scratch, lo, hi):
     """Observe and command of one control step for every variant: features (Sec. 2.4),
     networks (4.8), consensus errors (4.17)/(4.18), surface (4.19), transform (4.21)-(4.23)
-    and law (4.29), the graph's ``rows`` a :class:`GraphRows`. Fills ``out``
+    and law (4.29) for variants lo .. hi - 1, the graph's ``rows`` a :class:`GraphRows`.
+    Fills ``out``
     (:class:`StepOut`); its ``mu`` lacks the F^{-1} product when ``rows.Gp`` is empty (then
     :func:`_finish_kernel` completes it). ``scratch`` is a :class:`Scratch` (a stage
     kernel's view holds it, so that a step allocates nothing).
@@ -440,10 +446,10 @@ def _step_kernel(s0h, s1h, beta1, beta2, w, lead, off, rho, rho_dot, recv0, recv
     sigma_bar, clipped, innovation = out.sigma_bar, out.clipped, out.innovation
     feats, feedback = out.feats, out.feedback
     nn, D, E = scratch.nn, scratch.D, scratch.E
-    B, N, J = s0h.shape[0], s0h.shape[1], centers.size
+    N, J = s0h.shape[1], centers.size
     y1, y2, width, gamma = P.y1, P.y2, P.width, P.gamma
     chi1, chi2, varrho, clip = P.chi1, P.chi2, P.varrho, P.clip
-    for b in range(B):
+    for b in range(lo, hi):
         rb = rho[b if rho.size > 1 else 0]
         K = twins.envelope_rate(rb, rho_dot[b if rho_dot.size > 1 else 0])
         # the graph products first, in a loop of their own per case (a branch per follower
@@ -524,14 +530,14 @@ def _finish_kernel(nn, finv_feedback, innovation, lead, P):
 
 @_compile.helper
 def _advance_kernel(s0h, s1h, beta1, beta2, w, u, r_hat, feats, innovation, P, dt, n0, n1,
-                    nb1, nb2):
+                    nb1, nb2, lo, hi):
     """One explicit Euler step of the observer (4.7) and the weight law (4.10) into
     ``n0``, ``n1``, ``nb1``, ``nb2`` (new arrays on the numpy side, where the old ones may
     still be held; the state itself in a stage kernel: each entry is read before it is
     written)."""
-    B, N, J = s0h.shape[0], s0h.shape[1], feats.shape[3]
+    N, J = s0h.shape[1], feats.shape[3]
     y1, y2, xi, alpha1, alpha2, gain = P.y1, P.y2, P.xi, P.alpha1, P.alpha2, P.gain
-    for b in range(B):
+    for b in range(lo, hi):
         for m in range(N):
             for a in range(2):
                 d0, d1 = twins.observer_rhs(s0h[b, m, a], s1h[b, m, a], w[b, m, a], u[b, m, a],
@@ -608,8 +614,9 @@ def _command_stage(k, bus, view):
     into the log."""
     T = view.tables
     fi = T.followers
-    B, N = view.s0_hat.shape[0], fi.size
-    for b in range(B):
+    N = fi.size
+    lo, hi = bus.block[0], bus.block[1]
+    for b in range(lo, hi):
         off = T.offsets[T.offset_of[b], k]
         for a in range(2):
             for i in range(3):
@@ -625,13 +632,13 @@ def _command_stage(k, bus, view):
     out = view.out
     _step_kernel(view.s0_hat, view.s1_hat, view.beta1, view.beta2, view.w, view.leader,
                  view.offset, T.rho[k], T.rho_dot[k], r0, r1, view.has_recv, view.rows,
-                 view.centers, view.params, view.cancel, out, view.scratch)
+                 view.centers, view.params, view.cancel, out, view.scratch, lo, hi)
     mu = out.mu
     if view.rows.Gp.size == 0:  # a sparse graph's global F^{-1}: its LU solve, the rest
         finv = graph.lu_solve(out.feedback, *view.lu)
         mu = _finish_kernel(mu, finv, out.innovation, view.leader, view.params)
     sigma, sigma_bar, clipped = out.sigma, out.sigma_bar, out.clipped
-    for b in range(B):
+    for b in range(lo, hi):
         for m in range(N):
             r = fi[m]
             for a in range(2):
@@ -652,7 +659,7 @@ def _advance_stage(k, bus, view):
     return _advance_kernel(view.s0_hat, view.s1_hat, view.beta1, view.beta2, view.w,
                            bus.u_obs, view.out.r_hat, view.out.feats, view.out.innovation,
                            view.params, view.dt, view.s0_hat, view.s1_hat, view.beta1,
-                           view.beta2)
+                           view.beta2, bus.block[0], bus.block[1])
 
 
 _STAGES = {"broadcast": _broadcast_stage, "command": _command_stage, "advance": _advance_stage}

@@ -48,7 +48,9 @@ class LeaderTracker:
         p: (..., L, 2) their sensed positions."""
         if self.compiled:
             c = np.ascontiguousarray
-            return _tracking_kernel(c(ref), c(p), self.v_cmd, *self._gains)
+            u = np.empty(self.v_cmd.shape)
+            _tracking_kernel(c(ref), c(p), self.v_cmd, *self._gains, u, 0, u.shape[0])
+            return u
         return tracking(ref[..., 2, :], ref[..., 0, :], p, ref[..., 1, :], self.v_cmd,
                         self.kp, self.kd)
 
@@ -63,8 +65,9 @@ class LeaderTracker:
         self.v_cmd = np.ascontiguousarray(self.v_cmd)
         B, L = self.v_cmd.shape[0], self.v_cmd.shape[1]
         view = LeaderView(self.v_cmd, *self._gains, np.zeros((B, L, 3, 2)),
-                          np.zeros((B, L, 2)), ctx.tables, ctx.dt)
-        return Kernel(_command_stage if what == "command" else _advance_stage, view)
+                          np.zeros((B, L, 2)), np.zeros((B, L, 2)), ctx.tables, ctx.dt)
+        return Kernel(_command_stage if what == "command" else _advance_stage, view,
+                      blocks=True)
 
 
 class LeaderView(NamedTuple):
@@ -75,6 +78,8 @@ class LeaderView(NamedTuple):
     """(B, L, 3, 2) the leaders' slots at t_k: the reference plus their offsets"""
     p: np.ndarray
     """(B, L, 2) their sensed positions"""
+    u: np.ndarray
+    """(B, L, 2) their tracking commands"""
     tables: tuple
     dt: float
 
@@ -84,16 +89,18 @@ def _command_stage(k, bus, view):
     """:func:`_tracking_kernel` of step k into ``bus.u_cmd`` at the leaders."""
     T = view.tables
     li = T.leaders
-    B, L = view.v_cmd.shape[0], li.size
-    for b in range(B):
+    L = li.size
+    lo, hi = bus.block[0], bus.block[1]
+    for b in range(lo, hi):
         off = T.offsets[T.offset_of[b], k]
         for m in range(L):
             for a in range(2):
                 view.p[b, m, a] = bus.w[b, li[m], a]
                 for i in range(3):
                     view.target[b, m, i, a] = T.leader[k, b, i, a] + off[li[m], i, a]
-    u = _tracking_kernel(view.target, view.p, view.v_cmd, view.kp, view.kd)
-    for b in range(B):
+    u = view.u
+    _tracking_kernel(view.target, view.p, view.v_cmd, view.kp, view.kd, u, lo, hi)
+    for b in range(lo, hi):
         for m in range(L):
             for a in range(2):
                 bus.u_cmd[b, li[m], a] = u[b, m, a]
@@ -104,21 +111,20 @@ def _command_stage(k, bus, view):
 def _advance_stage(k, bus, view):
     """v_cmd + dt u of the leaders, in place."""
     li = view.tables.leaders
-    for b in range(view.v_cmd.shape[0]):
+    for b in range(bus.block[0], bus.block[1]):
         for m in range(li.size):
             for a in range(2):
                 view.v_cmd[b, m, a] = view.v_cmd[b, m, a] + view.dt * bus.u[b, li[m], a]
     return 0
 
 
-@_compile.kernel
-def _tracking_kernel(ref, p, v_cmd, kp, kd):
-    """:func:`tracking` for every variant, leader and axis: (B, L, 2)."""
-    B, L = p.shape[0], p.shape[1]
-    u = np.empty((B, L, 2))
-    for b in range(B):
+@_compile.helper
+def _tracking_kernel(ref, p, v_cmd, kp, kd, u, lo, hi):
+    """:func:`tracking` for variants lo .. hi - 1, every leader and axis, into ``u``
+    (B, L, 2)."""
+    L = p.shape[1]
+    for b in range(lo, hi):
         for m in range(L):
             for a in range(2):
                 u[b, m, a] = twins.tracking(ref[b, m, 2, a], ref[b, m, 0, a], p[b, m, a],
                                             ref[b, m, 1, a], v_cmd[b, m, a], kp[b], kd[b])
-    return u

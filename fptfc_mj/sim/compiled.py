@@ -368,11 +368,23 @@ def _load(stem: str, source: str, globals_: dict, folder: Path | None = None):
     return module
 
 
+class Restart(Exception):
+    """A block of a run stepped a block of variants at a time met what the whole batch
+    steps together (a kernel's RERUN, a stop of every variant, a status no driver knows):
+    the run starts again from t = 0 with every variant in every call (the same scenarios
+    and seeds: the same numbers as a run never blocked)."""
+
+
 class Driver:
     """The compiled steps of one :class:`~fptfc_mj.sim.core.Simulation`."""
 
     def __init__(self, sim):
         self.sim = sim
+        self.blockable = False
+        """whether every kernel of the last plan steps a block of variants
+        (:class:`~fptfc_mj.stage.Kernel`'s ``blocks``)"""
+        self.chunks = [0, 0]
+        """compiled chunks stepped a block at a time, and every variant in every call"""
 
     def context(self, k0: int, k1: int) -> Context:
         sim = self.sim
@@ -389,6 +401,7 @@ class Driver:
         if missing is not None:
             return None, missing
         program = compose(kernels, {i for i, s in enumerate(stages) if s.native})
+        self.blockable = all(k.blocks for found in kernels for k in found)
         return program, program.views(kernels)
 
     def warm_up(self) -> bool:
@@ -410,6 +423,12 @@ class Driver:
             return False
         stages, bus = sim.pipeline, sim.bus
         bound = program.bind(bus, views)
+        size = sim.blocks_of
+        if len(program.parts) == 1 and size and sim.B > size and self.blockable:
+            self._blocked(k0, k1, program, bound[0], size)
+            self.chunks[0] += 1
+            return True
+        self.chunks[1] += 1
         if len(program.parts) == 1:
             try:
                 status, k, who = bound[0](k0, k1)
@@ -452,6 +471,34 @@ class Driver:
         self._sync()
         return True
 
+    def _blocked(self, k0: int, k1: int, program, segment, size: int) -> None:
+        """Steps k0 .. k1-1 of variants 0 .. size-1, then of the next ``size``, and so on
+        (``bus.block``): each block's data stays in the core's caches over the chunk. A
+        kernel's STOP whose stage stops only the variants it names (``stopped`` returns
+        None: a MuJoCo warning) is handled where it comes, as the driver handles it
+        unblocked; anything else raises :class:`Restart` (the variants are independent but
+        for what the whole batch does together then)."""
+        sim = self.sim
+        stages, bus = sim.pipeline, sim.bus
+        try:
+            for lo in range(0, sim.B, size):
+                bus.block[0], bus.block[1] = lo, min(sim.B, lo + size)
+                k = k0
+                while k < k1:
+                    try:
+                        status, k, who = segment(k, k1)
+                    except Exception as exc:
+                        _raised(exc, program, 0, stages)
+                        raise
+                    if status == GO:
+                        break
+                    if status != STOP or stages[who].stopped(k - 1) is not None:
+                        raise Restart(stages[who].name)
+        finally:
+            bus.block[0], bus.block[1] = 0, sim.B
+            self._sync()
+        sim.k = k1
+
     def _after(self, status, k, who, k0, k1) -> None:
         sim = self.sim
         if status == GO:
@@ -482,4 +529,4 @@ class Driver:
             stage.sync()
 
 
-__all__ = ["Driver", "Program", "Segment", "compose"]
+__all__ = ["Driver", "Program", "Restart", "Segment", "compose"]

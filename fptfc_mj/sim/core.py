@@ -46,8 +46,8 @@ from fptfc_mj.scenario import Scenario, signals, to_dict
 from fptfc_mj.scenario.derived import accel_limit, check_horizon, derived
 from fptfc_mj.scenario.signals import rho_table
 from fptfc_mj.sim import arguments, plants, realism, stages
-from fptfc_mj.sim.compiled import Driver
-from fptfc_mj.stage import STOP, Tables, chunk_for, make_bus
+from fptfc_mj.sim.compiled import Driver, Restart
+from fptfc_mj.stage import BLOCK, STOP, Tables, chunk_for, make_bus
 from fptfc_mj.trajectory import TrajectoryLog
 
 #: the plants ``plant=`` takes by default: the MuJoCo robots of ``robots.model``, or the ODE.
@@ -194,6 +194,19 @@ class Simulation:
         self.reset()
 
     ESTIMATES = stages.ESTIMATES
+
+    block: int | None = BLOCK
+    """Variants per block where :meth:`run` steps a batch of more a block at a time (every
+    kernel of the pipeline offering it, :class:`fptfc_mj.stage.Kernel`'s ``blocks``): the
+    same numbers as stepping every variant in every call, bit for bit (a block that meets
+    what the whole batch steps together, a diverging variant's step among them, starts the
+    run again unblocked: :class:`fptfc_mj.sim.compiled.Restart`). None: never."""
+
+    blocks_of: int | None = None
+    """The block size the run in progress steps with (set by :meth:`run`), or None."""
+
+    blocked: bool = False
+    """Whether the last :meth:`run` stepped a block of variants at a time to its end."""
 
     def __reduce_ex__(self, protocol):
         raise TypeError("a Simulation is not copied or pickled: its plant holds views into "
@@ -521,21 +534,42 @@ class Simulation:
             self.reset()
         self._warm_up()
         start = time.perf_counter()
+        size = arguments.integer(self.block, "block", low=1) if self.block is not None \
+            else None
+        self.blocks_of = size if self._driver is not None and size and self.B > size \
+            else None
+        told = [0]      # progress is told of each step once (a run started again is not)
+        try:
+            self._loop(progress, stop_flag, told)
+            chunks = self._driver.chunks if self._driver is not None else [0, 1]
+            self.blocked = chunks[0] > 0 and chunks[1] == 0
+        except Restart:
+            self.reset()
+            self.blocks_of, self.blocked = None, False
+            self._warm_up()
+            self._loop(progress, stop_flag, told)
+        finally:
+            self.blocks_of = None
+        self.loop_seconds += time.perf_counter() - start
+        results = self.results()
+        return results[0] if self.B == 1 else results
+
+    def _loop(self, progress, stop_flag, told: list) -> None:
+        """:meth:`run`'s steps from t = 0; ``progress`` is told of the steps beyond
+        ``told[0]``, the last it was told of."""
         while not self.done:
             chunked = self._driver is not None and self.k > 0
             self._advance(min(self.K, (self.k // self.chunk + 1) * self.chunk) if chunked
                           else self.k + 1)
             if not self.alive.any():
                 break
-            if progress is not None and self.k % 500 == 0:
+            if progress is not None and self.k % 500 == 0 and self.k > told[0]:
                 progress(self.k)
+                told[0] = self.k
             if stop_flag is not None and stop_flag():
                 for b in np.where(self.alive)[0]:
                     self.stop(b, f"interrupted at t = {self.t[self.k - 1]:.4f} s")
                 break
-        self.loop_seconds += time.perf_counter() - start
-        results = self.results()
-        return results[0] if self.B == 1 else results
 
 
 def _quiet():

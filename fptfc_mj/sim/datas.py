@@ -123,7 +123,7 @@ class Datas:
         ``stage`` as ``Batch.step``'s, here None and ``mjSTAGE_VEL`` only)."""
         if ids is not None or stage != mujoco.mjtStage.mjSTAGE_VEL:
             raise ValueError("Datas.step steps every variant to mjSTAGE_VEL")
-        if not over(self.places, self.used, self.memory_limit):
+        if not over(self.places, self.used, self.memory_limit, 0, self.places.shape[0]):
             step_all(self.step1, self.step2, self.model._address, self.places, self.rows)
             return
         _push_all(self.places, self.rows)   # through the bindings: an arena outgrown raises
@@ -219,9 +219,10 @@ def step_one(step1, step2, model, v, rows, b):
 
 
 @_compile.helper
-def over(places, used, limit):
-    """Whether a variant's MjData has used more than ``limit`` of its arena."""
-    for b in range(places.shape[0]):
+def over(places, used, limit, lo, hi):
+    """Whether one of variants lo .. hi - 1's MjData has used more than ``limit`` of its
+    arena."""
+    for b in range(lo, hi):
         w = array_at(places[b, ADDRESS], (WORDS,), np.uint64)
         if w[used[0]] + w[used[1]] > limit:
             return True

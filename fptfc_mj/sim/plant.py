@@ -245,7 +245,7 @@ class MujocoPlant:
         nonlinearities r_{m,1}, r_{m,2} (followers only) to ``bias1`` / ``bias2``."""
         if self.compiled:
             _write_inputs(self._ctrl, self._qpos, self._act, np.ascontiguousarray(u), True,
-                          *self._kernel_args)
+                          *self._kernel_args, 0, self.batch)
             return
         self._ctrl[:, self.ix.cmd] = u
         self._write_biases()
@@ -278,7 +278,7 @@ class MujocoPlant:
     def _write_biases(self) -> None:
         if self.compiled:
             _write_inputs(self._ctrl, self._qpos, self._act, self._no_u, False,
-                          *self._kernel_args)
+                          *self._kernel_args, 0, self.batch)
             return
         s0, s1 = self.state()
         ctrl, ix = self._ctrl, self.ix
@@ -299,7 +299,7 @@ class MujocoPlant:
         return np.asarray(self.sim.warning[:, :, 0])
 
     def _new_warnings(self) -> list[list[str]]:
-        if not (_counters_grew(self._live, self._seen) if self.compiled
+        if not (_counters_grew(self._live, self._seen, 0, self.batch) if self.compiled
                 else (self._live > self._seen).any()):
             return self._none
         new = self._live > self._seen
@@ -345,15 +345,15 @@ class MujocoPlant:
             return Kernel(_sense_stage, SenseView(
                 step1, model, data, single, self._qpos, self._act, self._qvel,
                 self._sensordata, *(np.ascontiguousarray(i, np.int64) for i in (
-                    ix.sensor, ix.qpos, ix.act_cmd, ix.act_bias2, ix.dofs))))
+                    ix.sensor, ix.qpos, ix.act_cmd, ix.act_bias2, ix.dofs))), blocks=True)
         inputs = InputsView(self._ctrl, self._qpos, self._act, *self._kernel_args)
         if what == "actuate":
-            return Kernel(_actuate_stage, inputs)
+            return Kernel(_actuate_stage, inputs, blocks=True)
         if what == "physics" and isinstance(self.sim, Datas):
             d = self.sim
             return Kernel(_batch_physics_stage, BatchPhysicsView(
                 step1, step2, model, d.places, d.rows, d.used, d.memory_limit, ctx.divisor,
-                self._live, self._seen, self._no_u, inputs))
+                self._live, self._seen, self._no_u, inputs), blocks=True)
         if what == "physics" and single:
             memory = _memory_use(self.data)
             if memory is None:
@@ -497,8 +497,8 @@ def _sense_stage(k, bus, view):
     ``velocity`` into the bus; the step's attack labels start at zero."""
     if view.single:
         view.step1(view.model, view.data)
-    B, R = bus.w.shape[0], view.sensor.shape[0]
-    for b in range(B):
+    R = view.sensor.shape[0]
+    for b in range(bus.block[0], bus.block[1]):
         for r in range(R):
             for a in range(2):
                 bus.w[b, r, a] = view.sensordata[b, view.sensor[r, a]]
@@ -514,7 +514,8 @@ def _actuate_stage(k, bus, view):
     """:meth:`MujocoPlant.actuate` of ``bus.u``."""
     _write_inputs(view.ctrl, view.qpos, view.act, bus.u, True, view.cmd, view.bias1,
                   view.bias2, view.qadr, view.acmd, view.abias2, view.ff, view.c1, view.c2,
-                  view.fmask, view.friction_force, view.friction_velocity)
+                  view.fmask, view.friction_force, view.friction_velocity, bus.block[0],
+                  bus.block[1])
     return 0
 
 
@@ -531,7 +532,7 @@ def _physics_stage(k, bus, view):
         view.step1(view.model, view.data)
         _write_inputs(v.ctrl, v.qpos, v.act, view.no_u, False, v.cmd, v.bias1, v.bias2,
                       v.qadr, v.acmd, v.abias2, v.ff, v.c1, v.c2, v.fmask, v.friction_force,
-                      v.friction_velocity)
+                      v.friction_velocity, 0, v.ctrl.shape[0])
         view.step2(view.model, view.data)
     for i in range(view.seen.size):
         if view.warnings[i] > view.seen[i]:
@@ -563,19 +564,19 @@ def _batch_physics_stage(k, bus, view):
     rewritten before each but the first; RERUN before anything moves where a variant has
     used its arena's headroom (the step then goes through the bindings), STOP where a
     warning counter grew."""
-    if datas.over(view.places, view.used, view.memory_limit):
+    lo, hi = bus.block[0], bus.block[1]
+    if datas.over(view.places, view.used, view.memory_limit, lo, hi):
         return RERUN
     v = view.inputs
-    for b in range(view.places.shape[0]):
+    for b in range(lo, hi):
         for i in range(view.divisor):
             if i > 0:
-                _write_inputs(v.ctrl[b:b + 1], v.qpos[b:b + 1], v.act[b:b + 1],
-                              view.no_u[b:b + 1], False, v.cmd, v.bias1, v.bias2, v.qadr,
-                              v.acmd, v.abias2, v.ff, v.c1[b:b + 1], v.c2[b:b + 1], v.fmask,
-                              v.friction_force[b:b + 1], v.friction_velocity)
+                _write_inputs(v.ctrl, v.qpos, v.act, view.no_u, False, v.cmd, v.bias1,
+                              v.bias2, v.qadr, v.acmd, v.abias2, v.ff, v.c1, v.c2, v.fmask,
+                              v.friction_force, v.friction_velocity, b, b + 1)
             datas.step_one(view.step1, view.step2, view.model,
                            datas.data_view(view.places, view.rows, b), view.rows, b)
-    if _counters_grew(view.live, view.seen):
+    if _counters_grew(view.live, view.seen, lo, hi):
         return STOP
     return 0
 
@@ -598,12 +599,12 @@ def make(variants: Sequence, scene: Scene | None = None, *, threads: int = 1) ->
 
 
 @_compile.kernel
-def _counters_grew(live, seen):
-    """Whether any warning counter in ``live`` (B, nwarning) exceeds ``seen``: what a batch
-    asks after each ``Batch.step``, compiled. Right after a step through 256 simulations'
-    data, numpy's compare and ``any`` took ~75 us a step (their code and buffers out of
-    the caches); this loop ~2 us."""
-    for b in range(live.shape[0]):
+def _counters_grew(live, seen, lo, hi):
+    """Whether any warning counter of variants lo .. hi - 1 in ``live`` (B, nwarning)
+    exceeds ``seen``: what a batch asks after each ``Batch.step``, compiled. Right after a
+    step through 256 simulations' data, numpy's compare and ``any`` took ~75 us a step
+    (their code and buffers out of the caches); this loop ~2 us."""
+    for b in range(lo, hi):
         for i in range(live.shape[1]):
             if live[b, i] > seen[b, i]:
                 return True
@@ -612,14 +613,14 @@ def _counters_grew(live, seen):
 
 @_compile.helper
 def _write_inputs(ctrl, qpos, act, u, has_u, cmd, bias1, bias2, qadr, acmd, abias2, ff, c1, c2,
-                  fmask, friction_force, friction_velocity):
-    """:meth:`MujocoPlant.actuate` (with ``has_u``) or the biases alone, for every variant,
-    robot and axis: ``cmd`` <- u, ``bias1``/``bias2`` <- r_1, r_2 of (4.1) at the current
-    state (followers only, 0.0 at a leader; :func:`fptfc_mj.method.dynamics.terms`, zero
-    terms skipped as :func:`fptfc_mj.method.dynamics.combine` skips them), and the friction
-    feed-forward."""
-    B, R = ctrl.shape[0], cmd.shape[0]
-    for b in range(B):
+                  fmask, friction_force, friction_velocity, lo, hi):
+    """:meth:`MujocoPlant.actuate` (with ``has_u``) or the biases alone, for variants
+    lo .. hi - 1, every robot and axis: ``cmd`` <- u, ``bias1``/``bias2`` <- r_1, r_2 of
+    (4.1) at the current state (followers only, 0.0 at a leader;
+    :func:`fptfc_mj.method.dynamics.terms`, zero terms skipped as
+    :func:`fptfc_mj.method.dynamics.combine` skips them), and the friction feed-forward."""
+    R = cmd.shape[0]
+    for b in range(lo, hi):
         for r in range(R):
             for a in range(2):
                 s0 = qpos[b, qadr[r, a]]

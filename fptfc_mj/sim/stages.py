@@ -301,7 +301,7 @@ def _start_at_sensed(k, bus, view):
     sensed positions."""
     if k != 0:
         return GO
-    for b in range(view.start.size):
+    for b in range(bus.block[0], bus.block[1]):
         if view.start[b]:
             for m in range(view.followers.size):
                 for a in range(2):
@@ -342,7 +342,7 @@ class Observe(CoreStage):
             return None
         return Kernel(_start_at_sensed, _StartView(
             g.controller.s0_hat, np.ascontiguousarray(g.start_at_sensed),
-            np.asarray(sim.fi, np.int64)))
+            np.asarray(sim.fi, np.int64)), blocks=True)
 
 
 class Command(CoreStage):
@@ -397,7 +397,7 @@ class _ObservedView(NamedTuple):
 def _observed_input(k, bus, view):
     """What each follower's observer integrates: the input applied (mu + omega) where it
     sees the attack, its own mu where not."""
-    for b in range(view.sees.size):
+    for b in range(bus.block[0], bus.block[1]):
         src = bus.u if view.sees[b] else bus.u_cmd
         for m in range(view.followers.size):
             for a in range(2):
@@ -417,7 +417,7 @@ class ObservedInput(CoreStage):
         sim = self.sim
         return Kernel(_observed_input, _ObservedView(
             np.ascontiguousarray(sim.sees_attack.reshape(sim.B)),
-            np.asarray(sim.fi, np.int64)))
+            np.asarray(sim.fi, np.int64)), blocks=True)
 
 
 class Advance(CoreStage):
@@ -498,8 +498,8 @@ class _LimitView(NamedTuple):
 @_compile.kernel
 def _limit(k, bus, view):
     """u = u_cmd + omega, within +-limit[b] where the variants have a limit."""
-    B, R = bus.u.shape[0], bus.u.shape[1]
-    for b in range(B):
+    R = bus.u.shape[1]
+    for b in range(bus.block[0], bus.block[1]):
         for r in range(R):
             for a in range(2):
                 x = bus.u_cmd[b, r, a] + bus.omega[b, r, a]
@@ -523,7 +523,7 @@ class Limit(CoreStage):
         sim = self.sim
         limit = (np.full(sim.B, np.inf) if sim.limit is None
                  else np.ascontiguousarray(sim.limit.reshape(sim.B)))
-        return Kernel(_limit, _LimitView(limit, sim.limit is not None))
+        return Kernel(_limit, _LimitView(limit, sim.limit is not None), blocks=True)
 
 
 # --------------------------------------------------------------------------- log, check
@@ -558,10 +558,11 @@ def _log(k, bus, view):
     """Row k of the trajectory from the bus, the tables and the followers' estimates (a
     controller logs its own telemetry with its command)."""
     T = view.tables
-    B, R = bus.w.shape[0], bus.w.shape[1]
+    R = bus.w.shape[1]
     fi = T.followers
     view.t[k] = T.t[k]
-    for b in range(B):
+    lo, hi = bus.block[0], bus.block[1]
+    for b in range(lo, hi):
         for r in range(R):
             view.attack_active[k, b, r] = bus.active[b, r]
             for a in range(2):
@@ -573,7 +574,7 @@ def _log(k, bus, view):
                 view.u_applied[k, b, r, a] = bus.u[b, r, a]
                 if view.sensor_truth:
                     view.sensor_attack[k, b, r, a] = bus.sensor_error[b, r, a]
-    for b in range(B):
+    for b in range(lo, hi):
         off = T.offsets[T.offset_of[b], k]
         for r in range(R):
             for a in range(2):
@@ -634,7 +635,7 @@ class Log(CoreStage):
             a["t"], a["pos"], a["vel"], a["s1"], a["u_cmd"], a["attack"], a["u_applied"],
             a["attack_active"], a["sensor_attack"], attacked(sim.sensor_chain),
             a["broadcast_error"], a["rho"], a["rho_dot"], a["offset"], a["leader"],
-            a["pos_hat"], a["vel_hat"], c.s0_hat, c.s1_hat, ctx.steps, ctx.tables))
+            a["pos_hat"], a["vel_hat"], c.s0_hat, c.s1_hat, ctx.steps, ctx.tables), blocks=True)
 
 
 ESTIMATES = (("position estimate", "s0_hat"), ("velocity estimate", "s1_hat"),
@@ -658,8 +659,7 @@ def _check(k, bus, view):
     What is tested is only whether the total is finite, so the order of its additions does
     not matter: the kernel lets them be reordered, and the sums over the estimates
     vectorise."""
-    B = bus.u.shape[0]
-    for b in range(B):
+    for b in range(bus.block[0], bus.block[1]):
         if not bus.alive[b]:
             bus.u[b] = 0.0
             continue
@@ -710,7 +710,7 @@ class Check(CoreStage):
             self.why = "more controller arrays than the compiled check reads"
             return None
         arrays += [np.zeros((B, 0))] * (_CHECKED - len(arrays))
-        return Kernel(_check, _CheckView(tuple(arrays)))
+        return Kernel(_check, _CheckView(tuple(arrays)), blocks=True)
 
     def nonfinite(self, bus) -> list[str | None] | None:
         """None when every value the step depends on is finite, else per variant what is
