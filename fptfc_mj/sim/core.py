@@ -527,6 +527,11 @@ class Simulation:
         the first step, then every :attr:`chunk` steps (2000 for a small run, 500 or fewer
         for a big one: :func:`fptfc_mj.stage.chunk_for`), about a second apart at most (no
         signal handler runs inside a compiled call anyway).
+
+        A batch of more than :attr:`block` variants steps a block at a time where every
+        kernel offers it (:attr:`blocked` says whether it did to the end); a block that
+        meets what the whole batch steps together starts the run again with every variant
+        in every call, ``progress`` told of no step twice.
         """
         progress = arguments.callback(progress, "progress")
         stop_flag = arguments.callback(stop_flag, "stop_flag")
