@@ -16,8 +16,7 @@ from fptfc_mj.sim.datas import Datas
 from fptfc_mj.stage import BLOCK
 from tests.conftest import compiled_simulation as Simulation
 from tests.conftest import paper_with
-from tests.test_stage_contract import _randomise
-from tests.test_stage_contract import _state as _stages_state
+from tests.test_stage_contract import _randomise, _state
 
 pytestmark = pytest.mark.skipif(not _compile.enabled(), reason="the kernels are compiled")
 
@@ -130,21 +129,11 @@ def test_each_kernel_that_offers_blocks_steps_its_block_alone():
     """Each stage's kernels on a block (lo .. hi - 1) of random inputs: the block's rows of
     everything a stage may change as the same kernels leave them on the whole batch, every
     other row untouched (each variant's MjData alike)."""
-    def _state(sim) -> dict:
-        """The contract's state, and the batch's MjData: their (B, n) rows and each
-        variant's own arrays."""
-        out = _stages_state(sim)
-        store = sim.plant.sim
-        assert isinstance(store, Datas)
-        out.update({f"rows.{n}": v for n, v in store.rows._asdict().items()})
-        for j, d in enumerate(store.datas):
-            for field in ("qpos", "qvel", "act", "ctrl", "sensordata"):
-                out[f"mj{j}.{field}"] = getattr(d, field)
-        return out
 
     B, lo, hi = 5, 1, 3
     variants = _variants(B, 0.05)
     whole, part = Simulation(variants), Simulation(variants)
+    assert isinstance(part.plant.sim, Datas)     # _state reads its rows and each MjData
     rng = np.random.default_rng(11)
     offered = 0
     for k in range(3):

@@ -24,6 +24,7 @@ from fptfc_mj.method import _compile
 from fptfc_mj.scenario import load
 from fptfc_mj.sim import stages
 from fptfc_mj.sim.compiled import compose
+from fptfc_mj.sim.datas import Datas
 from fptfc_mj.stage import GO, RERUN
 from tests.conftest import compiled_simulation as Simulation
 from tests.conftest import paper_with
@@ -53,6 +54,10 @@ def _state(sim) -> dict[str, np.ndarray]:
     out["leaders.v_cmd"] = sim.leaders.v_cmd
     datas = getattr(sim.plant, "data", None)
     datas = datas if isinstance(datas, list) else [datas]
+    store = getattr(sim.plant, "sim", None)
+    if isinstance(store, Datas):     # a batch's: its (B, n) rows and each variant's MjData
+        out.update({f"rows.{n}": v for n, v in store.rows._asdict().items()})
+        datas = store.datas
     for j, d in enumerate(x for x in datas if x is not None):
         for field in ("qpos", "qvel", "act", "ctrl", "sensordata"):
             out[f"mj{j}.{field}"] = getattr(d, field)
