@@ -431,10 +431,9 @@ def _step_kernel(s0h, s1h, beta1, beta2, w, lead, off, rho, rho_dot, recv0, recv
     """Observe and command of one control step for every variant: features (Sec. 2.4),
     networks (4.8), consensus errors (4.17)/(4.18), surface (4.19), transform (4.21)-(4.23)
     and law (4.29) for variants lo .. hi - 1, the graph's ``rows`` a :class:`GraphRows`.
-    Fills ``out``
-    (:class:`StepOut`); its ``mu`` lacks the F^{-1} product when ``rows.Gp`` is empty (then
-    :func:`_finish_kernel` completes it). ``scratch`` is a :class:`Scratch` (a stage
-    kernel's view holds it, so that a step allocates nothing).
+    Fills ``out`` (:class:`StepOut`); its ``mu`` lacks the F^{-1} product when ``rows.Gp``
+    is empty (then :func:`_finish_kernel` completes it). ``scratch`` is a :class:`Scratch`
+    (a stage kernel's view holds it, so that a step allocates nothing).
 
     Inlined into the command stage's kernel (a call would pass its arrays' hundreds of
     words on the stack: 0.4-0.5 us of the paper's step, measured); its calls take at most

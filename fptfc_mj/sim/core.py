@@ -544,13 +544,15 @@ class Simulation:
         self.blocks_of = size if self._driver is not None and size and self.B > size \
             else None
         told = [0]      # progress is told of each step once (a run started again is not)
+        self.blocked = False
         try:
             self._loop(progress, stop_flag, told)
-            chunks = self._driver.chunks if self._driver is not None else [0, 1]
-            self.blocked = chunks[0] > 0 and chunks[1] == 0
+            if self.blocks_of is not None:     # every chunk a block at a time
+                blocks, whole = self._driver.chunks
+                self.blocked = blocks > 0 and whole == 0
         except Restart:
             self.reset()
-            self.blocks_of, self.blocked = None, False
+            self.blocks_of = None
             self._warm_up()
             self._loop(progress, stop_flag, told)
         finally:
