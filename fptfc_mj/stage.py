@@ -102,9 +102,12 @@ class Kernel(NamedTuple):
 
 #: variants a block holds where a batch's run steps a block at a time
 #: (:class:`fptfc_mj.sim.core.Simulation`'s ``block``): each block's MjData, state and rows
-#: stay in the core's caches over a whole chunk of steps (256 variants of the paper:
-#: 0.99 of ``Batch`` of 256 as 16 blocks, 0.67 as one, measured in pairs)
-BLOCK = 16
+#: stay in the core's caches over a whole chunk of steps, and each kernel's code and
+#: MuJoCo's are fetched once a step for the whole block. 256 variants of the paper, 300
+#: steps, one process, the sizes in turn, the fastest of 16 runs each (µs a variant-step):
+#: blocks of 16: 6.46, 32: 6.45, 64: 6.30 (medians 6.73, 6.66, 6.55); 32 to 128 within 0.1
+#: of each other (docs/benchmarks.md)
+BLOCK = 64
 
 
 class Bus(NamedTuple):

@@ -13,7 +13,6 @@ import pytest
 from fptfc_mj.method import _compile
 from fptfc_mj.sim.compiled import compose
 from fptfc_mj.sim.datas import Datas
-from fptfc_mj.stage import BLOCK
 from tests.conftest import compiled_simulation as Simulation
 from tests.conftest import paper_with
 from tests.test_stage_contract import _randomise, _state
@@ -64,14 +63,14 @@ def _same(a, b) -> None:
 
 
 def test_blocks_give_the_numbers_of_every_variant_in_every_call():
-    variants = _variants(2 * BLOCK + 5, 0.45)
+    variants = _variants(37, 0.45)
     whole = _run(variants, None)
     assert not whole[0].blocked and whole[0].stepping == "compiled"
-    for block in (BLOCK, 7):
+    for block in (16, 7):    # blocks of 16, 16, 5 and of 7 (5 of them), 2
         blocked = _run(variants, block)
         assert blocked[0].blocked
         _same(blocked, whole)
-    _same(_run(variants, BLOCK, fused=False), whole)    # and the stages' apply
+    _same(_run(variants, 16, fused=False), whole)    # and the stages' apply
     assert np.abs(whole[1]["attack"]).max() > 0.5      # the attacks acted
 
 
