@@ -148,6 +148,37 @@ def test_merge_keys_are_not_duplicates(full):
     assert from_dict(data).physics.timestep == 0.001
 
 
+def test_a_text_read_again_gives_fresh_equal_data(full):
+    """read_yaml remembers what a text built: a second read is equal to a first parse by
+    PyYAML itself, shares nothing with what the first read handed out (a caller that edits
+    its data changes no later read), keeps an alias's two uses one object as PyYAML builds
+    them, and a text that failed fails again."""
+    from fptfc_mj.scenario.load import read_yaml
+
+    text = yaml.safe_dump(full, sort_keys=False) + "extra: &x [1, 2]\nagain: *x\n"
+    first = read_yaml(text, "again")
+    first["physics"]["timestep"] = -1.0
+    first["extra"].append(3)
+    second = read_yaml(text, "again")
+    assert second == yaml.safe_load(text)
+    assert second["again"] is second["extra"]
+    bad = "a: 1\na: 2\n"
+    for _ in range(2):
+        with pytest.raises(ScenarioError, match="duplicate"):
+            read_yaml(bad, "twice")
+
+
+def test_the_parser_reads_each_section_s_hints_once():
+    import typing
+
+    from fptfc_mj.scenario import schema
+    from fptfc_mj.scenario.parse import type_hints
+
+    for cls in (schema.Scenario, schema.Leader, schema.Physics):
+        assert dict(type_hints(cls)) == typing.get_type_hints(cls)
+        assert type_hints(cls) is type_hints(cls)
+
+
 def test_path_problems(tmp_path, capsys):
     rc = cli.main(["check", str(tmp_path)])
     assert rc == 2 and "is a directory" in capsys.readouterr().err

@@ -5,6 +5,7 @@ errors naming the key path; and back (:func:`to_dict`)."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import numbers
 import re
@@ -16,6 +17,14 @@ from fptfc_mj.errors import ScenarioError
 
 _YAML11_FLOAT = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)[eE][+-]?\d+$")
 """PyYAML reads 1.0e4 (no exponent sign) as a string: such strings are numbers here."""
+
+
+@functools.cache
+def type_hints(cls: type) -> types.MappingProxyType:
+    """``typing.get_type_hints(cls)``, once per class (the schema's annotations are strings,
+    which ``get_type_hints`` compiles and evaluates on every call: about a quarter of a
+    scenario's load, measured), read-only."""
+    return types.MappingProxyType(typing.get_type_hints(cls))
 
 
 def parse_section(cls: type, data: Any, path: str):
@@ -34,7 +43,7 @@ def parse_section(cls: type, data: Any, path: str):
             unknown[0])[:60]
         where = f"{path}.{key}" if path else key
         raise ScenarioError(where, f"unknown key; keys here are: {', '.join(fields)}")
-    hints = typing.get_type_hints(cls)
+    hints = type_hints(cls)
     values = {}
     for name, f in fields.items():
         sub = f"{path}.{name}" if path else name

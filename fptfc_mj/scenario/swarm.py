@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import typing
 from typing import Any
 
 import numpy as np
@@ -32,7 +31,7 @@ import numpy as np
 from fptfc_mj.errors import ScenarioError
 from fptfc_mj.method import graph
 from fptfc_mj.scenario import expr
-from fptfc_mj.scenario.parse import _kind, convert
+from fptfc_mj.scenario.parse import _kind, convert, type_hints
 from fptfc_mj.scenario.schema import (
     BEYOND_MAXVAL,
     MAX_COORDINATE,
@@ -92,7 +91,7 @@ def _leader_start(data: dict) -> np.ndarray:
     if not isinstance(leader, dict) or "position" not in leader:
         return np.zeros(2)  # the parser reports the missing leader section or key
     field = next(f for f in dataclasses.fields(Leader) if f.name == "position")
-    sources = convert(typing.get_type_hints(Leader)["position"], leader["position"],
+    sources = convert(type_hints(Leader)["position"], leader["position"],
                       "leader.position", field.metadata)
     start = np.zeros(2)
     for i, src in enumerate(sources):
