@@ -90,7 +90,8 @@ class Kernel(NamedTuple):
     """A stage's compiled form: ``fn(k, bus, view) -> int`` on a named ``view``.
 
     ``blocks``: the kernel steps only the variants ``bus.block[0] .. bus.block[1] - 1``
-    (each variant's arrays, nothing shared it writes) and its status is about them: the
+    (each variant's arrays; nothing shared it writes but a value every block writes alike,
+    as the log's time) and its status is about them: the
     compiled driver may then run a big batch a block of variants at a time
     (:data:`BLOCK`). A kernel that does not say so makes its runs step every variant
     in every call, as they always did."""

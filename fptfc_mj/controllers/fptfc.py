@@ -428,8 +428,8 @@ def _received_errors(b, m, D, s0h, s1h, lead, recv0, recv1, Fp, Fi, Fd, diag, pi
 @_compile.helper
 def _step_kernel(s0h, s1h, beta1, beta2, w, lead, off, rho, rho_dot, recv0, recv1, has_recv,
                  rows, centers, P, cancel, out, scratch, lo, hi):
-    """Observe and command of one control step for every variant: features (Sec. 2.4),
-    networks (4.8), consensus errors (4.17)/(4.18), surface (4.19), transform (4.21)-(4.23)
+    """Observe and command of one control step: features (Sec. 2.4), networks (4.8),
+    consensus errors (4.17)/(4.18), surface (4.19), transform (4.21)-(4.23)
     and law (4.29) for variants lo .. hi - 1, the graph's ``rows`` a :class:`GraphRows`.
     Fills ``out`` (:class:`StepOut`); its ``mu`` lacks the F^{-1} product when ``rows.Gp``
     is empty (then :func:`_finish_kernel` completes it). ``scratch`` is a :class:`Scratch`

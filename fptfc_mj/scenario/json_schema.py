@@ -23,7 +23,7 @@ import typing
 from typing import Any, Literal
 
 from fptfc_mj.scenario import schema, swarm
-from fptfc_mj.scenario.parse import _YAML11_FLOAT
+from fptfc_mj.scenario.parse import _YAML11_FLOAT, type_hints
 
 SCHEMA_PATH = "docs/scenario.schema.json"
 """Where the schema is committed, from the repository's root."""
@@ -61,7 +61,7 @@ def text() -> str:
 
 
 def _section(cls: type) -> dict:
-    hints = typing.get_type_hints(cls)
+    hints = type_hints(cls)
     props, required = {}, []
     for f in dataclasses.fields(cls):
         entry = _type(hints[f.name], f.metadata)

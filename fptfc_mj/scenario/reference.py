@@ -22,6 +22,7 @@ from fptfc_mj.scenario.load import (
     MAX_PHYSICS_STEPS,
     MAX_ROBOT_SAMPLES,
 )
+from fptfc_mj.scenario.parse import type_hints
 
 HEADER = """# Scenario reference
 
@@ -74,7 +75,7 @@ def markdown() -> str:
 def _sections(cls: type, prefix: str):
     """(dataclass, key-path prefix) of ``cls`` and of every section below it, depth first."""
     yield cls, prefix
-    hints = typing.get_type_hints(cls)
+    hints = type_hints(cls)
     for f in dataclasses.fields(cls):
         inner = _dataclass_in(hints[f.name])
         if inner is not None:
@@ -101,7 +102,7 @@ def _section(cls: type, prefix: str) -> str:
     doc = (cls.__doc__ or "").strip().splitlines()[0]
     rows = ["| key | type | unit | default | constraints | meaning |",
             "|---|---|---|---|---|---|"]
-    hints = typing.get_type_hints(cls)
+    hints = type_hints(cls)
     for f in dataclasses.fields(cls):
         m = f.metadata
         path = f"{prefix}.{f.name}" if prefix else f.name

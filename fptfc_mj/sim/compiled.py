@@ -423,8 +423,8 @@ class Driver:
             return False
         stages, bus = sim.pipeline, sim.bus
         bound = program.bind(bus, views)
-        size = sim.blocks_of
-        if len(program.parts) == 1 and size and sim.B > size and self.blockable:
+        size = sim.blocks_of     # set by run() for a batch of more than a block
+        if size is not None and len(program.parts) == 1 and self.blockable:
             self._blocked(k0, k1, program, bound[0], size)
             self.chunks[0] += 1
             return True

@@ -196,11 +196,12 @@ class Simulation:
     ESTIMATES = stages.ESTIMATES
 
     block: int | None = BLOCK
-    """Variants per block where :meth:`run` steps a batch of more a block at a time (every
-    kernel of the pipeline offering it, :class:`fptfc_mj.stage.Kernel`'s ``blocks``): the
-    same numbers as stepping every variant in every call, bit for bit (a block that meets
-    what the whole batch steps together, a diverging variant's step among them, starts the
-    run again unblocked: :class:`fptfc_mj.sim.compiled.Restart`). None: never."""
+    """Variants per block where :meth:`run` steps a batch of more variants than this a block
+    at a time (every kernel of the pipeline offering it, :class:`fptfc_mj.stage.Kernel`'s
+    ``blocks``): the same numbers as stepping every variant in every call, bit for bit (a
+    block that meets what the whole batch steps together, a diverging variant's step among
+    them, starts the run again unblocked: :class:`fptfc_mj.sim.compiled.Restart`). None:
+    never."""
 
     blocks_of: int | None = None
     """The block size the run in progress steps with (set by :meth:`run`), or None."""

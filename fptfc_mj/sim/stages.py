@@ -560,7 +560,7 @@ def _log(k, bus, view):
     T = view.tables
     R = bus.w.shape[1]
     fi = T.followers
-    view.t[k] = T.t[k]
+    view.t[k] = T.t[k]     # shared, but the same value from every block
     lo, hi = bus.block[0], bus.block[1]
     for b in range(lo, hi):
         for r in range(R):
